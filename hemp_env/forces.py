@@ -1,0 +1,179 @@
+"""Force elements acting on the aggregate (DESIGN.md section 2), each a small pure function.
+
+Axles are lumped single-track: both wheels of an axle act at the axle centre. Forces are in N,
+moments in N m, speeds in m/s. `point_forces` assembles all of them at the points of
+`kinematics.force_points`; `dynamics.generalized_forces` turns them into Q by virtual work.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from hemp_env.kinematics import AXLE_BODY, axes
+from hemp_env.params import N_AXLES, AggregateParams
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldConditions:
+    """Operating conditions that vary in the field (inputs to the force elements).
+
+    stalk_density: relative stalk density rho (1 = nominal yield), dimensionless, scalar.
+    slope: cross-slope angle theta in rad; positive means the field falls towards -y (right of
+        the row direction +x), so gravity pulls each body towards -y with m_i g sin(theta).
+    soil_force: extra lateral soil force on each axle along its left normal, (5,) N.
+    """
+
+    stalk_density: Any = 1.0
+    slope: Any = 0.0
+    soil_force: Any = (0.0,) * N_AXLES
+
+    @classmethod
+    def nominal(cls) -> FieldConditions:
+        """Nominal yield on level ground, no soil disturbance."""
+        return cls(jnp.asarray(1.0), jnp.asarray(0.0), jnp.zeros(N_AXLES))
+
+
+jax.tree_util.register_dataclass(
+    FieldConditions, data_fields=["stalk_density", "slope", "soil_force"], meta_fields=[]
+)
+
+
+def static_axle_loads(p: AggregateParams) -> jax.Array:
+    """Vertical loads on the 5 axles on level ground from masses and geometry, (..., 5) N.
+
+    Statics of the chain from the rear: the trailer rests on its rear axle and the king pin, the
+    hitch mechanism on its axle and O3, the harvester on its axle and O2, the tractor on its two
+    axles (its hitch load lifts the front axle).
+    """
+    g = p.gravity
+    m, a, l = p.m, p.a, p.l
+    trailer = m[..., 3] * g * a[..., 3] / p.trailer_axle
+    king_pin = m[..., 3] * g - trailer
+    hitch = (m[..., 2] * g * a[..., 2] + king_pin * l[..., 2]) / p.hitch_axle
+    o3_load = m[..., 2] * g + king_pin - hitch
+    harvester = (m[..., 1] * g * a[..., 1] + o3_load * l[..., 1]) / p.harvester_axle
+    o2_load = m[..., 1] * g + o3_load - harvester
+    behind_rear = l[..., 0] - p.tractor_wheelbase  # rear axle -> hitch O2
+    rear_to_centre = p.tractor_wheelbase - a[..., 0]
+    front = (m[..., 0] * g * rear_to_centre - o2_load * behind_rear) / p.tractor_wheelbase
+    rear = m[..., 0] * g + o2_load - front
+    return jnp.stack([front, rear, harvester, hitch, trailer], axis=-1)
+
+
+def lateral_tyre_force(v_long: jax.Array, v_lat: jax.Array, stiffness: jax.Array,
+                       normal_load: jax.Array, friction: jax.Array, v_eps: jax.Array) -> jax.Array:
+    """Side force F_delta of an axle along its left normal (N), saturating at friction * N.
+
+    slip = atan2(v_lat, sqrt(v_long^2 + v_eps^2)); the linear force -stiffness * slip is passed
+    through a tanh so that |F| < friction * normal_load. The smooth regularisation v_eps bounds
+    the tyre's lateral damping (stiffness / v_eps) at rest, which keeps start from rest
+    integrable, and changes the slip by under 2 % at working speed.
+    """
+    slip = jnp.arctan2(v_lat, jnp.sqrt(v_long**2 + v_eps**2))
+    limit = friction * normal_load
+    return -limit * jnp.tanh(stiffness * slip / limit)
+
+
+def rolling_resistance_force(v_long: jax.Array, normal_load: jax.Array, coefficient: jax.Array,
+                             v_eps: jax.Array) -> jax.Array:
+    """Rolling resistance F_rf along the wheel heading (N): -f_r N tanh(v_long / v_eps)."""
+    return -coefficient * normal_load * jnp.tanh(v_long / v_eps)
+
+
+def traction_force(v_long: jax.Array, rear_load: jax.Array, adhesion: jax.Array,
+                   no_load_speed: jax.Array, governor_slope: jax.Array) -> jax.Array:
+    """Draft force F'_k1 of the driven rear axle along the tractor axis (N).
+
+    Falling governor characteristic `governor_slope * (no_load_speed - v)`, smoothly capped at
+    the adhesion limit `adhesion * rear_load` (tanh saturation, also for engine braking).
+    """
+    limit = adhesion * rear_load
+    return limit * jnp.tanh(governor_slope * (no_load_speed - v_long) / limit)
+
+
+def turning_resistance_moment(yaw_rate: jax.Array, max_moment: jax.Array,
+                              rate_eps: jax.Array) -> jax.Array:
+    """Moment M_rf opposing a body's yaw rate (N m), saturating at max_moment."""
+    return -max_moment * jnp.tanh(yaw_rate / rate_eps)
+
+
+def stalk_resistance(v_header: jax.Array, width: jax.Array, density: jax.Array,
+                     p0: jax.Array, p1: jax.Array, v_eps: jax.Array) -> jax.Array:
+    """Hemp stalk pulling resistance P_th along the harvester axis (N, negative = backwards).
+
+    P_th = B rho (p0 + p1 |v|) for forward header speed v, faded to zero at rest by
+    tanh(v / v_eps) so that it always opposes the motion.
+    """
+    return -width * density * (p0 + p1 * jnp.abs(v_header)) * jnp.tanh(v_header / v_eps)
+
+
+def cross_slope_forces(masses: jax.Array, gravity: jax.Array, slope: jax.Array) -> jax.Array:
+    """Down-slope gravity component at each mass centre, (4, 2) N, pointing towards -y."""
+    lateral = -masses * gravity * jnp.sin(slope)
+    return jnp.stack([jnp.zeros_like(lateral), lateral], axis=-1)
+
+
+def axle_headings(q: jax.Array, alpha: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Wheel forward and left unit vectors of the 5 axles (front axle steered by alpha): (5, 2)."""
+    e, n = axes(q)
+    body = jnp.asarray(AXLE_BODY)
+    forward, left = e[body], n[body]
+    steer = q[2] + alpha
+    front_forward = jnp.stack([jnp.cos(steer), jnp.sin(steer)])
+    front_left = jnp.stack([-jnp.sin(steer), jnp.cos(steer)])
+    return forward.at[0].set(front_forward), left.at[0].set(front_left)
+
+
+def point_forces(p: AggregateParams, q: jax.Array, qd: jax.Array, point_velocity: jax.Array,
+                 alpha: jax.Array, conditions: FieldConditions) -> tuple[jax.Array, jax.Array]:
+    """All applied forces and moments.
+
+    Args:
+        point_velocity: (10, 2) velocities of `kinematics.force_points` (axles, header, C1..C4).
+        alpha: steering angle of the front axle (rad), scalar.
+    Returns:
+        forces (10, 2) N at the force points, moments (4,) N m on the bodies.
+    """
+    loads = static_axle_loads(p) * jnp.cos(conditions.slope)
+    forward, left = axle_headings(q, alpha)
+    axle_velocity = point_velocity[:N_AXLES]
+    v_long = jnp.sum(axle_velocity * forward, axis=-1)
+    v_lat = jnp.sum(axle_velocity * left, axis=-1)
+
+    side = lateral_tyre_force(v_long, v_lat, p.cornering_coeff * loads, loads,
+                              p.lateral_friction, p.speed_eps)
+    side = side + conditions.soil_force
+    longitudinal = rolling_resistance_force(v_long, loads, p.rolling_resistance, p.speed_eps)
+    longitudinal = longitudinal.at[1].add(
+        traction_force(v_long[1], loads[1], p.adhesion, p.drive_no_load_speed,
+                       p.drive_governor_slope))
+    axle_forces = longitudinal[:, None] * forward + side[:, None] * left
+
+    e, _ = axes(q)
+    header_speed = jnp.dot(point_velocity[N_AXLES], e[1])
+    pull = stalk_resistance(header_speed, p.working_width, conditions.stalk_density,
+                            p.stalk_p0, p.stalk_p1, p.speed_eps)
+    header_force = pull * e[1]
+
+    gravity_forces = cross_slope_forces(p.m, p.gravity, conditions.slope)
+    forces = jnp.concatenate([axle_forces, header_force[None], gravity_forces], axis=0)
+
+    body_load = jax.ops.segment_sum(loads, jnp.asarray(AXLE_BODY), num_segments=4)
+    moments = turning_resistance_moment(qd[2:6], p.turn_resistance_arm * body_load,
+                                        p.turn_rate_eps)
+    return forces, moments
+
+
+def traction_power(p: AggregateParams, q: jax.Array, point_velocity: jax.Array,
+                   conditions: FieldConditions) -> jax.Array:
+    """Power delivered by the driven rear axle (W), F'_k1 * v_long of the rear axle."""
+    e, _ = axes(q)
+    v_rear = jnp.dot(point_velocity[1], e[0])
+    rear_load = static_axle_loads(p)[1] * jnp.cos(conditions.slope)
+    force = traction_force(v_rear, rear_load, p.adhesion, p.drive_no_load_speed,
+                           p.drive_governor_slope)
+    return force * v_rear
