@@ -32,7 +32,8 @@ def errors(p, alpha, q0, qd0, dt, reference_every):
 def main() -> None:
     p = hemp_env.AggregateParams.default()
     cases = {
-        "working motion (1.5 m/s, alpha 2 deg)": (np.deg2rad(2.0), *hemp_env.straight_motion_state(1.5)),
+        "working motion (1.5 m/s, alpha 2 deg)": (
+            np.deg2rad(2.0), *hemp_env.straight_motion_state(1.5)),
         "from rest (alpha pi/40)": (np.pi / 40, np.zeros(6), np.zeros(6)),
     }
     sample_dt = 0.04

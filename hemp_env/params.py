@@ -126,7 +126,7 @@ class AggregateParams:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> AggregateParams:
-        """Defaults overridden by `values` (field name -> number or sequence); unknown keys raise."""
+        """Defaults overridden by `values` (name -> number or sequence); unknown keys raise."""
         names = cls.field_names()
         unknown = sorted(set(values) - set(names))
         if unknown:
@@ -141,7 +141,8 @@ class AggregateParams:
         """A new params object with `changes` applied (validated)."""
         unknown = sorted(set(changes) - set(self.field_names()))
         if unknown:
-            raise ValueError(f"unknown parameter(s) {unknown}; valid names: {list(self.field_names())}")
+            raise ValueError(f"unknown parameter(s) {unknown}; "
+                             f"valid names: {list(self.field_names())}")
         converted = {k: _to_array(k, v) for k, v in changes.items()}
         return dataclasses.replace(self, **converted)
 
