@@ -150,9 +150,22 @@ class AggregateParams:
     def field_names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in dataclasses.fields(cls))
 
+    @classmethod
+    def load(cls, path: str | Any) -> AggregateParams:
+        """Parameters from a TOML or YAML file (missing names keep their defaults)."""
+        from hemp_env.params_file import load_params
+
+        return load_params(path)
+
+    def save(self, path: str | Any) -> Any:
+        """Write all parameters to a TOML or YAML file (chosen by suffix); returns the path."""
+        from hemp_env.params_file import save_params
+
+        return save_params(self, path)
+
     def to_dict(self) -> dict[str, float | list[float]]:
         """Plain-Python values (floats or nested lists), e.g. for TOML/YAML/JSON files."""
-        return {k: np.asarray(getattr(self, k)).tolist() for k in self.field_names()}
+        return {k: _shortest_floats(np.asarray(getattr(self, k))) for k in self.field_names()}
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:
@@ -197,6 +210,15 @@ def _fmt(value: Any) -> str:
     if isinstance(value, tuple):
         return "(" + ", ".join(f"{v:g}" for v in value) + ")"
     return f"{value:g}"
+
+
+def _shortest_floats(value: np.ndarray) -> float | list:
+    """Python floats with the shortest repr that round-trips at the array's own precision."""
+    if value.dtype == np.float32:
+        flat = [float(np.format_float_positional(v, unique=True, trim="0"))
+                for v in value.reshape(-1)]
+        return np.asarray(flat).reshape(value.shape).tolist()
+    return value.astype(np.float64).tolist()
 
 
 def _is_concrete(x: Any) -> bool:
