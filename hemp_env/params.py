@@ -41,9 +41,10 @@ def _param(default: Any, unit: str, doc: str, source: str, shape: tuple[int, ...
 class AggregateParams:
     """Every physical parameter of the aggregate (SI units; see module docstring for numbering).
 
-    Leaves may carry leading batch dimensions (for `jax.vmap` over parameter sets); the trailing
-    shape must be the documented one. Construct with `default()`, `from_dict()`, `load()` or
-    `replace()`; concrete values are validated on construction (`ValueError` naming the field).
+    Leaves may carry leading batch dimensions (for `jax.vmap` over parameter sets), the same
+    for every field; the trailing shape must be the documented one. Construct with `default()`,
+    `from_dict()`, `load()` or `replace()`; concrete values are validated on construction
+    (`ValueError` naming the field).
     """
 
     # --- masses and geometry (paper notation) ---
@@ -170,12 +171,19 @@ class AggregateParams:
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:
         """Raise `ValueError` naming the first invalid field (shape, NaN/inf, sign, geometry)."""
+        batch_shape = None
         for f in dataclasses.fields(self):
             value = np.asarray(getattr(self, f.name))
             shape = f.metadata["shape"]
             if value.ndim < len(shape) or tuple(value.shape[value.ndim - len(shape):]) != shape:
                 raise ValueError(f"parameter '{f.name}' must have trailing shape {shape}, "
                                  f"got {value.shape}")
+            leading = value.shape[: value.ndim - len(shape)]
+            batch_shape = leading if batch_shape is None else batch_shape
+            if leading != batch_shape:
+                raise ValueError(f"parameter '{f.name}' has shape {value.shape}: expected "
+                                 f"{batch_shape + shape} (all fields share the batch shape "
+                                 f"{batch_shape})")
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"parameter '{f.name}' must be finite, got {value.tolist()}")
             constraint = f.metadata["constraint"]

@@ -1,0 +1,140 @@
+"""Simulation: invariants, symmetry, frame invariance, accuracy against DOP853, physical sanity."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import hemp_env
+from hemp_env import AggregateParams, dynamics
+from hemp_env.kinematics import axle_points, point_velocities
+from hemp_env.reference import reference_solution
+
+
+@pytest.fixture(scope="module")
+def p():
+    return AggregateParams.default()
+
+
+def test_free_motion_conserves_energy_and_momentum(p):
+    q0 = np.array([2.0, -1.0, 0.2, 0.1, -0.3, 0.4])
+    qd0 = np.array([1.5, 0.4, 0.3, -0.2, 0.5, -0.4])
+    traj = hemp_env.simulate(p, 0.0, 30.0, q0=q0, qd0=qd0, external_forces=False)
+    energy = jax.vmap(lambda q, qd: dynamics.kinetic_energy(p, q, qd))(traj.q, traj.qd)
+    momentum = jax.vmap(lambda q, qd: dynamics.linear_momentum(p, q, qd))(traj.q, traj.qd)
+    energy, momentum = np.asarray(energy), np.asarray(momentum)
+    drift = np.max(np.abs(energy / energy[0] - 1.0))
+    assert drift < 1e-6, f"kinetic energy drift {drift:.2e}"
+    scale = np.linalg.norm(momentum[0])
+    assert np.max(np.linalg.norm(momentum - momentum[0], axis=1)) < 1e-6 * scale
+    assert np.ptp(np.asarray(traj.q[:, 3] - traj.q[:, 2])) > 0.1  # joints really moved
+
+
+def test_mirrored_steering_and_header_mirror_the_motion(p):
+    mirrored = p.replace(header_offset=-p.header_offset)
+    n = 1500
+    alpha = 0.05 * np.sin(np.linspace(0, 6 * np.pi, n)) + 0.02
+    q0, qd0 = hemp_env.straight_motion_state(1.5)
+    a = hemp_env.simulate(p, alpha, 15.0, q0=q0, qd0=qd0)
+    b = hemp_env.simulate(mirrored, -alpha, 15.0, q0=q0, qd0=qd0)
+    flip = np.array([1.0, -1.0, -1.0, -1.0, -1.0, -1.0])
+    np.testing.assert_allclose(np.asarray(b.q), np.asarray(a.q) * flip, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(b.qd), np.asarray(a.qd) * flip, atol=1e-9)
+    assert np.max(np.abs(a.q[:, 1])) > 0.5  # the run really turned
+
+
+def test_rotated_and_translated_start_gives_rotated_trajectory(p):
+    phi, shift = 0.7, np.array([10.0, -5.0])
+    rotation = np.array([[np.cos(phi), -np.sin(phi)], [np.sin(phi), np.cos(phi)]])
+    q0 = np.array([0.0, 0.0, 0.1, 0.05, -0.05, 0.0])
+    qd0 = np.array([1.4, 0.1, 0.02, 0.0, -0.01, 0.0])
+    q0_moved = np.concatenate([rotation @ q0[:2] + shift, q0[2:] + phi])
+    qd0_moved = np.concatenate([rotation @ qd0[:2], qd0[2:]])
+    a = hemp_env.simulate(p, 0.04, 10.0, q0=q0, qd0=qd0)
+    b = hemp_env.simulate(p, 0.04, 10.0, q0=q0_moved, qd0=qd0_moved)
+    centres = jax.vmap(lambda q: dynamics.mass_centres(p, q))
+    expected = np.einsum("ij,nkj->nki", rotation, np.asarray(centres(a.q))) + shift
+    np.testing.assert_allclose(np.asarray(centres(b.q)), expected, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(b.q[:, 2:]), np.asarray(a.q[:, 2:]) + phi, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("name", "alpha", "speed"),
+    [("working motion", np.deg2rad(2.0), 1.5), ("from rest", np.pi / 40, 0.0)],
+)
+def test_default_step_matches_dop853(p, name, alpha, speed):
+    """30 s at SIM_DT within 1 cm and 1e-3 rad of DOP853 (rtol 1e-10)."""
+    q0, qd0 = hemp_env.straight_motion_state(speed)
+    traj = hemp_env.simulate(p, alpha, 30.0, q0=q0, qd0=qd0)
+    stride = 10
+    t_eval = np.asarray(traj.t)[::stride]
+    ref = reference_solution(p, alpha, t_eval, np.asarray(q0), np.asarray(qd0))
+    q = np.asarray(traj.q)[::stride]
+    position_error = np.max(np.linalg.norm(q[:, :2] - ref[:, :2], axis=1))
+    angle_error = np.max(np.abs(q[:, 2:] - ref[:, 2:6]))
+    assert position_error < 0.01 and angle_error < 1e-3, (name, position_error, angle_error)
+    assert position_error < 1e-5  # measured ~1e-7 m: far inside the requirement
+
+
+def test_steady_turn_matches_kinematic_radii_with_stiff_tyres(p):
+    """Slip-free limit: rear axle R = L / tan(alpha), each towed axle off-tracks inwards."""
+    stiff = p.replace(cornering_coeff=p.cornering_coeff * 20, lateral_friction=5.0,
+                      drive_no_load_speed=0.6)
+    alpha = 0.2
+    q0, qd0 = hemp_env.straight_motion_state(0.5)
+    traj = hemp_env.simulate(stiff, alpha, 60.0, q0=q0, qd0=qd0, dt=0.001)
+    q, qd = traj.q[-1], traj.qd[-1]
+    axle_speed = np.linalg.norm(np.asarray(point_velocities(stiff, q, qd, axle_points)), axis=1)
+    yaw_rate = np.asarray(qd[2:6])[[0, 0, 1, 2, 3]]
+    radius = axle_speed / yaw_rate
+    wheelbase = float(p.tractor_wheelbase)
+    rear = wheelbase / np.tan(alpha)
+    hitch_o2 = np.hypot(rear, float(p.l[0]) - wheelbase)
+    harvester = np.sqrt(hitch_o2**2 - float(p.harvester_axle) ** 2)
+    hitch_o3 = np.hypot(harvester, float(p.l[1] - p.harvester_axle))
+    hitch_axle = np.sqrt(hitch_o3**2 - float(p.hitch_axle) ** 2)
+    king_pin = np.hypot(hitch_axle, float(p.l[2] - p.hitch_axle))
+    trailer = np.sqrt(king_pin**2 - float(p.trailer_axle) ** 2)
+    kinematic = np.array([wheelbase / np.sin(alpha), rear, harvester, hitch_axle, trailer])
+    np.testing.assert_allclose(radius, kinematic, rtol=0.02)
+    off_tracking = radius[1] - radius[4]
+    assert off_tracking == pytest.approx(kinematic[1] - kinematic[4], rel=0.1)
+
+
+def test_offset_header_makes_aggregate_drift_with_straight_wheels(p):
+    q0, qd0 = hemp_env.straight_motion_state(1.5)
+    traj = hemp_env.simulate(p, 0.0, 20.0, q0=q0, qd0=qd0)
+    assert abs(float(traj.q[-1, 1])) > 0.5  # more than half a metre off the row after 30 m
+    assert abs(float(traj.q[-1, 2])) > np.deg2rad(1.0)
+    centred = hemp_env.simulate(p.replace(header_offset=0.0), 0.0, 20.0, q0=q0, qd0=qd0)
+    assert abs(float(centred.q[-1, 1])) < 1e-9
+
+
+def test_symmetric_configuration_stays_straight(p):
+    symmetric = p.replace(header_offset=0.0)
+    traj = hemp_env.simulate(symmetric, 0.0, 30.0)  # from rest, accelerates straight ahead
+    assert np.max(np.abs(np.asarray(traj.q[:, 1:]))) < 1e-9
+    assert float(traj.q[-1, 0]) > 40.0
+
+
+def test_jit_and_eager_agree(p):
+    q0, qd0 = hemp_env.straight_motion_state(1.5)
+    jitted = hemp_env.simulate(p, 0.03, 0.01, q0=q0, qd0=qd0)  # one RK4 step (eager is slow)
+    with jax.disable_jit():
+        eager = hemp_env.simulate(p, 0.03, 0.01, q0=q0, qd0=qd0)
+    np.testing.assert_allclose(np.asarray(eager.q), np.asarray(jitted.q), rtol=1e-12, atol=1e-12)
+
+
+def test_vmap_over_parameters_and_alpha_equals_loop(p):
+    scales = np.linspace(0.8, 1.2, 16)
+    sets = [p.replace(m=p.m * s, cornering_coeff=p.cornering_coeff / s) for s in scales]
+    alphas = jnp.asarray(np.linspace(-0.05, 0.05, 16))
+    stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *sets)
+    q0, qd0 = hemp_env.straight_motion_state(1.5)
+
+    def run(params, alpha):
+        return hemp_env.simulate(params, alpha, 5.0, q0=q0, qd0=qd0).q
+
+    batched = np.asarray(jax.vmap(run)(stacked, alphas))
+    looped = np.stack([np.asarray(run(s, a)) for s, a in zip(sets, alphas, strict=True)])
+    np.testing.assert_allclose(batched, looped, rtol=1e-10, atol=1e-10)
