@@ -1,0 +1,289 @@
+"""Field disturbances and domain randomisation of the environment (DESIGN.md section 2).
+
+Each disturbance term has amplitudes in `DisturbanceParams` (zero switches it off) and draws its
+randomness at reset from the episode key into a `FieldSample` of unit-scaled numbers, so one key
+gives the same "common random numbers" whatever the amplitudes (switching a term off changes
+nothing else). Terms (`TERMS` maps each to its fields):
+
+- `stalk_density`: relative stalk density rho(s) along the row, s the header's position along x:
+  a smooth Gaussian random field (random Fourier features, correlation length `density_length`)
+  plus `N_PATCHES` patches of heavy (rho > 1) and thin (rho < 1) crop; clipped to [0.05, 3].
+- `slope`: cross-slope theta(x1) (rad): a per-episode offset plus a slowly varying random field.
+- `soil_force`: lateral soil force on each of the 5 axles, an Ornstein-Uhlenbeck process (N).
+- `sensor_noise`: Gaussian noise on the observation (RTK-GNSS position, heading, hitch-angle
+  sensors, gyros, speed, steering-angle sensor).
+- `mass`, `tyre_stiffness`: per-episode relative randomisation of m_i (with I_i) and of the
+  axle cornering coefficients.
+- `trailer_fill`: the trailer receives part of the yield: m4 grows by `trailer_fill` kg per metre
+  of row harvested at rho = 1 (I4 grows in proportion).
+- `initial_perturbation`: random lateral offset, body angles and speed at reset.
+
+Scenarios (`SCENARIOS`): `nominal` (every term off: deterministic), `field` (default) and `hard`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hemp_env._pytree import float_array, is_concrete_tree, pytree_dataclass, replace_checked
+from hemp_env.forces import FieldConditions
+from hemp_env.params import N_AXLES, N_BODIES, AggregateParams
+
+N_MODES = 16
+"""Random Fourier features per random field."""
+N_PATCHES = 8
+"""Crop patches (heavy or thin) per episode."""
+DENSITY_RANGE = (0.05, 3.0)
+"""Clip range of the relative stalk density rho."""
+MAX_SLOPE = 0.3
+"""Clip of the cross-slope (rad, about 17 deg)."""
+SCALE_RANGE = (0.5, 1.5)
+"""Clip range of the randomised mass and stiffness factors."""
+PATCH_EDGE = 1.0
+"""Length (m) over which a patch fades in and out."""
+
+
+@pytree_dataclass()
+class DisturbanceParams:
+    """Amplitudes of the disturbance terms (SI units; 0 switches a term off).
+
+    density_std: std of the smooth part of rho (-); density_length: its correlation length (m);
+    patch_amplitude: largest |rho - 1| of a patch (-); patch_width: mean patch length (m);
+    slope_offset_std: std of the per-episode mean cross-slope (rad); slope_std: std of its slow
+    variation (rad); slope_length: correlation length of the slope (m); soil_force_std: std of
+    the lateral soil force per axle (N); soil_force_time: its correlation time (s);
+    noise_position (m), noise_heading (rad), noise_joint (rad), noise_rate (rad/s),
+    noise_velocity (m/s), noise_steering (rad): sensor noise stds; mass_rel_std,
+    stiffness_rel_std: relative stds of masses/inertias and cornering coefficients (-);
+    trailer_fill: trailer mass gain per metre of row at rho = 1 (kg/m); init_lateral (m),
+    init_angle (rad), init_speed (m/s): stds of the initial perturbation.
+    """
+
+    density_std: Any
+    density_length: Any
+    patch_amplitude: Any
+    patch_width: Any
+    slope_offset_std: Any
+    slope_std: Any
+    slope_length: Any
+    soil_force_std: Any
+    soil_force_time: Any
+    noise_position: Any
+    noise_heading: Any
+    noise_joint: Any
+    noise_rate: Any
+    noise_velocity: Any
+    noise_steering: Any
+    mass_rel_std: Any
+    stiffness_rel_std: Any
+    trailer_fill: Any
+    init_lateral: Any
+    init_angle: Any
+    init_speed: Any
+
+    def __post_init__(self) -> None:
+        if is_concrete_tree(self):
+            self.validate()
+
+    def validate(self) -> None:
+        """Raise `ValueError` naming the first field that is non-finite or out of range."""
+        for f in dataclasses.fields(self):
+            value = np.asarray(getattr(self, f.name))
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"disturbance '{f.name}' must be finite, got {value.tolist()}")
+            strict = f.name in _POSITIVE_FIELDS
+            if not np.all(value > 0 if strict else value >= 0):
+                raise ValueError(f"disturbance '{f.name}' must be {'>' if strict else '>='} 0, "
+                                 f"got {value.tolist()}")
+        for name in ("mass_rel_std", "stiffness_rel_std"):
+            if not np.all(np.asarray(getattr(self, name)) <= 0.5):
+                raise ValueError(f"disturbance '{name}' must be <= 0.5 (factors are clipped "
+                                 f"to {SCALE_RANGE})")
+
+    def replace(self, **changes: Any) -> DisturbanceParams:
+        """A new object with `changes` applied (validated)."""
+        return replace_checked(self, changes, float_array)
+
+    @classmethod
+    def preset(cls, scenario: str) -> DisturbanceParams:
+        """The amplitudes of a named scenario (see `SCENARIOS`)."""
+        if scenario not in SCENARIOS:
+            raise ValueError(f"unknown scenario {scenario!r}; valid scenarios: {list(SCENARIOS)}")
+        return cls(**{k: float_array(k, v) for k, v in SCENARIOS[scenario].items()})
+
+    def with_terms(self, terms: Mapping[str, bool], scenario: str = "field") -> DisturbanceParams:
+        """Switch terms on (True: the values of `scenario`, or of `field` if that is nominal)
+        or off (False: amplitudes zero). Unknown term names raise `ValueError`."""
+        unknown = sorted(set(terms) - set(TERMS))
+        if unknown:
+            raise ValueError(f"unknown disturbance term(s) {unknown}; valid terms: {list(TERMS)}")
+        source = SCENARIOS["field" if scenario == "nominal" else scenario]
+        changes = {}
+        for term, enabled in terms.items():
+            for name in TERMS[term]:
+                changes[name] = source[name] if enabled else 0.0
+        return self.replace(**changes)
+
+    def active_terms(self) -> dict[str, bool]:
+        """Which terms have a non-zero amplitude (concrete params only)."""
+        return {term: any(bool(np.any(np.asarray(getattr(self, n)) != 0)) for n in names)
+                for term, names in TERMS.items()}
+
+
+_POSITIVE_FIELDS = frozenset({"density_length", "patch_width", "slope_length", "soil_force_time"})
+
+TERMS: dict[str, tuple[str, ...]] = {
+    "stalk_density": ("density_std", "patch_amplitude"),
+    "slope": ("slope_offset_std", "slope_std"),
+    "soil_force": ("soil_force_std",),
+    "sensor_noise": ("noise_position", "noise_heading", "noise_joint", "noise_rate",
+                     "noise_velocity", "noise_steering"),
+    "mass": ("mass_rel_std",),
+    "tyre_stiffness": ("stiffness_rel_std",),
+    "trailer_fill": ("trailer_fill",),
+    "initial_perturbation": ("init_lateral", "init_angle", "init_speed"),
+}
+"""Disturbance term -> the `DisturbanceParams` amplitudes it owns."""
+
+_SHAPE = {"density_length": 10.0, "patch_width": 6.0, "slope_length": 40.0,
+          "soil_force_time": 0.5}
+_OFF = {name: 0.0 for names in TERMS.values() for name in names}
+_FIELD = {
+    "density_std": 0.15, "patch_amplitude": 0.4,
+    "slope_offset_std": math.radians(1.0), "slope_std": math.radians(1.5),
+    "soil_force_std": 250.0,
+    "noise_position": 0.02, "noise_heading": math.radians(0.2), "noise_joint": math.radians(0.3),
+    "noise_rate": math.radians(0.5), "noise_velocity": 0.02, "noise_steering": math.radians(0.2),
+    "mass_rel_std": 0.1, "stiffness_rel_std": 0.15,
+    "trailer_fill": 6.0,
+    "init_lateral": 0.1, "init_angle": math.radians(0.5), "init_speed": 0.05,
+}
+_HARD = {
+    "density_std": 0.3, "patch_amplitude": 0.7,
+    "slope_offset_std": math.radians(3.0), "slope_std": math.radians(3.0),
+    "soil_force_std": 700.0,
+    "noise_position": 0.05, "noise_heading": math.radians(0.5), "noise_joint": math.radians(0.8),
+    "noise_rate": math.radians(1.5), "noise_velocity": 0.05, "noise_steering": math.radians(0.5),
+    "mass_rel_std": 0.2, "stiffness_rel_std": 0.3,
+    "trailer_fill": 12.0,
+    "init_lateral": 0.3, "init_angle": math.radians(1.5), "init_speed": 0.1,
+}
+SCENARIOS: dict[str, dict[str, float]] = {
+    "nominal": {**_SHAPE, **_OFF},
+    "field": {**_SHAPE, **_FIELD},
+    "hard": {**_SHAPE, **_HARD, "density_length": 6.0, "patch_width": 8.0, "slope_length": 25.0},
+}
+"""Named presets of `DisturbanceParams` values (SI units)."""
+
+
+@pytree_dataclass()
+class FieldSample:
+    """Per-episode random draws, unit-scaled (the amplitudes are applied when evaluated).
+
+    density_freq, slope_freq (N_MODES,): standard normal wave numbers (divided by the
+    correlation length on use); density_phase, slope_phase (N_MODES,): phases (rad);
+    patch_centre (N_PATCHES,) m along the row; patch_width (N_PATCHES,) relative (0.5-1.5);
+    patch_gain (N_PATCHES,) in +-[0.5, 1] (sign: heavy or thin crop); slope_offset ():
+    standard normal; mass_z (4,), stiffness_z (5,): standard normals.
+    """
+
+    density_freq: jax.Array
+    density_phase: jax.Array
+    patch_centre: jax.Array
+    patch_width: jax.Array
+    patch_gain: jax.Array
+    slope_freq: jax.Array
+    slope_phase: jax.Array
+    slope_offset: jax.Array
+    mass_z: jax.Array
+    stiffness_z: jax.Array
+
+
+FIELD_UNIFORMS = 2 * N_MODES + 4 * N_PATCHES
+"""Uniform draws `sample_field` needs."""
+FIELD_NORMALS = 2 * N_MODES + 1 + N_BODIES + N_AXLES
+"""Standard normal draws `sample_field` needs."""
+
+
+def sample_field(uniform: jax.Array, normal: jax.Array, row_length: jax.Array | float
+                 ) -> FieldSample:
+    """The episode's random field features from (FIELD_UNIFORMS,) uniforms in [0, 1) and
+    (FIELD_NORMALS,) standard normals; patches are spread over `row_length` (m)."""
+    phases = 2.0 * jnp.pi * uniform[:2 * N_MODES]
+    patch = uniform[2 * N_MODES:].reshape(4, N_PATCHES)
+    sign = jnp.where(patch[3] < 0.5, 1.0, -1.0)
+    scales = normal[2 * N_MODES + 1:]
+    return FieldSample(
+        density_freq=normal[:N_MODES],
+        density_phase=phases[:N_MODES],
+        patch_centre=patch[0] * row_length,
+        patch_width=0.5 + patch[1],
+        patch_gain=sign * (0.5 + 0.5 * patch[2]),
+        slope_freq=normal[N_MODES:2 * N_MODES],
+        slope_phase=phases[N_MODES:],
+        slope_offset=normal[2 * N_MODES],
+        mass_z=scales[:N_BODIES],
+        stiffness_z=scales[N_BODIES:],
+    )
+
+
+def _random_field(freq: jax.Array, phase: jax.Array, length: jax.Array,
+                  position: jax.Array) -> jax.Array:
+    """Unit-variance stationary Gaussian-like field at `position` (m), correlation `length`."""
+    return jnp.sqrt(2.0 / N_MODES) * jnp.sum(jnp.cos(freq / length * position + phase))
+
+
+def stalk_density(d: DisturbanceParams, sample: FieldSample, position: jax.Array) -> jax.Array:
+    """Relative stalk density rho (-) at `position` (m along the row), scalar."""
+    smooth = d.density_std * _random_field(sample.density_freq, sample.density_phase,
+                                           d.density_length, position)
+    half = 0.5 * d.patch_width * sample.patch_width
+    offset = position - sample.patch_centre
+    window = 0.5 * (jnp.tanh((offset + half) / PATCH_EDGE) - jnp.tanh((offset - half) / PATCH_EDGE))
+    patches = d.patch_amplitude * jnp.sum(sample.patch_gain * window)
+    return jnp.clip(1.0 + smooth + patches, *DENSITY_RANGE)
+
+
+def cross_slope(d: DisturbanceParams, sample: FieldSample, position: jax.Array) -> jax.Array:
+    """Cross-slope theta (rad) at `position` (m along the row), scalar."""
+    varying = d.slope_std * _random_field(sample.slope_freq, sample.slope_phase, d.slope_length,
+                                          position)
+    return jnp.clip(d.slope_offset_std * sample.slope_offset + varying, -MAX_SLOPE, MAX_SLOPE)
+
+
+def field_conditions(d: DisturbanceParams, sample: FieldSample, header_x: jax.Array,
+                     tractor_x: jax.Array, soil_z: jax.Array) -> FieldConditions:
+    """Conditions for one control step: rho at the header, slope at the tractor, soil forces."""
+    return FieldConditions(stalk_density=stalk_density(d, sample, header_x),
+                           slope=cross_slope(d, sample, tractor_x),
+                           soil_force=d.soil_force_std * soil_z)
+
+
+def soil_force_update(d: DisturbanceParams, noise: jax.Array, soil_z: jax.Array,
+                      dt: float) -> jax.Array:
+    """One exact Ornstein-Uhlenbeck step (unit variance) of the soil-force state, (5,).
+
+    noise: (5,) standard normal draws for this step.
+    """
+    decay = jnp.exp(-dt / d.soil_force_time)
+    return decay * soil_z + jnp.sqrt(1.0 - decay**2) * noise
+
+
+def episode_aggregate(base: AggregateParams, d: DisturbanceParams, sample: FieldSample,
+                      trailer_load: jax.Array) -> AggregateParams:
+    """The aggregate of this episode: randomised masses, inertias and cornering coefficients,
+    and the trailer `trailer_load` (kg) heavier (I4 grows in proportion)."""
+    mass_scale = jnp.clip(1.0 + d.mass_rel_std * sample.mass_z, *SCALE_RANGE)
+    stiffness_scale = jnp.clip(1.0 + d.stiffness_rel_std * sample.stiffness_z, *SCALE_RANGE)
+    m = base.m * mass_scale
+    fill = jnp.zeros_like(m).at[..., 3].set(trailer_load)
+    I = base.I * mass_scale * (m + fill) / m
+    return dataclasses.replace(base, m=m + fill, I=I,
+                               cornering_coeff=base.cornering_coeff * stiffness_scale)

@@ -1,0 +1,309 @@
+"""Pure functional core of HempHarvester-v0 (gymnax style): `reset` and `step`.
+
+    obs, state = reset(key, params)
+    obs, state, reward, terminated, truncated, info = step(key, state, action, params)
+
+Both are jitted and can be `jax.vmap`-ed over keys, states, actions and stacked `EnvParams`.
+`autoreset_step` is the batched form with same-step autoreset inside jit. One control step
+(`ctrl_dt`) is a pipeline: steering actuator -> field conditions -> `n_substeps` RK4 steps of the
+physics core (`sim_dt`) -> non-finite guard -> disturbance updates -> termination -> reward ->
+observation. Semantics (action, observation, reward, termination, scenarios) are documented in
+`hemp_env.gym_env.HempHarvesterEnv` and docs/environment.md.
+
+Key protocol (shared by every front end, so single and batched envs agree for a seed): each env
+owns a key stream `k`; every step and every reset advances it with
+`k, step_key, reset_key = split_keys(k)`. A step uses `step_key`; the reset that follows an
+episode end (inside `autoreset_step`, or the next `reset()` of a single env) uses that step's
+`reset_key`; any other reset uses the `reset_key` of its own split.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from functools import partial
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from hemp_env._pytree import pytree_dataclass
+from hemp_env.disturbances import (
+    FIELD_NORMALS,
+    FIELD_UNIFORMS,
+    FieldSample,
+    episode_aggregate,
+    field_conditions,
+    sample_field,
+    soil_force_update,
+)
+from hemp_env.dynamics import state_derivative
+from hemp_env.env_params import EnvParams
+from hemp_env.forces import traction_power
+from hemp_env.kinematics import axle_points, header_point, joint_angles, point_velocities
+from hemp_env.noise import uniform_normal
+from hemp_env.observation import N_SENSOR_NOISE, header_error, observe
+from hemp_env.params import N_AXLES
+from hemp_env.rewards import reward_terms
+
+TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite")
+"""`info["termination"]` codes: index in this tuple (front ends report the name)."""
+INFO_KEYS = ("x1", "time", "traction_energy", "traction_power", "stalk_density", "slope",
+             "trailer_load", "steering_angle", "header_error", "lateral_offset")
+"""Scalar entries of the step `info` besides `termination` and `reward_terms`."""
+
+
+@pytree_dataclass()
+class EnvState:
+    """State of one environment.
+
+    physics (12,): q = (x1, y1, beta1..beta4) in m, rad and their rates; steering_angle: actual
+    front-wheel angle alpha (rad); last_command: previous action in [-1, 1]; step_count: control
+    steps taken (int32); soil_z (5,): unit-variance soil-force process; trailer_load: harvested
+    mass added to the trailer (kg); traction_energy: work of the driven axle since reset (J);
+    field: the episode's random field draws.
+    """
+
+    physics: jax.Array
+    steering_angle: jax.Array
+    last_command: jax.Array
+    step_count: jax.Array
+    soil_z: jax.Array
+    trailer_load: jax.Array
+    traction_energy: jax.Array
+    field: FieldSample
+
+    def replace(self, **changes: Any) -> EnvState:
+        """A new state with `changes` applied (e.g. to set up a test case)."""
+        return dataclasses.replace(self, **changes)
+
+
+class BatchedStep(NamedTuple):
+    """Result of `autoreset_step` for N envs: keys (N,) the advanced key streams; obs (N, d) is
+    the first observation of the new episode where one ended, final_obs (N, d) the last
+    observation of the step either way."""
+
+    keys: jax.Array
+    obs: jax.Array
+    state: EnvState
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    final_obs: jax.Array
+    info: dict[str, Any]
+
+
+def steering_update(alpha: jax.Array, target: jax.Array, dt: float, rate_limit: jax.Array,
+                    time_constant: jax.Array) -> jax.Array:
+    """Steering angle (rad) after `dt` s: first-order lag towards `target`, rate-limited."""
+    lag = 1.0 - jnp.exp(-dt / jnp.maximum(time_constant, 1e-6))
+    change = jnp.clip((target - alpha) * lag, -rate_limit * dt, rate_limit * dt)
+    return alpha + change
+
+
+def split_keys(key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(next stream key, step key, reset key) from an env's stream key (one PRNG call)."""
+    keys = jax.random.split(key, 3)
+    return keys[0], keys[1], keys[2]
+
+
+def rk4_substeps(f: Callable[[jax.Array, jax.Array], jax.Array], state: jax.Array,
+                 control: jax.Array, dt: float, n_substeps: int,
+                 control_update: Callable[[jax.Array], jax.Array],
+                 after: Callable[[jax.Array], jax.Array]
+                 ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """`n_substeps` classical RK4 steps of size dt (s) of `state' = f(state, control)`.
+
+    Before each substep the control is updated (`control_update`) and then held over it;
+    `after(state)` is evaluated after each substep and summed (e.g. power * dt). The stages are
+    looped in `lax.scan`: the same arithmetic as `integrators.rk4_step`, but `f` is traced once
+    instead of four times, which cuts XLA compile time by about a third at equal run time.
+    Returns the final state, the final control and the sum.
+    """
+    dtype = state.dtype
+    stage_shift = jnp.asarray([0.0, 0.5, 0.5, 1.0], dtype) * dt
+    stage_weight = jnp.asarray([1.0, 2.0, 2.0, 1.0], dtype) * (dt / 6.0)
+
+    def substep(carry, _):
+        start, u, total = carry
+        u = control_update(u)
+
+        def stage(stage_carry, coefficients):
+            increment, slope = stage_carry
+            shift, weight = coefficients
+            slope = f(start + shift * slope, u)
+            return (increment + weight * slope, slope), None
+
+        zero = jnp.zeros_like(start)
+        (increment, _), _ = jax.lax.scan(stage, (zero, zero), (stage_shift, stage_weight))
+        new = start + increment
+        return (new, u, total + after(new)), None
+
+    carry = (state, control, jnp.zeros((), dtype))
+    (final, control, total), _ = jax.lax.scan(substep, carry, None, length=n_substeps)
+    return final, control, total
+
+
+def _reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
+    d = params.disturbance
+    dtype = jnp.result_type(float)
+    uniform, normal = uniform_normal(key, FIELD_UNIFORMS,
+                                     FIELD_NORMALS + 6 + N_AXLES + N_SENSOR_NOISE)
+    row_length = params.initial_speed * params.max_steps * params.ctrl_dt
+    field = sample_field(uniform, normal[:FIELD_NORMALS], row_length)
+    z = normal[FIELD_NORMALS:]
+    betas = d.init_angle * z[1:5]
+    speed = params.initial_speed + d.init_speed * z[5]
+    q = jnp.concatenate([jnp.zeros(1, dtype), (d.init_lateral * z[0])[None], betas])
+    qd = jnp.concatenate([speed * jnp.stack([jnp.cos(betas[0]), jnp.sin(betas[0])]),
+                          jnp.zeros(4, dtype)])
+    zero = jnp.zeros((), dtype)
+    state = EnvState(physics=jnp.concatenate([q, qd]), steering_angle=zero, last_command=zero,
+                     step_count=jnp.zeros((), jnp.int32), soil_z=z[6:6 + N_AXLES],
+                     trailer_load=zero, traction_energy=zero, field=field)
+    obs = observe(z[6 + N_AXLES:], d, params.aggregate, state.physics, zero, zero,
+                  params.include_x1)
+    return obs, state
+
+
+def _step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
+          ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+    d, base = params.disturbance, params.aggregate
+    dtype = state.physics.dtype
+    _, noise = uniform_normal(key, 0, N_AXLES + N_SENSOR_NOISE)
+    command = jnp.clip(jnp.reshape(jnp.asarray(action, dtype), ()), -1.0, 1.0)
+
+    # stage 1: this step's aggregate and field conditions (held over the substeps)
+    p = episode_aggregate(base, d, state.field, state.trailer_load)
+    q = state.physics[:6]
+    header_x = header_point(base, q)[0]
+    conditions = field_conditions(d, state.field, header_x, q[0], state.soil_z)
+    target = command * base.max_steering_angle
+    dt = params.sim_dt
+
+    # stage 2: actuator (updated every sim_dt, held over each substep) + RK4 substeps of the
+    # physics core, with the work of the driven axle
+    def actuator(alpha):
+        return steering_update(alpha, target, dt, params.steering_rate_limit,
+                               params.steering_time_constant)
+
+    def work(x):
+        # the driven axle's velocity: traction_power reads entry 1 (tractor rear axle)
+        velocity = point_velocities(p, x[:6], x[6:], points=axle_points)
+        return dt * traction_power(p, x[:6], velocity, conditions)
+
+    physics, alpha, work_done = rk4_substeps(
+        lambda x, a: state_derivative(p, x, a, conditions), state.physics,
+        state.steering_angle, dt, params.n_substeps, actuator, work)
+    energy = state.traction_energy + work_done
+
+    # stage 3: a non-finite result never leaks out: keep the last finite state and terminate
+    finite = jnp.all(jnp.isfinite(physics)) & jnp.isfinite(alpha) & jnp.isfinite(energy)
+    physics = jnp.where(finite, physics, state.physics)
+    alpha = jnp.where(finite, alpha, state.steering_angle)
+    energy = jnp.where(finite, energy, state.traction_energy)
+
+    # stage 4: disturbance states
+    q, qd = physics[:6], physics[6:]
+    harvested = jnp.maximum(header_point(base, q)[0] - header_x, 0.0)
+    trailer_load = state.trailer_load + d.trailer_fill * conditions.stalk_density * harvested
+    new_state = EnvState(physics=physics, steering_angle=alpha, last_command=command,
+                         step_count=state.step_count + 1,
+                         soil_z=soil_force_update(d, noise[:N_AXLES], state.soil_z, params.ctrl_dt),
+                         trailer_load=trailer_load, traction_energy=energy, field=state.field)
+
+    # stage 5: termination, reward, observation
+    joints = joint_angles(q)
+    error = header_error(base, q, base.header_offset)
+    jackknife = jnp.any(jnp.abs(joints) > params.jackknife_angle)
+    corridor = (jnp.abs(q[1]) > params.corridor_half_width) | (
+        jnp.abs(error) > params.corridor_half_width)
+    non_finite = ~finite
+    terminated = non_finite | jackknife | corridor
+    cause = jnp.where(non_finite, 3, jnp.where(jackknife, 2, jnp.where(corridor, 1, 0)))
+    truncated = (new_state.step_count >= params.max_steps) & ~terminated
+    reward, terms = reward_terms(params.reward, error, q[1], q[2], joints, qd[2:6],
+                                 command - state.last_command, terminated)
+    obs = observe(noise[N_AXLES:], d, base, physics, alpha, command, params.include_x1)
+    info = {
+        "termination": cause.astype(jnp.int32),
+        "x1": q[0],
+        "time": new_state.step_count.astype(dtype) * params.ctrl_dt,
+        "traction_energy": energy,
+        "traction_power": (energy - state.traction_energy) / params.ctrl_dt,
+        "stalk_density": conditions.stalk_density,
+        "slope": conditions.slope,
+        "trailer_load": trailer_load,
+        "steering_angle": alpha,
+        "header_error": error,
+        "lateral_offset": q[1],
+        "reward_terms": terms,
+    }
+    return obs, new_state, reward, terminated, truncated, info
+
+
+def _autoreset_step(keys: jax.Array, state: EnvState, action: jax.Array, params: EnvParams,
+                    params_batched: bool = False) -> BatchedStep:
+    def one(key, env_state, env_action, env_params):
+        key, step_key, reset_key = split_keys(key)
+        obs, next_state, reward, terminated, truncated, info = _step(
+            step_key, env_state, env_action, env_params)
+        done = terminated | truncated
+        fresh_obs, fresh_state = _reset(reset_key, env_params)
+        next_state = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), fresh_state,
+                                            next_state)
+        return BatchedStep(key, jnp.where(done, fresh_obs, obs), next_state, reward, terminated,
+                           truncated, obs, info)
+
+    return jax.vmap(one, in_axes=(0, 0, 0, 0 if params_batched else None))(
+        keys, state, action, params)
+
+
+def _batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = False
+                   ) -> tuple[jax.Array, jax.Array, EnvState]:
+    def one(key, env_params):
+        key, _, reset_key = split_keys(key)
+        obs, state = _reset(reset_key, env_params)
+        return key, obs, state
+
+    return jax.vmap(one, in_axes=(0, 0 if params_batched else None))(keys, params)
+
+
+@jax.jit
+def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
+    """Start an episode: (obs (d,) float32, EnvState) from a PRNG key and `EnvParams`."""
+    return _reset(key, params)
+
+
+@jax.jit
+def step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
+         ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+    """One control step of `ctrl_dt` s.
+
+    Args: key (PRNG key: soil-force update and sensor noise), state, action (scalar or (1,):
+    steering command, clipped to [-1, 1]; NaN ends the episode as non-finite), params.
+    Returns: obs (d,) float32, next state, reward (scalar in [-1, 1]), terminated, truncated
+    (bools), info (dict of scalars: `termination` code (see `TERMINATION_CAUSES`), the
+    `INFO_KEYS` and `reward_terms`).
+    """
+    return _step(key, state, action, params)
+
+
+@partial(jax.jit, static_argnames=("params_batched",))
+def autoreset_step(keys: jax.Array, state: EnvState, action: jax.Array, params: EnvParams,
+                   params_batched: bool = False) -> BatchedStep:
+    """Batched step of N envs with same-step autoreset inside jit.
+
+    Args: keys (N,) per-env key streams (see the module docstring), state (batched EnvState),
+    action (N,) or (N, 1), params (shared, or stacked with `params_batched=True`).
+    Returns a `BatchedStep`: finished envs restart from a fresh random reset drawn with their
+    step's reset key; their last observation is kept in `final_obs`.
+    """
+    return _autoreset_step(keys, state, action, params, params_batched)
+
+
+@partial(jax.jit, static_argnames=("params_batched",))
+def batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = False
+                  ) -> tuple[jax.Array, jax.Array, EnvState]:
+    """Reset N envs: key streams (N,) -> (advanced keys (N,), obs (N, d), batched EnvState)."""
+    return _batched_reset(keys, params, params_batched)

@@ -1,0 +1,222 @@
+"""`EnvParams`: everything the environment's pure `reset`/`step` need besides the state.
+
+A pytree: `jax.vmap` over a stacked `EnvParams` runs a parameter sweep or domain randomisation in
+one call. `ctrl_dt`, `sim_dt` and `include_x1` are static (they fix loop lengths and shapes), the
+rest are arrays. Build one with `make_env_params(scenario, ...)`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hemp_env._pytree import float_array, is_concrete_tree, pytree_dataclass, replace_checked
+from hemp_env.disturbances import SCENARIOS, DisturbanceParams
+from hemp_env.params import AggregateParams
+from hemp_env.rewards import RewardParams
+
+CTRL_DT = 0.1
+"""Default control period (s), the rate of real autosteer loops."""
+SIM_DT = 0.025
+"""Default RK4 step (s): 4 substeps per control step (see benchmarks/convergence.py)."""
+EPISODE_DURATION = 60.0
+"""Default episode length (s of travel)."""
+MAX_SIM_DT = 0.05
+"""Largest accepted RK4 step (s): |lambda dt| < 2.78 with lambda about -52/s at working speed."""
+WORKING_SPEED = 1.54
+"""Forward speed (m/s) at which the aggregate settles with the default drive."""
+
+_ENV_DEFAULTS: dict[str, float] = {
+    "steering_rate_limit": math.radians(25.0),
+    "steering_time_constant": 0.15,
+    "corridor_half_width": 1.5,
+    "jackknife_angle": math.radians(40.0),
+    "initial_speed": WORKING_SPEED,
+}
+
+
+@pytree_dataclass(meta=("ctrl_dt", "sim_dt", "include_x1"))
+class EnvParams:
+    """Parameters of the environment.
+
+    aggregate: physical parameters (`AggregateParams`); disturbance: amplitudes of the scenario's
+    disturbance terms; reward: weights and scales; max_steps: episode length in control steps
+    (int); steering_rate_limit (rad/s) and steering_time_constant (s): steering actuator;
+    corridor_half_width (m): largest |y1| and |header error| before termination;
+    jackknife_angle (rad): largest |joint angle| before termination; initial_speed (m/s): forward
+    speed at reset; ctrl_dt (s): control period; sim_dt (s): RK4 step, ctrl_dt / sim_dt an
+    integer; include_x1: append the along-row position x1 to the observation.
+    """
+
+    aggregate: AggregateParams
+    disturbance: DisturbanceParams
+    reward: RewardParams
+    max_steps: Any
+    steering_rate_limit: Any
+    steering_time_constant: Any
+    corridor_half_width: Any
+    jackknife_angle: Any
+    initial_speed: Any
+    ctrl_dt: float = CTRL_DT
+    sim_dt: float = SIM_DT
+    include_x1: bool = False
+
+    def __post_init__(self) -> None:
+        _check_timing(self.ctrl_dt, self.sim_dt)
+        if not isinstance(self.include_x1, bool):
+            raise ValueError(f"include_x1 must be a bool, got {self.include_x1!r}")
+        if is_concrete_tree(self):
+            self.validate()
+
+    @property
+    def n_substeps(self) -> int:
+        """RK4 substeps per control step."""
+        return int(round(self.ctrl_dt / self.sim_dt))
+
+    @property
+    def episode_duration(self) -> float:
+        """Episode length (s) of concrete, unbatched params."""
+        return float(np.asarray(self.max_steps)) * self.ctrl_dt
+
+    def validate(self) -> None:
+        """Raise `ValueError` naming the first invalid field."""
+        steps = np.asarray(self.max_steps)
+        if not np.issubdtype(steps.dtype, np.integer) or not np.all(steps >= 1):
+            raise ValueError(f"max_steps must be a positive integer, got {steps.tolist()}")
+        positive = ("steering_rate_limit", "corridor_half_width", "initial_speed")
+        for name in (*positive, "steering_time_constant", "jackknife_angle"):
+            value = np.asarray(getattr(self, name))
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"'{name}' must be finite, got {value.tolist()}")
+            if name in positive and not np.all(value > 0):
+                raise ValueError(f"'{name}' must be > 0, got {value.tolist()}")
+        if not np.all(np.asarray(self.steering_time_constant) >= 0):
+            raise ValueError("'steering_time_constant' must be >= 0")
+        angle = np.asarray(self.jackknife_angle)
+        if not np.all((angle > 0) & (angle < np.pi)):
+            raise ValueError(f"'jackknife_angle' must lie in (0, pi) rad, got {angle.tolist()}")
+
+    def replace(self, **changes: Any) -> EnvParams:
+        """A new `EnvParams` with `changes` applied (validated)."""
+        return replace_checked(self, changes, _convert_env_field)
+
+
+def _check_timing(ctrl_dt: float, sim_dt: float) -> None:
+    for name, value in (("ctrl_dt", ctrl_dt), ("sim_dt", sim_dt)):
+        if not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive Python number of seconds, got {value!r}")
+    if sim_dt > MAX_SIM_DT:
+        raise ValueError(f"sim_dt = {sim_dt} s is above {MAX_SIM_DT} s, where RK4 is unstable "
+                         "for this model")
+    ratio = ctrl_dt / sim_dt
+    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        raise ValueError(f"ctrl_dt / sim_dt must be a positive integer, got {ctrl_dt} / {sim_dt}")
+
+
+def _convert_env_field(name: str, value: Any) -> Any:
+    if name in ("aggregate", "disturbance", "reward"):
+        expected = {"aggregate": AggregateParams, "disturbance": DisturbanceParams,
+                    "reward": RewardParams}[name]
+        if not isinstance(value, expected):
+            raise ValueError(f"'{name}' must be a {expected.__name__}, got {type(value).__name__}")
+        return value
+    if name == "max_steps":
+        return _steps_array(value)
+    if name in ("ctrl_dt", "sim_dt"):
+        return value
+    if name == "include_x1":
+        return value
+    return float_array(name, value)
+
+
+def _steps_array(value: Any) -> jax.Array:
+    if isinstance(value, jax.core.Tracer):
+        return value
+    array = np.asarray(value)
+    try:
+        integral = np.issubdtype(array.dtype, np.integer) or bool(
+            np.all(np.isfinite(array)) and np.all(array == np.round(array)))
+    except TypeError:
+        integral = False
+    if not integral:
+        raise ValueError(f"max_steps must be a positive integer, got {value!r}")
+    return jnp.asarray(array, dtype=jnp.int32)
+
+
+def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None = None,
+                    disturbance: Mapping[str, Any] | None = None,
+                    reward: Mapping[str, Any] | RewardParams | None = None,
+                    aggregate: Mapping[str, Any] | AggregateParams | None = None,
+                    episode_duration: float | None = None, max_steps: int | None = None,
+                    ctrl_dt: float = CTRL_DT, sim_dt: float = SIM_DT, include_x1: bool = False,
+                    **env_fields: Any) -> EnvParams:
+    """Build validated `EnvParams`.
+
+    Args:
+        scenario: `nominal`, `field` (default) or `hard` (see `hemp_env.disturbances`).
+        terms: switch disturbance terms on/off, e.g. `{"slope": False}` (names in `TERMS`).
+        disturbance: overrides of single `DisturbanceParams` fields.
+        reward: `RewardParams` or overrides of its fields.
+        aggregate: `AggregateParams` or overrides of its fields (default parameter set).
+        episode_duration: episode length (s), default 60; or give `max_steps` directly.
+        ctrl_dt, sim_dt: control period and RK4 step (s).
+        include_x1: append x1 to the observation.
+        env_fields: steering_rate_limit, steering_time_constant, corridor_half_width,
+            jackknife_angle, initial_speed (SI units, defaults in `_ENV_DEFAULTS`).
+    Raises:
+        ValueError: unknown scenario, term or field names (listing the valid ones), bad values.
+    """
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; valid scenarios: {list(SCENARIOS)}")
+    unknown = sorted(set(env_fields) - set(_ENV_DEFAULTS))
+    if unknown:
+        valid = [*_ENV_DEFAULTS, "episode_duration", "max_steps", "ctrl_dt", "sim_dt",
+                 "include_x1", "terms", "disturbance", "reward", "aggregate"]
+        raise ValueError(f"unknown environment parameter(s) {unknown}; valid names: {valid}")
+    _check_timing(ctrl_dt, sim_dt)
+    dist = DisturbanceParams.preset(scenario)
+    if terms:
+        dist = dist.with_terms(terms, scenario)
+    if disturbance:
+        dist = dist.replace(**disturbance)
+    if isinstance(reward, RewardParams):
+        reward_params = reward
+    else:
+        reward_params = RewardParams.default().replace(**(reward or {}))
+    if isinstance(aggregate, AggregateParams):
+        aggregate_params = aggregate
+    else:
+        aggregate_params = AggregateParams.default().replace(**(aggregate or {}))
+    if max_steps is not None and episode_duration is not None:
+        raise ValueError("give either episode_duration or max_steps, not both")
+    if max_steps is None:
+        duration = EPISODE_DURATION if episode_duration is None else episode_duration
+        if not (np.isfinite(duration) and duration >= ctrl_dt):
+            raise ValueError(f"episode_duration must be at least ctrl_dt = {ctrl_dt} s, "
+                             f"got {duration}")
+        max_steps = int(round(duration / ctrl_dt))
+    values = {**_ENV_DEFAULTS, **env_fields}
+    return EnvParams(aggregate=aggregate_params, disturbance=dist, reward=reward_params,
+                     max_steps=_steps_array(max_steps),
+                     **{k: float_array(k, v) for k, v in values.items()},
+                     ctrl_dt=float(ctrl_dt), sim_dt=float(sim_dt), include_x1=bool(include_x1))
+
+
+def stack_env_params(params: list[EnvParams]) -> EnvParams:
+    """Stack several `EnvParams` (same static fields) along a new leading axis for `jax.vmap`."""
+    if not params:
+        raise ValueError("stack_env_params needs at least one EnvParams")
+    statics = {(p.ctrl_dt, p.sim_dt, p.include_x1) for p in params}
+    if len(statics) > 1:
+        raise ValueError(f"EnvParams to stack must share ctrl_dt, sim_dt and include_x1, got "
+                         f"{sorted(statics)}")
+    return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *params)
+
+
+__all__ = ["CTRL_DT", "EPISODE_DURATION", "SIM_DT", "WORKING_SPEED", "EnvParams",
+           "make_env_params", "stack_env_params"]

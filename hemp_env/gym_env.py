@@ -1,0 +1,252 @@
+"""Gymnasium front end `HempHarvesterEnv` (id `HempHarvester-v0`) over the jitted core."""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any
+
+import gymnasium as gym
+import jax
+import numpy as np
+from gymnasium import spaces
+
+from hemp_env import env as core
+from hemp_env.env_params import EnvParams, make_env_params
+from hemp_env.observation import observation_bounds, observation_size
+from hemp_env.packing import FlatLayout, StepLayout, info_dict, trace_points
+from hemp_env.render import HumanWindow, Renderer, geometry
+
+RENDER_MODES = ("human", "rgb_array")
+
+
+def key_from_rng(rng: np.random.Generator) -> jax.Array:
+    """A JAX PRNG key from two 32-bit draws of a numpy generator (64 bits of entropy)."""
+    words = rng.integers(0, 2**32, size=2, dtype=np.uint32)
+    return jax.random.wrap_key_data(words)
+
+
+def make_params(scenario: str, env_params: EnvParams | None, **kwargs: Any) -> EnvParams:
+    """`env_params` if given (then no other option may be set), else `make_env_params`."""
+    if env_params is None:
+        return make_env_params(scenario, **kwargs)
+    if not isinstance(env_params, EnvParams):
+        raise ValueError(f"env_params must be an EnvParams, got {type(env_params).__name__}")
+    given = sorted(k for k, v in kwargs.items() if v is not None and v is not False)
+    if given:
+        raise ValueError(f"pass either env_params or the options {given}, not both")
+    return env_params
+
+
+_split_keys = jax.jit(core.split_keys)
+
+
+@partial(jax.jit, static_argnames=("state_layout", "params_layout"))
+def _reset_flat(key: jax.Array, params_flat: jax.Array, state_layout: FlatLayout,
+                params_layout: FlatLayout) -> tuple[jax.Array, jax.Array, jax.Array]:
+    params = params_layout.unflatten(params_flat)
+    obs, state = core._reset(key, params)
+    return state_layout.flatten(state), obs, trace_points(params.aggregate, state.physics)
+
+
+@partial(jax.jit, static_argnames=("state_layout", "params_layout"))
+def _step_flat(key: jax.Array, state_flat: jax.Array, action: jax.Array, params_flat: jax.Array,
+               state_layout: FlatLayout, params_layout: FlatLayout
+               ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    params = params_layout.unflatten(params_flat)
+    key, step_key, reset_key = core.split_keys(key)
+    obs, state, reward, terminated, truncated, info = core._step(
+        step_key, state_layout.unflatten(state_flat), action, params)
+    packed = StepLayout(obs.shape[-1]).pack(obs, obs, reward, terminated, truncated, info,
+                                            trace_points(params.aggregate, state.physics))
+    return key, reset_key, state_layout.flatten(state), packed
+
+
+class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
+    """Steer a trailed hemp harvesting aggregate straight along a crop row.
+
+    Tractor (4K2, front axle steered) + trailed hemp harvester with a header offset to the right
+    + hitch mechanism + tractor trailer: the seed paper's 6-DOF Lagrange model integrated by RK4
+    (`sim_dt` = 0.025 s, 4 substeps per control step `ctrl_dt` = 0.1 s). The header must pull
+    the crop strip (centred 1.0 m right of the tractor's target line y = 0) while stalk
+    resistance, cross-slope and soil forces push the aggregate off the line.
+
+    ## Action
+    Box(-1, 1, (1,), float32): steering command u. The target steering angle is
+    u * max_steering_angle (30 deg); the actual angle alpha follows it through a first-order lag
+    (`steering_time_constant` 0.15 s) and a rate limit (`steering_rate_limit` 25 deg/s), so the
+    wheels cannot jump. Positive u steers left. Out-of-range actions are clipped to [-1, 1];
+    NaN or infinite actions raise `ValueError`.
+
+    ## Observation
+    Box float32 of shape (17,) (18,) with `include_x1=True`), clipped to finite bounds:
+
+    | index | name | meaning | unit | bounds |
+    |---|---|---|---|---|
+    | 0 | y1 | lateral offset of the tractor mass centre C1 from the target row | m | +-10 |
+    | 1-4 | beta1..beta4 | headings of tractor, harvester, hitch mechanism, trailer | rad | +-pi |
+    | 5-7 | joint1..joint3 | beta1-beta2, beta2-beta3, beta3-beta4 (articulation) | rad | +-pi |
+    | 8 | y1_rate | lateral velocity of C1 | m/s | +-10 |
+    | 9-12 | beta1_rate..beta4_rate | yaw rates of the four bodies | rad/s | +-10 |
+    | 13 | speed | tractor forward speed | m/s | +-10 |
+    | 14 | steering_angle | actual steering angle alpha | rad | +-pi/2 |
+    | 15 | last_command | previous action | - | +-1 |
+    | 16 | header_error | header lateral offset from the crop strip centre (+ left) | m | +-10 |
+    | 17 | x1 | along-row position (only with `include_x1=True`) | m | +-1e5 |
+
+    x1 is always in `info["x1"]`. Scenarios `field`/`hard` add sensor noise (RTK-GNSS about
+    2 cm, heading, hitch-angle sensors, gyros, speed, steering angle).
+
+    ## Reward
+    In [0, 1] per normal step: the weighted mean of Gaussian kernels of the header error
+    (weight 0.4, scale 0.1 m), y1 (0.15, 0.25 m), beta1 (0.1, 0.03 rad), RMS joint angle (0.1,
+    0.05 rad), RMS yaw rate (0.1, 0.05 rad/s) and command change (0.15, 0.1); a terminating step
+    earns `termination_reward` (-1). Terms in `info["reward_terms"]` (they sum to the reward),
+    weights and scales in `EnvParams.reward`.
+
+    ## Starting state
+    Straight motion along the row at the working speed 1.54 m/s with alpha = 0; the random
+    scenarios perturb y1 (std 0.1 m in `field`), the body angles and the speed.
+
+    ## Episode end
+    Terminated when |y1| or |header error| exceeds `corridor_half_width` (1.5 m: "corridor"),
+    a |joint angle| exceeds `jackknife_angle` (40 deg: "jackknife"), or the simulation gives a
+    non-finite state ("non_finite": the observation stays finite); `info["termination"]` names
+    the cause ("none" otherwise). Truncated after `max_steps` control steps (600 = 60 s).
+
+    ## Info
+    termination, termination_code, x1 (m), time (s), traction_energy (J since reset),
+    traction_power (W, mean over the step), stalk_density (-), slope (rad), trailer_load (kg),
+    steering_angle (rad), header_error (m), lateral_offset (m), reward_terms (dict).
+
+    ## Arguments
+    `gymnasium.make("hemp_env:HempHarvester-v0", scenario="field", render_mode=None,
+    terms=None, disturbance=None, reward=None, aggregate=None, include_x1=False,
+    env_params=None, **env_fields)`: see `hemp_env.env_params.make_env_params`; `env_params`
+    replaces all of them.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
+
+    def __init__(self, scenario: str = "field", render_mode: str | None = None, *,
+                 terms: dict[str, bool] | None = None, disturbance: dict[str, Any] | None = None,
+                 reward: Any = None, aggregate: Any = None, include_x1: bool = False,
+                 env_params: EnvParams | None = None, **env_fields: Any) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid modes: "
+                             f"{[None, *RENDER_MODES]}")
+        self.params = make_params(scenario, env_params, terms=terms, disturbance=disturbance,
+                                  reward=reward, aggregate=aggregate, include_x1=include_x1,
+                                  **env_fields)
+        self.scenario = scenario if env_params is None else "custom"
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.params.ctrl_dt))}
+        low, high = observation_bounds(self.params.include_x1)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+
+        self._params_layout = FlatLayout.of(self.params)
+        self._params_flat = self._params_layout.flatten(self.params)
+        _, state_shape = jax.eval_shape(core.reset, jax.random.key(0), self.params)
+        self._state_layout = FlatLayout.of(state_shape)
+        self._step_layout = StepLayout(observation_size(self.params.include_x1))
+        self._key: jax.Array | None = None
+        self._key_source: np.random.Generator | None = None
+        self._reset_key: jax.Array | None = None
+        self._state_flat: jax.Array | None = None
+        self._trace: list[np.ndarray] = []
+        self._last: dict[str, float] = {}
+        self._renderer: Renderer | None = None
+        self._window: HumanWindow | None = None
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; `seed` makes it reproducible (also for `make_vec` env 0).
+
+        Without a seed the episode's key continues this env's key stream (after an episode
+        end: the reset key of that step, as the batched autoreset does). No options exist.
+        """
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset options {sorted(options)} are not supported (none exist)")
+        if seed is not None or self._key is None or self._key_source is not self._np_random:
+            self._key = key_from_rng(self.np_random)
+            self._key_source = self._np_random
+            self._reset_key = None
+        if self._reset_key is None:
+            self._key, _, key = _split_keys(self._key)
+        else:
+            key, self._reset_key = self._reset_key, None
+        self._state_flat, obs, trace = _reset_flat(key, self._params_flat, self._state_layout,
+                                                   self._params_layout)
+        obs = np.asarray(obs, dtype=np.float32)
+        self._trace = [np.asarray(trace, dtype=np.float64).reshape(3, 2)]
+        self._last = {"time": 0.0, "header_error": float(obs[16]), "speed": float(obs[13])}
+        if self.render_mode == "human":
+            self.render()
+        return obs, {"x1": float(self._trace[0][0, 0]), "time": 0.0}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Advance one control step (`ctrl_dt` s); see the class docstring."""
+        if self._state_flat is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        command = check_action(action, 1)[0]
+        self._key, self._reset_key, self._state_flat, packed = _step_flat(
+            self._key, self._state_flat, command, self._params_flat, self._state_layout,
+            self._params_layout)
+        out = self._step_layout.unpack(np.asarray(packed))
+        obs = out["obs"].copy()
+        info = info_dict(out)
+        if self.render_mode is not None:
+            self._trace.append(out["trace"].astype(np.float64))
+            self._last = {"time": info["time"], "header_error": info["header_error"],
+                          "speed": float(obs[13])}
+            if self.render_mode == "human":
+                self.render()
+        return obs, float(out["reward"]), bool(out["terminated"]), bool(out["truncated"]), info
+
+    def render(self) -> np.ndarray | None:
+        """rgb_array: a (400, 640, 3) uint8 frame; human: show it in a window (returns None)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to make")
+            return None
+        if self._state_flat is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        if self._renderer is None:
+            p = self.params.aggregate
+            self._renderer = Renderer(float(p.header_offset), float(p.working_width))
+        state = self._state_layout.unflatten(self._state_flat)
+        geo = geometry(self.params.aggregate, state.physics, state.steering_angle)
+        y1 = geo["centres"][0, 1]
+        last = self._last
+        text = (f"t {last.get('time', 0.0):5.1f} s   y1 {y1:+.3f} m   header "
+                f"{last.get('header_error', 0.0):+.3f} m   speed {last.get('speed', 0.0):.2f} m/s"
+                f"   alpha {np.degrees(geo['alpha']):+.1f} deg")
+        frame = self._renderer.draw(geo, np.stack(self._trace), text)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = HumanWindow(self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._window is not None:
+            self._window.close()
+            self._window = None
+        super().close()
+
+
+def check_action(action: Any, num_envs: int) -> np.ndarray:
+    """Actions as float32 (num_envs,): one steering command per env; `ValueError` if the shape
+    is wrong or a value is NaN/inf. Values outside [-1, 1] are clipped by the core."""
+    try:
+        array = np.asarray(action, dtype=np.float32)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"action must be numeric, got {action!r}") from err
+    if array.size != num_envs:
+        expected = "(1,)" if num_envs == 1 else f"({num_envs}, 1) or ({num_envs},)"
+        raise ValueError(f"action must have shape {expected}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"action contains NaN or infinite values: {array.ravel().tolist()}")
+    return array.reshape(num_envs)

@@ -1,0 +1,112 @@
+"""Host boundary of the jitted core: pytrees as one flat array, step results as one array.
+
+Each leaf passed to or returned from a jitted call costs dispatch time, and each device-to-host
+transfer costs more. The Gymnasium and SB3 front ends therefore hand the core a flat state and
+flat params (`FlatLayout`) and receive one float32 array per step (`StepLayout`), which they
+unpack into numpy observation, reward, flags and info on the host.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hemp_env.env import INFO_KEYS, TERMINATION_CAUSES
+from hemp_env.kinematics import axle_points, header_point
+from hemp_env.params import AggregateParams
+from hemp_env.rewards import TERM_NAMES
+
+TRACE_POINTS = ("tractor", "header", "trailer")
+"""Points whose paths the renderer traces: C1, the header, the trailer rear axle."""
+
+
+class FlatLayout(NamedTuple):
+    """Structure of a pytree stored as one float vector (hashable: usable as a static arg)."""
+
+    treedef: Any
+    shapes: tuple[tuple[int, ...], ...]
+    dtypes: tuple[str, ...]
+
+    @classmethod
+    def of(cls, tree: Any) -> FlatLayout:
+        """Layout of `tree` (arrays or `jax.ShapeDtypeStruct`s, e.g. from `jax.eval_shape`)."""
+        leaves, treedef = jax.tree_util.tree_flatten(tree)
+        return cls(treedef, tuple(tuple(x.shape) for x in leaves),
+                   tuple(str(x.dtype) for x in leaves))
+
+    @property
+    def size(self) -> int:
+        return sum(math.prod(s) for s in self.shapes)
+
+    def flatten(self, tree: Any) -> jax.Array:
+        """The leaves of `tree` (same structure) concatenated as a float vector."""
+        dtype = jnp.result_type(float)
+        leaves = jax.tree_util.tree_leaves(tree)
+        return jnp.concatenate([jnp.ravel(x).astype(dtype) for x in leaves])
+
+    def unflatten(self, flat: jax.Array) -> Any:
+        """Inverse of `flatten` (integer leaves are restored exactly up to 2**24)."""
+        leaves, start = [], 0
+        for shape, dtype in zip(self.shapes, self.dtypes, strict=True):
+            size = math.prod(shape)
+            leaves.append(jnp.reshape(flat[start:start + size], shape).astype(dtype))
+            start += size
+        return jax.tree_util.tree_unflatten(self.treedef, leaves)
+
+
+class StepLayout(NamedTuple):
+    """Slices of the packed per-step float32 array (last axis) for an observation of size d."""
+
+    obs_size: int
+
+    @property
+    def scalars(self) -> tuple[str, ...]:
+        return ("reward", "terminated", "truncated", "termination", *INFO_KEYS,
+                *(f"reward_{t}" for t in (*TERM_NAMES, "termination")))
+
+    @property
+    def size(self) -> int:
+        return 2 * self.obs_size + len(self.scalars) + 2 * len(TRACE_POINTS)
+
+    def pack(self, obs: jax.Array, final_obs: jax.Array, reward: jax.Array,
+             terminated: jax.Array, truncated: jax.Array, info: dict[str, Any],
+             trace: jax.Array) -> jax.Array:
+        """One float32 vector: obs, final obs, the scalars, the trace points (6,)."""
+        terms = info["reward_terms"]
+        scalars = [reward, terminated, truncated, info["termination"],
+                   *(info[k] for k in INFO_KEYS),
+                   *(terms[t] for t in (*TERM_NAMES, "termination"))]
+        scalars = jnp.stack([jnp.asarray(x, jnp.float32) for x in scalars])
+        return jnp.concatenate([obs.astype(jnp.float32), final_obs.astype(jnp.float32),
+                                scalars, trace.astype(jnp.float32)])
+
+    def unpack(self, packed: np.ndarray) -> dict[str, np.ndarray]:
+        """Numpy views (last axis split): obs, final_obs, the scalars, trace (..., 3, 2)."""
+        d = self.obs_size
+        out = {"obs": packed[..., :d], "final_obs": packed[..., d:2 * d]}
+        for i, name in enumerate(self.scalars):
+            out[name] = packed[..., 2 * d + i]
+        start = 2 * d + len(self.scalars)
+        out["trace"] = packed[..., start:].reshape(*packed.shape[:-1], len(TRACE_POINTS), 2)
+        return out
+
+
+def trace_points(p: AggregateParams, physics: jax.Array) -> jax.Array:
+    """C1, header point and trailer rear axle (3, 2) m, flattened to (6,)."""
+    q = physics[:6]
+    return jnp.concatenate([q[0:2], header_point(p, q), axle_points(p, q)[4]])
+
+
+def info_dict(unpacked: dict[str, np.ndarray], index: Any = ()) -> dict[str, Any]:
+    """Gymnasium info of one env (`index` into batched arrays): Python floats and strings."""
+    code = int(unpacked["termination"][index])
+    info: dict[str, Any] = {"termination": TERMINATION_CAUSES[code], "termination_code": code}
+    for key in INFO_KEYS:
+        info[key] = float(unpacked[key][index])
+    info["reward_terms"] = {t: float(unpacked[f"reward_{t}"][index])
+                            for t in (*TERM_NAMES, "termination")}
+    return info

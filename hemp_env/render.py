@@ -1,0 +1,217 @@
+"""Top-down rendering of the aggregate on the field (Pillow drawing; matplotlib window for human).
+
+The view follows the aggregate along the row (x to the right, y up). It shows the field, the crop
+strip the header must pull (uncut hemp dark green, the harvested swath behind the header in
+stubble colour, so a missed piece of strip stays green), the tractor's target line (dashed
+white) and the strip centre line (dashed yellow), metre marks every 5 m, the traced paths of the
+tractor mass centre (blue), the header (red) and the trailer rear axle (grey), and the four
+bodies with their wheels (the tractor's front wheels turned by the actual steering angle) and the
+header bar. A text line gives time, y1, header error, speed and steering angle.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from PIL import Image, ImageDraw
+
+from hemp_env.kinematics import axle_points, header_point, joints, mass_centres
+from hemp_env.params import AggregateParams
+
+FIELD = (196, 176, 128)
+CROP = (46, 110, 38)
+CROP_DOT = (70, 140, 52)
+STUBBLE = (214, 196, 140)
+TARGET = (250, 250, 250)
+STRIP_LINE = (250, 220, 60)
+PATH_COLOURS = ((40, 90, 220), (220, 40, 40), (110, 110, 110))
+TRACTOR = (200, 45, 35)
+HARVESTER = (60, 120, 200)
+HITCH = (90, 90, 90)
+TRAILER = (130, 130, 140)
+HEADER = (245, 165, 20)
+WHEEL = (25, 25, 25)
+TEXT = (20, 20, 20)
+
+
+@jax.jit
+def geometry_array(p: AggregateParams, physics: jax.Array, steering_angle: jax.Array
+                   ) -> jax.Array:
+    """Flat (31,): C1..C4 (4,2), O2..O4 (3,2), 5 axles (5,2), header (2,), beta1..4, alpha."""
+    q = physics[:6]
+    return jnp.concatenate([mass_centres(p, q).ravel(), joints(p, q).ravel(),
+                            axle_points(p, q).ravel(), header_point(p, q), q[2:6],
+                            jnp.reshape(steering_angle, (1,))])
+
+
+def geometry(p: AggregateParams, physics: Any, steering_angle: Any) -> dict[str, np.ndarray]:
+    """Points of the aggregate (m) and its angles (rad) as numpy arrays, by name."""
+    flat = np.asarray(geometry_array(p, jnp.asarray(physics), jnp.asarray(steering_angle)),
+                      dtype=np.float64)
+    return {"centres": flat[0:8].reshape(4, 2), "joints": flat[8:14].reshape(3, 2),
+            "axles": flat[14:24].reshape(5, 2), "header": flat[24:26], "beta": flat[26:30],
+            "alpha": float(flat[30])}
+
+
+class Renderer:
+    """Draws frames (H, W, 3) uint8 of a `view_length` m wide window following the aggregate.
+
+    Args: header_offset (m, positive right), working_width B (m), width/height in pixels.
+    """
+
+    def __init__(self, header_offset: float, working_width: float, width: int = 640,
+                 height: int = 400, view_length: float = 26.0) -> None:
+        if width < 64 or height < 64:
+            raise ValueError(f"frame must be at least 64 x 64 pixels, got {width} x {height}")
+        self.width, self.height = int(width), int(height)
+        self.scale = self.width / float(view_length)
+        self.strip_centre = -float(header_offset)
+        self.working_width = float(working_width)
+        self.view_centre = np.zeros(2)
+
+    # ------------------------------------------------------------------ coordinates
+    def _px(self, points: np.ndarray) -> list[tuple[float, float]]:
+        points = np.atleast_2d(points)
+        u = (points[:, 0] - self.view_centre[0]) * self.scale + self.width / 2
+        v = self.height / 2 - (points[:, 1] - self.view_centre[1]) * self.scale
+        return list(zip(u.tolist(), v.tolist(), strict=True))
+
+    def _box(self, centre: np.ndarray, heading: float, length: float, width: float
+             ) -> list[tuple[float, float]]:
+        forward = np.array([math.cos(heading), math.sin(heading)])
+        left = np.array([-forward[1], forward[0]])
+        corners = [centre + sx * 0.5 * length * forward + sy * 0.5 * width * left
+                   for sx, sy in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+        return self._px(np.array(corners))
+
+    def _dashed(self, draw: ImageDraw.ImageDraw, y: float, colour: tuple[int, int, int],
+                dash: float = 1.0) -> None:
+        x0 = self.view_centre[0] - self.width / self.scale / 2
+        start = math.floor(x0 / (2 * dash)) * 2 * dash
+        for k in range(int(self.width / self.scale / dash) + 4):
+            xa = start + 2 * k * dash
+            draw.line(self._px(np.array([[xa, y], [xa + dash, y]])), fill=colour, width=2)
+
+    # ------------------------------------------------------------------ drawing
+    def draw(self, geo: dict[str, np.ndarray], traces: np.ndarray | None = None,
+             text: str = "") -> np.ndarray:
+        """A frame for the geometry `geo` (see `geometry`) and traced paths (n, 3, 2) m."""
+        axles = geo["axles"]
+        front_x = axles[0, 0] + 0.6
+        rear_x = axles[4, 0] - 1.0
+        self.view_centre = np.array([0.5 * (front_x + rear_x), self.strip_centre / 2])
+        image = Image.new("RGB", (self.width, self.height), FIELD)
+        draw = ImageDraw.Draw(image)
+        self._draw_field(draw, geo, traces)
+        if traces is not None and len(traces) > 1:
+            for j, colour in enumerate(PATH_COLOURS):
+                draw.line(self._px(traces[:, j]), fill=colour, width=2)
+        self._draw_bodies(draw, geo)
+        if text:
+            draw.text((6, 4), text, fill=TEXT)
+        return np.asarray(image, dtype=np.uint8)
+
+    def _draw_field(self, draw: ImageDraw.ImageDraw, geo: dict[str, np.ndarray],
+                    traces: np.ndarray | None) -> None:
+        half_view = self.width / self.scale / 2
+        x0, x1 = self.view_centre[0] - half_view - 1, self.view_centre[0] + half_view + 1
+        half = self.working_width / 2
+        y_lo, y_hi = self.strip_centre - half, self.strip_centre + half
+        draw.polygon(self._px(np.array([[x0, y_lo], [x1, y_lo], [x1, y_hi], [x0, y_hi]])),
+                     fill=CROP)
+        # stalk texture: a fixed lattice in field coordinates, so it scrolls with the view
+        step = 0.5
+        for xs in np.arange(math.floor(x0 / step) * step, x1, step):
+            for k, ys in enumerate(np.arange(y_lo + 0.2, y_hi, 0.45)):
+                u, v = self._px(np.array([xs + 0.25 * (k % 2), ys]))[0]
+                draw.point((u, v), fill=CROP_DOT)
+        if traces is not None and len(traces) > 1:
+            swath = max(1, int(round(self.working_width * self.scale)))
+            draw.line(self._px(traces[:, 1]), fill=STUBBLE, width=swath, joint="curve")
+        self._dashed(draw, 0.0, TARGET)
+        self._dashed(draw, self.strip_centre, STRIP_LINE, dash=0.5)
+        for xm in np.arange(math.ceil(x0 / 5.0) * 5.0, x1, 5.0):
+            u, _ = self._px(np.array([xm, 0.0]))[0]
+            draw.line([(u, self.height - 12), (u, self.height)], fill=TEXT, width=1)
+            draw.text((u + 2, self.height - 12), f"{xm:.0f} m", fill=TEXT)
+
+    def _wheel_pair(self, draw: ImageDraw.ImageDraw, axle: np.ndarray, heading: float,
+                    track: float, length: float, width: float,
+                    wheel_heading: float | None = None) -> None:
+        left = np.array([-math.sin(heading), math.cos(heading)])
+        angle = heading if wheel_heading is None else wheel_heading
+        for side in (1.0, -1.0):
+            draw.polygon(self._box(axle + side * 0.5 * track * left, angle, length, width),
+                         fill=WHEEL)
+
+    def _draw_bodies(self, draw: ImageDraw.ImageDraw, geo: dict[str, np.ndarray]) -> None:
+        o, axles, header = geo["joints"], geo["axles"], geo["header"]
+        b1, b2, b3, b4 = (float(b) for b in geo["beta"])
+        e = [np.array([math.cos(b), math.sin(b)]) for b in (b1, b2, b3, b4)]
+        # trailer (4): body over the king pin and its rear axle
+        self._wheel_pair(draw, axles[4], b4, 1.9, 1.0, 0.35)
+        front, back = o[2] + 0.4 * e[3], axles[4] - 1.0 * e[3]
+        draw.polygon(self._box(0.5 * (front + back), b4, float(np.linalg.norm(front - back)),
+                               2.2), fill=TRAILER, outline=WHEEL)
+        # hitch mechanism (3): drawbar O3 -> O4 with the turntable axle
+        self._wheel_pair(draw, axles[3], b3, 1.9, 1.0, 0.35)
+        draw.line(self._px(np.array([o[1], o[2]])), fill=HITCH, width=4)
+        # harvester (2): drawbar from O2, frame over its axle, header bar
+        self._wheel_pair(draw, axles[2], b2, 2.0, 0.9, 0.3)
+        frame_front = o[0] - 1.0 * e[1]
+        frame_back = axles[2] - 0.6 * e[1]
+        draw.line(self._px(np.array([o[0], frame_front])), fill=HITCH, width=4)
+        draw.line(self._px(np.array([frame_back, o[1]])), fill=HITCH, width=3)
+        draw.polygon(self._box(0.5 * (frame_front + frame_back), b2,
+                               float(np.linalg.norm(frame_front - frame_back)), 1.4),
+                     fill=HARVESTER, outline=WHEEL)
+        draw.line(self._px(np.array([o[0] - 1.5 * e[1], header])), fill=HITCH, width=3)
+        draw.polygon(self._box(header, b2, 0.6, self.working_width), fill=HEADER, outline=WHEEL)
+        # tractor (1): rear and steered front wheels, body, cab
+        self._wheel_pair(draw, axles[1], b1, 1.6, 1.4, 0.45)
+        self._wheel_pair(draw, axles[0], b1, 1.5, 0.9, 0.3, wheel_heading=b1 + geo["alpha"])
+        nose, tail = axles[0] + 0.7 * e[0], axles[1] - 0.5 * e[0]
+        draw.polygon(self._box(0.5 * (nose + tail), b1, float(np.linalg.norm(nose - tail)), 1.0),
+                     fill=TRACTOR, outline=WHEEL)
+        draw.polygon(self._box(axles[1] + 0.5 * e[0], b1, 1.3, 1.2), fill=(235, 235, 235),
+                     outline=WHEEL)
+        u, v = self._px(geo["centres"][0])[0]
+        draw.ellipse((u - 3, v - 3, u + 3, v + 3), fill=PATH_COLOURS[0])
+
+
+class HumanWindow:
+    """A matplotlib window showing frames at `fps` (draws off-screen on non-GUI backends)."""
+
+    def __init__(self, fps: float, title: str = "HempHarvester-v0") -> None:
+        import matplotlib.pyplot as plt
+
+        self._plt = plt
+        self.fps = float(fps)
+        self.figure, self.axes = plt.subplots(figsize=(8, 5))
+        if self.figure.canvas.manager is not None:
+            self.figure.canvas.manager.set_window_title(title)
+        self.axes.set_axis_off()
+        self.figure.tight_layout(pad=0)
+        self.image = None
+        self.interactive = self.figure.canvas.required_interactive_framework is not None
+
+    def show(self, frame: np.ndarray) -> None:
+        """Display `frame` (H, W, 3) uint8 and wait 1/fps s on GUI backends."""
+        if self.image is None:
+            self.image = self.axes.imshow(frame)
+            if self.interactive:
+                self._plt.show(block=False)
+        else:
+            self.image.set_data(frame)
+        self.figure.canvas.draw_idle()
+        if self.interactive:
+            self._plt.pause(1.0 / self.fps)
+        else:
+            self.figure.canvas.draw()
+
+    def close(self) -> None:
+        self._plt.close(self.figure)

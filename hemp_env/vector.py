@@ -1,0 +1,199 @@
+"""Batched front ends' shared driver and the Gymnasium `VectorEnv` over the jitted core.
+
+`BatchedCore` holds N env states on the device and the N per-env key streams, and advances all
+of them with one jitted call per step (`env.autoreset_step`: same-step autoreset inside jit).
+`HempHarvesterVectorEnv` (reachable through `gymnasium.make_vec("hemp_env:HempHarvester-v0",
+num_envs=N, vectorization_mode="vector_entry_point")`) and the SB3 adapter in `sb3_vec` both
+drive it. Env i reset with seed s + i behaves exactly like a single `HempHarvesterEnv` reset
+with seed s + i, given the same actions (also across autoresets).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from hemp_env import env as core
+from hemp_env.env_params import EnvParams
+from hemp_env.gym_env import check_action, make_params
+from hemp_env.observation import observation_bounds, observation_size
+from hemp_env.packing import StepLayout, trace_points
+
+_CAUSES = np.asarray(core.TERMINATION_CAUSES)
+
+
+@partial(jax.jit, static_argnames=("params_batched",))
+def _reset_batch(keys: jax.Array, params: EnvParams, params_batched: bool
+                 ) -> tuple[jax.Array, jax.Array, core.EnvState]:
+    return core._batched_reset(keys, params, params_batched)
+
+
+@partial(jax.jit, static_argnames=("params_batched",))
+def _step_batch(keys: jax.Array, state: core.EnvState, action: jax.Array, params: EnvParams,
+                params_batched: bool) -> tuple[jax.Array, core.EnvState, jax.Array]:
+    out = core._autoreset_step(keys, state, action, params, params_batched)
+    layout = StepLayout(out.obs.shape[-1])
+    trace = jax.vmap(trace_points, in_axes=(0 if params_batched else None, 0))(
+        params.aggregate, out.state.physics)
+    packed = jax.vmap(layout.pack)(out.obs, out.final_obs, out.reward, out.terminated,
+                                   out.truncated, out.info, trace)
+    return out.keys, out.state, packed
+
+
+def keys_from_seeds(seeds: list[int | None], fallback: np.random.Generator,
+                    current: np.ndarray | None) -> np.ndarray:
+    """Key data (N, 2) uint32: a seeded env gets the key a single env reset with that seed
+    gets; an unseeded one keeps its stream (`current`) or draws from `fallback`."""
+    words = np.empty((len(seeds), 2), dtype=np.uint32)
+    for i, seed in enumerate(seeds):
+        if seed is not None:
+            rng, _ = seeding.np_random(int(seed))
+            words[i] = rng.integers(0, 2**32, size=2, dtype=np.uint32)
+        elif current is not None:
+            words[i] = current[i]
+        else:
+            words[i] = fallback.integers(0, 2**32, size=2, dtype=np.uint32)
+    return words
+
+
+class BatchedCore:
+    """N environments advanced together by the jitted batched core.
+
+    Args: params (shared `EnvParams`, or stacked along a leading axis of size N with
+    `params_batched=True`), num_envs.
+    """
+
+    def __init__(self, params: EnvParams, num_envs: int, params_batched: bool = False) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
+                num_envs < 1):
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if params_batched:
+            leaves = jax.tree_util.tree_leaves(params)
+            sizes = {np.shape(x)[0] if np.ndim(x) else None for x in leaves}
+            if sizes != {int(num_envs)}:
+                raise ValueError(f"batched EnvParams must have leading axis {num_envs} on every "
+                                 f"leaf, got sizes {sorted(map(str, sizes))}")
+        self.params = params
+        self.num_envs = int(num_envs)
+        self.params_batched = params_batched
+        self.layout = StepLayout(observation_size(params.include_x1))
+        self._keys: jax.Array | None = None
+        self._state: core.EnvState | None = None
+
+    def reset(self, seeds: list[int | None], fallback: np.random.Generator) -> np.ndarray:
+        """Reset all envs (per-env seeds or None); observations (N, d) float32."""
+        current = None if self._keys is None else np.asarray(jax.random.key_data(self._keys))
+        words = keys_from_seeds(seeds, fallback, current)
+        keys = jax.random.wrap_key_data(jnp.asarray(words))
+        self._keys, obs, self._state = _reset_batch(keys, self.params, self.params_batched)
+        return np.asarray(obs, dtype=np.float32)
+
+    def step(self, actions: Any) -> dict[str, np.ndarray]:
+        """Step all envs; the unpacked arrays of `StepLayout` (obs, final_obs, reward, ...)."""
+        if self._state is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        action = jnp.asarray(check_action(actions, self.num_envs))
+        self._keys, self._state, packed = _step_batch(self._keys, self._state, action,
+                                                      self.params, self.params_batched)
+        return self.layout.unpack(np.asarray(packed))
+
+    @property
+    def state(self) -> core.EnvState | None:
+        """The batched device state (for inspection and tests)."""
+        return self._state
+
+
+def normalise_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
+    """Per-env seeds: an int s gives s, s+1, ...; a list must have one entry per env."""
+    if seed is None:
+        return [None] * num_envs
+    if isinstance(seed, (int, np.integer)):
+        return [int(seed) + i for i in range(num_envs)]
+    seeds = list(seed)
+    if len(seeds) != num_envs:
+        raise ValueError(f"seed list must have {num_envs} entries, got {len(seeds)}")
+    return seeds
+
+
+class HempHarvesterVectorEnv(VectorEnv):
+    """N HempHarvester-v0 envs in one jitted call per step (same-step autoreset).
+
+    Spaces, reward and episode end as in `hemp_env.gym_env.HempHarvesterEnv`. `step` returns
+    the first observation of the new episode for envs that just finished; their last
+    observation is in `infos["final_obs"]` ((N, d) array, valid where `infos["_final_obs"]`),
+    and that step's info in `infos["final_info"]` (mask `"_final_info"`). Other infos are
+    arrays over envs: termination (names), termination_code, x1, time, traction_energy,
+    traction_power, stalk_density, slope, trailer_load, steering_angle, header_error,
+    lateral_offset, reward_terms (dict of arrays). `max_episode_steps` (given by `make_vec`
+    from the registration) sets the truncation length.
+    """
+
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": [],
+                                "render_fps": 10}
+
+    def __init__(self, num_envs: int = 1, scenario: str = "field",
+                 render_mode: str | None = None, *, max_episode_steps: int | None = None,
+                 terms: dict[str, bool] | None = None, disturbance: dict[str, Any] | None = None,
+                 reward: Any = None, aggregate: Any = None, include_x1: bool = False,
+                 env_params: EnvParams | None = None, params_batched: bool = False,
+                 **env_fields: Any) -> None:
+        if render_mode is not None:
+            raise ValueError("the vector env does not render; render a single "
+                             "gymnasium.make('hemp_env:HempHarvester-v0', render_mode=...) env")
+        params = make_params(scenario, env_params, terms=terms, disturbance=disturbance,
+                             reward=reward, aggregate=aggregate, include_x1=include_x1,
+                             **env_fields)
+        if max_episode_steps is not None:
+            params = params.replace(max_steps=max_episode_steps)
+        self.params = params
+        self.render_mode = None
+        self._core = BatchedCore(params, num_envs, params_batched)
+        self.num_envs = self._core.num_envs
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / params.ctrl_dt))}
+        low, high = observation_bounds(params.include_x1)
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every env; an int seed s seeds env i with s + i."""
+        if options:
+            raise ValueError(f"reset options {sorted(options)} are not supported (none exist)")
+        if isinstance(seed, (int, np.integer)):
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+        seeds = normalise_seeds(seed, self.num_envs)
+        obs = self._core.reset(seeds, self.np_random)
+        return obs, {}
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, Any]]:
+        """Step all envs with actions (N, 1) or (N,) in [-1, 1] (clipped; NaN raises)."""
+        out = self._core.step(actions)
+        terminated = out["terminated"] > 0.5
+        truncated = out["truncated"] > 0.5
+        done = terminated | truncated
+        codes = out["termination"].astype(np.int64)
+        infos: dict[str, Any] = {"termination": _CAUSES[codes], "termination_code": codes}
+        for key in core.INFO_KEYS:
+            infos[key] = out[key]
+        infos["reward_terms"] = {name[len("reward_"):]: out[name]
+                                 for name in self._core.layout.scalars
+                                 if name.startswith("reward_")}
+        if done.any():
+            infos["final_obs"] = out["final_obs"].copy()
+            infos["_final_obs"] = done
+            infos["final_info"] = {k: v for k, v in infos.items() if k != "final_obs"
+                                   and k != "_final_obs"}
+            infos["_final_info"] = done
+        return (out["obs"].copy(), out["reward"].copy(), terminated, truncated, infos)
