@@ -179,7 +179,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
             key, self._reset_key = self._reset_key, None
         self._state_flat, obs, trace = _reset_flat(key, self._params_flat, self._state_layout,
                                                    self._params_layout)
-        obs = np.asarray(obs, dtype=np.float32)
+        obs = np.array(obs, dtype=np.float32)  # a writable copy
         self._trace = [np.asarray(trace, dtype=np.float64).reshape(3, 2)]
         self._last = {"time": 0.0, "header_error": float(obs[16]), "speed": float(obs[13])}
         if self.render_mode == "human":

@@ -22,11 +22,12 @@ straight motion), so the header lateral error is `header_y + header_offset`.
 | 16 | `header_error` | header lateral error from the crop strip centre (+ = left) | m | +-10 |
 | 17 | `x1` | along-row position of C1 (only with `include_x1=True`) | m | +-1e5 |
 
-Values are clipped to the bounds. With sensor noise on (scenario `field`/`hard`), y1, x1 and
-the header error carry RTK-GNSS position noise, beta1 heading noise, the joint angles hitch-angle
-sensor noise (beta2..beta4 are derived from the noisy heading and joint angles, so the layout
-stays consistent), the rates gyro noise, y1_rate and speed velocity noise, the steering angle its
-sensor noise. The previous command is exact.
+Values are clipped to the bounds (a NaN, which the step never lets through, would read 0).
+With sensor noise on (scenario `field`/`hard`), y1, x1 and the header error carry RTK-GNSS
+position noise, beta1 heading noise, the joint angles hitch-angle sensor noise (beta2..beta4
+are derived from the noisy heading and joint angles, so the layout stays consistent), the
+rates gyro noise, y1_rate and speed velocity noise, the steering angle its sensor noise. The
+previous command is exact.
 """
 
 from __future__ import annotations
@@ -102,4 +103,5 @@ def observe(noise: jax.Array, d: DisturbanceParams, p: AggregateParams, physics:
         parts.append(q[0:1] + d.noise_position * noise[10])
     obs = jnp.concatenate([jnp.reshape(x, (-1,)) for x in parts]).astype(jnp.float32)
     low, high = observation_bounds(include_x1)
-    return jnp.clip(obs, low, high)
+    # last line of defence (the step already falls back to the last finite state): NaN -> 0
+    return jnp.clip(jnp.where(jnp.isnan(obs), 0.0, obs), low, high)

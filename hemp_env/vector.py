@@ -95,7 +95,7 @@ class BatchedCore:
         words = keys_from_seeds(seeds, fallback, current)
         keys = jax.random.wrap_key_data(jnp.asarray(words))
         self._keys, obs, self._state = _reset_batch(keys, self.params, self.params_batched)
-        return np.asarray(obs, dtype=np.float32)
+        return np.array(obs, dtype=np.float32)  # a writable copy
 
     def step(self, actions: Any) -> dict[str, np.ndarray]:
         """Step all envs; the unpacked arrays of `StepLayout` (obs, final_obs, reward, ...)."""

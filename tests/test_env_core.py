@@ -1,0 +1,323 @@
+"""Pure functional core: shapes, jit/vmap, reproducibility, termination, scenarios, reward."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hemp_env import env
+from hemp_env.disturbances import (
+    SCENARIOS,
+    TERMS,
+    DisturbanceParams,
+    cross_slope,
+    episode_aggregate,
+    field_conditions,
+    stalk_density,
+)
+from hemp_env.env_params import EnvParams, make_env_params, stack_env_params
+from hemp_env.observation import OBS_INDEX, observation_bounds, observation_size
+from hemp_env.rewards import TERM_NAMES, RewardParams, reward_terms
+
+N_ENVS = 3
+
+
+@pytest.fixture(scope="module")
+def field() -> EnvParams:
+    return make_env_params("field")
+
+
+@pytest.fixture(scope="module")
+def nominal() -> EnvParams:
+    return make_env_params("nominal")
+
+
+@pytest.fixture(scope="module")
+def start(field):
+    return env.reset(jax.random.key(0), field)
+
+
+@pytest.fixture(scope="module")
+def first_step(field, start):
+    _, state = start
+    return env.step(jax.random.key(1), state, jnp.asarray(0.2), field)
+
+
+def test_reset_shapes_and_bounds(field, start):
+    obs, state = start
+    assert obs.shape == (observation_size(),) == (17,)
+    assert obs.dtype == jnp.float32
+    low, high = observation_bounds()
+    assert np.all(np.asarray(obs) >= low) and np.all(np.asarray(obs) <= high)
+    assert state.physics.shape == (12,)
+    assert state.soil_z.shape == (5,)
+    assert int(state.step_count) == 0
+    # starts in straight motion at working speed (perturbed in `field`)
+    assert abs(float(obs[OBS_INDEX["speed"]]) - float(field.initial_speed)) < 0.5
+
+
+def test_step_outputs(field, first_step):
+    obs, state, reward, terminated, truncated, info = first_step
+    assert obs.shape == (17,) and obs.dtype == jnp.float32
+    assert reward.shape == () and terminated.dtype == jnp.bool_ and truncated.dtype == jnp.bool_
+    assert not bool(terminated) and not bool(truncated)
+    assert set(env.INFO_KEYS) <= set(info) and "termination" in info
+    assert set(info["reward_terms"]) == {*TERM_NAMES, "termination"}
+    assert math.isclose(sum(float(v) for v in info["reward_terms"].values()), float(reward),
+                        abs_tol=1e-6)
+    assert 0.0 <= float(reward) <= 1.0
+    assert int(state.step_count) == 1
+    assert math.isclose(float(info["time"]), field.ctrl_dt, rel_tol=1e-6)
+    # the actuator limits the steering rate: 25 deg/s over 0.1 s at most
+    assert 0.0 < float(info["steering_angle"]) <= math.radians(25.0) * 0.1 + 1e-6
+    # the driven axle does positive work, and the energy is the integral of the power
+    assert float(info["traction_energy"]) > 0.0
+    assert math.isclose(float(info["traction_power"]) * field.ctrl_dt,
+                        float(info["traction_energy"]), rel_tol=1e-5)
+
+
+def test_reproducible_and_key_dependent(field, start, first_step):
+    obs, state = env.reset(jax.random.key(0), field)
+    np.testing.assert_array_equal(np.asarray(obs), np.asarray(start[0]))
+    again = env.step(jax.random.key(1), state, jnp.asarray(0.2), field)
+    np.testing.assert_array_equal(np.asarray(again[0]), np.asarray(first_step[0]))
+    other, _ = env.reset(jax.random.key(7), field)
+    assert not np.allclose(np.asarray(other), np.asarray(obs))
+
+
+def test_nominal_is_deterministic(nominal):
+    obs_a, state_a = env.reset(jax.random.key(0), nominal)
+    obs_b, state_b = env.reset(jax.random.key(99), nominal)
+    np.testing.assert_array_equal(np.asarray(obs_a), np.asarray(obs_b))
+    np.testing.assert_array_equal(np.asarray(state_a.physics), np.asarray(state_b.physics))
+    out_a = env.step(jax.random.key(1), state_a, jnp.asarray(0.0), nominal)
+    out_b = env.step(jax.random.key(2), state_b, jnp.asarray(0.0), nominal)
+    np.testing.assert_array_equal(np.asarray(out_a[0]), np.asarray(out_b[0]))
+    # without noise the observation is the true state
+    physics = np.asarray(out_a[1].physics)
+    assert float(out_a[0][OBS_INDEX["y1"]]) == pytest.approx(physics[1], abs=1e-6)
+    assert float(out_a[0][OBS_INDEX["joint1"]]) == pytest.approx(physics[2] - physics[3],
+                                                                 abs=1e-6)
+
+
+def test_action_is_clipped(field, start):
+    _, state = start
+    big = env.step(jax.random.key(1), state, jnp.asarray(5.0), field)
+    one = env.step(jax.random.key(1), state, jnp.asarray(1.0), field)
+    np.testing.assert_array_equal(np.asarray(big[0]), np.asarray(one[0]))
+    assert float(big[1].last_command) == 1.0
+
+
+def _with_q(state: env.EnvState, **coordinates: float) -> env.EnvState:
+    index = {"y1": 1, "beta1": 2, "beta2": 3, "beta3": 4, "beta4": 5}
+    physics = state.physics
+    for name, value in coordinates.items():
+        physics = physics.at[index[name]].set(value)
+    return state.replace(physics=physics)
+
+
+@pytest.mark.parametrize(("change", "cause"), [
+    ({"y1": 2.0}, "corridor"),
+    ({"beta2": -0.9, "beta3": -0.9, "beta4": -0.9}, "jackknife"),
+])
+def test_termination_causes(field, start, change, cause):
+    _, state = start
+    obs, _, reward, terminated, truncated, info = env.step(
+        jax.random.key(3), _with_q(state, **change), jnp.asarray(0.0), field)
+    assert bool(terminated) and not bool(truncated)
+    assert env.TERMINATION_CAUSES[int(info["termination"])] == cause
+    assert float(reward) == float(field.reward.termination_reward)
+
+
+def test_non_finite_state_terminates_with_finite_observation(field, start):
+    _, state = start
+    broken = state.replace(physics=state.physics.at[7].set(jnp.nan))
+    obs, _, reward, terminated, _, info = env.step(jax.random.key(3), broken,
+                                                            jnp.asarray(0.0), field)
+    assert bool(terminated)
+    assert env.TERMINATION_CAUSES[int(info["termination"])] == "non_finite"
+    assert np.all(np.isfinite(np.asarray(obs)))
+    assert np.isfinite(float(reward))
+    # a NaN action is a blow-up too (front ends refuse it before it gets here)
+    out = env.step(jax.random.key(3), state, jnp.asarray(jnp.nan), field)
+    assert env.TERMINATION_CAUSES[int(out[5]["termination"])] == "non_finite"
+    assert np.all(np.isfinite(np.asarray(out[0])))
+
+
+def test_truncation_at_max_steps(field, start):
+    short = field.replace(max_steps=2)
+    _, state = start
+    flags = []
+    for k in range(2):
+        _, state, _, terminated, truncated, _ = env.step(jax.random.key(k), state,
+                                                         jnp.asarray(0.0), short)
+        flags.append((bool(terminated), bool(truncated)))
+    assert flags == [(False, False), (False, True)]
+
+
+def test_batched_autoreset_matches_single_core(field):
+    """vmap over stacked EnvParams (domain randomisation) and over keys, with autoreset."""
+    params = stack_env_params([field.replace(max_steps=2, initial_speed=s)
+                               for s in (1.3, 1.54, 1.8)])
+    streams = jax.random.split(jax.random.key(11), N_ENVS)
+    keys, obs, state = env.batched_reset(streams, params, params_batched=True)
+    assert obs.shape == (N_ENVS, 17)
+    actions = jnp.asarray([-0.5, 0.0, 0.5])
+    out1 = env.autoreset_step(keys, state, actions, params, params_batched=True)
+    out2 = env.autoreset_step(out1.keys, out1.state, actions, params, params_batched=True)
+    assert not np.any(np.asarray(out1.truncated)) and np.all(np.asarray(out2.truncated))
+    # after the autoreset the observation is a fresh episode, the last one kept in final_obs
+    assert np.all(np.asarray(out2.state.step_count) == 0)
+    assert not np.allclose(np.asarray(out2.obs), np.asarray(out2.final_obs))
+    for i in range(N_ENVS):
+        single = jax.tree_util.tree_map(lambda x, i=i: x[i], params)
+        stream, _, reset_key = env.split_keys(streams[i])
+        obs_i, state_i = env.reset(reset_key, single)
+        np.testing.assert_allclose(np.asarray(obs[i]), np.asarray(obs_i), atol=1e-5)
+        for out in (out1, out2):
+            stream, step_key, reset_key = env.split_keys(stream)
+            step_out = env.step(step_key, state_i, actions[i], single)
+            np.testing.assert_allclose(np.asarray(out.final_obs[i]), np.asarray(step_out[0]),
+                                       atol=1e-5)
+            np.testing.assert_allclose(float(out.reward[i]), float(step_out[2]), atol=1e-5)
+            state_i = step_out[1]
+        fresh_obs, _ = env.reset(reset_key, single)
+        np.testing.assert_allclose(np.asarray(out2.obs[i]), np.asarray(fresh_obs), atol=1e-5)
+    # different initial speeds really differ
+    speeds = np.asarray(obs[:, OBS_INDEX["speed"]])
+    assert speeds[0] < speeds[1] < speeds[2]
+
+
+# ---------------------------------------------------------------------- scenarios and terms
+def _sample(params: EnvParams, key: int = 5):
+    return env.reset(jax.random.key(key), params)[1].field
+
+
+def test_every_term_switches(field):
+    positions = jnp.linspace(0.0, 90.0, 40)
+    for term in TERMS:
+        on = make_env_params("nominal", terms={term: True})
+        off = make_env_params("field", terms={term: False})
+        assert on.disturbance.active_terms() == {t: t == term for t in TERMS}
+        assert not off.disturbance.active_terms()[term]
+        assert all(v for t, v in off.disturbance.active_terms().items() if t != term)
+    d_on, d_off = field.disturbance, field.disturbance.with_terms({t: False for t in TERMS})
+    sample = _sample(field)
+    rho_on = jax.vmap(lambda s: stalk_density(d_on, sample, s))(positions)
+    rho_off = jax.vmap(lambda s: stalk_density(d_off, sample, s))(positions)
+    assert float(jnp.std(rho_on)) > 0.05 and np.all(np.asarray(rho_off) == 1.0)
+    assert float(rho_on.max()) > 1.1 and float(rho_on.min()) < 0.9  # heavy and thin crop
+    slope_on = jax.vmap(lambda s: cross_slope(d_on, sample, s))(positions)
+    assert float(jnp.max(jnp.abs(slope_on))) > 1e-3
+    assert float(cross_slope(d_off, sample, 10.0)) == 0.0
+    soil = jnp.ones(5)
+    assert np.all(np.asarray(field_conditions(d_off, sample, 1.0, 1.0, soil).soil_force) == 0.0)
+    assert np.all(np.asarray(field_conditions(d_on, sample, 1.0, 1.0, soil).soil_force) != 0.0)
+    base = field.aggregate
+    agg_on = episode_aggregate(base, d_on, sample, jnp.asarray(0.0))
+    agg_off = episode_aggregate(base, d_off, sample, jnp.asarray(0.0))
+    assert not np.allclose(np.asarray(agg_on.m), np.asarray(base.m))
+    assert not np.allclose(np.asarray(agg_on.cornering_coeff), np.asarray(base.cornering_coeff))
+    np.testing.assert_allclose(np.asarray(agg_off.m), np.asarray(base.m), rtol=1e-12)
+    loaded = episode_aggregate(base, d_off, sample, jnp.asarray(500.0))
+    assert float(loaded.m[3]) == pytest.approx(float(base.m[3]) + 500.0)
+    assert float(loaded.I[3]) > float(base.I[3])
+
+
+def test_terms_in_the_running_env(field, nominal):
+    key = jax.random.key(4)
+    noisy_obs, noisy_state = env.reset(key, field.replace(
+        disturbance=field.disturbance.with_terms({"initial_perturbation": False})))
+    quiet_obs, quiet_state = env.reset(key, field.replace(
+        disturbance=field.disturbance.with_terms({"initial_perturbation": False,
+                                                  "sensor_noise": False})))
+    np.testing.assert_array_equal(np.asarray(noisy_state.physics),
+                                  np.asarray(quiet_state.physics))
+    assert not np.allclose(np.asarray(noisy_obs), np.asarray(quiet_obs))
+    _, perturbed = env.reset(key, field)
+    _, straight = env.reset(key, nominal)
+    assert abs(float(perturbed.physics[1])) > 0.0 and float(straight.physics[1]) == 0.0
+    filling = env.step(key, quiet_state, jnp.asarray(0.0), field)[1]
+    empty = env.step(key, quiet_state, jnp.asarray(0.0), field.replace(
+        disturbance=field.disturbance.with_terms({"trailer_fill": False})))[1]
+    assert float(filling.trailer_load) > 0.0 and float(empty.trailer_load) == 0.0
+
+
+def test_scenario_and_parameter_errors():
+    with pytest.raises(ValueError, match="valid scenarios"):
+        make_env_params("muddy")
+    with pytest.raises(ValueError, match="valid terms"):
+        make_env_params("field", terms={"rain": False})
+    with pytest.raises(ValueError, match="valid names"):
+        make_env_params("field", disturbance={"wind": 1.0})
+    with pytest.raises(ValueError, match="valid names"):
+        make_env_params("field", top_speed=3.0)
+    with pytest.raises(ValueError, match="integer"):
+        make_env_params("field", sim_dt=0.03)
+    with pytest.raises(ValueError, match="unstable"):
+        make_env_params("field", ctrl_dt=0.2, sim_dt=0.1)
+    with pytest.raises(ValueError, match="soil_force_std"):
+        make_env_params("field", disturbance={"soil_force_std": -1.0})
+    with pytest.raises(ValueError, match="header_weight"):
+        make_env_params("field", reward={"header_weight": -0.1})
+    with pytest.raises(ValueError, match="all be zero"):
+        make_env_params("field", reward={f"{t}_weight": 0.0 for t in TERM_NAMES})
+    with pytest.raises(ValueError, match="'m'"):
+        make_env_params("field", aggregate={"m": (3700.0, -1.0, 350.0, 3000.0)})
+    with pytest.raises(ValueError, match="jackknife_angle"):
+        make_env_params("field", jackknife_angle=4.0)
+    with pytest.raises(ValueError, match="max_steps"):
+        make_env_params("field", max_steps=2.5)
+    assert set(SCENARIOS) == {"nominal", "field", "hard"}
+    hard, fld = DisturbanceParams.preset("hard"), DisturbanceParams.preset("field")
+    for name in ("soil_force_std", "patch_amplitude", "noise_position", "mass_rel_std"):
+        assert float(getattr(hard, name)) > float(getattr(fld, name))
+
+
+def test_steering_actuator_rate_limit_and_lag():
+    dt, rate, tau = 0.025, math.radians(25.0), 0.15
+    alpha, history = 0.0, []
+    for _ in range(400):
+        alpha = float(env.steering_update(jnp.asarray(alpha), jnp.asarray(0.5), dt,
+                                          jnp.asarray(rate), jnp.asarray(tau)))
+        history.append(alpha)
+    steps = np.diff([0.0, *history])
+    assert np.all(steps <= rate * dt + 1e-9)  # never faster than 25 deg/s
+    assert history[0] == pytest.approx(rate * dt)  # a big step is rate-limited
+    assert history[-1] == pytest.approx(0.5, abs=1e-4)  # and the angle arrives
+    small = float(env.steering_update(jnp.asarray(0.0), jnp.asarray(0.01), dt, jnp.asarray(rate),
+                                      jnp.asarray(tau)))
+    assert small == pytest.approx(0.01 * (1.0 - math.exp(-dt / tau)))  # a small one lags
+
+
+@settings(max_examples=40, deadline=None)
+@given(errors=st.lists(st.floats(-50.0, 50.0), min_size=11, max_size=11),
+       terminated=st.booleans())
+def test_reward_is_bounded_and_sums(errors, terminated):
+    rp = RewardParams.default()
+    e = jnp.asarray(errors)
+    reward, terms = reward_terms(rp, e[0], e[1], e[2], e[3:6], e[6:10], e[10],
+                                 jnp.asarray(terminated))
+    total = float(reward)
+    assert -1.0 <= total <= 1.0
+    assert total == pytest.approx(sum(float(v) for v in terms.values()), abs=1e-6)
+    if terminated:
+        assert total == float(rp.termination_reward)
+    else:
+        assert total >= 0.0
+
+
+def test_reward_prefers_straight_tracking():
+    rp = RewardParams.default()
+    zero3, zero4 = jnp.zeros(3), jnp.zeros(4)
+    perfect, _ = reward_terms(rp, 0.0, 0.0, 0.0, zero3, zero4, 0.0, jnp.asarray(False))
+    off, _ = reward_terms(rp, 0.3, 0.0, 0.0, zero3, zero4, 0.0, jnp.asarray(False))
+    jerky, _ = reward_terms(rp, 0.0, 0.0, 0.0, zero3, zero4, 0.5, jnp.asarray(False))
+    assert float(perfect) == pytest.approx(1.0)
+    assert float(off) < float(perfect) and float(jerky) < float(perfect)

@@ -1,0 +1,163 @@
+"""Gymnasium front ends: registration, checkers, seeding, bad input, vector env agreement."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import hemp_env
+from hemp_env.gym_env import HempHarvesterEnv
+from hemp_env.vector import HempHarvesterVectorEnv
+
+ENV_ID = "hemp_env:HempHarvester-v0"
+N_ENVS = 4
+SHORT = 4  # episode length (steps) for the autoreset tests
+
+
+@pytest.fixture(scope="module")
+def env():
+    environment = gym.make(ENV_ID)
+    yield environment
+    environment.close()
+
+
+def _rollout(environment, seed: int, actions) -> list[np.ndarray]:
+    obs, _ = environment.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, *_ = environment.step(np.array([a], np.float32))
+        out.append(obs)
+    return out
+
+
+def test_registered_on_import(env):
+    assert hemp_env.ENV_ID in gym.registry
+    spec = gym.spec(hemp_env.ENV_ID)
+    assert spec.max_episode_steps == 600
+    assert isinstance(env.unwrapped, HempHarvesterEnv)
+    assert env.unwrapped.scenario == "field"
+    assert env.observation_space.shape == (17,) and env.observation_space.dtype == np.float32
+    assert env.action_space.shape == (1,) and env.action_space.dtype == np.float32
+    assert np.all(np.isfinite(env.observation_space.low))
+    assert env.metadata["render_fps"] == 10
+
+
+def test_checkers_give_zero_warnings(env):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped, warn=True)
+        # the passive checker of gym.make and the wrappers: one short episode piece
+        obs, info = env.reset(seed=0)
+        for _ in range(3):
+            obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert isinstance(reward, float) and isinstance(terminated, bool)
+    assert obs.dtype == np.float32 and obs in env.observation_space
+    assert info["termination"] == "none" and set(info["reward_terms"]) >= {"header", "smooth"}
+
+
+def test_seeding_reproducible(env):
+    actions = [0.3, -0.2, 0.5]
+    first = _rollout(env, 42, actions)
+    second = _rollout(env, 42, actions)
+    other = _rollout(env, 43, actions)
+    for a, b in zip(first, second, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.allclose(first[0], other[0])
+
+
+def test_np_random_is_honoured(env):
+    other = gym.make(ENV_ID)
+    env.unwrapped.np_random = np.random.default_rng(5)
+    other.unwrapped.np_random = np.random.default_rng(5)
+    env.reset()
+    other.reset()
+    obs_a, _ = env.reset()
+    obs_b, _ = other.reset()
+    np.testing.assert_array_equal(obs_a, obs_b)
+    other.close()
+
+
+def test_bad_input(env):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.array([np.nan], np.float32))
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.array([np.inf], np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(2, np.float32))
+    with pytest.raises(ValueError, match="options"):
+        env.reset(options={"start": 1})
+    with pytest.raises(ValueError, match="valid scenarios"):
+        gym.make(ENV_ID, scenario="swamp")
+    with pytest.raises(ValueError, match="render_mode"):
+        HempHarvesterEnv(render_mode="ascii")
+    with pytest.raises(gym.error.ResetNeeded):
+        HempHarvesterEnv().step(np.zeros(1, np.float32))
+    # out-of-range actions are clipped, not refused
+    env.reset(seed=9)
+    big = env.step(np.array([4.0], np.float32))
+    env.reset(seed=9)
+    one = env.step(np.array([1.0], np.float32))
+    np.testing.assert_array_equal(big[0], one[0])
+
+
+def test_include_x1_observation():
+    environment = gym.make(ENV_ID, scenario="nominal", include_x1=True)
+    obs, info = environment.reset(seed=0)
+    assert obs.shape == (18,) == environment.observation_space.shape
+    assert obs[17] == info["x1"] == 0.0
+    environment.close()
+
+
+def test_make_vec_same_step_autoreset():
+    venv = gym.make_vec(ENV_ID, num_envs=N_ENVS, vectorization_mode="vector_entry_point",
+                        max_episode_steps=SHORT)
+    assert isinstance(venv, HempHarvesterVectorEnv)
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+    obs, _ = venv.reset(seed=1)
+    assert obs.shape == (N_ENVS, 17) and obs.dtype == np.float32
+    assert obs in venv.observation_space
+    for step in range(SHORT):
+        obs, reward, terminated, truncated, infos = venv.step(venv.action_space.sample())
+        assert reward.shape == (N_ENVS,) and terminated.dtype == np.bool_
+        assert infos["x1"].shape == (N_ENVS,)
+        if step < SHORT - 1:
+            assert "final_obs" not in infos
+    assert np.all(truncated) and not np.any(terminated)
+    assert np.all(infos["_final_obs"])
+    assert infos["final_obs"].shape == (N_ENVS, 17)
+    assert np.all(infos["final_info"]["x1"] > 0.3)  # the finished episodes travelled
+    assert not np.allclose(obs, infos["final_obs"])  # a fresh random reset, not a cached one
+    with pytest.raises(ValueError, match="NaN"):
+        venv.step(np.full((N_ENVS, 1), np.nan, np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        venv.step(np.zeros((N_ENVS + 1, 1), np.float32))
+    venv.close()
+
+
+def test_single_and_vector_envs_agree():
+    """Env i of the vector env seeded s is the single env seeded s + i, across an autoreset."""
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(SHORT + 2, N_ENVS)).astype(np.float32)
+    venv = gym.make_vec(ENV_ID, num_envs=N_ENVS, vectorization_mode="vector_entry_point",
+                        max_episode_steps=SHORT)
+    vec_obs = [venv.reset(seed=10)[0]]
+    for a in actions:
+        vec_obs.append(venv.step(a[:, None])[0])
+    venv.close()
+    single = gym.make(ENV_ID, max_steps=SHORT)
+    for i in range(N_ENVS):
+        obs, _ = single.reset(seed=10 + i)
+        np.testing.assert_allclose(obs, vec_obs[0][i], atol=1e-5)
+        for t, a in enumerate(actions):
+            obs, _, terminated, truncated, _ = single.step(a[i:i + 1])
+            if terminated or truncated:
+                obs, _ = single.reset()  # the next episode, as the vector env autoresets
+            np.testing.assert_allclose(obs, vec_obs[t + 1][i], atol=1e-5)
+    single.close()
