@@ -13,8 +13,9 @@ observation. Semantics (action, observation, reward, termination, scenarios) are
 Key protocol (shared by every front end, so single and batched envs agree for a seed): each env
 owns a key stream `k`; every step and every reset advances it with
 `k, step_key, reset_key = split_keys(k)`. A step uses `step_key`; the reset that follows an
-episode end (inside `autoreset_step`, or the next `reset()` of a single env) uses that step's
-`reset_key`; any other reset uses the `reset_key` of its own split.
+episode end (inside `autoreset_step`, or the next unseeded `reset()` of a single env) uses that
+step's `reset_key`; a seeded reset, a reset of the vector env and an unseeded single-env reset
+with no step since the last reset use the `reset_key` of a split of their own.
 """
 
 from __future__ import annotations

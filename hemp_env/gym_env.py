@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from functools import partial
 from typing import Any
 
 import gymnasium as gym
 import jax
+import jax.numpy as jnp
 import numpy as np
 from gymnasium import spaces
 
@@ -19,10 +21,9 @@ from hemp_env.render import HumanWindow, Renderer, geometry
 RENDER_MODES = ("human", "rgb_array")
 
 
-def key_from_rng(rng: np.random.Generator) -> jax.Array:
-    """A JAX PRNG key from two 32-bit draws of a numpy generator (64 bits of entropy)."""
-    words = rng.integers(0, 2**32, size=2, dtype=np.uint32)
-    return jax.random.wrap_key_data(words)
+def key_from_rng(rng: np.random.Generator) -> np.ndarray:
+    """Key data (2,) uint32 of a JAX PRNG key from a numpy generator (64 bits of entropy)."""
+    return rng.integers(0, 2**32, size=2, dtype=np.uint32)
 
 
 def make_params(scenario: str, env_params: EnvParams | None, **kwargs: Any) -> EnvParams:
@@ -37,28 +38,37 @@ def make_params(scenario: str, env_params: EnvParams | None, **kwargs: Any) -> E
     return env_params
 
 
-_split_keys = jax.jit(core.split_keys)
+# The single env keeps its keys as raw data (4,) uint32: [stream key, reset key of the last
+# step]; typed key arrays cost a few microseconds each at the jit boundary.
+def _wrap(data: jax.Array) -> jax.Array:
+    return jax.random.wrap_key_data(data)
 
 
 @partial(jax.jit, static_argnames=("state_layout", "params_layout"))
-def _reset_flat(key: jax.Array, params_flat: jax.Array, state_layout: FlatLayout,
-                params_layout: FlatLayout) -> tuple[jax.Array, jax.Array, jax.Array]:
+def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: jax.Array,
+                state_layout: FlatLayout, params_layout: FlatLayout
+                ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     params = params_layout.unflatten(params_flat)
-    obs, state = core._reset(key, params)
-    return state_layout.flatten(state), obs, trace_points(params.aggregate, state.physics)
+    stream, _, split_reset = core.split_keys(_wrap(keys[:2]))
+    stream_data = jnp.where(use_pending, keys[:2], jax.random.key_data(stream))
+    reset_data = jnp.where(use_pending, keys[2:], jax.random.key_data(split_reset))
+    obs, state = core._reset(_wrap(reset_data), params)
+    return (jnp.concatenate([stream_data, jnp.zeros_like(stream_data)]),
+            state_layout.flatten(state), obs, trace_points(params.aggregate, state.physics))
 
 
 @partial(jax.jit, static_argnames=("state_layout", "params_layout"))
-def _step_flat(key: jax.Array, state_flat: jax.Array, action: jax.Array, params_flat: jax.Array,
+def _step_flat(keys: jax.Array, state_flat: jax.Array, action: jax.Array, params_flat: jax.Array,
                state_layout: FlatLayout, params_layout: FlatLayout
-               ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+               ) -> tuple[jax.Array, jax.Array, jax.Array]:
     params = params_layout.unflatten(params_flat)
-    key, step_key, reset_key = core.split_keys(key)
+    stream, step_key, reset_key = core.split_keys(_wrap(keys[:2]))
     obs, state, reward, terminated, truncated, info = core._step(
         step_key, state_layout.unflatten(state_flat), action, params)
     packed = StepLayout(obs.shape[-1]).pack(obs, obs, reward, terminated, truncated, info,
                                             trace_points(params.aggregate, state.physics))
-    return key, reset_key, state_layout.flatten(state), packed
+    keys = jnp.concatenate([jax.random.key_data(stream), jax.random.key_data(reset_key)])
+    return keys, state_layout.flatten(state), packed
 
 
 class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -149,9 +159,9 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         _, state_shape = jax.eval_shape(core.reset, jax.random.key(0), self.params)
         self._state_layout = FlatLayout.of(state_shape)
         self._step_layout = StepLayout(observation_size(self.params.include_x1))
-        self._key: jax.Array | None = None
+        self._keys: Any = None  # key data (4,) uint32: stream, reset key of the last step
         self._key_source: np.random.Generator | None = None
-        self._reset_key: jax.Array | None = None
+        self._stepped = False
         self._state_flat: jax.Array | None = None
         self._trace: list[np.ndarray] = []
         self._last: dict[str, float] = {}
@@ -163,22 +173,21 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; `seed` makes it reproducible (also for `make_vec` env 0).
 
-        Without a seed the episode's key continues this env's key stream (after an episode
-        end: the reset key of that step, as the batched autoreset does). No options exist.
+        Without a seed the episode's key comes from this env's key stream: the reset key of
+        the last step if there was one since the previous reset (after an episode end that is
+        what the batched autoreset uses), else a fresh split. No options exist.
         """
         super().reset(seed=seed)
         if options:
             raise ValueError(f"reset options {sorted(options)} are not supported (none exist)")
-        if seed is not None or self._key is None or self._key_source is not self._np_random:
-            self._key = key_from_rng(self.np_random)
+        use_pending = self._stepped
+        if seed is not None or self._keys is None or self._key_source is not self._np_random:
+            self._keys = np.concatenate([key_from_rng(self.np_random), np.zeros(2, np.uint32)])
             self._key_source = self._np_random
-            self._reset_key = None
-        if self._reset_key is None:
-            self._key, _, key = _split_keys(self._key)
-        else:
-            key, self._reset_key = self._reset_key, None
-        self._state_flat, obs, trace = _reset_flat(key, self._params_flat, self._state_layout,
-                                                   self._params_layout)
+            use_pending = False
+        self._keys, self._state_flat, obs, trace = _reset_flat(
+            self._keys, use_pending, self._params_flat, self._state_layout, self._params_layout)
+        self._stepped = False
         obs = np.array(obs, dtype=np.float32)  # a writable copy
         self._trace = [np.asarray(trace, dtype=np.float64).reshape(3, 2)]
         self._last = {"time": 0.0, "header_error": float(obs[16]), "speed": float(obs[13])}
@@ -191,19 +200,22 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._state_flat is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         command = check_action(action, 1)[0]
-        self._key, self._reset_key, self._state_flat, packed = _step_flat(
-            self._key, self._state_flat, command, self._params_flat, self._state_layout,
+        self._keys, self._state_flat, packed = _step_flat(
+            self._keys, self._state_flat, command, self._params_flat, self._state_layout,
             self._params_layout)
-        out = self._step_layout.unpack(np.asarray(packed))
-        obs = out["obs"].copy()
-        info = info_dict(out)
+        self._stepped = True
+        host = np.asarray(packed)
+        d = self._step_layout.obs_size
+        obs = host[:d].copy()
+        scalars = host[2 * d:2 * d + len(self._step_layout.scalars)].tolist()
+        info = info_dict(scalars)
         if self.render_mode is not None:
-            self._trace.append(out["trace"].astype(np.float64))
+            self._trace.append(host[-6:].reshape(3, 2).astype(np.float64))
             self._last = {"time": info["time"], "header_error": info["header_error"],
                           "speed": float(obs[13])}
             if self.render_mode == "human":
                 self.render()
-        return obs, float(out["reward"]), bool(out["terminated"]), bool(out["truncated"]), info
+        return obs, scalars[0], scalars[1] > 0.5, scalars[2] > 0.5, info
 
     def render(self) -> np.ndarray | None:
         """rgb_array: a (400, 640, 3) uint8 frame; human: show it in a window (returns None)."""
@@ -240,13 +252,17 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
 def check_action(action: Any, num_envs: int) -> np.ndarray:
     """Actions as float32 (num_envs,): one steering command per env; `ValueError` if the shape
     is wrong or a value is NaN/inf. Values outside [-1, 1] are clipped by the core."""
-    try:
-        array = np.asarray(action, dtype=np.float32)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"action must be numeric, got {action!r}") from err
-    if array.size != num_envs:
-        expected = "(1,)" if num_envs == 1 else f"({num_envs}, 1) or ({num_envs},)"
-        raise ValueError(f"action must have shape {expected}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if type(action) is np.ndarray and action.dtype == np.float32 and action.size == num_envs:
+        array = action  # the common case, checked without conversions
+    else:
+        try:
+            array = np.asarray(action, dtype=np.float32)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"action must be numeric, got {action!r}") from err
+        if array.size != num_envs:
+            expected = "(1,)" if num_envs == 1 else f"({num_envs}, 1) or ({num_envs},)"
+            raise ValueError(f"action must have shape {expected}, got {array.shape}")
+    finite = math.isfinite(array.flat[0]) if num_envs == 1 else np.isfinite(array).all()
+    if not finite:
         raise ValueError(f"action contains NaN or infinite values: {array.ravel().tolist()}")
     return array.reshape(num_envs)

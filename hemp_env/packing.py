@@ -58,6 +58,10 @@ class FlatLayout(NamedTuple):
         return jax.tree_util.tree_unflatten(self.treedef, leaves)
 
 
+_SCALARS = ("reward", "terminated", "truncated", "termination", *INFO_KEYS,
+            *(f"reward_{t}" for t in (*TERM_NAMES, "termination")))
+
+
 class StepLayout(NamedTuple):
     """Slices of the packed per-step float32 array (last axis) for an observation of size d."""
 
@@ -65,8 +69,7 @@ class StepLayout(NamedTuple):
 
     @property
     def scalars(self) -> tuple[str, ...]:
-        return ("reward", "terminated", "truncated", "termination", *INFO_KEYS,
-                *(f"reward_{t}" for t in (*TERM_NAMES, "termination")))
+        return _SCALARS
 
     @property
     def size(self) -> int:
@@ -101,12 +104,16 @@ def trace_points(p: AggregateParams, physics: jax.Array) -> jax.Array:
     return jnp.concatenate([q[0:2], header_point(p, q), axle_points(p, q)[4]])
 
 
-def info_dict(unpacked: dict[str, np.ndarray], index: Any = ()) -> dict[str, Any]:
-    """Gymnasium info of one env (`index` into batched arrays): Python floats and strings."""
-    code = int(unpacked["termination"][index])
+_INFO_INDEX = [(key, _SCALARS.index(key)) for key in INFO_KEYS]
+_TERM_INDEX = [(t, _SCALARS.index(f"reward_{t}")) for t in (*TERM_NAMES, "termination")]
+
+
+def info_dict(scalars: list[float]) -> dict[str, Any]:
+    """Gymnasium info of one env from its packed scalars (a list in `StepLayout.scalars`
+    order): Python floats, the termination name and code, and the reward terms."""
+    code = int(scalars[3])
     info: dict[str, Any] = {"termination": TERMINATION_CAUSES[code], "termination_code": code}
-    for key in INFO_KEYS:
-        info[key] = float(unpacked[key][index])
-    info["reward_terms"] = {t: float(unpacked[f"reward_{t}"][index])
-                            for t in (*TERM_NAMES, "termination")}
+    for key, i in _INFO_INDEX:
+        info[key] = scalars[i]
+    info["reward_terms"] = {t: scalars[i] for t, i in _TERM_INDEX}
     return info
