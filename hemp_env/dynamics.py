@@ -2,7 +2,8 @@
 
 Pipeline: kinematics (force points and their Jacobian) -> force elements -> generalised forces
 by virtual work (`Q = sum_k J_k^T F_k + sum_i M_i e_beta_i`, the paper's eq. 6-10 done exactly)
--> accelerations from the Lagrangian terms. The public names of DESIGN.md section 5 are
+-> accelerations from the Lagrangian terms. Layout: coordinates first, batch last (a state of
+shape (12,) or (12, *batch)); see `kinematics`. The public names of DESIGN.md section 5 are
 re-exported here: `mass_centres`, `joints`, `kinetic_energy`, `mass_matrix`, `accelerations`.
 """
 
@@ -14,6 +15,7 @@ import jax.numpy as jnp
 from hemp_env.forces import FieldConditions, point_forces
 from hemp_env.kinematics import force_points, joints, mass_centres
 from hemp_env.lagrangian import bias_forces, kinetic_energy, linear_momentum, mass_matrix
+from hemp_env.linalg import solve_spd
 from hemp_env.params import AggregateParams
 
 __all__ = [
@@ -31,23 +33,30 @@ __all__ = [
 
 def generalized_forces(p: AggregateParams, q: jax.Array, qd: jax.Array, alpha: jax.Array,
                        conditions: FieldConditions) -> jax.Array:
-    """Generalised forces Q (6,) [N, N, N m x4] of all force elements by virtual work."""
-    jacobian = jax.jacfwd(lambda qq: force_points(p, qq))(q)  # (10, 2, 6)
-    velocity = jnp.einsum("kdj,j->kd", jacobian, qd)
+    """Generalised forces Q (6, *batch) [N, N, N m x4] of all force elements by virtual work.
+
+    Q = J(q)^T F with J the Jacobian of the force points, formed as one reverse-mode pullback of
+    the forces through `force_points` (the virtual work sum_k F_k . delta r_k); the point
+    velocities J(q) qd come from one forward-mode pass.
+    """
+    def points(qq):
+        return force_points(p, qq)
+
+    _, velocity = jax.jvp(points, (q,), (qd,))  # (10, 2, *batch)
     forces, moments = point_forces(p, q, qd, velocity, alpha, conditions)
-    q_forces = jnp.einsum("kd,kdj->j", forces, jacobian)
-    return q_forces.at[2:6].add(moments)
+    _, pullback = jax.vjp(points, q)
+    (q_forces,) = pullback(forces)
+    return q_forces + jnp.concatenate([jnp.zeros_like(moments[:2]), moments])
 
 
 def accelerations(p: AggregateParams, q: jax.Array, qd: jax.Array, Q: jax.Array) -> jax.Array:
-    """Generalised accelerations qdd (6,) solving M(q) qdd = Q - h(q, qd)."""
-    M = mass_matrix(p, q)
-    return jnp.linalg.solve(M, Q - bias_forces(p, q, qd))
+    """Generalised accelerations qdd (6, *batch) solving M(q) qdd = Q - h(q, qd)."""
+    return solve_spd(mass_matrix(p, q), Q - bias_forces(p, q, qd))
 
 
 def state_derivative(p: AggregateParams, state: jax.Array, alpha: jax.Array,
                      conditions: FieldConditions, external_forces: bool = True) -> jax.Array:
-    """d/dt of the state (q, qd) stacked as (12,); `external_forces=False` gives free motion."""
+    """d/dt of the state (q, qd) stacked as (12, *batch); `external_forces=False`: free motion."""
     q, qd = state[:6], state[6:]
     if external_forces:
         Q = generalized_forces(p, q, qd, alpha, conditions)

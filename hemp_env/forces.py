@@ -13,7 +13,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from hemp_env.kinematics import AXLE_BODY, axes
+from hemp_env.kinematics import AXLE_BODY, align_items, axes, body_first
 from hemp_env.params import N_AXLES, AggregateParams
 
 
@@ -25,6 +25,7 @@ class FieldConditions:
     slope: cross-slope angle theta in rad; positive means the field falls towards -y (right of
         the row direction +x), so gravity pulls each body towards -y with m_i g sin(theta).
     soil_force: extra lateral soil force on each axle along its left normal, (5,) N.
+    For a batch, each field may carry a leading batch shape (soil_force (*batch, 5)).
     """
 
     stalk_density: Any = 1.0
@@ -43,25 +44,25 @@ jax.tree_util.register_dataclass(
 
 
 def static_axle_loads(p: AggregateParams) -> jax.Array:
-    """Vertical loads on the 5 axles on level ground from masses and geometry, (..., 5) N.
+    """Vertical loads on the 5 axles on level ground from masses and geometry, (5, *batch) N.
 
     Statics of the chain from the rear: the trailer rests on its rear axle and the king pin, the
     hitch mechanism on its axle and O3, the harvester on its axle and O2, the tractor on its two
     axles (its hitch load lifts the front axle).
     """
     g = p.gravity
-    m, a, l = p.m, p.a, p.l
-    trailer = m[..., 3] * g * a[..., 3] / p.trailer_axle
-    king_pin = m[..., 3] * g - trailer
-    hitch = (m[..., 2] * g * a[..., 2] + king_pin * l[..., 2]) / p.hitch_axle
-    o3_load = m[..., 2] * g + king_pin - hitch
-    harvester = (m[..., 1] * g * a[..., 1] + o3_load * l[..., 1]) / p.harvester_axle
-    o2_load = m[..., 1] * g + o3_load - harvester
-    behind_rear = l[..., 0] - p.tractor_wheelbase  # rear axle -> hitch O2
-    rear_to_centre = p.tractor_wheelbase - a[..., 0]
-    front = (m[..., 0] * g * rear_to_centre - o2_load * behind_rear) / p.tractor_wheelbase
-    rear = m[..., 0] * g + o2_load - front
-    return jnp.stack([front, rear, harvester, hitch, trailer], axis=-1)
+    m, a, l = body_first(p.m), body_first(p.a), body_first(p.l)
+    trailer = m[3] * g * a[3] / p.trailer_axle
+    king_pin = m[3] * g - trailer
+    hitch = (m[2] * g * a[2] + king_pin * l[2]) / p.hitch_axle
+    o3_load = m[2] * g + king_pin - hitch
+    harvester = (m[1] * g * a[1] + o3_load * l[1]) / p.harvester_axle
+    o2_load = m[1] * g + o3_load - harvester
+    behind_rear = l[0] - p.tractor_wheelbase  # rear axle -> hitch O2
+    rear_to_centre = p.tractor_wheelbase - a[0]
+    front = (m[0] * g * rear_to_centre - o2_load * behind_rear) / p.tractor_wheelbase
+    rear = m[0] * g + o2_load - front
+    return jnp.stack([front, rear, harvester, hitch, trailer])
 
 
 def lateral_tyre_force(v_long: jax.Array, v_lat: jax.Array, stiffness: jax.Array,
@@ -73,7 +74,7 @@ def lateral_tyre_force(v_long: jax.Array, v_lat: jax.Array, stiffness: jax.Array
     the tyre's lateral damping (stiffness / v_eps) at rest, which keeps start from rest
     integrable, and changes the slip by under 2 % at working speed.
     """
-    slip = jnp.arctan2(v_lat, jnp.sqrt(v_long**2 + v_eps**2))
+    slip = jnp.arctan(v_lat / jnp.sqrt(v_long**2 + v_eps**2))  # = atan2, denominator > 0
     limit = friction * normal_load
     return -limit * jnp.tanh(stiffness * slip / limit)
 
@@ -112,20 +113,28 @@ def stalk_resistance(v_header: jax.Array, width: jax.Array, density: jax.Array,
 
 
 def cross_slope_forces(masses: jax.Array, gravity: jax.Array, slope: jax.Array) -> jax.Array:
-    """Down-slope gravity component at each mass centre, (4, 2) N, pointing towards -y."""
+    """Down-slope gravity component at each mass centre, (4, 2, *batch) N, towards -y.
+
+    masses: (4, *batch) kg; slope: (*batch,) rad.
+    """
     lateral = -masses * gravity * jnp.sin(slope)
-    return jnp.stack([jnp.zeros_like(lateral), lateral], axis=-1)
+    return jnp.stack([jnp.zeros_like(lateral), lateral], axis=1)
 
 
 def axle_headings(q: jax.Array, alpha: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Wheel forward and left unit vectors of the 5 axles (front axle steered by alpha): (5, 2)."""
+    """Wheel forward and left unit vectors of the 5 axles, front one steered by alpha: (5, 2)."""
     e, n = axes(q)
-    body = jnp.asarray(AXLE_BODY)
-    forward, left = e[body], n[body]
     steer = q[2] + alpha
     front_forward = jnp.stack([jnp.cos(steer), jnp.sin(steer)])
-    front_left = jnp.stack([-jnp.sin(steer), jnp.cos(steer)])
-    return forward.at[0].set(front_forward), left.at[0].set(front_left)
+    front_left = jnp.stack([-front_forward[1], front_forward[0]])
+    forward = jnp.stack([front_forward] + [e[body] for body in AXLE_BODY[1:]])
+    left = jnp.stack([front_left] + [n[body] for body in AXLE_BODY[1:]])
+    return forward, left
+
+
+def _dot(u: jax.Array, v: jax.Array) -> jax.Array:
+    """Dot product over the (x, y) axis 1 of (k, 2, *batch) arrays: (k, *batch)."""
+    return u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1]
 
 
 def point_forces(p: AggregateParams, q: jax.Array, qd: jax.Array, point_velocity: jax.Array,
@@ -133,46 +142,52 @@ def point_forces(p: AggregateParams, q: jax.Array, qd: jax.Array, point_velocity
     """All applied forces and moments.
 
     Args:
-        point_velocity: (10, 2) velocities of `kinematics.force_points` (axles, header, C1..C4).
-        alpha: steering angle of the front axle (rad), scalar.
+        q, qd: (6, *batch) coordinates and rates.
+        point_velocity: (10, 2, *batch) velocities of `kinematics.force_points`.
+        alpha: steering angle of the front axle (rad), (*batch,).
     Returns:
-        forces (10, 2) N at the force points, moments (4,) N m on the bodies.
+        forces (10, 2, *batch) N at the force points, moments (4, *batch) N m on the bodies.
     """
-    loads = static_axle_loads(p) * jnp.cos(conditions.slope)
+    loads = align_items(static_axle_loads(p), q) * jnp.cos(conditions.slope)
     forward, left = axle_headings(q, alpha)
     axle_velocity = point_velocity[:N_AXLES]
-    v_long = jnp.sum(axle_velocity * forward, axis=-1)
-    v_lat = jnp.sum(axle_velocity * left, axis=-1)
+    v_long = _dot(axle_velocity, forward)
+    v_lat = _dot(axle_velocity, left)
 
-    side = lateral_tyre_force(v_long, v_lat, p.cornering_coeff * loads, loads,
+    side = lateral_tyre_force(v_long, v_lat, body_first(p.cornering_coeff, q) * loads, loads,
                               p.lateral_friction, p.speed_eps)
-    side = side + conditions.soil_force
-    longitudinal = rolling_resistance_force(v_long, loads, p.rolling_resistance, p.speed_eps)
-    longitudinal = longitudinal.at[1].add(
-        traction_force(v_long[1], loads[1], p.adhesion, p.drive_no_load_speed,
-                       p.drive_governor_slope))
+    side = side + body_first(conditions.soil_force, q)
+    rolling = rolling_resistance_force(v_long, loads, p.rolling_resistance, p.speed_eps)
+    drive = traction_force(v_long[1], loads[1], p.adhesion, p.drive_no_load_speed,
+                           p.drive_governor_slope)
+    longitudinal = rolling + jnp.stack([jnp.zeros_like(drive), drive] + [jnp.zeros_like(drive)] * 3)
     axle_forces = longitudinal[:, None] * forward + side[:, None] * left
 
     e, _ = axes(q)
-    header_speed = jnp.dot(point_velocity[N_AXLES], e[1])
+    header_speed = _dot(point_velocity[N_AXLES:N_AXLES + 1], e[1:2])[0]
     pull = stalk_resistance(header_speed, p.working_width, conditions.stalk_density,
                             p.stalk_p0, p.stalk_p1, p.speed_eps)
     header_force = pull * e[1]
 
-    gravity_forces = cross_slope_forces(p.m, p.gravity, conditions.slope)
-    forces = jnp.concatenate([axle_forces, header_force[None], gravity_forces], axis=0)
+    gravity_forces = cross_slope_forces(body_first(p.m, q), p.gravity, conditions.slope)
+    batch = jnp.broadcast_shapes(axle_forces.shape[2:], header_force.shape[1:],
+                                 gravity_forces.shape[2:])
+    forces = jnp.concatenate([jnp.broadcast_to(axle_forces, (N_AXLES, 2) + batch),
+                              jnp.broadcast_to(header_force, (1, 2) + batch),
+                              jnp.broadcast_to(gravity_forces, (4, 2) + batch)], axis=0)
 
-    body_load = jax.ops.segment_sum(loads, jnp.asarray(AXLE_BODY), num_segments=4)
-    moments = turning_resistance_moment(qd[2:6], p.turn_resistance_arm * body_load,
-                                        p.turn_rate_eps)
+    body_load = jnp.stack([sum(loads[j] for j in range(N_AXLES) if AXLE_BODY[j] == body)
+                           for body in range(4)])
+    arm = body_first(p.turn_resistance_arm, q)
+    moments = turning_resistance_moment(qd[2:6], arm * body_load, p.turn_rate_eps)
     return forces, moments
 
 
 def traction_power(p: AggregateParams, q: jax.Array, point_velocity: jax.Array,
                    conditions: FieldConditions) -> jax.Array:
-    """Power delivered by the driven rear axle (W), F'_k1 * v_long of the rear axle."""
+    """Power delivered by the driven rear axle (W), F'_k1 * v_long of the rear axle, (*batch,)."""
     e, _ = axes(q)
-    v_rear = jnp.dot(point_velocity[1], e[0])
+    v_rear = _dot(point_velocity[1:2], e[0:1])[0]
     rear_load = static_axle_loads(p)[1] * jnp.cos(conditions.slope)
     force = traction_force(v_rear, rear_load, p.adhesion, p.drive_no_load_speed,
                            p.drive_governor_slope)

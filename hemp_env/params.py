@@ -199,7 +199,7 @@ class AggregateParams:
 
         loads = np.asarray(static_axle_loads(self))
         if not np.all(loads > 0):
-            bad = [AXLE_NAMES[j] for j in range(N_AXLES) if not np.all(loads[..., j] > 0)]
+            bad = [AXLE_NAMES[j] for j in range(N_AXLES) if not np.all(loads[j] > 0)]
             raise ValueError(f"geometry gives non-positive static load on axle(s) {bad} "
                              f"(loads {loads.tolist()} N): check 'a', 'l' and the axle positions")
 

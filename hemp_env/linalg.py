@@ -1,0 +1,33 @@
+"""Small dense linear algebra written out element by element.
+
+For the 6 x 6 mass matrix, an unrolled Cholesky solve is a chain of scalar operations that XLA
+fuses into a few loops; under `jax.vmap` this is far faster on CPU than a batched LAPACK call.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def solve_spd(M: jax.Array, b: jax.Array) -> jax.Array:
+    """x (n, *batch) with M x = b for small SPD M (n, n, *batch) and b (n, *batch)."""
+    n = M.shape[0]
+    L: list[list[jax.Array | None]] = [[None] * n for _ in range(n)]
+    for j in range(n):
+        diagonal = M[j, j] - sum((L[j][k] ** 2 for k in range(j)), start=jnp.zeros((), M.dtype))
+        L[j][j] = jnp.sqrt(diagonal)
+        inverse = 1.0 / L[j][j]
+        for i in range(j + 1, n):
+            off = M[i, j] - sum((L[i][k] * L[j][k] for k in range(j)),
+                                start=jnp.zeros((), M.dtype))
+            L[i][j] = off * inverse
+    y: list[jax.Array] = []
+    for i in range(n):
+        y.append((b[i] - sum((L[i][k] * y[k] for k in range(i)), start=jnp.zeros((), M.dtype)))
+                 / L[i][i])
+    x: list[jax.Array | None] = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)),
+                           start=jnp.zeros((), M.dtype))) / L[i][i]
+    return jnp.stack(x)
