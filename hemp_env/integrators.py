@@ -72,3 +72,10 @@ def rkc2_step(f: Derivative, state: jax.Array, dt: float | jax.Array, stages: in
              + c["mu_t"][j] * dt * f(y_prev) + c["gamma_t"][j] * dt * f0)
         y_prev2, y_prev = y_prev, y
     return y_prev
+
+
+INTEGRATORS: dict[str, Callable[[Derivative, jax.Array, float | jax.Array], jax.Array]] = {
+    "rk4": rk4_step,
+    "rkc2": rkc2_step,
+}
+"""Fixed-step methods by name (`simulate(..., integrator=name)`)."""

@@ -1,7 +1,8 @@
 """Open-loop simulation of the aggregate: `simulate(p, alpha, duration, ...)`.
 
 The integrator is classical RK4 at a fixed step `dt` (default `SIM_DT`, chosen by the
-convergence study in `benchmarks/convergence.py` against scipy's DOP853) inside `lax.scan`.
+convergence study in `benchmarks/convergence.py` against scipy's DOP853) inside `lax.scan`;
+RK4 at 0.01 s is stable even at start from rest, where the tyres' lateral damping is stiffest.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from hemp_env.dynamics import state_derivative
 from hemp_env.forces import FieldConditions
-from hemp_env.integrators import rk4_step
+from hemp_env.integrators import INTEGRATORS
 from hemp_env.kinematics import forward_speed, joint_angles
 from hemp_env.params import AggregateParams
 
@@ -48,7 +49,7 @@ def straight_motion_state(speed: float | jax.Array) -> tuple[jax.Array, jax.Arra
 
 def simulate(p: AggregateParams, alpha: Any, duration: float, q0: Any = None, qd0: Any = None,
              external_forces: bool = True, conditions: FieldConditions | None = None,
-             dt: float = SIM_DT) -> Trajectory:
+             dt: float = SIM_DT, integrator: str = "rk4") -> Trajectory:
     """Integrate the Lagrange equations from (q0, qd0) for `duration` seconds.
 
     Args:
@@ -60,10 +61,14 @@ def simulate(p: AggregateParams, alpha: Any, duration: float, q0: Any = None, qd
         external_forces: False simulates the free mechanical system (no tyres, drive, crop).
         conditions: field conditions held constant over the run (default nominal).
         dt: integration step (s).
+        integrator: "rk4" (classical, the default) or "rkc2" (4-stage Runge-Kutta-Chebyshev,
+            stable for steps up to about 0.1 s at working speed; see `integrators`).
     Raises:
         ValueError: for non-finite or wrongly shaped inputs, or a bad duration/step.
     """
     n_steps = _check_duration(duration, dt)
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"unknown integrator '{integrator}'; valid: {sorted(INTEGRATORS)}")
     dtype = jnp.result_type(float)
     q0 = jnp.zeros(6, dtype) if q0 is None else _check_vector("q0", q0, (6,))
     qd0 = jnp.zeros(6, dtype) if qd0 is None else _check_vector("qd0", qd0, (6,))
@@ -76,22 +81,25 @@ def simulate(p: AggregateParams, alpha: Any, duration: float, q0: Any = None, qd
     conditions = FieldConditions.nominal() if conditions is None else conditions
     state0 = jnp.concatenate([jnp.asarray(q0, dtype), jnp.asarray(qd0, dtype)])
     states = _integrate(p, jnp.asarray(alpha, dtype), state0, conditions,
-                        jnp.asarray(dt, dtype), external_forces)
+                        jnp.asarray(dt, dtype), external_forces, integrator)
     q, qd = states[:, :6], states[:, 6:]
     t = jnp.arange(n_steps + 1, dtype=dtype) * dt
     return Trajectory(t=t, q=q, qd=qd, alpha=alpha, speed=forward_speed(qd, q),
                       joint_angles=joint_angles(q))
 
 
-@partial(jax.jit, static_argnames=("external_forces",))
+@partial(jax.jit, static_argnames=("external_forces", "integrator"))
 def _integrate(p: AggregateParams, alpha_steps: jax.Array, state0: jax.Array,
-               conditions: FieldConditions, dt: jax.Array, external_forces: bool) -> jax.Array:
-    """States (n+1, 12) from RK4 steps of size dt with one alpha per step."""
+               conditions: FieldConditions, dt: jax.Array, external_forces: bool,
+               integrator: str) -> jax.Array:
+    """States (n+1, 12) from fixed steps of size dt with one alpha per step."""
+    method = INTEGRATORS[integrator]
+
     def step(state, alpha):
         def f(s):
             return state_derivative(p, s, alpha, conditions, external_forces)
 
-        new_state = rk4_step(f, state, dt)
+        new_state = method(f, state, dt)
         return new_state, new_state
 
     _, states = jax.lax.scan(step, state0, alpha_steps)
