@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import jax
+import jax.numpy as jnp
 
 Derivative = Callable[[jax.Array], jax.Array]
 
@@ -60,18 +61,26 @@ def rkc2_step(f: Derivative, state: jax.Array, dt: float | jax.Array, stages: in
     """One damped 2nd-order Runge-Kutta-Chebyshev step (`stages` evaluations of f).
 
     Explicit, with a long stability interval along the negative real axis, which suits the
-    stiff but real tyre-damping modes of the aggregate: one step per control interval.
+    stiff but real tyre-damping modes of the aggregate: one step per control interval. The
+    stages run in `lax.scan`, so `f` is traced twice (first stage and the loop body) whatever
+    the number of stages.
     """
     c = rkc2_coefficients(stages)
+    dtype = state.dtype
     f0 = f(state)
-    y_prev2 = state
-    y_prev = state + c["mu_t"][1] * dt * f0
-    for j in range(2, stages + 1):
-        mu, nu = c["mu"][j], c["nu"][j]
+    first = state + c["mu_t"][1] * dt * f0
+    coefficients = jnp.asarray([[c[name][j] for name in ("mu", "nu", "mu_t", "gamma_t")]
+                                for j in range(2, stages + 1)], dtype)
+
+    def stage(carry, coefficient):
+        y_prev, y_prev2 = carry
+        mu, nu, mu_t, gamma_t = coefficient[0], coefficient[1], coefficient[2], coefficient[3]
         y = ((1.0 - mu - nu) * state + mu * y_prev + nu * y_prev2
-             + c["mu_t"][j] * dt * f(y_prev) + c["gamma_t"][j] * dt * f0)
-        y_prev2, y_prev = y_prev, y
-    return y_prev
+             + mu_t * dt * f(y_prev) + gamma_t * dt * f0)
+        return (y, y_prev), None
+
+    (final, _), _ = jax.lax.scan(stage, (first, state), coefficients)
+    return final
 
 
 INTEGRATORS: dict[str, Callable[[Derivative, jax.Array, float | jax.Array], jax.Array]] = {

@@ -63,7 +63,7 @@ def test_rotated_and_translated_start_gives_rotated_trajectory(p):
     [("working motion", np.deg2rad(2.0), 1.5), ("from rest", np.pi / 40, 0.0)],
 )
 def test_default_step_matches_dop853(p, name, alpha, speed):
-    """30 s at SIM_DT within 1 cm and 1e-3 rad of DOP853 (rtol 1e-10)."""
+    """30 s of RK4 at SIM_DT within 1 cm and 1e-3 rad of DOP853 (rtol 1e-10)."""
     q0, qd0 = hemp_env.straight_motion_state(speed)
     traj = hemp_env.simulate(p, alpha, 30.0, q0=q0, qd0=qd0)
     stride = 10
@@ -74,6 +74,19 @@ def test_default_step_matches_dop853(p, name, alpha, speed):
     angle_error = np.max(np.abs(q[:, 2:] - ref[:, 2:6]))
     assert position_error < 0.01 and angle_error < 1e-3, (name, position_error, angle_error)
     assert position_error < 1e-5  # measured ~1e-7 m: far inside the requirement
+
+
+def test_rkc2_at_control_period_matches_dop853(p):
+    """The environment's integrator: one RKC2 step per 0.1 s, 30 s of working motion."""
+    alpha = np.deg2rad(2.0)
+    q0, qd0 = hemp_env.straight_motion_state(1.5)
+    traj = hemp_env.simulate(p, alpha, 30.0, q0=q0, qd0=qd0, dt=0.1, integrator="rkc2")
+    ref = reference_solution(p, alpha, np.asarray(traj.t), np.asarray(q0), np.asarray(qd0))
+    q = np.asarray(traj.q)
+    assert np.max(np.linalg.norm(q[:, :2] - ref[:, :2], axis=1)) < 0.01
+    assert np.max(np.abs(q[:, 2:] - ref[:, 2:6])) < 1e-3
+    with pytest.raises(ValueError, match="unknown integrator"):
+        hemp_env.simulate(p, alpha, 1.0, integrator="euler")
 
 
 def test_steady_turn_matches_kinematic_radii_with_stiff_tyres(p):
