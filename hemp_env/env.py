@@ -41,7 +41,7 @@ from hemp_env.disturbances import (
 from hemp_env.dynamics import state_derivative
 from hemp_env.env_params import EnvParams
 from hemp_env.forces import traction_power
-from hemp_env.kinematics import axle_points, header_point, joint_angles, point_velocities
+from hemp_env.kinematics import header_point, joint_angles
 from hemp_env.noise import uniform_normal
 from hemp_env.observation import N_SENSOR_NOISE, header_error, observe
 from hemp_env.params import N_AXLES
@@ -189,9 +189,12 @@ def _step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
                                params.steering_time_constant)
 
     def work(x):
-        # the driven axle's velocity: traction_power reads entry 1 (tractor rear axle)
-        velocity = point_velocities(p, x[:6], x[6:], points=axle_points)
-        return dt * traction_power(p, x[:6], velocity, conditions)
+        # traction_power reads the rear-axle velocity (entry 1) along the tractor axis; the
+        # rear axle and C1 lie on that axis of one rigid body, so C1's velocity (x1', y1') has
+        # the same component along it (no kinematics Jacobian needed)
+        centre_velocity = x[6:8]
+        return dt * traction_power(p, x[:6], jnp.stack([centre_velocity, centre_velocity]),
+                                   conditions)
 
     physics, alpha, work_done = rk4_substeps(
         lambda x, a: state_derivative(p, x, a, conditions), state.physics,

@@ -187,11 +187,15 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
     if isinstance(reward, RewardParams):
         reward_params = reward
     else:
-        reward_params = RewardParams.default().replace(**(reward or {}))
+        reward_params = RewardParams.default()
+        if reward:
+            reward_params = reward_params.replace(**reward)
     if isinstance(aggregate, AggregateParams):
         aggregate_params = aggregate
     else:
-        aggregate_params = AggregateParams.default().replace(**(aggregate or {}))
+        aggregate_params = AggregateParams.default()
+        if aggregate:
+            aggregate_params = aggregate_params.replace(**aggregate)
     if max_steps is not None and episode_duration is not None:
         raise ValueError("give either episode_duration or max_steps, not both")
     if max_steps is None:

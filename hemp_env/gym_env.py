@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
 from typing import Any
 
@@ -15,7 +17,7 @@ from gymnasium import spaces
 from hemp_env import env as core
 from hemp_env.env_params import EnvParams, make_env_params
 from hemp_env.observation import observation_bounds, observation_size
-from hemp_env.packing import FlatLayout, StepLayout, info_dict, trace_points
+from hemp_env.packing import FlatLayout, StepLayout, info_dict
 from hemp_env.render import HumanWindow, Renderer, geometry
 
 RENDER_MODES = ("human", "rgb_array")
@@ -47,14 +49,14 @@ def _wrap(data: jax.Array) -> jax.Array:
 @partial(jax.jit, static_argnames=("state_layout", "params_layout"))
 def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: jax.Array,
                 state_layout: FlatLayout, params_layout: FlatLayout
-                ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+                ) -> tuple[jax.Array, jax.Array, jax.Array]:
     params = params_layout.unflatten(params_flat)
     stream, _, split_reset = core.split_keys(_wrap(keys[:2]))
     stream_data = jnp.where(use_pending, keys[:2], jax.random.key_data(stream))
     reset_data = jnp.where(use_pending, keys[2:], jax.random.key_data(split_reset))
     obs, state = core._reset(_wrap(reset_data), params)
     return (jnp.concatenate([stream_data, jnp.zeros_like(stream_data)]),
-            state_layout.flatten(state), obs, trace_points(params.aggregate, state.physics))
+            state_layout.flatten(state), obs)
 
 
 @partial(jax.jit, static_argnames=("state_layout", "params_layout"))
@@ -65,10 +67,39 @@ def _step_flat(keys: jax.Array, state_flat: jax.Array, action: jax.Array, params
     stream, step_key, reset_key = core.split_keys(_wrap(keys[:2]))
     obs, state, reward, terminated, truncated, info = core._step(
         step_key, state_layout.unflatten(state_flat), action, params)
-    packed = StepLayout(obs.shape[-1]).pack(obs, obs, reward, terminated, truncated, info,
-                                            trace_points(params.aggregate, state.physics))
+    packed = StepLayout(obs.shape[-1]).pack(obs, obs, reward, terminated, truncated, info)
     keys = jnp.concatenate([jax.random.key_data(stream), jax.random.key_data(reset_key)])
     return keys, state_layout.flatten(state), packed
+
+
+_compiled_steps: dict[tuple[Any, ...], Future] = {}
+_compile_lock = threading.Lock()
+_compiler: ThreadPoolExecutor | None = None
+
+
+def compile_step_in_background(state_layout: FlatLayout, params_layout: FlatLayout) -> Future:
+    """Ahead-of-time compile `_step_flat` for these layouts in a worker thread.
+
+    XLA compiles outside the GIL, so the step's compile (the longest) overlaps the reset's and
+    whatever the caller does before the first step. Returns a future of the compiled step
+    `(keys, state_flat, action, params_flat) -> (keys, state_flat, packed)`, shared by every env
+    with the same layouts.
+    """
+    global _compiler
+    dtype = jnp.result_type(float)
+    key = (state_layout, params_layout, str(dtype))
+    with _compile_lock:
+        if key not in _compiled_steps:
+            if _compiler is None:
+                _compiler = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hemp_env-jit")
+            specs = (jax.ShapeDtypeStruct((4,), jnp.uint32),
+                     jax.ShapeDtypeStruct((state_layout.size,), dtype),
+                     jax.ShapeDtypeStruct((), jnp.float32),
+                     jax.ShapeDtypeStruct((params_layout.size,), dtype))
+            _compiled_steps[key] = _compiler.submit(
+                lambda: _step_flat.lower(*specs, state_layout=state_layout,
+                                         params_layout=params_layout).compile())
+        return _compiled_steps[key]
 
 
 class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -159,11 +190,14 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         _, state_shape = jax.eval_shape(core.reset, jax.random.key(0), self.params)
         self._state_layout = FlatLayout.of(state_shape)
         self._step_layout = StepLayout(observation_size(self.params.include_x1))
+        self._compiled_step = compile_step_in_background(self._state_layout, self._params_layout)
+        self._step_fn: Any = None
         self._keys: Any = None  # key data (4,) uint32: stream, reset key of the last step
         self._key_source: np.random.Generator | None = None
         self._stepped = False
         self._state_flat: jax.Array | None = None
         self._trace: list[np.ndarray] = []
+        self._geo: dict[str, Any] = {}
         self._last: dict[str, float] = {}
         self._renderer: Renderer | None = None
         self._window: HumanWindow | None = None
@@ -185,24 +219,26 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
             self._keys = np.concatenate([key_from_rng(self.np_random), np.zeros(2, np.uint32)])
             self._key_source = self._np_random
             use_pending = False
-        self._keys, self._state_flat, obs, trace = _reset_flat(
+        self._keys, self._state_flat, obs = _reset_flat(
             self._keys, use_pending, self._params_flat, self._state_layout, self._params_layout)
         self._stepped = False
         obs = np.array(obs, dtype=np.float32)  # a writable copy
-        self._trace = [np.asarray(trace, dtype=np.float64).reshape(3, 2)]
-        self._last = {"time": 0.0, "header_error": float(obs[16]), "speed": float(obs[13])}
-        if self.render_mode == "human":
-            self.render()
-        return obs, {"x1": float(self._trace[0][0, 0]), "time": 0.0}
+        self._trace = []
+        if self.render_mode is not None:
+            self._record({"time": 0.0, "header_error": float(obs[16])}, float(obs[13]))
+            if self.render_mode == "human":
+                self.render()
+        return obs, {"x1": 0.0, "time": 0.0}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Advance one control step (`ctrl_dt` s); see the class docstring."""
         if self._state_flat is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         command = check_action(action, 1)[0]
-        self._keys, self._state_flat, packed = _step_flat(
-            self._keys, self._state_flat, command, self._params_flat, self._state_layout,
-            self._params_layout)
+        if self._step_fn is None:
+            self._step_fn = self._resolve_step()
+        self._keys, self._state_flat, packed = self._step_fn(
+            self._keys, self._state_flat, command, self._params_flat)
         self._stepped = True
         host = np.asarray(packed)
         d = self._step_layout.obs_size
@@ -210,12 +246,28 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         scalars = host[2 * d:2 * d + len(self._step_layout.scalars)].tolist()
         info = info_dict(scalars)
         if self.render_mode is not None:
-            self._trace.append(host[-6:].reshape(3, 2).astype(np.float64))
-            self._last = {"time": info["time"], "header_error": info["header_error"],
-                          "speed": float(obs[13])}
+            self._record(info, float(obs[13]))
             if self.render_mode == "human":
                 self.render()
         return obs, scalars[0], scalars[1] > 0.5, scalars[2] > 0.5, info
+
+    def _record(self, info: dict[str, Any], speed: float) -> None:
+        """Geometry of the current state for rendering, and the traced points (3, 2)."""
+        state = self._state_layout.host_unflatten(np.asarray(self._state_flat))
+        self._geo = geometry(self.params.aggregate, state.physics, state.steering_angle)
+        self._trace.append(np.stack([self._geo["centres"][0], self._geo["header"],
+                                     self._geo["axles"][4]]))
+        self._last = {"time": info["time"], "header_error": info["header_error"],
+                      "speed": speed}
+
+    def _resolve_step(self) -> Any:
+        """The background-compiled step, or (if that failed) the jitted one, which then
+        compiles in the foreground and reports any error."""
+        try:
+            return self._compiled_step.result()
+        except Exception:  # noqa: BLE001 - the foreground compile raises it again
+            return partial(_step_flat, state_layout=self._state_layout,
+                           params_layout=self._params_layout)
 
     def render(self) -> np.ndarray | None:
         """rgb_array: a (400, 640, 3) uint8 frame; human: show it in a window (returns None)."""
@@ -227,8 +279,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._renderer is None:
             p = self.params.aggregate
             self._renderer = Renderer(float(p.header_offset), float(p.working_width))
-        state = self._state_layout.unflatten(self._state_flat)
-        geo = geometry(self.params.aggregate, state.physics, state.steering_angle)
+        geo = self._geo
         y1 = geo["centres"][0, 1]
         last = self._last
         text = (f"t {last.get('time', 0.0):5.1f} s   y1 {y1:+.3f} m   header "

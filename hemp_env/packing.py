@@ -16,12 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from hemp_env.env import INFO_KEYS, TERMINATION_CAUSES
-from hemp_env.kinematics import axle_points, header_point
-from hemp_env.params import AggregateParams
 from hemp_env.rewards import TERM_NAMES
-
-TRACE_POINTS = ("tractor", "header", "trailer")
-"""Points whose paths the renderer traces: C1, the header, the trailer rear axle."""
 
 
 class FlatLayout(NamedTuple):
@@ -42,10 +37,23 @@ class FlatLayout(NamedTuple):
     def size(self) -> int:
         return sum(math.prod(s) for s in self.shapes)
 
+    def host_unflatten(self, flat: np.ndarray) -> Any:
+        """`unflatten` on the host: numpy leaves (for rendering and inspection)."""
+        leaves, start = [], 0
+        for shape, dtype in zip(self.shapes, self.dtypes, strict=True):
+            size = math.prod(shape)
+            leaves.append(np.asarray(flat[start:start + size]).reshape(shape).astype(dtype))
+            start += size
+        return jax.tree_util.tree_unflatten(self.treedef, leaves)
+
     def flatten(self, tree: Any) -> jax.Array:
         """The leaves of `tree` (same structure) concatenated as a float vector."""
         dtype = jnp.result_type(float)
         leaves = jax.tree_util.tree_leaves(tree)
+        if not any(isinstance(x, jax.core.Tracer) for x in leaves):
+            # concrete values: assemble on the host, one transfer
+            return jnp.asarray(np.concatenate([np.ravel(np.asarray(x)).astype(dtype)
+                                               for x in leaves]))
         return jnp.concatenate([jnp.ravel(x).astype(dtype) for x in leaves])
 
     def unflatten(self, flat: jax.Array) -> Any:
@@ -73,35 +81,26 @@ class StepLayout(NamedTuple):
 
     @property
     def size(self) -> int:
-        return 2 * self.obs_size + len(self.scalars) + 2 * len(TRACE_POINTS)
+        return 2 * self.obs_size + len(self.scalars)
 
     def pack(self, obs: jax.Array, final_obs: jax.Array, reward: jax.Array,
-             terminated: jax.Array, truncated: jax.Array, info: dict[str, Any],
-             trace: jax.Array) -> jax.Array:
-        """One float32 vector: obs, final obs, the scalars, the trace points (6,)."""
+             terminated: jax.Array, truncated: jax.Array, info: dict[str, Any]) -> jax.Array:
+        """One float32 vector: obs, final obs, the scalars."""
         terms = info["reward_terms"]
         scalars = [reward, terminated, truncated, info["termination"],
                    *(info[k] for k in INFO_KEYS),
                    *(terms[t] for t in (*TERM_NAMES, "termination"))]
         scalars = jnp.stack([jnp.asarray(x, jnp.float32) for x in scalars])
         return jnp.concatenate([obs.astype(jnp.float32), final_obs.astype(jnp.float32),
-                                scalars, trace.astype(jnp.float32)])
+                                scalars])
 
     def unpack(self, packed: np.ndarray) -> dict[str, np.ndarray]:
-        """Numpy views (last axis split): obs, final_obs, the scalars, trace (..., 3, 2)."""
+        """Numpy views (last axis split): obs, final_obs and the scalars by name."""
         d = self.obs_size
         out = {"obs": packed[..., :d], "final_obs": packed[..., d:2 * d]}
         for i, name in enumerate(self.scalars):
             out[name] = packed[..., 2 * d + i]
-        start = 2 * d + len(self.scalars)
-        out["trace"] = packed[..., start:].reshape(*packed.shape[:-1], len(TRACE_POINTS), 2)
         return out
-
-
-def trace_points(p: AggregateParams, physics: jax.Array) -> jax.Array:
-    """C1, header point and trailer rear axle (3, 2) m, flattened to (6,)."""
-    q = physics[:6]
-    return jnp.concatenate([q[0:2], header_point(p, q), axle_points(p, q)[4]])
 
 
 _INFO_INDEX = [(key, _SCALARS.index(key)) for key in INFO_KEYS]

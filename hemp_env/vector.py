@@ -26,7 +26,7 @@ from hemp_env import env as core
 from hemp_env.env_params import EnvParams
 from hemp_env.gym_env import check_action, make_params
 from hemp_env.observation import observation_bounds, observation_size
-from hemp_env.packing import StepLayout, trace_points
+from hemp_env.packing import StepLayout
 
 _CAUSES = np.asarray(core.TERMINATION_CAUSES)
 
@@ -42,10 +42,8 @@ def _step_batch(keys: jax.Array, state: core.EnvState, action: jax.Array, params
                 params_batched: bool) -> tuple[jax.Array, core.EnvState, jax.Array]:
     out = core._autoreset_step(keys, state, action, params, params_batched)
     layout = StepLayout(out.obs.shape[-1])
-    trace = jax.vmap(trace_points, in_axes=(0 if params_batched else None, 0))(
-        params.aggregate, out.state.physics)
     packed = jax.vmap(layout.pack)(out.obs, out.final_obs, out.reward, out.terminated,
-                                   out.truncated, out.info, trace)
+                                   out.truncated, out.info)
     return out.keys, out.state, packed
 
 
