@@ -40,11 +40,11 @@ from hemp_env.disturbances import (
 )
 from hemp_env.dynamics import state_derivative
 from hemp_env.env_params import EnvParams
-from hemp_env.forces import traction_power
+from hemp_env.forces import FieldConditions, traction_power
 from hemp_env.kinematics import header_point, joint_angles
 from hemp_env.noise import uniform_normal
 from hemp_env.observation import N_SENSOR_NOISE, header_error, observe
-from hemp_env.params import N_AXLES
+from hemp_env.params import N_AXLES, AggregateParams
 from hemp_env.rewards import reward_terms
 
 TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite")
@@ -100,6 +100,19 @@ def steering_update(alpha: jax.Array, target: jax.Array, dt: float, rate_limit: 
     lag = 1.0 - jnp.exp(-dt / jnp.maximum(time_constant, 1e-6))
     change = jnp.clip((target - alpha) * lag, -rate_limit * dt, rate_limit * dt)
     return alpha + change
+
+
+def drive_power(p: AggregateParams, physics: jax.Array, conditions: FieldConditions
+                ) -> jax.Array:
+    """Power of the driven rear axle (W) in state `physics` (12,), via `forces.traction_power`.
+
+    That function reads the rear axle's velocity (entry 1 of the point velocities) along the
+    tractor axis. The rear axle and C1 lie on that axis of one rigid body, so C1's velocity
+    (x1', y1') has the same component along it: no kinematics Jacobian is needed.
+    """
+    centre_velocity = physics[6:8]
+    return traction_power(p, physics[:6], jnp.stack([centre_velocity, centre_velocity]),
+                          conditions)
 
 
 def split_keys(key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -189,12 +202,7 @@ def _step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
                                params.steering_time_constant)
 
     def work(x):
-        # traction_power reads the rear-axle velocity (entry 1) along the tractor axis; the
-        # rear axle and C1 lie on that axis of one rigid body, so C1's velocity (x1', y1') has
-        # the same component along it (no kinematics Jacobian needed)
-        centre_velocity = x[6:8]
-        return dt * traction_power(p, x[:6], jnp.stack([centre_velocity, centre_velocity]),
-                                   conditions)
+        return dt * drive_power(p, x, conditions)
 
     physics, alpha, work_done = rk4_substeps(
         lambda x, a: state_derivative(p, x, a, conditions), state.physics,

@@ -22,6 +22,8 @@ from hemp_env.disturbances import (
     stalk_density,
 )
 from hemp_env.env_params import EnvParams, make_env_params, stack_env_params
+from hemp_env.forces import FieldConditions, traction_power
+from hemp_env.kinematics import point_velocities
 from hemp_env.observation import OBS_INDEX, observation_bounds, observation_size
 from hemp_env.rewards import TERM_NAMES, RewardParams, reward_terms
 
@@ -80,6 +82,17 @@ def test_step_outputs(field, first_step):
     assert float(info["traction_energy"]) > 0.0
     assert math.isclose(float(info["traction_power"]) * field.ctrl_dt,
                         float(info["traction_energy"]), rel_tol=1e-5)
+
+
+def test_drive_power_equals_the_core_formula():
+    p = make_env_params("nominal").aggregate
+    physics = jnp.asarray([3.0, 0.2, 0.1, 0.05, -0.02, 0.03, 1.5, 0.2, 0.08, -0.05, 0.02, 0.1])
+    conditions = FieldConditions(jnp.asarray(1.2), jnp.asarray(0.03), jnp.zeros(5))
+    q, qd = physics[:6], physics[6:]
+    reference = traction_power(p, q, point_velocities(p, q, qd), conditions)
+    assert float(env.drive_power(p, physics, conditions)) == pytest.approx(float(reference),
+                                                                           rel=1e-9)
+    assert float(reference) > 1000.0
 
 
 def test_reproducible_and_key_dependent(field, start, first_step):

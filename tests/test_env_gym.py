@@ -107,6 +107,19 @@ def test_bad_input(env):
     np.testing.assert_array_equal(big[0], one[0])
 
 
+def test_simulation_blow_up_ends_the_episode_cleanly():
+    """Absurdly stiff tyres make RK4 at sim_dt unstable: the step reports it, obs stay finite."""
+    environment = gym.make(ENV_ID, scenario="nominal",
+                           aggregate={"cornering_coeff": (1e6,) * 5, "lateral_friction": 1e4})
+    environment.reset(seed=0)
+    obs, reward, terminated, truncated, info = environment.step(np.array([0.5], np.float32))
+    assert terminated and not truncated
+    assert info["termination"] == "non_finite"
+    assert np.all(np.isfinite(obs)) and obs in environment.observation_space
+    assert reward == -1.0
+    environment.close()
+
+
 def test_include_x1_observation():
     environment = gym.make(ENV_ID, scenario="nominal", include_x1=True)
     obs, info = environment.reset(seed=0)
