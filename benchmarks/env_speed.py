@@ -1,17 +1,18 @@
 """Speed of HempHarvester-v0 against Gymnasium's Pendulum-v1 and CartPole-v1, in one process.
 
-Prints (medians over repeats; the machine may be shared):
+Prints (medians; the machine may be shared, so every round times each runner once, in turn,
+and the ratios are taken within a round before the median):
 - cold start: `gymnasium.make` + first `reset` + first `step` in a fresh interpreter (JAX
   import and JIT compile included), target < 5 s;
-- single env through `gymnasium.make`: steps/s, as a ratio to Pendulum-v1 (target >= 1);
+- single env through `gymnasium.make`: steps/s and the ratio to Pendulum-v1 (target >= 1);
 - the batched core (`env.autoreset_step`, jitted, same-step autoreset) at 1, 64, 1024 and 4096
   envs: env-steps/s, and at 1024 envs the ratio to single CartPole-v1 steps/s (target >= 3);
 - the `make_vec` vector env and the SB3 adapter at 1024 envs (host transfer and infos included);
-- where the time goes: the physics alone (4 RK4 substeps of `dynamics.state_derivative`) at the
-  same batch sizes.
+- where the time goes: the physics alone (4 RK4 substeps of `dynamics.state_derivative` per
+  env-step, vmapped) at the same batch sizes.
 
     python benchmarks/env_speed.py            # full run (a few minutes, mostly JIT compiles)
-    python benchmarks/env_speed.py --quick    # fewer sizes and repeats
+    python benchmarks/env_speed.py --quick    # fewer sizes and rounds
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 
 COLD_START = """
 import time
@@ -35,6 +37,8 @@ env.step(np.zeros(1, np.float32))
 print(time.perf_counter() - start)
 """
 
+Runner = tuple[Callable[[], None], int]  # (one timed chunk of work, env-steps in it)
+
 
 def cold_start(repeats: int) -> list[float]:
     """Seconds for make + reset + first step in fresh interpreters (run before JAX is imported
@@ -47,58 +51,52 @@ def cold_start(repeats: int) -> list[float]:
     return times
 
 
-def gym_steps_per_second(env_id: str, steps: int, repeats: int, **kwargs) -> float:
-    """Median steps/s of a `gymnasium.make` env under random actions (reset on episode end)."""
+def gym_runner(env_id: str, steps: int, **kwargs) -> Runner:
+    """`steps` steps of a `gymnasium.make` env under random actions (reset on episode end)."""
     import gymnasium as gym
-    import numpy as np
 
     env = gym.make(env_id, **kwargs)
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(256)]
     env.step(actions[0])  # compile / warm up
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+
+    def run() -> None:
         for i in range(steps):
             _, _, terminated, truncated, _ = env.step(actions[i % 256])
             if terminated or truncated:
                 env.reset()
-        rates.append(steps / (time.perf_counter() - start))
-    env.close()
-    del np
-    return statistics.median(rates)
+
+    return run, steps
 
 
-def batched_core_rate(num_envs: int, calls: int, repeats: int) -> tuple[float, float]:
-    """(env-steps/s of `env.autoreset_step`, compile seconds) at `num_envs` envs."""
+def core_runner(num_envs: int, calls: int) -> tuple[Runner, float]:
+    """`calls` calls of the jitted `env.autoreset_step` at `num_envs`; and its compile time."""
     import jax
-    import jax.numpy as jnp
 
     from hemp_env import env
     from hemp_env.env_params import make_env_params
 
     params = make_env_params("field")
-    keys = jax.random.split(jax.random.key(0), num_envs)
-    keys, _, state = env.batched_reset(keys, params)
+    keys, _, state = env.batched_reset(jax.random.split(jax.random.key(0), num_envs), params)
     actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-1.0, maxval=1.0)
     start = time.perf_counter()
-    out = env.autoreset_step(keys, state, actions, params)
-    jax.block_until_ready(out)
+    box = [env.autoreset_step(keys, state, actions, params)]
+    jax.block_until_ready(box[0])
     compile_s = time.perf_counter() - start
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+
+    def run() -> None:
+        out = box[0]
         for _ in range(calls):
             out = env.autoreset_step(out.keys, out.state, actions, params)
         jax.block_until_ready(out.obs)
-        rates.append(num_envs * calls / (time.perf_counter() - start))
-    del jnp
-    return statistics.median(rates), compile_s
+        box[0] = out
+
+    return (run, num_envs * calls), compile_s
 
 
-def physics_rate(num_envs: int, calls: int, repeats: int) -> float:
-    """env-steps/s of the physics alone: 4 RK4 substeps of state_derivative per env-step."""
+def physics_runner(num_envs: int, calls: int) -> Runner:
+    """The physics alone: 4 RK4 substeps of state_derivative per env-step, vmapped."""
     import jax
     import jax.numpy as jnp
 
@@ -117,21 +115,21 @@ def physics_rate(num_envs: int, calls: int, repeats: int) -> float:
         return jax.lax.scan(substep, state, None, length=4)[0]
 
     step = jax.jit(jax.vmap(control_step))
-    state = jnp.tile(jnp.concatenate(hemp_env.straight_motion_state(1.54)), (num_envs, 1))
+    box = [jnp.tile(jnp.concatenate(hemp_env.straight_motion_state(1.54)), (num_envs, 1))]
     alpha = jnp.full((num_envs,), 0.01)
-    state = step(state, alpha).block_until_ready()
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+    box[0] = step(box[0], alpha).block_until_ready()
+
+    def run() -> None:
+        state = box[0]
         for _ in range(calls):
             state = step(state, alpha)
-        state.block_until_ready()
-        rates.append(num_envs * calls / (time.perf_counter() - start))
-    return statistics.median(rates)
+        box[0] = state.block_until_ready()
+
+    return run, num_envs * calls
 
 
-def front_end_rate(kind: str, num_envs: int, calls: int, repeats: int) -> float:
-    """env-steps/s of the `make_vec` vector env or the SB3 adapter (host side included)."""
+def front_end_runner(kind: str, num_envs: int, calls: int) -> Runner:
+    """The `make_vec` vector env or the SB3 adapter (host side and infos included)."""
     import gymnasium as gym
     import numpy as np
 
@@ -157,55 +155,75 @@ def front_end_rate(kind: str, num_envs: int, calls: int, repeats: int) -> float:
 
     actions = np.random.default_rng(0).uniform(-1, 1, (num_envs, 1)).astype(np.float32)
     step(actions)
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+
+    def run() -> None:
         for _ in range(calls):
             step(actions)
-        rates.append(num_envs * calls / (time.perf_counter() - start))
-    venv.close()
-    return statistics.median(rates)
+
+    return run, num_envs * calls
+
+
+def timed_rounds(runners: dict[str, Runner], rounds: int) -> dict[str, list[float]]:
+    """Rates (units/s) of every runner in every round, the runners taking turns."""
+    rates: dict[str, list[float]] = {name: [] for name in runners}
+    for _ in range(rounds):
+        for name, (run, units) in runners.items():
+            start = time.perf_counter()
+            run()
+            rates[name].append(units / (time.perf_counter() - start))
+    return rates
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer sizes and repeats")
+    parser.add_argument("--quick", action="store_true", help="fewer sizes and rounds")
     args = parser.parse_args()
-    repeats = 3 if args.quick else 5
+    rounds = 3 if args.quick else 7
     sizes = (1, 1024) if args.quick else (1, 64, 1024, 4096)
 
     cold = cold_start(1 if args.quick else 3)
     import jax
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    runners: dict[str, Runner] = {
+        "pendulum": gym_runner("Pendulum-v1", 10000),
+        "cartpole": gym_runner("CartPole-v1", 10000),
+        "single": gym_runner("hemp_env:HempHarvester-v0", 500),
+    }
+    compile_s = {}
+    for n in sizes:
+        calls = max(3, min(200, 4000 // n))
+        runners[f"core{n}"], compile_s[n] = core_runner(n, calls)
+        runners[f"physics{n}"] = physics_runner(n, calls)
+    runners["vector"] = front_end_runner("vector", 1024, 4)
+    runners["sb3"] = front_end_runner("sb3", 1024, 4)
+    rates = timed_rounds(runners, rounds)
+
+    def median(name: str) -> float:
+        return statistics.median(rates[name])
+
+    def ratio(name: str, base: str) -> float:
+        return statistics.median(a / b for a, b in zip(rates[name], rates[base], strict=True))
+
     print(f"# HempHarvester-v0 speed ({os.cpu_count()} CPUs, JAX {jax.__version__} on "
-          f"{jax.default_backend()}, load average {load:.1f} at start; medians of {repeats})")
+          f"{jax.default_backend()}, load average {load:.1f} at start; medians of {rounds} "
+          "rounds)")
     print()
-    pendulum = gym_steps_per_second("Pendulum-v1", 20000, repeats)
-    cartpole = gym_steps_per_second("CartPole-v1", 20000, repeats)
-    single = gym_steps_per_second("hemp_env:HempHarvester-v0", 2000, repeats)
     print("| measurement | value | target |")
     print("|---|---|---|")
     print(f"| cold start: make + reset + first step | {statistics.median(cold):.2f} s "
           f"(runs: {', '.join(f'{t:.2f}' for t in cold)}) | < 5 s |")
-    print(f"| Pendulum-v1 (gymnasium.make) | {pendulum:,.0f} steps/s | |")
-    print(f"| CartPole-v1 (gymnasium.make) | {cartpole:,.0f} steps/s | |")
-    print(f"| HempHarvester-v0 single (gymnasium.make) | {single:,.0f} steps/s = "
-          f"{single / pendulum:.3f} x Pendulum-v1 | >= 1 x |")
-    core_rates = {}
+    print(f"| Pendulum-v1, gymnasium.make | {median('pendulum'):,.0f} steps/s | |")
+    print(f"| CartPole-v1, gymnasium.make | {median('cartpole'):,.0f} steps/s | |")
+    print(f"| HempHarvester-v0 single, gymnasium.make | {median('single'):,.0f} steps/s = "
+          f"{ratio('single', 'pendulum'):.3f} x Pendulum-v1 | >= 1 x |")
     for n in sizes:
-        calls = max(5, min(400, 20000 // n))
-        rate, compile_s = batched_core_rate(n, calls, repeats)
-        core_rates[n] = rate
-        phys = physics_rate(n, calls, repeats)
-        extra = f" = {rate / cartpole:.3f} x CartPole-v1" if n == 1024 else ""
-        target = ">= 3 x" if n == 1024 else ""
-        print(f"| batched core, {n} envs | {rate:,.0f} env-steps/s{extra} (compile "
-              f"{compile_s:.1f} s; physics alone {phys:,.0f}) | {target} |")
-    for kind in ("vector", "sb3"):
-        rate = front_end_rate(kind, 1024, 10, repeats)
-        name = "make_vec vector env" if kind == "vector" else "SB3 VecEnv adapter"
-        print(f"| {name}, 1024 envs | {rate:,.0f} env-steps/s | |")
+        extra = (f" = {ratio(f'core{n}', 'cartpole'):.3f} x CartPole-v1" if n == 1024 else "")
+        print(f"| batched core, {n} envs | {median(f'core{n}'):,.0f} env-steps/s{extra} "
+              f"(compile {compile_s[n]:.1f} s; physics alone {median(f'physics{n}'):,.0f}) | "
+              f"{'>= 3 x' if n == 1024 else ''} |")
+    print(f"| make_vec vector env, 1024 envs | {median('vector'):,.0f} env-steps/s | |")
+    print(f"| SB3 VecEnv adapter, 1024 envs | {median('sb3'):,.0f} env-steps/s | |")
 
 
 if __name__ == "__main__":

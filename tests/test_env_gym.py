@@ -107,6 +107,36 @@ def test_bad_input(env):
     np.testing.assert_array_equal(big[0], one[0])
 
 
+def test_episode_semantics_drift_and_feedback():
+    """Without steering the header drag pulls the aggregate out of the corridor; a simple
+    feedback on header error and heading keeps it on the strip for the whole 60 s."""
+    from hemp_env.observation import OBS_INDEX
+
+    environment = gym.make(ENV_ID, scenario="nominal")
+    environment.reset(seed=0)
+    for steps in range(1, 601):
+        _, _, terminated, truncated, info = environment.step(np.zeros(1, np.float32))
+        if terminated or truncated:
+            break
+    assert terminated and info["termination"] == "corridor" and steps < 600
+    obs, _ = environment.reset(seed=0)
+    rewards, errors = [], []
+    for _ in range(600):
+        command = -(obs[OBS_INDEX["header_error"]] + 3.0 * obs[OBS_INDEX["beta1"]]
+                    + 0.5 * obs[OBS_INDEX["beta1_rate"]])
+        obs, reward, terminated, truncated, info = environment.step(
+            np.array([np.clip(command, -1.0, 1.0)], np.float32))
+        rewards.append(reward)
+        errors.append(info["header_error"])
+        if terminated or truncated:
+            break
+    assert truncated and not terminated and len(rewards) == 600
+    assert np.mean(rewards) > 0.9 and np.max(np.abs(errors[100:])) < 0.05
+    # issue 4 reports the traction energy per metre of row: about 10 kJ/m here
+    assert 2.0 < info["traction_energy"] / info["x1"] / 1000.0 < 30.0
+    environment.close()
+
+
 def test_simulation_blow_up_ends_the_episode_cleanly():
     """Absurdly stiff tyres make RK4 at sim_dt unstable: the step reports it, obs stay finite."""
     environment = gym.make(ENV_ID, scenario="nominal",
