@@ -1,0 +1,192 @@
+"""Time-domain responses of the trimmed aggregate to field disturbances (nonlinear model).
+
+The aggregate starts in its trimmed straight motion with the trim steering angle held fixed
+(open loop, as in the seed paper's runs) and meets, at t = 0,
+
+- `density_step`: the relative stalk density jumps by `size` (fraction, default +50 %);
+- `soil_impulse`: a lateral soil force of `size` N on the harvester axle (to the left, default
+  4 kN) for `duration` s (default 0.25 s, an impulse of 1 kN s).
+
+Deviation signals are those of the linear analysis (`linear.SIGNAL_NAMES`): the tractor's yaw
+rate and, for the harvester, hitch mechanism, trailer and header, the lateral offset from the
+tractor's axis in the tractor frame, relative to the trim. A density step leaves the open-loop
+aggregate in a gentle steady turn, so its signals settle to new values; settling is measured
+about the final value, with a band of 2 % of the largest change. Distances are metres
+travelled by the tractor's mass centre since the disturbance began.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hemp_env.analysis.design import OperatingPoint
+from hemp_env.analysis.linear import SIGNAL_NAMES, settling_times, signal_outputs, to_reduced
+from hemp_env.analysis.trim import Trim, solve_trim, trim_state, trimmed_params
+from hemp_env.dynamics import state_derivative
+from hemp_env.forces import FieldConditions
+from hemp_env.kinematics import header_point
+from hemp_env.params import N_AXLES, AggregateParams
+
+RESPONSE_DT = 0.025  # s; RK4 at this step is accurate at working speed (convergence study)
+SCENARIOS = ("density_step", "soil_impulse")
+DEFAULT_SIZES = {"density_step": 0.5, "soil_impulse": 4000.0}
+IMPULSE_DURATION = 0.25  # s
+IMPULSE_AXLE = 2  # harvester axle
+
+
+class Disturbance(NamedTuple):
+    """Per-step field conditions over n steps: stalk_density (n,), slope (n,), soil_force
+    (n, 5) N along each axle's left normal."""
+
+    stalk_density: jax.Array
+    slope: jax.Array
+    soil_force: jax.Array
+
+
+def make_disturbance(scenario: str, op: OperatingPoint, duration: float,
+                     dt: float = RESPONSE_DT, size: float | None = None,
+                     impulse_duration: float = IMPULSE_DURATION) -> Disturbance:
+    """Per-step conditions of a named scenario (see module docstring); ValueError if unknown."""
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; valid: {SCENARIOS}")
+    n = _steps(duration, dt)
+    size = DEFAULT_SIZES[scenario] if size is None else size
+    dtype = jnp.result_type(float)
+    density = jnp.full((n,), op.stalk_density, dtype)
+    slope = jnp.full((n,), op.slope, dtype)
+    soil = jnp.zeros((n, N_AXLES), dtype)
+    if scenario == "density_step":
+        density = density * (1.0 + size)
+    else:
+        active = (jnp.arange(n) + 0.5) * dt < impulse_duration
+        soil = soil.at[:, IMPULSE_AXLE].set(jnp.where(active, size, 0.0))
+    return Disturbance(density, slope, soil)
+
+
+def _steps(duration: float, dt: float) -> int:
+    if not (np.isfinite(duration) and duration > 0 and np.isfinite(dt) and dt > 0):
+        raise ValueError(f"duration and dt must be positive, got {duration}, {dt}")
+    n = int(round(duration / dt))
+    if n < 2:
+        raise ValueError(f"duration {duration} s is too short for dt {dt} s")
+    return n
+
+
+_RK4_NODES = (0.0, 0.5, 0.5, 1.0)
+_RK4_WEIGHTS = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
+
+
+def rk4_rolled(f, state: jax.Array, dt: float | jax.Array) -> jax.Array:
+    """One classical RK4 step with the four stages as a `lax.scan` (f traced once).
+
+    Same method and stage arithmetic as `integrators.rk4_step`; rolling the stages keeps one
+    copy of the dynamics in the compiled program, which cuts compile time of long
+    simulations and of their derivatives about fourfold.
+    """
+    nodes = jnp.asarray(_RK4_NODES, state.dtype)
+    weights = jnp.asarray(_RK4_WEIGHTS, state.dtype)
+
+    def stage(carry, coefficients):
+        previous, total = carry
+        node, weight = coefficients
+        k = f(state + (node * dt) * previous)
+        return (k, total + weight * k), None
+
+    zero = jnp.zeros_like(state)
+    (_, total), _ = jax.lax.scan(stage, (zero, zero), (nodes, weights))
+    return state + dt * total
+
+
+def integrate(p: AggregateParams, alpha: jax.Array, state0: jax.Array,
+              disturbance: Disturbance, dt: float = RESPONSE_DT) -> jax.Array:
+    """States (n+1, 12) under per-step conditions, RK4 with step dt (traceable)."""
+    def step(state, conditions):
+        density, slope, soil = conditions
+        field = FieldConditions(density, slope, soil)
+        new = rk4_rolled(lambda s: state_derivative(p, s, alpha, field), state, dt)
+        return new, new
+
+    _, states = jax.lax.scan(step, state0, tuple(disturbance))
+    return jnp.concatenate([state0[None], states], axis=0)
+
+
+def deviation_signals(p: AggregateParams, states: jax.Array, trim_z: jax.Array) -> jax.Array:
+    """Deviation signals (n, 5) of full states (n, 12) relative to the trim (see module doc)."""
+    outputs = jax.vmap(lambda s: signal_outputs(p, to_reduced(s)))(states)
+    return outputs - signal_outputs(p, trim_z)[None]
+
+
+class Response(NamedTuple):
+    """A disturbance response (numpy arrays, SI units).
+
+    t (n,) s; distance (n,) m travelled by C1; beta (n, 4) rad; signals (n, 5) deviation signals
+    (SIGNAL_NAMES; tractor yaw rate rad/s, offsets m); header_path (n,) lateral deviation of
+    the header from the trim path in the field frame (m); settling_distance (5,) m; peak (5,)
+    largest |deviation|; final (5,) final deviation; trim: the trim it started from.
+    """
+
+    scenario: str
+    t: np.ndarray
+    distance: np.ndarray
+    beta: np.ndarray
+    signals: np.ndarray
+    header_path: np.ndarray
+    settling_distance: np.ndarray
+    peak: np.ndarray
+    final: np.ndarray
+    trim: Trim
+
+
+@partial(jax.jit, static_argnames=("hold_drive",))
+def _run(p: AggregateParams, op: OperatingPoint, disturbance: Disturbance, dt: float,
+         hold_drive: bool = False):
+    trim = solve_trim(p, op, hold_drive)
+    params = trimmed_params(p, trim)
+    state0 = trim_state(trim)
+    states = integrate(params, trim.alpha, state0, disturbance, dt)
+    signals = deviation_signals(params, states, to_reduced(state0))
+    header0 = header_point(params, state0[:6])
+    header_y = jax.vmap(lambda s: header_point(params, s[:6])[1])(states) - header0[1]
+    return trim, states, signals, header_y
+
+
+def response(p: AggregateParams, op: OperatingPoint | None = None,
+             scenario: str = "soil_impulse", duration: float = 60.0, size: float | None = None,
+             dt: float = RESPONSE_DT, band: float = 0.02, hold_drive: bool = False) -> Response:
+    """Simulate one scenario from the trim and measure settling and peak of each signal."""
+    op = OperatingPoint() if op is None else op
+    disturbance = make_disturbance(scenario, op, duration, dt, size)
+    trim, states, signals, header_y = _run(p, op, disturbance, dt, hold_drive)
+    states, signals = np.asarray(states), np.asarray(signals)
+    if not np.all(np.isfinite(states)):
+        raise ValueError(f"the {scenario} response became non-finite; reduce its size")
+    t = np.arange(states.shape[0]) * dt
+    distance = states[:, 0] - states[0, 0]
+    final = signals[-1]
+    settle_t = np.asarray(settling_times(jnp.asarray(signals - final[None]), dt, band))
+    settling = np.where(np.isfinite(settle_t), np.interp(settle_t, t, distance), np.inf)
+    peak = np.max(np.abs(signals), axis=0)
+    return Response(scenario, t, distance, states[:, 2:6], signals, np.asarray(header_y),
+                    settling, peak, final, trim)
+
+
+def response_table(r: Response) -> dict:
+    """Plain numbers for reports: per body settling distance, peak and final deviation."""
+    rows = {}
+    for k, name in enumerate(SIGNAL_NAMES):
+        unit = "rad/s" if k == 0 else "m"
+        settle = float(r.settling_distance[k])
+        rows[name] = {"settling_distance_m": settle if np.isfinite(settle) else None,
+                      "peak": float(r.peak[k]), "final": float(r.final[k]), "unit": unit}
+    beta = np.degrees(r.beta - r.beta[0][None])
+    return {"scenario": r.scenario, "duration_s": float(r.t[-1]),
+            "distance_m": float(r.distance[-1]), "signals": rows,
+            "peak_beta_change_deg": [float(v) for v in np.max(np.abs(beta), axis=0)],
+            "final_heading_change_deg": float(beta[-1, 0]),
+            "final_yaw_rate_deg_s": float(np.degrees(r.final[0])),
+            "peak_header_path_deviation_m": float(np.max(np.abs(r.header_path)))}
