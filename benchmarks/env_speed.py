@@ -7,9 +7,11 @@ and the ratios are taken within a round before the median):
 - single env through `gymnasium.make`: steps/s and the ratio to Pendulum-v1 (target >= 1);
 - the batched core (`env.autoreset_step`, jitted, same-step autoreset) at 1, 64, 1024 and 4096
   envs: env-steps/s, and at 1024 envs the ratio to single CartPole-v1 steps/s (target >= 3);
+- the same with `integrator="rkc2"` (one 4-stage RKC2 step per control period instead of four
+  RK4 substeps: a quarter of the derivative evaluations);
 - the `make_vec` vector env and the SB3 adapter at 1024 envs (host transfer and infos included);
 - where the time goes: the physics alone (4 RK4 substeps of `dynamics.state_derivative` per
-  env-step, vmapped) at the same batch sizes.
+  env-step, vmapped, parameters passed as arguments like in the env) at the same batch sizes.
 
     python benchmarks/env_speed.py            # full run (a few minutes, mostly JIT compiles)
     python benchmarks/env_speed.py --quick    # fewer sizes and rounds
@@ -70,14 +72,14 @@ def gym_runner(env_id: str, steps: int, **kwargs) -> Runner:
     return run, steps
 
 
-def core_runner(num_envs: int, calls: int) -> tuple[Runner, float]:
+def core_runner(num_envs: int, calls: int, integrator: str = "rk4") -> tuple[Runner, float]:
     """`calls` calls of the jitted `env.autoreset_step` at `num_envs`; and its compile time."""
     import jax
 
     from hemp_env import env
     from hemp_env.env_params import make_env_params
 
-    params = make_env_params("field")
+    params = make_env_params("field", integrator=integrator)
     keys, _, state = env.batched_reset(jax.random.split(jax.random.key(0), num_envs), params)
     actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-1.0, maxval=1.0)
     start = time.perf_counter()
@@ -108,21 +110,22 @@ def physics_runner(num_envs: int, calls: int) -> Runner:
     p = hemp_env.AggregateParams.default()
     conditions = FieldConditions.nominal()
 
-    def control_step(state, alpha):
+    def control_step(params, field, state, alpha):
         def substep(s, _):
-            return rk4_step(lambda x: state_derivative(p, x, alpha, conditions), s, 0.025), None
+            return rk4_step(lambda x: state_derivative(params, x, alpha, field), s, 0.025), None
 
         return jax.lax.scan(substep, state, None, length=4)[0]
 
-    step = jax.jit(jax.vmap(control_step))
+    # parameters and conditions are arguments (traced), as in the env: no constant folding
+    step = jax.jit(jax.vmap(control_step, in_axes=(None, None, 0, 0)))
     box = [jnp.tile(jnp.concatenate(hemp_env.straight_motion_state(1.54)), (num_envs, 1))]
     alpha = jnp.full((num_envs,), 0.01)
-    box[0] = step(box[0], alpha).block_until_ready()
+    box[0] = step(p, conditions, box[0], alpha).block_until_ready()
 
     def run() -> None:
         state = box[0]
         for _ in range(calls):
-            state = step(state, alpha)
+            state = step(p, conditions, state, alpha)
         box[0] = state.block_until_ready()
 
     return run, num_envs * calls
@@ -189,12 +192,14 @@ def main() -> None:
         "pendulum": gym_runner("Pendulum-v1", 10000),
         "cartpole": gym_runner("CartPole-v1", 10000),
         "single": gym_runner("hemp_env:HempHarvester-v0", 500),
+        "single_rkc2": gym_runner("hemp_env:HempHarvester-v0", 500, integrator="rkc2"),
     }
     compile_s = {}
     for n in sizes:
         calls = max(3, min(200, 4000 // n))
         runners[f"core{n}"], compile_s[n] = core_runner(n, calls)
         runners[f"physics{n}"] = physics_runner(n, calls)
+    runners["core1024_rkc2"], compile_s["rkc2"] = core_runner(1024, 4, "rkc2")
     runners["vector"] = front_end_runner("vector", 1024, 4)
     runners["sb3"] = front_end_runner("sb3", 1024, 4)
     rates = timed_rounds(runners, rounds)
@@ -222,6 +227,11 @@ def main() -> None:
         print(f"| batched core, {n} envs | {median(f'core{n}'):,.0f} env-steps/s{extra} "
               f"(compile {compile_s[n]:.1f} s; physics alone {median(f'physics{n}'):,.0f}) | "
               f"{'>= 3 x' if n == 1024 else ''} |")
+    print(f"| batched core, 1024 envs, integrator rkc2 | {median('core1024_rkc2'):,.0f} "
+          f"env-steps/s = {ratio('core1024_rkc2', 'cartpole'):.3f} x CartPole-v1 (compile "
+          f"{compile_s['rkc2']:.1f} s) | |")
+    print(f"| HempHarvester-v0 single, integrator rkc2 | {median('single_rkc2'):,.0f} steps/s = "
+          f"{ratio('single_rkc2', 'pendulum'):.3f} x Pendulum-v1 | |")
     print(f"| make_vec vector env, 1024 envs | {median('vector'):,.0f} env-steps/s | |")
     print(f"| SB3 VecEnv adapter, 1024 envs | {median('sb3'):,.0f} env-steps/s | |")
 

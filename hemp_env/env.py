@@ -5,10 +5,11 @@
 
 Both are jitted and can be `jax.vmap`-ed over keys, states, actions and stacked `EnvParams`.
 `autoreset_step` is the batched form with same-step autoreset inside jit. One control step
-(`ctrl_dt`) is a pipeline: steering actuator -> field conditions -> `n_substeps` RK4 steps of the
-physics core (`sim_dt`) -> non-finite guard -> disturbance updates -> termination -> reward ->
-observation. Semantics (action, observation, reward, termination, scenarios) are documented in
-`hemp_env.gym_env.HempHarvesterEnv` and docs/environment.md.
+(`ctrl_dt`) is a pipeline: steering actuator -> field conditions -> `n_substeps` integration
+steps of the physics core (`sim_dt`; RK4 by default, or RKC2) -> non-finite guard ->
+disturbance updates -> termination -> reward -> observation. Semantics (action, observation,
+reward, termination, scenarios) are documented in `hemp_env.gym_env.HempHarvesterEnv` and
+docs/environment.md.
 
 Key protocol (shared by every front end, so single and batched envs agree for a seed): each env
 owns a key stream `k`; every step and every reset advances it with
@@ -41,6 +42,7 @@ from hemp_env.disturbances import (
 from hemp_env.dynamics import state_derivative
 from hemp_env.env_params import EnvParams
 from hemp_env.forces import FieldConditions, traction_power
+from hemp_env.integrators import rkc2_step
 from hemp_env.kinematics import header_point, joint_angles
 from hemp_env.noise import uniform_normal
 from hemp_env.observation import N_SENSOR_NOISE, header_error, observe
@@ -121,39 +123,52 @@ def split_keys(key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     return keys[0], keys[1], keys[2]
 
 
-def rk4_substeps(f: Callable[[jax.Array, jax.Array], jax.Array], state: jax.Array,
-                 control: jax.Array, dt: float, n_substeps: int,
-                 control_update: Callable[[jax.Array], jax.Array],
-                 after: Callable[[jax.Array], jax.Array]
-                 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """`n_substeps` classical RK4 steps of size dt (s) of `state' = f(state, control)`.
+def rk4_looped(f: Callable[[jax.Array], jax.Array], state: jax.Array, dt: float | jax.Array
+               ) -> jax.Array:
+    """One classical RK4 step of size dt (s), the four stages looped in `lax.scan`.
 
-    Before each substep the control is updated (`control_update`) and then held over it;
-    `after(state)` is evaluated after each substep and summed (e.g. power * dt). The stages are
-    looped in `lax.scan`: the same arithmetic as `integrators.rk4_step`, but `f` is traced once
-    instead of four times, which cuts XLA compile time by about a third at equal run time.
-    Returns the final state, the final control and the sum.
+    The same arithmetic as `integrators.rk4_step`, but `f` is traced once instead of four
+    times, which cuts XLA compile time by about a third at equal run time.
     """
     dtype = state.dtype
     stage_shift = jnp.asarray([0.0, 0.5, 0.5, 1.0], dtype) * dt
     stage_weight = jnp.asarray([1.0, 2.0, 2.0, 1.0], dtype) * (dt / 6.0)
 
+    def stage(carry, coefficients):
+        increment, slope = carry
+        shift, weight = coefficients
+        slope = f(state + shift * slope)
+        return (increment + weight * slope, slope), None
+
+    zero = jnp.zeros_like(state)
+    (increment, _), _ = jax.lax.scan(stage, (zero, zero), (stage_shift, stage_weight))
+    return state + increment
+
+
+STEPPERS: dict[str, Callable[..., jax.Array]] = {"rk4": rk4_looped, "rkc2": rkc2_step}
+"""One integration step `(f, state, dt) -> state` by `EnvParams.integrator` name."""
+
+
+def integrate_substeps(integrator: str, f: Callable[[jax.Array, jax.Array], jax.Array],
+                       state: jax.Array, control: jax.Array, dt: float, n_substeps: int,
+                       control_update: Callable[[jax.Array], jax.Array],
+                       after: Callable[[jax.Array], jax.Array]
+                       ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """`n_substeps` steps of size dt (s) of `state' = f(state, control)` in `lax.scan`.
+
+    Before each substep the control is updated (`control_update`) and then held over it;
+    `after(state)` is evaluated after each substep and summed (e.g. power * dt). Returns the
+    final state, the final control and the sum.
+    """
+    stepper = STEPPERS[integrator]
+
     def substep(carry, _):
         start, u, total = carry
         u = control_update(u)
-
-        def stage(stage_carry, coefficients):
-            increment, slope = stage_carry
-            shift, weight = coefficients
-            slope = f(start + shift * slope, u)
-            return (increment + weight * slope, slope), None
-
-        zero = jnp.zeros_like(start)
-        (increment, _), _ = jax.lax.scan(stage, (zero, zero), (stage_shift, stage_weight))
-        new = start + increment
+        new = stepper(lambda x: f(x, u), start, dt)
         return (new, u, total + after(new)), None
 
-    carry = (state, control, jnp.zeros((), dtype))
+    carry = (state, control, jnp.zeros((), state.dtype))
     (final, control, total), _ = jax.lax.scan(substep, carry, None, length=n_substeps)
     return final, control, total
 
@@ -195,8 +210,8 @@ def _step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
     target = command * base.max_steering_angle
     dt = params.sim_dt
 
-    # stage 2: actuator (updated every sim_dt, held over each substep) + RK4 substeps of the
-    # physics core, with the work of the driven axle
+    # stage 2: actuator (updated every sim_dt, held over each substep) + integration substeps
+    # of the physics core, with the work of the driven axle
     def actuator(alpha):
         return steering_update(alpha, target, dt, params.steering_rate_limit,
                                params.steering_time_constant)
@@ -204,8 +219,8 @@ def _step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
     def work(x):
         return dt * drive_power(p, x, conditions)
 
-    physics, alpha, work_done = rk4_substeps(
-        lambda x, a: state_derivative(p, x, a, conditions), state.physics,
+    physics, alpha, work_done = integrate_substeps(
+        params.integrator, lambda x, a: state_derivative(p, x, a, conditions), state.physics,
         state.steering_angle, dt, params.n_substeps, actuator, work)
     energy = state.traction_energy + work_done
 

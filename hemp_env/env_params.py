@@ -26,8 +26,12 @@ SIM_DT = 0.025
 """Default RK4 step (s): 4 substeps per control step (see benchmarks/convergence.py)."""
 EPISODE_DURATION = 60.0
 """Default episode length (s of travel)."""
-MAX_SIM_DT = 0.05
-"""Largest accepted RK4 step (s): |lambda dt| < 2.78 with lambda about -52/s at working speed."""
+MAX_SIM_DT = {"rk4": 0.05, "rkc2": 0.1}
+"""Largest accepted step (s) per integrator. The stiffest eigenvalue is about -52/s at working
+speed: RK4 needs |lambda dt| < 2.78, the 4-stage RKC2 |lambda dt| < 9.85 (benchmarks/
+convergence.py: RKC2 at 0.1 s stays within 2 mm of DOP853 over 30 s of working motion)."""
+INTEGRATORS = tuple(MAX_SIM_DT)
+"""Valid `EnvParams.integrator` names."""
 WORKING_SPEED = 1.54
 """Forward speed (m/s) at which the aggregate settles with the default drive."""
 
@@ -40,7 +44,7 @@ _ENV_DEFAULTS: dict[str, float] = {
 }
 
 
-@pytree_dataclass(meta=("ctrl_dt", "sim_dt", "include_x1"))
+@pytree_dataclass(meta=("ctrl_dt", "sim_dt", "include_x1", "integrator"))
 class EnvParams:
     """Parameters of the environment.
 
@@ -49,8 +53,10 @@ class EnvParams:
     (int); steering_rate_limit (rad/s) and steering_time_constant (s): steering actuator;
     corridor_half_width (m): largest |y1| and |header error| before termination;
     jackknife_angle (rad): largest |joint angle| before termination; initial_speed (m/s): forward
-    speed at reset; ctrl_dt (s): control period; sim_dt (s): RK4 step, ctrl_dt / sim_dt an
-    integer; include_x1: append the along-row position x1 to the observation.
+    speed at reset; ctrl_dt (s): control period; sim_dt (s): integration step, ctrl_dt / sim_dt
+    an integer; include_x1: append the along-row position x1 to the observation; integrator:
+    "rk4" (default, 4 stages per sim_dt) or "rkc2" (4-stage Runge-Kutta-Chebyshev, stable at
+    sim_dt = ctrl_dt = 0.1 s: a quarter of the derivative evaluations).
     """
 
     aggregate: AggregateParams
@@ -65,9 +71,10 @@ class EnvParams:
     ctrl_dt: float = CTRL_DT
     sim_dt: float = SIM_DT
     include_x1: bool = False
+    integrator: str = "rk4"
 
     def __post_init__(self) -> None:
-        _check_timing(self.ctrl_dt, self.sim_dt)
+        _check_timing(self.ctrl_dt, self.sim_dt, self.integrator)
         if not isinstance(self.include_x1, bool):
             raise ValueError(f"include_x1 must be a bool, got {self.include_x1!r}")
         if is_concrete_tree(self):
@@ -106,13 +113,16 @@ class EnvParams:
         return replace_checked(self, changes, _convert_env_field)
 
 
-def _check_timing(ctrl_dt: float, sim_dt: float) -> None:
+def _check_timing(ctrl_dt: float, sim_dt: float, integrator: str) -> None:
+    if integrator not in MAX_SIM_DT:
+        raise ValueError(f"unknown integrator {integrator!r}; valid integrators: "
+                         f"{list(INTEGRATORS)}")
     for name, value in (("ctrl_dt", ctrl_dt), ("sim_dt", sim_dt)):
         if not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a positive Python number of seconds, got {value!r}")
-    if sim_dt > MAX_SIM_DT:
-        raise ValueError(f"sim_dt = {sim_dt} s is above {MAX_SIM_DT} s, where RK4 is unstable "
-                         "for this model")
+    if sim_dt > MAX_SIM_DT[integrator] + 1e-12:
+        raise ValueError(f"sim_dt = {sim_dt} s is above {MAX_SIM_DT[integrator]} s, where "
+                         f"{integrator} is unstable for this model")
     ratio = ctrl_dt / sim_dt
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         raise ValueError(f"ctrl_dt / sim_dt must be a positive integer, got {ctrl_dt} / {sim_dt}")
@@ -127,9 +137,7 @@ def _convert_env_field(name: str, value: Any) -> Any:
         return value
     if name == "max_steps":
         return _steps_array(value)
-    if name in ("ctrl_dt", "sim_dt"):
-        return value
-    if name == "include_x1":
+    if name in ("ctrl_dt", "sim_dt", "include_x1", "integrator"):
         return value
     return float_array(name, value)
 
@@ -153,7 +161,8 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
                     reward: Mapping[str, Any] | RewardParams | None = None,
                     aggregate: Mapping[str, Any] | AggregateParams | None = None,
                     episode_duration: float | None = None, max_steps: int | None = None,
-                    ctrl_dt: float = CTRL_DT, sim_dt: float = SIM_DT, include_x1: bool = False,
+                    ctrl_dt: float = CTRL_DT, sim_dt: float | None = None,
+                    include_x1: bool = False, integrator: str = "rk4",
                     **env_fields: Any) -> EnvParams:
     """Build validated `EnvParams`.
 
@@ -164,8 +173,10 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         reward: `RewardParams` or overrides of its fields.
         aggregate: `AggregateParams` or overrides of its fields (default parameter set).
         episode_duration: episode length (s), default 60; or give `max_steps` directly.
-        ctrl_dt, sim_dt: control period and RK4 step (s).
+        ctrl_dt, sim_dt: control period and integration step (s); sim_dt defaults to 0.025 s
+            for rk4 and to ctrl_dt for rkc2.
         include_x1: append x1 to the observation.
+        integrator: "rk4" or "rkc2" (see `EnvParams`).
         env_fields: steering_rate_limit, steering_time_constant, corridor_half_width,
             jackknife_angle, initial_speed (SI units, defaults in `_ENV_DEFAULTS`).
     Raises:
@@ -176,9 +187,11 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
     unknown = sorted(set(env_fields) - set(_ENV_DEFAULTS))
     if unknown:
         valid = [*_ENV_DEFAULTS, "episode_duration", "max_steps", "ctrl_dt", "sim_dt",
-                 "include_x1", "terms", "disturbance", "reward", "aggregate"]
+                 "include_x1", "integrator", "terms", "disturbance", "reward", "aggregate"]
         raise ValueError(f"unknown environment parameter(s) {unknown}; valid names: {valid}")
-    _check_timing(ctrl_dt, sim_dt)
+    if sim_dt is None:
+        sim_dt = ctrl_dt if integrator == "rkc2" else SIM_DT
+    _check_timing(ctrl_dt, sim_dt, integrator)
     dist = DisturbanceParams.preset(scenario)
     if terms:
         dist = dist.with_terms(terms, scenario)
@@ -208,17 +221,18 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
     return EnvParams(aggregate=aggregate_params, disturbance=dist, reward=reward_params,
                      max_steps=_steps_array(max_steps),
                      **{k: float_array(k, v) for k, v in values.items()},
-                     ctrl_dt=float(ctrl_dt), sim_dt=float(sim_dt), include_x1=bool(include_x1))
+                     ctrl_dt=float(ctrl_dt), sim_dt=float(sim_dt), include_x1=bool(include_x1),
+                     integrator=integrator)
 
 
 def stack_env_params(params: list[EnvParams]) -> EnvParams:
     """Stack several `EnvParams` (same static fields) along a new leading axis for `jax.vmap`."""
     if not params:
         raise ValueError("stack_env_params needs at least one EnvParams")
-    statics = {(p.ctrl_dt, p.sim_dt, p.include_x1) for p in params}
+    statics = {(p.ctrl_dt, p.sim_dt, p.include_x1, p.integrator) for p in params}
     if len(statics) > 1:
-        raise ValueError(f"EnvParams to stack must share ctrl_dt, sim_dt and include_x1, got "
-                         f"{sorted(statics)}")
+        raise ValueError("EnvParams to stack must share ctrl_dt, sim_dt, include_x1 and "
+                         f"integrator, got {sorted(statics)}")
     return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *params)
 
 

@@ -207,6 +207,28 @@ def test_batched_autoreset_matches_single_core(field):
     assert speeds[0] < speeds[1] < speeds[2]
 
 
+def test_rkc2_integrator_tracks_rk4(nominal):
+    """One RKC2 step per control period follows the default RK4 substeps within millimetres
+    (the steering actuator is then sampled every 0.1 s instead of 0.025 s, hence mrad)."""
+    fast = make_env_params("nominal", integrator="rkc2")
+    assert fast.sim_dt == fast.ctrl_dt == 0.1 and fast.n_substeps == 1
+    _, state_rk4 = env.reset(jax.random.key(0), nominal)
+    state_rkc2 = state_rk4
+    for k in range(30):
+        command = jnp.asarray(0.3 * math.sin(0.2 * k))
+        state_rk4 = env.step(jax.random.key(k), state_rk4, command, nominal)[1]
+        state_rkc2 = env.step(jax.random.key(k), state_rkc2, command, fast)[1]
+    q_rk4, q_rkc2 = np.asarray(state_rk4.physics[:6]), np.asarray(state_rkc2.physics[:6])
+    assert np.max(np.abs(q_rk4[:2] - q_rkc2[:2])) < 5e-3
+    assert np.max(np.abs(q_rk4[2:] - q_rkc2[2:])) < 5e-3
+    assert float(state_rkc2.traction_energy) == pytest.approx(float(state_rk4.traction_energy),
+                                                              rel=2e-2)
+    with pytest.raises(ValueError, match="valid integrators"):
+        make_env_params("nominal", integrator="euler")
+    with pytest.raises(ValueError, match="unstable"):
+        make_env_params("nominal", integrator="rkc2", ctrl_dt=0.2)
+
+
 # ---------------------------------------------------------------------- scenarios and terms
 def _sample(params: EnvParams, key: int = 5):
     return env.reset(jax.random.key(key), params)[1].field

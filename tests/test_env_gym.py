@@ -114,10 +114,10 @@ def test_episode_semantics_drift_and_feedback():
 
     environment = gym.make(ENV_ID, scenario="nominal")
     environment.reset(seed=0)
-    for steps in range(1, 601):
+    steps, terminated, truncated = 0, False, False
+    while not (terminated or truncated):
         _, _, terminated, truncated, info = environment.step(np.zeros(1, np.float32))
-        if terminated or truncated:
-            break
+        steps += 1
     assert terminated and info["termination"] == "corridor" and steps < 600
     obs, _ = environment.reset(seed=0)
     rewards, errors = [], []
@@ -194,12 +194,13 @@ def test_single_and_vector_envs_agree():
     for a in actions:
         vec_obs.append(venv.step(a[:, None])[0])
     venv.close()
-    single = gym.make(ENV_ID, max_steps=SHORT)
+    single = gym.make(ENV_ID, max_episode_steps=SHORT)  # the core follows the TimeLimit
     for i in range(N_ENVS):
         obs, _ = single.reset(seed=10 + i)
         np.testing.assert_allclose(obs, vec_obs[0][i], atol=1e-5)
         for t, a in enumerate(actions):
             obs, _, terminated, truncated, _ = single.step(a[i:i + 1])
+            assert truncated == (t == SHORT - 1)
             if terminated or truncated:
                 obs, _ = single.reset()  # the next episode, as the vector env autoresets
             np.testing.assert_allclose(obs, vec_obs[t + 1][i], atol=1e-5)
