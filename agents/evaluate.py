@@ -1,0 +1,358 @@
+"""Evaluate trained models and baselines on the same held-out episodes of a scenario.
+
+    python -m agents.evaluate                                  # shipped PPO vs all baselines
+    python -m agents.evaluate runs/ppo_seed0 lqr fixed:0 --episodes 50 --scenario field
+    python -m agents.evaluate --help
+
+Python: `evaluate({"ppo": TrainedPolicy.load(run), "lqr": LQRPolicy(params)}, params, seeds)`
+or `evaluate_specs(["runs/ppo_seed0", "lqr"], ...)`.
+
+Every policy plays the episodes of the same seeds (`HELD_OUT_SEED` + 0..N-1 by default, never
+used in training), so all meet the same disturbance realisations. Outputs in the output folder:
+`report.md` (Markdown table and notes), `metrics.json` (metrics, per-episode values, seeds,
+settings), `metrics.csv` (one row per policy, columns `policy` + `agents.metrics.METRIC_COLUMNS`),
+`lateral_error.png` (header and tractor lateral error against distance, every episode of every
+policy), `trajectories.png` (paths of the four bodies' mass centres and the header in the first
+episode), and `episode_<policy>.gif` for the policies chosen by `animate` (by default the first
+trained model and the calibrated fixed angle).
+
+Policy specs (`POLICY_SPECS`): a run folder or model .zip (a trained model; `name=PATH` names
+it), `fixed:DEG` (constant angle in degrees, e.g. `fixed:0`), `calibrated`, `lqr`, `lqi`,
+`stanley`, `stanley_header`, `pure_pursuit`, `pure_pursuit_header`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.metrics import METRIC_COLUMNS, episode_metrics, policy_metrics
+from agents.rollout import EpisodeBatch, Policy, check_seeds, run_episodes
+
+HELD_OUT_SEED = 1_000_000
+"""First seed of the final evaluation episodes (training and its periodic evaluation use
+seeds far below, see `agents.train`)."""
+PRETRAINED = Path(__file__).resolve().parent / "pretrained" / "ppo_field"
+"""The shipped PPO run folder."""
+BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "stanley", "stanley_header",
+                  "pure_pursuit", "pure_pursuit_header")
+"""The baselines of the default comparison."""
+POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "stanley", "stanley_header",
+                "pure_pursuit", "pure_pursuit_header", "RUN_DIR or MODEL.zip", "NAME=PATH")
+LQI_WEIGHT = 1.0
+"""Weight of the header-error integral of the `lqi` baseline (see `agents.lqr.LQRWeights`)."""
+
+
+def make_baseline(spec: str, params: Any) -> Policy:
+    """A baseline policy from its spec (see `POLICY_SPECS`); `ValueError` for unknown specs."""
+    from agents import baselines
+    from agents.lqr import LQRPolicy
+
+    if spec.startswith("fixed:"):
+        try:
+            degrees = float(spec.split(":", 1)[1])
+        except ValueError as err:
+            raise ValueError(f"fixed steering angle spec {spec!r} must be fixed:DEGREES, e.g. "
+                             f"fixed:0 or fixed:-0.7") from err
+        return baselines.FixedAlpha(math.radians(degrees),
+                                    float(np.asarray(params.aggregate.max_steering_angle)))
+    factories: dict[str, Callable[[], Policy]] = {
+        "calibrated": lambda: baselines.FixedAlpha.calibrated(params),
+        "lqr": lambda: LQRPolicy(params),
+        "lqi": lambda: LQRPolicy(params, integral_weight=LQI_WEIGHT),
+        "stanley": lambda: baselines.Stanley(params, "tractor"),
+        "stanley_header": lambda: baselines.Stanley(params, "header"),
+        "pure_pursuit": lambda: baselines.PurePursuit(params, "tractor"),
+        "pure_pursuit_header": lambda: baselines.PurePursuit(params, "header"),
+    }
+    if spec not in factories:
+        raise ValueError(f"unknown policy {spec!r}: give a run folder or model .zip, or one of "
+                         f"{list(POLICY_SPECS[:-2])}")
+    return factories[spec]()
+
+
+def baseline_label(spec: str) -> str:
+    """Table name of a baseline spec (`fixed:0` -> `fixed 0.000 deg`)."""
+    if spec.startswith("fixed:"):
+        return f"fixed {float(spec.split(':', 1)[1]):.3f} deg"
+    return spec
+
+
+def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
+    """Policies by table name from specs; trained models are checked against `params`."""
+    from agents.runs import TrainedPolicy
+
+    policies: dict[str, Policy] = {}
+    for spec in specs:
+        name, _, target = spec.rpartition("=")
+        if not name:
+            target = spec
+        looks_like_path = ("/" in target or target.endswith(".zip") or Path(target).exists())
+        if looks_like_path:
+            path = Path(target)
+            if not path.exists():
+                raise FileNotFoundError(f"policy {spec!r}: {str(path)!r} does not exist")
+            label = name or (path.name if path.is_dir() else f"{path.parent.name}/{path.stem}")
+            policies[label] = TrainedPolicy.load(path, params)
+        else:
+            policy = make_baseline(target, params)
+            if isinstance(policy, _fixed_type()) and target == "calibrated":
+                label = name or f"calibrated {math.degrees(policy.alpha):.3f} deg"
+            else:
+                label = name or baseline_label(target)
+            policies[label] = policy
+    if len(policies) != len(specs):
+        raise ValueError(f"policy names must be unique, got {list(specs)}")
+    return policies
+
+
+def _fixed_type() -> type:
+    from agents.baselines import FixedAlpha
+
+    return FixedAlpha
+
+
+def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
+             out_dir: str | Path | None = None, animate: Sequence[str] | None = None,
+             progress: bool = True, notes: Sequence[str] = ()) -> dict[str, Any]:
+    """Run every policy on the episodes of `seeds` and (with `out_dir`) write all outputs.
+
+    Args: policies (name -> policy with SB3's `predict`), params (`EnvParams` of the scenario),
+    seeds (episode seeds, shared by all policies), out_dir (folder for the outputs; None: only
+    return the results), animate (policy names to render as GIF; default the first trained
+    model and the calibrated fixed angle, if present), progress (tqdm bar), notes (lines added
+    to the report).
+    Returns: {"metrics": {name: metrics}, "episodes": {name: per-episode values}, "batches":
+    {name: EpisodeBatch}, "table": Markdown table, "seeds": [...], "wall_time_s": ...}.
+    """
+    if not policies:
+        raise ValueError("evaluate needs at least one policy")
+    seeds = check_seeds(seeds)
+    start = time.perf_counter()
+    batches: dict[str, EpisodeBatch] = {}
+    horizon = int(np.asarray(params.max_steps))
+    bar = _progress_bar(progress, len(policies) * horizon)
+    try:
+        for name, policy in policies.items():
+            if bar is not None:
+                bar.set_description(f"evaluating {name}")
+            batch = run_episodes(policy, params, seeds,
+                                 progress=None if bar is None else bar.update)
+            if bar is not None:
+                bar.update(horizon - int(batch.length.max()))
+            batches[name] = batch
+    finally:
+        if bar is not None:
+            bar.close()
+    metrics = {name: policy_metrics(b) for name, b in batches.items()}
+    results: dict[str, Any] = {
+        "metrics": metrics,
+        "episodes": {name: episode_metrics(b) for name, b in batches.items()},
+        "batches": batches,
+        "table": markdown_table(metrics),
+        "seeds": seeds.tolist(),
+        "wall_time_s": time.perf_counter() - start,
+    }
+    if out_dir is not None:
+        if animate is None:
+            animate = default_animated(policies)
+        unknown = [a for a in animate if a not in policies]
+        if unknown:
+            raise ValueError(f"cannot animate {unknown}: not among the policies "
+                             f"{list(policies)}")
+        write_outputs(Path(out_dir), results, params, animate, notes)
+    return results
+
+
+def default_animated(policies: Mapping[str, Policy]) -> list[str]:
+    """The first trained model and the calibrated fixed angle (those present)."""
+    from agents.baselines import FixedAlpha
+    from agents.runs import TrainedPolicy
+
+    chosen = [n for n, p in policies.items() if isinstance(p, TrainedPolicy)][:1]
+    chosen += [n for n, p in policies.items()
+               if isinstance(p, FixedAlpha) and n.startswith("calibrated")][:1]
+    return chosen
+
+
+def _progress_bar(enabled: bool, total: int) -> Any:
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="step", leave=False, file=sys.stderr)
+
+
+_TABLE_COLUMNS = (
+    ("policy", "policy", "{}"),
+    ("header_rms_m", "header RMS (m)", "{:.4f}"),
+    ("header_p95_m", "header p95 (m)", "{:.4f}"),
+    ("header_max_m", "header max (m)", "{:.3f}"),
+    ("tractor_rms_m", "tractor RMS (m)", "{:.4f}"),
+    ("tractor_p95_m", "tractor p95 (m)", "{:.4f}"),
+    ("tractor_max_m", "tractor max (m)", "{:.3f}"),
+    ("heading_rms_deg", "heading RMS (deg)", "{:.3f}"),
+    ("joint_rms_deg", "joint RMS (deg)", "{:.3f}"),
+    ("yaw_rate_rms_deg_s", "yaw rate RMS (deg/s)", "{:.3f}"),
+    ("steering_rate_rms_deg_s", "steering rate RMS (deg/s)", "{:.2f}"),
+    ("terminated", "terminated", "{}"),
+    ("mean_return", "mean return", "{:.1f}"),
+    ("energy_kj_per_m", "energy (kJ/m)", "{:.3f}"),
+)
+
+
+def markdown_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
+    """The metrics as a Markdown table (terminations with their causes)."""
+    header = "| " + " | ".join(title for _, title, _ in _TABLE_COLUMNS) + " |"
+    rule = "|" + "|".join("---" for _ in _TABLE_COLUMNS) + "|"
+    rows = [header, rule]
+    for name, m in metrics.items():
+        cells = []
+        for key, _, fmt in _TABLE_COLUMNS:
+            if key == "policy":
+                cells.append(name)
+            elif key == "terminated":
+                causes = m["termination_causes"]
+                cells.append(f"{m['terminated']}" + (f" ({causes})" if causes else ""))
+            else:
+                cells.append(fmt.format(m[key]))
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def comparison_notes(metrics: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """Ratios of every policy's header RMS and energy to the calibrated fixed angle's."""
+    reference = next((n for n in metrics if n.startswith("calibrated")), None)
+    if reference is None:
+        return []
+    ref = metrics[reference]
+    lines = [f"Relative to `{reference}` (header RMS {ref['header_rms_m']:.4f} m, energy "
+             f"{ref['energy_kj_per_m']:.3f} kJ/m):", ""]
+    for name, m in metrics.items():
+        if name == reference:
+            continue
+        ratio = m["header_rms_m"] / ref["header_rms_m"]
+        energy = 100.0 * (m["energy_kj_per_m"] / ref["energy_kj_per_m"] - 1.0)
+        lines.append(f"- `{name}`: header RMS x{ratio:.3f}, traction energy per metre "
+                     f"{energy:+.2f} %")
+    return lines
+
+
+def write_outputs(out_dir: Path, results: Mapping[str, Any], params: Any,
+                  animate: Sequence[str], notes: Sequence[str] = ()) -> dict[str, Path]:
+    """Write report.md, metrics.json, metrics.csv, the plots and the GIFs; returns the paths."""
+    from agents import plots
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    metrics = results["metrics"]
+    batches = results["batches"]
+    paths = {"report": out_dir / "report.md", "json": out_dir / "metrics.json",
+             "csv": out_dir / "metrics.csv", "lateral_error": out_dir / "lateral_error.png",
+             "trajectories": out_dir / "trajectories.png"}
+    first = next(iter(batches.values()))
+    scenario_terms = [t for t, on in params.disturbance.active_terms().items() if on]
+    lines = [
+        "# Evaluation", "",
+        f"{first.n_episodes} episodes of {float(params.max_steps) * params.ctrl_dt:.0f} s, "
+        f"seeds {results['seeds'][0]}..{results['seeds'][-1]} (the same for every policy); "
+        f"disturbance terms on: {', '.join(scenario_terms) or 'none (nominal)'}.", "",
+        results["table"], "",
+        *comparison_notes(metrics), "",
+        "Columns: see `agents.metrics` (header = header lateral error from the crop strip "
+        "centre; tractor = y1 of the tractor mass centre; statistics pooled over all control "
+        "steps of all episodes).", "",
+        *notes,
+    ]
+    paths["report"].write_text("\n".join(lines).rstrip() + "\n")
+    with paths["json"].open("w") as handle:
+        json.dump({"seeds": results["seeds"], "n_episodes": first.n_episodes,
+                   "episode_steps": int(np.asarray(params.max_steps)),
+                   "ctrl_dt": params.ctrl_dt, "active_disturbances": scenario_terms,
+                   "columns": list(METRIC_COLUMNS), "metrics": metrics,
+                   "episodes": results["episodes"]}, handle, indent=2)
+        handle.write("\n")
+    with paths["csv"].open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["policy", *METRIC_COLUMNS])
+        for name, m in metrics.items():
+            writer.writerow([name, *(m[c] for c in METRIC_COLUMNS)])
+    plots.lateral_error(batches, paths["lateral_error"])
+    plots.trajectories(batches, paths["trajectories"])
+    for name in animate:
+        path = out_dir / f"episode_{_file_name(name)}.gif"
+        plots.episode_gif(batches[name], 0, path, title=name)
+        paths[f"gif:{name}"] = path
+    return paths
+
+
+def _file_name(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name).strip("_")
+
+
+def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int = 50,
+                   seed: int = HELD_OUT_SEED, out_dir: str | Path | None = None,
+                   animate: Sequence[str] | None = None, progress: bool = True
+                   ) -> dict[str, Any]:
+    """`evaluate` for policy specs on `episodes` episodes of a named scenario."""
+    from hemp_env.env_params import make_env_params
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    params = make_env_params(scenario)
+    policies = resolve_policies(specs, params)
+    return evaluate(policies, params, range(seed, seed + episodes), out_dir, animate,
+                    progress)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.evaluate",
+        description="Compare trained models and baselines on the same held-out episodes.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("policies", nargs="*",
+                        help="policy specs: a run folder or model .zip (NAME=PATH to name it), "
+                             "fixed:DEG, calibrated, lqr, lqi, stanley, stanley_header, "
+                             "pure_pursuit, pure_pursuit_header. Default: the shipped PPO "
+                             f"policy and {', '.join(BASELINE_SPECS)}")
+    parser.add_argument("--scenario", default="field",
+                        help="env scenario: nominal, field or hard")
+    parser.add_argument("--episodes", type=int, default=50, help="held-out episodes per policy")
+    parser.add_argument("--seed", type=int, default=HELD_OUT_SEED,
+                        help="seed of the first episode (episode i uses seed + i)")
+    parser.add_argument("--out", default="runs/evaluation", help="output folder")
+    parser.add_argument("--animate", nargs="*", default=None,
+                        help="policy names to render as GIF (default: the first trained model "
+                             "and the calibrated fixed angle)")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from agents.train import limit_threads
+
+    limit_threads()
+    specs = list(args.policies) or [f"ppo={PRETRAINED}", *BASELINE_SPECS]
+    try:
+        results = evaluate_specs(specs, args.scenario, args.episodes, args.seed, args.out,
+                                 args.animate, not args.no_progress)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(results["table"])
+    print(f"\nwrote {args.out}/ (report.md, metrics.json, metrics.csv, plots, GIFs) in "
+          f"{results['wall_time_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

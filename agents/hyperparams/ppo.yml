@@ -1,0 +1,21 @@
+# PPO hyperparameters per env id (rl-zoo style). Override any entry from the command line:
+#   python train.py --hyperparams learning_rate=1e-4 policy_kwargs.net_arch=[128,128]
+HempHarvester-v0:
+  n_timesteps: !!float 3e6
+  n_envs: 32
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: true}
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch: {pi: [64, 64], vf: [64, 64]}
+    activation_fn: tanh
+    log_std_init: -1.0

@@ -1,0 +1,17 @@
+# SAC hyperparameters per env id (rl-zoo style); see ppo.yml for overrides.
+HempHarvester-v0:
+  n_timesteps: !!float 3e5
+  n_envs: 8
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: false}
+  learning_rate: !!float 3e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 10000
+  gamma: 0.99
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+  policy_kwargs:
+    net_arch: [128, 128]

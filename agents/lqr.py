@@ -1,0 +1,350 @@
+"""Steady straight motion (trim) and an LQR steering controller from the linearised aggregate.
+
+Trim. In steady straight motion along +x every body keeps a constant crab angle beta_i and the
+wheels a constant steering angle alpha that balance the yawing moment of the offset header draft.
+With `q = (0, y1, beta1..beta4)`, `qd = (V, 0, 0, 0, 0, 0)` the six equations of motion give
+`qdd = 0` for the six unknowns `(beta1..beta4, alpha, V)` (the drive setting of the parameters
+fixes the speed V); `straight_trim` solves them by Newton's method with the autodiff Jacobian.
+
+Linear model. States (`LQR_STATE_NAMES`): x = (y1, beta1..beta4, x1_rate, y1_rate, beta1_rate..
+beta4_rate, alpha), the aggregate's 12 states less the along-row position x1 (the equations do
+not depend on it) plus the steering actuator, a first-order lag `alpha' = (u alpha_max -
+alpha) / tau` of the command u. `jax.jacobian` of the equations of motion at the trim gives the
+continuous `A_c, B_c`; a zero-order hold over `ctrl_dt` (the env holds each command for one
+control step) gives the discrete `A, B` (Van Loan's block exponential). The actuator's rate
+limit is left out of the linear model (it binds only for steps above 2.5 deg per control step).
+
+LQR. The cost is the second-order expansion of the env's reward: a reward term
+`w exp(-0.5 (e / s)^2)` is `w - 0.5 w e^2 / s^2 + ...`, so the stage cost weights `e^2` by
+`w / s^2` for the header error, y1, beta1, the joint angles (mean square), the yaw rates (mean
+square) and the command change `u_k - u_(k-1)` (the previous command is a state of the augmented
+model). With `integral_weight > 0` the integral of the header error is a further state (LQI):
+constant disturbances (cross-slope, a denser crop) then leave no steady header offset. The gain
+comes from the discrete algebraic Riccati equation (`scipy.linalg.solve_discrete_are`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.linalg
+
+from hemp_env.dynamics import bias_forces, generalized_forces, mass_matrix
+from hemp_env.env_params import EnvParams
+from hemp_env.forces import FieldConditions
+from hemp_env.observation import OBS_INDEX, header_error
+from hemp_env.params import AggregateParams
+
+LQR_STATE_NAMES = ("y1", "beta1", "beta2", "beta3", "beta4", "x1_rate", "y1_rate",
+                   "beta1_rate", "beta2_rate", "beta3_rate", "beta4_rate", "alpha")
+"""States of the linear model (SI units, radians)."""
+N_LQR = len(LQR_STATE_NAMES)
+TRIM_TOLERANCE = 1e-9  # largest |qdd| accepted at the trim (m/s^2, rad/s^2)
+
+
+def _float64(tree: Any) -> Any:
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x, np.float64)), tree)
+
+
+class StraightTrim(NamedTuple):
+    """Steady straight motion along +x (SI, radians).
+
+    beta (4,): crab angles beta1..beta4; alpha: steering angle; speed: travel speed (m/s);
+    y1: tractor offset that puts the header on its strip centre (header error 0); residual:
+    largest |qdd| left by Newton's method.
+    """
+
+    beta: np.ndarray
+    alpha: float
+    speed: float
+    y1: float
+    residual: float
+
+    def state(self) -> np.ndarray:
+        """Full physics state (12,) = (q, qd) of the trim (x1 = 0)."""
+        q = np.concatenate([[0.0, self.y1], self.beta])
+        qd = np.zeros(6)
+        qd[0] = self.speed
+        return np.concatenate([q, qd])
+
+
+def _trim_residual(x: jax.Array, p: AggregateParams, conditions: FieldConditions) -> jax.Array:
+    """Generalised force imbalance Q - h (6,) of the candidate steady motion x (6,).
+
+    Zero exactly where qdd = M^-1 (Q - h) is (M is positive definite); leaving the mass matrix
+    out keeps the Newton Jacobian cheap to compile.
+    """
+    q = jnp.concatenate([jnp.zeros(2, x.dtype), x[:4]])
+    qd = jnp.zeros(6, x.dtype).at[0].set(x[5])
+    return generalized_forces(p, q, qd, x[4], conditions) - bias_forces(p, q, qd)
+
+
+@jax.jit
+def _trim_newton(p: AggregateParams, conditions: FieldConditions, x0: jax.Array
+                 ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Newton iterations (fixed count) for the trim unknowns; (x, largest |qdd|, header error
+    at y1 = 0)."""
+    def newton(_, x):
+        jac = jax.jacfwd(_trim_residual)(x, p, conditions)
+        return x - jnp.linalg.solve(jac, _trim_residual(x, p, conditions))
+
+    x = jax.lax.fori_loop(0, 30, newton, x0)
+    q = jnp.concatenate([jnp.zeros(2, x.dtype), x[:4]])
+    return (x, jnp.max(jnp.abs(_trim_residual(x, p, conditions))),
+            header_error(p, q, p.header_offset))
+
+
+def straight_trim(p: AggregateParams, conditions: FieldConditions | None = None,
+                  speed_guess: float = 1.5) -> StraightTrim:
+    """Solve the steady straight motion (float64 Newton iterations, autodiff Jacobian).
+
+    Raises `ValueError` if Newton's method does not converge (no straight-motion equilibrium).
+    """
+    with jax.enable_x64(True):
+        cond = FieldConditions.nominal() if conditions is None else conditions
+        x0 = jnp.zeros(6).at[5].set(speed_guess)
+        x, left, offset = _trim_newton(_float64(p), _float64(cond), x0)
+        x_np, left, offset = np.asarray(x), float(left), float(offset)
+    if not np.isfinite(left) or left > TRIM_TOLERANCE:
+        raise ValueError(f"no steady straight motion found (largest acceleration left "
+                         f"{left:.3g}); check the parameters")
+    return StraightTrim(beta=x_np[:4], alpha=float(x_np[4]), speed=float(x_np[5]),
+                        y1=-offset, residual=left)
+
+
+class LinearModel(NamedTuple):
+    """Discrete linear model at `ctrl_dt` about the trim (states `LQR_STATE_NAMES`).
+
+    x_(k+1) - x* = A (x_k - x*) + B (u_k - u*); A_c, B_c the continuous model; x_trim (12,),
+    u_trim the command holding the trim; header_row (12,): header error = header_row @ (x - x*)
+    to first order; dt: control period (s).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    A_c: np.ndarray
+    B_c: np.ndarray
+    x_trim: np.ndarray
+    u_trim: float
+    header_row: np.ndarray
+    trim: StraightTrim
+    dt: float
+
+
+def _split(x: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(physics state (12,) with x1 = 0, alpha) of an LQR state x (12,)."""
+    physics = jnp.concatenate([jnp.zeros(1, x.dtype), x[:11]])
+    return physics, x[11]
+
+
+def _actuated_dynamics(x: jax.Array, u: jax.Array, p: AggregateParams,
+                       conditions: FieldConditions, mass: jax.Array, alpha_max: jax.Array,
+                       tau: jax.Array) -> jax.Array:
+    """dx/dt (12,) of the LQR states for command u (-), with the mass matrix held at `mass`.
+
+    At an equilibrium (Q - h = 0) the Jacobian of `M0^-1 (Q - h)` equals that of
+    `M(q)^-1 (Q - h)` exactly (the term with dM^-1/dx multiplies Q - h = 0), and it avoids
+    differentiating the mass matrix, itself a second derivative of the kinetic energy.
+    """
+    physics, alpha = _split(x)
+    q, qd = physics[:6], physics[6:]
+    imbalance = generalized_forces(p, q, qd, alpha, conditions) - bias_forces(p, q, qd)
+    qdd = jnp.linalg.solve(mass, imbalance)
+    return jnp.concatenate([qd[1:], qdd, ((u * alpha_max - alpha) / tau)[None]])
+
+
+@jax.jit
+def _jacobians(x: jax.Array, u: jax.Array, p: AggregateParams, conditions: FieldConditions,
+               alpha_max: jax.Array, tau: jax.Array
+               ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    mass = mass_matrix(p, _split(x)[0][:6])
+    A_c, B_c = jax.jacfwd(_actuated_dynamics, argnums=(0, 1))(x, u, p, conditions, mass,
+                                                               alpha_max, tau)
+
+    def header(state: jax.Array) -> jax.Array:
+        return header_error(p, _split(state)[0][:6], p.header_offset)
+
+    return A_c, B_c, jax.grad(header)(x)
+
+
+def linearise(params: EnvParams) -> LinearModel:
+    """Linear model of the nominal aggregate with its steering actuator about straight motion
+    at working speed (`jax.jacobian` of the equations of motion, zero-order hold at ctrl_dt)."""
+    p = params.aggregate
+    trim = straight_trim(p)
+    alpha_max = float(np.asarray(p.max_steering_angle))
+    tau = float(np.asarray(params.steering_time_constant))
+    if tau <= 0:
+        raise ValueError("the LQR model needs steering_time_constant > 0 (first-order lag)")
+    x_trim = np.concatenate([trim.state()[1:], [trim.alpha]])
+    u_trim = trim.alpha / alpha_max
+    with jax.enable_x64(True):
+        jacobians = _jacobians(jnp.asarray(x_trim), jnp.asarray(u_trim), _float64(p),
+                               _float64(FieldConditions.nominal()), jnp.asarray(alpha_max),
+                               jnp.asarray(tau))
+        A_c, B_c, header_row = (np.asarray(a, np.float64) for a in jacobians)
+    B_c = B_c.reshape(N_LQR, 1)
+    dt = float(params.ctrl_dt)
+    block = np.zeros((N_LQR + 1, N_LQR + 1))
+    block[:N_LQR, :N_LQR] = A_c
+    block[:N_LQR, N_LQR:] = B_c
+    exponential = scipy.linalg.expm(block * dt)
+    A, B = exponential[:N_LQR, :N_LQR], exponential[:N_LQR, N_LQR:]
+    return LinearModel(A=A, B=B, A_c=A_c, B_c=B_c, x_trim=x_trim, u_trim=u_trim,
+                       header_row=header_row, trim=trim, dt=dt)
+
+
+@dataclasses.dataclass(frozen=True)
+class LQRWeights:
+    """Stage-cost weights (per control step) on squared errors; `from_reward` derives them
+    from the env reward (w / s^2 per term). command: weight on u^2 (small, for a well-posed
+    Riccati equation); integral: weight on the squared header-error integral (m^2 s^2), 0 for
+    plain LQR."""
+
+    header: float
+    lateral: float
+    heading: float
+    joint: float
+    rate: float
+    smooth: float
+    command: float = 1e-3
+    integral: float = 0.0
+
+    @classmethod
+    def from_reward(cls, params: EnvParams, integral: float = 0.0) -> LQRWeights:
+        r = params.reward
+        names = ("header", "lateral", "heading", "joint", "rate", "smooth")
+        total = sum(float(np.asarray(getattr(r, f"{n}_weight"))) for n in names)
+        values = {n: float(np.asarray(getattr(r, f"{n}_weight"))) / total
+                  / float(np.asarray(getattr(r, f"{n}_scale"))) ** 2 for n in names}
+        return cls(**values, integral=integral)
+
+    def validate(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"LQR weight '{f.name}' must be finite and >= 0, got {value}")
+        if self.command + self.smooth <= 0:
+            raise ValueError("LQR weights 'command' and 'smooth' must not both be zero")
+
+
+class LQRDesign(NamedTuple):
+    """The augmented model z = (x - x*, u_prev - u*, [integral]) and its LQR solution.
+
+    u = u* - K z; A_z, B_z the augmented discrete model; P the Riccati solution;
+    closed_loop = A_z - B_z K (its spectral radius is below 1 for a stabilising gain).
+    """
+
+    K: np.ndarray
+    A_z: np.ndarray
+    B_z: np.ndarray
+    P: np.ndarray
+    closed_loop: np.ndarray
+    model: LinearModel
+    weights: LQRWeights
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(np.max(np.abs(np.linalg.eigvals(self.closed_loop))))
+
+
+def design_lqr(model: LinearModel, weights: LQRWeights) -> LQRDesign:
+    """Solve the discrete Riccati equation of the augmented model for `weights`."""
+    weights.validate()
+    n = N_LQR
+    integral = weights.integral > 0
+    size = n + 1 + int(integral)
+    A_z = np.zeros((size, size))
+    B_z = np.zeros((size, 1))
+    A_z[:n, :n] = model.A
+    B_z[:n] = model.B
+    B_z[n] = 1.0  # the command becomes the next step's previous command
+    if integral:
+        A_z[n + 1, :n] = model.dt * model.header_row
+        A_z[n + 1, n + 1] = 1.0
+    index = {name: i for i, name in enumerate(LQR_STATE_NAMES)}
+    Q = np.zeros((size, size))
+    h = np.zeros(size)
+    h[:n] = model.header_row
+    Q += weights.header * np.outer(h, h)
+    Q[index["y1"], index["y1"]] += weights.lateral
+    Q[index["beta1"], index["beta1"]] += weights.heading
+    for k in range(3):
+        row = np.zeros(size)
+        row[index[f"beta{k + 1}"]], row[index[f"beta{k + 2}"]] = 1.0, -1.0
+        Q += weights.joint / 3.0 * np.outer(row, row)
+    for k in range(4):
+        Q[index[f"beta{k + 1}_rate"], index[f"beta{k + 1}_rate"]] += weights.rate / 4.0
+    Q[n, n] += weights.smooth
+    if integral:
+        Q[n + 1, n + 1] += weights.integral
+    R = np.array([[weights.smooth + weights.command]])
+    S = np.zeros((size, 1))
+    S[n, 0] = -weights.smooth  # (u - u_prev)^2 = u^2 - 2 u u_prev + u_prev^2
+    P = scipy.linalg.solve_discrete_are(A_z, B_z, Q, R, s=S)
+    K = np.linalg.solve(R + B_z.T @ P @ B_z, B_z.T @ P @ A_z + S.T)
+    return LQRDesign(K=K, A_z=A_z, B_z=B_z, P=P, closed_loop=A_z - B_z @ K, model=model,
+                     weights=weights)
+
+
+def lqr_state(obs: np.ndarray) -> np.ndarray:
+    """LQR states (N, 12) from observations (N, d): x1_rate from the forward speed and y1_rate."""
+    i = OBS_INDEX
+    beta1 = obs[:, i["beta1"]]
+    y1_rate = obs[:, i["y1_rate"]]
+    x1_rate = (obs[:, i["speed"]] - y1_rate * np.sin(beta1)) / np.cos(beta1)
+    return np.stack([obs[:, i["y1"]], beta1, obs[:, i["beta2"]], obs[:, i["beta3"]],
+                     obs[:, i["beta4"]], x1_rate, y1_rate, obs[:, i["beta1_rate"]],
+                     obs[:, i["beta2_rate"]], obs[:, i["beta3_rate"]],
+                     obs[:, i["beta4_rate"]], obs[:, i["steering_angle"]]], axis=1)
+
+
+class LQRPolicy:
+    """LQR (or LQI) steering from the full observed state; SB3 `predict` interface.
+
+    u = u* - K z with z = (x - x*, u_prev - u*[, integral of the header error]); the integral
+    is the policy's recurrent `state` (reset where `episode_start`), clamped by anti-windup to
+    the range whose contribution fits in the command range.
+
+    Args: params (EnvParams: aggregate, actuator, reward and ctrl_dt), integral_weight (0: plain
+    LQR; > 0: LQI), weights (override the reward-derived `LQRWeights`).
+    """
+
+    def __init__(self, params: EnvParams, integral_weight: float = 0.0,
+                 weights: LQRWeights | None = None) -> None:
+        self.params = params
+        self.weights = weights or LQRWeights.from_reward(params, integral=integral_weight)
+        self.design = design_lqr(linearise(params), self.weights)
+        self.K = self.design.K.reshape(-1)
+        self.integral = self.weights.integral > 0
+        self.dt = float(params.ctrl_dt)
+        if self.integral and abs(self.K[-1]) > 0:
+            self.integral_limit = 1.0 / abs(self.K[-1])
+        else:
+            self.integral_limit = 0.0
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None, deterministic: bool = True
+                ) -> tuple[np.ndarray, Any]:
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))
+        n = obs.shape[0]
+        model = self.design.model
+        x = lqr_state(obs) - model.x_trim
+        u_prev = obs[:, OBS_INDEX["last_command"]] - model.u_trim
+        parts = [x, u_prev[:, None]]
+        new_state = None
+        if self.integral:
+            integral = np.zeros(n) if state is None else np.asarray(state, np.float64).copy()
+            if episode_start is not None:
+                integral[np.asarray(episode_start, bool)] = 0.0
+            parts.append(integral[:, None])
+            error = obs[:, OBS_INDEX["header_error"]]
+            new_state = np.clip(integral + self.dt * error, -self.integral_limit,
+                                self.integral_limit)
+        z = np.concatenate(parts, axis=1)
+        u = model.u_trim - z @ self.K
+        return np.clip(u, -1.0, 1.0).astype(np.float32)[:, None], new_state

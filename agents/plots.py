@@ -1,0 +1,106 @@
+"""Figures and animations of recorded episodes (matplotlib, Agg backend; GIF via Pillow)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from PIL import Image  # noqa: E402
+
+from agents.rollout import EpisodeBatch  # noqa: E402
+
+BODY_NAMES = ("tractor C1", "harvester C2", "hitch C3", "trailer C4")
+
+
+def lateral_error(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
+    """Header (left) and tractor (right) lateral error against distance, one row per policy:
+    every episode thin, the first episode bold."""
+    n = len(batches)
+    fig, axes = plt.subplots(n, 2, figsize=(11, 1.9 * n + 0.8), sharex=True, squeeze=False)
+    limit = max(float(np.nanmax(np.abs(b.header_error[b.valid]))) for b in batches.values())
+    limit = min(max(limit, 0.05), 1.6)
+    for row, (name, batch) in enumerate(batches.items()):
+        for col, (field, label) in enumerate((("header_error", "header error (m)"),
+                                              ("lateral_offset", "tractor y1 (m)"))):
+            ax = axes[row, col]
+            values = getattr(batch, field)
+            for i in range(batch.n_episodes):
+                n_i = int(batch.length[i]) + 1
+                ax.plot(batch.x1[i, :n_i], values[i, :n_i], lw=0.5, alpha=0.35, color="0.4")
+            n_0 = int(batch.length[0]) + 1
+            ax.plot(batch.x1[0, :n_0], values[0, :n_0], lw=1.4, color="C3" if col == 0 else "C0")
+            ax.axhline(0.0, color="k", lw=0.6)
+            ax.set_ylim(-limit, limit)
+            ax.set_ylabel(label, fontsize=8)
+            ax.set_title(name, fontsize=9, loc="left")
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("distance along the row x1 (m)")
+    fig.suptitle("lateral error against distance (grey: every episode; colour: the first)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def trajectories(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
+    """Paths (lateral position against x) of the four mass centres and the header in the first
+    episode of each policy (lateral axis exaggerated)."""
+    n = len(batches)
+    fig, axes = plt.subplots(n, 1, figsize=(11, 1.9 * n + 0.8), sharex=True, squeeze=False)
+    for row, (name, batch) in enumerate(batches.items()):
+        ax = axes[row, 0]
+        n_0 = int(batch.length[0]) + 1
+        for body in range(4):
+            ax.plot(batch.centres[0, :n_0, body, 0], batch.centres[0, :n_0, body, 1],
+                    lw=1.0, label=BODY_NAMES[body])
+        ax.plot(batch.header[0, :n_0, 0], batch.header[0, :n_0, 1], lw=1.0, ls="--",
+                color="k", label="header")
+        strip = -float(np.asarray(batch.params.aggregate.header_offset))
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.axhline(strip, color="olive", lw=0.6, ls=":")
+        ax.set_ylabel("y (m)", fontsize=8)
+        ax.set_title(f"{name} (seed {int(batch.seeds[0])})", fontsize=9, loc="left")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, ncol=5, loc="upper right")
+    axes[-1, 0].set_xlabel("x (m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def episode_frames(batch: EpisodeBatch, episode: int, stride: int = 3, width: int = 480,
+                   height: int = 300, title: str = "") -> list[np.ndarray]:
+    """Top-down frames (H, W, 3) uint8 of one recorded episode, every `stride`-th step."""
+    from hemp_env.render import Renderer, geometry
+
+    p = batch.params.aggregate
+    renderer = Renderer(float(np.asarray(p.header_offset)), float(np.asarray(p.working_width)),
+                        width=width, height=height)
+    n = int(batch.length[episode]) + 1
+    traces = np.stack([batch.centres[episode, :n, 0], batch.header[episode, :n],
+                       batch.trailer_axle[episode, :n]], axis=1)
+    frames = []
+    dt = float(batch.params.ctrl_dt)
+    for t in list(range(0, n, stride)) + ([n - 1] if (n - 1) % stride else []):
+        geo = geometry(p, batch.physics[episode, t], batch.steering_angle[episode, t])
+        text = (f"{title}  t {t * dt:4.1f} s  header {batch.header_error[episode, t]:+.3f} m  "
+                f"alpha {np.degrees(batch.steering_angle[episode, t]):+.2f} deg")
+        frames.append(renderer.draw(geo, traces[:t + 1], text))
+    return frames
+
+
+def episode_gif(batch: EpisodeBatch, episode: int, path: Path, title: str = "",
+                stride: int = 3) -> None:
+    """An animated GIF of one episode (every `stride`-th control step, 10 frames/s)."""
+    frames = episode_frames(batch, episode, stride=stride, title=title)
+    images = [Image.fromarray(f).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
+              for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=100, loop=0,
+                   optimize=True)

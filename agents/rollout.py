@@ -1,0 +1,215 @@
+"""Batched episode rollouts of any policy on HempHarvester-v0, with the true states recorded.
+
+`run_episodes(policy, params, seeds)` runs one episode per seed, all in one jitted, vmapped call
+of the environment core per control step, and returns an `EpisodeBatch` of numpy arrays. Episode
+`i` is exactly the episode a single `gymnasium.make("hemp_env:HempHarvester-v0")` env plays after
+`reset(seed=seeds[i])` under the same actions (same key protocol as `hemp_env.env`), so every
+policy evaluated with the same seeds meets the same disturbance realisations.
+
+A policy is anything with SB3's `predict(observation, state, episode_start, deterministic)`
+signature taking a batch of observations (N, d) and returning actions (N, 1) in [-1, 1] and its
+recurrent state (baselines in `agents.baselines`, `agents.lqr`; trained models in
+`agents.train.TrainedPolicy`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hemp_env import env as core
+from hemp_env.env_params import EnvParams
+from hemp_env.kinematics import (
+    axle_points,
+    forward_speed,
+    header_point,
+    joint_angles,
+    mass_centres,
+)
+from hemp_env.observation import header_error
+from hemp_env.vector import keys_from_seeds
+
+
+class Policy(Protocol):
+    """SB3's prediction interface (what `run_episodes` calls once per control step)."""
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None, deterministic: bool = True
+                ) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclasses.dataclass
+class EpisodeBatch:
+    """Recorded episodes: N episodes of at most T control steps (SI units, radians).
+
+    Per-step arrays have a step axis of length T + 1 (index 0: the reset state, index t: after
+    the t-th action); `valid[i, t]` marks the samples that belong to episode i (t <= its
+    length). seeds (N,); length (N,) steps taken; terminated (N,) bool; cause (N,) termination
+    names (`hemp_env.env.TERMINATION_CAUSES`); reward (N, T+1) (entry 0 is 0); command (N, T+1)
+    action applied before the sample (entry 0 is 0); steering_angle alpha; header_error;
+    lateral_offset y1; heading beta1; joints (N, T+1, 3); yaw_rates (N, T+1, 4); speed (tractor
+    forward speed, m/s); x1; traction_energy (J since reset); centres C1..C4 (N, T+1, 4, 2);
+    header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12).
+    """
+
+    params: EnvParams
+    seeds: np.ndarray
+    length: np.ndarray
+    terminated: np.ndarray
+    cause: np.ndarray
+    valid: np.ndarray
+    reward: np.ndarray
+    command: np.ndarray
+    steering_angle: np.ndarray
+    header_error: np.ndarray
+    lateral_offset: np.ndarray
+    heading: np.ndarray
+    joints: np.ndarray
+    yaw_rates: np.ndarray
+    speed: np.ndarray
+    x1: np.ndarray
+    traction_energy: np.ndarray
+    centres: np.ndarray
+    header: np.ndarray
+    trailer_axle: np.ndarray
+    physics: np.ndarray
+
+    @property
+    def n_episodes(self) -> int:
+        return int(self.seeds.shape[0])
+
+    def episode(self, i: int) -> dict[str, np.ndarray]:
+        """The valid samples of episode i, by field name (per-step fields only)."""
+        n = int(self.length[i]) + 1
+        return {f.name: getattr(self, f.name)[i, :n] for f in dataclasses.fields(self)
+                if isinstance(getattr(self, f.name), np.ndarray)
+                and getattr(self, f.name).ndim >= 2}
+
+
+def _record(params: EnvParams, state: core.EnvState) -> dict[str, jax.Array]:
+    """What is recorded of one env state (true values, no sensor noise)."""
+    p = params.aggregate
+    q, qd = state.physics[:6], state.physics[6:]
+    return {
+        "steering_angle": state.steering_angle,
+        "header_error": header_error(p, q, p.header_offset),
+        "lateral_offset": q[1],
+        "heading": q[2],
+        "joints": joint_angles(q),
+        "yaw_rates": qd[2:6],
+        "speed": forward_speed(qd, q),
+        "x1": q[0],
+        "traction_energy": state.traction_energy,
+        "centres": mass_centres(p, q),
+        "header": header_point(p, q),
+        "trailer_axle": axle_points(p, q)[4],
+        "physics": state.physics,
+    }
+
+
+@jax.jit
+def _reset_batch(key_data: jax.Array, params: EnvParams
+                 ) -> tuple[jax.Array, jax.Array, core.EnvState, dict[str, jax.Array]]:
+    def one(data):
+        key, _, reset_key = core.split_keys(jax.random.wrap_key_data(data))
+        obs, state = core._reset(reset_key, params)
+        return jax.random.key_data(key), obs, state, _record(params, state)
+
+    return jax.vmap(one)(key_data)
+
+
+@jax.jit
+def _step_batch(key_data: jax.Array, state: core.EnvState, action: jax.Array, params: EnvParams
+                ) -> tuple[jax.Array, jax.Array, core.EnvState, jax.Array, jax.Array,
+                           jax.Array, jax.Array, dict[str, jax.Array]]:
+    def one(data, env_state, env_action):
+        key, step_key, _ = core.split_keys(jax.random.wrap_key_data(data))
+        obs, new_state, reward, terminated, truncated, info = core._step(
+            step_key, env_state, env_action, params)
+        return (jax.random.key_data(key), obs, new_state, reward, terminated, truncated,
+                info["termination"], _record(params, new_state))
+
+    return jax.vmap(one)(key_data, state, action)
+
+
+def check_seeds(seeds: Sequence[int]) -> np.ndarray:
+    """Seeds as an int64 array; `ValueError` for an empty, non-integer or negative list."""
+    array = np.asarray(list(seeds))
+    if array.ndim != 1 or array.size == 0:
+        raise ValueError(f"need a non-empty list of episode seeds, got {seeds!r}")
+    if not np.issubdtype(array.dtype, np.integer) or np.any(array < 0):
+        raise ValueError(f"episode seeds must be non-negative integers, got {array.tolist()}")
+    return array.astype(np.int64)
+
+
+def policy_actions(policy: Policy, obs: np.ndarray, state: Any, episode_start: np.ndarray,
+                   n_envs: int) -> tuple[np.ndarray, Any]:
+    """Call `policy.predict` on a batch and check the actions: (N,) float32, finite."""
+    actions, state = policy.predict(obs, state=state, episode_start=episode_start,
+                                    deterministic=True)
+    actions = np.asarray(actions, dtype=np.float32)
+    if actions.size != n_envs:
+        raise ValueError(f"policy {type(policy).__name__} returned actions of shape "
+                         f"{actions.shape} for {n_envs} observations; expected ({n_envs}, 1)")
+    actions = actions.reshape(n_envs)
+    if not np.all(np.isfinite(actions)):
+        raise ValueError(f"policy {type(policy).__name__} returned non-finite actions")
+    return np.clip(actions, -1.0, 1.0), state
+
+
+def run_episodes(policy: Policy, params: EnvParams, seeds: Sequence[int],
+                 progress: Any = None) -> EpisodeBatch:
+    """Play one episode per seed with `policy` (deterministic) and record it.
+
+    Args: policy (SB3 `predict` interface, batched), params (shared `EnvParams`: scenario and
+    episode length), seeds (episode seeds, as for `env.reset(seed=...)`), progress (optional
+    callable(n_steps_done) called once per control step, e.g. a tqdm `update`).
+    Episodes that end early are held (their samples after the end are not `valid`).
+    """
+    seeds = check_seeds(seeds)
+    n, horizon = seeds.size, int(np.asarray(params.max_steps))
+    words = keys_from_seeds(seeds.tolist(), np.random.default_rng(0), None)
+    keys, obs, state, rec = _reset_batch(jnp.asarray(words), params)
+    records = {k: [np.asarray(v)] for k, v in rec.items()}
+    rewards, commands = [np.zeros(n)], [np.zeros(n)]
+    obs = np.asarray(obs)
+    done = np.zeros(n, dtype=bool)
+    length = np.full(n, horizon, dtype=np.int64)
+    terminated = np.zeros(n, dtype=bool)
+    cause = np.zeros(n, dtype=np.int64)
+    policy_state: Any = None
+    episode_start = np.ones(n, dtype=bool)
+    for t in range(1, horizon + 1):
+        actions, policy_state = policy_actions(policy, obs, policy_state, episode_start, n)
+        episode_start = np.zeros(n, dtype=bool)
+        # finished episodes are held: they keep stepping (masked out) with a zero command
+        actions = np.where(done, 0.0, actions).astype(np.float32)
+        keys, obs_j, state, reward, term, trunc, code, rec = _step_batch(
+            keys, state, jnp.asarray(actions), params)
+        obs = np.asarray(obs_j)
+        for k, v in rec.items():
+            records[k].append(np.asarray(v))
+        rewards.append(np.where(done, 0.0, np.asarray(reward)))
+        commands.append(actions.astype(np.float64))
+        ended = ~done & (np.asarray(term) | np.asarray(trunc))
+        new_term = ~done & np.asarray(term)
+        terminated |= new_term
+        cause = np.where(new_term, np.asarray(code), cause)
+        length = np.where(ended, t, length)
+        done |= ended
+        if progress is not None:
+            progress(1)
+        if done.all():
+            break
+    steps = len(rewards)
+    valid = np.arange(steps)[None, :] <= length[:, None]
+    stacked = {k: np.stack(v, axis=1).astype(np.float64) for k, v in records.items()}
+    return EpisodeBatch(params=params, seeds=seeds, length=length, terminated=terminated,
+                        cause=np.asarray(core.TERMINATION_CAUSES)[cause], valid=valid,
+                        reward=np.stack(rewards, axis=1), command=np.stack(commands, axis=1),
+                        **stacked)

@@ -1,0 +1,223 @@
+"""Run folders: what a training run writes, and loading a trained policy back with checks.
+
+A run folder holds:
+
+- `config.json`: algorithm, env id and version, observation layout, seed, the resolved
+  hyperparameters, the training arguments, package versions, status, step count, wall time and
+  peak memory;
+- `env_params.json`: the full `EnvParams` of training (aggregate, disturbances, reward,
+  actuator, timing);
+- `hyperparams.yml`: the resolved hyperparameters, in the hyperparameter-file format;
+- `model.zip`, `vecnormalize.pkl`: the final model and its VecNormalize statistics;
+- `best_model.zip`, `best_vecnormalize.pkl`: the best model of the periodic evaluation on
+  held-out seeds;
+- `checkpoints/`: periodic checkpoints (model, VecNormalize, replay buffer for SAC/TD3);
+- `evaluations.npz`: the periodic evaluation log (SB3 `EvalCallback`);
+- `tb/`: TensorBoard logs;
+- `report/`: the final evaluation against the baselines (see `agents.evaluate`).
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import platform
+import warnings
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import hemp_env
+from hemp_env.env_params import EnvParams, make_env_params
+from hemp_env.observation import OBS_NAMES
+
+CONFIG = "config.json"
+ENV_PARAMS = "env_params.json"
+HYPERPARAMS = "hyperparams.yml"
+MODEL = "model.zip"
+VECNORMALIZE = "vecnormalize.pkl"
+BEST_MODEL = "best_model.zip"
+CHECKPOINTS = "checkpoints"
+REPORT = "report"
+ENV_FIELDS = ("steering_rate_limit", "steering_time_constant", "corridor_half_width",
+              "jackknife_angle", "initial_speed")
+
+PACKAGES = ("hemp_env", "jax", "jaxlib", "numpy", "scipy", "gymnasium", "stable_baselines3",
+            "torch", "tensorboard")
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and the packages a run depends on."""
+    versions = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def observation_layout(params: EnvParams) -> list[str]:
+    """Names of the observation components, in order."""
+    return [*OBS_NAMES, "x1"] if params.include_x1 else list(OBS_NAMES)
+
+
+def env_identity(params: EnvParams) -> dict[str, Any]:
+    """What a trained model is tied to: env id, package version and observation layout."""
+    return {"env_id": hemp_env.ENV_ID, "hemp_env_version": hemp_env.__version__,
+            "observation": observation_layout(params)}
+
+
+def _plain(value: Any) -> Any:
+    array = np.asarray(value)
+    if np.issubdtype(array.dtype, np.integer):
+        return array.tolist()
+    return array.astype(np.float64).tolist()
+
+
+def env_params_to_dict(params: EnvParams) -> dict[str, Any]:
+    """Every field of concrete, unbatched `EnvParams` as plain JSON-able values (SI units)."""
+    import dataclasses
+
+    def fields(obj: Any) -> dict[str, Any]:
+        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+
+    return {
+        "aggregate": params.aggregate.to_dict(),
+        "disturbance": fields(params.disturbance),
+        "reward": fields(params.reward),
+        "max_steps": int(np.asarray(params.max_steps)),
+        **{name: float(np.asarray(getattr(params, name))) for name in ENV_FIELDS},
+        "ctrl_dt": params.ctrl_dt, "sim_dt": params.sim_dt, "include_x1": params.include_x1,
+    }
+
+
+def env_params_from_dict(values: dict[str, Any]) -> EnvParams:
+    """Inverse of `env_params_to_dict` (a `ValueError` names missing or invalid entries)."""
+    required = ("aggregate", "disturbance", "reward", "max_steps", *ENV_FIELDS, "ctrl_dt",
+                "sim_dt", "include_x1")
+    missing = [k for k in required if k not in values]
+    if missing:
+        raise ValueError(f"env params are missing {missing}")
+    return make_env_params("field", disturbance=values["disturbance"], reward=values["reward"],
+                           aggregate=values["aggregate"], max_steps=int(values["max_steps"]),
+                           ctrl_dt=float(values["ctrl_dt"]), sim_dt=float(values["sim_dt"]),
+                           include_x1=bool(values["include_x1"]),
+                           **{k: values[k] for k in ENV_FIELDS})
+
+
+def write_json(path: Path, data: Any) -> None:
+    path.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+
+
+def read_config(run_dir: str | Path) -> dict[str, Any]:
+    """The run's `config.json`; `FileNotFoundError` / `ValueError` with the path otherwise."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"run folder {str(run_dir)!r} does not exist")
+    path = run_dir / CONFIG
+    if not path.is_file():
+        raise FileNotFoundError(f"{str(path)!r} not found: {str(run_dir)!r} is not a run folder "
+                                f"written by train.py")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{str(path)!r} is not valid JSON: {err}") from err
+
+
+def check_identity(stored: dict[str, Any], params: EnvParams, source: str) -> None:
+    """`ValueError` if a model trained for `stored` cannot run on an env with `params`."""
+    current = env_identity(params)
+    if stored.get("env_id") != current["env_id"]:
+        raise ValueError(f"{source} was trained on {stored.get('env_id')!r}, not "
+                         f"{current['env_id']!r}: a different env version")
+    if list(stored.get("observation", [])) != current["observation"]:
+        raise ValueError(f"{source} expects the observation layout {stored.get('observation')} "
+                         f"but the env gives {current['observation']}")
+    if stored.get("hemp_env_version") != current["hemp_env_version"]:
+        warnings.warn(f"{source} was trained with hemp_env {stored.get('hemp_env_version')}, "
+                      f"this is {current['hemp_env_version']}", stacklevel=3)
+
+
+class TrainedPolicy:
+    """A trained SB3 model with its VecNormalize observation statistics, as a batched policy.
+
+    Load with `TrainedPolicy.load(path)`, path a run folder (its `model.zip`) or a model file
+    inside one (e.g. `best_model.zip`, a checkpoint). `predict` normalises raw observations the
+    way training saw them and returns deterministic actions.
+    """
+
+    def __init__(self, model: Any, normalizer: Any, config: dict[str, Any], path: Path) -> None:
+        self.model = model
+        self.normalizer = normalizer
+        self.config = config
+        self.path = path
+
+    @classmethod
+    def load(cls, path: str | Path, params: EnvParams | None = None,
+             device: str = "cpu") -> TrainedPolicy:
+        """Load and check against the env `params` (default: the run's own env params)."""
+        from agents.train import ALGORITHM_NAMES, algorithm_class
+
+        path = Path(path)
+        if path.is_dir():
+            run_dir, model_path = path, path / MODEL
+        elif path.suffix == ".zip":
+            run_dir = path.parent
+            while run_dir != run_dir.parent and not (run_dir / CONFIG).is_file():
+                run_dir = run_dir.parent
+            model_path = path
+        else:
+            raise FileNotFoundError(f"{str(path)!r} is neither a run folder nor a model .zip")
+        if not model_path.is_file():
+            raise FileNotFoundError(f"model file {str(model_path)!r} not found")
+        config = read_config(run_dir)
+        algo = config.get("algo")
+        if algo not in ALGORITHM_NAMES:
+            raise ValueError(f"{str(run_dir)!r}: unknown algorithm {algo!r} in {CONFIG}; "
+                             f"valid: {list(ALGORITHM_NAMES)}")
+        if params is None:
+            params = load_env_params(run_dir)
+        check_identity(config.get("env", {}), params, f"model {str(model_path)!r}")
+        model = algorithm_class(algo).load(str(model_path), device=device)
+        expected = (len(observation_layout(params)),)
+        if tuple(model.observation_space.shape) != expected:
+            raise ValueError(f"model {str(model_path)!r} takes observations of shape "
+                             f"{model.observation_space.shape}, the env gives {expected}")
+        normalizer = load_normalizer(run_dir, model_path) if config.get("normalize") else None
+        return cls(model, normalizer, config, model_path)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float32)
+        if self.normalizer is not None:
+            obs = self.normalizer.normalize_obs(obs)
+        actions, state = self.model.predict(obs, state=state, episode_start=episode_start,
+                                            deterministic=deterministic)
+        return np.asarray(actions, dtype=np.float32).reshape(-1, 1), state
+
+
+def load_env_params(run_dir: str | Path) -> EnvParams:
+    """The training `EnvParams` stored in a run folder."""
+    path = Path(run_dir) / ENV_PARAMS
+    if not path.is_file():
+        raise FileNotFoundError(f"{str(path)!r} not found")
+    return env_params_from_dict(json.loads(path.read_text()))
+
+
+def load_normalizer(run_dir: Path, model_path: Path) -> Any:
+    """The VecNormalize statistics saved next to `model_path` (checkpoint) or in the run."""
+    candidates = [model_path.with_name(model_path.stem.replace("model", "vecnormalize")
+                                       + ".pkl"),
+                  model_path.parent / VECNORMALIZE, run_dir / VECNORMALIZE]
+    if model_path.parent.name == CHECKPOINTS:
+        steps = model_path.stem.split("_")[-2] if model_path.stem.endswith("steps") else ""
+        candidates.insert(0, model_path.parent / f"ckpt_vecnormalize_{steps}_steps.pkl")
+    for candidate in candidates:
+        if candidate.is_file():
+            with candidate.open("rb") as handle:
+                return pickle.load(handle)
+    raise FileNotFoundError(f"VecNormalize statistics for {str(model_path)!r} not found "
+                            f"(looked for {[str(c) for c in candidates]})")
