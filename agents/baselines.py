@@ -26,12 +26,11 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
-from agents.lqr import StraightTrim, straight_trim
+from agents.lqr import StraightTrim, cached_trim
 from hemp_env import env as core
 from hemp_env.disturbances import DisturbanceParams
 from hemp_env.env_params import EnvParams
 from hemp_env.observation import OBS_INDEX, header_error
-from hemp_env.params import AggregateParams
 
 DRIFT_WINDOW = 50.0
 """Travel (m) over which the calibration zeroes the header's lateral drift."""
@@ -171,17 +170,6 @@ def calibrated_alpha(params: EnvParams, window: float = DRIFT_WINDOW,
     alpha = float(scipy.optimize.brentq(g, low, high, xtol=tolerance))
     _CALIBRATION[key] = alpha
     return alpha
-
-
-_TRIMS: dict[bytes, StraightTrim] = {}
-
-
-def cached_trim(p: AggregateParams) -> StraightTrim:
-    """`straight_trim(p)`, computed once per parameter set in this process."""
-    key = b"".join(np.asarray(x, np.float64).tobytes() for x in jax.tree_util.tree_leaves(p))
-    if key not in _TRIMS:
-        _TRIMS[key] = straight_trim(p)
-    return _TRIMS[key]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,9 +10,12 @@ Linear model. States (`LQR_STATE_NAMES`): x = (y1, beta1..beta4, x1_rate, y1_rat
 beta4_rate, alpha), the aggregate's 12 states less the along-row position x1 (the equations do
 not depend on it) plus the steering actuator, a first-order lag `alpha' = (u alpha_max -
 alpha) / tau` of the command u. `jax.jacobian` of the equations of motion at the trim gives the
-continuous `A_c, B_c`; a zero-order hold over `ctrl_dt` (the env holds each command for one
-control step) gives the discrete `A, B` (Van Loan's block exponential). The actuator's rate
-limit is left out of the linear model (it binds only for steps above 2.5 deg per control step).
+continuous `A_c, B_c`. The env holds each command for one control step `ctrl_dt` and updates the
+steering angle at the start of each of its `n_substeps` integration substeps (`sim_dt`), holding
+it over the substep; `discretise` follows exactly that (zero-order hold of the physics per
+substep, Van Loan's block exponential) to give the discrete `A, B` at `ctrl_dt`. The actuator's
+rate limit is left out of the linear model (it binds only for changes above 2.5 deg per control
+step).
 
 LQR. The cost is the second-order expansion of the env's reward: a reward term
 `w exp(-0.5 (e / s)^2)` is `w - 0.5 w e^2 / s^2 + ...`, so the stage cost weights `e^2` by
@@ -26,6 +29,7 @@ comes from the discrete algebraic Riccati equation (`scipy.linalg.solve_discrete
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, NamedTuple
 
 import jax
@@ -171,11 +175,65 @@ def _jacobians(x: jax.Array, u: jax.Array, p: AggregateParams, conditions: Field
     return A_c, B_c, jax.grad(header)(x)
 
 
+def discretise(A_c: np.ndarray, alpha_max: float, tau: float, sim_dt: float, n_substeps: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete (A, B) over one control step of `n_substeps` substeps of `sim_dt` s, with the
+    actuator as the env updates it: at the start of each substep the angle moves the fraction
+    `1 - exp(-sim_dt / tau)` of the way to `u alpha_max` and is held over the substep, during
+    which the physics (the first 11 states, input alpha) evolves by its exact zero-order hold
+    (Van Loan's block exponential)."""
+    n = N_LQR - 1
+    block = np.zeros((n + 1, n + 1))
+    block[:n, :n] = A_c[:n, :n]
+    block[:n, n] = A_c[:n, n]
+    exponential = scipy.linalg.expm(block * sim_dt)
+    phi, gamma = exponential[:n, :n], exponential[:n, n]
+    lag = 1.0 - math.exp(-sim_dt / tau)
+    sub_A = np.zeros((N_LQR, N_LQR))
+    sub_A[:n, :n] = phi
+    sub_A[:n, n] = gamma * (1.0 - lag)
+    sub_A[n, n] = 1.0 - lag
+    sub_B = np.zeros((N_LQR, 1))
+    sub_B[:n, 0] = gamma * lag * alpha_max
+    sub_B[n, 0] = lag * alpha_max
+    A, B = np.eye(N_LQR), np.zeros((N_LQR, 1))
+    for _ in range(n_substeps):
+        A, B = sub_A @ A, sub_A @ B + sub_B
+    return A, B
+
+
+def _key(*trees: Any) -> bytes:
+    """A cache key of concrete pytrees (their values and dtypes)."""
+    leaves = [x for tree in trees for x in jax.tree_util.tree_leaves(tree)]
+    return b"".join(np.asarray(x, np.float64).tobytes() for x in leaves)
+
+
+_TRIMS: dict[bytes, StraightTrim] = {}
+_MODELS: dict[tuple[Any, ...], LinearModel] = {}
+
+
+def cached_trim(p: AggregateParams) -> StraightTrim:
+    """`straight_trim(p)`, computed once per parameter set in this process."""
+    key = _key(p)
+    if key not in _TRIMS:
+        _TRIMS[key] = straight_trim(p)
+    return _TRIMS[key]
+
+
 def linearise(params: EnvParams) -> LinearModel:
     """Linear model of the nominal aggregate with its steering actuator about straight motion
-    at working speed (`jax.jacobian` of the equations of motion, zero-order hold at ctrl_dt)."""
+    at working speed (`jax.jacobian` of the equations of motion, discretised at ctrl_dt with
+    the env's actuator update); cached per aggregate, actuator and timing in this process."""
+    key = (_key(params.aggregate, params.steering_time_constant), params.ctrl_dt,
+           params.sim_dt, params.n_substeps)
+    if key not in _MODELS:
+        _MODELS[key] = _linearise(params)
+    return _MODELS[key]
+
+
+def _linearise(params: EnvParams) -> LinearModel:
     p = params.aggregate
-    trim = straight_trim(p)
+    trim = cached_trim(p)
     alpha_max = float(np.asarray(p.max_steering_angle))
     tau = float(np.asarray(params.steering_time_constant))
     if tau <= 0:
@@ -188,12 +246,8 @@ def linearise(params: EnvParams) -> LinearModel:
                                jnp.asarray(tau))
         A_c, B_c, header_row = (np.asarray(a, np.float64) for a in jacobians)
     B_c = B_c.reshape(N_LQR, 1)
+    A, B = discretise(A_c, alpha_max, tau, float(params.sim_dt), params.n_substeps)
     dt = float(params.ctrl_dt)
-    block = np.zeros((N_LQR + 1, N_LQR + 1))
-    block[:N_LQR, :N_LQR] = A_c
-    block[:N_LQR, N_LQR:] = B_c
-    exponential = scipy.linalg.expm(block * dt)
-    A, B = exponential[:N_LQR, :N_LQR], exponential[:N_LQR, N_LQR:]
     return LinearModel(A=A, B=B, A_c=A_c, B_c=B_c, x_trim=x_trim, u_trim=u_trim,
                        header_row=header_row, trim=trim, dt=dt)
 

@@ -91,6 +91,7 @@ def env_params_to_dict(params: EnvParams) -> dict[str, Any]:
         "max_steps": int(np.asarray(params.max_steps)),
         **{name: float(np.asarray(getattr(params, name))) for name in ENV_FIELDS},
         "ctrl_dt": params.ctrl_dt, "sim_dt": params.sim_dt, "include_x1": params.include_x1,
+        "integrator": getattr(params, "integrator", "rk4"),
     }
 
 
@@ -101,11 +102,12 @@ def env_params_from_dict(values: dict[str, Any]) -> EnvParams:
     missing = [k for k in required if k not in values]
     if missing:
         raise ValueError(f"env params are missing {missing}")
+    extra = {"integrator": values["integrator"]} if "integrator" in values else {}
     return make_env_params("field", disturbance=values["disturbance"], reward=values["reward"],
                            aggregate=values["aggregate"], max_steps=int(values["max_steps"]),
                            ctrl_dt=float(values["ctrl_dt"]), sim_dt=float(values["sim_dt"]),
                            include_x1=bool(values["include_x1"]),
-                           **{k: values[k] for k in ENV_FIELDS})
+                           **extra, **{k: values[k] for k in ENV_FIELDS})
 
 
 def write_json(path: Path, data: Any) -> None:

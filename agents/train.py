@@ -329,7 +329,7 @@ def _held_out_eval_callback(eval_env: Any, args: TrainArgs, run_dir: Path, n_env
                        eval_freq=max(args.eval_freq // n_envs, 1),
                        log_path=str(run_dir), best_model_save_path=str(run_dir),
                        callback_on_new_best=SaveNormalizer(), deterministic=True,
-                       verbose=args.verbose)
+                       verbose=1)
 
 
 # ------------------------------------------------------------------ run folder
@@ -469,7 +469,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
     if args.eval_freq > 0:
         eval_env = make_vec_env(params, args.eval_episodes, EVAL_SEED, normalize,
                                 training=False)
-        callbacks.append(_held_out_eval_callback(eval_env, args, run_dir, args.eval_episodes))
+        callbacks.append(_held_out_eval_callback(eval_env, args, run_dir, n_envs))
 
     remaining = max(total - model.num_timesteps, 0)
     started = time.perf_counter()

@@ -1,0 +1,129 @@
+"""LQR: trim, linear model against the env's own step, closed-loop stability, nonlinear tracking."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from agents.lqr import (
+    LQR_STATE_NAMES,
+    LQRPolicy,
+    LQRWeights,
+    design_lqr,
+    linearise,
+    lqr_state,
+    straight_trim,
+)
+from agents.rollout import run_episodes
+from hemp_env import env as core
+from hemp_env.dynamics import state_derivative
+from hemp_env.env_params import make_env_params
+from hemp_env.forces import FieldConditions
+
+SEEDS = [920_000, 920_001, 920_002, 920_003]
+
+
+@pytest.fixture(scope="module")
+def field():
+    return make_env_params("field")
+
+
+@pytest.fixture(scope="module")
+def model(field):
+    return linearise(field)
+
+
+def test_trim_is_steady_straight_motion(field):
+    trim = straight_trim(field.aggregate)
+    rate = jax.jit(state_derivative)(field.aggregate, jnp.asarray(trim.state()),
+                                     jnp.asarray(trim.alpha), FieldConditions.nominal())
+    assert float(jnp.max(jnp.abs(rate[6:]))) < 1e-9  # no acceleration of any coordinate
+    assert trim.alpha < 0 < trim.beta[0]  # steer right against the right-hand header draft
+    assert 1.4 < trim.speed < 1.7
+    assert abs(trim.y1) < 0.01  # the header runs on its strip when C1 is on the line
+
+
+@pytest.mark.slow
+def test_trim_agrees_with_the_analysis_package(field):
+    from hemp_env.analysis.trim import solve_trim
+
+    ours = straight_trim(field.aggregate)
+    theirs = solve_trim(field.aggregate, hold_drive=True)
+    np.testing.assert_allclose(ours.beta, np.asarray(theirs.beta), atol=1e-9)
+    assert ours.alpha == pytest.approx(float(theirs.alpha), abs=1e-9)
+    assert ours.speed == pytest.approx(float(theirs.speed), rel=1e-9)
+
+
+def _env_step(params, model, dx, du):
+    """LQR state after one env step from the trim plus dx under the command u* + du."""
+    _, state = core.reset(jax.random.key(0), params)
+    x = model.x_trim + dx
+    state = state.replace(physics=jnp.asarray(np.concatenate([[0.0], x[:11]])),
+                          steering_angle=jnp.asarray(x[11]))
+    _, new, *_ = core.step(jax.random.key(1), state, jnp.asarray(model.u_trim + du), params)
+    return np.concatenate([np.asarray(new.physics)[1:], [float(new.steering_angle)]])
+
+
+def test_linear_model_predicts_the_env_step(field, model):
+    """One control step of the nonlinear env (actuator and integrator included) from the trim
+    plus a small perturbation matches A dx + B du."""
+    nominal = field.replace(disturbance=make_env_params("nominal").disturbance)
+    dx = np.zeros(len(LQR_STATE_NAMES))
+    dx[LQR_STATE_NAMES.index("y1")] = 0.002
+    dx[LQR_STATE_NAMES.index("beta2")] = 0.0004
+    dx[LQR_STATE_NAMES.index("beta1_rate")] = 0.001
+    dx[LQR_STATE_NAMES.index("alpha")] = 0.0003
+    du = 0.002
+    response = _env_step(nominal, model, dx, du) - _env_step(nominal, model, 0 * dx, 0.0)
+    predicted = model.A @ dx + model.B[:, 0] * du
+    np.testing.assert_allclose(predicted, response, rtol=0.02, atol=1e-8)
+
+
+def test_closed_loop_linear_model_is_stable(model, field):
+    for integral in (0.0, 1.0):
+        design = design_lqr(model, LQRWeights.from_reward(field, integral=integral))
+        assert design.spectral_radius < 1.0
+        # the open loop has the neutral lateral-position and heading modes on the unit circle
+    open_loop = np.max(np.abs(np.linalg.eigvals(model.A)))
+    assert open_loop == pytest.approx(1.0, abs=1e-6)
+
+
+def test_weights_come_from_the_reward(field):
+    weights = LQRWeights.from_reward(field)
+    assert weights.header == pytest.approx(0.4 / 0.10**2)
+    assert weights.smooth == pytest.approx(0.15 / 0.10**2)
+    with pytest.raises(ValueError, match="LQR weight 'header'"):
+        design_lqr(linearise(field), LQRWeights(**{**weights.__dict__, "header": -1.0}))
+
+
+def test_lqr_keeps_the_nonlinear_env_on_the_row(field):
+    for integral in (0.0, 1.0):
+        policy = LQRPolicy(field, integral_weight=integral)
+        batch = run_episodes(policy, field, SEEDS)
+        assert not batch.terminated.any()
+        steps = batch.valid.copy()
+        steps[:, 0] = False
+        assert np.sqrt(np.mean(batch.header_error[steps] ** 2)) < 0.06
+
+
+def test_lqr_recovers_from_a_lateral_offset():
+    params = make_env_params("nominal", disturbance={"init_lateral": 0.5})
+    batch = run_episodes(LQRPolicy(params), params, SEEDS)  # four initial offsets
+    assert np.all(np.abs(batch.lateral_offset[:, 0]) > 0.02)
+    assert np.all(np.abs(batch.header_error[:, -1]) < 0.01)
+    trim = straight_trim(params.aggregate)
+    assert np.all(np.abs(batch.heading[:, -1] - trim.beta[0]) < math.radians(0.1))
+
+
+def test_lqr_state_from_observation_inverts_the_speed(field, model):
+    obs = np.zeros((1, 17))
+    obs[0, 1] = 0.01  # beta1
+    obs[0, 8] = 0.05  # y1_rate
+    obs[0, 13] = 1.5  # forward speed along the tractor axis
+    x = lqr_state(obs)[0]
+    x1_rate, y1_rate = x[5], x[6]
+    assert x1_rate * math.cos(0.01) + y1_rate * math.sin(0.01) == pytest.approx(1.5)

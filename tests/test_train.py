@@ -1,0 +1,158 @@
+"""train.py: a tiny run writes a complete run folder, resume continues it, bad input is clear."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from agents import runs
+from agents.train import (
+    TrainArgs,
+    algorithm_kwargs,
+    build_parser,
+    load_hyperparams,
+    main,
+    parse_args,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128", "n_epochs=1",
+        "--eval-freq", "256", "--eval-episodes", "4", "--checkpoint-freq", "256",
+        "--final-eval-episodes", "4", "--baselines", "fixed:0", "--episode-steps", "60",
+        "--no-progress-bar"]
+
+
+def _train(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "JAX_ENABLE_X64": "0"}  # training runs in float32, as by default
+    return subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("runs") / "tiny"
+    result = _train("--total-timesteps", "512", "--run-dir", str(run_dir), "--seed", "3", *TINY)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return run_dir, result
+
+
+def test_tiny_run_writes_a_complete_run_folder(tiny_run):
+    run_dir, result = tiny_run
+    for name in (runs.CONFIG, runs.ENV_PARAMS, runs.HYPERPARAMS, runs.MODEL, runs.VECNORMALIZE,
+                 runs.BEST_MODEL, "best_vecnormalize.pkl", "evaluations.npz"):
+        assert (run_dir / name).is_file(), name
+    assert list((run_dir / "checkpoints").glob("ckpt_*_steps.zip"))
+    assert list((run_dir / "tb").rglob("events.out.tfevents.*"))
+    config = runs.read_config(run_dir)
+    assert config["status"] == "complete" and config["num_timesteps"] == 512
+    assert config["algo"] == "ppo" and config["seed"] == 3
+    assert config["hyperparams"]["n_steps"] == 64 and config["hyperparams"]["n_envs"] == 4
+    assert config["env"]["observation"][-1] == "header_error"
+    assert {"jax", "torch", "stable_baselines3", "hemp_env"} <= set(config["versions"])
+    assert config["peak_memory_mb"] > 0 and config["train_wall_time_s"] > 0
+    stored = yaml.safe_load((run_dir / runs.HYPERPARAMS).read_text())
+    assert stored["HempHarvester-v0"]["batch_size"] == 128
+    params = runs.load_env_params(run_dir)
+    assert int(params.max_steps) == 60
+    report = run_dir / runs.REPORT
+    for name in ("report.md", "metrics.json", "metrics.csv", "lateral_error.png",
+                 "trajectories.png", "episode_ppo.gif"):
+        assert (report / name).stat().st_size > 100, name
+    assert "| ppo |" in result.stdout and "| fixed 0.000 deg |" in result.stdout
+
+
+def test_resume_continues_the_step_count(tiny_run, tmp_path):
+    run_dir, _ = tiny_run
+    copy = tmp_path / "resumed"
+    shutil.copytree(run_dir, copy)
+    result = _train("--resume", str(copy), "--total-timesteps", "1024", "--no-progress-bar")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "resuming" in result.stdout and "at 512 steps" in result.stdout
+    config = runs.read_config(copy)
+    assert config["num_timesteps"] == 1024 and config["resumed_from_steps"] == 512
+    assert config["seed"] == 3 and config["hyperparams"]["n_steps"] == 64
+    assert (copy / "checkpoints" / "ckpt_1024_steps.zip").is_file()
+
+
+def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
+    run_dir, _ = tiny_run
+    policy = runs.TrainedPolicy.load(run_dir)
+    import numpy as np
+
+    actions, _ = policy.predict(np.zeros((3, 17), np.float32))
+    assert actions.shape == (3, 1) and np.all(np.abs(actions) <= 1)
+    best = runs.TrainedPolicy.load(run_dir / runs.BEST_MODEL)
+    assert best.predict(np.zeros((1, 17), np.float32))[0].shape == (1, 1)
+
+    changed = tmp_path / "layout"
+    shutil.copytree(run_dir, changed)
+    config = json.loads((changed / runs.CONFIG).read_text())
+    config["env"]["observation"] = config["env"]["observation"][::-1]
+    runs.write_json(changed / runs.CONFIG, config)
+    with pytest.raises(ValueError, match="observation layout"):
+        runs.TrainedPolicy.load(changed)
+    config["env"]["observation"] = runs.read_config(run_dir)["env"]["observation"]
+    config["env"]["env_id"] = "HempHarvester-v1"
+    runs.write_json(changed / runs.CONFIG, config)
+    with pytest.raises(ValueError, match="different env version"):
+        runs.TrainedPolicy.load(changed)
+    from hemp_env.env_params import make_env_params
+
+    with pytest.raises(ValueError, match="observation layout"):
+        runs.TrainedPolicy.load(run_dir, make_env_params("field", include_x1=True))
+    with pytest.raises(FileNotFoundError, match="not a run folder"):
+        runs.TrainedPolicy.load(tmp_path)
+    with pytest.raises(FileNotFoundError, match="not found"):
+        runs.TrainedPolicy.load(run_dir / "missing.zip")
+
+
+def test_existing_run_folder_is_not_overwritten(tiny_run, capsys):
+    run_dir, _ = tiny_run
+    assert main(["--run-dir", str(run_dir), "--total-timesteps", "64"]) == 2
+    assert "exists and is not empty" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--algo", "dqn"], "unknown algorithm 'dqn'"),
+    (["--scenario", "swamp"], "unknown scenario 'swamp'"),
+    (["--resume", "/nonexistent/run"], "does not exist"),
+    (["--hyperparams-file", "/nonexistent/ppo.yml"], "not found"),
+    (["--hyperparams", "learning_rat=1e-3"], "unknown hyperparameter(s) ['learning_rat']"),
+    (["--hyperparams", "learning_rate"], "must be KEY=VALUE"),
+    (["--n-envs", "0"], "--n-envs must be >= 1"),
+])
+def test_bad_arguments_give_clear_errors(argv, message, capsys, tmp_path):
+    assert main([*argv, "--run-dir", str(tmp_path / "run")]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_help_explains_every_flag():
+    text = build_parser().format_help()
+    for flag in ("--algo", "--total-timesteps", "--hyperparams", "--resume", "--seed",
+                 "--eval-freq", "--checkpoint-freq", "--final-eval-episodes", "--baselines"):
+        assert flag in text
+    assert "ppo, sac or td3" in text
+
+
+def test_hyperparameter_files_and_overrides():
+    for algo in ("ppo", "sac", "td3"):
+        params = load_hyperparams(algo, "HempHarvester-v0")
+        kwargs = algorithm_kwargs(algo, params)
+        assert "n_timesteps" in params and "n_timesteps" not in kwargs
+    params = load_hyperparams("ppo", "HempHarvester-v0",
+                              overrides=["learning_rate=lin_1e-3", "policy_kwargs.net_arch=[8]"])
+    kwargs = algorithm_kwargs("ppo", params)
+    assert kwargs["learning_rate"](0.5) == pytest.approx(5e-4)
+    assert kwargs["policy_kwargs"]["net_arch"] == [8]
+    with pytest.raises(ValueError, match="no entry for env id"):
+        load_hyperparams("ppo", "CartPole-v1")
+    args = parse_args(["--algo", "sac", "--hyperparams", "a=1", "b=2", "--no-animate"])
+    assert isinstance(args, TrainArgs) and args.hyperparams == ["a=1", "b=2"]
+    assert args.animate is False and args.algo == "sac"
