@@ -56,6 +56,8 @@ class DisturbanceParams:
 
     density_std: std of the smooth part of rho (-); density_length: its correlation length (m);
     patch_amplitude: largest |rho - 1| of a patch (-); patch_width: mean patch length (m);
+    row_length: the patches lie in the first `row_length` m of the row (a 60 s episode covers
+    about 92 m);
     slope_offset_std: std of the per-episode mean cross-slope (rad); slope_std: std of its slow
     variation (rad); slope_length: correlation length of the slope (m); soil_force_std: std of
     the lateral soil force per axle (N); soil_force_time: its correlation time (s);
@@ -70,6 +72,7 @@ class DisturbanceParams:
     density_length: Any
     patch_amplitude: Any
     patch_width: Any
+    row_length: Any
     slope_offset_std: Any
     slope_std: Any
     slope_length: Any
@@ -137,7 +140,8 @@ class DisturbanceParams:
                 for term, names in TERMS.items()}
 
 
-_POSITIVE_FIELDS = frozenset({"density_length", "patch_width", "slope_length", "soil_force_time"})
+_POSITIVE_FIELDS = frozenset({"density_length", "patch_width", "row_length", "slope_length",
+                              "soil_force_time"})
 
 TERMS: dict[str, tuple[str, ...]] = {
     "stalk_density": ("density_std", "patch_amplitude"),
@@ -152,7 +156,7 @@ TERMS: dict[str, tuple[str, ...]] = {
 }
 """Disturbance term -> the `DisturbanceParams` amplitudes it owns."""
 
-_SHAPE = {"density_length": 10.0, "patch_width": 6.0, "slope_length": 40.0,
+_SHAPE = {"density_length": 10.0, "patch_width": 6.0, "row_length": 100.0, "slope_length": 40.0,
           "soil_force_time": 0.5}
 _OFF = {name: 0.0 for names in TERMS.values() for name in names}
 _FIELD = {

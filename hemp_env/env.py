@@ -178,8 +178,7 @@ def _reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     dtype = jnp.result_type(float)
     uniform, normal = uniform_normal(key, FIELD_UNIFORMS,
                                      FIELD_NORMALS + 6 + N_AXLES + N_SENSOR_NOISE)
-    row_length = params.initial_speed * params.max_steps * params.ctrl_dt
-    field = sample_field(uniform, normal[:FIELD_NORMALS], row_length)
+    field = sample_field(uniform, normal[:FIELD_NORMALS], d.row_length)
     z = normal[FIELD_NORMALS:]
     betas = d.init_angle * z[1:5]
     speed = params.initial_speed + d.init_speed * z[5]

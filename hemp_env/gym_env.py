@@ -154,9 +154,8 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     Terminated when |y1| or |header error| exceeds `corridor_half_width` (1.5 m: "corridor"),
     a |joint angle| exceeds `jackknife_angle` (40 deg: "jackknife"), or the simulation gives a
     non-finite state ("non_finite": the observation stays finite); `info["termination"]` names
-    the cause ("none" otherwise). Truncated after `max_steps` control steps (600 = 60 s); unless
-    `max_steps`, `episode_duration` or `env_params` are given, `max_steps` follows the
-    `max_episode_steps` of `gymnasium.make` (its TimeLimit), so both agree.
+    the cause ("none" otherwise). Truncated after `max_steps` control steps (600 = 60 s), and
+    by `gymnasium.make`'s TimeLimit (`max_episode_steps`, default 600), whichever comes first.
 
     ## Info
     termination, termination_code, x1 (m), time (s), traction_energy (J since reset),
@@ -183,8 +182,6 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
                                   reward=reward, aggregate=aggregate, include_x1=include_x1,
                                   **env_fields)
         self.scenario = scenario if env_params is None else "custom"
-        self._length_given = env_params is not None or bool(
-            {"max_steps", "episode_duration"} & set(env_fields))
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.params.ctrl_dt))}
         low, high = observation_bounds(self.params.include_x1)
@@ -220,7 +217,6 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         if options:
             raise ValueError(f"reset options {sorted(options)} are not supported (none exist)")
-        self._follow_time_limit()
         use_pending = self._stepped
         if seed is not None or self._keys is None or self._key_source is not self._np_random:
             self._keys = np.concatenate([key_from_rng(self.np_random), np.zeros(2, np.uint32)])
@@ -257,16 +253,6 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
             if self.render_mode == "human":
                 self.render()
         return obs, scalars[0], scalars[1] > 0.5, scalars[2] > 0.5, info
-
-    def _follow_time_limit(self) -> None:
-        """Let the core truncate where `gymnasium.make`'s TimeLimit does (see docstring)."""
-        limit = None if self.spec is None else self.spec.max_episode_steps
-        if self._length_given or limit is None:
-            return
-        if int(np.asarray(self.params.max_steps)) != int(limit):
-            self.params = self.params.replace(max_steps=int(limit))
-            self._params_flat = self._params_layout.flatten(self.params)
-        self._length_given = True
 
     def _record(self, info: dict[str, Any], speed: float) -> None:
         """Geometry of the current state for rendering, and the traced points (3, 2)."""

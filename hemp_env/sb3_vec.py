@@ -44,7 +44,8 @@ class HempHarvesterSB3VecEnv(VecEnv):
                              reward=reward, aggregate=aggregate, include_x1=include_x1,
                              **env_fields)
         if max_episode_steps is not None:
-            params = params.replace(max_steps=max_episode_steps)
+            steps = np.full(num_envs, max_episode_steps) if params_batched else max_episode_steps
+            params = params.replace(max_steps=steps)
         self.params = params
         self.render_mode = None
         self._core = BatchedCore(params, num_envs, params_batched)

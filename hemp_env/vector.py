@@ -10,7 +10,6 @@ with seed s + i, given the same actions (also across autoresets).
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -31,20 +30,12 @@ from hemp_env.packing import StepLayout
 _CAUSES = np.asarray(core.TERMINATION_CAUSES)
 
 
-@partial(jax.jit, static_argnames=("params_batched",))
-def _reset_batch(keys: jax.Array, params: EnvParams, params_batched: bool
-                 ) -> tuple[jax.Array, jax.Array, core.EnvState]:
-    return core._batched_reset(keys, params, params_batched)
-
-
-@partial(jax.jit, static_argnames=("params_batched",))
-def _step_batch(keys: jax.Array, state: core.EnvState, action: jax.Array, params: EnvParams,
-                params_batched: bool) -> tuple[jax.Array, core.EnvState, jax.Array]:
-    out = core._autoreset_step(keys, state, action, params, params_batched)
+@jax.jit
+def _pack_batch(out: core.BatchedStep) -> jax.Array:
+    """(N, k) float32: each env's obs, final obs and info scalars in `StepLayout` order."""
     layout = StepLayout(out.obs.shape[-1])
-    packed = jax.vmap(layout.pack)(out.obs, out.final_obs, out.reward, out.terminated,
-                                   out.truncated, out.info)
-    return out.keys, out.state, packed
+    return jax.vmap(layout.pack)(out.obs, out.final_obs, out.reward, out.terminated,
+                                 out.truncated, out.info)
 
 
 def keys_from_seeds(seeds: list[int | None], fallback: np.random.Generator,
@@ -67,7 +58,8 @@ class BatchedCore:
     """N environments advanced together by the jitted batched core.
 
     Args: params (shared `EnvParams`, or stacked along a leading axis of size N with
-    `params_batched=True`), num_envs.
+    `params_batched=True`), num_envs. Shared params are broadcast to N copies, so that every
+    front end runs the one compiled `env.autoreset_step(..., params_batched=True)`.
     """
 
     def __init__(self, params: EnvParams, num_envs: int, params_batched: bool = False) -> None:
@@ -82,7 +74,8 @@ class BatchedCore:
                                  f"leaf, got sizes {sorted(map(str, sizes))}")
         self.params = params
         self.num_envs = int(num_envs)
-        self.params_batched = params_batched
+        self._batched_params = params if params_batched else jax.tree_util.tree_map(
+            lambda x: jnp.broadcast_to(x, (self.num_envs, *jnp.shape(x))), params)
         self.layout = StepLayout(observation_size(params.include_x1))
         self._keys: jax.Array | None = None
         self._state: core.EnvState | None = None
@@ -92,7 +85,8 @@ class BatchedCore:
         current = None if self._keys is None else np.asarray(jax.random.key_data(self._keys))
         words = keys_from_seeds(seeds, fallback, current)
         keys = jax.random.wrap_key_data(jnp.asarray(words))
-        self._keys, obs, self._state = _reset_batch(keys, self.params, self.params_batched)
+        self._keys, obs, self._state = core.batched_reset(keys, self._batched_params,
+                                                          params_batched=True)
         return np.array(obs, dtype=np.float32)  # a writable copy
 
     def step(self, actions: Any) -> dict[str, np.ndarray]:
@@ -100,9 +94,10 @@ class BatchedCore:
         if self._state is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         action = jnp.asarray(check_action(actions, self.num_envs))
-        self._keys, self._state, packed = _step_batch(self._keys, self._state, action,
-                                                      self.params, self.params_batched)
-        return self.layout.unpack(np.asarray(packed))
+        out = core.autoreset_step(self._keys, self._state, action, self._batched_params,
+                                  params_batched=True)
+        self._keys, self._state = out.keys, out.state
+        return self.layout.unpack(np.asarray(_pack_batch(out)))
 
     @property
     def state(self) -> core.EnvState | None:
@@ -151,7 +146,8 @@ class HempHarvesterVectorEnv(VectorEnv):
                              reward=reward, aggregate=aggregate, include_x1=include_x1,
                              **env_fields)
         if max_episode_steps is not None:
-            params = params.replace(max_steps=max_episode_steps)
+            steps = np.full(num_envs, max_episode_steps) if params_batched else max_episode_steps
+            params = params.replace(max_steps=steps)
         self.params = params
         self.render_mode = None
         self._core = BatchedCore(params, num_envs, params_batched)

@@ -27,7 +27,7 @@ from hemp_env.kinematics import point_velocities
 from hemp_env.observation import OBS_INDEX, observation_bounds, observation_size
 from hemp_env.rewards import TERM_NAMES, RewardParams, reward_terms
 
-N_ENVS = 3
+N_ENVS = 4  # as in test_env_gym and test_env_sb3: one compile of the batched step
 
 
 @pytest.fixture(scope="module")
@@ -177,11 +177,11 @@ def test_truncation_at_max_steps(field, start):
 def test_batched_autoreset_matches_single_core(field):
     """vmap over stacked EnvParams (domain randomisation) and over keys, with autoreset."""
     params = stack_env_params([field.replace(max_steps=2, initial_speed=s)
-                               for s in (1.3, 1.54, 1.8)])
+                               for s in (1.3, 1.5, 1.6, 1.8)])
     streams = jax.random.split(jax.random.key(11), N_ENVS)
     keys, obs, state = env.batched_reset(streams, params, params_batched=True)
     assert obs.shape == (N_ENVS, 17)
-    actions = jnp.asarray([-0.5, 0.0, 0.5])
+    actions = jnp.asarray([-0.5, 0.0, 0.3, 0.5], jnp.float32)  # as the front ends pass them
     out1 = env.autoreset_step(keys, state, actions, params, params_batched=True)
     out2 = env.autoreset_step(out1.keys, out1.state, actions, params, params_batched=True)
     assert not np.any(np.asarray(out1.truncated)) and np.all(np.asarray(out2.truncated))
@@ -204,7 +204,7 @@ def test_batched_autoreset_matches_single_core(field):
         np.testing.assert_allclose(np.asarray(out2.obs[i]), np.asarray(fresh_obs), atol=1e-5)
     # different initial speeds really differ
     speeds = np.asarray(obs[:, OBS_INDEX["speed"]])
-    assert speeds[0] < speeds[1] < speeds[2]
+    assert np.all(np.diff(speeds) > 0)
 
 
 def test_rkc2_integrator_tracks_rk4(nominal):

@@ -194,7 +194,7 @@ def test_single_and_vector_envs_agree():
     for a in actions:
         vec_obs.append(venv.step(a[:, None])[0])
     venv.close()
-    single = gym.make(ENV_ID, max_episode_steps=SHORT)  # the core follows the TimeLimit
+    single = gym.make(ENV_ID, max_episode_steps=SHORT)  # TimeLimit ends its episodes
     for i in range(N_ENVS):
         obs, _ = single.reset(seed=10 + i)
         np.testing.assert_allclose(obs, vec_obs[0][i], atol=1e-5)
