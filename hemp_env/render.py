@@ -24,7 +24,7 @@ from hemp_env.params import AggregateParams
 
 FIELD = (196, 176, 128)
 CROP = (46, 110, 38)
-CROP_DOT = (70, 140, 52)
+CROP_DOT = (96, 170, 64)
 STUBBLE = (214, 196, 140)
 TARGET = (250, 250, 250)
 STRIP_LINE = (250, 220, 60)
@@ -128,10 +128,13 @@ class Renderer:
         for xs in np.arange(math.floor(x0 / step) * step, x1, step):
             for k, ys in enumerate(np.arange(y_lo + 0.2, y_hi, 0.45)):
                 u, v = self._px(np.array([xs + 0.25 * (k % 2), ys]))[0]
-                draw.point((u, v), fill=CROP_DOT)
+                draw.ellipse((u - 1.5, v - 1.5, u + 1.5, v + 1.5), fill=CROP_DOT)
         if traces is not None and len(traces) > 1:
-            swath = max(1, int(round(self.working_width * self.scale)))
-            draw.line(self._px(traces[:, 1]), fill=STUBBLE, width=swath, joint="curve")
+            # the swath the header has cut: its path widened by B across the row
+            path = traces[:, 1]
+            upper = path + np.array([0.0, half])
+            lower = path - np.array([0.0, half])
+            draw.polygon(self._px(np.concatenate([upper, lower[::-1]])), fill=STUBBLE)
         self._dashed(draw, 0.0, TARGET)
         self._dashed(draw, self.strip_centre, STRIP_LINE, dash=0.5)
         for xm in np.arange(math.ceil(x0 / 5.0) * 5.0, x1, 5.0):
