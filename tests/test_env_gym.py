@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import warnings
 
 import gymnasium as gym
@@ -205,3 +207,28 @@ def test_single_and_vector_envs_agree():
                 obs, _ = single.reset()  # the next episode, as the vector env autoresets
             np.testing.assert_allclose(obs, vec_obs[t + 1][i], atol=1e-5)
     single.close()
+
+
+FLOAT32_CHECK = """
+import warnings
+warnings.simplefilter("error")
+import gymnasium as gym, jax, numpy as np
+from gymnasium.utils.env_checker import check_env
+import hemp_env
+assert not jax.config.jax_enable_x64
+env = gym.make("hemp_env:HempHarvester-v0")
+check_env(env.unwrapped)
+obs, _ = env.reset(seed=0)
+for _ in range(5):
+    obs, reward, terminated, truncated, info = env.step(np.array([0.1], np.float32))
+assert obs.dtype == np.float32 and env.unwrapped._state_flat.dtype == np.float32
+print("ok", info["x1"])
+"""
+
+
+def test_default_float32_mode_in_a_fresh_process():
+    """The tests run in float64; users get JAX's default float32: check that path too."""
+    result = subprocess.run([sys.executable, "-c", FLOAT32_CHECK], capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.startswith("ok")
