@@ -31,6 +31,7 @@ horizon or the shape system is unstable.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -239,6 +240,7 @@ def _settling_update(carry, sample: jax.Array, t: jax.Array, dt: jax.Array, band
     return (peak, magnitude, crossing)
 
 
+@partial(jax.jit, static_argnames="band")
 def settling_times(signals: jax.Array, dt: float | jax.Array, band: float = 0.02) -> jax.Array:
     """Settling time (s) of each column of sampled signals (n, k), deviation from 0 measured.
 

@@ -41,8 +41,8 @@ from hemp_env.analysis.design import (
 )
 from hemp_env.analysis.linear import to_reduced
 from hemp_env.analysis.response import (
+    DISTURBANCES,
     RESPONSE_DT,
-    SCENARIOS,
     Disturbance,
     deviation_signals,
     integrate,
@@ -121,7 +121,7 @@ class OptimisationResult(NamedTuple):
 
 def optimise(p: AggregateParams, names: Sequence[str], lower: Sequence[float],
              upper: Sequence[float], op: OperatingPoint | None = None,
-             scenarios: Sequence[str] = SCENARIOS, max_decay_distance: float = 4.0,
+             scenarios: Sequence[str] = DISTURBANCES, max_decay_distance: float = 4.0,
              duration: float = 30.0, dt: float = RESPONSE_DT, max_iterations: int = 30,
              hold_drive: bool = False, callback=None) -> OptimisationResult:
     """Minimise the header deviation objective within bounds (see module docstring).
@@ -136,8 +136,8 @@ def optimise(p: AggregateParams, names: Sequence[str], lower: Sequence[float],
         raise ValueError("optimise design parameters only; operating conditions "
                          f"({[v.name for v in variables if v.operating]}) are not designable")
     for s in scenarios:
-        if s not in SCENARIOS:
-            raise ValueError(f"unknown scenario {s!r}; valid: {SCENARIOS}")
+        if s not in DISTURBANCES:
+            raise ValueError(f"unknown scenario {s!r}; valid: {DISTURBANCES}")
     if not scenarios:
         raise ValueError("need at least one scenario")
     if not (np.isfinite(max_decay_distance) and max_decay_distance > 0):

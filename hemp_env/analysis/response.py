@@ -5,19 +5,20 @@ The aggregate starts in its trimmed straight motion with the trim steering angle
 
 - `density_step`: the relative stalk density jumps by `size` (fraction, default +50 %);
 - `soil_impulse`: a lateral soil force of `size` N on the harvester axle (to the left, default
-  4 kN) for `duration` s (default 0.25 s, an impulse of 1 kN s).
+  4 kN) for `duration` s (default 0.25 s, an impulse of 1 kN s);
+- `initial_offset`: no field disturbance, but the trailer starts rotated by `size` rad
+  (default 0.01) about the king pin relative to the trim (e.g. left over from a manoeuvre).
 
 Deviation signals are those of the linear analysis (`linear.SIGNAL_NAMES`): the tractor's yaw
 rate and, for the harvester, hitch mechanism, trailer and header, the lateral offset from the
 tractor's axis in the tractor frame, relative to the trim. A density step leaves the open-loop
 aggregate in a gentle steady turn, so its signals settle to new values; settling is measured
-about the final value, with a band of 2 % of the largest change. Distances are metres
+about the final value, with a band of 2 % of the largest change from it. Distances are metres
 travelled by the tractor's mass centre since the disturbance began.
 """
 
 from __future__ import annotations
 
-from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -25,16 +26,24 @@ import jax.numpy as jnp
 import numpy as np
 
 from hemp_env.analysis.design import OperatingPoint
-from hemp_env.analysis.linear import SIGNAL_NAMES, settling_times, signal_outputs, to_reduced
-from hemp_env.analysis.trim import Trim, solve_trim, trim_state, trimmed_params
+from hemp_env.analysis.linear import (
+    SIGNAL_NAMES,
+    from_reduced,
+    settling_times,
+    signal_outputs,
+    to_reduced,
+)
+from hemp_env.analysis.trim import Trim, check_trim, solve_trim, trim_state, trimmed_params
 from hemp_env.dynamics import state_derivative
 from hemp_env.forces import FieldConditions
 from hemp_env.kinematics import header_point
 from hemp_env.params import N_AXLES, AggregateParams
 
 RESPONSE_DT = 0.025  # s; RK4 at this step is accurate at working speed (convergence study)
-SCENARIOS = ("density_step", "soil_impulse")
-DEFAULT_SIZES = {"density_step": 0.5, "soil_impulse": 4000.0}
+SCENARIOS = ("density_step", "soil_impulse", "initial_offset")
+DISTURBANCES = ("density_step", "soil_impulse")  # the field disturbances of the optimiser
+DEFAULT_SIZES = {"density_step": 0.5, "soil_impulse": 4000.0, "initial_offset": 0.01}
+TRAILER_JOINT = 3  # index of gamma3 = beta3 - beta4 in the reduced state
 IMPULSE_DURATION = 0.25  # s
 IMPULSE_AXLE = 2  # harvester axle
 
@@ -62,7 +71,7 @@ def make_disturbance(scenario: str, op: OperatingPoint, duration: float,
     soil = jnp.zeros((n, N_AXLES), dtype)
     if scenario == "density_step":
         density = density * (1.0 + size)
-    else:
+    elif scenario == "soil_impulse":
         active = (jnp.arange(n) + 0.5) * dt < impulse_duration
         soil = soil.at[:, IMPULSE_AXLE].set(jnp.where(active, size, 0.0))
     return Disturbance(density, slope, soil)
@@ -142,26 +151,44 @@ class Response(NamedTuple):
     trim: Trim
 
 
-@partial(jax.jit, static_argnames=("hold_drive",))
-def _run(p: AggregateParams, op: OperatingPoint, disturbance: Disturbance, dt: float,
-         hold_drive: bool = False):
-    trim = solve_trim(p, op, hold_drive)
+def initial_offset(scenario: str, size: float | None = None) -> jax.Array:
+    """Reduced-state offset (10,) from the trim at t = 0 (non-zero for `initial_offset`)."""
+    offset = jnp.zeros(10, jnp.result_type(float))
+    if scenario == "initial_offset":
+        offset = offset.at[TRAILER_JOINT].set(DEFAULT_SIZES[scenario] if size is None else size)
+    return offset
+
+
+_solve_trim = jax.jit(solve_trim, static_argnames="hold_drive")
+
+
+@jax.jit
+def _run(p: AggregateParams, trim: Trim, disturbance: Disturbance, dt: float,
+         offset: jax.Array):
     params = trimmed_params(p, trim)
-    state0 = trim_state(trim)
+    trim_z = to_reduced(trim_state(trim))
+    state0 = from_reduced(trim_z + offset)
     states = integrate(params, trim.alpha, state0, disturbance, dt)
-    signals = deviation_signals(params, states, to_reduced(state0))
-    header0 = header_point(params, state0[:6])
+    signals = deviation_signals(params, states, trim_z)
+    header0 = header_point(params, trim_state(trim)[:6])
     header_y = jax.vmap(lambda s: header_point(params, s[:6])[1])(states) - header0[1]
-    return trim, states, signals, header_y
+    return states, signals, header_y
 
 
 def response(p: AggregateParams, op: OperatingPoint | None = None,
              scenario: str = "soil_impulse", duration: float = 60.0, size: float | None = None,
-             dt: float = RESPONSE_DT, band: float = 0.02, hold_drive: bool = False) -> Response:
-    """Simulate one scenario from the trim and measure settling and peak of each signal."""
+             dt: float = RESPONSE_DT, band: float = 0.02, hold_drive: bool = False,
+             trim: Trim | None = None) -> Response:
+    """Simulate one scenario from the trim and measure settling and peak of each signal.
+
+    `trim` may be given (e.g. from `trim_from_vector`) to skip solving it again.
+    """
     op = OperatingPoint() if op is None else op
     disturbance = make_disturbance(scenario, op, duration, dt, size)
-    trim, states, signals, header_y = _run(p, op, disturbance, dt, hold_drive)
+    offset = initial_offset(scenario, size)
+    trim = _solve_trim(p, op, hold_drive) if trim is None else trim
+    check_trim(trim)
+    states, signals, header_y = _run(p, trim, disturbance, dt, offset)
     states, signals = np.asarray(states), np.asarray(signals)
     if not np.all(np.isfinite(states)):
         raise ValueError(f"the {scenario} response became non-finite; reduce its size")

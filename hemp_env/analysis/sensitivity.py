@@ -49,7 +49,6 @@ def metric_vector(summary: StabilitySummary) -> jax.Array:
 TRIM_OUTPUTS = ("beta1", "beta2", "beta3", "beta4", "alpha", "drive_no_load_speed")
 
 
-@partial(jax.jit, static_argnames=("hold_drive", "n_samples"))
 def metrics_jacobian(flat: jax.Array, hold_drive: bool = False, horizon: float = 150.0,
                      n_samples: int = 1500, band: float = 0.02):
     """Metrics and trim at the flat design vector, with their Jacobians wrt every entry.
@@ -61,6 +60,13 @@ def metrics_jacobian(flat: jax.Array, hold_drive: bool = False, horizon: float =
         alpha, drive_no_load_speed) in TRIM_OUTPUTS order, trim_jacobian (6, FLAT_SIZE) and
         the StabilitySummary. One compiled function serves every choice of variables.
     """
+    return _metrics_jacobian(jnp.asarray(flat), bool(hold_drive), float(horizon),
+                             int(n_samples), float(band))
+
+
+@partial(jax.jit, static_argnums=(1, 2, 3, 4))
+def _metrics_jacobian(flat: jax.Array, hold_drive: bool, horizon: float, n_samples: int,
+                      band: float):
     def outputs(x):
         p, op = unflatten(x)
         lin = linearise(p, op, hold_drive)

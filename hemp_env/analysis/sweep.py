@@ -57,25 +57,32 @@ def _evaluate_point(flat: jax.Array, hold_drive: bool, horizon: float, n_samples
     return BatchResult(metrics, eigenvalues, summary.trim_alpha, valid)
 
 
-@partial(jax.jit, static_argnames=("hold_drive", "n_samples"))
 def evaluate_batch(flats: jax.Array, hold_drive: bool = False, horizon: float = 150.0,
                    n_samples: int = 1500, band: float = 0.02) -> BatchResult:
     """Trim + linearise + summarise each row of flats (N, FLAT_SIZE) in one vmapped call."""
+    return _evaluate_batch(jnp.asarray(flats), bool(hold_drive), float(horizon),
+                           int(n_samples), float(band))
+
+
+@partial(jax.jit, static_argnums=(1, 2, 3, 4))
+def _evaluate_batch(flats: jax.Array, hold_drive: bool, horizon: float, n_samples: int,
+                    band: float) -> BatchResult:
     return jax.vmap(lambda f: _evaluate_point(f, hold_drive, horizon, n_samples, band))(flats)
 
 
 def evaluate_points(points: np.ndarray, chunk_size: int | None = None,
                     progress: Callable[[int], None] | None = None,
                     **kwargs) -> BatchResult:
-    """`evaluate_batch` over points (N, FLAT_SIZE), optionally in chunks of `chunk_size`.
+    """`evaluate_batch` over points (N, FLAT_SIZE): one call, or chunks of `chunk_size`.
 
-    `progress(n_done)` is called after each chunk. Returns numpy arrays.
+    Chunks always have `chunk_size` rows (the last is padded), so every call reuses one
+    compiled shape. `progress(n_done)` is called after each chunk. Returns numpy arrays.
     """
     points = np.asarray(points, dtype=float)
     n = points.shape[0]
     if n == 0:
         raise ValueError("no points to evaluate")
-    if chunk_size is None or chunk_size >= n:
+    if chunk_size is None:
         result = evaluate_batch(jnp.asarray(points), **kwargs)
         result = BatchResult(*(np.asarray(x) for x in result))
         if progress is not None:

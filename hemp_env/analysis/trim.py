@@ -32,7 +32,7 @@ import numpy as np
 
 from hemp_env.analysis.design import OperatingPoint
 from hemp_env.dynamics import bias_forces, generalized_forces, state_derivative
-from hemp_env.forces import FieldConditions
+from hemp_env.forces import FieldConditions, static_axle_loads
 from hemp_env.params import N_AXLES, AggregateParams
 
 MAX_ITERATIONS = 40
@@ -103,14 +103,20 @@ def trim_accelerations(x: jax.Array, p: AggregateParams, op: OperatingPoint,
     return state_derivative(params, state, alpha, field_conditions(op))[6:]
 
 
-def _newton(residual, x0: jax.Array, tolerance: float) -> jax.Array:
-    """Newton iterations with clipped angle steps until the step is below `tolerance`."""
+def _newton(residual, x0: jax.Array, speed_step: jax.Array, tolerance: float) -> jax.Array:
+    """Newton iterations until the step is below `tolerance` (relative for the speed entry).
+
+    Steps are scaled down (direction kept) so that no angle moves by more than MAX_ANGLE_STEP
+    and the drive setting / speed by no more than `speed_step` per iteration.
+    """
+    limits = jnp.concatenate([jnp.full(5, MAX_ANGLE_STEP, x0.dtype), speed_step[None]])
+
     def step(x):
         jac, r = jax.jacfwd(lambda y: (residual(y), residual(y)), has_aux=True)(x)
         dx = -jnp.linalg.solve(jac, r)
-        largest = jnp.max(jnp.abs(dx[:5]))
-        scale = jnp.minimum(1.0, MAX_ANGLE_STEP / jnp.maximum(largest, 1e-300))
-        return x + scale * dx, jnp.max(jnp.abs(dx))
+        ratio = jnp.max(jnp.abs(dx) / limits)
+        scale = jnp.minimum(1.0, 1.0 / jnp.maximum(ratio, 1e-300))
+        return x + scale * dx, jnp.max(jnp.abs(dx) / (1.0 + jnp.abs(x)))
 
     def cond(carry):
         _, size, k = carry
@@ -125,6 +131,20 @@ def _newton(residual, x0: jax.Array, tolerance: float) -> jax.Array:
     return x
 
 
+def _drive_guess(p: AggregateParams, op: OperatingPoint, speed: jax.Array) -> jax.Array:
+    """Drive setting whose governor force balances the straight-line resistance at `speed`.
+
+    With the bodies aligned and the drive set to the speed (no traction), the x-row of Q - h
+    is minus the total resistance R; the tanh governor gives R at
+    drive = speed + (limit / slope) artanh(R / limit), R / limit clipped below 1.
+    """
+    x = jnp.zeros(6, speed.dtype).at[5].set(speed)
+    resistance = -trim_residual(x, p, op)[0]
+    limit = p.adhesion * static_axle_loads(p)[1] * jnp.cos(op.slope)
+    share = jnp.clip(resistance / limit, -0.99, 0.99)
+    return speed + limit / p.drive_governor_slope * jnp.arctanh(share)
+
+
 def solve_trim(p: AggregateParams, op: OperatingPoint | None = None,
                hold_drive: bool = False) -> Trim:
     """Trim of steady straight motion at `op` (default: 1.5 m/s, nominal yield, level).
@@ -136,10 +156,15 @@ def solve_trim(p: AggregateParams, op: OperatingPoint | None = None,
     op = OperatingPoint() if op is None else op
     dtype = jnp.result_type(float)
     speed = jnp.asarray(op.speed, dtype)
-    # Initial guess: aligned bodies, straight wheels, drive slightly above the target speed.
-    last = 0.95 * jnp.asarray(p.drive_no_load_speed, dtype) if hold_drive else 1.05 * speed
+    # Initial guess: aligned bodies, straight wheels, governor balancing the resistance.
+    if hold_drive:
+        drive = jnp.asarray(p.drive_no_load_speed, dtype)
+        last = jnp.maximum(2.0 * drive - _drive_guess(p, op, drive), 0.5 * drive)
+    else:
+        last = _drive_guess(p, op, speed)
     x0 = jnp.zeros(6, dtype).at[5].set(last)
     tolerance = 1e-13 if dtype == jnp.float64 else 1e-5
+    speed_step = 0.1 * jnp.abs(last) + 0.05
 
     def residual(x):
         return trim_residual(x, p, op, hold_drive)
@@ -147,7 +172,8 @@ def solve_trim(p: AggregateParams, op: OperatingPoint | None = None,
     def tangent_solve(linear, rhs):
         return jnp.linalg.solve(jax.jacfwd(linear)(rhs), rhs)
 
-    x = jax.lax.custom_root(residual, x0, lambda f, guess: _newton(f, guess, tolerance),
+    x = jax.lax.custom_root(residual, x0,
+                            lambda f, guess: _newton(f, guess, speed_step, tolerance),
                             tangent_solve)
     final = jnp.max(jnp.abs(trim_accelerations(jax.lax.stop_gradient(x), p, op, hold_drive)))
     if hold_drive:
@@ -155,6 +181,16 @@ def solve_trim(p: AggregateParams, op: OperatingPoint | None = None,
     else:
         drive, v = x[5], speed
     return Trim(beta=x[:4], alpha=x[4], drive_no_load_speed=drive, speed=v, residual=final)
+
+
+def trim_from_vector(vector: jax.Array, speed: float | jax.Array,
+                     residual: float | jax.Array = 0.0) -> Trim:
+    """Trim from (beta1..beta4, alpha, drive_no_load_speed) (6,), e.g. from
+    `sensitivity.metrics_jacobian`, at travel speed `speed` (m/s)."""
+    vector = jnp.asarray(vector)
+    return Trim(beta=vector[:4], alpha=vector[4], drive_no_load_speed=vector[5],
+                speed=jnp.asarray(speed, vector.dtype), residual=jnp.asarray(residual,
+                                                                              vector.dtype))
 
 
 def check_trim(trim: Trim, tolerance: float = 1e-6) -> None:

@@ -1,0 +1,162 @@
+"""Trim, linearisation and stability summary: validation against independent computations.
+
+All heavy numbers come from one compiled function (`metrics_jacobian`) shared with the
+sensitivity and optimiser tests; float64 is enabled for the suite in conftest.py.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hemp_env import AggregateParams
+from hemp_env.analysis.design import OperatingPoint, flatten
+from hemp_env.analysis.linear import from_reduced, reduced_derivative, to_reduced
+from hemp_env.analysis.response import response
+from hemp_env.analysis.sensitivity import METRICS, metrics_jacobian
+from hemp_env.analysis.trim import field_conditions, trim_from_vector
+from hemp_env.dynamics import state_derivative
+
+full_rhs = jax.jit(state_derivative)
+reduced_rhs = jax.jit(reduced_derivative)
+
+
+def evaluate(p, op):
+    """(trim (6,), summary) at (p, op) from the shared compiled function."""
+    _, _, trim, _, summary = metrics_jacobian(flatten(p, op))
+    return np.asarray(trim), summary
+
+
+def trim_point(p, op, trim):
+    """(params with the trim's drive setting, full trim state (12,), alpha)."""
+    params = p.replace(drive_no_load_speed=float(trim[5]))
+    state = np.concatenate([[0.0, 0.0], trim[:4], [float(op.speed), 0, 0, 0, 0, 0]])
+    return params, state, float(trim[4])
+
+
+def central_differences(f, x, step=1e-6):
+    """Jacobian of f at x by central differences, (len(f(x)), len(x))."""
+    x = np.asarray(x, float)
+    cols = []
+    for k in range(x.size):
+        h = step * max(1.0, abs(x[k]))
+        e = np.zeros_like(x)
+        e[k] = h
+        cols.append((np.asarray(f(x + e)) - np.asarray(f(x - e))) / (2 * h))
+    return np.stack(cols, axis=1)
+
+
+def sort_eigenvalues(values):
+    values = np.asarray(values)
+    return values[np.lexsort((values.imag, -values.real))]
+
+
+@pytest.fixture(scope="module")
+def default():
+    p, op = AggregateParams.default(), OperatingPoint()
+    trim, summary = evaluate(p, op)
+    return p, op, trim, summary
+
+
+def test_trim_is_a_steady_straight_motion(default):
+    p, op, trim, summary = default
+    params, state, alpha = trim_point(p, op, trim)
+    rate = np.asarray(full_rhs(params, jnp.asarray(state), alpha, field_conditions(op)))
+    assert np.max(np.abs(rate[6:])) < 1e-10  # accelerations vanish
+    np.testing.assert_allclose(rate[:2], [1.5, 0.0], atol=1e-12)  # travels along +x
+    # the right-offset header drag must be balanced by steering to the right (alpha < 0)
+    assert -np.radians(5) < alpha < 0
+    assert float(summary.trim_residual) < 1e-10
+
+
+def test_autodiff_eigenvalues_match_finite_difference_jacobian(default):
+    """Shape-system eigenvalues from the autodiff linearisation (frozen-mass form) equal
+    those of a central-difference Jacobian of the full reduced equations of motion."""
+    p, op, trim, summary = default
+    params, state, alpha = trim_point(p, op, trim)
+    conditions = field_conditions(op)
+    def rhs(z):
+        return reduced_rhs(params, jnp.asarray(z), alpha, conditions)
+
+    z_trim = np.asarray(to_reduced(jnp.asarray(state)))
+    jac = central_differences(rhs, z_trim)
+    np.testing.assert_allclose(jac[:, 0], 0.0, atol=1e-7)  # heading is neutral on level ground
+    fd = sort_eigenvalues(np.linalg.eigvals(jac[1:, 1:]))
+    ad = sort_eigenvalues(summary.eigenvalues)
+    np.testing.assert_allclose(ad, fd, rtol=1e-6, atol=1e-6)
+
+
+def test_full_state_spectrum_is_shape_spectrum_plus_three_neutral_zeros(default):
+    """The 12-state Jacobian (q, qd) has the shape eigenvalues plus zeros for x1, y1, heading."""
+    p, op, trim, summary = default
+    params, state, alpha = trim_point(p, op, trim)
+    conditions = field_conditions(op)
+    def rhs(s):
+        return full_rhs(params, jnp.asarray(s), alpha, conditions)
+
+    full = np.linalg.eigvals(central_differences(rhs, state))
+    order = np.argsort(np.abs(full))
+    zeros, rest = full[order[:3]], full[order[3:]]
+    assert np.max(np.abs(zeros)) < 1e-6
+    np.testing.assert_allclose(sort_eigenvalues(rest), sort_eigenvalues(summary.eigenvalues),
+                               rtol=1e-5, atol=1e-5)
+
+
+def test_reduced_coordinates_round_trip():
+    z = jnp.asarray([0.1, 0.02, -0.03, 0.01, 1.4, -0.05, 0.01, 0.02, -0.01, 0.03])
+    np.testing.assert_allclose(to_reduced(from_reduced(z)), z, atol=1e-14)
+
+
+def test_small_perturbation_decays_at_the_slowest_eigenvalue(default):
+    """Nonlinear simulation from the trim with the trailer rotated by 1 mrad: the joint-angle
+    deviation decays at the rate of the least stable eigenvalue."""
+    p, op, trim, summary = default
+    r = response(p, op, "initial_offset", duration=60.0, size=1e-3,
+                 trim=trim_from_vector(trim, op.speed))
+    gamma = r.beta[:, :-1] - r.beta[:, 1:]
+    deviation = np.linalg.norm(gamma - gamma[0] + np.array([0, 0, 1e-3]), axis=1)
+    i, j = np.searchsorted(r.t, [20.0, 40.0])
+    rate = -np.log(deviation[j] / deviation[i]) / (r.t[j] - r.t[i])
+    assert deviation[0] == pytest.approx(1e-3, rel=1e-9)
+    assert rate == pytest.approx(float(summary.decay_rate), rel=0.01)
+
+
+def test_slip_free_limit_matches_kinematic_trailer_theory():
+    """Very stiff tyres, low speed: each towed unit's lateral offset decays as exp(-s / L)
+    over the distance L from its front joint to its axle (linearised kinematic trailer,
+    the tractrix: d(theta)/ds = -theta / L for a hitch moving straight; with off-axle
+    hitching the chain stays triangular, so L2, L3, L4 are the eigen-distances; see
+    Bolzern et al., IEEE TCST 6(4) 1998, and Altafini, Int. J. Control 74(4) 2001).
+    The harvester's offset, a single mode, settles to 2 % within L2 ln 50."""
+    base = AggregateParams.default()
+    op = OperatingPoint(speed=0.5)
+    settling = {}
+    for harvester_axle in (2.9, 2.4):
+        p = base.replace(cornering_coeff=base.cornering_coeff * 1000.0,
+                         harvester_axle=harvester_axle)
+        _, summary = evaluate(p, op)
+        slow = np.sort(0.5 / np.abs(np.asarray(summary.eigenvalues)[:3].real))
+        expected = np.sort([float(p.hitch_axle), harvester_axle, float(p.trailer_axle)])
+        np.testing.assert_allclose(slow, expected, rtol=2e-3)
+        harvester = float(summary.settling_distance[1])
+        assert harvester == pytest.approx(harvester_axle * np.log(50.0), rel=0.02)
+        settling[harvester_axle] = harvester
+    # the settling distance moves exactly with the hitch-to-axle length
+    assert settling[2.9] - settling[2.4] == pytest.approx(0.5 * np.log(50.0), rel=5e-3)
+
+
+def test_summary_of_the_default_aggregate(default):
+    """Consistency of the summary fields (not hard-coded values)."""
+    _, op, _, summary = default
+    eig = np.asarray(summary.eigenvalues)
+    assert float(summary.decay_rate) == pytest.approx(-eig[0].real)
+    assert float(summary.decay_distance) == pytest.approx(1.5 / -eig[0].real)
+    oscillatory = eig[np.abs(eig.imag) > 1e-9]
+    assert oscillatory.size > 0  # the harvester/hitch/trailer chain has a snaking pair
+    snake = oscillatory[np.argmax(oscillatory.real)]
+    assert float(summary.snaking_damping_ratio) == pytest.approx(-snake.real / abs(snake))
+    assert float(summary.snaking_frequency_hz) == pytest.approx(abs(snake.imag) / (2 * np.pi))
+    assert abs(complex(summary.heading_eigenvalue)) < 1e-8
+    settle = np.asarray(summary.settling_distance)
+    assert np.all(np.isfinite(settle)) and np.all(settle > 0)
+    assert METRICS[0] == "decay_rate"

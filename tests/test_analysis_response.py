@@ -1,0 +1,108 @@
+"""Nonlinear disturbance responses: settling and peaks, linear vs nonlinear, RK4 stages."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hemp_env import AggregateParams
+from hemp_env.analysis import plots
+from hemp_env.analysis.design import OperatingPoint, flatten
+from hemp_env.analysis.linear import SIGNAL_NAMES, settling_times
+from hemp_env.analysis.response import make_disturbance, response, response_table, rk4_rolled
+from hemp_env.analysis.sensitivity import metrics_jacobian
+from hemp_env.analysis.trim import trim_from_vector
+from hemp_env.integrators import rk4_step
+
+DURATION = 60.0  # s; the same length as the other modules' runs (one compiled simulation)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    p, op = AggregateParams.default(), OperatingPoint()
+    _, _, trim, _, summary = metrics_jacobian(flatten(p, op))
+    return p, op, trim_from_vector(trim, op.speed), summary
+
+
+def assert_settled(r, band=0.02):
+    """Independent check of the settling distances on the sampled signals."""
+    for k in range(len(SIGNAL_NAMES)):
+        error = np.abs(r.signals[:, k] - r.final[k])
+        limit = band * error.max()
+        after = r.distance > r.settling_distance[k] + 0.05
+        before = r.distance < r.settling_distance[k] - 0.05
+        assert np.all(error[after] <= limit * 1.0001), SIGNAL_NAMES[k]
+        assert np.any(error[before] > limit), SIGNAL_NAMES[k]
+
+
+def test_lateral_soil_impulse(setup, tmp_path):
+    p, op, trim, summary = setup
+    r = response(p, op, "soil_impulse", DURATION, trim=trim)  # default 4 kN for 0.25 s
+    assert np.all(r.signals[0] == 0.0)  # starts exactly in the trim
+    assert np.all(np.abs(r.final) < 1e-6 * r.peak)  # level ground: back to the trimmed shape
+    assert np.all(np.isfinite(r.settling_distance))
+    assert_settled(r)
+    table = response_table(r)
+    assert set(table["signals"]) == set(SIGNAL_NAMES)
+    assert plots.beta_plot(r, tmp_path / "b.png").exists()
+    assert plots.deviation_plot(r, tmp_path / "d.png").exists()
+
+
+def test_small_impulse_agrees_with_the_linear_summary(setup):
+    """Below about 1 kN the response is linear (the yaw-rate regularisation of the turning
+    resistance, 0.05 rad/s, bounds the linear range); it then matches the linear model."""
+    p, op, trim, summary = setup
+    small = response(p, op, "soil_impulse", DURATION, size=500.0, trim=trim)
+    double = response(p, op, "soil_impulse", DURATION, size=1000.0, trim=trim)
+    np.testing.assert_allclose(double.peak, 2.0 * small.peak, rtol=0.01)
+    towed = slice(1, 5)
+    # the 0.25 s force (0.4 m of travel) instead of an ideal impulse delays settling a little
+    linear_settling = np.asarray(summary.settling_distance)[towed]
+    np.testing.assert_allclose(small.settling_distance[towed], linear_settling, rtol=0.05)
+    assert np.all(small.settling_distance[towed] >= linear_settling)
+    impulse = 500.0 * 0.25  # N s
+    np.testing.assert_allclose(small.peak[towed] / impulse,
+                               np.asarray(summary.peak_deviation)[towed], rtol=0.1)
+
+
+def test_stalk_density_step_leaves_a_steady_turn(setup):
+    p, op, trim, _ = setup
+    r = response(p, op, "density_step", DURATION, trim=trim)
+    assert np.all(r.signals[0] == 0.0)
+    assert_settled(r)
+    # with the steering held, more draft on the right-offset header turns the aggregate
+    # left (the harvester's side force pulls the tractor hitch right): a steady left turn in
+    # which all bodies yaw at the same rate
+    beta_rate = np.gradient(r.beta[-200:], r.t[-200:], axis=0)[50:-50]
+    np.testing.assert_allclose(beta_rate, beta_rate[:, :1] * np.ones((1, 4)), rtol=2e-3)
+    assert r.final[0] > 0 and beta_rate.mean() == pytest.approx(r.final[0], rel=1e-3)
+    assert np.all(r.peak >= np.abs(r.final) - 1e-15)
+
+
+def test_response_rejects_bad_input(setup):
+    p, op, trim, _ = setup
+    with pytest.raises(ValueError, match="unknown scenario"):
+        make_disturbance("hail", op, 10.0)
+    with pytest.raises(ValueError, match="too short"):
+        make_disturbance("soil_impulse", op, 0.01)
+    with pytest.raises(ValueError, match="unknown scenario"):
+        response(p, op, "hail", trim=trim)
+
+
+def test_rolled_rk4_is_classical_rk4():
+    def f(s):
+        return jnp.stack([s[1], -jnp.sin(s[0]) - 0.3 * s[1] * s[0] ** 2])
+
+    state = jnp.asarray([0.7, -0.2])
+    np.testing.assert_allclose(rk4_rolled(f, state, 0.05), rk4_step(f, state, 0.05),
+                               rtol=1e-14, atol=1e-15)
+
+
+def test_settling_time_of_known_signals():
+    t = np.arange(0, 20.0, 0.001)
+    decay = np.exp(-0.5 * t)
+    ramp = np.where(t < 10, 1.0, 0.0)
+    times = np.asarray(settling_times(jnp.asarray(np.stack([decay, ramp, 0 * t], 1)), 0.001))
+    assert times[0] == pytest.approx(np.log(50) / 0.5, abs=2e-3)
+    assert times[1] == pytest.approx(10.0, abs=2e-3)
+    assert times[2] == 0.0
+    assert np.isinf(np.asarray(settling_times(jnp.asarray(np.ones((10, 1))), 0.1))[0])

@@ -1,0 +1,120 @@
+"""Autodiff sensitivities against finite differences; ranked tables; design-variable input."""
+
+import numpy as np
+import pytest
+
+from hemp_env import AggregateParams
+from hemp_env.analysis.design import (
+    FLAT_SIZE,
+    OperatingPoint,
+    check_bounds,
+    default_variables,
+    design_points,
+    flat_index,
+    flatten,
+    parse_variable,
+    parse_variables,
+    unflatten,
+)
+from hemp_env.analysis.sensitivity import (
+    METRICS,
+    metrics_jacobian,
+    ranked_markdown,
+    ranked_rows,
+    sensitivities,
+)
+
+CHECKED = ("trailer_axle", "harvester_axle", "header_offset", "a[1]", "m[3]",
+           "cornering_coeff[2]", "speed", "stalk_density")
+
+
+@pytest.fixture(scope="module")
+def base():
+    return np.asarray(flatten(AggregateParams.default(), OperatingPoint()))
+
+
+@pytest.fixture(scope="module")
+def at_default(base):
+    metrics, jac, trim, trim_jac, _ = metrics_jacobian(base)
+    return np.asarray(metrics), np.asarray(jac), np.asarray(trim), np.asarray(trim_jac)
+
+
+def test_gradients_match_finite_differences(base, at_default):
+    metrics, jac, trim, trim_jac = at_default
+    assert np.all(np.isfinite(jac)) and np.all(np.isfinite(trim_jac))
+    for name in CHECKED:
+        k = flat_index(parse_variable(name))
+        h = 1e-6 * abs(base[k])
+        up, down = base.copy(), base.copy()
+        up[k] += h
+        down[k] -= h
+        m_up, _, t_up, _, _ = metrics_jacobian(up)
+        m_down, _, t_down, _, _ = metrics_jacobian(down)
+        fd = (np.asarray(m_up) - np.asarray(m_down)) / (2 * h)
+        fd_trim = (np.asarray(t_up) - np.asarray(t_down)) / (2 * h)
+        scale = np.abs(metrics) / abs(base[k])  # metric change per unit relative change
+        np.testing.assert_allclose(jac[:, k], fd, rtol=1e-4, atol=1e-6 * np.max(scale),
+                                   err_msg=name)
+        np.testing.assert_allclose(trim_jac[:, k], fd_trim, rtol=1e-4, atol=1e-10,
+                                   err_msg=name)
+
+
+def test_ranked_table_and_elasticities(at_default):
+    p, op = AggregateParams.default(), OperatingPoint()
+    result = sensitivities(p, op)
+    assert result.names == default_variables()
+    metrics, jac, _, _ = at_default
+    np.testing.assert_allclose(result.metrics, metrics)
+    for metric in ("decay_rate", "settling_distance[header]"):
+        rows = ranked_rows(result, metric)
+        magnitudes = [abs(r["elasticity"]) for r in rows]
+        assert magnitudes == sorted(magnitudes, reverse=True)
+        m = METRICS.index(metric)
+        for r in rows[:5]:
+            k = result.names.index(r["variable"])
+            assert r["elasticity"] == pytest.approx(jac[m, flat_index(parse_variable(
+                r["variable"]))] * result.values[k] / metrics[m])
+        table = ranked_markdown(result, metric, top=5)
+        assert table.count("\n|") == 7 and rows[0]["variable"] in table
+    # The slowest mode is a kinematic towed-unit mode: its decay per metre travelled hardly
+    # depends on speed, so the decay rate (per second) is nearly proportional to speed.
+    speed = result.names.index("speed")
+    assert result.elasticity[METRICS.index("decay_rate"), speed] == pytest.approx(1.0, abs=0.1)
+
+
+def test_design_variables_reject_bad_names_and_bounds():
+    with pytest.raises(ValueError, match="unknown design variable"):
+        parse_variable("wheelbase")
+    with pytest.raises(ValueError, match="out of range"):
+        parse_variable("a[4]")
+    with pytest.raises(ValueError, match="name one component"):
+        parse_variable("m")
+    with pytest.raises(ValueError, match="scalar"):
+        parse_variable("speed[0]")
+    with pytest.raises(ValueError, match="named twice"):
+        parse_variables(["a[1]", "a[1]"])
+    variables = parse_variables(["harvester_axle"])
+    with pytest.raises(ValueError, match="below its upper"):
+        check_bounds(variables, [3.0], [2.0])
+    with pytest.raises(ValueError, match="finite"):
+        check_bounds(variables, [float("nan")], [2.0])
+    with pytest.raises(ValueError, match="outside its bounds"):
+        check_bounds(variables, [1.0], [2.0], start=[2.9])
+    with pytest.raises(ValueError, match="unknown metric"):
+        ranked_rows(None, "settling_time")
+    with pytest.raises(ValueError, match="speed"):
+        OperatingPoint(speed=-1.0)
+
+
+def test_flat_vector_round_trip():
+    p = AggregateParams.default().replace(header_offset=0.7)
+    op = OperatingPoint(speed=2.0, stalk_density=1.2, slope=0.05)
+    flat = flatten(p, op)
+    assert flat.shape == (FLAT_SIZE,)
+    p2, op2 = unflatten(flat)
+    assert p2.to_dict() == p.to_dict()
+    assert (float(op2.speed), float(op2.stalk_density), float(op2.slope)) == (2.0, 1.2, 0.05)
+    points = design_points(flat, parse_variables(["a[1]", "speed"]), [[2.5, 1.0], [2.7, 3.0]])
+    assert points.shape == (2, FLAT_SIZE)
+    assert points[1, flat_index(parse_variable("a[1]"))] == 2.7
+    assert points[0, flat_index(parse_variable("speed"))] == 1.0
