@@ -23,7 +23,10 @@ from hemp_env.rewards import RewardParams
 CTRL_DT = 0.1
 """Default control period (s), the rate of real autosteer loops."""
 SIM_DT = 0.025
-"""Default RK4 step (s): 4 substeps per control step (see benchmarks/convergence.py)."""
+"""RK4 step (s) when `integrator="rk4"`: 4 substeps per control step (benchmarks/convergence.py).
+The default integrator, RKC2, takes one step of ctrl_dt."""
+DEFAULT_INTEGRATOR = "rkc2"
+"""Default `EnvParams.integrator`: 4 derivative evaluations per control step instead of 16."""
 EPISODE_DURATION = 60.0
 """Default episode length (s of travel)."""
 MAX_SIM_DT = {"rk4": 0.05, "rkc2": 0.1}
@@ -55,8 +58,8 @@ class EnvParams:
     jackknife_angle (rad): largest |joint angle| before termination; initial_speed (m/s): forward
     speed at reset; ctrl_dt (s): control period; sim_dt (s): integration step, ctrl_dt / sim_dt
     an integer; include_x1: append the along-row position x1 to the observation; integrator:
-    "rk4" (default, 4 stages per sim_dt) or "rkc2" (4-stage Runge-Kutta-Chebyshev, stable at
-    sim_dt = ctrl_dt = 0.1 s: a quarter of the derivative evaluations).
+    "rkc2" (default: 4-stage Runge-Kutta-Chebyshev, one step of sim_dt = ctrl_dt = 0.1 s) or
+    "rk4" (classical, 4 substeps of 0.025 s: four times the derivative evaluations).
     """
 
     aggregate: AggregateParams
@@ -69,9 +72,9 @@ class EnvParams:
     jackknife_angle: Any
     initial_speed: Any
     ctrl_dt: float = CTRL_DT
-    sim_dt: float = SIM_DT
+    sim_dt: float = CTRL_DT
     include_x1: bool = False
-    integrator: str = "rk4"
+    integrator: str = DEFAULT_INTEGRATOR
 
     def __post_init__(self) -> None:
         _check_timing(self.ctrl_dt, self.sim_dt, self.integrator)
@@ -162,7 +165,7 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
                     aggregate: Mapping[str, Any] | AggregateParams | None = None,
                     episode_duration: float | None = None, max_steps: int | None = None,
                     ctrl_dt: float = CTRL_DT, sim_dt: float | None = None,
-                    include_x1: bool = False, integrator: str = "rk4",
+                    include_x1: bool = False, integrator: str = DEFAULT_INTEGRATOR,
                     **env_fields: Any) -> EnvParams:
     """Build validated `EnvParams`.
 
@@ -176,7 +179,7 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         ctrl_dt, sim_dt: control period and integration step (s); sim_dt defaults to 0.025 s
             for rk4 and to ctrl_dt for rkc2.
         include_x1: append x1 to the observation.
-        integrator: "rk4" or "rkc2" (see `EnvParams`).
+        integrator: "rkc2" (default) or "rk4" (see `EnvParams`).
         env_fields: steering_rate_limit, steering_time_constant, corridor_half_width,
             jackknife_angle, initial_speed (SI units, defaults in `_ENV_DEFAULTS`).
     Raises:

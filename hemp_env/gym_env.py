@@ -108,8 +108,9 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     """Steer a trailed hemp harvesting aggregate straight along a crop row.
 
     Tractor (4K2, front axle steered) + trailed hemp harvester with a header offset to the right
-    + hitch mechanism + tractor trailer: the seed paper's 6-DOF Lagrange model integrated by RK4
-    (`sim_dt` = 0.025 s, 4 substeps per control step `ctrl_dt` = 0.1 s). The header must pull
+    + hitch mechanism + tractor trailer: the seed paper's 6-DOF Lagrange model integrated by a
+    4-stage Runge-Kutta-Chebyshev step per control step `ctrl_dt` = 0.1 s (RK4 with 0.025 s
+    substeps on request). The header must pull
     the crop strip (centred 1.0 m right of the tractor's target line y = 0) while stalk
     resistance, cross-slope and soil forces push the aggregate off the line.
 

@@ -207,11 +207,14 @@ def test_batched_autoreset_matches_single_core(field):
     assert np.all(np.diff(speeds) > 0)
 
 
-def test_rkc2_integrator_tracks_rk4(nominal):
-    """One RKC2 step per control period follows the default RK4 substeps within millimetres
+def test_rkc2_integrator_tracks_rk4():
+    """One RKC2 step per control period (the default) follows RK4 substeps within millimetres
     (the steering actuator is then sampled every 0.1 s instead of 0.025 s, hence mrad)."""
-    fast = make_env_params("nominal", integrator="rkc2")
+    fast = make_env_params("nominal")
+    assert fast.integrator == "rkc2"
     assert fast.sim_dt == fast.ctrl_dt == 0.1 and fast.n_substeps == 1
+    nominal = make_env_params("nominal", integrator="rk4")
+    assert nominal.sim_dt == 0.025 and nominal.n_substeps == 4
     _, state_rk4 = env.reset(jax.random.key(0), nominal)
     state_rkc2 = state_rk4
     for k in range(30):
@@ -296,7 +299,7 @@ def test_scenario_and_parameter_errors():
     with pytest.raises(ValueError, match="integer"):
         make_env_params("field", sim_dt=0.03)
     with pytest.raises(ValueError, match="unstable"):
-        make_env_params("field", ctrl_dt=0.2, sim_dt=0.1)
+        make_env_params("field", ctrl_dt=0.2, sim_dt=0.1, integrator="rk4")
     with pytest.raises(ValueError, match="soil_force_std"):
         make_env_params("field", disturbance={"soil_force_std": -1.0})
     with pytest.raises(ValueError, match="header_weight"):

@@ -140,11 +140,17 @@ def test_episode_semantics_drift_and_feedback():
 
 
 def test_simulation_blow_up_ends_the_episode_cleanly():
-    """Absurdly stiff tyres make RK4 at sim_dt unstable: the step reports it, obs stay finite."""
-    environment = gym.make(ENV_ID, scenario="nominal",
+    """Absurdly stiff tyres make RK4 overflow: the step reports it, obs stay finite.
+
+    (The damped RKC2 default grows more slowly and ends such a run as a jackknife instead.)
+    """
+    environment = gym.make(ENV_ID, scenario="nominal", integrator="rk4",
                            aggregate={"cornering_coeff": (1e6,) * 5, "lateral_friction": 1e4})
     environment.reset(seed=0)
-    obs, reward, terminated, truncated, info = environment.step(np.array([0.5], np.float32))
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = environment.step(np.array([0.5], np.float32))
+        if terminated or truncated:
+            break
     assert terminated and not truncated
     assert info["termination"] == "non_finite"
     assert np.all(np.isfinite(obs)) and obs in environment.observation_space
