@@ -11,14 +11,13 @@ import pytest
 
 from hemp_env import AggregateParams
 from hemp_env.analysis.design import OperatingPoint, flatten
-from hemp_env.analysis.linear import from_reduced, reduced_derivative, to_reduced
+from hemp_env.analysis.linear import from_reduced, to_reduced
 from hemp_env.analysis.response import response
 from hemp_env.analysis.sensitivity import METRICS, metrics_jacobian
 from hemp_env.analysis.trim import field_conditions, trim_from_vector
 from hemp_env.dynamics import state_derivative
 
-full_rhs = jax.jit(state_derivative)
-reduced_rhs = jax.jit(reduced_derivative)
+full_rhs = jax.jit(state_derivative)  # the one compiled right-hand side of this module
 
 
 def evaluate(p, op):
@@ -71,12 +70,15 @@ def test_trim_is_a_steady_straight_motion(default):
 
 def test_autodiff_eigenvalues_match_finite_difference_jacobian(default):
     """Shape-system eigenvalues from the autodiff linearisation (frozen-mass form) equal
-    those of a central-difference Jacobian of the full reduced equations of motion."""
+    those of a central-difference Jacobian of the full reduced equations of motion
+    (`linear.reduced_derivative`, written out here around the jitted state derivative)."""
     p, op, trim, summary = default
     params, state, alpha = trim_point(p, op, trim)
     conditions = field_conditions(op)
-    def rhs(z):
-        return reduced_rhs(params, jnp.asarray(z), alpha, conditions)
+    def rhs(z):  # reduced_derivative, with the full equations evaluated by full_rhs
+        full = from_reduced(jnp.asarray(z))
+        rate = full_rhs(params, full, alpha, conditions)
+        return jax.jvp(to_reduced, (full,), (rate,))[1]
 
     z_trim = np.asarray(to_reduced(jnp.asarray(state)))
     jac = central_differences(rhs, z_trim)

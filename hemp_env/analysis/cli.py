@@ -169,10 +169,10 @@ def _operating_line(op, trim=None) -> str:
 
 # ------------------------------------------------------------------ commands
 def cmd_trim(args) -> str:
-    from hemp_env.analysis.trim import check_trim, solve_trim, trim_table
+    from hemp_env.analysis.trim import check_trim, solve_trim_jit, trim_table
 
     p, op = _load(args)
-    trim = jax.jit(solve_trim, static_argnames="hold_drive")(p, op, args.hold_drive)
+    trim = solve_trim_jit(p, op, args.hold_drive)
     check_trim(trim)
     table = trim_table(trim)
     md = ["# Trim: steady straight motion", "", _operating_line(op), "",

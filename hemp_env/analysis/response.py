@@ -33,7 +33,7 @@ from hemp_env.analysis.linear import (
     signal_outputs,
     to_reduced,
 )
-from hemp_env.analysis.trim import Trim, check_trim, solve_trim, trim_state, trimmed_params
+from hemp_env.analysis.trim import Trim, check_trim, solve_trim_jit, trim_state, trimmed_params
 from hemp_env.dynamics import state_derivative
 from hemp_env.forces import FieldConditions
 from hemp_env.kinematics import header_point
@@ -159,9 +159,6 @@ def initial_offset(scenario: str, size: float | None = None) -> jax.Array:
     return offset
 
 
-_solve_trim = jax.jit(solve_trim, static_argnames="hold_drive")
-
-
 @jax.jit
 def _run(p: AggregateParams, trim: Trim, disturbance: Disturbance, dt: float,
          offset: jax.Array):
@@ -186,7 +183,7 @@ def response(p: AggregateParams, op: OperatingPoint | None = None,
     op = OperatingPoint() if op is None else op
     disturbance = make_disturbance(scenario, op, duration, dt, size)
     offset = initial_offset(scenario, size)
-    trim = _solve_trim(p, op, hold_drive) if trim is None else trim
+    trim = solve_trim_jit(p, op, hold_drive) if trim is None else trim
     check_trim(trim)
     states, signals, header_y = _run(p, trim, disturbance, dt, offset)
     states, signals = np.asarray(states), np.asarray(signals)

@@ -218,3 +218,7 @@ def trim_table(trim: Trim) -> dict[str, float]:
         "drive_no_load_speed_m_s": float(trim.drive_no_load_speed),
         "residual": float(trim.residual),
     }
+
+
+solve_trim_jit = jax.jit(solve_trim, static_argnames="hold_drive")
+"""`solve_trim` compiled once per process (shared by the CLI and `response`)."""
