@@ -79,18 +79,22 @@ def core_runner(num_envs: int, calls: int, integrator: str = "rk4") -> tuple[Run
     from hemp_env import env
     from hemp_env.env_params import make_env_params
 
-    params = make_env_params("field", integrator=integrator)
-    keys, _, state = env.batched_reset(jax.random.split(jax.random.key(0), num_envs), params)
+    shared = make_env_params("field", integrator=integrator)
+    # as the front ends call it: params broadcast to one copy per env
+    params = jax.tree_util.tree_map(lambda x: jax.numpy.broadcast_to(x, (num_envs, *x.shape)),
+                                    shared)
+    keys, _, state = env.batched_reset(jax.random.split(jax.random.key(0), num_envs), params,
+                                       params_batched=True)
     actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-1.0, maxval=1.0)
     start = time.perf_counter()
-    box = [env.autoreset_step(keys, state, actions, params)]
+    box = [env.autoreset_step(keys, state, actions, params, params_batched=True)]
     jax.block_until_ready(box[0])
     compile_s = time.perf_counter() - start
 
     def run() -> None:
         out = box[0]
         for _ in range(calls):
-            out = env.autoreset_step(out.keys, out.state, actions, params)
+            out = env.autoreset_step(out.keys, out.state, actions, params, params_batched=True)
         jax.block_until_ready(out.obs)
         box[0] = out
 
