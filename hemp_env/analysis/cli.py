@@ -288,7 +288,8 @@ def cmd_sweep(args) -> str:
               "| speed (m/s) | decay rate (1/s) | snaking damping ratio |", "|---:|---:|---:|"]
         d = result.metrics[:, METRICS.index("decay_rate")]
         z = result.metrics[:, METRICS.index("snaking_damping_ratio")]
-        md += [f"| {s:.3f} | {a:.4f} | {b:.4f} |" for s, a, b in zip(speeds, d, z, strict=True)]
+        md += [f"| {s:.3f} | {_num(a)} | {_num(b, 'none')} |"
+               for s, a, b in zip(speeds, d, z, strict=True)]
         payload = {"speeds": speeds.tolist(), "valid": result.valid.tolist(),
                    "critical_speed_m_s": crit,
                    "metrics": {m: result.metrics[:, k].tolist() for k, m in enumerate(METRICS)}}
@@ -311,7 +312,8 @@ def cmd_sweep(args) -> str:
                for m in metrics]
     decay = result.metrics[..., METRICS.index("decay_rate")]
     unstable = int(np.sum(np.isfinite(decay) & (decay <= 0)))
-    md = [f"# Stability map: {result.x_name} x {result.y_name}", "", _operating_line(op), "",
+    md = [f"# Stability map: {result.x_name} x {result.y_name}", "",
+          "Base operating point (swept variables override it): " + _operating_line(op), "",
           f"{nx} x {ny} grid in {result.wall_time:.1f} s ({int(result.valid.sum())} valid "
           f"points, {unstable} unstable); default ({result.default[0]:.4g}, "
           f"{result.default[1]:.4g}).", "",
@@ -328,6 +330,10 @@ def cmd_sweep(args) -> str:
     np.savez_compressed(args.out / f"{stem}.npz", x=x, y=y, metrics=result.metrics,
                         valid=result.valid, names=np.asarray(METRICS))
     return text
+
+
+def _num(value: float, missing: str = "no trim") -> str:
+    return f"{value:.4f}" if math.isfinite(value) else missing
 
 
 def _slug(text: str) -> str:

@@ -188,7 +188,7 @@ class Mode(NamedTuple):
     damping_ratio: float  # -Re / |lambda| (1 for real modes)
     wavelength: float  # m: V / frequency (inf for real modes)
     participation: dict[str, float]  # normalised |amplitude| of speed and each body angle
-    label: str  # the dominant entry of `participation`
+    label: str  # the entries of `participation` of at least 0.5, largest first
 
 
 def modes(lin: Linearisation) -> list[Mode]:
@@ -196,7 +196,7 @@ def modes(lin: Linearisation) -> list[Mode]:
 
     Participation: for eigenvector w (in shape states) the body angle amplitudes are
     |r_i / lambda| (yaw rate over eigenvalue), the speed amplitude |u| / V; all scaled so that
-    the largest is 1. The label names the largest.
+    the largest is 1. The label names those of at least 0.5, largest first.
     """
     A = np.asarray(lin.A_shape)
     eigenvalues, vectors = np.linalg.eig(A)
@@ -217,7 +217,8 @@ def modes(lin: Linearisation) -> list[Mode]:
             decay_distance=speed / decay if decay > 0 else float("inf"),
             frequency_hz=freq, damping_ratio=float(-lam.real / abs(lam)),
             wavelength=speed / freq if freq > 0 else float("inf"),
-            participation=participation, label=names[int(np.argmax(amplitude))]))
+            participation=participation,
+            label=" + ".join(names[i] for i in np.argsort(-amplitude) if amplitude[i] >= 0.5)))
     return result
 
 

@@ -11,10 +11,12 @@ improvement. The stability margin is kept as a constraint: the slowest shape mod
 at least by a factor e per `max_decay_distance` metres of travel,
 decay_rate(x) >= speed / max_decay_distance.
 
-Method. SLSQP (scipy) on variables scaled to [0, 1]; the objective, the constraint and their
-gradients come from one jitted forward-mode pass (`jax.jacfwd`) through the trim (implicit
-function theorem), the eigenvalues and the RK4 scan. The best feasible design met during the
-search is returned, so the result is never worse than the (feasible) default.
+Method. SLSQP (scipy) on variables scaled to [0, 1] with exact gradients: the decay rate, the
+trim and their derivatives come from `sensitivity.metrics_jacobian` (implicit function
+theorem through the trim, autodiff through the eigenvalues); the header deviations and their
+derivatives from `header_rms_jvp`, forward-mode autodiff through the RK4 scan of the nonlinear
+model along the design directions and the trim's response to them. The best feasible design
+met during the search is returned, so the result is never worse than the (feasible) default.
 """
 
 from __future__ import annotations

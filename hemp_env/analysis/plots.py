@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
 
 from hemp_env.analysis.linear import SIGNAL_NAMES  # noqa: E402
 from hemp_env.analysis.response import Response  # noqa: E402
@@ -22,35 +23,45 @@ def stability_map(sweep: GridSweep, metric: str, path: str | Path,
                   title: str | None = None) -> Path:
     """Heatmap of `metric` over the grid, default design marked, unstable region outlined.
 
-    Unstable means slowest decay rate <= 0: hatched and bounded by the zero contour. Invalid
-    points (no trim, unloaded axle) are left blank.
+    Unstable means slowest decay rate <= 0: shaded red, hatched and bounded by the zero
+    contour. Invalid points (no steady motion, unloaded axle) are left blank.
     """
     if metric not in METRICS:
         raise ValueError(f"unknown metric {metric!r}; valid: {list(METRICS)}")
     values = sweep.metrics[..., METRICS.index(metric)]
     decay = sweep.metrics[..., METRICS.index("decay_rate")]
-    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=120)
+    fig, ax = plt.subplots(figsize=(6.8, 5.2), dpi=120)
     finite = values[np.isfinite(values)]
     mesh = ax.pcolormesh(sweep.x, sweep.y, np.ma.masked_invalid(values), shading="nearest",
                          cmap="viridis",
                          vmin=None if finite.size == 0 else np.percentile(finite, 1),
                          vmax=None if finite.size == 0 else np.percentile(finite, 99))
     fig.colorbar(mesh, ax=ax, label=f"{metric} ({METRIC_UNITS[metric]})")
-    unstable = np.where(np.isfinite(decay), (decay <= 0).astype(float), np.nan)
-    if np.nanmax(np.nan_to_num(unstable, nan=0.0)) > 0:
-        ax.contourf(sweep.x, sweep.y, np.ma.masked_invalid(unstable), levels=[0.5, 1.5],
-                    colors="none", hatches=["//"])
-        ax.contour(sweep.x, sweep.y, np.ma.masked_invalid(decay), levels=[0.0], colors="red",
-                   linewidths=2.0)
-        ax.plot([], [], color="red", label="stability boundary (decay rate 0)")
+    if finite.size and np.ptp(finite) > 0:
+        lines = ax.contour(sweep.x, sweep.y, np.ma.masked_invalid(values), levels=6,
+                           colors="white", linewidths=0.6, alpha=0.8)
+        ax.clabel(lines, fontsize=7, fmt="%.3g")
+    unstable = np.isfinite(decay) & (decay <= 0)
+    if unstable.any():
+        ax.pcolormesh(sweep.x, sweep.y, np.ma.masked_where(~unstable, np.ones_like(decay)),
+                      shading="nearest", cmap=ListedColormap(["red"]), alpha=0.35)
+        with plt.rc_context({"hatch.color": "darkred"}):
+            ax.contourf(sweep.x, sweep.y, unstable.astype(float), levels=[0.5, 1.5],
+                        colors="none", hatches=["//"])
+        if np.any(decay > 0):
+            ax.contour(sweep.x, sweep.y, np.ma.masked_invalid(decay), levels=[0.0],
+                       colors="red", linewidths=2.0)
+        ax.plot([], [], color="red", linewidth=2.0, label="unstable (decay rate <= 0)")
     if not np.all(sweep.valid):
-        ax.plot([], [], "s", color="white", markeredgecolor="grey", label="no valid trim")
+        ax.plot([], [], "s", color="white", markeredgecolor="grey",
+                label="blank: no steady motion")
     ax.plot(*sweep.default, marker="*", color="white", markeredgecolor="black", markersize=16,
             linestyle="none", label="default design")
     ax.set_xlabel(sweep.x_name)
     ax.set_ylabel(sweep.y_name)
     ax.set_title(title or f"{metric} over {sweep.x_name} x {sweep.y_name}")
-    ax.legend(loc="best", fontsize=8, framealpha=0.8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8,
+              frameon=False)
     return _save(fig, path)
 
 

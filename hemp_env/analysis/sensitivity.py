@@ -1,7 +1,9 @@
 """Autodiff sensitivities of the stability summary with respect to design variables.
 
-`summary_jacobian` differentiates trim -> linearisation -> eigenvalues -> settling with
-forward-mode autodiff (`jax.jacfwd`), the trim through the implicit function theorem. The
+`metrics_jacobian` differentiates trim -> linearisation -> eigenvalues -> settling with
+forward-mode autodiff (`jax.jacfwd`) with respect to every entry of the flat parameter vector
+(`design.flatten`: all of AggregateParams plus the operating point) in one compiled call, the
+trim through the implicit function theorem; tables pick the columns they need. The
 ranked table uses elasticities `(x / y) dy/dx` (per cent change of the metric per per cent
 change of the variable), which make metres, kilograms and newtons comparable; the raw
 derivatives are kept in the JSON output.
