@@ -67,28 +67,24 @@ def plot_run(traj: Trajectory, title: str, out_dir: Path, tag: str) -> list[Path
 
     t, q = np.asarray(traj.t), np.asarray(traj.q)
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    fig, ax = plt.subplots(figsize=(6, 4))
+    def save(ax, ylabel: str, heading: str, name: str) -> None:
+        ax.set(xlabel="t, s", ylabel=ylabel, title=f"{heading}, {title}")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        paths.append(out_dir / name)
+        ax.figure.tight_layout()
+        ax.figure.savefig(paths[-1], dpi=110)
+        plt.close(ax.figure)
+
+    paths: list[Path] = []
+    _, ax = plt.subplots(figsize=(6, 4))
     ax.plot(t, q[:, 0], label="1: $x_1$")
     ax.plot(t, q[:, 1], label="2: $y_1$")
-    ax.set(xlabel="t, s", ylabel="m", title=f"Tractor mass centre, {title}")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    paths.append(out_dir / f"fig2_xy_{tag}.png")
-    fig.tight_layout()
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(6, 4))
+    save(ax, "m", "Tractor mass centre", f"fig2_xy_{tag}.png")
+    _, ax = plt.subplots(figsize=(6, 4))
     for i in range(4):
         ax.plot(t, np.degrees(q[:, 2 + i]), label=f"{i + 1}: $\\beta_{i + 1}$")
-    ax.set(xlabel="t, s", ylabel="deg", title=f"Body angles, {title}")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    paths.append(out_dir / f"fig3_beta_{tag}.png")
-    fig.tight_layout()
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save(ax, "deg", "Body angles", f"fig3_beta_{tag}.png")
     return paths
 
 

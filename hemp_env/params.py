@@ -17,8 +17,9 @@ import math
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
+
+from hemp_env._pytree import float_array
 
 N_BODIES = 4
 N_JOINTS = 3
@@ -135,7 +136,7 @@ class AggregateParams:
         kwargs = {}
         for f in dataclasses.fields(cls):
             raw = values.get(f.name, f.default)
-            kwargs[f.name] = _to_array(f.name, raw)
+            kwargs[f.name] = float_array(f.name, raw)
         return cls(**kwargs)
 
     def replace(self, **changes: Any) -> AggregateParams:
@@ -144,7 +145,7 @@ class AggregateParams:
         if unknown:
             raise ValueError(f"unknown parameter(s) {unknown}; "
                              f"valid names: {list(self.field_names())}")
-        converted = {k: _to_array(k, v) for k, v in changes.items()}
+        converted = {k: float_array(k, v) for k, v in changes.items()}
         return dataclasses.replace(self, **converted)
 
     @classmethod
@@ -236,17 +237,6 @@ def _is_concrete(x: Any) -> bool:
     if isinstance(x, (np.ndarray, np.generic, jax.Array, float, int)):
         return np.issubdtype(np.asarray(x).dtype, np.number)
     return False
-
-
-def _to_array(name: str, raw: Any) -> jax.Array:
-    """Convert a user value to a float array of JAX's default float dtype."""
-    if isinstance(raw, jax.core.Tracer):
-        return raw
-    try:
-        value = np.asarray(raw, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"parameter '{name}' must be numeric, got {raw!r}") from err
-    return jnp.asarray(value, dtype=jnp.result_type(float))
 
 
 jax.tree_util.register_dataclass(
