@@ -225,6 +225,14 @@ class _Integrator:
         return correction, np.clip(integral + self.dt * error, -bound, bound)
 
 
+STANLEY_GAINS = {"tractor": {"k_heading": 0.5, "k_cross": 1.0},
+                 "header": {"k_heading": 1.5, "k_cross": 1.0}}
+"""Default Stanley gains per target (`python -m agents.tune_baselines`, docs/agents.md)."""
+PURE_PURSUIT_GAINS = {"tractor": {"lookahead_time": 0.75, "lookahead_min": 3.0},
+                      "header": {"lookahead_time": 2.0, "lookahead_min": 1.0}}
+"""Default pure-pursuit gains per target (`python -m agents.tune_baselines`)."""
+
+
 class Stanley:
     """Stanley path tracking (Hoffmann, Tomlin, Montemerlo, Thrun, "Autonomous automobile
     trajectory tracking for off-road driving", American Control Conference 2007, eq. 1), in the
@@ -235,19 +243,25 @@ class Stanley:
                 - k_integral * integral(e dt)
 
     alpha*, beta1*: steering and tractor crab angle of steady straight motion (the trim, which
-    balances the offset header draft); v: forward speed (m/s); e (m, + left): the front-axle
-    offset from the tractor's line y = 0 (`target="tractor"`) or the header error
-    (`target="header"`). Defaults: k_heading 1.0 (Stanley's unit heading gain), k_cross
-    1.0 1/s... chosen by a grid search on training seeds of the `field` scenario (docs/agents.md);
-    v_soft 0.5 m/s keeps the law smooth at low speed; integral off by default.
+    balances the offset header draft; AgOpenGPS leaves that to its integral); v: forward speed
+    (m/s); e (m, + left): the front-axle offset from the tractor's line y = 0
+    (`target="tractor"`) or the header error (`target="header"`). Default gains
+    (`STANLEY_GAINS`, from `agents.tune_baselines` on training seeds of the `field` scenario):
+    k_heading 0.5, k_cross 1.0 1/s on the tractor; k_heading 1.5, k_cross 1.0 1/s on the header;
+    v_soft 0.5 m/s keeps the law smooth at low speed; the integral is off by default
+    (k_integral in rad/(m s), clamped at integral_limit rad).
     """
 
-    def __init__(self, params: EnvParams, target: str = "tractor", k_heading: float = 1.0,
-                 k_cross: float = 1.0, v_soft: float = 0.5, k_integral: float = 0.0,
+    def __init__(self, params: EnvParams, target: str = "tractor",
+                 k_heading: float | None = None, k_cross: float | None = None,
+                 v_soft: float = 0.5, k_integral: float = 0.0,
                  integral_limit: float = math.radians(5.0)) -> None:
         self.target = _check_target(target)
-        self.k_heading = _check_gain("k_heading", k_heading)
-        self.k_cross = _check_gain("k_cross", k_cross, positive=True)
+        gains = STANLEY_GAINS[target]
+        self.k_heading = _check_gain("k_heading",
+                                     gains["k_heading"] if k_heading is None else k_heading)
+        self.k_cross = _check_gain("k_cross", gains["k_cross"] if k_cross is None else k_cross,
+                                   positive=True)
         self.v_soft = _check_gain("v_soft", v_soft, positive=True)
         self.geometry = _Geometry.of(params)
         self.integrator = _Integrator(_check_gain("k_integral", k_integral),
@@ -285,16 +299,22 @@ class PurePursuit:
         alpha = alpha* + atan(wheelbase * kappa) - k_integral * integral(e dt).
 
     e (m, + left): rear-axle offset from y = 0 (`target="tractor"`) or the header error
-    (`target="header"`). Defaults lookahead_time 2.0 s, lookahead_min 2.5 m from the grid search
-    on training seeds of the `field` scenario (docs/agents.md); integral off.
+    (`target="header"`). Default gains (`PURE_PURSUIT_GAINS`, from `agents.tune_baselines`):
+    lookahead_time 0.75 s, lookahead_min 3.0 m on the tractor (L_d = 3.0 m at working speed);
+    2.0 s, 1.0 m on the header (L_d = 3.1 m); integral off.
     """
 
-    def __init__(self, params: EnvParams, target: str = "tractor", lookahead_time: float = 2.0,
-                 lookahead_min: float = 2.5, k_integral: float = 0.0,
-                 integral_limit: float = math.radians(5.0)) -> None:
+    def __init__(self, params: EnvParams, target: str = "tractor",
+                 lookahead_time: float | None = None, lookahead_min: float | None = None,
+                 k_integral: float = 0.0, integral_limit: float = math.radians(5.0)) -> None:
         self.target = _check_target(target)
-        self.lookahead_time = _check_gain("lookahead_time", lookahead_time)
-        self.lookahead_min = _check_gain("lookahead_min", lookahead_min, positive=True)
+        gains = PURE_PURSUIT_GAINS[target]
+        self.lookahead_time = _check_gain(
+            "lookahead_time", gains["lookahead_time"] if lookahead_time is None
+            else lookahead_time)
+        self.lookahead_min = _check_gain(
+            "lookahead_min", gains["lookahead_min"] if lookahead_min is None else lookahead_min,
+            positive=True)
         self.geometry = _Geometry.of(params)
         self.integrator = _Integrator(_check_gain("k_integral", k_integral),
                                       _check_gain("integral_limit", integral_limit),

@@ -173,9 +173,9 @@ class TrainedPolicy:
             model_path = path
         else:
             raise FileNotFoundError(f"{str(path)!r} is neither a run folder nor a model .zip")
+        config = read_config(run_dir)
         if not model_path.is_file():
             raise FileNotFoundError(f"model file {str(model_path)!r} not found")
-        config = read_config(run_dir)
         algo = config.get("algo")
         if algo not in ALGORITHM_NAMES:
             raise ValueError(f"{str(run_dir)!r}: unknown algorithm {algo!r} in {CONFIG}; "

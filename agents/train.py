@@ -39,6 +39,9 @@ HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 EVAL_SEED = 500_000
 """First seed of the periodic evaluation episodes (training envs use seed .. seed + n_envs - 1
 and the key streams that follow; the final evaluation starts at `agents.evaluate.HELD_OUT_SEED`)."""
+RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "evaluate_best",
+                    "animate", "progress_bar", "verbose", "torch_threads")
+"""Flags that `--resume` takes from the command line; every other setting is the run's own."""
 SPECIAL_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "noise_type", "noise_std")
 """Hyperparameter-file keys that are not arguments of the algorithm's constructor."""
 
@@ -97,7 +100,9 @@ class TrainArgs:
                                        "60 s)")
     run_dir: str | None = _field(None, "run folder (default: runs/ALGO_SCENARIO_seedSEED)")
     resume: str | None = _field(None, "continue the run in this folder from its latest "
-                                "checkpoint (its own settings; --total-timesteps may extend)")
+                                "checkpoint with its own settings; --total-timesteps (a new "
+                                "total), the final-evaluation flags, --progress-bar, --verbose "
+                                "and --torch-threads may be given anew")
     eval_freq: int = _field(50_000, "env steps between periodic evaluations (0: none)")
     eval_episodes: int = _field(16, "held-out episodes per periodic evaluation")
     checkpoint_freq: int = _field(250_000, "env steps between checkpoints (0: none)")
@@ -107,6 +112,8 @@ class TrainArgs:
                                    "stanley_header", "pure_pursuit", "pure_pursuit_header"],
                                   "baselines of the final comparison (specs of "
                                   "agents.evaluate)", nargs="*")
+    evaluate_best: bool = _field(True, "also evaluate the best model of the periodic "
+                                 "evaluation (row ALGO_best) in the final comparison")
     animate: bool = _field(True, "render GIFs of one episode of the agent and of the "
                            "calibrated fixed angle in the final report")
     progress_bar: bool = _field(True, "show SB3's progress bar")
@@ -397,9 +404,10 @@ def train(args: TrainArgs) -> dict[str, Any]:
         resumed = TrainArgs(**stored["args"])
         resumed.resume = str(run_dir)
         resumed.run_dir = str(run_dir)
-        if args.total_timesteps is not None:
-            resumed.total_timesteps = args.total_timesteps
-        resumed.progress_bar = args.progress_bar
+        defaults = TrainArgs()
+        for name in RESUME_OVERRIDES:  # flags given with --resume replace the stored ones
+            if getattr(args, name) != getattr(defaults, name):
+                setattr(resumed, name, getattr(args, name))
         args = resumed
     args.validate()
     limit_threads(args.torch_threads)
@@ -408,14 +416,20 @@ def train(args: TrainArgs) -> dict[str, Any]:
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 
-    hyperparams = load_hyperparams(args.algo, args.env_id, args.hyperparams_file,
-                                   args.hyperparams)
+    if args.resume:  # the run's own resolved hyperparameters, whatever the files say now
+        hyperparams = runs.read_config(args.resume)["hyperparams"]
+    else:
+        hyperparams = load_hyperparams(args.algo, args.env_id, args.hyperparams_file,
+                                       args.hyperparams)
     total = int(args.total_timesteps or float(hyperparams.get("n_timesteps", 1e6)))
     n_envs = int(args.n_envs or hyperparams.get("n_envs", 16))
     params = make_params(args)
     kwargs = algorithm_kwargs(args.algo, hyperparams)
     normalize = normalize_kwargs(hyperparams, float(kwargs.get("gamma", 0.99)))
     run_dir = Path(args.run_dir) if args.run_dir else default_run_dir(args)
+    if not args.resume and run_dir.exists() and any(run_dir.iterdir()):
+        raise FileExistsError(f"run folder {str(run_dir)!r} exists and is not empty: pass "
+                              f"--resume {run_dir} or another --run-dir")
     cls = algorithm_class(args.algo)
     set_random_seed(args.seed)
     venv = make_vec_env(params, n_envs, args.seed, normalize)
@@ -438,9 +452,6 @@ def train(args: TrainArgs) -> dict[str, Any]:
         print(f"resuming {run_dir} from {model_path.name} at {model.num_timesteps} steps",
               flush=True)
     else:
-        if run_dir.exists() and any(run_dir.iterdir()):
-            raise FileExistsError(f"run folder {str(run_dir)!r} exists and is not empty: pass "
-                                  f"--resume {run_dir} or another --run-dir")
         run_dir.mkdir(parents=True, exist_ok=True)
         model = cls(hyperparams.get("policy", "MlpPolicy"), venv, seed=args.seed,
                     device=args.device, verbose=args.verbose,
@@ -509,12 +520,17 @@ def final_comparison(run_dir: Path, args: TrainArgs, params: Any, config: dict[s
     from agents import runs
     from agents.evaluate import HELD_OUT_SEED, evaluate, resolve_policies
 
-    policy = runs.TrainedPolicy.load(run_dir, params)
-    policies = {args.algo: policy, **resolve_policies(args.baselines, params)}
+    policies: dict[str, Any] = {args.algo: runs.TrainedPolicy.load(run_dir, params)}
+    if args.evaluate_best and (run_dir / runs.BEST_MODEL).is_file():
+        policies[f"{args.algo}_best"] = runs.TrainedPolicy.load(run_dir / runs.BEST_MODEL,
+                                                                params)
+    policies.update(resolve_policies(args.baselines, params))
     started = time.perf_counter()
     chosen = None if args.animate else []
-    notes = [f"Model: `{run_dir / runs.MODEL}` ({args.algo}, {config['num_timesteps']} env steps, "
-             f"seed {args.seed}, training {config['train_wall_time_s'] / 60:.1f} min).",
+    notes = [f"Model `{args.algo}`: `{run_dir / runs.MODEL}` ({config['num_timesteps']} env "
+             f"steps, seed {args.seed}, training {config['train_wall_time_s'] / 60:.1f} min); "
+             f"`{args.algo}_best`: `{run_dir / runs.BEST_MODEL}`, the best of the periodic "
+             f"evaluations on {args.eval_episodes} episodes of other held-out seeds.",
              f"Peak memory of the training process so far: {_peak_memory_mb():.0f} MB."]
     results = evaluate(policies, params,
                        range(HELD_OUT_SEED, HELD_OUT_SEED + args.final_eval_episodes),

@@ -22,7 +22,7 @@ from agents.evaluate import (
 from agents.metrics import METRIC_COLUMNS
 from hemp_env.env_params import make_env_params
 
-SEEDS = [930_000, 930_001, 930_002]
+SEEDS = [930_000, 930_001, 930_002, 930_003]  # four: one compile for all rollout tests
 
 
 @pytest.fixture(scope="module")
@@ -88,12 +88,12 @@ def test_metrics_agree_with_the_recorded_steps(results):
 
 def test_terminations_are_counted_with_their_cause():
     params = make_env_params("nominal", max_steps=300, corridor_half_width=0.2)
-    res = evaluate({"hard left": FixedAlpha(math.radians(5.0))}, params, [0, 1],
+    res = evaluate({"hard left": FixedAlpha(math.radians(5.0))}, params, [0, 1, 2, 3],
                    progress=False)
     m = res["metrics"]["hard left"]
-    assert m["terminated"] == 2 and m["termination_causes"] == "corridor:2"
-    assert "2 (corridor:2)" in markdown_table(res["metrics"])
-    assert m["header_max_m"] >= 0.2 and res["batches"]["hard left"].length.max() < 300
+    assert m["terminated"] == 4 and m["termination_causes"] == "corridor:4"
+    assert "4 (corridor:4)" in markdown_table(res["metrics"])
+    assert m["tractor_max_m"] >= 0.2 and res["batches"]["hard left"].length.max() < 300
 
 
 def test_policy_specs_and_their_errors(short, tmp_path):

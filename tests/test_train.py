@@ -72,7 +72,8 @@ def test_resume_continues_the_step_count(tiny_run, tmp_path):
     run_dir, _ = tiny_run
     copy = tmp_path / "resumed"
     shutil.copytree(run_dir, copy)
-    result = _train("--resume", str(copy), "--total-timesteps", "1024", "--no-progress-bar")
+    result = _train("--resume", str(copy), "--total-timesteps", "1024", "--no-progress-bar",
+                    "--final-eval-episodes", "0")
     assert result.returncode == 0, result.stderr[-3000:]
     assert "resuming" in result.stdout and "at 512 steps" in result.stdout
     config = runs.read_config(copy)
@@ -156,3 +157,31 @@ def test_hyperparameter_files_and_overrides():
     args = parse_args(["--algo", "sac", "--hyperparams", "a=1", "b=2", "--no-animate"])
     assert isinstance(args, TrainArgs) and args.hyperparams == ["a=1", "b=2"]
     assert args.animate is False and args.algo == "sac"
+
+
+@pytest.mark.slow
+def test_ctrl_c_saves_a_checkpoint_that_resume_continues(tmp_path):
+    import signal
+    import time
+
+    run_dir = tmp_path / "interrupted"
+    env = {**os.environ, "JAX_ENABLE_X64": "0"}
+    process = subprocess.Popen([sys.executable, "train.py", "--total-timesteps", "10000000",
+                                "--run-dir", str(run_dir), *TINY], cwd=ROOT, env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while not list((run_dir / "checkpoints").glob("ckpt_*_steps.zip")):
+        assert time.time() < deadline and process.poll() is None
+        time.sleep(1.0)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err[-3000:]
+    assert "interrupted at" in out
+    config = runs.read_config(run_dir)
+    assert config["status"] == "interrupted"
+    steps = config["num_timesteps"]
+    assert (run_dir / "checkpoints" / f"ckpt_{steps}_steps.zip").is_file()
+    result = _train("--resume", str(run_dir), "--total-timesteps", str(steps + 256),
+                    "--final-eval-episodes", "0")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert runs.read_config(run_dir)["num_timesteps"] == steps + 256

@@ -1,7 +1,7 @@
 # PPO hyperparameters per env id (rl-zoo style). Override any entry from the command line:
 #   python train.py --hyperparams learning_rate=1e-4 policy_kwargs.net_arch=[128,128]
 HempHarvester-v0:
-  n_timesteps: !!float 3e6
+  n_timesteps: !!float 1.5e6
   n_envs: 32
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
@@ -10,7 +10,7 @@ HempHarvester-v0:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
+  learning_rate: lin_3e-4  # linear decay to 0 over training
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5

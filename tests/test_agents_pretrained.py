@@ -1,0 +1,39 @@
+"""The shipped PPO policy still beats the calibrated fixed steering angle (guards against
+physics or env changes breaking it silently)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.baselines import FixedAlpha
+from agents.evaluate import HELD_OUT_SEED, PRETRAINED
+from agents.metrics import policy_metrics
+from agents.rollout import run_episodes
+from agents.runs import TrainedPolicy, read_config
+from hemp_env.env_params import make_env_params
+
+SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
+
+
+@pytest.fixture(scope="module")
+def field():
+    return make_env_params("field")
+
+
+def test_shipped_run_folder_is_complete():
+    config = read_config(PRETRAINED)
+    assert config["algo"] == "ppo" and config["status"] == "complete"
+    for name in ("model.zip", "vecnormalize.pkl", "env_params.json", "hyperparams.yml"):
+        assert (PRETRAINED / name).is_file(), name
+
+
+def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):
+    agent = run_episodes(TrainedPolicy.load(PRETRAINED, field), field, SEEDS)
+    fixed = run_episodes(FixedAlpha.calibrated(field), field, SEEDS)
+    ppo, reference = policy_metrics(agent), policy_metrics(fixed)
+    assert ppo["terminated"] == 0
+    assert ppo["header_rms_m"] < 0.5 * reference["header_rms_m"]
+    assert ppo["header_rms_m"] < 0.1
+    assert ppo["mean_return"] > reference["mean_return"]
+    assert np.all(np.abs(agent.header_error[agent.valid]) < 0.5)
