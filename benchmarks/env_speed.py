@@ -7,11 +7,12 @@ and the ratios are taken within a round before the median):
 - single env through `gymnasium.make`: steps/s and the ratio to Pendulum-v1 (target >= 1);
 - the batched core (`env.autoreset_step`, jitted, same-step autoreset) at 1, 64, 1024 and 4096
   envs: env-steps/s, and at 1024 envs the ratio to single CartPole-v1 steps/s (target >= 3);
-- the same with `integrator="rkc2"` (one 4-stage RKC2 step per control period instead of four
-  RK4 substeps: a quarter of the derivative evaluations);
+- the same with `integrator="rk4"` (four RK4 substeps per control period instead of the
+  default single 4-stage RKC2 step: four times the derivative evaluations);
 - the `make_vec` vector env and the SB3 adapter at 1024 envs (host transfer and infos included);
-- where the time goes: the physics alone (4 RK4 substeps of `dynamics.state_derivative` per
-  env-step, vmapped, parameters passed as arguments like in the env) at the same batch sizes.
+- where the time goes: the physics alone (the default integrator's step of
+  `dynamics.state_derivative` per env-step, vmapped, parameters passed as arguments like in the
+  env) at the same batch sizes.
 
     python benchmarks/env_speed.py            # full run (a few minutes, mostly JIT compiles)
     python benchmarks/env_speed.py --quick    # fewer sizes and rounds
@@ -72,7 +73,7 @@ def gym_runner(env_id: str, steps: int, **kwargs) -> Runner:
     return run, steps
 
 
-def core_runner(num_envs: int, calls: int, integrator: str = "rk4") -> tuple[Runner, float]:
+def core_runner(num_envs: int, calls: int, integrator: str = "rkc2") -> tuple[Runner, float]:
     """`calls` calls of the jitted `env.autoreset_step` at `num_envs`; and its compile time."""
     import jax
 
@@ -102,23 +103,26 @@ def core_runner(num_envs: int, calls: int, integrator: str = "rk4") -> tuple[Run
 
 
 def physics_runner(num_envs: int, calls: int) -> Runner:
-    """The physics alone: 4 RK4 substeps of state_derivative per env-step, vmapped."""
+    """The physics alone: one default-integrator step of ctrl_dt per env-step, vmapped."""
     import jax
     import jax.numpy as jnp
 
     import hemp_env
+    from hemp_env import env
     from hemp_env.dynamics import state_derivative
+    from hemp_env.env_params import make_env_params
     from hemp_env.forces import FieldConditions
-    from hemp_env.integrators import rk4_step
 
     p = hemp_env.AggregateParams.default()
     conditions = FieldConditions.nominal()
+    defaults = make_env_params("field")
+    stepper, dt = env.STEPPERS[defaults.integrator], defaults.sim_dt
 
     def control_step(params, field, state, alpha):
         def substep(s, _):
-            return rk4_step(lambda x: state_derivative(params, x, alpha, field), s, 0.025), None
+            return stepper(lambda x: state_derivative(params, x, alpha, field), s, dt), None
 
-        return jax.lax.scan(substep, state, None, length=4)[0]
+        return jax.lax.scan(substep, state, None, length=defaults.n_substeps)[0]
 
     # parameters and conditions are arguments (traced), as in the env: no constant folding
     step = jax.jit(jax.vmap(control_step, in_axes=(None, None, 0, 0)))
@@ -196,14 +200,14 @@ def main() -> None:
         "pendulum": gym_runner("Pendulum-v1", 10000),
         "cartpole": gym_runner("CartPole-v1", 10000),
         "single": gym_runner("hemp_env:HempHarvester-v0", 500),
-        "single_rkc2": gym_runner("hemp_env:HempHarvester-v0", 500, integrator="rkc2"),
+        "single_rk4": gym_runner("hemp_env:HempHarvester-v0", 500, integrator="rk4"),
     }
     compile_s = {}
     for n in sizes:
         calls = max(3, min(200, 4000 // n))
         runners[f"core{n}"], compile_s[n] = core_runner(n, calls)
         runners[f"physics{n}"] = physics_runner(n, calls)
-    runners["core1024_rkc2"], compile_s["rkc2"] = core_runner(1024, 4, "rkc2")
+    runners["core1024_rk4"], compile_s["rk4"] = core_runner(1024, 4, "rk4")
     runners["vector"] = front_end_runner("vector", 1024, 4)
     runners["sb3"] = front_end_runner("sb3", 1024, 4)
     rates = timed_rounds(runners, rounds)
@@ -215,8 +219,9 @@ def main() -> None:
         return statistics.median(a / b for a, b in zip(rates[name], rates[base], strict=True))
 
     print(f"# HempHarvester-v0 speed ({os.cpu_count()} CPUs, JAX {jax.__version__} on "
-          f"{jax.default_backend()}, load average {load:.1f} at start; medians of {rounds} "
-          "rounds)")
+          f"{jax.default_backend()}, load average {load:.1f} at start, "
+          f"{os.getloadavg()[0]:.1f} at the end; medians of {rounds} rounds; default "
+          "integrator unless stated)")
     print()
     print("| measurement | value | target |")
     print("|---|---|---|")
@@ -231,11 +236,11 @@ def main() -> None:
         print(f"| batched core, {n} envs | {median(f'core{n}'):,.0f} env-steps/s{extra} "
               f"(compile {compile_s[n]:.1f} s; physics alone {median(f'physics{n}'):,.0f}) | "
               f"{'>= 3 x' if n == 1024 else ''} |")
-    print(f"| batched core, 1024 envs, integrator rkc2 | {median('core1024_rkc2'):,.0f} "
-          f"env-steps/s = {ratio('core1024_rkc2', 'cartpole'):.3f} x CartPole-v1 (compile "
-          f"{compile_s['rkc2']:.1f} s) | |")
-    print(f"| HempHarvester-v0 single, integrator rkc2 | {median('single_rkc2'):,.0f} steps/s = "
-          f"{ratio('single_rkc2', 'pendulum'):.3f} x Pendulum-v1 | |")
+    print(f"| batched core, 1024 envs, integrator rk4 | {median('core1024_rk4'):,.0f} "
+          f"env-steps/s = {ratio('core1024_rk4', 'cartpole'):.3f} x CartPole-v1 (compile "
+          f"{compile_s['rk4']:.1f} s) | |")
+    print(f"| HempHarvester-v0 single, integrator rk4 | {median('single_rk4'):,.0f} steps/s = "
+          f"{ratio('single_rk4', 'pendulum'):.3f} x Pendulum-v1 | |")
     print(f"| make_vec vector env, 1024 envs | {median('vector'):,.0f} env-steps/s | |")
     print(f"| SB3 VecEnv adapter, 1024 envs | {median('sb3'):,.0f} env-steps/s | |")
 

@@ -42,7 +42,7 @@ from hemp_env.disturbances import (
 from hemp_env.dynamics import state_derivative
 from hemp_env.env_params import EnvParams
 from hemp_env.forces import FieldConditions, traction_power
-from hemp_env.integrators import rkc2_step
+from hemp_env.integrators import rkc2_coefficients
 from hemp_env.kinematics import header_point, joint_angles
 from hemp_env.noise import uniform_normal
 from hemp_env.observation import N_SENSOR_NOISE, header_error, observe
@@ -145,7 +145,37 @@ def rk4_looped(f: Callable[[jax.Array], jax.Array], state: jax.Array, dt: float 
     return state + increment
 
 
-STEPPERS: dict[str, Callable[..., jax.Array]] = {"rk4": rk4_looped, "rkc2": rkc2_step}
+def rkc2_looped(f: Callable[[jax.Array], jax.Array], state: jax.Array, dt: float | jax.Array,
+                stages: int = 4) -> jax.Array:
+    """One damped RKC2 step of size dt (s) with all `stages` evaluations of f in one `lax.scan`.
+
+    The arithmetic of `integrators.rkc2_step` (Sommeijer, Shampine and Verwer 1998), with the
+    first stage written as a general one (mu = 1, nu = 0, gamma~ = 0, which adds exact zeros),
+    so `f` is traced once instead of twice: a smaller graph and a shorter XLA compile.
+    """
+    c = rkc2_coefficients(stages)
+    dtype = state.dtype
+    rows = [[1.0, 0.0, c["mu_t"][1], 0.0]]
+    rows += [[c[name][j] for name in ("mu", "nu", "mu_t", "gamma_t")]
+             for j in range(2, stages + 1)]
+    coefficients = jnp.asarray(rows, dtype)
+    first = jnp.arange(stages) == 0
+
+    def stage(carry, inputs):
+        y_prev, y_prev2, f0 = carry
+        (mu, nu, mu_t, gamma_t), is_first = inputs[0], inputs[1]
+        slope = f(y_prev)
+        f0 = jnp.where(is_first, slope, f0)
+        y = ((1.0 - mu - nu) * state + mu * y_prev + nu * y_prev2
+             + mu_t * dt * slope + gamma_t * dt * f0)
+        return (y, y_prev, f0), None
+
+    (final, _, _), _ = jax.lax.scan(stage, (state, state, jnp.zeros_like(state)),
+                                    (tuple(coefficients.T), first))
+    return final
+
+
+STEPPERS: dict[str, Callable[..., jax.Array]] = {"rk4": rk4_looped, "rkc2": rkc2_looped}
 """One integration step `(f, state, dt) -> state` by `EnvParams.integrator` name."""
 
 

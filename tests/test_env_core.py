@@ -23,6 +23,7 @@ from hemp_env.disturbances import (
 )
 from hemp_env.env_params import EnvParams, make_env_params, stack_env_params
 from hemp_env.forces import FieldConditions, traction_power
+from hemp_env.integrators import rk4_step, rkc2_step
 from hemp_env.kinematics import point_velocities
 from hemp_env.observation import OBS_INDEX, observation_bounds, observation_size
 from hemp_env.rewards import TERM_NAMES, RewardParams, reward_terms
@@ -205,6 +206,20 @@ def test_batched_autoreset_matches_single_core(field):
     # different initial speeds really differ
     speeds = np.asarray(obs[:, OBS_INDEX["speed"]])
     assert np.all(np.diff(speeds) > 0)
+
+
+def test_looped_steppers_equal_the_core_integrators():
+    """The env's integrators trace the derivative once; the arithmetic is the core's."""
+    rates = jnp.asarray([1.0, 5.0, 50.0])
+
+    def f(x):
+        return -rates * x + jnp.sin(x)
+
+    x = jnp.asarray([1.0, -2.0, 0.5])
+    np.testing.assert_allclose(np.asarray(env.rkc2_looped(f, x, 0.1)),
+                               np.asarray(rkc2_step(f, x, 0.1)), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(env.rk4_looped(f, x, 0.02)),
+                               np.asarray(rk4_step(f, x, 0.02)), rtol=1e-13, atol=1e-15)
 
 
 def test_rkc2_integrator_tracks_rk4():
