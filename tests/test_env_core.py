@@ -25,6 +25,7 @@ from hemp_env.env_params import EnvParams, make_env_params, stack_env_params
 from hemp_env.forces import FieldConditions, traction_power
 from hemp_env.integrators import rk4_step, rkc2_step
 from hemp_env.kinematics import point_velocities
+from hemp_env.noise import uniform_normal
 from hemp_env.observation import OBS_INDEX, observation_bounds, observation_size
 from hemp_env.rewards import TERM_NAMES, RewardParams, reward_terms
 
@@ -89,10 +90,15 @@ def test_drive_power_equals_the_core_formula():
     p = make_env_params("nominal").aggregate
     physics = jnp.asarray([3.0, 0.2, 0.1, 0.05, -0.02, 0.03, 1.5, 0.2, 0.08, -0.05, 0.02, 0.1])
     conditions = FieldConditions(jnp.asarray(1.2), jnp.asarray(0.03), jnp.zeros(5))
-    q, qd = physics[:6], physics[6:]
-    reference = traction_power(p, q, point_velocities(p, q, qd), conditions)
-    assert float(env.drive_power(p, physics, conditions)) == pytest.approx(float(reference),
-                                                                           rel=1e-9)
+
+    @jax.jit
+    def both(p, physics, conditions):
+        q, qd = physics[:6], physics[6:]
+        reference = traction_power(p, q, point_velocities(p, q, qd), conditions)
+        return env.drive_power(p, physics, conditions), reference
+
+    shortcut, reference = both(p, physics, conditions)
+    assert float(shortcut) == pytest.approx(float(reference), rel=1e-9)
     assert float(reference) > 1000.0
 
 
@@ -262,13 +268,14 @@ def test_every_term_switches(field):
         assert all(v for t, v in off.disturbance.active_terms().items() if t != term)
     d_on, d_off = field.disturbance, field.disturbance.with_terms({t: False for t in TERMS})
     sample = _sample(field)
-    rho_on = jax.vmap(lambda s: stalk_density(d_on, sample, s))(positions)
-    rho_off = jax.vmap(lambda s: stalk_density(d_off, sample, s))(positions)
+    along_row = jax.jit(jax.vmap(lambda d, s: (stalk_density(d, sample, s),
+                                                cross_slope(d, sample, s)), in_axes=(None, 0)))
+    rho_on, slope_on = along_row(d_on, positions)
+    rho_off, slope_off = along_row(d_off, positions)
     assert float(jnp.std(rho_on)) > 0.05 and np.all(np.asarray(rho_off) == 1.0)
     assert float(rho_on.max()) > 1.1 and float(rho_on.min()) < 0.9  # heavy and thin crop
-    slope_on = jax.vmap(lambda s: cross_slope(d_on, sample, s))(positions)
     assert float(jnp.max(jnp.abs(slope_on))) > 1e-3
-    assert float(cross_slope(d_off, sample, 10.0)) == 0.0
+    assert np.all(np.asarray(slope_off) == 0.0)
     soil = jnp.ones(5)
     assert np.all(np.asarray(field_conditions(d_off, sample, 1.0, 1.0, soil).soil_force) == 0.0)
     assert np.all(np.asarray(field_conditions(d_on, sample, 1.0, 1.0, soil).soil_force) != 0.0)
@@ -374,3 +381,17 @@ def test_reward_prefers_straight_tracking():
     jerky, _ = reward_terms(rp, 0.0, 0.0, 0.0, zero3, zero4, 0.5, jnp.asarray(False))
     assert float(perfect) == pytest.approx(1.0)
     assert float(off) < float(perfect) and float(jerky) < float(perfect)
+
+
+def test_random_draws_are_uniform_and_normal():
+    """One threefry call per draw, expanded by a hash: moments, independence, key dependence."""
+    keys = jax.random.split(jax.random.key(0), 2000)
+    uniform, normal = jax.jit(jax.vmap(lambda k: uniform_normal(k, 64, 67)))(keys)
+    uniform, normal = np.asarray(uniform), np.asarray(normal)
+    assert uniform.min() >= 0.0 and uniform.max() < 1.0
+    assert abs(uniform.mean() - 0.5) < 0.005 and abs(uniform.std() - 12 ** -0.5) < 0.005
+    assert abs(normal.mean()) < 0.01 and abs(normal.std() - 1.0) < 0.01
+    assert abs(np.mean(normal**4) - 3.0) < 0.1
+    assert abs(np.corrcoef(normal[:, :-1].ravel(), normal[:, 1:].ravel())[0, 1]) < 0.01
+    assert abs(np.corrcoef(normal[:-1].ravel(), normal[1:].ravel())[0, 1]) < 0.01
+    assert np.abs(normal.mean(axis=0)).max() < 4.5 / np.sqrt(len(keys))

@@ -139,6 +139,7 @@ def test_episode_semantics_drift_and_feedback():
     environment.close()
 
 
+@pytest.mark.slow  # compiles the RK4 step (the core tests cover non_finite with the default)
 def test_simulation_blow_up_ends_the_episode_cleanly():
     """Absurdly stiff tyres make RK4 overflow: the step reports it, obs stay finite.
 
@@ -163,6 +164,8 @@ def test_include_x1_observation():
     obs, info = environment.reset(seed=0)
     assert obs.shape == (18,) == environment.observation_space.shape
     assert obs[17] == info["x1"] == 0.0
+    obs, _, _, _, info = environment.step(np.zeros(1, np.float32))
+    assert obs[17] == pytest.approx(info["x1"]) and info["x1"] > 0.1  # exact without noise
     environment.close()
 
 
