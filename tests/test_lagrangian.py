@@ -98,21 +98,21 @@ def test_accelerations_solve_lagrange_equations(p):
 
 def test_batched_layout_equals_per_configuration(p):
     """Coordinates-first batches (12, N), also with per-configuration parameters (N, ...)."""
+    derivative = jax.jit(dynamics.state_derivative)
     states = np.stack([np.concatenate([q, qd]) for q, qd in CONFIGS[:5]], axis=1)  # (12, 5)
     alphas = np.linspace(-0.2, 0.2, 5)
     conditions = FieldConditions.nominal()
-    batched = np.asarray(dynamics.state_derivative(p, states, alphas, conditions))
-    single = np.stack([np.asarray(dynamics.state_derivative(p, states[:, k], alphas[k],
-                                                            conditions)) for k in range(5)],
-                      axis=1)
+    batched = np.asarray(derivative(p, states, alphas, conditions))
+    single = np.stack([np.asarray(derivative(p, states[:, k], alphas[k], conditions))
+                       for k in range(5)], axis=1)
     np.testing.assert_allclose(batched, single, rtol=1e-10, atol=1e-8)
     sets = [p.replace(m=p.m * s, cornering_coeff=p.cornering_coeff * s) for s in (0.8, 1, 1.2)]
     stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *sets)
     soil = jnp.asarray(RNG.normal(0, 300, (3, 5)))
     per_env = FieldConditions(jnp.asarray([0.5, 1.0, 1.5]), jnp.asarray([0.0, 0.05, -0.05]),
                               soil)
-    batched = np.asarray(dynamics.state_derivative(stacked, states[:, :3], alphas[:3], per_env))
+    batched = np.asarray(derivative(stacked, states[:, :3], alphas[:3], per_env))
     for k in range(3):
         one = FieldConditions(per_env.stalk_density[k], per_env.slope[k], soil[k])
-        expected = dynamics.state_derivative(sets[k], states[:, k], alphas[k], one)
+        expected = derivative(sets[k], states[:, k], alphas[k], one)
         np.testing.assert_allclose(batched[:, k], expected, rtol=1e-10, atol=1e-8)

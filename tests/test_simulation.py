@@ -131,11 +131,14 @@ def test_symmetric_configuration_stays_straight(p):
 
 
 def test_jit_and_eager_agree(p):
+    """The jitted derivative (what every simulation step evaluates) equals the eager one."""
     q0, qd0 = hemp_env.straight_motion_state(1.5)
-    jitted = hemp_env.simulate(p, 0.03, 0.01, q0=q0, qd0=qd0)  # one RK4 step (eager is slow)
+    state = jnp.concatenate([q0 + 0.05, qd0 + 0.1])
+    conditions = hemp_env.FieldConditions.nominal()
+    jitted = jax.jit(dynamics.state_derivative)(p, state, 0.03, conditions)
     with jax.disable_jit():
-        eager = hemp_env.simulate(p, 0.03, 0.01, q0=q0, qd0=qd0)
-    np.testing.assert_allclose(np.asarray(eager.q), np.asarray(jitted.q), rtol=1e-12, atol=1e-12)
+        eager = dynamics.state_derivative(p, state, 0.03, conditions)
+    np.testing.assert_allclose(np.asarray(eager), np.asarray(jitted), rtol=1e-12, atol=1e-12)
 
 
 def test_vmap_over_parameters_and_alpha_equals_loop(p):
