@@ -6,10 +6,10 @@
 Both are jitted and can be `jax.vmap`-ed over keys, states, actions and stacked `EnvParams`.
 `autoreset_step` is the batched form with same-step autoreset inside jit. One control step
 (`ctrl_dt`) is a pipeline: steering actuator -> field conditions -> `n_substeps` integration
-steps of the physics core (`sim_dt`; RK4 by default, or RKC2) -> non-finite guard ->
-disturbance updates -> termination -> reward -> observation. Semantics (action, observation,
-reward, termination, scenarios) are documented in `hemp_env.gym_env.HempHarvesterEnv` and
-docs/environment.md.
+steps of the physics core (`sim_dt`; one RKC2 step by default, or RK4 substeps) -> non-finite
+guard -> disturbance updates -> termination -> reward -> observation. Semantics (action,
+observation, reward, termination, scenarios) are documented in
+`hemp_env.gym_env.HempHarvesterEnv` and docs/environment.md.
 
 Key protocol (shared by every front end, so single and batched envs agree for a seed): each env
 owns a key stream `k`; every step and every reset advances it with
