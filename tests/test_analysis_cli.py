@@ -1,4 +1,4 @@
-"""Command line: an end-to-end trim from a parameter file, and clear errors for bad input."""
+"""Command line: an end-to-end sweep from a parameter file, and clear errors for bad input."""
 
 import json
 
@@ -8,19 +8,29 @@ import pytest
 from hemp_env import AggregateParams
 from hemp_env.analysis.cli import main
 from hemp_env.analysis.design import OperatingPoint, flatten
-from hemp_env.analysis.sensitivity import metrics_jacobian
+from hemp_env.analysis.sensitivity import METRICS
+from hemp_env.analysis.sweep import evaluate_points
 
 
-def test_trim_command_reads_a_parameter_file(tmp_path, capsys):
+def test_sweep_command_reads_a_parameter_file(tmp_path, capsys):
+    """End to end: parameter file in, tables and figures out, numbers equal to the library's.
+    `--chunk 8` reuses the batch shape compiled by the sweep tests."""
     p = AggregateParams.default().replace(header_offset=0.8)
     path = p.save(tmp_path / "machine.toml")
     out = tmp_path / "out"
-    assert main(["trim", "--params", str(path), "--out", str(out), "--speed", "1.5"]) == 0
-    table = json.loads((out / "trim.json").read_text())
-    assert (out / "trim.md").read_text().startswith("# Trim")
-    _, _, trim, _, _ = metrics_jacobian(flatten(p, OperatingPoint()))
-    assert table["alpha_deg"] == pytest.approx(np.degrees(float(trim[4])), abs=1e-9)
-    assert "alpha_deg" in capsys.readouterr().out
+    argv = ["sweep", "--params", str(path), "--out", str(out), "--x", "harvester_axle:2.8:3.0:2",
+            "--y", "trailer_axle:3.0:3.2:2", "--metrics", "decay_rate", "--chunk", "8",
+            "--quiet"]
+    assert main(argv) == 0
+    stem = out / "sweep_harvester_axle_trailer_axle"
+    table = json.loads(stem.with_suffix(".json").read_text())
+    assert (out / "sweep_harvester_axle_trailer_axle_decay_rate.png").stat().st_size > 10_000
+    assert stem.with_suffix(".md").read_text().startswith("# Stability map")
+    point = p.replace(harvester_axle=3.0, trailer_axle=3.0)
+    expected = evaluate_points(np.asarray(flatten(point, OperatingPoint()))[None], 8)
+    assert table["metrics"]["decay_rate"][0][1] == pytest.approx(
+        float(expected.metrics[0, METRICS.index("decay_rate")]), rel=1e-12)
+    assert "Stability map" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("argv, message", [

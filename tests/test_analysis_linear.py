@@ -1,8 +1,11 @@
 """Trim, linearisation and stability summary: validation against independent computations.
 
-All heavy numbers come from one compiled function (`metrics_jacobian`) shared with the
-sensitivity and optimiser tests; float64 is enabled for the suite in conftest.py.
+All heavy numbers come from one compiled batch evaluator (`sweep.evaluate_points` with chunks
+of CHUNK points), shared with the sweep, response and CLI tests; float64 is enabled for the
+suite in conftest.py.
 """
+
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -13,23 +16,46 @@ from hemp_env import AggregateParams
 from hemp_env.analysis.design import OperatingPoint, flatten
 from hemp_env.analysis.linear import from_reduced, to_reduced
 from hemp_env.analysis.response import response
-from hemp_env.analysis.sensitivity import METRICS, metrics_jacobian
+from hemp_env.analysis.sensitivity import METRICS
+from hemp_env.analysis.sweep import evaluate_points
 from hemp_env.analysis.trim import field_conditions, trim_from_vector
 from hemp_env.dynamics import state_derivative
 
 full_rhs = jax.jit(state_derivative)  # the one compiled right-hand side of this module
 
 
-def evaluate(p, op):
-    """(trim (6,), summary) at (p, op) from the shared compiled function."""
-    _, _, trim, _, summary = metrics_jacobian(flatten(p, op))
-    return np.asarray(trim), summary
+CHUNK = 8  # batch shape shared by every module's evaluate_points calls
 
 
-def trim_point(p, op, trim):
+class Point(NamedTuple):
+    """One evaluated design: trim (7,), metrics (m,) and spectra, as numpy."""
+
+    trim: np.ndarray
+    metrics: np.ndarray
+    eigenvalues: np.ndarray
+    heading_eigenvalue: complex
+    peak_deviation: np.ndarray
+    trim_residual: float
+
+    def metric(self, name):
+        return float(self.metrics[METRICS.index(name)])
+
+    @property
+    def settling(self):
+        return self.metrics[METRICS.index("settling_distance[tractor]"):]
+
+
+def evaluate(p, op) -> Point:
+    """Trim and stability summary at (p, op) from the shared compiled batch evaluator."""
+    r = evaluate_points(np.asarray(flatten(p, op))[None], CHUNK)
+    return Point(r.trim[0], r.metrics[0], r.eigenvalues[0], complex(r.heading_eigenvalue[0]),
+                 r.peak_deviation[0], float(r.trim_residual[0]))
+
+
+def trim_point(p, trim):
     """(params with the trim's drive setting, full trim state (12,), alpha)."""
     params = p.replace(drive_no_load_speed=float(trim[5]))
-    state = np.concatenate([[0.0, 0.0], trim[:4], [float(op.speed), 0, 0, 0, 0, 0]])
+    state = np.concatenate([[0.0, 0.0], trim[:4], [float(trim[6]), 0, 0, 0, 0, 0]])
     return params, state, float(trim[4])
 
 
@@ -53,19 +79,19 @@ def sort_eigenvalues(values):
 @pytest.fixture(scope="module")
 def default():
     p, op = AggregateParams.default(), OperatingPoint()
-    trim, summary = evaluate(p, op)
-    return p, op, trim, summary
+    point = evaluate(p, op)
+    return p, op, point.trim, point
 
 
 def test_trim_is_a_steady_straight_motion(default):
     p, op, trim, summary = default
-    params, state, alpha = trim_point(p, op, trim)
+    params, state, alpha = trim_point(p, trim)
     rate = np.asarray(full_rhs(params, jnp.asarray(state), alpha, field_conditions(op)))
     assert np.max(np.abs(rate[6:])) < 1e-10  # accelerations vanish
     np.testing.assert_allclose(rate[:2], [1.5, 0.0], atol=1e-12)  # travels along +x
     # the right-offset header drag must be balanced by steering to the right (alpha < 0)
     assert -np.radians(5) < alpha < 0
-    assert float(summary.trim_residual) < 1e-10
+    assert summary.trim_residual < 1e-6  # N, N m
 
 
 def test_autodiff_eigenvalues_match_finite_difference_jacobian(default):
@@ -73,7 +99,7 @@ def test_autodiff_eigenvalues_match_finite_difference_jacobian(default):
     those of a central-difference Jacobian of the full reduced equations of motion
     (`linear.reduced_derivative`, written out here around the jitted state derivative)."""
     p, op, trim, summary = default
-    params, state, alpha = trim_point(p, op, trim)
+    params, state, alpha = trim_point(p, trim)
     conditions = field_conditions(op)
     def rhs(z):  # reduced_derivative, with the full equations evaluated by full_rhs
         full = from_reduced(jnp.asarray(z))
@@ -91,7 +117,7 @@ def test_autodiff_eigenvalues_match_finite_difference_jacobian(default):
 def test_full_state_spectrum_is_shape_spectrum_plus_three_neutral_zeros(default):
     """The 12-state Jacobian (q, qd) has the shape eigenvalues plus zeros for x1, y1, heading."""
     p, op, trim, summary = default
-    params, state, alpha = trim_point(p, op, trim)
+    params, state, alpha = trim_point(p, trim)
     conditions = field_conditions(op)
     def rhs(s):
         return full_rhs(params, jnp.asarray(s), alpha, conditions)
@@ -114,13 +140,13 @@ def test_small_perturbation_decays_at_the_slowest_eigenvalue(default):
     deviation decays at the rate of the least stable eigenvalue."""
     p, op, trim, summary = default
     r = response(p, op, "initial_offset", duration=60.0, size=1e-3,
-                 trim=trim_from_vector(trim, op.speed))
+                 trim=trim_from_vector(trim))
     gamma = r.beta[:, :-1] - r.beta[:, 1:]
     deviation = np.linalg.norm(gamma - gamma[0] + np.array([0, 0, 1e-3]), axis=1)
     i, j = np.searchsorted(r.t, [20.0, 40.0])
     rate = -np.log(deviation[j] / deviation[i]) / (r.t[j] - r.t[i])
     assert deviation[0] == pytest.approx(1e-3, rel=1e-9)
-    assert rate == pytest.approx(float(summary.decay_rate), rel=0.01)
+    assert rate == pytest.approx(summary.metric("decay_rate"), rel=0.01)
 
 
 def test_slip_free_limit_matches_kinematic_trailer_theory():
@@ -136,11 +162,11 @@ def test_slip_free_limit_matches_kinematic_trailer_theory():
     for harvester_axle in (2.9, 2.4):
         p = base.replace(cornering_coeff=base.cornering_coeff * 1000.0,
                          harvester_axle=harvester_axle)
-        _, summary = evaluate(p, op)
-        slow = np.sort(0.5 / np.abs(np.asarray(summary.eigenvalues)[:3].real))
+        point = evaluate(p, op)
+        slow = np.sort(0.5 / np.abs(point.eigenvalues[:3].real))
         expected = np.sort([float(p.hitch_axle), harvester_axle, float(p.trailer_axle)])
         np.testing.assert_allclose(slow, expected, rtol=2e-3)
-        harvester = float(summary.settling_distance[1])
+        harvester = float(point.settling[1])
         assert harvester == pytest.approx(harvester_axle * np.log(50.0), rel=0.02)
         settling[harvester_axle] = harvester
     # the settling distance moves exactly with the hitch-to-axle length
@@ -149,16 +175,14 @@ def test_slip_free_limit_matches_kinematic_trailer_theory():
 
 def test_summary_of_the_default_aggregate(default):
     """Consistency of the summary fields (not hard-coded values)."""
-    _, op, _, summary = default
-    eig = np.asarray(summary.eigenvalues)
-    assert float(summary.decay_rate) == pytest.approx(-eig[0].real)
-    assert float(summary.decay_distance) == pytest.approx(1.5 / -eig[0].real)
+    _, op, _, point = default
+    eig = point.eigenvalues
+    assert point.metric("decay_rate") == pytest.approx(-eig[0].real)
+    assert point.metric("decay_distance") == pytest.approx(1.5 / -eig[0].real)
     oscillatory = eig[np.abs(eig.imag) > 1e-9]
     assert oscillatory.size > 0  # the harvester/hitch/trailer chain has a snaking pair
     snake = oscillatory[np.argmax(oscillatory.real)]
-    assert float(summary.snaking_damping_ratio) == pytest.approx(-snake.real / abs(snake))
-    assert float(summary.snaking_frequency_hz) == pytest.approx(abs(snake.imag) / (2 * np.pi))
-    assert abs(complex(summary.heading_eigenvalue)) < 1e-8
-    settle = np.asarray(summary.settling_distance)
-    assert np.all(np.isfinite(settle)) and np.all(settle > 0)
-    assert METRICS[0] == "decay_rate"
+    assert point.metric("snaking_damping_ratio") == pytest.approx(-snake.real / abs(snake))
+    assert point.metric("snaking_frequency_hz") == pytest.approx(abs(snake.imag) / (2 * np.pi))
+    assert abs(point.heading_eigenvalue) < 1e-8
+    assert np.all(np.isfinite(point.settling)) and np.all(point.settling > 0)

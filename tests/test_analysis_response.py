@@ -9,18 +9,23 @@ from hemp_env.analysis import plots
 from hemp_env.analysis.design import OperatingPoint, flatten
 from hemp_env.analysis.linear import SIGNAL_NAMES, settling_times
 from hemp_env.analysis.response import make_disturbance, response, response_table, rk4_rolled
-from hemp_env.analysis.sensitivity import metrics_jacobian
+from hemp_env.analysis.sensitivity import METRICS
+from hemp_env.analysis.sweep import evaluate_points
 from hemp_env.analysis.trim import trim_from_vector
 from hemp_env.integrators import rk4_step
 
 DURATION = 60.0  # s; the same length as the other modules' runs (one compiled simulation)
 
 
+CHUNK = 8  # batch shape shared by every module's evaluate_points calls
+
+
 @pytest.fixture(scope="module")
 def setup():
     p, op = AggregateParams.default(), OperatingPoint()
-    _, _, trim, _, summary = metrics_jacobian(flatten(p, op))
-    return p, op, trim_from_vector(trim, op.speed), summary
+    r = evaluate_points(np.asarray(flatten(p, op))[None], CHUNK)
+    settling = r.metrics[0, METRICS.index("settling_distance[tractor]"):]
+    return p, op, trim_from_vector(r.trim[0]), (settling, r.peak_deviation[0])
 
 
 def assert_settled(r, band=0.02):
@@ -35,7 +40,7 @@ def assert_settled(r, band=0.02):
 
 
 def test_lateral_soil_impulse(setup, tmp_path):
-    p, op, trim, summary = setup
+    p, op, trim, _ = setup
     r = response(p, op, "soil_impulse", DURATION, trim=trim)  # default 4 kN for 0.25 s
     assert np.all(r.signals[0] == 0.0)  # starts exactly in the trim
     assert np.all(np.abs(r.final) < 1e-6 * r.peak)  # level ground: back to the trimmed shape
@@ -50,18 +55,17 @@ def test_lateral_soil_impulse(setup, tmp_path):
 def test_small_impulse_agrees_with_the_linear_summary(setup):
     """Below about 1 kN the response is linear (the yaw-rate regularisation of the turning
     resistance, 0.05 rad/s, bounds the linear range); it then matches the linear model."""
-    p, op, trim, summary = setup
+    p, op, trim, (linear_settling, linear_peak) = setup
     small = response(p, op, "soil_impulse", DURATION, size=500.0, trim=trim)
     double = response(p, op, "soil_impulse", DURATION, size=1000.0, trim=trim)
     np.testing.assert_allclose(double.peak, 2.0 * small.peak, rtol=0.01)
     towed = slice(1, 5)
     # the 0.25 s force (0.4 m of travel) instead of an ideal impulse delays settling a little
-    linear_settling = np.asarray(summary.settling_distance)[towed]
-    np.testing.assert_allclose(small.settling_distance[towed], linear_settling, rtol=0.05)
-    assert np.all(small.settling_distance[towed] >= linear_settling)
+    np.testing.assert_allclose(small.settling_distance[towed], linear_settling[towed],
+                               rtol=0.05)
+    assert np.all(small.settling_distance[towed] >= linear_settling[towed])
     impulse = 500.0 * 0.25  # N s
-    np.testing.assert_allclose(small.peak[towed] / impulse,
-                               np.asarray(summary.peak_deviation)[towed], rtol=0.1)
+    np.testing.assert_allclose(small.peak[towed] / impulse, linear_peak[towed], rtol=0.1)
 
 
 def test_stalk_density_step_leaves_a_steady_turn(setup):

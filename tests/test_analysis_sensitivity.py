@@ -1,4 +1,9 @@
-"""Autodiff sensitivities against finite differences; ranked tables; design-variable input."""
+"""Autodiff sensitivities against finite differences; ranked tables; design-variable input.
+
+The trim's implicit derivatives are checked in the default run. The full metrics Jacobian
+(second derivatives of the dynamics, about a minute of compile time on two cores) is checked
+in the slow run, `pytest -m slow`.
+"""
 
 import numpy as np
 import pytest
@@ -22,6 +27,7 @@ from hemp_env.analysis.sensitivity import (
     ranked_markdown,
     ranked_rows,
     sensitivities,
+    trim_jacobian,
 )
 
 CHECKED = ("trailer_axle", "harvester_axle", "header_offset", "a[1]", "m[3]",
@@ -39,6 +45,24 @@ def at_default(base):
     return np.asarray(metrics), np.asarray(jac), np.asarray(trim), np.asarray(trim_jac)
 
 
+def test_trim_derivatives_match_finite_differences(base):
+    """Implicit-function derivatives of the trim (steering angle, body angles, drive)."""
+    trim, jac, residual = (np.asarray(x) for x in trim_jacobian(base))
+    assert residual < 1e-6 and np.all(np.isfinite(jac))
+    for name in CHECKED:
+        k = flat_index(parse_variable(name))
+        h = 1e-6 * abs(base[k])
+        up, down = base.copy(), base.copy()
+        up[k] += h
+        down[k] -= h
+        fd = (np.asarray(trim_jacobian(up)[0]) - np.asarray(trim_jacobian(down)[0])) / (2 * h)
+        np.testing.assert_allclose(jac[:, k], fd, rtol=1e-5, atol=1e-10, err_msg=name)
+    # speed is imposed: only the speed entry moves with it, by exactly one
+    speed = flat_index(parse_variable("speed"))
+    assert jac[6, speed] == pytest.approx(1.0) and np.all(jac[6, :speed] == 0.0)
+
+
+@pytest.mark.slow
 def test_gradients_match_finite_differences(base, at_default):
     metrics, jac, trim, trim_jac = at_default
     assert np.all(np.isfinite(jac)) and np.all(np.isfinite(trim_jac))
@@ -59,6 +83,7 @@ def test_gradients_match_finite_differences(base, at_default):
                                    err_msg=name)
 
 
+@pytest.mark.slow
 def test_ranked_table_and_elasticities(at_default):
     p, op = AggregateParams.default(), OperatingPoint()
     result = sensitivities(p, op)

@@ -6,7 +6,7 @@ import pytest
 from hemp_env import AggregateParams
 from hemp_env.analysis import plots
 from hemp_env.analysis.design import OperatingPoint, flatten
-from hemp_env.analysis.sensitivity import METRICS, metrics_jacobian
+from hemp_env.analysis.sensitivity import METRICS
 from hemp_env.analysis.sweep import evaluate_points, speed_sweep, sweep_grid
 
 CHUNK = 8  # every batched call in this module uses this shape: one compilation
@@ -34,10 +34,10 @@ def test_grid_sweep_matches_single_point_evaluation(grid):
     assert result.default == (2.9, 3.2)
     iy, ix = 2, 1  # trailer_axle 3.4667, harvester_axle 3.0
     point = p.replace(harvester_axle=result.x[ix], trailer_axle=result.y[iy])
-    metrics, *_ = metrics_jacobian(flatten(point, OperatingPoint()))
-    np.testing.assert_allclose(result.metrics[iy, ix], np.asarray(metrics), rtol=1e-9)
-    default_metrics, *_ = metrics_jacobian(flatten(p, OperatingPoint()))
-    np.testing.assert_allclose(result.default_metrics, np.asarray(default_metrics), rtol=1e-9)
+    points = np.stack([flatten(point, OperatingPoint()), flatten(p, OperatingPoint())])
+    single = evaluate_points(points, CHUNK).metrics
+    np.testing.assert_allclose(result.metrics[iy, ix], single[0], rtol=1e-12)
+    np.testing.assert_allclose(result.default_metrics, single[1], rtol=1e-12)
     # the slowest (trailer) mode: longer trailer wheelbase -> slower decay
     decay = result.metrics[..., METRICS.index("decay_rate")]
     assert np.all(np.diff(decay[:, ix]) < 0)

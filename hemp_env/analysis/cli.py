@@ -169,15 +169,43 @@ def _operating_line(op, trim=None) -> str:
 
 # ------------------------------------------------------------------ commands
 def cmd_trim(args) -> str:
-    from hemp_env.analysis.trim import check_trim, solve_trim_jit, trim_table
+    import numpy as np
+
+    from hemp_env.analysis.design import (
+        default_variables,
+        describe_variable,
+        flat_index,
+        flatten,
+        parse_variables,
+    )
+    from hemp_env.analysis.sensitivity import trim_jacobian
+    from hemp_env.analysis.trim import check_trim, trim_from_vector, trim_table
 
     p, op = _load(args)
-    trim = solve_trim_jit(p, op, args.hold_drive)
+    flat = flatten(p, op)
+    vector, jac, residual = trim_jacobian(flat, args.hold_drive)
+    trim = trim_from_vector(vector, residual)
     check_trim(trim)
     table = trim_table(trim)
     md = ["# Trim: steady straight motion", "", _operating_line(op), "",
           "| quantity | value |", "|---|---:|"]
     md += [f"| {k} | {v:.6g} |" for k, v in table.items()]
+    # how much the straight-running steering angle moves with each design variable
+    variables = parse_variables(default_variables())
+    flat_np, jac = np.asarray(flat), np.asarray(jac)
+    rows = []
+    for v in variables:
+        k = flat_index(v)
+        rows.append((abs(jac[4, k] * flat_np[k]), v, float(np.degrees(jac[4, k])),
+                     float(np.degrees(jac[4, k] * flat_np[k]) / 100.0)))
+    rows.sort(key=lambda r: -r[0])
+    md += ["", "## Steering angle sensitivities (implicit-function autodiff)", "",
+           "| variable | unit | d alpha / d variable (deg per unit) | "
+           "alpha change for +1 % (deg) | meaning |", "|---|---|---:|---:|---|"]
+    for _, v, derivative, per_cent in rows[:10]:
+        unit, doc = describe_variable(v)
+        md.append(f"| `{v.name}` | {unit} | {derivative:.4g} | {per_cent:+.4g} | {doc} |")
+    table["alpha_sensitivity_deg_per_unit"] = {r[1].name: r[2] for r in rows}
     text = "\n".join(md)
     _write(args.out, "trim", table, text)
     return text

@@ -65,12 +65,12 @@ def stacked_disturbances(op: OperatingPoint, scenarios: Sequence[str], duration:
 
 def _header_rms(flat: jax.Array, trim: jax.Array, disturbances: Disturbance,
                 dt: float) -> jax.Array:
-    """Header RMS deviation (S,) m from the trim (6,) = (beta1..4, alpha, drive setting)."""
-    p, op = unflatten(flat)
+    """Header RMS deviation (S,) m from the trim (7,) in `trim.TRIM_VECTOR` order."""
+    p, _ = unflatten(flat)
     params = dataclasses.replace(p, drive_no_load_speed=trim[5])
     dtype = flat.dtype
     state0 = jnp.concatenate([jnp.zeros(2, dtype), trim[:4],
-                              jnp.zeros(6, dtype).at[0].set(op.speed)])
+                              jnp.zeros(6, dtype).at[0].set(trim[6])])
     z0 = to_reduced(state0)
 
     def rms(disturbance):
@@ -89,7 +89,7 @@ def header_rms_jvp(flat: jax.Array, trim: jax.Array, flat_directions: jax.Array,
 
     The trim is an input (from `sensitivity.metrics_jacobian`, with its Jacobian), so the
     directions are pairs: flat_directions (k, FLAT_SIZE) and the trim's response to them,
-    trim_directions (k, 6). Forward-mode through the RK4 scan.
+    trim_directions (k, 7). Forward-mode through the RK4 scan.
     """
     def value(f, t):
         return _header_rms(f, t, disturbances, dt)

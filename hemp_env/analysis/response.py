@@ -178,7 +178,7 @@ def response(p: AggregateParams, op: OperatingPoint | None = None,
              trim: Trim | None = None) -> Response:
     """Simulate one scenario from the trim and measure settling and peak of each signal.
 
-    `trim` may be given (e.g. from `trim_from_vector`) to skip solving it again.
+    `trim` may be given (e.g. `trim.trim_from_vector` of a batch result) to skip solving it.
     """
     op = OperatingPoint() if op is None else op
     disturbance = make_disturbance(scenario, op, duration, dt, size)

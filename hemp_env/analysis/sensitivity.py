@@ -30,6 +30,7 @@ from hemp_env.analysis.design import (
     unflatten,
 )
 from hemp_env.analysis.linear import SIGNAL_NAMES, StabilitySummary, linearise, summarise
+from hemp_env.analysis.trim import solve_trim, trim_vector
 from hemp_env.params import AggregateParams
 
 METRICS = ("decay_rate", "decay_distance", "snaking_damping_ratio", "snaking_frequency_hz",
@@ -48,7 +49,6 @@ def metric_vector(summary: StabilitySummary) -> jax.Array:
     ])
 
 
-TRIM_OUTPUTS = ("beta1", "beta2", "beta3", "beta4", "alpha", "drive_no_load_speed")
 
 
 def metrics_jacobian(flat: jax.Array, hold_drive: bool = False, horizon: float = 150.0,
@@ -58,8 +58,8 @@ def metrics_jacobian(flat: jax.Array, hold_drive: bool = False, horizon: float =
     Args:
         flat: (FLAT_SIZE,) vector of `design.flatten(p, op)`.
     Returns:
-        metrics (m,) in METRICS order, jacobian (m, FLAT_SIZE), trim (6,) = (beta1..beta4,
-        alpha, drive_no_load_speed) in TRIM_OUTPUTS order, trim_jacobian (6, FLAT_SIZE) and
+        metrics (m,) in METRICS order, jacobian (m, FLAT_SIZE), trim (7,) in
+        `trim.TRIM_VECTOR` order, trim_jacobian (7, FLAT_SIZE) and
         the StabilitySummary. One compiled function serves every choice of variables.
     """
     return _metrics_jacobian(jnp.asarray(flat), bool(hold_drive), float(horizon),
@@ -73,14 +73,31 @@ def _metrics_jacobian(flat: jax.Array, hold_drive: bool, horizon: float, n_sampl
         p, op = unflatten(x)
         lin = linearise(p, op, hold_drive)
         summary = summarise(lin, horizon, n_samples, band)
-        trim = jnp.concatenate([lin.trim.beta, jnp.stack([lin.trim.alpha,
-                                                          lin.trim.drive_no_load_speed])])
+        trim = trim_vector(lin.trim)
         vector = jnp.concatenate([metric_vector(summary), trim])
         return vector, (vector, summary)
 
     jac, (vector, summary) = jax.jacfwd(outputs, has_aux=True)(flat)
     m = len(METRICS)
     return vector[:m], jac[:m], vector[m:], jac[m:], summary
+
+
+def trim_jacobian(flat: jax.Array, hold_drive: bool = False):
+    """Trim (7,) in `trim.TRIM_VECTOR` order, its Jacobian (7, FLAT_SIZE)
+    wrt every entry of the flat vector (implicit function theorem; cheaper than
+    `metrics_jacobian`, which also differentiates the linearisation) and the residual (N)."""
+    return _trim_jacobian(jnp.asarray(flat), bool(hold_drive))
+
+
+@partial(jax.jit, static_argnums=(1,))
+def _trim_jacobian(flat: jax.Array, hold_drive: bool):
+    def outputs(x):
+        trim = solve_trim(*unflatten(x), hold_drive)
+        vector = trim_vector(trim)
+        return vector, (vector, trim.residual)
+
+    jac, (vector, residual) = jax.jacfwd(outputs, has_aux=True)(flat)
+    return vector, jac, residual
 
 
 class Sensitivities(NamedTuple):

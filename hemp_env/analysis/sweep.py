@@ -28,33 +28,42 @@ from hemp_env.analysis.design import (
 )
 from hemp_env.analysis.linear import linearise, summarise
 from hemp_env.analysis.sensitivity import METRICS, metric_vector
+from hemp_env.analysis.trim import TRIM_TOLERANCE, trim_vector
 from hemp_env.forces import static_axle_loads
 from hemp_env.params import AggregateParams
-
-TRIM_TOLERANCE = 1e-6  # largest acceleration (m/s^2, rad/s^2) a valid trim may leave
 
 
 class BatchResult(NamedTuple):
     """Per point of a batch (N points): metrics (N, m) in sensitivity.METRICS order,
-    eigenvalues (N, 9) complex, trim_alpha (N,) rad, valid (N,) bool."""
+    eigenvalues (N, 9) complex (shape modes, least stable first), heading_eigenvalue (N,)
+    complex, peak_deviation (N, 5) per 1 N s impulse, trim (N, 7) in `trim.TRIM_VECTOR`
+    order (rad, m/s), trim_residual (N,) N, valid (N,) bool. Metrics and
+    eigenvalues are NaN where a point is not valid."""
 
     metrics: jax.Array
     eigenvalues: jax.Array
-    trim_alpha: jax.Array
+    heading_eigenvalue: jax.Array
+    peak_deviation: jax.Array
+    trim: jax.Array
+    trim_residual: jax.Array
     valid: jax.Array
 
 
 def _evaluate_point(flat: jax.Array, hold_drive: bool, horizon: float, n_samples: int,
                     band: float) -> BatchResult:
     p, op = unflatten(flat)
-    summary = summarise(linearise(p, op, hold_drive), horizon, n_samples, band)
+    lin = linearise(p, op, hold_drive)
+    summary = summarise(lin, horizon, n_samples, band)
     valid = ((summary.trim_residual < TRIM_TOLERANCE) & jnp.all(static_axle_loads(p) > 0)
              & jnp.isfinite(summary.decay_rate)
              & (jnp.abs(summary.trim_alpha) < p.max_steering_angle))
     nan = jnp.asarray(jnp.nan, summary.decay_rate.dtype)
-    metrics = jnp.where(valid, metric_vector(summary), nan)
-    eigenvalues = jnp.where(valid, summary.eigenvalues, nan)
-    return BatchResult(metrics, eigenvalues, summary.trim_alpha, valid)
+    trim = trim_vector(lin.trim)
+    return BatchResult(metrics=jnp.where(valid, metric_vector(summary), nan),
+                       eigenvalues=jnp.where(valid, summary.eigenvalues, nan),
+                       heading_eigenvalue=summary.heading_eigenvalue,
+                       peak_deviation=summary.peak_deviation, trim=trim,
+                       trim_residual=summary.trim_residual, valid=valid)
 
 
 def evaluate_batch(flats: jax.Array, hold_drive: bool = False, horizon: float = 150.0,

@@ -44,7 +44,8 @@ class Trim(NamedTuple):
 
     beta (..., 4): body angles beta1..beta4; alpha (...): steering angle;
     drive_no_load_speed (...): drive setting giving this speed (m/s); speed (...): travel speed
-    of C1 (m/s); residual (...): largest |qdd| left by the solver (m/s^2 or rad/s^2).
+    of C1 (m/s); residual (...): largest generalised force imbalance |Q - h| left by the
+    solver (N or N m; the forces involved are of order 1e3-1e4).
     """
 
     beta: jax.Array
@@ -175,7 +176,7 @@ def solve_trim(p: AggregateParams, op: OperatingPoint | None = None,
     x = jax.lax.custom_root(residual, x0,
                             lambda f, guess: _newton(f, guess, speed_step, tolerance),
                             tangent_solve)
-    final = jnp.max(jnp.abs(trim_accelerations(jax.lax.stop_gradient(x), p, op, hold_drive)))
+    final = jnp.max(jnp.abs(residual(jax.lax.stop_gradient(x))))
     if hold_drive:
         drive, v = jnp.asarray(p.drive_no_load_speed, dtype), x[5]
     else:
@@ -183,22 +184,31 @@ def solve_trim(p: AggregateParams, op: OperatingPoint | None = None,
     return Trim(beta=x[:4], alpha=x[4], drive_no_load_speed=drive, speed=v, residual=final)
 
 
-def trim_from_vector(vector: jax.Array, speed: float | jax.Array,
-                     residual: float | jax.Array = 0.0) -> Trim:
-    """Trim from (beta1..beta4, alpha, drive_no_load_speed) (6,), e.g. from
-    `sensitivity.metrics_jacobian`, at travel speed `speed` (m/s)."""
+TRIM_VECTOR = ("beta1", "beta2", "beta3", "beta4", "alpha", "drive_no_load_speed", "speed")
+
+
+def trim_vector(trim: Trim) -> jax.Array:
+    """The trim as a vector (7,) in TRIM_VECTOR order (rad, m/s)."""
+    return jnp.concatenate([trim.beta, jnp.stack([trim.alpha, trim.drive_no_load_speed,
+                                                  trim.speed])])
+
+
+def trim_from_vector(vector: jax.Array, residual: float | jax.Array = 0.0) -> Trim:
+    """Inverse of `trim_vector` (e.g. for a trim from `sensitivity.metrics_jacobian`)."""
     vector = jnp.asarray(vector)
     return Trim(beta=vector[:4], alpha=vector[4], drive_no_load_speed=vector[5],
-                speed=jnp.asarray(speed, vector.dtype), residual=jnp.asarray(residual,
-                                                                              vector.dtype))
+                speed=vector[6], residual=jnp.asarray(residual, vector.dtype))
 
 
-def check_trim(trim: Trim, tolerance: float = 1e-6) -> None:
+TRIM_TOLERANCE = 1e-3  # N, N m: largest force imbalance a converged trim may leave
+
+
+def check_trim(trim: Trim, tolerance: float = TRIM_TOLERANCE) -> None:
     """ValueError unless the (unbatched) trim converged and the steering stays small."""
     residual = float(np.max(np.asarray(trim.residual)))
     if not np.isfinite(residual) or residual > tolerance:
-        raise ValueError(f"no steady straight motion found (largest acceleration left "
-                         f"{residual:.3g}); the speed may exceed what the traction allows")
+        raise ValueError(f"no steady straight motion found (largest force imbalance left "
+                         f"{residual:.3g} N); the speed may exceed what the traction allows")
     if not np.all(np.abs(np.asarray(trim.alpha)) < np.pi / 4):
         raise ValueError(f"trim needs an implausible steering angle "
                          f"{np.degrees(np.asarray(trim.alpha))} deg")
