@@ -23,9 +23,12 @@ def lateral_error(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
     every episode thin, the first episode bold."""
     n = len(batches)
     fig, axes = plt.subplots(n, 2, figsize=(11, 1.9 * n + 0.8), sharex=True, squeeze=False)
-    limit = max(float(np.nanmax(np.abs(b.header_error[b.valid]))) for b in batches.values())
-    limit = min(max(limit, 0.05), 1.6)
     for row, (name, batch) in enumerate(batches.items()):
+        # each policy on its own scale (the fixed angles leave the corridor, the controllers
+        # stay within centimetres)
+        largest = max(float(np.nanmax(np.abs(getattr(batch, f)[batch.valid])))
+                      for f in ("header_error", "lateral_offset"))
+        limit = min(max(1.1 * largest, 0.05), 1.6)
         for col, (field, label) in enumerate((("header_error", "header error (m)"),
                                               ("lateral_offset", "tractor y1 (m)"))):
             ax = axes[row, col]
@@ -44,7 +47,7 @@ def lateral_error(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
         ax.set_xlabel("distance along the row x1 (m)")
     fig.suptitle("lateral error against distance (grey: every episode; colour: the first)",
                  fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.98))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

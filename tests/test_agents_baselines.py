@@ -39,10 +39,7 @@ def test_calibrated_alpha_holds_the_nominal_aggregate_straight(field, calibrated
     for lateral in (batch.header_error[0], batch.lateral_offset[0]):
         assert abs(baselines.drift(x1, lateral)) < 0.03  # m per 50 m
     # the straight wheels drift by metres over the same distance: the calibration matters
-    straight = run_episodes(baselines.FixedAlpha(0.0), nominal, SEEDS)
-    n = int(straight.length[0]) + 1
-    assert abs(baselines.drift(straight.x1[0, :n], straight.header_error[0, :n],
-                               window=20.0)) > 0.3
+    assert abs(baselines.nominal_drift(field, 0.0)) > 1.0
 
 
 def test_calibration_is_cached_and_checks_the_window(field, calibrated):

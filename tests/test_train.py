@@ -29,14 +29,28 @@ TINY = ["--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128", "n_epo
         "--no-progress-bar"]
 
 
+_CACHE: dict[str, str] = {}
+
+
+def _env() -> dict[str, str]:
+    """Training runs in float32 (as by default); the subprocesses share a persistent XLA
+    compilation cache, so only the first one compiles."""
+    return {**os.environ, "JAX_ENABLE_X64": "0", "JAX_COMPILATION_CACHE_DIR": _CACHE["dir"],
+            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+
+
 def _train(*args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "JAX_ENABLE_X64": "0"}  # training runs in float32, as by default
-    return subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, env=env,
+    return subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, env=_env(),
                           capture_output=True, text=True, timeout=600)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def compilation_cache(tmp_path_factory):
+    _CACHE["dir"] = str(tmp_path_factory.mktemp("xla_cache"))
+
+
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
+def tiny_run(tmp_path_factory, compilation_cache):
     run_dir = tmp_path_factory.mktemp("runs") / "tiny"
     result = _train("--total-timesteps", "512", "--run-dir", str(run_dir), "--seed", "3", *TINY)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -165,9 +179,8 @@ def test_ctrl_c_saves_a_checkpoint_that_resume_continues(tmp_path):
     import time
 
     run_dir = tmp_path / "interrupted"
-    env = {**os.environ, "JAX_ENABLE_X64": "0"}
     process = subprocess.Popen([sys.executable, "train.py", "--total-timesteps", "10000000",
-                                "--run-dir", str(run_dir), *TINY], cwd=ROOT, env=env,
+                                "--run-dir", str(run_dir), *TINY], cwd=ROOT, env=_env(),
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 300
     while not list((run_dir / "checkpoints").glob("ckpt_*_steps.zip")):

@@ -1,0 +1,27 @@
+HempHarvester-v0:
+  n_timesteps: 1500000
+  n_envs: 32
+  policy: MlpPolicy
+  normalize:
+    norm_obs: true
+    norm_reward: true
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs:
+    net_arch:
+      pi:
+      - 64
+      - 64
+      vf:
+      - 64
+      - 64
+    activation_fn: tanh
+    log_std_init: -1.0
