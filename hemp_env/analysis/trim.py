@@ -226,7 +226,7 @@ def trim_table(trim: Trim) -> dict[str, float]:
         "joint_angle_23_deg": float(beta[1] - beta[2]),
         "joint_angle_34_deg": float(beta[2] - beta[3]),
         "drive_no_load_speed_m_s": float(trim.drive_no_load_speed),
-        "residual": float(trim.residual),
+        "residual_force_N": float(trim.residual),
     }
 
 
