@@ -11,6 +11,7 @@ A run folder holds:
 - `model.zip`, `vecnormalize.pkl`: the final model and its VecNormalize statistics;
 - `best_model.zip`, `best_vecnormalize.pkl`: the best model of the periodic evaluation on
   held-out seeds;
+- `replay_buffer.pkl`: the replay buffer of a finished SAC/TD3 run;
 - `checkpoints/`: periodic checkpoints (model, VecNormalize, replay buffer for SAC/TD3);
 - `evaluations.npz`: the periodic evaluation log (SB3 `EvalCallback`);
 - `tb/`: TensorBoard logs;

@@ -36,6 +36,8 @@ import numpy as np
 import yaml
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+REPLAY_BUFFER = "replay_buffer.pkl"
+"""Replay buffer of a finished SAC/TD3 run (for `--resume`)."""
 EVAL_SEED = 500_000
 """First seed of the periodic evaluation episodes (training envs use seed .. seed + n_envs - 1
 and the key streams that follow; the final evaluation starts at `agents.evaluate.HELD_OUT_SEED`)."""
@@ -445,7 +447,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
             venv.training = True
         model = cls.load(str(model_path), env=venv, device=args.device,
                          tensorboard_log=str(run_dir / "tb"))
-        replay = model_path.parent / f"ckpt_replay_buffer_{start_steps}_steps.pkl"
+        replay = (model_path.parent / f"ckpt_replay_buffer_{start_steps}_steps.pkl"
+                  if model_path.parent.name == runs.CHECKPOINTS else run_dir / REPLAY_BUFFER)
         if hasattr(model, "replay_buffer") and replay.is_file():
             model.load_replay_buffer(str(replay))
         config = runs.read_config(run_dir)
@@ -505,6 +508,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
         env = model.get_vec_normalize_env()
         if env is not None:
             env.save(str(run_dir / runs.VECNORMALIZE))
+        if getattr(model, "replay_buffer", None) is not None:
+            model.save_replay_buffer(str(run_dir / REPLAY_BUFFER))
     config["peak_memory_mb"] = _peak_memory_mb()
     runs.write_json(run_dir / runs.CONFIG, config)
     if status == "complete" and args.final_eval_episodes > 0:
