@@ -21,9 +21,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from hemp_env import env as core
 from hemp_env.env_params import EnvParams
-from hemp_env.gym_env import make_params
 from hemp_env.observation import observation_bounds
-from hemp_env.vector import BatchedCore, normalise_seeds
+from hemp_env.vector import BatchedCore, batched_env_params, normalise_seeds
 
 _DONE_INFO_KEYS = ("x1", "time", "traction_energy")
 
@@ -40,12 +39,10 @@ class HempHarvesterSB3VecEnv(VecEnv):
                  seed: int | None = None, **env_fields: Any) -> None:
         import gymnasium as gym
 
-        params = make_params(scenario, env_params, terms=terms, disturbance=disturbance,
-                             reward=reward, aggregate=aggregate, include_x1=include_x1,
-                             **env_fields)
-        if max_episode_steps is not None:
-            steps = np.full(num_envs, max_episode_steps) if params_batched else max_episode_steps
-            params = params.replace(max_steps=steps)
+        params = batched_env_params(scenario, env_params, num_envs, params_batched,
+                                    max_episode_steps, terms=terms, disturbance=disturbance,
+                                    reward=reward, aggregate=aggregate, include_x1=include_x1,
+                                    **env_fields)
         self.params = params
         self.render_mode = None
         self._core = BatchedCore(params, num_envs, params_batched)

@@ -105,6 +105,18 @@ class BatchedCore:
         return self._state
 
 
+def batched_env_params(scenario: str, env_params: EnvParams | None, num_envs: int,
+                       params_batched: bool, max_episode_steps: int | None,
+                       **options: Any) -> EnvParams:
+    """`EnvParams` of a batched front end: `make_params` plus the episode-length override
+    (one value per env when `params_batched`)."""
+    params = make_params(scenario, env_params, **options)
+    if max_episode_steps is not None:
+        steps = np.full(num_envs, max_episode_steps) if params_batched else max_episode_steps
+        params = params.replace(max_steps=steps)
+    return params
+
+
 def normalise_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
     """Per-env seeds: an int s gives s, s+1, ...; a list must have one entry per env."""
     if seed is None:
@@ -142,12 +154,10 @@ class HempHarvesterVectorEnv(VectorEnv):
         if render_mode is not None:
             raise ValueError("the vector env does not render; render a single "
                              "gymnasium.make('hemp_env:HempHarvester-v0', render_mode=...) env")
-        params = make_params(scenario, env_params, terms=terms, disturbance=disturbance,
-                             reward=reward, aggregate=aggregate, include_x1=include_x1,
-                             **env_fields)
-        if max_episode_steps is not None:
-            steps = np.full(num_envs, max_episode_steps) if params_batched else max_episode_steps
-            params = params.replace(max_steps=steps)
+        params = batched_env_params(scenario, env_params, num_envs, params_batched,
+                                    max_episode_steps, terms=terms, disturbance=disturbance,
+                                    reward=reward, aggregate=aggregate, include_x1=include_x1,
+                                    **env_fields)
         self.params = params
         self.render_mode = None
         self._core = BatchedCore(params, num_envs, params_batched)
