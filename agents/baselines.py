@@ -27,10 +27,10 @@ import numpy as np
 import scipy.optimize
 
 from agents.lqr import StraightTrim, cached_trim
-from hemp_env import env as core
-from hemp_env.disturbances import DisturbanceParams
-from hemp_env.env_params import EnvParams
-from hemp_env.observation import OBS_INDEX, header_error
+from hemp_env.envs import core
+from hemp_env.envs.disturbances import DisturbanceParams
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.observation import OBS_INDEX, header_error
 
 DRIFT_WINDOW = 50.0
 """Travel (m) over which the calibration zeroes the header's lateral drift."""
@@ -88,7 +88,7 @@ def _constant_command_run(command: jax.Array, params: EnvParams, n_steps: int
     """x1, header error and tractor offset y1 (n_steps + 1,) of a nominal episode under a
     constant command (seed 0; terminations ignored: the aggregate is simply simulated)."""
     key = jax.random.key(0)
-    _, state = core._reset(key, params)
+    _, state = core.reset_env(key, params)
     p = params.aggregate
 
     def record(s: core.EnvState) -> jax.Array:
@@ -96,7 +96,7 @@ def _constant_command_run(command: jax.Array, params: EnvParams, n_steps: int
         return jnp.stack([q[0], header_error(p, q, p.header_offset), q[1]])
 
     def step(s, _):
-        _, s, *_ = core._step(key, s, command, params)
+        _, s, *_ = core.step_env(key, s, command, params)
         return s, record(s)
 
     _, rows = jax.lax.scan(step, state, None, length=n_steps)

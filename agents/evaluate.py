@@ -303,7 +303,7 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
                    animate: Sequence[str] | None = None, progress: bool = True
                    ) -> dict[str, Any]:
     """`evaluate` for policy specs on `episodes` episodes of a named scenario."""
-    from hemp_env.env_params import make_env_params
+    from hemp_env.envs.env_params import make_env_params
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")

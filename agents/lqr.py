@@ -4,14 +4,14 @@ Trim. In steady straight motion along +x every body keeps a constant crab angle 
 wheels a constant steering angle alpha that balance the yawing moment of the offset header draft.
 With `q = (0, y1, beta1..beta4)`, `qd = (V, 0, 0, 0, 0, 0)` the six equations of motion give
 `qdd = 0` for the six unknowns `(beta1..beta4, alpha, V)` (the drive setting of the parameters
-fixes the speed V); `straight_trim` solves them by Newton's method with the autodiff Jacobian.
+fixes the speed V); `straight_trim` takes them from `hemp_env.physics.trim.solve_trim`.
 
 Linear model. States (`LQR_STATE_NAMES`): x = (y1, beta1..beta4, x1_rate, y1_rate, beta1_rate..
 beta4_rate, alpha), the aggregate's 12 states less the along-row position x1 (the equations do
 not depend on it) plus the steering actuator, a first-order lag `alpha' = (u alpha_max -
-alpha) / tau` of the command u. `jax.jacobian` of the equations of motion at the trim gives the
-continuous `A_c, B_c`. The env holds each command for one control step `ctrl_dt` and updates the
-steering angle at the start of each of its `n_substeps` integration substeps (`sim_dt`), holding
+alpha) / tau` of the command u. The physics model of `hemp_env.physics.linearise` at the trim
+gives the continuous `A_c, B_c` (`actuated_model`). The env holds each command for one control
+step `ctrl_dt` and updates the steering angle at the start of each of its `n_substeps` integration substeps (`sim_dt`), holding
 it over the substep; `discretise` follows exactly that (zero-order hold of the physics per
 substep, Van Loan's block exponential) to give the discrete `A, B` at `ctrl_dt`. The actuator's
 rate limit is left out of the linear model (it binds only for changes above 2.5 deg per control
@@ -37,17 +37,17 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from hemp_env.dynamics import bias_forces, generalized_forces, mass_matrix
-from hemp_env.env_params import EnvParams
-from hemp_env.forces import FieldConditions
-from hemp_env.observation import OBS_INDEX, header_error
-from hemp_env.params import AggregateParams
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.observation import OBS_INDEX, header_error
+from hemp_env.physics.forces import FieldConditions
+from hemp_env.physics.linearise import linearise_dynamics
+from hemp_env.physics.params import AggregateParams
+from hemp_env.physics.trim import Trim, check_trim, solve_trim, trim_state
 
 LQR_STATE_NAMES = ("y1", "beta1", "beta2", "beta3", "beta4", "x1_rate", "y1_rate",
                    "beta1_rate", "beta2_rate", "beta3_rate", "beta4_rate", "alpha")
 """States of the linear model (SI units, radians)."""
 N_LQR = len(LQR_STATE_NAMES)
-TRIM_TOLERANCE = 1e-9  # largest |qdd| accepted at the trim (m/s^2, rad/s^2)
 
 
 def _float64(tree: Any) -> Any:
@@ -55,11 +55,11 @@ def _float64(tree: Any) -> Any:
 
 
 class StraightTrim(NamedTuple):
-    """Steady straight motion along +x (SI, radians).
+    """Steady straight motion along +x (SI, radians), with the drive setting of the params.
 
     beta (4,): crab angles beta1..beta4; alpha: steering angle; speed: travel speed (m/s);
     y1: tractor offset that puts the header on its strip centre (header error 0); residual:
-    largest |qdd| left by Newton's method.
+    largest generalised force imbalance |Q - h| left by the solver (N, N m).
     """
 
     beta: np.ndarray
@@ -76,48 +76,26 @@ class StraightTrim(NamedTuple):
         return np.concatenate([q, qd])
 
 
-def _trim_residual(x: jax.Array, p: AggregateParams, conditions: FieldConditions) -> jax.Array:
-    """Generalised force imbalance Q - h (6,) of the candidate steady motion x (6,).
-
-    Zero exactly where qdd = M^-1 (Q - h) is (M is positive definite); leaving the mass matrix
-    out keeps the Newton Jacobian cheap to compile.
-    """
-    q = jnp.concatenate([jnp.zeros(2, x.dtype), x[:4]])
-    qd = jnp.zeros(6, x.dtype).at[0].set(x[5])
-    return generalized_forces(p, q, qd, x[4], conditions) - bias_forces(p, q, qd)
-
-
 @jax.jit
-def _trim_newton(p: AggregateParams, conditions: FieldConditions, x0: jax.Array
-                 ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Newton iterations (fixed count) for the trim unknowns; (x, largest |qdd|, header error
-    at y1 = 0)."""
-    def newton(_, x):
-        jac = jax.jacfwd(_trim_residual)(x, p, conditions)
-        return x - jnp.linalg.solve(jac, _trim_residual(x, p, conditions))
-
-    x = jax.lax.fori_loop(0, 30, newton, x0)
-    q = jnp.concatenate([jnp.zeros(2, x.dtype), x[:4]])
-    return (x, jnp.max(jnp.abs(_trim_residual(x, p, conditions))),
-            header_error(p, q, p.header_offset))
+def _trim_and_offset(p: AggregateParams) -> tuple[Trim, jax.Array]:
+    """`physics.trim.solve_trim` holding the drive, and the header error at y1 = 0."""
+    trim = solve_trim(p, hold_drive=True)
+    return trim, header_error(p, trim_state(trim)[:6], p.header_offset)
 
 
-def straight_trim(p: AggregateParams, conditions: FieldConditions | None = None,
-                  speed_guess: float = 1.5) -> StraightTrim:
-    """Solve the steady straight motion (float64 Newton iterations, autodiff Jacobian).
+def straight_trim(p: AggregateParams) -> StraightTrim:
+    """The trim of `physics.trim` (float64) at the parameters' own drive setting, with the
+    lateral offset y1 that puts the header on its strip.
 
-    Raises `ValueError` if Newton's method does not converge (no straight-motion equilibrium).
+    Raises `ValueError` if the solver does not converge (no straight-motion equilibrium).
     """
     with jax.enable_x64(True):
-        cond = FieldConditions.nominal() if conditions is None else conditions
-        x0 = jnp.zeros(6).at[5].set(speed_guess)
-        x, left, offset = _trim_newton(_float64(p), _float64(cond), x0)
-        x_np, left, offset = np.asarray(x), float(left), float(offset)
-    if not np.isfinite(left) or left > TRIM_TOLERANCE:
-        raise ValueError(f"no steady straight motion found (largest acceleration left "
-                         f"{left:.3g}); check the parameters")
-    return StraightTrim(beta=x_np[:4], alpha=float(x_np[4]), speed=float(x_np[5]),
-                        y1=-offset, residual=left)
+        trim, offset = _trim_and_offset(_float64(p))
+        check_trim(trim)
+        beta = np.asarray(trim.beta, np.float64)
+        values = (float(trim.alpha), float(trim.speed), float(offset), float(trim.residual))
+    alpha, speed, offset, residual = values
+    return StraightTrim(beta=beta, alpha=alpha, speed=speed, y1=-offset, residual=residual)
 
 
 class LinearModel(NamedTuple):
@@ -139,40 +117,28 @@ class LinearModel(NamedTuple):
     dt: float
 
 
-def _split(x: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(physics state (12,) with x1 = 0, alpha) of an LQR state x (12,)."""
-    physics = jnp.concatenate([jnp.zeros(1, x.dtype), x[:11]])
-    return physics, x[11]
-
-
-def _actuated_dynamics(x: jax.Array, u: jax.Array, p: AggregateParams,
-                       conditions: FieldConditions, mass: jax.Array, alpha_max: jax.Array,
-                       tau: jax.Array) -> jax.Array:
-    """dx/dt (12,) of the LQR states for command u (-), with the mass matrix held at `mass`.
-
-    At an equilibrium (Q - h = 0) the Jacobian of `M0^-1 (Q - h)` equals that of
-    `M(q)^-1 (Q - h)` exactly (the term with dM^-1/dx multiplies Q - h = 0), and it avoids
-    differentiating the mass matrix, itself a second derivative of the kinetic energy.
-    """
-    physics, alpha = _split(x)
-    q, qd = physics[:6], physics[6:]
-    imbalance = generalized_forces(p, q, qd, alpha, conditions) - bias_forces(p, q, qd)
-    qdd = jnp.linalg.solve(mass, imbalance)
-    return jnp.concatenate([qd[1:], qdd, ((u * alpha_max - alpha) / tau)[None]])
-
-
 @jax.jit
-def _jacobians(x: jax.Array, u: jax.Array, p: AggregateParams, conditions: FieldConditions,
-               alpha_max: jax.Array, tau: jax.Array
-               ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    mass = mass_matrix(p, _split(x)[0][:6])
-    A_c, B_c = jax.jacfwd(_actuated_dynamics, argnums=(0, 1))(x, u, p, conditions, mass,
-                                                               alpha_max, tau)
+def _linear_physics(p: AggregateParams, state: jax.Array, alpha: jax.Array
+                    ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(A (12, 12), B (12,)) of `physics.linearise` under nominal conditions, and the gradient
+    (12,) of the header error wrt the state."""
+    full = linearise_dynamics(p, state, alpha, FieldConditions.nominal())
+    header_row = jax.grad(lambda x: header_error(p, x[:6], p.header_offset))(state)
+    return full.A, full.B, header_row
 
-    def header(state: jax.Array) -> jax.Array:
-        return header_error(p, _split(state)[0][:6], p.header_offset)
 
-    return A_c, B_c, jax.grad(header)(x)
+def actuated_model(A: np.ndarray, B: np.ndarray, alpha_max: float, tau: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous (A_c (12, 12), B_c (12, 1)) in `LQR_STATE_NAMES` from the physics model
+    (A (12, 12), B (12,) per rad): x1 dropped (nothing depends on it), the steering angle a
+    state with the actuator's first-order lag `alpha' = (u alpha_max - alpha) / tau`."""
+    A_c = np.zeros((N_LQR, N_LQR))
+    A_c[:11, :11] = A[1:, 1:]
+    A_c[:11, 11] = B[1:]
+    A_c[11, 11] = -1.0 / tau
+    B_c = np.zeros((N_LQR, 1))
+    B_c[11, 0] = alpha_max / tau
+    return A_c, B_c
 
 
 def discretise(A_c: np.ndarray, alpha_max: float, tau: float, sim_dt: float, n_substeps: int
@@ -241,11 +207,10 @@ def _linearise(params: EnvParams) -> LinearModel:
     x_trim = np.concatenate([trim.state()[1:], [trim.alpha]])
     u_trim = trim.alpha / alpha_max
     with jax.enable_x64(True):
-        jacobians = _jacobians(jnp.asarray(x_trim), jnp.asarray(u_trim), _float64(p),
-                               _float64(FieldConditions.nominal()), jnp.asarray(alpha_max),
-                               jnp.asarray(tau))
-        A_c, B_c, header_row = (np.asarray(a, np.float64) for a in jacobians)
-    B_c = B_c.reshape(N_LQR, 1)
+        linear = _linear_physics(_float64(p), jnp.asarray(trim.state()), jnp.asarray(trim.alpha))
+        A_full, B_full, header_full = (np.asarray(a, np.float64) for a in linear)
+    A_c, B_c = actuated_model(A_full, B_full, alpha_max, tau)
+    header_row = np.concatenate([header_full[1:], [0.0]])
     A, B = discretise(A_c, alpha_max, tau, float(params.sim_dt), params.n_substeps)
     dt = float(params.ctrl_dt)
     return LinearModel(A=A, B=B, A_c=A_c, B_c=B_c, x_trim=x_trim, u_trim=u_trim,

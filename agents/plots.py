@@ -81,7 +81,7 @@ def trajectories(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
 def episode_frames(batch: EpisodeBatch, episode: int, stride: int = 3, width: int = 480,
                    height: int = 300, title: str = "") -> list[np.ndarray]:
     """Top-down frames (H, W, 3) uint8 of one recorded episode, every `stride`-th step."""
-    from hemp_env.render import Renderer, geometry
+    from hemp_env.wrappers.render import Renderer, geometry
 
     p = batch.params.aggregate
     renderer = Renderer(float(np.asarray(p.header_offset)), float(np.asarray(p.working_width)),

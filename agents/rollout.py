@@ -3,7 +3,7 @@
 `run_episodes(policy, params, seeds)` runs one episode per seed, all in one jitted, vmapped call
 of the environment core per control step, and returns an `EpisodeBatch` of numpy arrays. Episode
 `i` is exactly the episode a single `gymnasium.make("hemp_env:HempHarvester-v0")` env plays after
-`reset(seed=seeds[i])` under the same actions (same key protocol as `hemp_env.env`), so every
+`reset(seed=seeds[i])` under the same actions (same key protocol as `hemp_env.envs.core`), so every
 policy evaluated with the same seeds meets the same disturbance realisations.
 
 A policy is anything with SB3's `predict(observation, state, episode_start, deterministic)`
@@ -22,17 +22,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env import env as core
-from hemp_env.env_params import EnvParams
-from hemp_env.kinematics import (
+from hemp_env.envs import core
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.observation import header_error
+from hemp_env.physics.kinematics import (
     axle_points,
     forward_speed,
     header_point,
     joint_angles,
     mass_centres,
 )
-from hemp_env.observation import header_error
-from hemp_env.vector import keys_from_seeds
+from hemp_env.wrappers.vector import keys_from_seeds
 
 
 class Policy(Protocol):
@@ -50,8 +50,8 @@ class EpisodeBatch:
     Per-step arrays have a step axis of length T + 1 (index 0: the reset state, index t: after
     the t-th action); `valid[i, t]` marks the samples that belong to episode i (t <= its
     length). seeds (N,); length (N,) steps taken; terminated (N,) bool; cause (N,) termination
-    names (`hemp_env.env.TERMINATION_CAUSES`); reward (N, T+1) (entry 0 is 0); command (N, T+1)
-    action applied before the sample (entry 0 is 0); steering_angle alpha; header_error;
+    names (`hemp_env.envs.core.TERMINATION_CAUSES`); reward (N, T+1) (entry 0 is 0); command
+    (N, T+1) action applied before the sample (entry 0 is 0); steering_angle alpha; header_error;
     lateral_offset y1; heading beta1; joints (N, T+1, 3); yaw_rates (N, T+1, 4); speed (tractor
     forward speed, m/s); x1; traction_energy (J since reset); centres C1..C4 (N, T+1, 4, 2);
     header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12).
@@ -117,7 +117,7 @@ def _reset_batch(key_data: jax.Array, params: EnvParams
                  ) -> tuple[jax.Array, jax.Array, core.EnvState, dict[str, jax.Array]]:
     def one(data):
         key, _, reset_key = core.split_keys(jax.random.wrap_key_data(data))
-        obs, state = core._reset(reset_key, params)
+        obs, state = core.reset_env(reset_key, params)
         return jax.random.key_data(key), obs, state, _record(params, state)
 
     return jax.vmap(one)(key_data)
@@ -129,7 +129,7 @@ def _step_batch(key_data: jax.Array, state: core.EnvState, action: jax.Array, pa
                            jax.Array, jax.Array, dict[str, jax.Array]]:
     def one(data, env_state, env_action):
         key, step_key, _ = core.split_keys(jax.random.wrap_key_data(data))
-        obs, new_state, reward, terminated, truncated, info = core._step(
+        obs, new_state, reward, terminated, truncated, info = core.step_env(
             step_key, env_state, env_action, params)
         return (jax.random.key_data(key), obs, new_state, reward, terminated, truncated,
                 info["termination"], _record(params, new_state))

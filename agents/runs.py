@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 
 import hemp_env
-from hemp_env.env_params import EnvParams, make_env_params
-from hemp_env.observation import OBS_NAMES
+from hemp_env.envs.env_params import EnvParams, make_env_params
+from hemp_env.envs.observation import OBS_NAMES
 
 CONFIG = "config.json"
 ENV_PARAMS = "env_params.json"

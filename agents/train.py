@@ -5,7 +5,7 @@
     python train.py --resume runs/ppo_field_seed0 --total-timesteps 4000000
     python train.py --help
 
-Training runs on the JAX-batched SB3 VecEnv (`hemp_env.sb3_vec`) wrapped in `VecMonitor` and
+Training runs on the JAX-batched SB3 VecEnv (`hemp_env.wrappers.sb3_vec`) wrapped in `VecMonitor` and
 `VecNormalize`, with a periodic `EvalCallback` on held-out seeds (`EVAL_SEED` + i), a
 `CheckpointCallback`, SB3's progress bar and TensorBoard logs, all seeded. The run folder
 (`agents.runs`) receives everything needed to reproduce and reload the run. Ctrl-C saves a
@@ -127,7 +127,7 @@ class TrainArgs:
         """`ValueError` naming the first invalid argument."""
         if self.algo not in ALGORITHM_NAMES:
             raise ValueError(f"unknown algorithm {self.algo!r}; valid: {list(ALGORITHM_NAMES)}")
-        from hemp_env.disturbances import SCENARIOS
+        from hemp_env.envs.disturbances import SCENARIOS
 
         if self.scenario not in SCENARIOS:
             raise ValueError(f"unknown scenario {self.scenario!r}; valid: {list(SCENARIOS)}")
@@ -292,7 +292,7 @@ def normalize_kwargs(hyperparams: dict[str, Any], gamma: float) -> dict[str, Any
 
 # ------------------------------------------------------------------ environments
 def make_params(args: TrainArgs) -> Any:
-    from hemp_env.env_params import make_env_params
+    from hemp_env.envs.env_params import make_env_params
 
     if args.episode_steps is None:
         return make_env_params(args.scenario)
@@ -304,7 +304,7 @@ def make_vec_env(params: Any, n_envs: int, seed: int, normalize: dict[str, Any] 
     """The batched SB3 VecEnv, monitored, optionally normalised."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from hemp_env.sb3_vec import HempHarvesterSB3VecEnv
+    from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
 
     venv: Any = VecMonitor(HempHarvesterSB3VecEnv(num_envs=n_envs, env_params=params,
                                                   max_episode_steps=None, seed=seed))

@@ -39,7 +39,7 @@ def tune(scenario: str = "field", episodes: int = 16, progress: bool = True
     from agents.baselines import PurePursuit, Stanley
     from agents.metrics import policy_metrics
     from agents.rollout import run_episodes
-    from hemp_env.env_params import make_env_params
+    from hemp_env.envs.env_params import make_env_params
 
     params = make_env_params(scenario)
     seeds = list(range(TUNING_SEED, TUNING_SEED + episodes))

@@ -16,7 +16,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import hemp_env  # noqa: E402
-from hemp_env.reference import reference_solution  # noqa: E402
+from hemp_env.physics.reference import reference_solution  # noqa: E402
 
 DURATION = 30.0
 SAMPLE_DT = 0.1

@@ -77,8 +77,8 @@ def core_runner(num_envs: int, calls: int, integrator: str = "rkc2") -> tuple[Ru
     """`calls` calls of the jitted `env.autoreset_step` at `num_envs`; and its compile time."""
     import jax
 
-    from hemp_env import env
-    from hemp_env.env_params import make_env_params
+    from hemp_env.envs import core as env
+    from hemp_env.envs.env_params import make_env_params
 
     shared = make_env_params("field", integrator=integrator)
     # as the front ends call it: params broadcast to one copy per env
@@ -108,15 +108,15 @@ def physics_runner(num_envs: int, calls: int) -> Runner:
     import jax.numpy as jnp
 
     import hemp_env
-    from hemp_env import env
-    from hemp_env.dynamics import state_derivative
-    from hemp_env.env_params import make_env_params
-    from hemp_env.forces import FieldConditions
+    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.physics.dynamics import state_derivative
+    from hemp_env.physics.forces import FieldConditions
+    from hemp_env.physics.integrators import INTEGRATORS
 
     p = hemp_env.AggregateParams.default()
     conditions = FieldConditions.nominal()
     defaults = make_env_params("field")
-    stepper, dt = env.STEPPERS[defaults.integrator], defaults.sim_dt
+    stepper, dt = INTEGRATORS[defaults.integrator], defaults.sim_dt
 
     def control_step(params, field, state, alpha):
         def substep(s, _):
@@ -155,7 +155,7 @@ def front_end_runner(kind: str, num_envs: int, calls: int) -> Runner:
         import torch
 
         torch.set_num_threads(1)
-        from hemp_env.sb3_vec import HempHarvesterSB3VecEnv
+        from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
 
         venv = HempHarvesterSB3VecEnv(num_envs=num_envs, seed=0)
         venv.reset()

@@ -19,11 +19,11 @@ import jax
 import jax.numpy as jnp
 
 import hemp_env
-from hemp_env import lagrangian
-from hemp_env.dynamics import state_derivative
-from hemp_env.forces import FieldConditions, point_forces
-from hemp_env.kinematics import force_points
-from hemp_env.linalg import solve_spd
+from hemp_env.physics import lagrangian
+from hemp_env.physics.dynamics import state_derivative
+from hemp_env.physics.forces import FieldConditions, point_forces
+from hemp_env.physics.kinematics import force_points
+from hemp_env.physics.linalg import solve_spd
 
 
 def autodiff_rhs(p, state, alpha, conditions):

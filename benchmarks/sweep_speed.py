@@ -22,9 +22,9 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from hemp_env import AggregateParams  # noqa: E402
-from hemp_env.analysis.design import OperatingPoint  # noqa: E402
 from hemp_env.analysis.sensitivity import METRICS  # noqa: E402
 from hemp_env.analysis.sweep import sweep_grid  # noqa: E402
+from hemp_env.physics.operating_point import OperatingPoint  # noqa: E402
 
 
 def main() -> None:

@@ -1,4 +1,10 @@
-"""Small helpers for the environment's frozen-dataclass pytrees (params and state)."""
+"""Small helpers for the frozen-dataclass pytrees of the package (params and state).
+
+Validation policy: parameter pytrees check their values where users build them (`default`,
+`from_dict`, `load`, `replace`, `make_env_params`), never in `__init__`/`__post_init__`: JAX
+rebuilds pytrees through the constructor with tracers, cotangents, `None` or the ints of an
+`in_axes` tree, and those must pass unchecked.
+"""
 
 from __future__ import annotations
 
@@ -55,10 +61,18 @@ def float_array(name: str, value: Any) -> jax.Array:
     return jnp.asarray(array, dtype=jnp.result_type(float))
 
 
+def validated(obj: T) -> T:
+    """`obj` after `obj.validate()` when all its leaves are concrete (skipped for tracers)."""
+    if is_concrete_tree(obj):
+        obj.validate()  # type: ignore[attr-defined]
+    return obj
+
+
 def replace_checked(obj: T, changes: Mapping[str, Any], convert: Callable[[str, Any], Any]) -> T:
-    """`dataclasses.replace` with a clear `ValueError` listing the valid names for unknown keys."""
+    """`dataclasses.replace` with converted values, then `validated`; a clear `ValueError`
+    listing the valid names for unknown keys."""
     names = [f.name for f in dataclasses.fields(obj)]
     unknown = sorted(set(changes) - set(names))
     if unknown:
         raise ValueError(f"unknown {type(obj).__name__} field(s) {unknown}; valid names: {names}")
-    return dataclasses.replace(obj, **{k: convert(k, v) for k, v in changes.items()})
+    return validated(dataclasses.replace(obj, **{k: convert(k, v) for k, v in changes.items()}))

@@ -19,9 +19,9 @@ from agents.lqr import (
     straight_trim,
 )
 from agents.rollout import run_episodes
-from hemp_env.dynamics import state_derivative
-from hemp_env.env_params import make_env_params
-from hemp_env.forces import FieldConditions
+from hemp_env.envs.env_params import make_env_params
+from hemp_env.physics.dynamics import state_derivative
+from hemp_env.physics.forces import FieldConditions
 
 SEEDS = [920_000, 920_001, 920_002, 920_003]
 _RATE = jax.jit(state_derivative)
@@ -49,7 +49,7 @@ def test_trim_is_steady_straight_motion(field):
 
 @pytest.mark.slow
 def test_trim_agrees_with_the_analysis_package(field):
-    from hemp_env.analysis.trim import solve_trim
+    from hemp_env.physics.trim import solve_trim
 
     ours = straight_trim(field.aggregate)
     theirs = solve_trim(field.aggregate, hold_drive=True)

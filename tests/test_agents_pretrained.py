@@ -11,7 +11,7 @@ from agents.evaluate import HELD_OUT_SEED, PRETRAINED
 from agents.metrics import policy_metrics
 from agents.rollout import run_episodes
 from agents.runs import TrainedPolicy, read_config
-from hemp_env.env_params import make_env_params
+from hemp_env.envs.env_params import make_env_params
 
 SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
 

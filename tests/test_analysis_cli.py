@@ -7,9 +7,10 @@ import pytest
 
 from hemp_env import AggregateParams
 from hemp_env.analysis.cli import main
-from hemp_env.analysis.design import OperatingPoint, flatten
+from hemp_env.analysis.design import flatten
 from hemp_env.analysis.sensitivity import METRICS
 from hemp_env.analysis.sweep import evaluate_points
+from hemp_env.physics.operating_point import OperatingPoint
 
 
 def test_sweep_command_reads_a_parameter_file(tmp_path, capsys):

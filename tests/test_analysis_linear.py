@@ -13,13 +13,14 @@ import numpy as np
 import pytest
 
 from hemp_env import AggregateParams
-from hemp_env.analysis.design import OperatingPoint, flatten
+from hemp_env.analysis.design import flatten
 from hemp_env.analysis.linear import from_reduced, to_reduced
 from hemp_env.analysis.response import response
 from hemp_env.analysis.sensitivity import METRICS
 from hemp_env.analysis.sweep import evaluate_points
-from hemp_env.analysis.trim import field_conditions, trim_from_vector
-from hemp_env.dynamics import state_derivative
+from hemp_env.physics.dynamics import state_derivative
+from hemp_env.physics.operating_point import OperatingPoint
+from hemp_env.physics.trim import field_conditions, trim_from_vector
 
 full_rhs = jax.jit(state_derivative)  # the one compiled right-hand side of this module
 

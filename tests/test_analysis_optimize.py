@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from hemp_env import AggregateParams
-from hemp_env.analysis.design import OperatingPoint, flatten
+from hemp_env.analysis.design import flatten
 from hemp_env.analysis.optimize import HEADER_SIGNAL, optimise, result_markdown
 from hemp_env.analysis.response import response
 from hemp_env.analysis.sensitivity import METRICS, metrics_jacobian
+from hemp_env.physics.operating_point import OperatingPoint
 
 DURATION = 60.0  # s, as in the response tests (one compiled simulation length)
 NAMES = ("header_behind", "harvester_axle")

@@ -6,13 +6,13 @@ import pytest
 
 from hemp_env import AggregateParams
 from hemp_env.analysis import plots
-from hemp_env.analysis.design import OperatingPoint, flatten
+from hemp_env.analysis.design import flatten
 from hemp_env.analysis.linear import SIGNAL_NAMES, settling_times
-from hemp_env.analysis.response import make_disturbance, response, response_table, rk4_rolled
+from hemp_env.analysis.response import make_disturbance, response, response_table
 from hemp_env.analysis.sensitivity import METRICS
 from hemp_env.analysis.sweep import evaluate_points
-from hemp_env.analysis.trim import trim_from_vector
-from hemp_env.integrators import rk4_step
+from hemp_env.physics.operating_point import OperatingPoint
+from hemp_env.physics.trim import trim_from_vector
 
 DURATION = 60.0  # s; the same length as the other modules' runs (one compiled simulation)
 
@@ -90,15 +90,6 @@ def test_response_rejects_bad_input(setup):
         make_disturbance("soil_impulse", op, 0.01)
     with pytest.raises(ValueError, match="unknown scenario"):
         response(p, op, "hail", trim=trim)
-
-
-def test_rolled_rk4_is_classical_rk4():
-    def f(s):
-        return jnp.stack([s[1], -jnp.sin(s[0]) - 0.3 * s[1] * s[0] ** 2])
-
-    state = jnp.asarray([0.7, -0.2])
-    np.testing.assert_allclose(rk4_rolled(f, state, 0.05), rk4_step(f, state, 0.05),
-                               rtol=1e-14, atol=1e-15)
 
 
 def test_settling_time_of_known_signals():

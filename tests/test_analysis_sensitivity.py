@@ -128,7 +128,7 @@ def test_design_variables_reject_bad_names_and_bounds():
     with pytest.raises(ValueError, match="unknown metric"):
         ranked_rows(None, "settling_time")
     with pytest.raises(ValueError, match="speed"):
-        OperatingPoint(speed=-1.0)
+        OperatingPoint.checked(speed=-1.0)
 
 
 def test_flat_vector_round_trip():

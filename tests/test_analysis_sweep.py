@@ -5,9 +5,10 @@ import pytest
 
 from hemp_env import AggregateParams
 from hemp_env.analysis import plots
-from hemp_env.analysis.design import OperatingPoint, flatten
+from hemp_env.analysis.design import flatten
 from hemp_env.analysis.sensitivity import METRICS
 from hemp_env.analysis.sweep import evaluate_points, speed_sweep, sweep_grid
+from hemp_env.physics.operating_point import OperatingPoint
 
 CHUNK = 8  # every batched call in this module uses this shape: one compilation
 

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import reference_mechanics as ref
 
-from hemp_env import AggregateParams, chain, lagrangian
-from hemp_env.kinematics import axes, force_points
+from hemp_env import AggregateParams
+from hemp_env.physics import chain, lagrangian
+from hemp_env.physics.kinematics import axes, force_points
 
 RNG = np.random.default_rng(7)
 STATES = [(np.concatenate([RNG.normal(0, 20, 2), RNG.uniform(-np.pi, np.pi, 4)]),

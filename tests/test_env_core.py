@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hemp_env import env
-from hemp_env.disturbances import (
+from hemp_env.envs import core as env
+from hemp_env.envs.disturbances import (
     SCENARIOS,
     TERMS,
     DisturbanceParams,
@@ -21,13 +21,12 @@ from hemp_env.disturbances import (
     field_conditions,
     stalk_density,
 )
-from hemp_env.env_params import EnvParams, make_env_params, stack_env_params
-from hemp_env.forces import FieldConditions, traction_power
-from hemp_env.integrators import rk4_step, rkc2_step
-from hemp_env.kinematics import point_velocities
-from hemp_env.noise import uniform_normal
-from hemp_env.observation import OBS_INDEX, observation_bounds, observation_size
-from hemp_env.rewards import TERM_NAMES, RewardParams, reward_terms
+from hemp_env.envs.env_params import EnvParams, make_env_params, stack_env_params
+from hemp_env.envs.noise import uniform_normal
+from hemp_env.envs.observation import OBS_INDEX, observation_bounds, observation_size
+from hemp_env.envs.rewards import TERM_NAMES, RewardParams, reward_terms
+from hemp_env.physics.forces import FieldConditions, traction_power
+from hemp_env.physics.kinematics import point_velocities
 
 N_ENVS = 4  # as in test_env_gym and test_env_sb3: one compile of the batched step
 
@@ -236,20 +235,6 @@ def test_autoreset_resets_exactly_the_finished_envs(field, finished):
                              jax.tree_util.tree_leaves(expected_state), strict=True):
             np.testing.assert_allclose(np.asarray(got[i]), np.asarray(want), rtol=1e-6,
                                        atol=1e-6)
-
-
-def test_looped_steppers_equal_the_core_integrators():
-    """The env's integrators trace the derivative once; the arithmetic is the core's."""
-    rates = jnp.asarray([1.0, 5.0, 50.0])
-
-    def f(x):
-        return -rates * x + jnp.sin(x)
-
-    x = jnp.asarray([1.0, -2.0, 0.5])
-    np.testing.assert_allclose(np.asarray(env.rkc2_looped(f, x, 0.1)),
-                               np.asarray(rkc2_step(f, x, 0.1)), rtol=1e-13, atol=1e-15)
-    np.testing.assert_allclose(np.asarray(env.rk4_looped(f, x, 0.02)),
-                               np.asarray(rk4_step(f, x, 0.02)), rtol=1e-13, atol=1e-15)
 
 
 def test_rkc2_integrator_tracks_rk4():

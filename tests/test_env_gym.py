@@ -13,8 +13,8 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import hemp_env
-from hemp_env.gym_env import HempHarvesterEnv
-from hemp_env.vector import HempHarvesterVectorEnv
+from hemp_env.wrappers.gym_env import HempHarvesterEnv
+from hemp_env.wrappers.vector import HempHarvesterVectorEnv
 
 ENV_ID = "hemp_env:HempHarvester-v0"
 N_ENVS = 4
@@ -112,7 +112,7 @@ def test_bad_input(env):
 def test_episode_semantics_drift_and_feedback():
     """Without steering the header drag pulls the aggregate out of the corridor; a simple
     feedback on header error and heading keeps it on the strip for the whole 60 s."""
-    from hemp_env.observation import OBS_INDEX
+    from hemp_env.envs.observation import OBS_INDEX
 
     environment = gym.make(ENV_ID, scenario="nominal")
     environment.reset(seed=0)

@@ -8,7 +8,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecMonitor
 
-from hemp_env.sb3_vec import HempHarvesterSB3VecEnv
+from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
 
 N_ENVS = 4  # as in test_env_gym: the jitted batched step is compiled once for both
 SHORT = 4

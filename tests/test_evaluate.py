@@ -20,7 +20,7 @@ from agents.evaluate import (
     resolve_policies,
 )
 from agents.metrics import METRIC_COLUMNS
-from hemp_env.env_params import make_env_params
+from hemp_env.envs.env_params import make_env_params
 
 SEEDS = [930_000, 930_001, 930_002, 930_003]  # four: one compile for all rollout tests
 

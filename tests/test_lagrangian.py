@@ -7,8 +7,8 @@ import pytest
 import reference_mechanics as ref
 
 from hemp_env import AggregateParams, dynamics
-from hemp_env.forces import FieldConditions, point_forces
-from hemp_env.kinematics import force_points, point_velocities
+from hemp_env.physics.forces import FieldConditions, point_forces
+from hemp_env.physics.kinematics import force_points, point_velocities
 
 RNG = np.random.default_rng(20261213)
 CONFIGS = [

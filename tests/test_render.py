@@ -11,7 +11,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import hemp_env  # noqa: E402, F401
-from hemp_env.render import Renderer, geometry  # noqa: E402
+from hemp_env.wrappers.render import Renderer, geometry  # noqa: E402
 
 ENV_ID = "hemp_env:HempHarvester-v0"
 

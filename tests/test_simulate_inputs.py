@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import hemp_env
-from hemp_env.paper import reproduce
+from hemp_env.analysis.paper import reproduce
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ import pytest
 
 import hemp_env
 from hemp_env import AggregateParams, dynamics
-from hemp_env.kinematics import axle_points, point_velocities
-from hemp_env.reference import reference_solution
+from hemp_env.physics.kinematics import axle_points, point_velocities
+from hemp_env.physics.reference import reference_solution
 
 
 @pytest.fixture(scope="module")

@@ -118,7 +118,7 @@ def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
     runs.write_json(changed / runs.CONFIG, config)
     with pytest.raises(ValueError, match="different env version"):
         runs.TrainedPolicy.load(changed)
-    from hemp_env.env_params import make_env_params
+    from hemp_env.envs.env_params import make_env_params
 
     with pytest.raises(ValueError, match="observation layout"):
         runs.TrainedPolicy.load(run_dir, make_env_params("field", include_x1=True))

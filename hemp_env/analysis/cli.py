@@ -116,12 +116,12 @@ DEFAULT_VARY = (("harvester_axle", 2.2, 3.6), ("header_behind", 0.8, 2.2), ("l[1
 
 # ------------------------------------------------------------------ helpers
 def _load(args):
-    from hemp_env.analysis.design import OperatingPoint
-    from hemp_env.params import AggregateParams
+    from hemp_env.physics.operating_point import OperatingPoint
+    from hemp_env.physics.params import AggregateParams
 
     p = AggregateParams.default() if args.params is None else AggregateParams.load(args.params)
-    op = OperatingPoint(speed=args.speed, stalk_density=args.stalk_density,
-                        slope=math.radians(args.slope_deg))
+    op = OperatingPoint.checked(speed=args.speed, stalk_density=args.stalk_density,
+                                slope=math.radians(args.slope_deg))
     return p, op
 
 
@@ -179,7 +179,7 @@ def cmd_trim(args) -> str:
         parse_variables,
     )
     from hemp_env.analysis.sensitivity import trim_jacobian
-    from hemp_env.analysis.trim import check_trim, trim_from_vector, trim_table
+    from hemp_env.physics.trim import check_trim, trim_from_vector, trim_table
 
     p, op = _load(args)
     flat = flatten(p, op)
@@ -213,7 +213,7 @@ def cmd_trim(args) -> str:
 
 def cmd_stability(args) -> str:
     from hemp_env.analysis.linear import SIGNAL_NAMES, linearise, modes, summarise, summary_table
-    from hemp_env.analysis.trim import check_trim, trim_table
+    from hemp_env.physics.trim import check_trim, trim_table
 
     p, op = _load(args)
     lin = jax.jit(linearise, static_argnames="hold_drive")(p, op, args.hold_drive)
@@ -403,7 +403,7 @@ def cmd_response(args) -> str:
 
 def cmd_optimize(args) -> str:
     from hemp_env.analysis.optimize import optimise, result_markdown
-    from hemp_env.params import AggregateParams
+    from hemp_env.physics.params import AggregateParams
 
     p, op = _load(args)
     vary = args.vary or DEFAULT_VARY

@@ -12,67 +12,19 @@ import dataclasses
 import math
 import re
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.params import AggregateParams
-
-
-@dataclasses.dataclass(frozen=True)
-class OperatingPoint:
-    """Where the aggregate is trimmed: steady straight motion along +x.
-
-    speed: travel speed of the tractor's mass centre (m/s), > 0.
-    stalk_density: relative stalk density rho (1 = nominal yield), >= 0.
-    slope: cross-slope angle theta (rad), positive falling towards -y (see FieldConditions).
-    """
-
-    speed: Any = 1.5
-    stalk_density: Any = 1.0
-    slope: Any = 0.0
-
-    def __post_init__(self) -> None:
-        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        if not all(isinstance(v, (int, float, np.ndarray, np.generic)) or
-                   (isinstance(v, jax.Array) and not isinstance(v, jax.core.Tracer))
-                   for v in values.values()):
-            if any(isinstance(v, (str, bytes, list, tuple, dict)) or v is None
-                   for v in values.values()):
-                raise ValueError(f"operating point values must be numbers: {values}")
-            return  # tracers or JAX placeholders inside transformations: nothing to check
-        arrays = {k: np.asarray(v, dtype=float) for k, v in values.items()}
-        for name, value in arrays.items():
-            if not np.all(np.isfinite(value)):
-                raise ValueError(f"operating point '{name}' must be finite, got {value}")
-        if not np.all(arrays["speed"] > 0):
-            raise ValueError(f"operating point 'speed' must be > 0 m/s, got {arrays['speed']}")
-        if not np.all(arrays["stalk_density"] >= 0):
-            raise ValueError("operating point 'stalk_density' must be >= 0, got "
-                             f"{arrays['stalk_density']}")
-        if not np.all(np.abs(arrays["slope"]) < math.pi / 4):
-            raise ValueError(f"operating point 'slope' must be within +-pi/4 rad, got "
-                             f"{arrays['slope']}")
-
-    def replace(self, **changes: Any) -> OperatingPoint:
-        """A new operating point with `changes` applied; unknown names raise ValueError."""
-        unknown = sorted(set(changes) - set(OPERATING_NAMES))
-        if unknown:
-            raise ValueError(f"unknown operating condition(s) {unknown}; valid: {OPERATING_NAMES}")
-        return dataclasses.replace(self, **changes)
-
-
-jax.tree_util.register_dataclass(
-    OperatingPoint, data_fields=["speed", "stalk_density", "slope"], meta_fields=[]
+from hemp_env.physics.operating_point import (
+    OPERATING_DOCS,
+    OPERATING_NAMES,
+    OPERATING_UNITS,
+    OperatingPoint,
 )
-
-OPERATING_NAMES = ("speed", "stalk_density", "slope")
-OPERATING_UNITS = {"speed": "m/s", "stalk_density": "-", "slope": "rad"}
-OPERATING_DOCS = {"speed": "travel speed of the aggregate",
-                  "stalk_density": "relative stalk density rho",
-                  "slope": "cross-slope angle"}
+from hemp_env.physics.params import AggregateParams
 
 # Fields that are numerical choices, constants or not part of the straight-motion dynamics;
 # they are left out of the default sensitivity set. `drive_no_load_speed` is the trim unknown

@@ -39,18 +39,18 @@ import jax.numpy as jnp
 import jax.scipy.linalg
 import numpy as np
 
-from hemp_env.analysis.design import OperatingPoint
-from hemp_env.analysis.trim import (
+from hemp_env.physics.dynamics import mass_matrix
+from hemp_env.physics.kinematics import axes, axle_points, header_point
+from hemp_env.physics.linearise import linearise_dynamics
+from hemp_env.physics.operating_point import OperatingPoint
+from hemp_env.physics.params import AggregateParams
+from hemp_env.physics.trim import (
     Trim,
     field_conditions,
     solve_trim,
     trim_state,
     trimmed_params,
 )
-from hemp_env.dynamics import bias_forces, generalized_forces, mass_matrix, state_derivative
-from hemp_env.forces import FieldConditions
-from hemp_env.kinematics import axes, axle_points, header_point
-from hemp_env.params import AggregateParams
 
 REDUCED_NAMES = ("psi", "gamma1", "gamma2", "gamma3", "u", "v", "r1", "r2", "r3", "r4")
 SHAPE_NAMES = REDUCED_NAMES[1:]
@@ -78,14 +78,6 @@ def from_reduced(z: jax.Array) -> jax.Array:
     c, s = jnp.cos(psi), jnp.sin(psi)
     velocity = jnp.stack([c * z[4] - s * z[5], s * z[4] + c * z[5]])
     return jnp.concatenate([jnp.zeros(2, z.dtype), beta, velocity, r])
-
-
-def reduced_derivative(p: AggregateParams, z: jax.Array, alpha: jax.Array,
-                       conditions: FieldConditions) -> jax.Array:
-    """dz/dt (10,) from the full equations of motion (chain rule through `to_reduced`)."""
-    state = from_reduced(z)
-    rate = state_derivative(p, state, alpha, conditions)
-    return jax.jvp(to_reduced, (state,), (rate,))[1]
 
 
 def signal_outputs(p: AggregateParams, z: jax.Array) -> jax.Array:
@@ -138,36 +130,27 @@ def lateral_impulse_response(p: AggregateParams, state: jax.Array, mass: jax.Arr
     return jax.jvp(to_reduced, (state,), (dstate,))[1]
 
 
-def equilibrium_derivative(p: AggregateParams, z: jax.Array, alpha: jax.Array,
-                           conditions: FieldConditions, mass: jax.Array) -> jax.Array:
-    """dz/dt (10,) with the mass matrix frozen at `mass` (6, 6): qdd = mass^-1 (Q - h).
-
-    At an equilibrium (Q - h = 0) its Jacobian equals that of `reduced_derivative` exactly:
-    the neglected term d(M^-1)/dz (Q - h) vanishes there. It avoids differentiating the
-    mass matrix (itself a Hessian of T), which makes the linearisation and its parameter
-    derivatives much cheaper to compile.
-    """
-    state = from_reduced(z)
-    q, qd = state[:6], state[6:]
-    qdd = jnp.linalg.solve(mass, generalized_forces(p, q, qd, alpha, conditions)
-                           - bias_forces(p, q, qd))
-    return jax.jvp(to_reduced, (state,), (jnp.concatenate([qd, qdd]),))[1]
-
-
 def linearise(p: AggregateParams, op: OperatingPoint | None = None,
               hold_drive: bool = False) -> Linearisation:
-    """Trim at `op` and linearise there (autodiff Jacobian, traceable)."""
+    """Trim at `op` and linearise there (traceable).
+
+    The 12-state model of `physics.linearise` in reduced coordinates: A = T A_12 F with
+    T = d to_reduced / d state and F = d from_reduced / dz. This is the Jacobian of dz/dt
+    exactly: the second-derivative term of the change of coordinates is contracted with the
+    trim's state derivative, whose only non-zero entries (x1 rate, and the rates that are zero
+    there) meet the x1 column of `to_reduced`, which is zero.
+    """
     op = OperatingPoint() if op is None else op
     trim = solve_trim(p, op, hold_drive)
     params = trimmed_params(p, trim)
-    conditions = field_conditions(op)
     state = trim_state(trim)
     z_trim = to_reduced(state)
-    mass = mass_matrix(params, state[:6])
-    A = jax.jacfwd(lambda z: equilibrium_derivative(params, z, trim.alpha, conditions,
-                                                    mass))(z_trim)
+    full = linearise_dynamics(params, state, trim.alpha, field_conditions(op))
+    to_z = jax.jacfwd(to_reduced)(state)
+    from_z = jax.jacfwd(from_reduced)(z_trim)
+    A = to_z @ full.A @ from_z
     C = jax.jacfwd(lambda z: signal_outputs(params, z))(z_trim)[:, 1:]
-    impulse = lateral_impulse_response(params, state, mass)[1:]
+    impulse = lateral_impulse_response(params, state, mass_matrix(params, state[:6]))[1:]
     return Linearisation(trim, params, z_trim, A, A[1:, 1:], C, impulse)
 
 

@@ -51,7 +51,7 @@ from hemp_env.analysis.response import (
     make_disturbance,
 )
 from hemp_env.analysis.sensitivity import METRICS, metrics_jacobian
-from hemp_env.params import AggregateParams
+from hemp_env.physics.params import AggregateParams
 
 HEADER_SIGNAL = 4  # index of the header in linear.SIGNAL_NAMES
 

@@ -25,7 +25,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.analysis.design import OperatingPoint
 from hemp_env.analysis.linear import (
     SIGNAL_NAMES,
     from_reduced,
@@ -33,11 +32,13 @@ from hemp_env.analysis.linear import (
     signal_outputs,
     to_reduced,
 )
-from hemp_env.analysis.trim import Trim, check_trim, solve_trim_jit, trim_state, trimmed_params
-from hemp_env.dynamics import state_derivative
-from hemp_env.forces import FieldConditions
-from hemp_env.kinematics import header_point
-from hemp_env.params import N_AXLES, AggregateParams
+from hemp_env.physics.dynamics import state_derivative
+from hemp_env.physics.forces import FieldConditions
+from hemp_env.physics.integrators import rk4_step
+from hemp_env.physics.kinematics import header_point
+from hemp_env.physics.operating_point import OperatingPoint
+from hemp_env.physics.params import N_AXLES, AggregateParams
+from hemp_env.physics.trim import Trim, check_trim, solve_trim_jit, trim_state, trimmed_params
 
 RESPONSE_DT = 0.025  # s; RK4 at this step is accurate at working speed (convergence study)
 SCENARIOS = ("density_step", "soil_impulse", "initial_offset")
@@ -86,29 +87,6 @@ def _steps(duration: float, dt: float) -> int:
     return n
 
 
-_RK4_NODES = (0.0, 0.5, 0.5, 1.0)
-_RK4_WEIGHTS = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
-
-
-def rk4_rolled(f, state: jax.Array, dt: float | jax.Array) -> jax.Array:
-    """One classical RK4 step with the four stages as a `lax.scan` (f traced once).
-
-    Same method and stage arithmetic as `integrators.rk4_step`; rolling the stages keeps one
-    copy of the dynamics in the compiled program, which cuts compile time of long
-    simulations and of their derivatives about fourfold.
-    """
-    nodes = jnp.asarray(_RK4_NODES, state.dtype)
-    weights = jnp.asarray(_RK4_WEIGHTS, state.dtype)
-
-    def stage(carry, coefficients):
-        previous, total = carry
-        node, weight = coefficients
-        k = f(state + (node * dt) * previous)
-        return (k, total + weight * k), None
-
-    zero = jnp.zeros_like(state)
-    (_, total), _ = jax.lax.scan(stage, (zero, zero), (nodes, weights))
-    return state + dt * total
 
 
 def integrate(p: AggregateParams, alpha: jax.Array, state0: jax.Array,
@@ -117,7 +95,7 @@ def integrate(p: AggregateParams, alpha: jax.Array, state0: jax.Array,
     def step(state, conditions):
         density, slope, soil = conditions
         field = FieldConditions(density, slope, soil)
-        new = rk4_rolled(lambda s: state_derivative(p, s, alpha, field), state, dt)
+        new = rk4_step(lambda s: state_derivative(p, s, alpha, field), state, dt)
         return new, new
 
     _, states = jax.lax.scan(step, state0, tuple(disturbance))

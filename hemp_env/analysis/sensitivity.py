@@ -30,8 +30,8 @@ from hemp_env.analysis.design import (
     unflatten,
 )
 from hemp_env.analysis.linear import SIGNAL_NAMES, StabilitySummary, linearise, summarise
-from hemp_env.analysis.trim import solve_trim, trim_vector
-from hemp_env.params import AggregateParams
+from hemp_env.physics.params import AggregateParams
+from hemp_env.physics.trim import solve_trim, trim_vector
 
 METRICS = ("decay_rate", "decay_distance", "snaking_damping_ratio", "snaking_frequency_hz",
            *(f"settling_distance[{n}]" for n in SIGNAL_NAMES))

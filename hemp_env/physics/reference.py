@@ -6,9 +6,9 @@ import jax
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from hemp_env.dynamics import state_derivative
-from hemp_env.forces import FieldConditions
-from hemp_env.params import AggregateParams
+from hemp_env.physics.dynamics import state_derivative
+from hemp_env.physics.forces import FieldConditions
+from hemp_env.physics.params import AggregateParams
 
 
 def reference_solution(p: AggregateParams, alpha: float, t_eval: np.ndarray, q0: np.ndarray,

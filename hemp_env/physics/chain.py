@@ -29,12 +29,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from hemp_env.kinematics import (
+from hemp_env.physics.kinematics import (
     N_FORCE_POINTS,
     body_first,
 )
-from hemp_env.linalg import solve_spd, sum_items
-from hemp_env.params import AggregateParams
+from hemp_env.physics.linalg import solve_spd, sum_items
+from hemp_env.physics.params import AggregateParams
 
 CENTRES = slice(N_FORCE_POINTS - 4, N_FORCE_POINTS)
 """Rows of the mass centres C1..C4 among `kinematics.force_points`."""

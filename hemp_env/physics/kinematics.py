@@ -15,7 +15,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from hemp_env.params import AggregateParams
+from hemp_env.physics.params import AggregateParams
 
 # Index of the body each axle belongs to (tractor front, tractor rear, harvester, hitch, trailer).
 AXLE_BODY = (0, 0, 1, 2, 3)

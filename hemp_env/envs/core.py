@@ -3,13 +3,14 @@
     obs, state = reset(key, params)
     obs, state, reward, terminated, truncated, info = step(key, state, action, params)
 
-Both are jitted and can be `jax.vmap`-ed over keys, states, actions and stacked `EnvParams`.
-`autoreset_step` is the batched form with same-step autoreset inside jit. One control step
-(`ctrl_dt`) is a pipeline: steering actuator -> field conditions -> `n_substeps` integration
+Both are jitted and can be `jax.vmap`-ed over keys, states, actions and stacked `EnvParams`;
+`reset_env` and `step_env` are the same functions unjitted, for use inside a caller's own
+transformations. `autoreset_step` is the batched form with same-step autoreset inside jit.
+One control step (`ctrl_dt`) is a pipeline: steering actuator -> field conditions -> `n_substeps` integration
 steps of the physics core (`sim_dt`; one RKC2 step by default, or RK4 substeps) -> non-finite
 guard -> disturbance updates -> termination -> reward -> observation. Semantics (action,
 observation, reward, termination, scenarios) are documented in
-`hemp_env.gym_env.HempHarvesterEnv` and docs/environment.md.
+`hemp_env.wrappers.gym_env.HempHarvesterEnv` and docs/environment.md.
 
 Key protocol (shared by every front end, so single and batched envs agree for a seed): each env
 owns a key stream `k`; every step and every reset advances it with
@@ -22,7 +23,6 @@ with no step since the last reset use the `reset_key` of a split of their own.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from functools import partial
 from typing import Any, NamedTuple
 
@@ -30,7 +30,8 @@ import jax
 import jax.numpy as jnp
 
 from hemp_env._pytree import pytree_dataclass
-from hemp_env.disturbances import (
+from hemp_env.envs.actuator import steering_update
+from hemp_env.envs.disturbances import (
     FIELD_NORMALS,
     FIELD_UNIFORMS,
     FieldSample,
@@ -39,16 +40,16 @@ from hemp_env.disturbances import (
     sample_field,
     soil_force_update,
 )
-from hemp_env.dynamics import state_derivative, step_constants
-from hemp_env.env_params import EnvParams
-from hemp_env.forces import FieldConditions, traction_power
-from hemp_env.integrators import rkc2_coefficients
-from hemp_env.kinematics import header_point, joint_angles
-from hemp_env.linalg import sum_items
-from hemp_env.noise import uniform_normal
-from hemp_env.observation import N_SENSOR_NOISE, header_error, observe
-from hemp_env.params import N_AXLES, AggregateParams
-from hemp_env.rewards import reward_terms
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.noise import uniform_normal
+from hemp_env.envs.observation import N_SENSOR_NOISE, header_error, observe
+from hemp_env.envs.rewards import reward_terms
+from hemp_env.physics.dynamics import state_derivative, step_constants
+from hemp_env.physics.forces import drive_power
+from hemp_env.physics.integrators import integrate_substeps
+from hemp_env.physics.kinematics import header_point, joint_angles
+from hemp_env.physics.linalg import sum_items
+from hemp_env.physics.params import N_AXLES
 
 TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite")
 """`info["termination"]` codes: index in this tuple (front ends report the name)."""
@@ -97,115 +98,13 @@ class BatchedStep(NamedTuple):
     info: dict[str, Any]
 
 
-def steering_update(alpha: jax.Array, target: jax.Array, dt: float, rate_limit: jax.Array,
-                    time_constant: jax.Array) -> jax.Array:
-    """Steering angle (rad) after `dt` s: first-order lag towards `target`, rate-limited."""
-    lag = 1.0 - jnp.exp(-dt / jnp.maximum(time_constant, 1e-6))
-    change = jnp.clip((target - alpha) * lag, -rate_limit * dt, rate_limit * dt)
-    return alpha + change
-
-
-def drive_power(p: AggregateParams, physics: jax.Array, conditions: FieldConditions,
-                rear_load: jax.Array | None = None) -> jax.Array:
-    """Power of the driven rear axle (W) in state `physics` (12,), via `forces.traction_power`.
-
-    That function reads the rear axle's velocity (entry 1 of the point velocities) along the
-    tractor axis. The rear axle and C1 lie on that axis of one rigid body, so C1's velocity
-    (x1', y1') has the same component along it: no kinematics Jacobian is needed. rear_load (N):
-    the rear axle's normal load if already known.
-    """
-    centre_velocity = physics[6:8]
-    return traction_power(p, physics[:6], jnp.stack([centre_velocity, centre_velocity]),
-                          conditions, rear_load)
-
-
 def split_keys(key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """(next stream key, step key, reset key) from an env's stream key (one PRNG call)."""
     keys = jax.random.split(key, 3)
     return keys[0], keys[1], keys[2]
 
 
-def rk4_looped(f: Callable[[jax.Array], jax.Array], state: jax.Array, dt: float | jax.Array
-               ) -> jax.Array:
-    """One classical RK4 step of size dt (s), the four stages looped in `lax.scan`.
-
-    The same arithmetic as `integrators.rk4_step`, but `f` is traced once instead of four
-    times, which cuts XLA compile time by about a third at equal run time.
-    """
-    dtype = state.dtype
-    stage_shift = jnp.asarray([0.0, 0.5, 0.5, 1.0], dtype) * dt
-    stage_weight = jnp.asarray([1.0, 2.0, 2.0, 1.0], dtype) * (dt / 6.0)
-
-    def stage(carry, coefficients):
-        increment, slope = carry
-        shift, weight = coefficients
-        slope = f(state + shift * slope)
-        return (increment + weight * slope, slope), None
-
-    zero = jnp.zeros_like(state)
-    (increment, _), _ = jax.lax.scan(stage, (zero, zero), (stage_shift, stage_weight))
-    return state + increment
-
-
-def rkc2_looped(f: Callable[[jax.Array], jax.Array], state: jax.Array, dt: float | jax.Array,
-                stages: int = 4) -> jax.Array:
-    """One damped RKC2 step of size dt (s) with all `stages` evaluations of f in one `lax.scan`.
-
-    The arithmetic of `integrators.rkc2_step` (Sommeijer, Shampine and Verwer 1998), with the
-    first stage written as a general one (mu = 1, nu = 0, gamma~ = 0, which adds exact zeros),
-    so `f` is traced once instead of twice: a smaller graph and a shorter XLA compile.
-    """
-    c = rkc2_coefficients(stages)
-    dtype = state.dtype
-    rows = [[1.0, 0.0, c["mu_t"][1], 0.0]]
-    rows += [[c[name][j] for name in ("mu", "nu", "mu_t", "gamma_t")]
-             for j in range(2, stages + 1)]
-    coefficients = jnp.asarray(rows, dtype)
-    first = jnp.arange(stages) == 0
-
-    def stage(carry, inputs):
-        y_prev, y_prev2, f0 = carry
-        (mu, nu, mu_t, gamma_t), is_first = inputs[0], inputs[1]
-        slope = f(y_prev)
-        f0 = jnp.where(is_first, slope, f0)
-        y = ((1.0 - mu - nu) * state + mu * y_prev + nu * y_prev2
-             + mu_t * dt * slope + gamma_t * dt * f0)
-        return (y, y_prev, f0), None
-
-    (final, _, _), _ = jax.lax.scan(stage, (state, state, jnp.zeros_like(state)),
-                                    (tuple(coefficients.T), first))
-    return final
-
-
-STEPPERS: dict[str, Callable[..., jax.Array]] = {"rk4": rk4_looped, "rkc2": rkc2_looped}
-"""One integration step `(f, state, dt) -> state` by `EnvParams.integrator` name."""
-
-
-def integrate_substeps(integrator: str, f: Callable[[jax.Array, jax.Array], jax.Array],
-                       state: jax.Array, control: jax.Array, dt: float, n_substeps: int,
-                       control_update: Callable[[jax.Array], jax.Array],
-                       after: Callable[[jax.Array], jax.Array]
-                       ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """`n_substeps` steps of size dt (s) of `state' = f(state, control)` in `lax.scan`.
-
-    Before each substep the control is updated (`control_update`) and then held over it;
-    `after(state)` is evaluated after each substep and summed (e.g. power * dt). Returns the
-    final state, the final control and the sum.
-    """
-    stepper = STEPPERS[integrator]
-
-    def substep(carry, _):
-        start, u, total = carry
-        u = control_update(u)
-        new = stepper(lambda x: f(x, u), start, dt)
-        return (new, u, total + after(new)), None
-
-    carry = (state, control, jnp.zeros((), state.dtype))
-    (final, control, total), _ = jax.lax.scan(substep, carry, None, length=n_substeps)
-    return final, control, total
-
-
-def _reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
+def reset_env(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     d = params.disturbance
     dtype = jnp.result_type(float)
     uniform, normal = uniform_normal(key, FIELD_UNIFORMS,
@@ -226,7 +125,7 @@ def _reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     return obs, state
 
 
-def _step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
+def step_env(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
           ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
     d, base = params.disturbance, params.aggregate
     dtype = state.physics.dtype
@@ -317,7 +216,7 @@ def reset_slots(num_envs: int) -> int:
 
 def _fresh_episodes(done: jax.Array, reset_keys: jax.Array, obs: jax.Array, state: EnvState,
                     params: EnvParams, params_batched: bool) -> tuple[jax.Array, EnvState]:
-    """obs (N, d) and state with the envs where `done` restarted from `_reset(reset_key)`.
+    """obs (N, d) and state with the envs where `done` restarted from `reset_env(reset_key)`.
 
     Only the finished envs are reset: up to `reset_slots(N)` of them are gathered, reset and
     scattered back; if more finished, every env is reset and the finished ones selected.
@@ -330,14 +229,14 @@ def _fresh_episodes(done: jax.Array, reset_keys: jax.Array, obs: jax.Array, stat
         return jnp.where(done.reshape(done.shape + (1,) * (old.ndim - 1)), new, old)
 
     def reset_all(_):
-        fresh_obs, fresh_state = jax.vmap(_reset, in_axes=(0, in_params))(reset_keys, params)
+        fresh_obs, fresh_state = jax.vmap(reset_env, in_axes=(0, in_params))(reset_keys, params)
         return select(fresh_obs, obs), jax.tree_util.tree_map(select, fresh_state, state)
 
     def reset_few(_):
         (rows,) = jnp.nonzero(done, size=slots, fill_value=num_envs)  # padding: out of range
         rows_params = (jax.tree_util.tree_map(lambda x: x[rows], params) if params_batched
                        else params)
-        fresh_obs, fresh_state = jax.vmap(_reset, in_axes=(0, in_params))(reset_keys[rows],
+        fresh_obs, fresh_state = jax.vmap(reset_env, in_axes=(0, in_params))(reset_keys[rows],
                                                                             rows_params)
 
         def scatter(old, new):
@@ -354,7 +253,7 @@ def _autoreset_step(keys: jax.Array, state: EnvState, action: jax.Array, params:
                     params_batched: bool = False) -> BatchedStep:
     def advance(key, env_state, env_action, env_params):
         key, step_key, reset_key = split_keys(key)
-        return key, reset_key, _step(step_key, env_state, env_action, env_params)
+        return key, reset_key, step_env(step_key, env_state, env_action, env_params)
 
     keys, reset_keys, (obs, next_state, reward, terminated, truncated, info) = jax.vmap(
         advance, in_axes=(0, 0, 0, 0 if params_batched else None))(keys, state, action, params)
@@ -367,7 +266,7 @@ def _batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = Fa
                    ) -> tuple[jax.Array, jax.Array, EnvState]:
     def one(key, env_params):
         key, _, reset_key = split_keys(key)
-        obs, state = _reset(reset_key, env_params)
+        obs, state = reset_env(reset_key, env_params)
         return key, obs, state
 
     return jax.vmap(one, in_axes=(0, 0 if params_batched else None))(keys, params)
@@ -376,7 +275,7 @@ def _batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = Fa
 @jax.jit
 def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     """Start an episode: (obs (d,) float32, EnvState) from a PRNG key and `EnvParams`."""
-    return _reset(key, params)
+    return reset_env(key, params)
 
 
 @jax.jit
@@ -390,7 +289,7 @@ def step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
     (bools), info (dict of scalars: `termination` code (see `TERMINATION_CAUSES`), the
     `INFO_KEYS` and `reward_terms`).
     """
-    return _step(key, state, action, params)
+    return step_env(key, state, action, params)
 
 
 @partial(jax.jit, static_argnames=("params_batched",))

@@ -13,8 +13,8 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from hemp_env.kinematics import AXLE_BODY, align_items, axes, body_first
-from hemp_env.params import N_AXLES, AggregateParams
+from hemp_env.physics.kinematics import AXLE_BODY, align_items, axes, body_first
+from hemp_env.physics.params import N_AXLES, AggregateParams
 
 
 @dataclasses.dataclass(frozen=True)
@@ -228,3 +228,17 @@ def traction_power(p: AggregateParams, q: jax.Array, point_velocity: jax.Array,
     force = traction_force(v_rear, rear_load, p.adhesion, p.drive_no_load_speed,
                            p.drive_governor_slope)
     return force * v_rear
+
+
+def drive_power(p: AggregateParams, physics: jax.Array, conditions: FieldConditions,
+                rear_load: jax.Array | None = None) -> jax.Array:
+    """Power of the driven rear axle (W) in state `physics` (12,), via `traction_power`.
+
+    That function reads the rear axle's velocity (entry 1 of the point velocities) along the
+    tractor axis. The rear axle and C1 lie on that axis of one rigid body, so C1's velocity
+    (x1', y1') has the same component along it: no kinematics Jacobian is needed. rear_load (N):
+    the rear axle's normal load if already known.
+    """
+    centre_velocity = physics[6:8]
+    return traction_power(p, physics[:6], jnp.stack([centre_velocity, centre_velocity]),
+                          conditions, rear_load)

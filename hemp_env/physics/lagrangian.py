@@ -15,8 +15,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from hemp_env.kinematics import body_first, coordinate_jacobian, mass_centres
-from hemp_env.params import AggregateParams
+from hemp_env.physics.kinematics import body_first, coordinate_jacobian, mass_centres
+from hemp_env.physics.params import AggregateParams
 
 
 def _centre_velocities(p: AggregateParams, q: jax.Array, qd: jax.Array) -> jax.Array:

@@ -38,9 +38,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.disturbances import DisturbanceParams
-from hemp_env.kinematics import forward_speed, header_point, joint_angles
-from hemp_env.params import AggregateParams
+from hemp_env.envs.disturbances import DisturbanceParams
+from hemp_env.physics.kinematics import forward_speed, header_point, joint_angles
+from hemp_env.physics.params import AggregateParams
 
 OBS_NAMES: tuple[str, ...] = (
     "y1", "beta1", "beta2", "beta3", "beta4", "joint1", "joint2", "joint3", "y1_rate",

@@ -20,13 +20,11 @@ from typing import Any
 import jax
 import numpy as np
 
-from hemp_env._pytree import float_array
+from hemp_env._pytree import float_array, validated
 
 N_BODIES = 4
-N_JOINTS = 3
 N_AXLES = 5
 AXLE_NAMES = ("tractor_front", "tractor_rear", "harvester", "hitch", "trailer_rear")
-BODY_NAMES = ("tractor", "harvester", "hitch_mechanism", "trailer")
 
 
 def _param(default: Any, unit: str, doc: str, source: str, shape: tuple[int, ...] = (),
@@ -45,8 +43,10 @@ class AggregateParams:
 
     Leaves may carry leading batch dimensions (for `jax.vmap` over parameter sets), the same
     for every field; the trailing shape must be the documented one. Construct with `default()`,
-    `from_dict()`, `load()` or `replace()`; concrete values are validated on construction
-    (`ValueError` naming the field).
+    `from_dict()`, `load()` or `replace()`, which validate concrete values (`ValueError` naming
+    the field). The constructor itself does not validate: JAX rebuilds the pytree through it
+    with tracers, cotangents and `in_axes` markers (`jax.grad`, `jax.tree.map`, `jax.vmap`
+    all work on it); call `validate()` after building one by hand.
     """
 
     # --- masses and geometry (paper notation) ---
@@ -118,10 +118,6 @@ class AggregateParams:
     gravity: Any = _param(9.81, "m/s^2", "gravitational acceleration", "standard", (), ">0")
 
     # ------------------------------------------------------------------ construction
-    def __post_init__(self) -> None:
-        if all(_is_concrete(getattr(self, f.name)) for f in dataclasses.fields(self)):
-            self.validate()
-
     @classmethod
     def default(cls) -> AggregateParams:
         """The documented MTZ-80 + KK-1.9 + 2PTS-4 aggregate (parameter table in the README)."""
@@ -138,16 +134,16 @@ class AggregateParams:
         for f in dataclasses.fields(cls):
             raw = values.get(f.name, f.default)
             kwargs[f.name] = float_array(f.name, raw)
-        return cls(**kwargs)
+        return validated(cls(**kwargs))
 
     def replace(self, **changes: Any) -> AggregateParams:
-        """A new params object with `changes` applied (validated)."""
+        """A new params object with `changes` applied (validated unless a value is traced)."""
         unknown = sorted(set(changes) - set(self.field_names()))
         if unknown:
             raise ValueError(f"unknown parameter(s) {unknown}; "
                              f"valid names: {list(self.field_names())}")
         converted = {k: float_array(k, v) for k, v in changes.items()}
-        return dataclasses.replace(self, **converted)
+        return validated(dataclasses.replace(self, **converted))
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
@@ -156,13 +152,13 @@ class AggregateParams:
     @classmethod
     def load(cls, path: str | Any) -> AggregateParams:
         """Parameters from a TOML or YAML file (missing names keep their defaults)."""
-        from hemp_env.params_file import load_params
+        from hemp_env.physics.params_file import load_params
 
         return load_params(path)
 
     def save(self, path: str | Any) -> Any:
         """Write all parameters to a TOML or YAML file (chosen by suffix); returns the path."""
-        from hemp_env.params_file import save_params
+        from hemp_env.physics.params_file import save_params
 
         return save_params(self, path)
 
@@ -197,7 +193,7 @@ class AggregateParams:
                                  f"got {value.tolist()}")
         if not np.all(np.asarray(self.max_steering_angle) < np.pi / 2):
             raise ValueError("parameter 'max_steering_angle' must be below pi/2 rad")
-        from hemp_env.forces import static_axle_loads  # local: forces imports this module
+        from hemp_env.physics.forces import static_axle_loads  # local: forces imports this module
 
         host = SimpleNamespace(**{k: np.asarray(getattr(self, k)) for k in self.field_names()})
         loads = static_axle_loads(host, xp=np)
@@ -230,15 +226,6 @@ def _shortest_floats(value: np.ndarray) -> float | list:
                 for v in value.reshape(-1)]
         return np.asarray(flat).reshape(value.shape).tolist()
     return value.astype(np.float64).tolist()
-
-
-def _is_concrete(x: Any) -> bool:
-    """True for concrete numeric arrays/scalars (not tracers, not placeholders JAX may insert)."""
-    if isinstance(x, jax.core.Tracer):
-        return False
-    if isinstance(x, (np.ndarray, np.generic, jax.Array, float, int)):
-        return np.issubdtype(np.asarray(x).dtype, np.number)
-    return False
 
 
 jax.tree_util.register_dataclass(

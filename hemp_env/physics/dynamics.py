@@ -18,12 +18,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from hemp_env.chain import Chain, chain_model, point_velocities, virtual_work
-from hemp_env.chain import accelerations as chain_accelerations
-from hemp_env.forces import FieldConditions, ForceConstants, force_constants, point_forces
-from hemp_env.kinematics import joints, mass_centres
-from hemp_env.lagrangian import bias_forces, kinetic_energy, linear_momentum, mass_matrix
-from hemp_env.params import AggregateParams
+from hemp_env.physics.chain import Chain, chain_model, point_velocities, virtual_work
+from hemp_env.physics.chain import accelerations as chain_accelerations
+from hemp_env.physics.forces import FieldConditions, ForceConstants, force_constants, point_forces
+from hemp_env.physics.kinematics import joints, mass_centres
+from hemp_env.physics.lagrangian import bias_forces, kinetic_energy, linear_momentum, mass_matrix
+from hemp_env.physics.params import AggregateParams
 
 __all__ = [
     "accelerations",

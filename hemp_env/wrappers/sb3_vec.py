@@ -6,7 +6,7 @@ has `terminal_observation` (its last observation; the returned one is the first 
 episode) and the step's `termination`, `x1`, `time`, `traction_energy`. The full info arrays of
 the last step are in `last_info` (as in `HempHarvesterVectorEnv`).
 
-    from hemp_env.sb3_vec import HempHarvesterSB3VecEnv
+    from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
     venv = HempHarvesterSB3VecEnv(num_envs=16, scenario="field")
     PPO("MlpPolicy", venv).learn(10_000)
 """
@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from hemp_env import env as core
-from hemp_env.env_params import EnvParams
-from hemp_env.observation import observation_bounds
-from hemp_env.vector import BatchedCore, batched_env_params, normalise_seeds
+from hemp_env.envs import core
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.observation import observation_bounds
+from hemp_env.wrappers.vector import BatchedCore, batched_env_params, normalise_seeds
 
 _DONE_INFO_KEYS = ("x1", "time", "traction_energy")
 

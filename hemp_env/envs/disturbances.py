@@ -32,10 +32,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env._pytree import float_array, is_concrete_tree, pytree_dataclass, replace_checked
-from hemp_env.forces import FieldConditions
-from hemp_env.linalg import sum_items
-from hemp_env.params import N_AXLES, N_BODIES, AggregateParams
+from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
+from hemp_env.physics.forces import FieldConditions
+from hemp_env.physics.linalg import sum_items
+from hemp_env.physics.params import N_AXLES, N_BODIES, AggregateParams
 
 N_MODES = 16
 """Random Fourier features per random field."""
@@ -92,10 +92,6 @@ class DisturbanceParams:
     init_angle: Any
     init_speed: Any
 
-    def __post_init__(self) -> None:
-        if is_concrete_tree(self):
-            self.validate()
-
     def validate(self) -> None:
         """Raise `ValueError` naming the first field that is non-finite or out of range."""
         for f in dataclasses.fields(self):
@@ -120,7 +116,7 @@ class DisturbanceParams:
         """The amplitudes of a named scenario (see `SCENARIOS`)."""
         if scenario not in SCENARIOS:
             raise ValueError(f"unknown scenario {scenario!r}; valid scenarios: {list(SCENARIOS)}")
-        return cls(**{k: float_array(k, v) for k, v in SCENARIOS[scenario].items()})
+        return validated(cls(**{k: float_array(k, v) for k, v in SCENARIOS[scenario].items()}))
 
     def with_terms(self, terms: Mapping[str, bool], scenario: str = "field") -> DisturbanceParams:
         """Switch terms on (True: the values of `scenario`, or of `field` if that is nominal)

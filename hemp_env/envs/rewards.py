@@ -24,8 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env._pytree import float_array, is_concrete_tree, pytree_dataclass, replace_checked
-from hemp_env.linalg import sum_items
+from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
+from hemp_env.physics.linalg import sum_items
 
 TERM_NAMES = ("header", "lateral", "heading", "joint", "rate", "smooth")
 """Kernel terms of the reward, in `info["reward_terms"]` order (then `termination`)."""
@@ -49,14 +49,10 @@ class RewardParams:
     smooth_scale: Any
     termination_reward: Any
 
-    def __post_init__(self) -> None:
-        if is_concrete_tree(self):
-            self.validate()
-
     @classmethod
     def default(cls) -> RewardParams:
         """The documented default weights and scales."""
-        return cls(**{k: float_array(k, v) for k, v in DEFAULT_REWARD.items()})
+        return validated(cls(**{k: float_array(k, v) for k, v in DEFAULT_REWARD.items()}))
 
     def replace(self, **changes: Any) -> RewardParams:
         """A new object with `changes` applied (validated)."""

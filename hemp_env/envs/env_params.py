@@ -15,16 +15,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env._pytree import float_array, is_concrete_tree, pytree_dataclass, replace_checked
-from hemp_env.disturbances import SCENARIOS, DisturbanceParams
-from hemp_env.params import AggregateParams
-from hemp_env.rewards import RewardParams
+from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
+from hemp_env.envs.disturbances import SCENARIOS, DisturbanceParams
+from hemp_env.envs.rewards import RewardParams
+from hemp_env.physics.params import AggregateParams
 
 CTRL_DT = 0.1
 """Default control period (s), the rate of real autosteer loops."""
-SIM_DT = 0.025
-"""RK4 step (s) when `integrator="rk4"`: 4 substeps per control step (benchmarks/convergence.py).
-The default integrator, RKC2, takes one step of ctrl_dt."""
+ENV_RK4_DT = 0.025
+"""Integration step (s) of the env with `integrator="rk4"`: 4 substeps per control step
+(benchmarks/convergence.py). The default integrator, RKC2, takes one step of ctrl_dt. (The
+open-loop `simulate` has its own default step, `hemp_env.SIM_DT`, stable from rest.)"""
 DEFAULT_INTEGRATOR = "rkc2"
 """Default `EnvParams.integrator`: 4 derivative evaluations per control step instead of 16."""
 EPISODE_DURATION = 60.0
@@ -60,6 +61,10 @@ class EnvParams:
     an integer; include_x1: append the along-row position x1 to the observation; integrator:
     "rkc2" (default: 4-stage Runge-Kutta-Chebyshev, one step of sim_dt = ctrl_dt = 0.1 s) or
     "rk4" (classical, 4 substeps of 0.025 s: four times the derivative evaluations).
+
+    Build with `make_env_params` or `replace` (both validate); the constructor does not
+    validate, since JAX rebuilds the tree through it (call `validate()` after building one by
+    hand).
     """
 
     aggregate: AggregateParams
@@ -76,13 +81,6 @@ class EnvParams:
     include_x1: bool = False
     integrator: str = DEFAULT_INTEGRATOR
 
-    def __post_init__(self) -> None:
-        _check_timing(self.ctrl_dt, self.sim_dt, self.integrator)
-        if not isinstance(self.include_x1, bool):
-            raise ValueError(f"include_x1 must be a bool, got {self.include_x1!r}")
-        if is_concrete_tree(self):
-            self.validate()
-
     @property
     def n_substeps(self) -> int:
         """RK4 substeps per control step."""
@@ -94,7 +92,17 @@ class EnvParams:
         return float(np.asarray(self.max_steps)) * self.ctrl_dt
 
     def validate(self) -> None:
-        """Raise `ValueError` naming the first invalid field."""
+        """Raise `ValueError` naming the first invalid field (statics, then values)."""
+        _check_timing(self.ctrl_dt, self.sim_dt, self.integrator)
+        if not isinstance(self.include_x1, bool):
+            raise ValueError(f"include_x1 must be a bool, got {self.include_x1!r}")
+        for name, kind in (("aggregate", AggregateParams), ("disturbance", DisturbanceParams),
+                           ("reward", RewardParams)):
+            part = getattr(self, name)
+            if not isinstance(part, kind):
+                raise ValueError(f"'{name}' must be a {kind.__name__}, got "
+                                 f"{type(part).__name__}")
+            part.validate()
         steps = np.asarray(self.max_steps)
         if not np.issubdtype(steps.dtype, np.integer) or not np.all(steps >= 1):
             raise ValueError(f"max_steps must be a positive integer, got {steps.tolist()}")
@@ -170,7 +178,7 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
     """Build validated `EnvParams`.
 
     Args:
-        scenario: `nominal`, `field` (default) or `hard` (see `hemp_env.disturbances`).
+        scenario: `nominal`, `field` (default) or `hard` (see `hemp_env.envs.disturbances`).
         terms: switch disturbance terms on/off, e.g. `{"slope": False}` (names in `TERMS`).
         disturbance: overrides of single `DisturbanceParams` fields.
         reward: `RewardParams` or overrides of its fields.
@@ -193,7 +201,7 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
                  "include_x1", "integrator", "terms", "disturbance", "reward", "aggregate"]
         raise ValueError(f"unknown environment parameter(s) {unknown}; valid names: {valid}")
     if sim_dt is None:
-        sim_dt = ctrl_dt if integrator == "rkc2" else SIM_DT
+        sim_dt = ctrl_dt if integrator == "rkc2" else ENV_RK4_DT
     _check_timing(ctrl_dt, sim_dt, integrator)
     dist = DisturbanceParams.preset(scenario)
     if terms:
@@ -221,11 +229,11 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
                              f"got {duration}")
         max_steps = int(round(duration / ctrl_dt))
     values = {**_ENV_DEFAULTS, **env_fields}
-    return EnvParams(aggregate=aggregate_params, disturbance=dist, reward=reward_params,
-                     max_steps=_steps_array(max_steps),
-                     **{k: float_array(k, v) for k, v in values.items()},
-                     ctrl_dt=float(ctrl_dt), sim_dt=float(sim_dt), include_x1=bool(include_x1),
-                     integrator=integrator)
+    return validated(EnvParams(
+        aggregate=aggregate_params, disturbance=dist, reward=reward_params,
+        max_steps=_steps_array(max_steps), **{k: float_array(k, v) for k, v in values.items()},
+        ctrl_dt=float(ctrl_dt), sim_dt=float(sim_dt), include_x1=bool(include_x1),
+        integrator=integrator))
 
 
 def stack_env_params(params: list[EnvParams]) -> EnvParams:
@@ -239,5 +247,5 @@ def stack_env_params(params: list[EnvParams]) -> EnvParams:
     return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *params)
 
 
-__all__ = ["CTRL_DT", "EPISODE_DURATION", "SIM_DT", "WORKING_SPEED", "EnvParams",
+__all__ = ["CTRL_DT", "ENV_RK4_DT", "EPISODE_DURATION", "WORKING_SPEED", "EnvParams",
            "make_env_params", "stack_env_params"]

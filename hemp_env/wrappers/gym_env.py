@@ -14,11 +14,11 @@ import jax.numpy as jnp
 import numpy as np
 from gymnasium import spaces
 
-from hemp_env import env as core
-from hemp_env.env_params import EnvParams, make_env_params
-from hemp_env.observation import observation_bounds, observation_size
-from hemp_env.packing import FlatLayout, StepLayout, info_dict
-from hemp_env.render import HumanWindow, Renderer, geometry
+from hemp_env.envs import core
+from hemp_env.envs.env_params import EnvParams, make_env_params
+from hemp_env.envs.observation import observation_bounds, observation_size
+from hemp_env.wrappers.packing import FlatLayout, StepLayout, info_dict
+from hemp_env.wrappers.render import HumanWindow, Renderer, geometry
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -56,7 +56,7 @@ def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: jax.Array,
     stream, _, split_reset = core.split_keys(_wrap(keys[:2]))
     stream_data = jnp.where(use_pending, keys[:2], jax.random.key_data(stream))
     reset_data = jnp.where(use_pending, keys[2:], jax.random.key_data(split_reset))
-    obs, state = core._reset(_wrap(reset_data), params)
+    obs, state = core.reset_env(_wrap(reset_data), params)
     return (jnp.concatenate([stream_data, jnp.zeros_like(stream_data)]),
             state_layout.flatten(state), obs)
 
@@ -67,7 +67,7 @@ def _step_flat(keys: jax.Array, state_flat: jax.Array, action: jax.Array, params
                ) -> tuple[jax.Array, jax.Array, jax.Array]:
     params = params_layout.unflatten(params_flat)
     stream, step_key, reset_key = core.split_keys(_wrap(keys[:2]))
-    obs, state, reward, terminated, truncated, info = core._step(
+    obs, state, reward, terminated, truncated, info = core.step_env(
         step_key, state_layout.unflatten(state_flat), action, params)
     packed = StepLayout(obs.shape[-1]).pack(obs, obs, reward, terminated, truncated, info)
     keys = jnp.concatenate([jax.random.key_data(stream), jax.random.key_data(reset_key)])
@@ -166,7 +166,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
     `gymnasium.make("hemp_env:HempHarvester-v0", scenario="field", render_mode=None,
     terms=None, disturbance=None, reward=None, aggregate=None, include_x1=False,
-    env_params=None, **env_fields)`: see `hemp_env.env_params.make_env_params`; `env_params`
+    env_params=None, **env_fields)`: see `hemp_env.envs.env_params.make_env_params`; `env_params`
     replaces all of them.
     """
 

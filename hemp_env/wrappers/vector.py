@@ -21,11 +21,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from hemp_env import env as core
-from hemp_env.env_params import EnvParams
-from hemp_env.gym_env import check_action, make_params
-from hemp_env.observation import observation_bounds, observation_size
-from hemp_env.packing import StepLayout
+from hemp_env.envs import core
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.observation import observation_bounds, observation_size
+from hemp_env.wrappers.gym_env import check_action, make_params
+from hemp_env.wrappers.packing import StepLayout
 
 _CAUSES = np.asarray(core.TERMINATION_CAUSES)
 
@@ -132,8 +132,8 @@ def normalise_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[
 class HempHarvesterVectorEnv(VectorEnv):
     """N HempHarvester-v0 envs in one jitted call per step (same-step autoreset).
 
-    Spaces, reward and episode end as in `hemp_env.gym_env.HempHarvesterEnv`. `step` returns
-    the first observation of the new episode for envs that just finished; their last
+    Spaces, reward and episode end as in `hemp_env.wrappers.gym_env.HempHarvesterEnv`. `step`
+    returns the first observation of the new episode for envs that just finished; their last
     observation is in `infos["final_obs"]` ((N, d) array, valid where `infos["_final_obs"]`),
     and that step's info in `infos["final_info"]` (mask `"_final_info"`). Other infos are
     arrays over envs: termination (names), termination_code, x1, time, traction_energy,

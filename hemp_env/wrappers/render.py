@@ -19,8 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 from PIL import Image, ImageDraw
 
-from hemp_env.kinematics import axle_points, header_point, joints, mass_centres
-from hemp_env.params import AggregateParams
+from hemp_env.physics.kinematics import axle_points, header_point, joints, mass_centres
+from hemp_env.physics.params import AggregateParams
 
 FIELD = (196, 176, 128)
 CROP = (46, 110, 38)

@@ -14,11 +14,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.dynamics import state_derivative
-from hemp_env.forces import FieldConditions
-from hemp_env.integrators import INTEGRATORS
-from hemp_env.kinematics import forward_speed, joint_angles
-from hemp_env.params import AggregateParams
+from hemp_env.physics.dynamics import state_derivative
+from hemp_env.physics.forces import FieldConditions
+from hemp_env.physics.integrators import INTEGRATORS
+from hemp_env.physics.kinematics import forward_speed, joint_angles
+from hemp_env.physics.params import AggregateParams
 
 SIM_DT = 0.01
 """Default integration step (s); see the convergence study in README / benchmarks."""

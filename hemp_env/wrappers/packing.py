@@ -15,8 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.env import INFO_KEYS, TERMINATION_CAUSES
-from hemp_env.rewards import TERM_NAMES
+from hemp_env.envs.core import INFO_KEYS, TERMINATION_CAUSES
+from hemp_env.envs.rewards import TERM_NAMES
 
 
 class FlatLayout(NamedTuple):

@@ -13,7 +13,7 @@ from typing import Any
 
 import yaml
 
-from hemp_env.params import AggregateParams
+from hemp_env.physics.params import AggregateParams
 
 SUFFIXES = (".toml", ".yaml", ".yml")
 

@@ -30,10 +30,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.analysis.design import OperatingPoint
-from hemp_env.dynamics import bias_forces, generalized_forces, state_derivative
-from hemp_env.forces import FieldConditions, static_axle_loads
-from hemp_env.params import N_AXLES, AggregateParams
+from hemp_env.physics.dynamics import bias_forces, generalized_forces
+from hemp_env.physics.forces import FieldConditions, static_axle_loads
+from hemp_env.physics.operating_point import OperatingPoint
+from hemp_env.physics.params import N_AXLES, AggregateParams
 
 MAX_ITERATIONS = 40
 MAX_ANGLE_STEP = 0.05  # rad: Newton steps in the angles are clipped to this for robustness
@@ -95,13 +95,6 @@ def trim_residual(x: jax.Array, p: AggregateParams, op: OperatingPoint,
     q, qd = state[:6], state[6:]
     return (generalized_forces(params, q, qd, alpha, field_conditions(op))
             - bias_forces(params, q, qd))
-
-
-def trim_accelerations(x: jax.Array, p: AggregateParams, op: OperatingPoint,
-                       hold_drive: bool = False) -> jax.Array:
-    """Accelerations qdd (6,) of the candidate steady motion x (6,) from the full equations."""
-    params, state, alpha = _unpack(x, p, jnp.asarray(op.speed, x.dtype), hold_drive)
-    return state_derivative(params, state, alpha, field_conditions(op))[6:]
 
 
 def _newton(residual, x0: jax.Array, speed_step: jax.Array, tolerance: float) -> jax.Array:

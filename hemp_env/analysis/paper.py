@@ -1,6 +1,6 @@
 """Reproduction of the seed paper's Figs. 2-3: the aggregate starting from rest.
 
-    python -m hemp_env.paper --out docs/img [--duration 10] [--params FILE]
+    python -m hemp_env.analysis.paper --out docs/img [--duration 10] [--params FILE]
 
 Writes `fig2_xy_alpha_pi40.png` (x1, y1 vs t), `fig3_beta_alpha_pi40.png` (beta1..beta4 vs t)
 for alpha = pi/40, the same pair for alpha = 0 (drift caused by the offset header), and prints
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hemp_env.params import AggregateParams
-from hemp_env.simulate import Trajectory, simulate
+from hemp_env.physics.params import AggregateParams
+from hemp_env.physics.simulate import Trajectory, simulate
 
 SETTLE_TOLERANCE = 0.02  # speed within 2 % of its final value counts as settled
 

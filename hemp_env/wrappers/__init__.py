@@ -1,0 +1,3 @@
+"""Front ends over the functional environment: Gymnasium `Env` and `VectorEnv`, the SB3
+`VecEnv` adapter (needs stable-baselines3; import `hemp_env.wrappers.sb3_vec` explicitly),
+the host-boundary packing and the top-down renderer."""

@@ -1,0 +1,91 @@
+"""One trim, one linearisation, one RK4 and one RKC2: the results they replaced stay the same.
+
+`tests/data/unification_reference.json` was recorded from the code before the package had a
+single trim solver and linearisation (the agents and the analysis each had their own): the LQR
+trim, the discrete and continuous linear models, the LQR and LQI gains of the `field`, `nominal`
+and RK4 env params, and the JSON outputs of `python -m hemp_env.analysis trim` and `stability`
+(default, `--hold-drive`, and 2 deg of cross-slope at 2 m/s). Every number must agree to 1e-6
+relative, or absolutely to 1e-6 of the largest entry of its array or 1e-9 (SI units) for
+entries near zero (the heading eigenvalue, exactly 0 in theory, is round-off). The
+agents' part was recorded with JAX's default float32 parameters (the LQR design converts them to
+float64), so the env params are built in float32 here too.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from agents.evaluate import LQI_WEIGHT
+from agents.lqr import LQRPolicy, linearise, straight_trim
+from hemp_env.analysis.cli import main
+from hemp_env.envs.env_params import make_env_params
+
+REFERENCE = json.loads((Path(__file__).parent / "data" / "unification_reference.json")
+                       .read_text())
+TOLERANCE = 1e-6
+FLOOR = 1e-9
+
+
+def assert_same(got, want, where: str = "") -> None:
+    """Numbers equal to TOLERANCE in nested dicts/lists; other leaves equal."""
+    if isinstance(want, dict):
+        assert sorted(got) == sorted(want), where
+        for key in want:
+            assert_same(got[key], want[key], f"{where}.{key}")
+    elif isinstance(want, list) and want and isinstance(want[0], (list, float, int)) and not (
+            any(isinstance(w, (dict, str)) for w in want)):
+        got_array, want_array = np.asarray(got, float), np.asarray(want, float)
+        assert got_array.shape == want_array.shape, where
+        scale = max(float(np.max(np.abs(want_array))), 1e-300)
+        np.testing.assert_allclose(got_array, want_array, rtol=TOLERANCE,
+                                   atol=max(TOLERANCE * scale, FLOOR), err_msg=where)
+    elif isinstance(want, list):
+        assert len(got) == len(want), where
+        for k, (g, w) in enumerate(zip(got, want, strict=True)):
+            assert_same(g, w, f"{where}[{k}]")
+    elif isinstance(want, float):
+        assert got == pytest.approx(want, rel=TOLERANCE, abs=FLOOR), where
+    else:
+        assert got == want, where
+
+
+def float32_params(scenario: str, **options):
+    with jax.enable_x64(False):
+        return make_env_params(scenario, **options)
+
+
+@pytest.mark.parametrize("scenario", ["field", "nominal"])
+def test_trim_linear_model_and_gains_are_unchanged(scenario):
+    want = REFERENCE[scenario]
+    params = float32_params(scenario)
+    trim = straight_trim(params.aggregate)
+    assert_same({"beta": trim.beta.tolist(), "alpha": trim.alpha, "speed": trim.speed,
+                 "y1": trim.y1}, want["trim"], "trim")
+    model = linearise(params)
+    for name in ("A", "B", "A_c", "B_c", "header_row"):
+        assert_same(np.asarray(getattr(model, name)).tolist(), want[name], name)
+    assert_same(LQRPolicy(params).K.tolist(), want["K_lqr"], "K_lqr")
+    assert_same(LQRPolicy(params, integral_weight=LQI_WEIGHT).K.tolist(), want["K_lqi"],
+                "K_lqi")
+
+
+def test_rk4_env_linear_model_and_gain_are_unchanged():
+    params = float32_params("field", integrator="rk4")
+    assert_same(linearise(params).A.tolist(), REFERENCE["field_rk4"]["A"], "A")
+    assert_same(LQRPolicy(params).K.tolist(), REFERENCE["field_rk4"]["K_lqr"], "K_lqr")
+
+
+@pytest.mark.parametrize("case", ["trim", "stability",
+                                  pytest.param("trim_hold", marks=pytest.mark.slow),
+                                  pytest.param("stability_slope", marks=pytest.mark.slow)])
+def test_analysis_cli_outputs_are_unchanged(case, tmp_path):
+    want = REFERENCE["cli"][case]
+    command = want["args"][0]
+    assert main([*want["args"], "--out", str(tmp_path), "--quiet"]) == 0
+    got = json.loads((tmp_path / f"{command}.json").read_text())
+    assert_same(got, want["json"], case)
