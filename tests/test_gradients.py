@@ -18,7 +18,6 @@ import hemp_env
 from hemp_env import AggregateParams
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams, make_env_params
-from hemp_env.physics.operating_point import OperatingPoint
 
 FIELDS = ("m", "I", "a", "l", "cornering_coeff", "header_offset")
 DURATION = 6.0
@@ -33,7 +32,8 @@ def end_state(p: AggregateParams) -> jax.Array:
 
 def test_simulate_gradients_equal_central_differences():
     p = AggregateParams.default()
-    jacobian = jax.jit(jax.jacrev(end_state))(p)
+    jacobian = jax.jit(jax.jacrev(end_state))(p)  # no validation fires on the cotangent trees
+    assert isinstance(jacobian, AggregateParams)
     # every perturbed parameter set of the central differences in one vmapped simulation
     cases, steps = [], []
     for name in FIELDS:
@@ -51,17 +51,10 @@ def test_simulate_gradients_equal_central_differences():
         difference = (values[2 * i] - values[2 * i + 1]) / (2 * h)
         gradient = np.asarray(getattr(jacobian, name))[(slice(None), *k)]
         scale = np.max(np.abs(np.asarray(getattr(jacobian, name)).reshape(3, -1)), axis=1)
-        np.testing.assert_allclose(gradient, difference, rtol=1e-4, atol=1e-6 * scale,
-                                   err_msg=f"{name}{list(k)}")
+        tolerance = 1e-4 * np.abs(difference) + 1e-6 * scale
+        assert np.all(np.abs(gradient - difference) <= tolerance), (
+            f"{name}{list(k)}: autodiff {gradient}, central differences {difference}")
     assert float(jnp.abs(jacobian.header_offset[0])) > 0  # the offset header steers the path
-
-
-def test_grad_of_a_scalar_output_returns_a_parameter_tree():
-    """The README's example: no validation fires on the cotangent tree."""
-    grad = jax.grad(lambda p: hemp_env.simulate(p, alpha=ALPHA, duration=1.0).q[-1, 1])(
-        AggregateParams.default())
-    assert isinstance(grad, AggregateParams)
-    assert np.all(np.isfinite(np.asarray(grad.m)))
 
 
 def test_tree_map_builds_in_axes_trees_and_vmap_takes_them():
@@ -72,12 +65,14 @@ def test_tree_map_builds_in_axes_trees_and_vmap_takes_them():
     masses = jnp.stack([p.m, p.m * 1.5])
     batched = dataclasses.replace(p, m=masses)
 
-    def trim_alpha(params):
-        return hemp_env.physics.trim.solve_trim(params, OperatingPoint()).alpha
+    q = jnp.asarray([0.0, 0.0, 0.1, 0.05, -0.02, 0.03])
 
-    got = jax.vmap(trim_alpha, in_axes=(axes,))(batched)
-    want = [trim_alpha(p), trim_alpha(p.replace(m=p.m * 1.5))]
-    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-10)
+    def mass(params):
+        return hemp_env.dynamics.mass_matrix(params, q)
+
+    got = jax.vmap(mass, in_axes=(axes,))(batched)
+    want = [mass(p), mass(p.replace(m=p.m * 1.5))]
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-12)
     env_axes = jax.tree.map(lambda _: None, make_env_params("nominal"))
     assert isinstance(env_axes, EnvParams)
 

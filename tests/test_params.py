@@ -120,3 +120,25 @@ def test_bad_files_raise(tmp_path):
         AggregateParams.load(tmp_path / "params.json")
     with pytest.raises(FileNotFoundError):
         AggregateParams.load(tmp_path / "missing.toml")
+
+
+def test_validation_runs_where_users_build_params_not_when_jax_rebuilds_them(p):
+    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.physics.operating_point import OperatingPoint
+
+    unchecked = jax.tree.map(lambda x: -x, p)  # a tree JAX could build: no error
+    with pytest.raises(ValueError, match="'m'.*> 0"):
+        unchecked.validate()
+    with pytest.raises(ValueError, match="'m'.*> 0"):
+        p.replace(m=-p.m)
+    env = make_env_params("field")
+    assert jax.tree.map(lambda _: 0, env).max_steps == 0
+    with pytest.raises(ValueError, match="corridor_half_width"):
+        env.replace(corridor_half_width=0.0)
+    with pytest.raises(ValueError, match="'m'"):
+        env.replace(aggregate=unchecked)
+    assert jax.tree.map(lambda _: 0, OperatingPoint()).speed == 0
+    with pytest.raises(ValueError, match="speed"):
+        OperatingPoint.checked(speed=0.0)
+    with pytest.raises(ValueError, match="unknown operating condition"):
+        OperatingPoint().replace(sped=1.0)
