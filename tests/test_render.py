@@ -77,3 +77,31 @@ def test_record_video(tmp_path):
     recorder.close()
     videos = list(folder.glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+def test_geometry_is_computed_only_when_a_frame_is_drawn(monkeypatch):
+    """Steps in rgb_array mode keep the states; `render` computes the trail for all of them,
+    and the trail's header points are the header positions of those states."""
+    from hemp_env.physics.kinematics import header_point
+    from hemp_env.wrappers import gym_env
+
+    calls = []
+    original = gym_env.geometry
+    monkeypatch.setattr(gym_env, "geometry", lambda *a: calls.append(1) or original(*a))
+    environment = gym.make(ENV_ID, render_mode="rgb_array")
+    environment.reset(seed=3)
+    headers = []
+    for _ in range(12):
+        environment.step(np.array([0.5], np.float32))
+        state = environment.unwrapped._state_layout.host_unflatten(
+            np.asarray(environment.unwrapped._state_flat))
+        headers.append(np.asarray(header_point(environment.unwrapped.params.aggregate,
+                                               state.physics[:6])))
+    assert calls == []
+    environment.render()
+    assert len(calls) == 13  # the reset state and 12 steps
+    trace = np.stack(environment.unwrapped._trace)
+    np.testing.assert_allclose(trace[1:, 1], np.stack(headers), rtol=1e-6, atol=1e-6)
+    environment.render()
+    assert len(calls) == 13  # nothing new to compute
+    environment.close()

@@ -200,6 +200,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         self._key_source: np.random.Generator | None = None
         self._stepped = False
         self._state_flat: jax.Array | None = None
+        self._unrendered: list[jax.Array] = []  # states since the last frame (device arrays)
         self._trace: list[np.ndarray] = []
         self._geo: dict[str, Any] = {}
         self._last: dict[str, float] = {}
@@ -227,7 +228,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
             self._keys, use_pending, self._params_flat, self._state_layout, self._params_layout)
         self._stepped = False
         obs = np.array(obs, dtype=np.float32)  # a writable copy
-        self._trace = []
+        self._trace, self._unrendered, self._geo = [], [], {}
         if self.render_mode is not None:
             self._record({"time": 0.0, "header_error": float(obs[16])}, float(obs[13]))
             if self.render_mode == "human":
@@ -256,13 +257,22 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs, scalars[0], scalars[1] > 0.5, scalars[2] > 0.5, info
 
     def _record(self, info: dict[str, Any], speed: float) -> None:
-        """Geometry of the current state for rendering, and the traced points (3, 2)."""
-        state = self._state_layout.host_unflatten(np.asarray(self._state_flat))
-        self._geo = geometry(self.params.aggregate, state.physics, state.steering_angle)
-        self._trace.append(np.stack([self._geo["centres"][0], self._geo["header"],
-                                     self._geo["axles"][4]]))
+        """Keep the new state for the trail (a device-array reference: no transfer, no
+        geometry) and the text line's numbers; `render` computes the geometry."""
+        self._unrendered.append(self._state_flat)
         self._last = {"time": info["time"], "header_error": info["header_error"],
                       "speed": speed}
+
+    def _catch_up_geometry(self) -> dict[str, Any]:
+        """Geometry of the current state; the trail (traced points (3, 2) per state: C1, header
+        centre, trailer rear axle) extended by the states since the last frame."""
+        for flat in self._unrendered:
+            state = self._state_layout.host_unflatten(np.asarray(flat))
+            self._geo = geometry(self.params.aggregate, state.physics, state.steering_angle)
+            self._trace.append(np.stack([self._geo["centres"][0], self._geo["header"],
+                                         self._geo["axles"][4]]))
+        self._unrendered = []
+        return self._geo
 
     def _resolve_step(self) -> Any:
         """The background-compiled step, or (if that failed) the jitted one, which then
@@ -283,7 +293,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._renderer is None:
             p = self.params.aggregate
             self._renderer = Renderer(float(p.header_offset), float(p.working_width))
-        geo = self._geo
+        geo = self._catch_up_geometry()
         y1 = geo["centres"][0, 1]
         last = self._last
         text = (f"t {last.get('time', 0.0):5.1f} s   y1 {y1:+.3f} m   header "

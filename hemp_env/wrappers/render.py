@@ -106,7 +106,7 @@ class Renderer:
         self.view_centre = np.array([0.5 * (front_x + rear_x), self.strip_centre / 2])
         image = Image.new("RGB", (self.width, self.height), FIELD)
         draw = ImageDraw.Draw(image)
-        self._draw_field(draw, geo, traces)
+        self._draw_field(draw, traces)
         if traces is not None and len(traces) > 1:
             for j, colour in enumerate(PATH_COLOURS):
                 draw.line(self._px(traces[:, j]), fill=colour, width=2)
@@ -115,8 +115,7 @@ class Renderer:
             draw.text((6, 4), text, fill=TEXT)
         return np.asarray(image, dtype=np.uint8)
 
-    def _draw_field(self, draw: ImageDraw.ImageDraw, geo: dict[str, np.ndarray],
-                    traces: np.ndarray | None) -> None:
+    def _draw_field(self, draw: ImageDraw.ImageDraw, traces: np.ndarray | None) -> None:
         half_view = self.width / self.scale / 2
         x0, x1 = self.view_centre[0] - half_view - 1, self.view_centre[0] + half_view + 1
         half = self.working_width / 2
