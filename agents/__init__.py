@@ -3,7 +3,9 @@
 Modules: `baselines` (fixed and calibrated steering angle, Stanley, pure pursuit), `lqr` (trim,
 linear model, LQR/LQI), `rollout` (batched episodes with the true states recorded), `metrics`,
 `evaluate` (`python -m agents.evaluate`), `plots`, `runs` (run folders, loading trained models),
-`train` (`python train.py`), `tune_baselines` (gain search of the path trackers). Every policy
+`tune_baselines` (gain search of the path trackers); training: `train` (the CLI, `python
+train.py`), `experiment` (one run, start to report), `hyperparams` (files, overrides, safe
+`policy_kwargs`), `callbacks`, `checkpoints`. Every policy
 has SB3's `predict(observation, state, episode_start, deterministic)` signature.
 """
 

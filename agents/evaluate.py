@@ -338,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from agents.train import limit_threads
+    from agents.experiment import limit_threads
 
     limit_threads()
     specs = list(args.policies) or [f"ppo={PRETRAINED}", *BASELINE_SPECS]

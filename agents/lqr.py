@@ -7,15 +7,14 @@ With `q = (0, y1, beta1..beta4)`, `qd = (V, 0, 0, 0, 0, 0)` the six equations of
 fixes the speed V); `straight_trim` takes them from `hemp_env.physics.trim.solve_trim`.
 
 Linear model. States (`LQR_STATE_NAMES`): x = (y1, beta1..beta4, x1_rate, y1_rate, beta1_rate..
-beta4_rate, alpha), the aggregate's 12 states less the along-row position x1 (the equations do
-not depend on it) plus the steering actuator, a first-order lag `alpha' = (u alpha_max -
-alpha) / tau` of the command u. The physics model of `hemp_env.physics.linearise` at the trim
-gives the continuous `A_c, B_c` (`actuated_model`). The env holds each command for one control
-step `ctrl_dt` and updates the steering angle at the start of each of its `n_substeps` integration substeps (`sim_dt`), holding
-it over the substep; `discretise` follows exactly that (zero-order hold of the physics per
-substep, Van Loan's block exponential) to give the discrete `A, B` at `ctrl_dt`. The actuator's
-rate limit is left out of the linear model (it binds only for changes above 2.5 deg per control
-step).
+beta4_rate, alpha), the aggregate's 12 states less the along-row position x1 (the equations do not
+depend on it) plus the steering actuator, a first-order lag `alpha' = (u alpha_max - alpha) / tau`
+of the command u. The physics model of `hemp_env.physics.linearise` at the trim gives the continuous
+`A_c, B_c` (`actuated_model`). The env holds each command for one control step `ctrl_dt` and updates
+the steering angle at the start of each of its `n_substeps` integration substeps (`sim_dt`), holding
+it over the substep; `discretise` follows exactly that (zero-order hold of the physics per substep,
+Van Loan's block exponential) to give the discrete `A, B` at `ctrl_dt`. The actuator's rate limit is
+left out of the linear model (it binds only for changes above 2.5 deg per control step).
 
 LQR. The cost is the second-order expansion of the env's reward: a reward term
 `w exp(-0.5 (e / s)^2)` is `w - 0.5 w e^2 / s^2 + ...`, so the stage cost weights `e^2` by

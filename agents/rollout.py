@@ -9,7 +9,7 @@ policy evaluated with the same seeds meets the same disturbance realisations.
 A policy is anything with SB3's `predict(observation, state, episode_start, deterministic)`
 signature taking a batch of observations (N, d) and returning actions (N, 1) in [-1, 1] and its
 recurrent state (baselines in `agents.baselines`, `agents.lqr`; trained models in
-`agents.train.TrainedPolicy`).
+`agents.runs.TrainedPolicy`).
 """
 
 from __future__ import annotations

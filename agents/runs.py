@@ -162,7 +162,7 @@ class TrainedPolicy:
     def load(cls, path: str | Path, params: EnvParams | None = None,
              device: str = "cpu") -> TrainedPolicy:
         """Load and check against the env `params` (default: the run's own env params)."""
-        from agents.train import ALGORITHM_NAMES, algorithm_class
+        from agents.hyperparams import ALGORITHM_NAMES, algorithm_class
 
         path = Path(path)
         if path.is_dir():

@@ -73,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="tuning episodes per candidate (default: 16)")
     parser.add_argument("--out", default=None, help="write all scores to this JSON file")
     args = parser.parse_args(argv)
-    from agents.train import limit_threads
+    from agents.experiment import limit_threads
 
     limit_threads()
     result = tune(args.scenario, args.episodes)

@@ -1,4 +1,5 @@
-"""train.py: a tiny run writes a complete run folder, resume continues it, bad input is clear."""
+"""train.py and agents.experiment: a tiny run writes a complete run folder, resume continues it,
+bad input is clear."""
 
 from __future__ import annotations
 
@@ -13,14 +14,9 @@ import pytest
 import yaml
 
 from agents import runs
-from agents.train import (
-    TrainArgs,
-    algorithm_kwargs,
-    build_parser,
-    load_hyperparams,
-    main,
-    parse_args,
-)
+from agents.checkpoints import latest_checkpoint, normalizer_path, replay_buffer_path
+from agents.experiment import Experiment
+from agents.train import TrainArgs, build_parser, main, parse_args
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128", "n_epochs=1",
@@ -96,6 +92,34 @@ def test_resume_continues_the_step_count(tiny_run, tmp_path):
     assert (copy / "checkpoints" / "ckpt_1024_steps.zip").is_file()
 
 
+def test_resume_takes_the_stored_settings_and_the_new_flags(tiny_run):
+    run_dir, _ = tiny_run
+    experiment = Experiment(TrainArgs(resume=str(run_dir), total_timesteps=2048, verbose=1,
+                                      seed=9, n_envs=8, final_eval_episodes=0))
+    args = experiment.args
+    assert args.seed == 3 and args.n_envs == 4 and args.episode_steps == 60  # the run's own
+    assert args.total_timesteps == 2048 and args.verbose == 1 and args.final_eval_episodes == 0
+    assert args.run_dir == args.resume == str(run_dir)
+    assert experiment.total_timesteps == 2048 and experiment.n_envs == 4
+    assert experiment.hyperparams == runs.read_config(run_dir)["hyperparams"]
+
+
+def test_latest_checkpoint_and_its_files(tiny_run, tmp_path):
+    run_dir, _ = tiny_run
+    assert latest_checkpoint(run_dir) == (run_dir / runs.MODEL, 512)  # the final model wins
+    assert normalizer_path(run_dir / runs.MODEL) == run_dir / runs.VECNORMALIZE
+    checkpoint = run_dir / "checkpoints" / "ckpt_256_steps.zip"
+    assert normalizer_path(checkpoint).name == "ckpt_vecnormalize_256_steps.pkl"
+    assert normalizer_path(checkpoint).is_file()
+    assert replay_buffer_path(checkpoint).name == "ckpt_replay_buffer_256_steps.pkl"
+    assert replay_buffer_path(run_dir / runs.MODEL) == run_dir / "replay_buffer.pkl"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    shutil.copy(run_dir / runs.CONFIG, empty / runs.CONFIG)
+    assert latest_checkpoint(empty) is None
+    assert main(["--resume", str(empty)]) == 2
+
+
 def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
     run_dir, _ = tiny_run
     policy = runs.TrainedPolicy.load(run_dir)
@@ -142,6 +166,10 @@ def test_existing_run_folder_is_not_overwritten(tiny_run, capsys):
     (["--hyperparams", "learning_rat=1e-3"], "unknown hyperparameter(s) ['learning_rat']"),
     (["--hyperparams", "learning_rate"], "must be KEY=VALUE"),
     (["--n-envs", "0"], "--n-envs must be >= 1"),
+    (["--hyperparams", "policy_kwargs=dict(activation_fn=os.system)"],
+     "unknown activation_fn 'os.system'"),
+    (["--hyperparams", "policy_kwargs=dict(net_arch=__import__('os'))"],
+     "call \"__import__('os')\" is not allowed"),
 ])
 def test_bad_arguments_give_clear_errors(argv, message, capsys, tmp_path):
     assert main([*argv, "--run-dir", str(tmp_path / "run")]) == 2
@@ -154,20 +182,14 @@ def test_help_explains_every_flag():
                  "--eval-freq", "--checkpoint-freq", "--final-eval-episodes", "--baselines"):
         assert flag in text
     assert "ppo, sac or td3" in text
+    result = subprocess.run([sys.executable, "-m", "agents.train", "--help"], cwd=ROOT,
+                            env=_env(), capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.startswith("usage: python train.py") and "--resume" in result.stdout
 
 
-def test_hyperparameter_files_and_overrides():
-    for algo in ("ppo", "sac", "td3"):
-        params = load_hyperparams(algo, "HempHarvester-v0")
-        kwargs = algorithm_kwargs(algo, params)
-        assert "n_timesteps" in params and "n_timesteps" not in kwargs
-    params = load_hyperparams("ppo", "HempHarvester-v0",
-                              overrides=["learning_rate=lin_1e-3", "policy_kwargs.net_arch=[8]"])
-    kwargs = algorithm_kwargs("ppo", params)
-    assert kwargs["learning_rate"](0.5) == pytest.approx(5e-4)
-    assert kwargs["policy_kwargs"]["net_arch"] == [8]
-    with pytest.raises(ValueError, match="no entry for env id"):
-        load_hyperparams("ppo", "CartPole-v1")
+def test_parse_args():
+    assert parse_args([]) == TrainArgs()
     args = parse_args(["--algo", "sac", "--hyperparams", "a=1", "b=2", "--no-animate"])
     assert isinstance(args, TrainArgs) and args.hyperparams == ["a=1", "b=2"]
     assert args.animate is False and args.algo == "sac"

@@ -5,10 +5,10 @@
 
 Both are jitted and can be `jax.vmap`-ed over keys, states, actions and stacked `EnvParams`;
 `reset_env` and `step_env` are the same functions unjitted, for use inside a caller's own
-transformations. `autoreset_step` is the batched form with same-step autoreset inside jit.
-One control step (`ctrl_dt`) is a pipeline: steering actuator -> field conditions -> `n_substeps` integration
-steps of the physics core (`sim_dt`; one RKC2 step by default, or RK4 substeps) -> non-finite
-guard -> disturbance updates -> termination -> reward -> observation. Semantics (action,
+transformations. `autoreset_step` is the batched form with same-step autoreset inside jit. One
+control step (`ctrl_dt`) is a pipeline: steering actuator -> field conditions -> `n_substeps`
+integration steps of the physics core (`sim_dt`; one RKC2 step by default, or RK4 substeps) ->
+non-finite guard -> disturbance updates -> termination -> reward -> observation. Semantics (action,
 observation, reward, termination, scenarios) are documented in
 `hemp_env.wrappers.gym_env.HempHarvesterEnv` and docs/environment.md.
 
