@@ -83,13 +83,6 @@ class EpisodeBatch:
     def n_episodes(self) -> int:
         return int(self.seeds.shape[0])
 
-    def episode(self, i: int) -> dict[str, np.ndarray]:
-        """The valid samples of episode i, by field name (per-step fields only)."""
-        n = int(self.length[i]) + 1
-        return {f.name: getattr(self, f.name)[i, :n] for f in dataclasses.fields(self)
-                if isinstance(getattr(self, f.name), np.ndarray)
-                and getattr(self, f.name).ndim >= 2}
-
 
 def _record(params: EnvParams, state: core.EnvState) -> dict[str, jax.Array]:
     """What is recorded of one env state (true values, no sensor noise)."""

@@ -8,6 +8,7 @@ checkout, so that what they import is the wheel's content, not the source tree.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -23,9 +24,15 @@ SCRIPTS = {"hemp-train": "agents.train:main", "hemp-evaluate": "agents.evaluate:
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
+    """The wheel, built from a copy of the sources (setuptools writes build/ next to them)."""
+    source = tmp_path_factory.mktemp("source")
+    for name in ("hemp_env", "agents"):
+        shutil.copytree(ROOT / name, source / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source)
     out = tmp_path_factory.mktemp("wheel")
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                    "--quiet", "-w", str(out), str(ROOT)], check=True, capture_output=True)
+                    "--quiet", "-w", str(out), str(source)], check=True, capture_output=True)
     (path,) = out.glob("hemp_env-*.whl")
     return path
 

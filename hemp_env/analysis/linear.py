@@ -53,9 +53,7 @@ from hemp_env.physics.trim import (
 )
 
 REDUCED_NAMES = ("psi", "gamma1", "gamma2", "gamma3", "u", "v", "r1", "r2", "r3", "r4")
-SHAPE_NAMES = REDUCED_NAMES[1:]
 SIGNAL_NAMES = ("tractor", "harvester", "hitch_mechanism", "trailer", "header")
-SIGNAL_UNITS = ("rad/s", "m", "m", "m", "m")
 DISTURBED_AXLE = 2  # harvester axle (see params.AXLE_NAMES)
 OSCILLATION_TOLERANCE = 1e-9  # |Im lambda| below this counts as a real eigenvalue (1/s)
 
@@ -96,7 +94,7 @@ class Linearisation(NamedTuple):
     """Linear model about a trim.
 
     trim: the trim; params: parameters with the trim's drive setting; z_trim (10,);
-    A (10, 10): d(dz/dt)/dz; A_shape (9, 9): its shape block (states SHAPE_NAMES);
+    A (10, 10): d(dz/dt)/dz; A_shape (9, 9): its shape block (states REDUCED_NAMES[1:]);
     C (5, 9): shape states -> deviation signals (SIGNAL_NAMES); impulse (9,): shape-state
     jump caused by a lateral impulse of 1 N s on the disturbed axle.
     """
@@ -302,13 +300,6 @@ class StabilitySummary(NamedTuple):
     heading_eigenvalue: jax.Array
     trim_alpha: jax.Array
     trim_residual: jax.Array
-
-
-SCALAR_METRICS = ("decay_rate", "decay_distance", "snaking_decay_rate", "snaking_damping_ratio",
-                  "snaking_frequency_hz", "snaking_wavelength")
-METRIC_UNITS = {"decay_rate": "1/s", "decay_distance": "m", "snaking_decay_rate": "1/s",
-                "snaking_damping_ratio": "-", "snaking_frequency_hz": "Hz",
-                "snaking_wavelength": "m", "settling_distance": "m"}
 
 
 def summarise(lin: Linearisation, horizon: float = 150.0, n_samples: int = 1500,
