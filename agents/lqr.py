@@ -187,7 +187,7 @@ def cached_trim(p: AggregateParams) -> StraightTrim:
 
 def linearise(params: EnvParams) -> LinearModel:
     """Linear model of the nominal aggregate with its steering actuator about straight motion
-    at working speed (`jax.jacobian` of the equations of motion, discretised at ctrl_dt with
+    at working speed (`hemp_env.physics.linearise`, discretised at ctrl_dt with
     the env's actuator update); cached per aggregate, actuator and timing in this process."""
     key = (_key(params.aggregate, params.steering_time_constant), params.ctrl_dt,
            params.sim_dt, params.n_substeps)

@@ -59,10 +59,10 @@ def _rkc2_amplification(z: float) -> float:
 
 
 def test_rkc2_stability_interval_and_second_order_amplification():
-    # stable along the negative real axis up to about 0.65 s^2 = 10.4 for 4 stages, damped
-    # (|R| <= 1 - eps) inside; RK4 stops at 2.78
-    assert all(abs(_rkc2_amplification(-z)) < 0.99 for z in np.linspace(0.5, 9.8, 40))
-    assert abs(_rkc2_amplification(-11.0)) > 1.0
+    # stable along the negative real axis up to 9.85 for 4 stages (the bound that
+    # envs.env_params.MAX_SIM_DT relies on), damped inside; RK4 stops at 2.78
+    assert all(abs(_rkc2_amplification(-z)) < 0.99 for z in np.linspace(0.5, 9.84, 40))
+    assert abs(_rkc2_amplification(-9.86)) > 1.0
     # R(z) = 1 + z + z^2/2 + O(z^3): the error against exp(z) falls eightfold per halving
     errors = [abs(_rkc2_amplification(z) - math.exp(z)) for z in (0.1, 0.05)]
     assert errors[0] / errors[1] == pytest.approx(8.0, rel=0.05)

@@ -31,7 +31,8 @@ def rkc2_coefficients(stages: int, damping: float = 2.0 / 13.0) -> dict[str, lis
 
     Sommeijer, Shampine and Verwer (1998), "RKC: an explicit solver for parabolic PDEs",
     J. Comput. Appl. Math. 88, 315-326, eq. (2.6)-(2.8). The real stability interval is about
-    0.65 * stages^2 (|lambda dt| <= 10.2 for 4 stages, against 2.78 for RK4).
+    (2/3)(stages^2 - 1)(1 - 2 damping / 15): |lambda dt| <= 9.85 for 4 stages, against 2.78
+    for RK4 (tests/test_integrators.py).
     """
     s = stages
     if s < 2:
