@@ -29,8 +29,9 @@ def calibrated(field):
 
 def test_calibrated_alpha_holds_the_nominal_aggregate_straight(field, calibrated):
     trim = baselines.cached_trim(field.aggregate)
-    # it balances the draft of the header offset to the right: the wheels steer right
-    assert -math.radians(1.5) < calibrated < 0.0
+    # it balances the draft of the header offset to the right: the wheels steer right, by
+    # 0.72 deg (measured)
+    assert -math.radians(0.8) < calibrated < -math.radians(0.65)
     assert abs(calibrated - trim.alpha) < math.radians(0.05)
     nominal = baselines.nominal_params(field)
     batch = run_episodes(baselines.FixedAlpha(calibrated), nominal, SEEDS)  # all alike
@@ -38,8 +39,9 @@ def test_calibrated_alpha_holds_the_nominal_aggregate_straight(field, calibrated
     assert x1[-1] - x1[0] > 80.0
     for lateral in (batch.header_error[0], batch.lateral_offset[0]):
         assert abs(baselines.drift(x1, lateral)) < 0.03  # m per 50 m
-    # the straight wheels drift by metres over the same distance: the calibration matters
-    assert abs(baselines.nominal_drift(field, 0.0)) > 1.0
+    # the straight wheels drift by metres over the same distance (measured 12.1 m per 50 m):
+    # the calibration matters
+    assert abs(baselines.nominal_drift(field, 0.0)) > 10.0
 
 
 def test_calibration_is_cached_and_checks_the_window(field, calibrated):
@@ -78,12 +80,15 @@ def test_rollout_replays_the_gymnasium_episode_of_a_seed(field):
 @pytest.mark.parametrize("cls", [baselines.Stanley, baselines.PurePursuit])
 @pytest.mark.parametrize("target", ["tractor", "header"])
 def test_path_trackers_keep_the_field_aggregate_on_the_row(field, cls, target):
+    """Header RMS on these seeds, measured: Stanley 0.0302 m (tractor) and 0.0241 m (header),
+    pure pursuit 0.0294 m and 0.0239 m."""
     policy = cls(field, target)
     batch = run_episodes(policy, field, SEEDS)
     assert not batch.terminated.any()
     steps = batch.valid.copy()
     steps[:, 0] = False
-    assert np.sqrt(np.mean(batch.header_error[steps] ** 2)) < 0.1
+    assert np.sqrt(np.mean(batch.header_error[steps] ** 2)) < (0.04 if target == "tractor"
+                                                               else 0.03)
 
 
 @pytest.mark.parametrize("cls", [baselines.Stanley, baselines.PurePursuit])

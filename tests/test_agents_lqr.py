@@ -20,8 +20,9 @@ from agents.lqr import (
 )
 from agents.rollout import run_episodes
 from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.rewards import reward_terms
 from hemp_env.physics.dynamics import state_derivative
-from hemp_env.physics.forces import FieldConditions
+from hemp_env.physics.forces import FieldConditions, static_axle_loads
 
 SEEDS = [920_000, 920_001, 920_002, 920_003]
 _RATE = jax.jit(state_derivative)
@@ -38,12 +39,26 @@ def model(field):
 
 
 def test_trim_is_steady_straight_motion(field):
-    trim = straight_trim(field.aggregate)
-    rate = _RATE(field.aggregate, jnp.asarray(trim.state()), jnp.asarray(trim.alpha),
+    """The trim speed against a hand computation: the governor's draft force
+    phi N_rear tanh(k (v0 - v) / (phi N_rear)) balances the rolling resistance of all axles,
+    f_r (m1 + ... + m4) g, and the stalk draft B (p0 + p1 v) at v = 1.5364 m/s (fixed-point
+    iteration); the trim's crab angles change that by 1.3e-4 (measured), bound 1e-3."""
+    p = field.aggregate
+    trim = straight_trim(p)
+    rate = _RATE(p, jnp.asarray(trim.state()), jnp.asarray(trim.alpha),
                  FieldConditions.nominal())
     assert float(jnp.max(jnp.abs(rate[6:]))) < 1e-9  # no acceleration of any coordinate
     assert trim.alpha < 0 < trim.beta[0]  # steer right against the right-hand header draft
-    assert 1.4 < trim.speed < 1.7
+    weight = float(np.sum(np.asarray(p.m))) * float(p.gravity)
+    limit = float(p.adhesion) * float(static_axle_loads(p)[1])
+    speed = 1.5
+    for _ in range(30):
+        resistance = (float(p.rolling_resistance) * weight
+                      + float(p.working_width) * (float(p.stalk_p0) + float(p.stalk_p1) * speed))
+        speed = (float(p.drive_no_load_speed)
+                 - limit / float(p.drive_governor_slope) * math.atanh(resistance / limit))
+    assert speed == pytest.approx(1.5364, abs=1e-4)
+    assert trim.speed == pytest.approx(speed, rel=1e-3)
     assert abs(trim.y1) < 0.01  # the header runs on its strip when C1 is on the line
 
 
@@ -106,31 +121,55 @@ def test_closed_loop_linear_model_is_stable(model, field):
     assert open_loop == pytest.approx(1.0, abs=1e-6)
 
 
-def test_weights_come_from_the_reward(field):
+def test_weights_are_the_curvature_of_the_reward(field):
+    """The LQR stage cost is the quadratic expansion of the reward's loss at perfect tracking:
+    each weight (as `design_lqr` spreads them: the joint weight over three angles, the rate
+    weight over four yaw rates) equals minus the second derivative of the env reward along
+    that error, here by central differences of `reward_terms` (step 1e-3 of each scale)."""
     weights = LQRWeights.from_reward(field)
-    assert weights.header == pytest.approx(0.4 / 0.10**2)
-    assert weights.smooth == pytest.approx(0.15 / 0.10**2)
+    rp = field.reward
+    reward = jax.jit(reward_terms)
+
+    def curvature(slot: int, scale: float) -> float:
+        def value(x: float) -> float:
+            e = np.zeros(11)
+            e[slot] = x
+            out, _ = reward(rp, e[0], e[1], e[2], jnp.asarray(e[3:6]), jnp.asarray(e[6:10]),
+                            e[10], jnp.asarray(False))
+            return float(out)
+
+        h = 1e-3 * scale
+        return -(value(h) - 2.0 * value(0.0) + value(-h)) / h**2
+
+    expected = {"header": (0, weights.header), "lateral": (1, weights.lateral),
+                "heading": (2, weights.heading), "joint": (4, weights.joint / 3.0),
+                "rate": (8, weights.rate / 4.0), "smooth": (10, weights.smooth)}
+    for name, (slot, weight) in expected.items():
+        scale = float(getattr(rp, f"{name}_scale"))
+        assert curvature(slot, scale) == pytest.approx(weight, rel=1e-5), name
     with pytest.raises(ValueError, match="LQR weight 'header'"):
         design_lqr(linearise(field), LQRWeights(**{**weights.__dict__, "header": -1.0}))
 
 
 def test_lqr_keeps_the_nonlinear_env_on_the_row(field):
-    for integral in (0.0, 1.0):
+    """Header RMS on these seeds, measured: LQR 0.0384 m, LQI 0.0239 m."""
+    for integral, bound in ((0.0, 0.048), (1.0, 0.03)):
         policy = LQRPolicy(field, integral_weight=integral)
         batch = run_episodes(policy, field, SEEDS)
         assert not batch.terminated.any()
         steps = batch.valid.copy()
         steps[:, 0] = False
-        assert np.sqrt(np.mean(batch.header_error[steps] ** 2)) < 0.06
+        assert np.sqrt(np.mean(batch.header_error[steps] ** 2)) < bound
 
 
 def test_lqr_recovers_from_a_lateral_offset():
     params = make_env_params("nominal", disturbance={"init_lateral": 0.5})
     batch = run_episodes(LQRPolicy(params), params, SEEDS)  # four initial offsets
     assert np.all(np.abs(batch.lateral_offset[:, 0]) > 0.02)
-    assert np.all(np.abs(batch.header_error[:, -1]) < 0.01)
+    # after 60 s the offsets (up to 1.04 m) have decayed to 2e-10 m and 1.3e-10 rad
+    assert np.all(np.abs(batch.header_error[:, -1]) < 1e-8)
     trim = straight_trim(params.aggregate)
-    assert np.all(np.abs(batch.heading[:, -1] - trim.beta[0]) < math.radians(0.1))
+    assert np.all(np.abs(batch.heading[:, -1] - trim.beta[0]) < 1e-8)
 
 
 def test_lqr_state_from_observation_inverts_the_speed(field, model):

@@ -29,11 +29,14 @@ def test_shipped_run_folder_is_complete():
 
 
 def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):
+    """Bounds just above today's values on these four held-out seeds (float64 suite): PPO
+    header RMS 0.0144 m, 0.028x the calibrated fixed angle's 0.518 m (which leaves the corridor
+    in all four episodes), largest header error 0.115 m, mean return 592 of at most 600."""
     agent = run_episodes(TrainedPolicy.load(PRETRAINED, field), field, SEEDS)
     fixed = run_episodes(FixedAlpha.calibrated(field), field, SEEDS)
     ppo, reference = policy_metrics(agent), policy_metrics(fixed)
     assert ppo["terminated"] == 0
-    assert ppo["header_rms_m"] < 0.5 * reference["header_rms_m"]
-    assert ppo["header_rms_m"] < 0.1
-    assert ppo["mean_return"] > reference["mean_return"]
-    assert np.all(np.abs(agent.header_error[agent.valid]) < 0.5)
+    assert ppo["header_rms_m"] < 0.035 * reference["header_rms_m"]
+    assert ppo["header_rms_m"] < 0.018
+    assert ppo["mean_return"] > 585.0
+    assert np.all(np.abs(agent.header_error[agent.valid]) < 0.14)

@@ -90,8 +90,9 @@ def test_trim_is_a_steady_straight_motion(default):
     rate = np.asarray(full_rhs(params, jnp.asarray(state), alpha, field_conditions(op)))
     assert np.max(np.abs(rate[6:])) < 1e-10  # accelerations vanish
     np.testing.assert_allclose(rate[:2], [1.5, 0.0], atol=1e-12)  # travels along +x
-    # the right-offset header drag must be balanced by steering to the right (alpha < 0)
-    assert -np.radians(5) < alpha < 0
+    # the right-offset header drag must be balanced by steering to the right (alpha < 0), by
+    # 0.73 deg (measured; README)
+    assert -np.radians(0.8) < alpha < -np.radians(0.65)
     assert summary.trim_residual < 1e-6  # N, N m
 
 
@@ -156,7 +157,9 @@ def test_slip_free_limit_matches_kinematic_trailer_theory():
     the tractrix: d(theta)/ds = -theta / L for a hitch moving straight; with off-axle
     hitching the chain stays triangular, so L2, L3, L4 are the eigen-distances; see
     Bolzern et al., IEEE TCST 6(4) 1998, and Altafini, Int. J. Control 74(4) 2001).
-    The harvester's offset, a single mode, settles to 2 % within L2 ln 50."""
+    The harvester's offset, a single mode, settles to 2 % within L2 ln 50.
+    Measured: eigen-distances within 1.6e-4 of L2, L3, L4 (bound 5e-4), harvester settling
+    0.9-1.1 % above L2 ln 50 (bound 2 %), the change of settling 3.6e-4 off (bound 1e-3)."""
     base = AggregateParams.default()
     op = OperatingPoint(speed=0.5)
     settling = {}
@@ -166,24 +169,25 @@ def test_slip_free_limit_matches_kinematic_trailer_theory():
         point = evaluate(p, op)
         slow = np.sort(0.5 / np.abs(point.eigenvalues[:3].real))
         expected = np.sort([float(p.hitch_axle), harvester_axle, float(p.trailer_axle)])
-        np.testing.assert_allclose(slow, expected, rtol=2e-3)
+        np.testing.assert_allclose(slow, expected, rtol=5e-4)
         harvester = float(point.settling[1])
         assert harvester == pytest.approx(harvester_axle * np.log(50.0), rel=0.02)
         settling[harvester_axle] = harvester
     # the settling distance moves exactly with the hitch-to-axle length
-    assert settling[2.9] - settling[2.4] == pytest.approx(0.5 * np.log(50.0), rel=5e-3)
+    assert settling[2.9] - settling[2.4] == pytest.approx(0.5 * np.log(50.0), rel=1e-3)
 
 
-def test_summary_of_the_default_aggregate(default):
-    """Consistency of the summary fields (not hard-coded values)."""
-    _, op, _, point = default
-    eig = point.eigenvalues
-    assert point.metric("decay_rate") == pytest.approx(-eig[0].real)
-    assert point.metric("decay_distance") == pytest.approx(1.5 / -eig[0].real)
-    oscillatory = eig[np.abs(eig.imag) > 1e-9]
-    assert oscillatory.size > 0  # the harvester/hitch/trailer chain has a snaking pair
-    snake = oscillatory[np.argmax(oscillatory.real)]
-    assert point.metric("snaking_damping_ratio") == pytest.approx(-snake.real / abs(snake))
-    assert point.metric("snaking_frequency_hz") == pytest.approx(abs(snake.imag) / (2 * np.pi))
+def test_slowest_mode_is_the_kinematic_trailer_mode(default):
+    """Independent value: the slowest shape mode of the default aggregate is the trailer's.
+    Kinematic trailer theory (the slip-free limit above) has an offset of the trailer decay by
+    e every king-pin-to-axle distance L4 = 3.2 m of travel, at any speed; with the default
+    tyres the decay distance is 1.2 % longer (measured 3.239 m, 0.4631 1/s at 1.5 m/s):
+    within 2 %. The heading eigenvalue is zero (rotation invariance on level ground), and the
+    chain has an oscillatory (snaking) pair."""
+    p, op, _, point = default
+    kinematic = float(p.trailer_axle)
+    assert point.metric("decay_distance") == pytest.approx(kinematic, rel=0.02)
+    assert point.metric("decay_rate") == pytest.approx(float(op.speed) / kinematic, rel=0.02)
     assert abs(point.heading_eigenvalue) < 1e-8
+    assert np.any(np.abs(point.eigenvalues.imag) > 1e-3)
     assert np.all(np.isfinite(point.settling)) and np.all(point.settling > 0)

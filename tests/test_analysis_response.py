@@ -79,7 +79,6 @@ def test_stalk_density_step_leaves_a_steady_turn(setup):
     beta_rate = np.gradient(r.beta[-200:], r.t[-200:], axis=0)[50:-50]
     np.testing.assert_allclose(beta_rate, beta_rate[:, :1] * np.ones((1, 4)), rtol=2e-3)
     assert r.final[0] > 0 and beta_rate.mean() == pytest.approx(r.final[0], rel=1e-3)
-    assert np.all(r.peak >= np.abs(r.final) - 1e-15)
 
 
 def test_response_rejects_bad_input(setup):

@@ -1,8 +1,11 @@
 """Autodiff sensitivities against finite differences; ranked tables; design-variable input.
 
-The trim's implicit derivatives are checked in the default run. The full metrics Jacobian
-(second derivatives of the dynamics, about a minute of compile time on two cores) is checked
-in the slow run, `pytest -m slow`.
+The default run checks `metrics_jacobian` (second derivatives of the dynamics, about 20 s of
+compile time on two cores, shared with the optimiser test in the same session) along three
+design variables: every stability metric and the trim, whose implicit-function derivatives
+it contains. The slow run, `pytest -m slow`, checks it along all of CHECKED, the separately
+compiled `trim_jacobian` of the CLI's `trim` command (another 10 s of compile time) and the
+ranked tables.
 """
 
 import numpy as np
@@ -45,8 +48,10 @@ def at_default(base):
     return np.asarray(metrics), np.asarray(jac), np.asarray(trim), np.asarray(trim_jac)
 
 
+@pytest.mark.slow
 def test_trim_derivatives_match_finite_differences(base):
-    """Implicit-function derivatives of the trim (steering angle, body angles, drive)."""
+    """Implicit-function derivatives of the trim (steering angle, body angles, drive) from
+    `trim_jacobian`; the default run checks the same derivatives inside `metrics_jacobian`."""
     trim, jac, residual = (np.asarray(x) for x in trim_jacobian(base))
     assert residual < 1e-6 and np.all(np.isfinite(jac))
     for name in CHECKED:
@@ -60,6 +65,41 @@ def test_trim_derivatives_match_finite_differences(base):
     # speed is imposed: only the speed entry moves with it, by exactly one
     speed = flat_index(parse_variable("speed"))
     assert jac[6, speed] == pytest.approx(1.0) and np.all(jac[6, :speed] == 0.0)
+
+
+FAST = ("trailer_axle", "harvester_axle", "speed")  # the top-ranked variables of the README
+
+
+def test_metric_gradients_match_finite_differences_along_three_variables(base, at_default):
+    """The autodiff sensitivities of every stability metric (decay rate and distance, snaking
+    damping and frequency, settling distances) and of the trim (implicit function theorem)
+    along three design variables equal central differences of the same metrics (rtol 1e-4, as
+    in the slow test). The decay
+    rate's elasticity to speed is about 1 (measured 0.991): the slowest mode is a kinematic
+    towed-unit mode whose decay per metre hardly depends on speed."""
+    metrics, jac, trim, trim_jac = at_default
+    assert np.all(np.isfinite(jac)) and np.all(np.isfinite(metrics))
+    scale = np.abs(metrics)
+    for name in FAST:
+        k = flat_index(parse_variable(name))
+        h = 1e-6 * abs(base[k])
+        up, down = base.copy(), base.copy()
+        up[k] += h
+        down[k] -= h
+        m_up, _, t_up, _, _ = metrics_jacobian(up)
+        m_down, _, t_down, _, _ = metrics_jacobian(down)
+        fd = (np.asarray(m_up) - np.asarray(m_down)) / (2 * h)
+        fd_trim = (np.asarray(t_up) - np.asarray(t_down)) / (2 * h)
+        assert np.max(np.abs(fd) * abs(base[k]) / scale) > 0.1, name  # metrics really move
+        np.testing.assert_allclose(jac[:, k], fd, rtol=1e-4,
+                                   atol=1e-6 * np.max(scale) / abs(base[k]), err_msg=name)
+        np.testing.assert_allclose(trim_jac[:, k], fd_trim, rtol=1e-4, atol=1e-10,
+                                   err_msg=name)
+    decay, speed = METRICS.index("decay_rate"), flat_index(parse_variable("speed"))
+    assert jac[decay, speed] * base[speed] / metrics[decay] == pytest.approx(1.0, abs=0.02)
+    # speed is imposed: only the trim's speed entry moves with it, by exactly one
+    assert trim_jac[6, speed] == pytest.approx(1.0) and np.all(trim_jac[6, :speed] == 0.0)
+    assert float(metrics_jacobian(base)[4].trim_residual) < 1e-6
 
 
 @pytest.mark.slow
@@ -84,27 +124,33 @@ def test_gradients_match_finite_differences(base, at_default):
 
 
 @pytest.mark.slow
-def test_ranked_table_and_elasticities(at_default):
+def test_ranked_table_and_elasticities(base, at_default):
     p, op = AggregateParams.default(), OperatingPoint()
     result = sensitivities(p, op)
     assert result.names == default_variables()
-    metrics, jac, _, _ = at_default
+    metrics, _, _, _ = at_default
     np.testing.assert_allclose(result.metrics, metrics)
     for metric in ("decay_rate", "settling_distance[header]"):
         rows = ranked_rows(result, metric)
         magnitudes = [abs(r["elasticity"]) for r in rows]
         assert magnitudes == sorted(magnitudes, reverse=True)
         m = METRICS.index(metric)
-        for r in rows[:5]:
-            k = result.names.index(r["variable"])
-            assert r["elasticity"] == pytest.approx(jac[m, flat_index(parse_variable(
-                r["variable"]))] * result.values[k] / metrics[m])
+        for r in rows[:5]:  # against d ln(metric) / d ln(variable) by central differences
+            k = flat_index(parse_variable(r["variable"]))
+            h = 1e-6
+            up, down = base.copy(), base.copy()
+            up[k] *= np.exp(h)
+            down[k] *= np.exp(-h)
+            log_up = np.log(abs(float(metrics_jacobian(up)[0][m])))
+            log_down = np.log(abs(float(metrics_jacobian(down)[0][m])))
+            assert r["elasticity"] == pytest.approx((log_up - log_down) / (2 * h), rel=1e-4,
+                                                    abs=1e-6), r["variable"]
         table = ranked_markdown(result, metric, top=5)
         assert table.count("\n|") == 7 and rows[0]["variable"] in table
     # The slowest mode is a kinematic towed-unit mode: its decay per metre travelled hardly
     # depends on speed, so the decay rate (per second) is nearly proportional to speed.
     speed = result.names.index("speed")
-    assert result.elasticity[METRICS.index("decay_rate"), speed] == pytest.approx(1.0, abs=0.1)
+    assert result.elasticity[METRICS.index("decay_rate"), speed] == pytest.approx(1.0, abs=0.02)
 
 
 def test_design_variables_reject_bad_names_and_bounds():

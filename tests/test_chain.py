@@ -30,8 +30,20 @@ def stacked(p):
     return sets, jax.tree.map(lambda *xs: jnp.stack(xs), *sets)
 
 
-def _scale(x: np.ndarray) -> float:
-    return 1e-11 * float(np.abs(x).max())
+ROUND_OFF = 1e-15
+"""README: the closed form equals the autodiff M, h and the pullback Q "to round-off (below
+1e-15 relative in float64)"; measured up to 6e-16 on these configurations."""
+
+
+def assert_round_off(got, want, batched: bool = False, rel: float = ROUND_OFF) -> None:
+    """max |got - want| / max |want| below `rel`; with `batched`, for each configuration of
+    the batch (last axis) against its own largest entry."""
+    got, want = np.asarray(got), np.asarray(want)
+    assert got.shape == want.shape
+    columns = want.shape[-1] if batched else 1
+    error = np.abs(got - want).reshape(-1, columns).max(axis=0)
+    scale = np.abs(want).reshape(-1, columns).max(axis=0)
+    assert np.all(error <= rel * scale), f"relative error {np.max(error / scale):.2e} > {rel:.0e}"
 
 
 def test_points_are_affine_in_the_body_axes(p):
@@ -41,32 +53,30 @@ def test_points_are_affine_in_the_body_axes(p):
     e, n = (np.asarray(u) for u in axes(jnp.asarray(QS)))  # (4, 2, 6)
     predicted = (QS[:2][None] + np.einsum("kj,jcb->kcb", along, e)
                  + np.einsum("kj,jcb->kcb", across, n))
-    np.testing.assert_allclose(predicted, force_points(p, jnp.asarray(QS)), atol=1e-12)
+    assert_round_off(predicted, force_points(p, jnp.asarray(QS)), batched=True)
 
 
 def test_mass_matrix_and_bias_equal_autodiff_and_reference(p):
     ch = chain.chain_model(p)
     M = np.asarray(chain.mass_matrix(ch, jnp.asarray(QS)))
     h = np.asarray(chain.bias_forces(ch, jnp.asarray(QS), jnp.asarray(QDS)))
-    np.testing.assert_allclose(M, lagrangian.mass_matrix(p, jnp.asarray(QS)), rtol=0,
-                               atol=_scale(M))
-    np.testing.assert_allclose(h, lagrangian.bias_forces(p, jnp.asarray(QS), jnp.asarray(QDS)),
-                               rtol=0, atol=_scale(h))
-    for k, (q, qd) in enumerate(STATES):
-        np.testing.assert_allclose(M[..., k], ref.mass_matrix(p, q), rtol=0, atol=_scale(M))
-        np.testing.assert_allclose(h[:, k], ref.bias_forces(p, q, qd), rtol=0, atol=_scale(h))
+    assert_round_off(M, lagrangian.mass_matrix(p, jnp.asarray(QS)), batched=True)
+    assert_round_off(h, lagrangian.bias_forces(p, jnp.asarray(QS), jnp.asarray(QDS)),
+                     batched=True)
+    for k, (q, qd) in enumerate(STATES):  # and the hand-written derivation, also to round-off
+        assert_round_off(M[..., k], ref.mass_matrix(p, q))
+        assert_round_off(h[:, k], ref.bias_forces(p, q, qd))
 
 
 def test_velocities_and_virtual_work_equal_autodiff(p):
     ch = chain.chain_model(p)
     q, qd = jnp.asarray(QS), jnp.asarray(QDS)
     points, velocity = jax.jvp(lambda x: force_points(p, x), (q,), (qd,))
-    np.testing.assert_allclose(chain.point_velocities(ch, q, qd), velocity, atol=1e-12)
+    assert_round_off(chain.point_velocities(ch, q, qd), velocity, batched=True)
     forces = jnp.asarray(RNG.normal(0, 1e3, points.shape))
     _, pullback = jax.vjp(lambda x: force_points(p, x), q)
     expected = pullback(forces)[0]
-    np.testing.assert_allclose(chain.virtual_work(ch, q, forces), expected, rtol=0,
-                               atol=_scale(np.asarray(expected)))
+    assert_round_off(chain.virtual_work(ch, q, forces), expected, batched=True)
 
 
 def test_schur_solve_satisfies_the_full_system(p):
@@ -89,8 +99,7 @@ def test_batched_parameters_give_the_per_set_terms(stacked):
     for k, one in enumerate(sets):
         single = chain.chain_model(one)
         np.testing.assert_allclose(M[..., k], chain.mass_matrix(single, q[:, k]), rtol=1e-13)
-        np.testing.assert_allclose(M[..., k], lagrangian.mass_matrix(one, q[:, k]), rtol=0,
-                                   atol=_scale(M))
+        assert_round_off(M[..., k], lagrangian.mass_matrix(one, q[:, k]))
         np.testing.assert_allclose(qdd[:, k],
                                    chain.accelerations(single, q[:, k], qd[:, k],
                                                        jnp.ones(6)), rtol=1e-10, atol=1e-12)

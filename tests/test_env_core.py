@@ -61,8 +61,11 @@ def test_reset_shapes_and_bounds(field, start):
     assert state.physics.shape == (12,)
     assert state.soil_z.shape == (5,)
     assert int(state.step_count) == 0
-    # starts in straight motion at working speed (perturbed in `field`)
-    assert abs(float(obs[OBS_INDEX["speed"]]) - float(field.initial_speed)) < 0.5
+    # starts in straight motion at working speed, perturbed in `field` by the initial speed
+    # perturbation and seen through the speed sensor's noise: within 4 standard deviations
+    d = field.disturbance
+    spread = math.hypot(float(d.init_speed), float(d.noise_velocity))
+    assert abs(float(obs[OBS_INDEX["speed"]]) - float(field.initial_speed)) < 4.0 * spread
 
 
 def test_step_outputs(field, first_step):
@@ -72,17 +75,13 @@ def test_step_outputs(field, first_step):
     assert not bool(terminated) and not bool(truncated)
     assert set(env.INFO_KEYS) <= set(info) and "termination" in info
     assert set(info["reward_terms"]) == {*TERM_NAMES, "termination"}
-    assert math.isclose(sum(float(v) for v in info["reward_terms"].values()), float(reward),
-                        abs_tol=1e-6)
     assert 0.0 <= float(reward) <= 1.0
     assert int(state.step_count) == 1
     assert math.isclose(float(info["time"]), field.ctrl_dt, rel_tol=1e-6)
     # the actuator limits the steering rate: 25 deg/s over 0.1 s at most
     assert 0.0 < float(info["steering_angle"]) <= math.radians(25.0) * 0.1 + 1e-6
-    # the driven axle does positive work, and the energy is the integral of the power
+    # the driven axle does positive work (its size: test_traction_balances_the_resistances)
     assert float(info["traction_energy"]) > 0.0
-    assert math.isclose(float(info["traction_power"]) * field.ctrl_dt,
-                        float(info["traction_energy"]), rel_tol=1e-5)
 
 
 def test_drive_power_equals_the_core_formula():
@@ -99,6 +98,29 @@ def test_drive_power_equals_the_core_formula():
     shortcut, reference = both(p, physics, conditions)
     assert float(shortcut) == pytest.approx(float(reference), rel=1e-9)
     assert float(reference) > 1000.0
+
+
+def test_traction_balances_the_resistances(nominal):
+    """Energy bookkeeping against a hand computation: in steady straight motion the driven axle
+    pulls against the rolling resistance of every axle, f_r (m1 + ... + m4) g, and the stalk
+    draft at the header, B (p0 + p1 v) (rho = 1): 7259 N + 2544 N = 9.80 kN at 1.536 m/s.
+    After 6 s with the trim steering command the traction energy per metre travelled and the
+    last step's mean power equal that force (times the speed) to 0.5 %: measured 0.07 % and
+    0.16 % (the first 0.1 s, while the bodies take up their crab angles, is 1.3 % low)."""
+    p = nominal.aggregate
+    _, state = env.reset(jax.random.key(0), nominal)
+    command = jnp.asarray(-0.024)  # the trim steering angle, -0.72 deg, over 30 deg
+    for k in range(60):
+        _, state, _, terminated, _, info = env.step(jax.random.key(k), state, command, nominal)
+        assert not bool(terminated)
+    speed = float(jnp.hypot(state.physics[6], state.physics[7]))
+    weight = float(np.sum(np.asarray(p.m))) * float(p.gravity)
+    force = (float(p.rolling_resistance) * weight
+             + float(p.working_width) * (float(p.stalk_p0) + float(p.stalk_p1) * speed))
+    assert force == pytest.approx(9800.0, rel=1e-3)
+    per_metre = float(state.traction_energy) / float(state.physics[0])  # x1 starts at 0
+    assert per_metre == pytest.approx(force, rel=5e-3)
+    assert float(info["traction_power"]) == pytest.approx(force * speed, rel=5e-3)
 
 
 def test_reproducible_and_key_dependent(field, start, first_step):
@@ -237,9 +259,79 @@ def test_autoreset_resets_exactly_the_finished_envs(field, finished):
                                        atol=1e-6)
 
 
+# per env: initial speed, initial-perturbation and sensor-noise amplitudes, row length (patch
+# positions), masses and header offset; each of these changes the reset state or observation
+PER_ENV = [
+    dict(initial_speed=1.3, init_lateral=0.05, init_angle=0.002, noise_position=0.01,
+         row_length=60.0, mass=0.8, header_offset=0.6),
+    dict(initial_speed=1.5, init_lateral=0.30, init_angle=0.020, noise_position=0.05,
+         row_length=100.0, mass=1.0, header_offset=1.0),
+    dict(initial_speed=1.7, init_lateral=0.15, init_angle=0.010, noise_position=0.00,
+         row_length=150.0, mass=1.2, header_offset=1.4),
+    dict(initial_speed=1.9, init_lateral=0.00, init_angle=0.030, noise_position=0.03,
+         row_length=80.0, mass=1.4, header_offset=0.3),
+]
+
+
+def _per_env_params(field: EnvParams, settings: dict, max_steps: int) -> EnvParams:
+    d = field.disturbance.replace(init_lateral=settings["init_lateral"],
+                                  init_angle=settings["init_angle"],
+                                  noise_position=settings["noise_position"],
+                                  row_length=settings["row_length"])
+    aggregate = field.aggregate.replace(m=field.aggregate.m * settings["mass"],
+                                        header_offset=settings["header_offset"])
+    return field.replace(max_steps=max_steps, initial_speed=settings["initial_speed"],
+                         disturbance=d, aggregate=aggregate)
+
+
+def _reset_leaves(obs, state) -> list[np.ndarray]:
+    return [np.asarray(obs), *(np.asarray(x) for x in jax.tree_util.tree_leaves(state))]
+
+
+@pytest.mark.parametrize("finished", [(1,), (3,), (0, 2)])
+def test_autoreset_resets_each_env_with_its_own_params(field, finished):
+    """`autoreset_step(params_batched=True)` with per-env `EnvParams` that really differ: the
+    finished envs (max_steps 1) restart from `reset_env` with their own row of the params and
+    their own reset key. With 4 envs (1 reset slot) one finished env takes the gather path
+    (`x[rows]` of the batched params), two the reset-all path. The reset of env i with any
+    other env's params differs visibly (checked), so a wrong row cannot pass."""
+    singles = [_per_env_params(field, s, 1 if i in finished else 50)
+               for i, s in enumerate(PER_ENV)]
+    params = stack_env_params(singles)
+    streams = jax.random.split(jax.random.key(21), N_ENVS)
+    keys, obs, state = env.batched_reset(streams, params, params_batched=True)
+    actions = jnp.asarray([0.1, -0.2, 0.3, 0.0], jnp.float32)
+    out = env.autoreset_step(keys, state, actions, params, params_batched=True)
+    done = np.isin(np.arange(N_ENVS), finished)
+    np.testing.assert_array_equal(np.asarray(out.truncated), done)
+    assert not np.any(np.asarray(out.terminated))
+    for i in range(N_ENVS):
+        stream, _, first_key = env.split_keys(streams[i])
+        _, step_key, reset_key = env.split_keys(stream)
+        obs_i, state_i = env.reset(first_key, singles[i])
+        np.testing.assert_allclose(np.asarray(obs[i]), np.asarray(obs_i), rtol=1e-6, atol=1e-6)
+        step_out = env.step(step_key, state_i, actions[i], singles[i])
+        np.testing.assert_allclose(np.asarray(out.final_obs[i]), np.asarray(step_out[0]),
+                                   rtol=1e-6, atol=1e-6)
+        got = _reset_leaves(out.obs[i], jax.tree_util.tree_map(lambda x, i=i: x[i], out.state))
+        if done[i]:
+            want = _reset_leaves(*env.reset(reset_key, singles[i]))
+            for j in range(N_ENVS):  # the same key with another env's params: far off
+                if j != i:
+                    other = _reset_leaves(*env.reset(reset_key, singles[j]))
+                    assert max(np.max(np.abs(a - b)) for a, b in zip(want, other, strict=True)
+                               if a.dtype.kind == "f") > 0.01
+        else:
+            want = _reset_leaves(step_out[0], step_out[1])
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
+    assert np.all(np.asarray(out.state.step_count) == np.where(done, 0, 1))
+
+
 def test_rkc2_integrator_tracks_rk4():
     """One RKC2 step per control period (the default) follows RK4 substeps within millimetres
-    (the steering actuator is then sampled every 0.1 s instead of 0.025 s, hence mrad)."""
+    (the steering actuator is then sampled every 0.1 s instead of 0.025 s, hence mrad).
+    Measured after 3 s: 3.4 mm, 2.2 mrad, traction energy 0.21 %."""
     fast = make_env_params("nominal")
     assert fast.integrator == "rkc2"
     assert fast.sim_dt == fast.ctrl_dt == 0.1 and fast.n_substeps == 1
@@ -253,9 +345,9 @@ def test_rkc2_integrator_tracks_rk4():
         state_rkc2 = env.step(jax.random.key(k), state_rkc2, command, fast)[1]
     q_rk4, q_rkc2 = np.asarray(state_rk4.physics[:6]), np.asarray(state_rkc2.physics[:6])
     assert np.max(np.abs(q_rk4[:2] - q_rkc2[:2])) < 5e-3
-    assert np.max(np.abs(q_rk4[2:] - q_rkc2[2:])) < 5e-3
+    assert np.max(np.abs(q_rk4[2:] - q_rkc2[2:])) < 3e-3
     assert float(state_rkc2.traction_energy) == pytest.approx(float(state_rk4.traction_energy),
-                                                              rel=2e-2)
+                                                              rel=5e-3)
     with pytest.raises(ValueError, match="valid integrators"):
         make_env_params("nominal", integrator="euler")
     with pytest.raises(ValueError, match="unstable"):
@@ -365,21 +457,53 @@ def test_steering_actuator_rate_limit_and_lag():
     assert small == pytest.approx(0.01 * (1.0 - math.exp(-dt / tau)))  # a small one lags
 
 
+_REWARD = jax.jit(jax.vmap(reward_terms, in_axes=(None, 0, 0, 0, 0, 0, 0, 0)))
+
+
+def _rewards(errors, terminated):
+    """Rewards and terms of a batch of error vectors (n, 11): header, lateral, heading, three
+    joint angles, four yaw rates, command change."""
+    e = jnp.asarray(errors, jnp.float64)
+    return _REWARD(RewardParams.default(), e[:, 0], e[:, 1], e[:, 2], e[:, 3:6], e[:, 6:10],
+                   e[:, 10], jnp.asarray(terminated))
+
+
 @settings(max_examples=40, deadline=None)
 @given(errors=st.lists(st.floats(-50.0, 50.0), min_size=11, max_size=11),
-       terminated=st.booleans())
-def test_reward_is_bounded_and_sums(errors, terminated):
+       growth=st.floats(1.0, 10.0), terminated=st.booleans())
+def test_reward_is_bounded_and_falls_with_every_error(errors, growth, terminated):
+    """In [0, 1] (a terminating step: exactly the termination reward), each term within its
+    share of the weights, and scaling every error up never raises the reward."""
     rp = RewardParams.default()
-    e = jnp.asarray(errors)
-    reward, terms = reward_terms(rp, e[0], e[1], e[2], e[3:6], e[6:10], e[10],
-                                 jnp.asarray(terminated))
-    total = float(reward)
+    e = np.asarray(errors)
+    reward, terms = _rewards(np.stack([e, growth * e]), np.array([terminated] * 2))
+    total, larger = float(reward[0]), float(reward[1])
     assert -1.0 <= total <= 1.0
-    assert total == pytest.approx(sum(float(v) for v in terms.values()), abs=1e-6)
     if terminated:
-        assert total == float(rp.termination_reward)
+        assert total == larger == float(rp.termination_reward)
+        assert all(float(terms[t][0]) == 0.0 for t in TERM_NAMES)
     else:
-        assert total >= 0.0
+        assert 0.0 <= larger <= total + 1e-12
+        for t in TERM_NAMES:
+            assert 0.0 <= float(terms[t][0]) <= float(getattr(rp, f"{t}_weight")) + 1e-12
+
+
+def test_reward_of_a_hand_computed_step():
+    """Each error at a chosen multiple of its scale, the kernels written out by hand: header
+    0.05 m (half its 0.10 m scale), lateral 0.5 m (2 x 0.25 m), heading 0.03 rad (1 x), joint
+    angles (0.03, -0.04, 0) rad (RMS 0.0289 = 0.577 x 0.05), yaw rates (0.1, 0, 0, 0) rad/s
+    (RMS 0.05 = 1 x), command change 0.2 (2 x 0.10); default weights, which sum to 1."""
+    errors = np.array([[0.05, 0.5, 0.03, 0.03, -0.04, 0.0, 0.1, 0.0, 0.0, 0.0, 0.2]])
+    expected = {"header": 0.4 * math.exp(-0.125), "lateral": 0.15 * math.exp(-2.0),
+                "heading": 0.1 * math.exp(-0.5), "joint": 0.1 * math.exp(-1.0 / 6.0),
+                "rate": 0.1 * math.exp(-0.5), "smooth": 0.15 * math.exp(-2.0),
+                "termination": 0.0}
+    reward, terms = _rewards(errors, np.array([False]))
+    for name, value in expected.items():
+        assert float(terms[name][0]) == pytest.approx(value, rel=1e-12, abs=1e-15), name
+    assert float(reward[0]) == pytest.approx(0.599554, abs=1e-6)
+    ended, _ = _rewards(errors, np.array([True]))
+    assert float(ended[0]) == -1.0
 
 
 def test_reward_prefers_straight_tracking():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 
@@ -19,7 +20,7 @@ from agents.evaluate import (
     markdown_table,
     resolve_policies,
 )
-from agents.metrics import METRIC_COLUMNS
+from agents.metrics import METRIC_COLUMNS, policy_metrics
 from hemp_env.envs.env_params import make_env_params
 
 SEEDS = [930_000, 930_001, 930_002, 930_003]  # four: one compile for all rollout tests
@@ -71,19 +72,67 @@ def test_every_policy_meets_the_same_episodes(results):
     assert np.all(batches["left"].lateral_offset[:, -1] > batches["straight"].lateral_offset[:, -1])
 
 
-def test_metrics_agree_with_the_recorded_steps(results):
+def test_metrics_of_hand_made_episodes(results):
+    """`policy_metrics` on the recorded batch with hand-made samples whose statistics are known:
+    three full episodes of 80 steps with header errors of +-0.1 m, one ended (corridor) after
+    40 steps at 0.3 m; the reset samples (t = 0) and the samples after the end carry huge
+    values that must not count. Header RMS sqrt((240 x 0.01 + 40 x 0.09) / 280) = 0.14639 m,
+    p95 and max 0.3 m; 0.15 m per step travelled and 9, 10, 11, 12 kJ per metre of traction
+    energy: 10.5 kJ/m, 10.5 m on average; steering at 1 deg/s; reward 0.5 per step."""
     res, _ = results
     batch = res["batches"]["stanley"]
-    m = res["metrics"]["stanley"]
-    errors = batch.header_error[:, 1:]
-    assert m["header_rms_m"] == pytest.approx(np.sqrt(np.mean(errors**2)))
-    assert m["header_max_m"] == pytest.approx(np.max(np.abs(errors)))
-    assert m["episodes"] == len(SEEDS) and m["terminated"] == 0
-    distance = batch.x1[:, -1] - batch.x1[:, 0]
-    energy = batch.traction_energy[:, -1] / 1000.0 / distance
-    assert m["energy_kj_per_m"] == pytest.approx(np.mean(energy))
-    assert 0.5 < m["energy_kj_per_m"] < 50.0
-    assert m["mean_return"] == pytest.approx(np.mean(batch.reward.sum(axis=1)))
+    assert res["metrics"]["stanley"] == policy_metrics(batch)  # the report uses the recording
+    n, samples = batch.header_error.shape
+    assert (n, samples) == (4, 81)
+    length = np.array([80, 80, 80, 40])
+    t = np.arange(samples)
+    valid = t[None, :] <= length[:, None]
+    after = ~valid
+    header = np.where(t % 2 == 0, 0.1, -0.1)[None].repeat(n, 0)
+    header[3] = 0.3
+    header[:, 0] = 5.0
+    header[after] = 9.0
+    travelled = 0.15 * np.minimum(t[None, :], length[:, None])  # held after the end
+    energy = 1000.0 * np.array([9.0, 10.0, 11.0, 12.0])[:, None] * travelled
+    energy[after] = 1e9
+    reward = np.where(valid & (t[None, :] > 0), 0.5, 0.0)
+    steering = np.radians(1.0) * 0.1 * t[None, :].repeat(n, 0)
+    steering[after] = 1.0
+    made = dataclasses.replace(
+        batch, length=length, valid=valid, terminated=length < 80,
+        cause=np.array(["none", "none", "none", "corridor"]), header_error=header,
+        lateral_offset=np.where(t == 0, 3.0, -0.02)[None].repeat(n, 0),
+        heading=np.where(t == 0, 1.0, np.radians(0.5))[None].repeat(n, 0),
+        x1=5.0 + travelled, traction_energy=energy, reward=reward, steering_angle=steering)
+    m = policy_metrics(made)
+    assert m["header_rms_m"] == pytest.approx(math.sqrt(6.0 / 280.0), rel=1e-12)
+    assert m["header_p95_m"] == pytest.approx(0.3, rel=1e-12)
+    assert m["header_max_m"] == pytest.approx(0.3, rel=1e-12)
+    assert m["tractor_rms_m"] == pytest.approx(0.02, rel=1e-12)
+    assert m["tractor_max_m"] == pytest.approx(0.02, rel=1e-12)
+    assert m["heading_rms_deg"] == pytest.approx(0.5, rel=1e-12)
+    assert m["steering_rate_rms_deg_s"] == pytest.approx(1.0, rel=1e-9)
+    assert m["energy_kj_per_m"] == pytest.approx(10.5, rel=1e-12)
+    assert m["distance_m"] == pytest.approx(10.5, rel=1e-12)
+    assert m["mean_return"] == pytest.approx(35.0, rel=1e-12)
+    assert m["terminated"] == 1 and m["termination_causes"] == "corridor:1"
+    assert m["episodes"] == 4
+
+
+def test_traction_energy_per_metre_is_the_resistance_of_the_aggregate(short, results):
+    """Independent value: the driven axle pulls against the rolling resistance of all axles,
+    f_r (m1 + ... + m4) g = 7259 N, and the stalk draft B (p0 + p1 v) = 2544 N at the
+    working speed of 1.54 m/s: 9.80 kJ/m. Tolerance 2 %: the `field` scenario randomises the
+    masses (10 % per body, about 4 % on one episode's resistance), the stalk density and the
+    slope; the mean of these four episodes is measured 0.2 % below."""
+    res, _ = results
+    p = short.aggregate
+    weight = float(np.sum(np.asarray(p.m))) * float(p.gravity)
+    force = (float(p.rolling_resistance) * weight
+             + float(p.working_width) * (float(p.stalk_p0) + float(p.stalk_p1) * 1.54))
+    assert force == pytest.approx(9803.5, rel=1e-4)
+    assert res["metrics"]["stanley"]["energy_kj_per_m"] == pytest.approx(force / 1000.0,
+                                                                        rel=0.02)
 
 
 def test_terminations_are_counted_with_their_cause():

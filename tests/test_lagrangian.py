@@ -18,6 +18,18 @@ CONFIGS = [
 ]
 
 
+REFERENCE_AGREEMENT = 1e-9
+"""README: M and h "agree to 1e-9 relative" with the hand-written derivation (and Q with the
+paper's force sums); measured 1.9e-16 (M), 1.1e-15 (h) and 1.3e-15 (Q) on these configurations."""
+
+
+def assert_relative(got, want, rel: float = REFERENCE_AGREEMENT) -> None:
+    """max |got - want| / max |want| below `rel`."""
+    got, want = np.asarray(got), np.asarray(want)
+    error = float(np.max(np.abs(got - want))) / float(np.max(np.abs(want)))
+    assert error < rel, f"relative error {error:.2e} >= {rel:.0e}"
+
+
 @pytest.fixture(scope="module")
 def p():
     return AggregateParams.default()
@@ -37,8 +49,7 @@ def test_mass_matrix_spd_and_matches_independent_derivation(p, jitted, q, qd):
     M = np.asarray(jitted["M"](q))
     np.testing.assert_allclose(M, M.T, rtol=0, atol=1e-9 * np.abs(M).max())
     assert np.linalg.eigvalsh(M).min() > 0
-    M_ref = ref.mass_matrix(p, q)
-    np.testing.assert_allclose(M, M_ref, rtol=1e-9, atol=1e-9 * np.abs(M_ref).max())
+    assert_relative(M, ref.mass_matrix(p, q))
 
 
 @pytest.mark.parametrize(("q", "qd"), CONFIGS[:4])
@@ -62,9 +73,7 @@ def test_mass_matrix_is_hessian_of_kinetic_energy(p, jitted, q, qd):
 
 @pytest.mark.parametrize(("q", "qd"), CONFIGS)
 def test_coriolis_matches_independent_derivation(p, jitted, q, qd):
-    h = np.asarray(jitted["h"](q, qd))
-    h_ref = ref.bias_forces(p, q, qd)
-    np.testing.assert_allclose(h, h_ref, rtol=1e-9, atol=1e-9 * np.abs(h_ref).max())
+    assert_relative(jitted["h"](q, qd), ref.bias_forces(p, q, qd))
 
 
 def test_bias_vanishes_for_translation(p, jitted):
@@ -85,7 +94,7 @@ def test_generalized_forces_match_paper_eq_6_7_10(p, q, qd, alpha):
     Q_ref = ref.generalized_forces_eq10(np.asarray(force_points(p, q)), np.asarray(forces),
                                         np.asarray(moments), body, q[:2],
                                         np.asarray(dynamics.joints(p, q)))
-    np.testing.assert_allclose(Q, Q_ref, rtol=1e-9, atol=1e-9 * np.abs(Q_ref).max())
+    assert_relative(Q, Q_ref)
 
 
 def test_accelerations_solve_lagrange_equations(p):

@@ -1,14 +1,20 @@
-"""simulate(): input checking, alpha per step, default float32 precision, paper start-up."""
+"""simulate(): input checking, alpha per step, default float32 precision (simulate and an env
+episode against float64), paper start-up."""
 
 import json
+import math
 import subprocess
 import sys
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import hemp_env
 from hemp_env.analysis.paper import reproduce
+from hemp_env.envs import core
+from hemp_env.envs.env_params import make_env_params
 
 
 @pytest.fixture(scope="module")
@@ -47,19 +53,90 @@ def test_alpha_per_step_is_applied_step_by_step(p):
     assert float(traj.qd[-1, 2]) > 0.02  # the left steer made the tractor yaw left
 
 
-def test_default_precision_is_float32_and_close_to_float64(p, tmp_path):
-    """Without x64 (a fresh process) simulate runs in float32 and stays near the float64 run."""
-    script = (
-        "import json, numpy as np, hemp_env\n"
-        "t = hemp_env.simulate(hemp_env.AggregateParams.default(), np.pi / 40, 10.0)\n"
-        "print(json.dumps({'dtype': str(t.q.dtype), 'q': np.asarray(t.q[-1]).tolist()}))\n"
-    )
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+EPISODE_STEPS = 200
+
+
+def episode_command(k: int) -> float:
+    """Open-loop steering command of the precision episode: the trim angle (-0.72 deg) plus a
+    sweep of +-9 deg; the nominal aggregate drifts to 0.9 m of header error without leaving
+    the corridor."""
+    return -0.024 + 0.3 * math.sin(0.2 * k)
+
+
+COMMANDS = [episode_command(k) for k in range(EPISODE_STEPS)]
+
+FLOAT32_SCRIPT = f"""
+import json, numpy as np, jax, jax.numpy as jnp, hemp_env
+from hemp_env.envs import core
+from hemp_env.envs.env_params import make_env_params
+t = hemp_env.simulate(hemp_env.AggregateParams.default(), np.pi / 40, 10.0)
+params = make_env_params("nominal")
+obs, state = core.reset(jax.random.key(0), params)
+physics, header, ended = [np.asarray(state.physics).tolist()], [], False
+for k, command in enumerate({COMMANDS!r}):
+    command = jnp.asarray(np.float32(command))
+    obs, state, _, terminated, _, info = core.step(jax.random.key(k), state, command, params)
+    physics.append(np.asarray(state.physics).tolist())
+    header.append(float(info["header_error"]))
+    ended = ended or bool(terminated)
+print(json.dumps({{"dtype": str(t.q.dtype), "q": np.asarray(t.q[-1]).tolist(),
+                  "env_dtype": str(state.physics.dtype), "obs_dtype": str(obs.dtype),
+                  "physics": physics, "header": header, "ended": ended,
+                  "energy": float(state.traction_energy)}}))
+"""
+
+
+@pytest.fixture(scope="module")
+def float32_run():
+    """One fresh process without x64 (the package's default precision) runs the float32 side of
+    both precision checks: `simulate` and an env episode."""
+    out = subprocess.run([sys.executable, "-c", FLOAT32_SCRIPT], capture_output=True, text=True,
                          check=True, timeout=300)
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    assert result["dtype"] == "float32"
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_default_precision_is_float32_and_close_to_float64(p, float32_run):
+    """Without x64 (a fresh process) simulate runs in float32 and stays near the float64 run:
+    10 s from rest with alpha = pi/40, end state measured within 7.3e-7 (m, rad) of float64,
+    bounded at 5e-6 (the float32 spacing at x1 = 13.6 m is 1e-6 m)."""
+    assert float32_run["dtype"] == "float32"
     reference = np.asarray(hemp_env.simulate(p, np.pi / 40, 10.0).q[-1])
-    np.testing.assert_allclose(result["q"], reference, atol=2e-3)
+    np.testing.assert_allclose(float32_run["q"], reference, rtol=0, atol=5e-6)
+
+
+def test_env_episode_in_float32_follows_float64(float32_run):
+    """200 control steps (20 s) of the deterministic `nominal` scenario under the same
+    open-loop command sequence, float32 in a fresh process against float64 here.
+
+    Tolerances, each about 4-5x the difference measured: x1 4e-4 m (measured 8.6e-5 m; x1 grows
+    to 31 m, where the float32 spacing is 1.9e-6 m, and every step adds its increment with a
+    rounding: 200 half-spacings are 1.9e-4 m), y1 and the header error 3e-5 m (measured 6.9e-6
+    and 6.7e-6 m), body angles 1.5e-6 rad (measured 2.7e-7), velocities and yaw rates 5e-6
+    (m/s, rad/s; measured 1.2e-6), traction energy 2e-6 relative (measured 2.3e-7 of 305 kJ).
+    A float32 path that lost precision somewhere (a constant or an accumulation held in lower
+    precision, a cancelling sum) misses these by orders of magnitude."""
+    assert float32_run["env_dtype"] == "float32" and float32_run["obs_dtype"] == "float32"
+    assert not float32_run["ended"]
+    params = make_env_params("nominal")
+    _, state = core.reset(jax.random.key(0), params)
+    physics, header = [np.asarray(state.physics)], []
+    for k, command in enumerate(COMMANDS):
+        command = jnp.asarray(np.float32(command))
+        _, state, _, terminated, _, info = core.step(jax.random.key(k), state, command, params)
+        assert not bool(terminated)
+        physics.append(np.asarray(state.physics))
+        header.append(float(info["header_error"]))
+    physics = np.stack(physics)
+    assert physics.dtype == np.float64
+    assert np.ptp(header) > 0.5  # the episode really moves the header across the row
+    single = np.asarray(float32_run["physics"])
+    difference = np.abs(single - physics).max(axis=0)
+    assert difference[0] < 4e-4
+    assert difference[1] < 3e-5
+    assert np.all(difference[2:6] < 1.5e-6)
+    assert np.all(difference[6:] < 5e-6)
+    assert np.max(np.abs(np.asarray(float32_run["header"]) - header)) < 3e-5
+    assert float32_run["energy"] == pytest.approx(float(state.traction_energy), rel=2e-6)
 
 
 def test_paper_start_up_behaviour(p, tmp_path):

@@ -63,7 +63,9 @@ def test_rotated_and_translated_start_gives_rotated_trajectory(p):
     [("working motion", np.deg2rad(2.0), 1.5), ("from rest", np.pi / 40, 0.0)],
 )
 def test_default_step_matches_dop853(p, name, alpha, speed):
-    """30 s of RK4 at SIM_DT within 1 cm and 1e-3 rad of DOP853 (rtol 1e-10)."""
+    """30 s of RK4 at SIM_DT within 1 cm and 1e-3 rad of DOP853 (rtol 1e-10), the README's
+    requirement; measured 1.0e-7 m and 9.1e-9 rad (working motion), 6.9e-9 m and 4.6e-10 rad
+    (from rest), bounded at 5e-7 m and 5e-8 rad."""
     q0, qd0 = hemp_env.straight_motion_state(speed)
     traj = hemp_env.simulate(p, alpha, 30.0, q0=q0, qd0=qd0)
     stride = 10
@@ -73,24 +75,30 @@ def test_default_step_matches_dop853(p, name, alpha, speed):
     position_error = np.max(np.linalg.norm(q[:, :2] - ref[:, :2], axis=1))
     angle_error = np.max(np.abs(q[:, 2:] - ref[:, 2:6]))
     assert position_error < 0.01 and angle_error < 1e-3, (name, position_error, angle_error)
-    assert position_error < 1e-5  # measured ~1e-7 m: far inside the requirement
+    assert position_error < 5e-7 and angle_error < 5e-8, (name, position_error, angle_error)
 
 
 def test_rkc2_at_control_period_matches_dop853(p):
-    """The environment's integrator: one RKC2 step per 0.1 s, 30 s of working motion."""
+    """The environment's integrator: one RKC2 step per 0.1 s, 30 s of working motion, within the
+    requirement (1 cm, 1e-3 rad); measured 1.75e-3 m and 4.8e-4 rad (README's table)."""
     alpha = np.deg2rad(2.0)
     q0, qd0 = hemp_env.straight_motion_state(1.5)
     traj = hemp_env.simulate(p, alpha, 30.0, q0=q0, qd0=qd0, dt=0.1, integrator="rkc2")
     ref = reference_solution(p, alpha, np.asarray(traj.t), np.asarray(q0), np.asarray(qd0))
     q = np.asarray(traj.q)
-    assert np.max(np.linalg.norm(q[:, :2] - ref[:, :2], axis=1)) < 0.01
-    assert np.max(np.abs(q[:, 2:] - ref[:, 2:6])) < 1e-3
+    assert np.max(np.linalg.norm(q[:, :2] - ref[:, :2], axis=1)) < 2.5e-3
+    assert np.max(np.abs(q[:, 2:] - ref[:, 2:6])) < 7e-4
     with pytest.raises(ValueError, match="unknown integrator"):
         hemp_env.simulate(p, alpha, 1.0, integrator="euler")
 
 
 def test_steady_turn_matches_kinematic_radii_with_stiff_tyres(p):
-    """Slip-free limit: rear axle R = L / tan(alpha), each towed axle off-tracks inwards."""
+    """Slip-free limit: rear axle R = L / tan(alpha), each towed axle off-tracks inwards.
+
+    README: the radius of each axle within 2 % (measured 0.98-1.42 %). The off-tracking of the
+    harvester and hitch axles from the tractor's rear axle also matches within 2 % (measured
+    0.36 % and 0.43 %); the trailer's, 0.79 m against 0.83 m kinematically, is 4.4 % short:
+    checked at 5 %, not at the README's 2 %."""
     stiff = p.replace(cornering_coeff=p.cornering_coeff * 20, lateral_friction=5.0,
                       drive_no_load_speed=0.6)
     alpha = 0.2
@@ -110,15 +118,19 @@ def test_steady_turn_matches_kinematic_radii_with_stiff_tyres(p):
     trailer = np.sqrt(king_pin**2 - float(p.trailer_axle) ** 2)
     kinematic = np.array([wheelbase / np.sin(alpha), rear, harvester, hitch_axle, trailer])
     np.testing.assert_allclose(radius, kinematic, rtol=0.02)
-    off_tracking = radius[1] - radius[4]
-    assert off_tracking == pytest.approx(kinematic[1] - kinematic[4], rel=0.1)
+    off_tracking = radius[1] - radius[2:]
+    expected = kinematic[1] - kinematic[2:]
+    assert np.all(expected > 0.3)  # every towed axle runs inside the rear axle
+    relative = np.abs(off_tracking / expected - 1.0)
+    assert np.all(relative < [0.02, 0.02, 0.05]), relative
 
 
 def test_offset_header_makes_aggregate_drift_with_straight_wheels(p):
     q0, qd0 = hemp_env.straight_motion_state(1.5)
     traj = hemp_env.simulate(p, 0.0, 20.0, q0=q0, qd0=qd0)
-    assert abs(float(traj.q[-1, 1])) > 0.5  # more than half a metre off the row after 30 m
-    assert abs(float(traj.q[-1, 2])) > np.deg2rad(1.0)
+    # the right-offset draft turns it left: measured y1 +1.72 m, beta1 +6.7 deg after 30 m
+    assert float(traj.q[-1, 1]) > 1.5
+    assert float(traj.q[-1, 2]) > np.deg2rad(6.0)
     centred = hemp_env.simulate(p.replace(header_offset=0.0), 0.0, 20.0, q0=q0, qd0=qd0)
     assert abs(float(centred.q[-1, 1])) < 1e-9
 
