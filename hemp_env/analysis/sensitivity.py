@@ -162,16 +162,3 @@ def ranked_markdown(result: Sensitivities, metric: str, top: int | None = None) 
         lines.append(f"| {r['rank']} | `{r['variable']}` | {r['value']:.4g} | {r['unit']} | "
                      f"{r['derivative']:.3e} | {r['elasticity']:+.3f} |")
     return "\n".join(lines)
-
-
-def finite_difference_gradient(fn, x: np.ndarray, relative_step: float = 1e-5) -> np.ndarray:
-    """Central differences of a vector function fn(x) (m,) wrt x (k,): (m, k), for validation."""
-    x = np.asarray(x, dtype=float)
-    columns = []
-    for k in range(x.size):
-        h = relative_step * max(1.0, abs(x[k]))
-        up, down = x.copy(), x.copy()
-        up[k] += h
-        down[k] -= h
-        columns.append((np.asarray(fn(up)) - np.asarray(fn(down))) / (2 * h))
-    return np.stack(columns, axis=-1)
