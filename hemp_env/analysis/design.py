@@ -29,8 +29,8 @@ from hemp_env.physics.params import AggregateParams
 # Fields that are numerical choices, constants or not part of the straight-motion dynamics;
 # they are left out of the default sensitivity set. `drive_no_load_speed` is the trim unknown
 # that sets the speed (see trim.py), so its role is taken by the operating speed.
-NON_DESIGN_FIELDS = ("gravity", "speed_eps", "turn_rate_eps", "max_steering_angle",
-                     "drive_no_load_speed")
+NON_DESIGN_FIELDS = ("gravity", "speed_eps", "turn_rate_eps", "turn_slip_saturation",
+                     "max_steering_angle", "drive_no_load_speed")
 
 _NAME = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[\s*(\d+)\s*\])?\s*$")
 

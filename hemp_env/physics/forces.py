@@ -98,9 +98,20 @@ def traction_force(v_long: jax.Array, rear_load: jax.Array, adhesion: jax.Array,
 
 
 def turning_resistance_moment(yaw_rate: jax.Array, max_moment: jax.Array,
-                              rate_eps: jax.Array) -> jax.Array:
-    """Moment M_rf opposing a body's yaw rate (N m), saturating at max_moment."""
-    return -max_moment * jnp.tanh(yaw_rate / rate_eps)
+                              rate_eps: jax.Array, speed: jax.Array | float = 0.0,
+                              turn_slip_saturation: jax.Array | float = 0.0) -> jax.Array:
+    """Moment M_rf opposing a body's yaw rate omega (N m).
+
+    `-max_moment tanh(omega / (rate_eps + turn_slip_saturation |speed|))`. At standstill (or
+    with `turn_slip_saturation = 0`, the bore torque law) it reaches the bore torque
+    `max_moment` once |omega| exceeds a few `rate_eps`. A rolling tyre resists yawing through
+    its turn slip omega / v instead: with `turn_slip_saturation` phi_s > 0 the moment is about
+    `max_moment omega / (phi_s |v|)` for small turn slip, so it fades as the wheels roll faster,
+    and it saturates at the bore torque when the turn slip reaches about phi_s.
+    speed: forward speed of the body's wheels (m/s).
+    """
+    scale = rate_eps + turn_slip_saturation * jnp.abs(speed)
+    return -max_moment * jnp.tanh(yaw_rate / scale)
 
 
 def stalk_resistance(v_header: jax.Array, width: jax.Array, density: jax.Array,
@@ -211,7 +222,9 @@ def point_forces(p: AggregateParams, q: jax.Array, qd: jax.Array, point_velocity
     forces = jnp.concatenate([jnp.broadcast_to(axle_forces, (N_AXLES, 2) + batch),
                               jnp.broadcast_to(header_force, (1, 2) + batch),
                               jnp.broadcast_to(c.gravity, (4, 2) + batch)], axis=0)
-    moments = turning_resistance_moment(qd[2:6], c.turn_limit, p.turn_rate_eps)
+    wheel_speed = v_long[1:]  # tractor: rear axle; towed bodies: their own axle
+    moments = turning_resistance_moment(qd[2:6], c.turn_limit, p.turn_rate_eps, wheel_speed,
+                                        p.turn_slip_saturation)
     return forces, moments
 
 

@@ -110,6 +110,14 @@ class AggregateParams:
                                       "estimate (f_r x half track)", (4,), ">=0")
     turn_rate_eps: Any = _param(0.05, "rad/s", "yaw-rate scale of the saturating M_rf_i",
                                 "numerical choice", (), ">0")
+    turn_slip_saturation: Any = _param(0.0, "1/m",
+                                       "magnitude of the turn slip omega_i / v_i at which "
+                                       "M_rf_i nears its "
+                                       "bore-torque limit; 0: the limit at any speed (bore "
+                                       "torque law)",
+                                       "0 keeps the bore torque law; about 1 / contact-patch "
+                                       "half-length, 5-10 1/m, for rolling tyres (estimate)",
+                                       (), ">=0")
     # --- crop ---
     stalk_p0: Any = _param(800.0, "N/m", "pulling resistance per metre of width at zero speed",
                            "estimate: P_th = B rho (p0 + p1 v) about 2.5 kN at 1.5 m/s", (), ">=0")
