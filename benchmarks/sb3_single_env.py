@@ -43,38 +43,40 @@ def timed_learn(model, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def step_cost_us(make, steps: int) -> float:
-    """Median microseconds per `env.step` of a fresh env from `make()` over `steps` steps."""
-    import numpy as np
-
-    env = make()
-    env.reset(seed=0)
-    action = np.zeros(env.action_space.shape, np.float32)
-    env.step(action)
+def median_step_us(step, steps: int) -> float:
+    """Median over 5 rounds of the microseconds per call of `step()` (`steps` calls a round)."""
+    step()
     times = []
     for _ in range(5):
         start = time.perf_counter()
         for _ in range(steps):
-            _, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                env.reset()
+            step()
         times.append((time.perf_counter() - start) / steps * 1e6)
     return statistics.median(times)
 
 
-def vec_step_cost_us(venv, steps: int) -> float:
-    """Median microseconds per step of an SB3 VecEnv."""
+def gym_step(env):
+    """One zero-action step of a Gymnasium env, resetting it at an episode end."""
+    import numpy as np
+
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, np.float32)
+
+    def step() -> None:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+
+    return step
+
+
+def vec_step(venv):
+    """One zero-action step of an SB3 VecEnv (it resets finished envs itself)."""
     import numpy as np
 
     venv.reset()
     action = np.zeros((venv.num_envs, *venv.action_space.shape), np.float32)
-    times = []
-    for _ in range(5):
-        start = time.perf_counter()
-        for _ in range(steps):
-            venv.step(action)
-        times.append((time.perf_counter() - start) / steps * 1e6)
-    return statistics.median(times)
+    return lambda: venv.step(action)
 
 
 def main() -> None:
@@ -91,10 +93,10 @@ def main() -> None:
     import hemp_env  # noqa: F401  (registers the env id)
 
     print("where one hemp env step goes (median us per step):")
-    raw = step_cost_us(lambda: gym.make(ENV_ID), 2000)
-    rgb = step_cost_us(lambda: gym.make(ENV_ID, render_mode="rgb_array"), 2000)
-    dummy = vec_step_cost_us(make_vec_env(ENV_ID, n_envs=1, seed=0), 2000)
-    pendulum = step_cost_us(lambda: gym.make("Pendulum-v1"), 2000)
+    raw = median_step_us(gym_step(gym.make(ENV_ID)), 2000)
+    rgb = median_step_us(gym_step(gym.make(ENV_ID, render_mode="rgb_array")), 2000)
+    dummy = median_step_us(vec_step(make_vec_env(ENV_ID, n_envs=1, seed=0)), 2000)
+    pendulum = median_step_us(gym_step(gym.make("Pendulum-v1")), 2000)
     print(f"  gymnasium.make, no render mode      {raw:8.1f}")
     print(f"  gymnasium.make, render_mode=rgb_array {rgb:6.1f}  ({rgb / raw:.2f}x)")
     print(f"  make_vec_env DummyVecEnv step       {dummy:8.1f}  ({dummy / raw:.2f}x)")

@@ -44,8 +44,23 @@ def base():
 
 @pytest.fixture(scope="module")
 def at_default(base):
-    metrics, jac, trim, trim_jac, _ = metrics_jacobian(base)
-    return np.asarray(metrics), np.asarray(jac), np.asarray(trim), np.asarray(trim_jac)
+    """(metrics, jacobian, trim, trim jacobian, trim residual) at the default design."""
+    metrics, jac, trim, trim_jac, summary = metrics_jacobian(base)
+    return (np.asarray(metrics), np.asarray(jac), np.asarray(trim), np.asarray(trim_jac),
+            float(summary.trim_residual))
+
+
+def central_differences(base: np.ndarray, name: str) -> tuple[int, np.ndarray, np.ndarray]:
+    """(flat index k, d metrics / d x_k, d trim / d x_k) by central differences (h = 1e-6 x_k)."""
+    k = flat_index(parse_variable(name))
+    h = 1e-6 * abs(base[k])
+    up, down = base.copy(), base.copy()
+    up[k] += h
+    down[k] -= h
+    m_up, _, t_up, _, _ = metrics_jacobian(up)
+    m_down, _, t_down, _, _ = metrics_jacobian(down)
+    return (k, (np.asarray(m_up) - np.asarray(m_down)) / (2 * h),
+            (np.asarray(t_up) - np.asarray(t_down)) / (2 * h))
 
 
 @pytest.mark.slow
@@ -77,19 +92,11 @@ def test_metric_gradients_match_finite_differences_along_three_variables(base, a
     in the slow test). The decay
     rate's elasticity to speed is about 1 (measured 0.991): the slowest mode is a kinematic
     towed-unit mode whose decay per metre hardly depends on speed."""
-    metrics, jac, trim, trim_jac = at_default
+    metrics, jac, trim, trim_jac, residual = at_default
     assert np.all(np.isfinite(jac)) and np.all(np.isfinite(metrics))
     scale = np.abs(metrics)
     for name in FAST:
-        k = flat_index(parse_variable(name))
-        h = 1e-6 * abs(base[k])
-        up, down = base.copy(), base.copy()
-        up[k] += h
-        down[k] -= h
-        m_up, _, t_up, _, _ = metrics_jacobian(up)
-        m_down, _, t_down, _, _ = metrics_jacobian(down)
-        fd = (np.asarray(m_up) - np.asarray(m_down)) / (2 * h)
-        fd_trim = (np.asarray(t_up) - np.asarray(t_down)) / (2 * h)
+        k, fd, fd_trim = central_differences(base, name)
         assert np.max(np.abs(fd) * abs(base[k]) / scale) > 0.1, name  # metrics really move
         np.testing.assert_allclose(jac[:, k], fd, rtol=1e-4,
                                    atol=1e-6 * np.max(scale) / abs(base[k]), err_msg=name)
@@ -99,23 +106,15 @@ def test_metric_gradients_match_finite_differences_along_three_variables(base, a
     assert jac[decay, speed] * base[speed] / metrics[decay] == pytest.approx(1.0, abs=0.02)
     # speed is imposed: only the trim's speed entry moves with it, by exactly one
     assert trim_jac[6, speed] == pytest.approx(1.0) and np.all(trim_jac[6, :speed] == 0.0)
-    assert float(metrics_jacobian(base)[4].trim_residual) < 1e-6
+    assert residual < 1e-6
 
 
 @pytest.mark.slow
 def test_gradients_match_finite_differences(base, at_default):
-    metrics, jac, trim, trim_jac = at_default
+    metrics, jac, trim, trim_jac, _ = at_default
     assert np.all(np.isfinite(jac)) and np.all(np.isfinite(trim_jac))
     for name in CHECKED:
-        k = flat_index(parse_variable(name))
-        h = 1e-6 * abs(base[k])
-        up, down = base.copy(), base.copy()
-        up[k] += h
-        down[k] -= h
-        m_up, _, t_up, _, _ = metrics_jacobian(up)
-        m_down, _, t_down, _, _ = metrics_jacobian(down)
-        fd = (np.asarray(m_up) - np.asarray(m_down)) / (2 * h)
-        fd_trim = (np.asarray(t_up) - np.asarray(t_down)) / (2 * h)
+        k, fd, fd_trim = central_differences(base, name)
         scale = np.abs(metrics) / abs(base[k])  # metric change per unit relative change
         np.testing.assert_allclose(jac[:, k], fd, rtol=1e-4, atol=1e-6 * np.max(scale),
                                    err_msg=name)
@@ -128,7 +127,7 @@ def test_ranked_table_and_elasticities(base, at_default):
     p, op = AggregateParams.default(), OperatingPoint()
     result = sensitivities(p, op)
     assert result.names == default_variables()
-    metrics, _, _, _ = at_default
+    metrics = at_default[0]
     np.testing.assert_allclose(result.metrics, metrics)
     for metric in ("decay_rate", "settling_distance[header]"):
         rows = ranked_rows(result, metric)

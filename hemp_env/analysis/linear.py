@@ -39,7 +39,6 @@ import jax.numpy as jnp
 import jax.scipy.linalg
 import numpy as np
 
-from hemp_env.physics.dynamics import mass_matrix
 from hemp_env.physics.kinematics import axes, axle_points, header_point
 from hemp_env.physics.linearise import linearise_dynamics
 from hemp_env.physics.operating_point import OperatingPoint
@@ -148,7 +147,7 @@ def linearise(p: AggregateParams, op: OperatingPoint | None = None,
     from_z = jax.jacfwd(from_reduced)(z_trim)
     A = to_z @ full.A @ from_z
     C = jax.jacfwd(lambda z: signal_outputs(params, z))(z_trim)[:, 1:]
-    impulse = lateral_impulse_response(params, state, mass_matrix(params, state[:6]))[1:]
+    impulse = lateral_impulse_response(params, state, full.mass)[1:]
     return Linearisation(trim, params, z_trim, A, A[1:, 1:], C, impulse)
 
 

@@ -25,10 +25,12 @@ class LinearDynamics(NamedTuple):
 
     A (12, 12): Jacobian of the state derivative wrt the state (q, qd); B (12,): wrt the
     steering angle alpha (per rad). The x1, y1 columns are zero (translation invariance).
+    mass (6, 6): the mass matrix M0 at the trim, held fixed in the model.
     """
 
     A: jax.Array
     B: jax.Array
+    mass: jax.Array
 
 
 def frozen_mass_derivative(p: AggregateParams, state: jax.Array, alpha: jax.Array,
@@ -45,4 +47,4 @@ def linearise_dynamics(p: AggregateParams, state: jax.Array, alpha: jax.Array,
     accelerations vanish (see the module docstring). Traceable (jit, vmap, grad)."""
     mass = mass_matrix(p, state[:6])
     A, B = jax.jacfwd(frozen_mass_derivative, argnums=(1, 2))(p, state, alpha, conditions, mass)
-    return LinearDynamics(A, B)
+    return LinearDynamics(A, B, mass)
