@@ -16,9 +16,10 @@ policy), `trajectories.png` (paths of the four bodies' mass centres and the head
 episode), and `episode_<policy>.gif` for the policies chosen by `animate` (by default the first
 trained model and the calibrated fixed angle).
 
-Policy specs (`POLICY_SPECS`): a run folder or model .zip (a trained model; `name=PATH` names
-it), `fixed:DEG` (constant angle in degrees, e.g. `fixed:0`), `calibrated`, `lqr`, `lqi`,
-`stanley`, `stanley_header`, `pure_pursuit`, `pure_pursuit_header`.
+Policy specs (`POLICY_SPECS`): a run folder of either training backend or a model file in one
+(SB3 .zip, JAX .npz; `name=PATH` names it), `fixed:DEG` (constant angle in degrees, e.g.
+`fixed:0`), `calibrated`, `lqr`, `lqi`, `stanley`, `stanley_header`, `pure_pursuit`,
+`pure_pursuit_header`.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "stanley", "stanley_hea
                   "pure_pursuit", "pure_pursuit_header")
 """The baselines of the default comparison."""
 POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "stanley", "stanley_header",
-                "pure_pursuit", "pure_pursuit_header", "RUN_DIR or MODEL.zip", "NAME=PATH")
+                "pure_pursuit", "pure_pursuit_header", "RUN_DIR or MODEL.zip/.npz", "NAME=PATH")
 LQI_WEIGHT = 1.0
 """Weight of the header-error integral of the `lqi` baseline (see `agents.lqr.LQRWeights`)."""
 
@@ -89,20 +90,21 @@ def baseline_label(spec: str) -> str:
 
 def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
     """Policies by table name from specs; trained models are checked against `params`."""
-    from agents.runs import TrainedPolicy
+    from agents.runs import load_trained_policy
 
     policies: dict[str, Policy] = {}
     for spec in specs:
         name, _, target = spec.rpartition("=")
         if not name:
             target = spec
-        looks_like_path = ("/" in target or target.endswith(".zip") or Path(target).exists())
+        looks_like_path = ("/" in target or target.endswith((".zip", ".npz"))
+                           or Path(target).exists())
         if looks_like_path:
             path = Path(target)
             if not path.exists():
                 raise FileNotFoundError(f"policy {spec!r}: {str(path)!r} does not exist")
             label = name or (path.name if path.is_dir() else f"{path.parent.name}/{path.stem}")
-            policies[label] = TrainedPolicy.load(path, params)
+            policies[label] = load_trained_policy(path, params)
         else:
             policy = make_baseline(target, params)
             if isinstance(policy, _fixed_type()) and target == "calibrated":
@@ -176,9 +178,10 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
 def default_animated(policies: Mapping[str, Policy]) -> list[str]:
     """The first trained model and the calibrated fixed angle (those present)."""
     from agents.baselines import FixedAlpha
+    from agents.jaxrl.policy import JaxPolicy
     from agents.runs import TrainedPolicy
 
-    chosen = [n for n, p in policies.items() if isinstance(p, TrainedPolicy)][:1]
+    chosen = [n for n, p in policies.items() if isinstance(p, TrainedPolicy | JaxPolicy)][:1]
     chosen += [n for n, p in policies.items()
                if isinstance(p, FixedAlpha) and n.startswith("calibrated")][:1]
     return chosen

@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     from agents.train import TrainArgs
 
 RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "evaluate_best",
-                    "animate", "progress_bar", "verbose", "torch_threads")
+                    "animate", "progress_bar", "verbose", "torch_threads", "mesh")
 """Flags that `--resume` takes from the command line; every other setting is the run's own."""
 FINAL_EVAL_METRICS = ("header_rms_m", "tractor_rms_m", "terminated", "mean_return")
 """Metrics of the final comparison copied into config.json."""

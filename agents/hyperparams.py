@@ -171,28 +171,40 @@ def parse_policy_kwargs(raw: Any) -> dict[str, Any]:
     optimizers likewise with `optim.`) and become the torch class. Anything else is a
     `ValueError` naming it.
     """
+    return {key: torch_class(key, value) if key in TORCH_CLASSES else value
+            for key, value in policy_kwargs_literal(raw).items()}
+
+
+def policy_kwargs_literal(raw: Any) -> dict[str, Any]:
+    """`policy_kwargs` as a plain mapping, from a mapping or a string (read as
+    `parse_policy_kwargs` does), with torch names left as written; None gives `{}`."""
     if raw is None:
         return {}
     if isinstance(raw, str):
         raw = _PolicyKwargsParser(raw).parse()
     if not isinstance(raw, Mapping):
         raise ValueError(f"policy_kwargs must be a mapping, got {raw!r}")
-    kwargs = {}
-    for key, value in raw.items():
+    for key in raw:
         if not isinstance(key, str):
             raise ValueError(f"policy_kwargs: key {key!r} is not a string")
-        kwargs[key] = torch_class(key, value) if key in TORCH_CLASSES else value
-    return kwargs
+    return dict(raw)
 
 
 def torch_class(key: str, value: Any) -> type:
     """The torch class that `value` names for the `TORCH_CLASSES` entry `key` (the class
     itself, or a name with or without its module prefix, in any case, `_` ignored)."""
     module_name, names = TORCH_CLASSES[key]
-    module = importlib.import_module(module_name)
-    classes = {name: getattr(module, name) for name in names}
-    if isinstance(value, type) and value in classes.values():
-        return value
+    if isinstance(value, type) and value.__name__ in names:
+        module = importlib.import_module(module_name)
+        if getattr(module, value.__name__) is value:
+            return value
+    return getattr(importlib.import_module(module_name), class_name(key, value))
+
+
+def class_name(key: str, value: Any) -> str:
+    """The canonical class name (e.g. `Tanh`) that `value` names for the `TORCH_CLASSES` entry
+    `key`, as `torch_class` reads it, without importing torch; `ValueError` otherwise."""
+    module_name, names = TORCH_CLASSES[key]
     short = module_name.removeprefix("torch.")
     if isinstance(value, str):
         name = value.strip()
@@ -201,7 +213,7 @@ def torch_class(key: str, value: Any) -> type:
         by_key = {n.lower(): n for n in names}
         found = by_key.get(name[len(prefix):].lower().replace("_", ""))
         if found is not None:
-            return classes[found]
+            return found
     raise ValueError(f"policy_kwargs: unknown {key} {value!r}; valid: {list(names)}, written "
                      f"{short}.NAME, th.{short}.NAME, {module_name}.NAME or as a string")
 

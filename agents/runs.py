@@ -202,6 +202,34 @@ class TrainedPolicy:
         return np.asarray(actions, dtype=np.float32).reshape(-1, 1), state
 
 
+def run_folder_of(path: Path) -> Path:
+    """The run folder of a run folder or of a model file inside one (its nearest ancestor
+    with a config.json)."""
+    if path.is_dir():
+        return path
+    folder = path.parent
+    while folder != folder.parent and not (folder / CONFIG).is_file():
+        folder = folder.parent
+    return folder
+
+
+def load_trained_policy(path: str | Path, params: EnvParams | None = None) -> Any:
+    """A trained policy of either backend: `TrainedPolicy` for SB3 runs (.zip models),
+    `agents.jaxrl.policy.JaxPolicy` for JAX runs (.npz); a JAX run of several seeds needs one
+    of its seed folders (`ValueError` listing them)."""
+    path = Path(path)
+    config = read_config(run_folder_of(path))
+    if config.get("backend", "sb3") != "jax":
+        return TrainedPolicy.load(path, params)
+    from agents.jaxrl.policy import MODEL, JaxPolicy
+
+    if path.is_dir() and not (path / MODEL).is_file() and len(config.get("seeds", [])) > 1:
+        seeds = [str(path / f"seed{s}") for s in config["seeds"]]
+        raise ValueError(f"{str(path)!r} is a JAX run of {len(seeds)} seeds: give one of "
+                         f"{seeds}")
+    return JaxPolicy.load(path, params)
+
+
 def load_env_params(run_dir: str | Path) -> EnvParams:
     """The training `EnvParams` stored in a run folder."""
     path = Path(run_dir) / ENV_PARAMS

@@ -26,10 +26,13 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from agents import runs
 from agents.experiment import Experiment
 from agents.hyperparams import ALGORITHM_NAMES
 
-__all__ = ["TrainArgs", "build_parser", "main", "parse_args", "train"]
+__all__ = ["BACKENDS", "TrainArgs", "build_parser", "main", "parse_args", "train"]
+
+BACKENDS = ("sb3", "jax")
 
 
 def _field(default: Any, help: str, **kwargs: Any) -> Any:  # noqa: A002
@@ -44,6 +47,12 @@ class TrainArgs:
     """Arguments of a training run (each field is a `train.py` flag, `_` written `-`)."""
 
     algo: str = _field("ppo", "algorithm: ppo, sac or td3")
+    backend: str = _field("sb3", "sb3 (stable-baselines3 + torch) or jax (PPO compiled end to "
+                          "end with the env, agents.jaxrl)")
+    seeds: str | None = _field(None, "jax backend: several seeds trained together in one "
+                               "vmapped program, e.g. 0-7 or 0,3,5 (default: --seed)")
+    mesh: str = _field("auto", "jax backend: device layout SEEDSxENVS, e.g. 2x1 (auto: the "
+                       "devices that divide the seed count, on the seed axis)")
     env_id: str = _field("HempHarvester-v0", "env id: the key looked up in the "
                          "hyperparameter file")
     scenario: str = _field("field", "env scenario for training and evaluation: nominal, field "
@@ -86,6 +95,10 @@ class TrainArgs:
 
     def validate(self) -> None:
         """`ValueError` naming the first invalid argument."""
+        if self.backend not in BACKENDS:
+            raise ValueError(f"unknown backend {self.backend!r}; valid: {list(BACKENDS)}")
+        if self.backend == "sb3" and (self.seeds is not None or self.mesh != "auto"):
+            raise ValueError("--seeds and --mesh need --backend jax")
         if self.algo not in ALGORITHM_NAMES:
             raise ValueError(f"unknown algorithm {self.algo!r}; valid: {list(ALGORITHM_NAMES)}")
         from hemp_env.envs.disturbances import SCENARIOS
@@ -138,6 +151,12 @@ def parse_args(argv: Sequence[str] | None = None) -> TrainArgs:
 
 def train(args: TrainArgs) -> dict[str, Any]:
     """Run (or resume) training and the final comparison; returns the run's config dict."""
+    if args.resume:
+        args.backend = runs.read_config(args.resume).get("backend", "sb3")
+    if args.backend == "jax":
+        from agents.jaxrl.experiment import JaxExperiment
+
+        return JaxExperiment(args).run()
     return Experiment(args).run()
 
 

@@ -1,0 +1,76 @@
+"""Periodic evaluation of JAX PPO runs inside jit, on the held-out seeds of SB3's
+`EvalCallback` (`agents.callbacks.EVAL_SEED` + i): the same episodes, deterministic actions.
+
+`HeldOutEvaluator(config, env_params, n_episodes)(params, obs_moments)` plays one episode per
+seed for every run (leading seed axis S) and returns per-episode returns, header RMS (m) and
+termination flags, (S, n_episodes) each. Episodes that end early are held, as in
+`agents.rollout.run_episodes`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from agents.jaxrl.config import PPOConfig
+from agents.jaxrl.networks import action_mean
+from agents.jaxrl.normalization import RunningMoments, normalize_obs
+from hemp_env.envs import core
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.wrappers.vector import keys_from_seeds
+
+
+class HeldOutEvaluator:
+    """A jitted function of (params, obs_moments) with a leading seed axis."""
+
+    def __init__(self, config: PPOConfig, env_params: EnvParams, n_episodes: int,
+                 first_seed: int) -> None:
+        seeds = list(range(first_seed, first_seed + n_episodes))
+        self.key_data = jnp.asarray(keys_from_seeds(seeds, np.random.default_rng(0), None))
+        self.config, self.env_params = config, env_params
+        self.horizon = int(np.asarray(env_params.max_steps))
+        self._run = jax.jit(jax.vmap(self._episodes, in_axes=(0, 0, None)))
+
+    def __call__(self, params: Any, obs_moments: RunningMoments) -> dict[str, np.ndarray]:
+        return jax.device_get(self._run(params, obs_moments, self.key_data))
+
+    def _episodes(self, params: Any, obs_moments: RunningMoments, key_data: jax.Array
+                  ) -> dict[str, jax.Array]:
+        c, p = self.config, self.env_params
+
+        def reset(data: jax.Array) -> tuple[jax.Array, jax.Array, core.EnvState]:
+            key, _, reset_key = core.split_keys(data)
+            obs, state = core.reset_env(reset_key, p)
+            return key, obs, state
+
+        def step(data, state, action):
+            key, step_key, _ = core.split_keys(data)
+            obs, state, reward, terminated, truncated, info = core.step_env(
+                step_key, state, action, p)
+            return key, obs, state, reward, terminated, truncated, info["header_error"]
+
+        keys, obs, state = jax.vmap(reset)(key_data)
+        n = key_data.shape[0]
+        zeros = jnp.zeros(n, jnp.float32)
+
+        def body(carry, _):
+            keys, obs, state, done, ret, sq, length, terminated = carry
+            net_obs = normalize_obs(obs_moments, obs, c.clip_obs) if c.norm_obs else obs
+            action = jnp.clip(action_mean(params, net_obs, c.activation)[:, 0], -1.0, 1.0)
+            action = jnp.where(done, 0.0, action)
+            keys, obs, state, reward, term, trunc, error = jax.vmap(step)(keys, state, action)
+            live = ~done
+            ret = ret + jnp.where(live, reward, 0.0)
+            sq = sq + jnp.where(live, error * error, 0.0)
+            length = length + live.astype(jnp.float32)
+            terminated = terminated | (live & term)
+            return (keys, obs, state, done | term | trunc, ret, sq, length, terminated), None
+
+        init = (keys, obs, state, jnp.zeros(n, bool), zeros, zeros, zeros, jnp.zeros(n, bool))
+        (_, _, _, _, ret, sq, length, terminated), _ = jax.lax.scan(body, init, None,
+                                                                    self.horizon)
+        return {"return": ret, "header_rms": jnp.sqrt(sq / jnp.maximum(length, 1.0)),
+                "length": length, "terminated": terminated}

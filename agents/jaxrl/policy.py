@@ -1,0 +1,113 @@
+"""A trained JAX PPO policy: saved as `model.npz`, loaded as an evaluation policy.
+
+`model.npz` holds the policy network (`pi` layers), `log_std` and the observation
+normaliser's mean, variance and count of one seed, plus the settings that give them meaning
+(activation, clip, whether observations are normalised) in its `config.json`. `JaxPolicy`
+has SB3's `predict`, so `agents.evaluate` plays it beside SB3 models and the baselines.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from agents.jaxrl.distributions import gaussian_sample
+from agents.jaxrl.networks import action_mean
+from agents.jaxrl.normalization import RunningMoments, normalize_obs
+
+MODEL = "model.npz"
+BEST_MODEL = "best_model.npz"
+
+
+def save_policy(path: Path, params: Any, obs_moments: RunningMoments) -> Path:
+    """Write one seed's policy (`params` of `agents.jaxrl.networks`) and normaliser."""
+    params, obs_moments = jax.device_get((params, obs_moments))
+    arrays = {f"pi_{i}_weight": np.asarray(w) for i, (w, _) in enumerate(params["pi"])}
+    arrays.update({f"pi_{i}_bias": np.asarray(b) for i, (_, b) in enumerate(params["pi"])})
+    arrays.update(log_std=np.asarray(params["log_std"]), obs_mean=np.asarray(obs_moments.mean),
+                  obs_var=np.asarray(obs_moments.var), obs_count=np.asarray(obs_moments.count))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    tmp.replace(path)
+    return path
+
+
+def load_policy_arrays(path: Path) -> tuple[dict[str, Any], RunningMoments]:
+    """(policy params, observation moments) from `save_policy`'s file."""
+    if not path.is_file():
+        raise FileNotFoundError(f"policy file {str(path)!r} not found")
+    with np.load(path) as data:
+        n_layers = sum(1 for k in data.files if k.endswith("_weight"))
+        try:
+            layers = [(jnp.asarray(data[f"pi_{i}_weight"]), jnp.asarray(data[f"pi_{i}_bias"]))
+                      for i in range(n_layers)]
+            moments = RunningMoments(jnp.asarray(data["obs_mean"]), jnp.asarray(data["obs_var"]),
+                                     jnp.asarray(data["obs_count"]))
+            log_std = jnp.asarray(data["log_std"])
+        except KeyError as err:
+            raise ValueError(f"{str(path)!r} is not a JAX policy file: missing {err}") from err
+    if n_layers == 0:
+        raise ValueError(f"{str(path)!r} is not a JAX policy file: no layers")
+    return {"pi": layers, "log_std": log_std}, moments
+
+
+class JaxPolicy:
+    """A JAX PPO policy as a batched, SB3-style `predict` (deterministic: the mean).
+
+    Load with `JaxPolicy.load(path)`, path a JAX run folder (its `model.npz`) or a policy
+    .npz inside one (`best_model.npz`).
+    """
+
+    def __init__(self, params: dict[str, Any], obs_moments: RunningMoments,
+                 settings: dict[str, Any], path: Path) -> None:
+        self.params, self.obs_moments, self.path = params, obs_moments, path
+        self.activation = settings["activation"]
+        self.norm_obs = bool(settings["norm_obs"])
+        self.clip_obs = float(settings["clip_obs"])
+        self._mean = jax.jit(self._action_mean)
+        self._key = jax.random.PRNGKey(0)
+
+    @classmethod
+    def load(cls, path: str | Path, params: Any = None) -> JaxPolicy:
+        """Load and, given env `params`, check the run was trained for that env."""
+        from agents import runs
+
+        path = Path(path)
+        run_dir = path if path.is_dir() else path.parent
+        file = path / MODEL if path.is_dir() else path
+        config = runs.read_config(run_dir)
+        if config.get("backend") != "jax":
+            raise ValueError(f"{str(run_dir)!r} is not a JAX run (backend "
+                             f"{config.get('backend', 'sb3')!r})")
+        if params is not None:
+            runs.check_identity(config.get("env", {}), params, f"policy {str(file)!r}")
+        policy_params, moments = load_policy_arrays(file)
+        expected = len(config["env"]["observation"])
+        if policy_params["pi"][0][0].shape[0] != expected:
+            raise ValueError(f"policy {str(file)!r} takes {policy_params['pi'][0][0].shape[0]} "
+                             f"observations, the run's env gives {expected}")
+        return cls(policy_params, moments, config["jax_ppo"], file)
+
+    def _action_mean(self, params: dict[str, Any], moments: RunningMoments,
+                     obs: jax.Array) -> jax.Array:
+        if self.norm_obs:
+            obs = normalize_obs(moments, obs, self.clip_obs)
+        return action_mean(params, obs, self.activation)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Actions (N, 1) in [-1, 1] for observations (N, D) (or (D,)); a stochastic draw
+        from the Gaussian when not `deterministic`."""
+        obs = jnp.asarray(np.asarray(observation, dtype=np.float32).reshape(
+            -1, self.params["pi"][0][0].shape[0]))
+        mean = self._mean(self.params, self.obs_moments, obs)
+        if not deterministic:
+            self._key, key = jax.random.split(self._key)
+            mean = gaussian_sample(key, mean, self.params["log_std"])
+        actions = np.clip(np.asarray(mean, dtype=np.float32), -1.0, 1.0)
+        return actions.reshape(-1, 1), state

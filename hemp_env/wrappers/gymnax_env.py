@@ -1,0 +1,105 @@
+"""HempHarvester-v0 as a gymnax 1.x environment, for PureJaxRL-style trainers.
+
+    from hemp_env.wrappers.gymnax_env import HempHarvesterGymnax
+    env = HempHarvesterGymnax()                    # or HempHarvesterGymnax.from_scenario("hard")
+    params = env.default_params                    # GymnaxParams(max_steps_in_episode, env)
+    obs, state = env.reset(key, params)
+    obs, state, reward, terminated, truncated, info = env.step(key, state, action, params)
+
+`step_env`/`reset_env` are the functional core's `hemp_env.envs.step_env`/`reset_env` on
+`params.env` (same keys and actions give the same episodes); gymnax's `Environment.step` adds
+its auto-reset (the step key split into a transition and a reset key) and the time limit:
+`truncated` is `state.time >= params.max_steps_in_episode` (default: the env params'
+`max_steps`, 600 = 60 s), `terminated` is the core's termination only (corridor, jackknife,
+non-finite). `info` carries the core's entries plus gymnax's `terminated`, `truncated` and
+`final_observation`. Needs gymnax (`pip install "hemp_env[jax]"`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+from gymnax.environments import environment, spaces
+
+from hemp_env.envs import core
+from hemp_env.envs.env_params import EnvParams, make_env_params
+from hemp_env.envs.observation import observation_bounds
+
+
+@struct.dataclass
+class GymnaxParams(environment.EnvParams):
+    """gymnax parameters: `max_steps_in_episode` (control steps, the time limit) and `env`, the
+    functional core's `EnvParams` (scenario, aggregate, reward, timing)."""
+
+    env: EnvParams | None = None
+
+
+@struct.dataclass
+class GymnaxState(environment.EnvState):
+    """gymnax state: `time` (control steps since reset) and the core's `EnvState`."""
+
+    env_state: core.EnvState | None = None
+
+
+class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
+    """The aggregate-steering task in gymnax's `Environment` interface.
+
+    Action: Box(-1, 1, (1,)) steering command; observation: Box of the core's observation
+    (17,) ((18,) with `include_x1`), float32; reward in [-1, 1]. See
+    `hemp_env.wrappers.gym_env.HempHarvesterEnv` and docs/environment.md for the semantics.
+    """
+
+    def __init__(self, env_params: EnvParams | None = None) -> None:
+        super().__init__()
+        self._env_params = make_env_params("field") if env_params is None else env_params
+
+    @classmethod
+    def from_scenario(cls, scenario: str = "field", **overrides: Any) -> HempHarvesterGymnax:
+        """The env of a scenario (`nominal`, `field`, `hard`), keywords as `make_env_params`."""
+        return cls(make_env_params(scenario, **overrides))
+
+    @property
+    def default_params(self) -> GymnaxParams:
+        return GymnaxParams(max_steps_in_episode=int(jnp.asarray(self._env_params.max_steps)),
+                            env=self._env_params)
+
+    def step_env(self, key: jax.Array, state: GymnaxState, action: jax.Array,
+                 params: GymnaxParams) -> tuple[jax.Array, GymnaxState, jax.Array, jax.Array,
+                                                dict[str, Any]]:
+        obs, env_state, reward, terminated, _, info = core.step_env(
+            key, state.env_state, action, params.env)
+        next_state = GymnaxState(time=state.time + 1, env_state=env_state)
+        return obs, next_state, reward, terminated, info
+
+    def reset_env(self, key: jax.Array, params: GymnaxParams
+                  ) -> tuple[jax.Array, GymnaxState]:
+        obs, env_state = core.reset_env(key, params.env)
+        return obs, GymnaxState(time=jnp.zeros((), jnp.int32), env_state=env_state)
+
+    def observe(self, key: jax.Array, state: GymnaxState, action: Any,
+                params: GymnaxParams) -> jax.Array:
+        raise NotImplementedError("observations are noisy and drawn inside step_env; use the "
+                                  "observation that reset/step return")
+
+    def is_terminated(self, state: GymnaxState, params: GymnaxParams) -> jax.Array:
+        raise NotImplementedError("termination is decided inside step_env (the core's "
+                                  "corridor, jackknife and non-finite checks)")
+
+    @property
+    def name(self) -> str:
+        return "HempHarvester-v0"
+
+    @property
+    def num_actions(self) -> int:
+        return 1
+
+    def action_space(self, params: GymnaxParams | None = None) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, (1,), jnp.float32)
+
+    def observation_space(self, params: GymnaxParams | None = None) -> spaces.Box:
+        include_x1 = (params or self.default_params).env.include_x1
+        low, high = observation_bounds(include_x1)
+        return spaces.Box(jnp.asarray(low), jnp.asarray(high), low.shape, jnp.float32)
