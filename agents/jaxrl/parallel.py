@@ -81,9 +81,16 @@ class CompiledPPO:
         specs = state_specs(self.state_shapes)
         self.shardings = jax.tree_util.tree_map(lambda spec: NamedSharding(mesh, spec), specs,
                                                 is_leaf=lambda x: isinstance(x, P))
-        # initialised on one device and then laid out: letting XLA partition the env resets
-        # over an env axis makes it compile for minutes
-        self._init = jax.jit(plain.init)
+        def local_init(keys: jax.Array) -> TrainState:
+            """This device's seeds, all their envs reset, then its block of the envs kept
+            (XLA's own partitioning of the resets over an env axis compiles for minutes)."""
+            state = plain.init(keys)
+            return state._replace(**{name: jax.tree_util.tree_map(
+                lambda x: self.trainer.local_envs(x, axis=1), getattr(state, name))
+                for name in ENV_BATCHED})
+
+        self._init = jax.jit(jax.shard_map(local_init, mesh=mesh, in_specs=P(SEED_AXIS),
+                                           out_specs=specs, check_vma=False))
         # the env core's own scans start from unsharded constants, which the varying-axis
         # checker rejects; the replication of the outputs is by construction (see above)
         sharded = jax.shard_map(self.trainer.update, mesh=mesh, in_specs=(specs,),
@@ -93,7 +100,7 @@ class CompiledPPO:
 
     def init(self, keys: jax.Array) -> TrainState:
         """Fresh runs from keys (S, 2), laid out on the mesh."""
-        return self.place(self._init(keys))
+        return self._init(jax.device_put(keys, NamedSharding(self.mesh, P(SEED_AXIS))))
 
     def compile(self, state: TrainState) -> float:
         """Compile `update` for `state` ahead of the first call; the seconds it took."""

@@ -264,7 +264,7 @@ class PPOTrainer:
         keys = jax.vmap(lambda k: jax.random.split(k, 3))(state.rng)
         noise = jax.vmap(lambda k: jax.random.normal(
             k, (c.n_steps, c.n_envs, self.action_size)))(keys[:, 1])
-        noise = self._local_envs(noise, axis=2)
+        noise = self.local_envs(noise, axis=2)
         state, (rollout, ended) = jax.lax.scan(self._env_step, state,
                                                jnp.swapaxes(noise, 0, 1))
         # seed-major (S, T, N, ...), the whole env batch
@@ -279,7 +279,7 @@ class PPOTrainer:
             return jax.tree_util.tree_map(lambda x: x[None], self._learn(*one))
         return jax.vmap(self._learn)(state, rollout, ended, last_obs, keys[:, 2])
 
-    def _local_envs(self, x: jax.Array, axis: int) -> jax.Array:
+    def local_envs(self, x: jax.Array, axis: int) -> jax.Array:
         """This device's block of the env axis `axis` of a whole-batch array."""
         if self.env_axis is None:
             return x

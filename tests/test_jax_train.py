@@ -1,0 +1,216 @@
+"""train.py --backend jax: tiny runs write the run-folder contract, resume continues them,
+several seeds train together, agents.evaluate plays JAX runs, and the program gives the same
+runs on a two-device mesh (seeds or envs split) as on one device."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from agents import runs
+from agents.jaxrl.experiment import crossed, parse_seeds
+from agents.jaxrl.policy import BEST_MODEL, MODEL, JaxPolicy
+from agents.train import main
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["--backend", "jax", "--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128",
+        "n_epochs=2", "--eval-freq", "256", "--eval-episodes", "3", "--checkpoint-freq", "256",
+        "--final-eval-episodes", "3", "--baselines", "fixed:0", "--episode-steps", "60",
+        "--no-progress-bar", "--no-animate"]
+_CACHE: dict[str, str] = {}
+
+
+def _env(**extra: str) -> dict[str, str]:
+    """float32 training as by default; the subprocesses share a persistent compilation cache."""
+    return {**os.environ, "JAX_ENABLE_X64": "0", "JAX_COMPILATION_CACHE_DIR": _CACHE["dir"],
+            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", **extra}
+
+
+def _train(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, env=_env(),
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compilation_cache(tmp_path_factory):
+    _CACHE["dir"] = str(tmp_path_factory.mktemp("xla_cache"))
+
+
+@pytest.fixture(scope="module")
+def two_seed_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("jax_runs") / "pair"
+    result = _train("--total-timesteps", "512", "--run-dir", str(run_dir), "--seeds", "3-4",
+                    *TINY)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return run_dir
+
+
+def test_seeds_and_schedules():
+    assert parse_seeds("0-7") == list(range(8)) and parse_seeds("0,3,5") == [0, 3, 5]
+    assert parse_seeds("4") == [4]
+    for bad in ("", "3-1", "1,1", "a", "-2"):
+        with pytest.raises(ValueError, match="--seeds"):
+            parse_seeds(bad)
+    assert crossed(256, 256, 256) and crossed(512, 256, 300) and not crossed(512, 256, 1000)
+    assert not crossed(512, 256, 0)
+
+
+def test_two_seed_run_folder(two_seed_run):
+    run_dir = two_seed_run
+    config = runs.read_config(run_dir)
+    assert config["backend"] == "jax" and config["seeds"] == [3, 4]
+    assert config["status"] == "complete" and config["num_timesteps"] == 512
+    assert config["compile_time_s"] > 0 and config["jax_ppo"]["n_steps"] == 64
+    assert set(config["versions"]) >= {"jax", "numpy", "gymnasium"}
+    assert {"ppo_jax_seed3", "ppo_jax_seed4", "fixed 0.000 deg"} <= set(config["final_eval"])
+    assert (run_dir / "report" / "report.md").is_file()
+    assert [p.name for p in sorted((run_dir / "checkpoints").iterdir())] == [
+        "state_256_steps.npz", "state_512_steps.npz"]
+    for seed in (3, 4):
+        folder = run_dir / f"seed{seed}"
+        seed_config = runs.read_config(folder)
+        assert seed_config["seed"] == seed and seed_config["num_timesteps"] == 512
+        for name in (MODEL, BEST_MODEL, "evaluations.npz", runs.ENV_PARAMS, runs.HYPERPARAMS):
+            assert (folder / name).is_file(), (folder, name)
+        with np.load(folder / "evaluations.npz") as log:
+            assert log["timesteps"].tolist() == [256, 512]
+            assert log["results"].shape == log["header_rms"].shape == (2, 3)
+        events = EventAccumulator(str(next((folder / "tb").iterdir()))).Reload()
+        tags = events.Tags()["tensors"]
+        for tag in ("rollout/ep_rew_mean", "train/value_loss", "train/approx_kl", "time/fps",
+                    "eval/header_rms_m", "train/learning_rate"):
+            assert tag in tags, (tag, tags)
+        assert [e.step for e in events.Tensors("train/value_loss")] == [256, 512]
+    # the two seeds are different runs
+    a = np.load(run_dir / "seed3" / MODEL)["pi_0_weight"]
+    b = np.load(run_dir / "seed4" / MODEL)["pi_0_weight"]
+    assert not np.allclose(a, b)
+
+
+def test_resume_continues_and_evaluate_plays_jax_runs(two_seed_run, tmp_path):
+    import shutil
+
+    run_dir = tmp_path / "pair"
+    shutil.copytree(two_seed_run, run_dir)
+    result = _train("--resume", str(run_dir), "--total-timesteps", "768",
+                    "--final-eval-episodes", "0")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "from state_512_steps.npz at 512 steps" in result.stdout
+    config = runs.read_config(run_dir)
+    assert config["num_timesteps"] == 768 and config["resumed_from_steps"] == 512
+    assert runs.read_config(run_dir / "seed4")["num_timesteps"] == 768
+    with np.load(run_dir / "seed4" / "evaluations.npz") as log:
+        assert log["timesteps"].tolist() == [256, 512, 768]
+    from agents.evaluate import evaluate_specs
+
+    out = evaluate_specs([str(run_dir / "seed3"), f"best={run_dir / 'seed4' / BEST_MODEL}",
+                          "fixed:0"], episodes=2, out_dir=None)
+    assert set(out["metrics"]) == {"seed3", "best", "fixed 0.000 deg"}
+    with pytest.raises(ValueError, match="JAX run of 2 seeds"):
+        evaluate_specs([str(run_dir)], episodes=2, out_dir=None)
+
+
+def test_policy_checks(two_seed_run, tmp_path):
+    from hemp_env.envs import make_env_params
+
+    folder = two_seed_run / "seed3"
+    policy = JaxPolicy.load(folder)
+    actions, _ = policy.predict(np.zeros((5, 17), np.float32))
+    assert actions.shape == (5, 1) and np.all(np.abs(actions) <= 1)
+    noisy, _ = policy.predict(np.zeros((5, 17), np.float32), deterministic=False)
+    assert not np.allclose(noisy, actions)
+    with pytest.raises(ValueError, match="observation layout"):
+        JaxPolicy.load(folder, make_env_params("field", include_x1=True))
+    with pytest.raises(FileNotFoundError, match="not found"):
+        JaxPolicy.load(folder / "missing.npz")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--backend", "tf"], "unknown backend 'tf'"),
+    (["--seeds", "0-3"], "--seeds and --mesh need --backend jax"),
+    (["--backend", "jax", "--algo", "sac"], "trains ppo only"),
+    (["--backend", "jax", "--seeds", "2-1"], "--seeds '2-1'"),
+    (["--backend", "jax", "--hyperparams", "use_sde=true"], "['use_sde'] not implemented"),
+    (["--backend", "jax", "--seeds", "0-2", "--mesh", "3x1"], "mesh 3x1 needs 3 devices"),
+    (["--backend", "jax", "--mesh", "two"], "--mesh 'two'"),
+])
+def test_bad_arguments_give_clear_errors(argv, message, capsys, tmp_path):
+    assert main([*argv, "--run-dir", str(tmp_path / "run")]) == 2
+    assert message in capsys.readouterr().err
+
+
+MESH_SCRIPT = textwrap.dedent("""
+    import sys
+    import jax, numpy as np
+    import hemp_env
+    from hemp_env.envs import make_env_params
+    from agents.jaxrl.config import PPOConfig
+    from agents.jaxrl.parallel import CompiledPPO, make_mesh, seed_keys
+
+    assert len(jax.devices()) == 2, jax.devices()
+    config = PPOConfig(total_timesteps=512, n_envs=4, n_steps=32, batch_size=32, n_epochs=2,
+                       lr_schedule="linear", log_std_init=-1.0)
+    params = make_env_params("field", max_steps=20)  # episodes end inside the rollouts
+    seeds, seed_devices, env_devices = eval(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+    program = CompiledPPO(config, params, make_mesh(len(seeds), 4, seed_devices, env_devices),
+                          n_seeds=len(seeds))
+    state = program.init(seed_keys(seeds))
+    for _ in range(2):
+        state, metrics = program.update(state)
+    leaves = jax.tree_util.tree_leaves(jax.device_get((state.params, state.obs_moments,
+                                                        metrics)))
+    np.savez(sys.argv[4], *[np.asarray(x, np.float64) for x in leaves])
+""")
+MESH_ATTEMPTS, MESH_ATTEMPT_TIMEOUT_S = 3, 180
+
+
+def _mesh_run(tmp_path: Path, seeds: list[int], seed_devices: int, env_devices: int
+              ) -> list[np.ndarray]:
+    """Two updates on a (seed_devices x env_devices) mesh of 2 emulated CPU devices, in a
+    fresh process. XLA's emulated host devices occasionally never finish a multi-device
+    execution on a 2-core machine (about one process in three here, whatever the program:
+    also with donation off and without collectives in the program); such an attempt is
+    killed and retried, and one that fails otherwise fails the test."""
+    script = tmp_path / "mesh.py"
+    script.write_text(MESH_SCRIPT)
+    out = tmp_path / f"mesh_{len(seeds)}_{seed_devices}x{env_devices}.npz"
+    for _ in range(MESH_ATTEMPTS):
+        try:
+            result = subprocess.run(
+                [sys.executable, str(script), repr(seeds), str(seed_devices), str(env_devices),
+                 str(out)], cwd=ROOT, capture_output=True, text=True,
+                timeout=MESH_ATTEMPT_TIMEOUT_S,
+                env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"))
+        except subprocess.TimeoutExpired:
+            continue
+        assert result.returncode == 0, result.stderr[-3000:]
+        with np.load(out) as data:
+            return [data[k] for k in sorted(data.files, key=lambda k: int(k.split("_")[1]))]
+    pytest.fail(f"mesh {seed_devices}x{env_devices}: {MESH_ATTEMPTS} attempts timed out")
+
+
+def _max_difference(a: list[np.ndarray], b: list[np.ndarray]) -> float:
+    """Largest absolute difference; NaN entries (metrics without an ended episode) must be
+    NaN in both."""
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(np.isnan(x), np.isnan(y))
+    return max(float(np.nanmax(np.abs(x - y), initial=0.0)) for x, y in zip(a, b, strict=True))
+
+
+def test_two_devices_give_the_one_device_runs(tmp_path):
+    """On two emulated CPU devices: seeds split over the devices, and one run's envs split
+    over them, give the one-device parameters, normaliser and metrics to float32 round-off;
+    a seed trained alone equals it trained beside another."""
+    reference = _mesh_run(tmp_path, [0, 1], 1, 1)
+    assert max(float(np.max(np.abs(x[0] - x[1]))) for x in reference) > 1e-3  # seeds differ
+    assert _max_difference(_mesh_run(tmp_path, [0, 1], 2, 1), reference) < 1e-5
+    assert _max_difference(_mesh_run(tmp_path, [0, 1], 1, 2), reference) < 1e-4
+    alone = _mesh_run(tmp_path, [1], 1, 1)
+    assert _max_difference([x[:1] for x in alone], [x[1:] for x in reference]) < 1e-5
