@@ -48,7 +48,8 @@ def test_step_env_is_the_functional_core(env):
         core_obs, core_state, core_reward, core_term, _, core_info = core.step(
             key, core_state, jnp.asarray(action), params.env)
         np.testing.assert_allclose(obs, core_obs, rtol=1e-6, atol=1e-7)  # float32
-        assert float(reward) == pytest.approx(float(core_reward), rel=1e-12, abs=1e-14)
+        assert reward.dtype == np.float32
+        assert float(reward) == pytest.approx(float(core_reward), rel=1e-6, abs=1e-7)
         assert bool(terminated) == bool(core_term)
         assert float(info["header_error"]) == pytest.approx(float(core_info["header_error"]),
                                                             rel=1e-10, abs=1e-14)
@@ -71,9 +72,11 @@ def test_auto_reset_and_time_limit_as_gymnax_does(env):
         assert bool(truncated) == (t == 3)
     step_key, reset_key = jax.random.split(key)
     reset_obs, reset_state = env.reset_env(reset_key, params)
-    np.testing.assert_array_equal(obs, reset_obs)
+    # the same reset, compiled inside `step` there: equal to round-off
+    np.testing.assert_allclose(obs, reset_obs, rtol=1e-6, atol=1e-7)
     assert int(state.time) == 0
-    np.testing.assert_array_equal(state.env_state.physics, reset_state.env_state.physics)
+    np.testing.assert_allclose(state.env_state.physics, reset_state.env_state.physics,
+                               rtol=1e-10, atol=1e-15)
     assert not np.array_equal(info["final_observation"], obs)
     assert bool(info["truncated"]) and not bool(info["terminated"])
 

@@ -1,6 +1,7 @@
 """train.py --backend jax: tiny runs write the run-folder contract, resume continues them,
-several seeds train together, agents.evaluate plays JAX runs, and the program gives the same
-runs on a two-device mesh (seeds or envs split) as on one device."""
+several seeds train together, agents.evaluate plays JAX runs, and (slow: four fresh processes
+on two emulated CPU devices) the program gives the same runs on a two-device mesh, seeds or envs
+split, as on one device."""
 
 from __future__ import annotations
 
@@ -174,10 +175,11 @@ MESH_ATTEMPTS, MESH_ATTEMPT_TIMEOUT_S = 3, 180
 def _mesh_run(tmp_path: Path, seeds: list[int], seed_devices: int, env_devices: int
               ) -> list[np.ndarray]:
     """Two updates on a (seed_devices x env_devices) mesh of 2 emulated CPU devices, in a
-    fresh process. XLA's emulated host devices occasionally never finish a multi-device
-    execution on a 2-core machine (about one process in three here, whatever the program:
-    also with donation off and without collectives in the program); such an attempt is
-    killed and retried, and one that fails otherwise fails the test."""
+    fresh process without the persistent compilation cache. XLA's emulated host devices
+    sometimes never finish an execution on this 2-core machine (about one process in three
+    compiling afresh, also with buffer donation off; every time with executables loaded from
+    the persistent cache); such an attempt is killed and retried, one that fails otherwise
+    fails the test."""
     script = tmp_path / "mesh.py"
     script.write_text(MESH_SCRIPT)
     out = tmp_path / f"mesh_{len(seeds)}_{seed_devices}x{env_devices}.npz"
@@ -187,7 +189,8 @@ def _mesh_run(tmp_path: Path, seeds: list[int], seed_devices: int, env_devices: 
                 [sys.executable, str(script), repr(seeds), str(seed_devices), str(env_devices),
                  str(out)], cwd=ROOT, capture_output=True, text=True,
                 timeout=MESH_ATTEMPT_TIMEOUT_S,
-                env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"))
+                env={**os.environ, "JAX_ENABLE_X64": "0",
+                     "XLA_FLAGS": "--xla_force_host_platform_device_count=2"})
         except subprocess.TimeoutExpired:
             continue
         assert result.returncode == 0, result.stderr[-3000:]
@@ -204,6 +207,7 @@ def _max_difference(a: list[np.ndarray], b: list[np.ndarray]) -> float:
     return max(float(np.nanmax(np.abs(x - y), initial=0.0)) for x, y in zip(a, b, strict=True))
 
 
+@pytest.mark.slow
 def test_two_devices_give_the_one_device_runs(tmp_path):
     """On two emulated CPU devices: seeds split over the devices, and one run's envs split
     over them, give the one-device parameters, normaliser and metrics to float32 round-off;

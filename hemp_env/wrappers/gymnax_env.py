@@ -12,7 +12,8 @@ its auto-reset (the step key split into a transition and a reset key) and the ti
 `truncated` is `state.time >= params.max_steps_in_episode` (default: the env params'
 `max_steps`, 600 = 60 s), `terminated` is the core's termination only (corridor, jackknife,
 non-finite). `info` carries the core's entries plus gymnax's `terminated`, `truncated` and
-`final_observation`. Needs gymnax (`pip install "hemp_env[jax]"`).
+`final_observation`. Rewards are float32, as the observations. Needs gymnax
+(`pip install "hemp_env[jax]"`).
 """
 
 from __future__ import annotations
@@ -72,7 +73,9 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
         obs, env_state, reward, terminated, _, info = core.step_env(
             key, state.env_state, action, params.env)
         next_state = GymnaxState(time=state.time + 1, env_state=env_state)
-        return obs, next_state, reward, terminated, info
+        # float32 like the observation, also under jax_enable_x64: gymnax's wrappers keep
+        # float32 running sums (LogWrapper) that must not change dtype inside lax.scan
+        return obs, next_state, reward.astype(jnp.float32), terminated, info
 
     def reset_env(self, key: jax.Array, params: GymnaxParams
                   ) -> tuple[jax.Array, GymnaxState]:
