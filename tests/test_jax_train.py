@@ -147,6 +147,33 @@ def test_bad_arguments_give_clear_errors(argv, message, capsys, tmp_path):
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.slow
+def test_ctrl_c_stops_after_the_update_and_resume_continues(tmp_path):
+    import signal
+    import time
+
+    run_dir = tmp_path / "interrupted"
+    process = subprocess.Popen([sys.executable, "train.py", "--total-timesteps", "10000000",
+                                "--run-dir", str(run_dir), *TINY], cwd=ROOT, env=_env(),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while not list((run_dir / "checkpoints").glob("state_*_steps.npz")):
+        assert time.time() < deadline and process.poll() is None
+        time.sleep(0.5)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err[-3000:]
+    assert "stopping after this update" in out and "interrupted at" in out
+    config = runs.read_config(run_dir)
+    steps = config["num_timesteps"]
+    assert config["status"] == "interrupted" and steps > 0
+    assert (run_dir / "checkpoints" / f"state_{steps}_steps.npz").is_file()
+    result = _train("--resume", str(run_dir), "--total-timesteps", str(steps + 256),
+                    "--final-eval-episodes", "0")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert runs.read_config(run_dir)["num_timesteps"] == steps + 256
+
+
 MESH_SCRIPT = textwrap.dedent("""
     import sys
     import jax, numpy as np

@@ -17,6 +17,8 @@ evaluations.npz, tb/) that `agents.evaluate` loads like a single-seed run.
 from __future__ import annotations
 
 import dataclasses
+import signal
+import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -200,8 +202,11 @@ class JaxExperiment:
         steps = update * c.rollout_size
         bar = progress_bar(args.progress_bar, c.total_timesteps, steps, len(self.seeds))
         status = "complete"
+        stop = StopRequest()
         try:
             while update < c.n_updates:
+                if stop.requested:
+                    raise KeyboardInterrupt
                 tick = time.perf_counter()
                 state, metrics = program.update(state)
                 metrics = jax.device_get(metrics)
@@ -219,10 +224,15 @@ class JaxExperiment:
                                     ret=f"{np.nanmean(metrics['episode_return']):.0f}")
         except KeyboardInterrupt:
             status = "interrupted"
-            path = self.save_state(state, steps)
+            try:
+                path: Path | None = self.save_state(state, steps)
+            except RuntimeError:  # stopped inside an update: its donated input is gone
+                found = latest_state(self.run_dir / runs.CHECKPOINTS)
+                path, steps = found if found else (None, 0)
             print(f"\ninterrupted at {steps} steps: saved {path}; continue with "
                   f"python train.py --resume {self.run_dir}", flush=True)
         finally:
+            stop.release()
             if bar is not None:
                 bar.close()
         if status == "complete":
@@ -284,6 +294,29 @@ class JaxExperiment:
                 f"{c['compile_time_s']:.0f} s); `_best`: the best of the periodic evaluations "
                 f"on {self.args.eval_episodes} episodes of other held-out seeds.",
                 f"Peak memory of the training process so far: {peak_memory_mb():.0f} MB."]
+
+
+class StopRequest:
+    """Ctrl-C as a request honoured between updates: the update donates the state's buffers,
+    so interrupting it would leave no state to checkpoint. A second Ctrl-C interrupts at
+    once (the newest checkpoint on disk stays)."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._request)
+
+    def _request(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nstopping after this update (Ctrl-C again to stop at once)", flush=True)
+
+    def release(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def crossed(steps: int, step_size: int, every: int) -> bool:
