@@ -1,0 +1,243 @@
+"""Crop-row geometry: a row is a smooth plane curve by arc length, the centreline of the crop
+strip the header must pull (SI units, radians, + left / counter-clockwise).
+
+A `Row` holds the curve sampled every `spacing` metres of arc length: positions (K, 2),
+headings (K,) and curvatures (K,). Built-ins: `straight`, `arc`, `s_curve`, `clothoid`
+(straight into an arc through a linear-curvature transition) and `random_row` (smooth random
+curvature, bounded curvature and curvature rate, reproducible from its seed); a user's row from
+waypoints (`from_waypoints`, (K, 2) metres, smoothed by a cubic spline through the points and
+resampled by arc length) or a CSV file of them (`read_csv`). `check_followable` refuses a row
+whose curvature is tighter than the aggregate's minimum turning radius and says where.
+
+`project(row, point, s_guess, window)` is the Frenet projection used inside jit: a local
+search of `window` samples either side of the previous arc length, refined on the nearest
+segment: (arc length s, signed lateral distance (+ left), tangent heading, curvature).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+SPACING = 0.1
+"""Arc-length step of the row tables (m)."""
+
+
+class Row(NamedTuple):
+    """A row sampled by arc length: s (K,) from 0 in `spacing` steps, xy (K, 2), heading (K,)
+    (rad, unwrapped), curvature (K,) (1/m)."""
+
+    s: Any
+    xy: Any
+    heading: Any
+    curvature: Any
+
+    @property
+    def length(self) -> float:
+        return float(np.asarray(self.s)[-1])
+
+
+def from_curvature(curvature: np.ndarray, spacing: float = SPACING, start: Any = (0.0, 0.0),
+                   heading: float = 0.0) -> Row:
+    """The row whose curvature at s_k = k spacing is `curvature[k]` (K,), integrated exactly
+    for a piecewise-linear heading (midpoint heading per step, chord length)."""
+    kappa = np.asarray(curvature, dtype=np.float64)
+    if kappa.ndim != 1 or kappa.size < 2:
+        raise ValueError("a row needs at least 2 curvature samples")
+    if not np.all(np.isfinite(kappa)):
+        raise ValueError("row curvature has non-finite values")
+    dtheta = 0.5 * (kappa[1:] + kappa[:-1]) * spacing
+    theta = heading + np.concatenate([[0.0], np.cumsum(dtheta)])
+    mid = theta[:-1] + 0.5 * dtheta
+    chord = spacing * np.sinc(dtheta / (2.0 * np.pi))  # chord of an arc of length `spacing`
+    steps = chord[:, None] * np.stack([np.cos(mid), np.sin(mid)], axis=1)
+    xy = np.asarray(start, dtype=np.float64) + np.concatenate([np.zeros((1, 2)),
+                                                               np.cumsum(steps, axis=0)])
+    s = spacing * np.arange(kappa.size)
+    return Row(s, xy, theta, kappa)
+
+
+def _samples(length: float, spacing: float) -> np.ndarray:
+    if not (math.isfinite(length) and length > spacing):
+        raise ValueError(f"row length must be finite and > {spacing} m, got {length}")
+    return spacing * np.arange(int(round(length / spacing)) + 1)
+
+
+def straight(length: float = 200.0, spacing: float = SPACING) -> Row:
+    """A straight row along +x."""
+    return from_curvature(np.zeros_like(_samples(length, spacing)), spacing)
+
+
+def arc(radius: float, length: float = 150.0, spacing: float = SPACING) -> Row:
+    """A circular arc of `radius` (m; > 0 turns left, < 0 right)."""
+    if radius == 0 or not math.isfinite(radius):
+        raise ValueError(f"arc radius must be finite and non-zero, got {radius}")
+    return from_curvature(np.full_like(_samples(length, spacing), 1.0 / radius), spacing)
+
+
+def clothoid(radius: float, straight_length: float = 30.0, transition: float = 30.0,
+             length: float = 150.0, spacing: float = SPACING) -> Row:
+    """Straight for `straight_length`, curvature rising linearly over `transition` metres,
+    then the arc of `radius`."""
+    if radius == 0 or transition <= 0:
+        raise ValueError("clothoid needs a non-zero radius and a positive transition")
+    s = _samples(length, spacing)
+    ramp = np.clip((s - straight_length) / transition, 0.0, 1.0)
+    return from_curvature(ramp / radius, spacing)
+
+
+def s_curve(radius: float = 40.0, length: float = 200.0, lead: float = 20.0,
+            spacing: float = SPACING) -> Row:
+    """Straight lead-in, then one smooth left and one smooth right bend (curvature
+    +-1/radius, a full sine period over the rest of the row)."""
+    s = _samples(length, spacing)
+    phase = np.clip((s - lead) / (length - lead), 0.0, 1.0)
+    return from_curvature(np.sin(2.0 * np.pi * phase) / abs(radius), spacing)
+
+
+def random_row(seed: int, length: float = 200.0, max_curvature: float = 1.0 / 40.0,
+               max_curvature_rate: float = 1.0 / 400.0, lead: float = 10.0,
+               spacing: float = SPACING) -> Row:
+    """A smooth random row: a sum of random sinusoids in curvature, scaled so that |kappa|
+    <= max_curvature (1/m) and |dkappa/ds| <= max_curvature_rate (1/m^2), straight for the
+    first `lead` metres (blended in smoothly). Reproducible from `seed`."""
+    rng = np.random.default_rng(seed)
+    s = _samples(length, spacing)
+    wavelengths = rng.uniform(40.0, 160.0, size=4)
+    phases = rng.uniform(0.0, 2.0 * np.pi, size=4)
+    weights = rng.normal(size=4)
+    waves = np.sum(weights[:, None] * np.sin(2 * np.pi * s[None] / wavelengths[:, None]
+                                             + phases[:, None]), axis=0)
+    blend = 0.5 - 0.5 * np.cos(np.pi * np.clip(s / max(lead, spacing), 0.0, 1.0))
+    kappa = blend * waves
+    rate = np.max(np.abs(np.diff(kappa))) / spacing
+    scale = min(max_curvature / max(np.max(np.abs(kappa)), 1e-12),
+                max_curvature_rate / max(rate, 1e-12))
+    return from_curvature(kappa * scale, spacing)
+
+
+def from_waypoints(points: Any, spacing: float = SPACING) -> Row:
+    """The row through waypoints (K, 2) in metres: a cubic spline through them by chord
+    length, resampled every `spacing` metres of arc length. `ValueError` for fewer than 2
+    points, non-finite values or repeated consecutive points (with their index)."""
+    from scipy.interpolate import CubicSpline
+
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"row waypoints must be an array of shape (K, 2), got {pts.shape}")
+    if pts.shape[0] < 2:
+        raise ValueError(f"a row needs at least 2 waypoints, got {pts.shape[0]}")
+    bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
+    if bad.size:
+        raise ValueError(f"row waypoint {bad[0]} is not finite: {pts[bad[0]].tolist()}")
+    chords = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    repeated = np.flatnonzero(chords < 1e-9)
+    if repeated.size:
+        raise ValueError(f"row waypoints {repeated[0]} and {repeated[0] + 1} are the same "
+                         f"point {pts[repeated[0]].tolist()}")
+    u = np.concatenate([[0.0], np.cumsum(chords)])
+    spline = CubicSpline(u, pts, bc_type="not-a-knot")
+    dense = np.linspace(0.0, u[-1], max(int(u[-1] / spacing) * 10, 20) + 1)
+    d1 = spline(dense, 1)
+    speed = np.linalg.norm(d1, axis=1)
+    arclength = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1])
+                                                 * np.diff(dense))])
+    s = spacing * np.arange(int(arclength[-1] / spacing) + 1)
+    u_at = np.interp(s, arclength, dense)
+    xy, first, second = spline(u_at), spline(u_at, 1), spline(u_at, 2)
+    heading = np.unwrap(np.arctan2(first[:, 1], first[:, 0]))
+    cross = first[:, 0] * second[:, 1] - first[:, 1] * second[:, 0]
+    curvature = cross / np.maximum(np.linalg.norm(first, axis=1), 1e-12) ** 3
+    return Row(s, xy, heading, curvature)
+
+
+def read_csv(path: str | Path, spacing: float = SPACING) -> Row:
+    """A row from a CSV file of x, y waypoints in metres (one header line allowed)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ValueError(f"cannot read row file {str(path)!r}: {err}") from err
+    lines = [line for line in text.splitlines() if line.strip()]
+    try:
+        float(lines[0].split(",")[0])
+    except (ValueError, IndexError):
+        lines = lines[1:]  # a header line
+    try:
+        points = np.asarray([[float(v) for v in line.split(",")[:2]] for line in lines])
+    except ValueError as err:
+        raise ValueError(f"row file {str(path)!r} is not a CSV of x, y numbers: {err}") \
+            from err
+    return from_waypoints(points.reshape(-1, 2), spacing)
+
+
+def min_turning_radius(p: Any) -> float:
+    """The tractor's kinematic minimum turning radius at full steering lock (m): rear-axle
+    radius wheelbase / tan(max steering angle)."""
+    return float(np.asarray(p.tractor_wheelbase)) / math.tan(float(np.asarray(
+        p.max_steering_angle)))
+
+
+def check_followable(row: Row, p: Any) -> None:
+    """`ValueError` naming the first arc length where the row turns tighter than the
+    aggregate can (`min_turning_radius`)."""
+    limit = 1.0 / min_turning_radius(p)
+    kappa = np.abs(np.asarray(row.curvature))
+    too_tight = np.flatnonzero(kappa > limit)
+    if too_tight.size:
+        k = too_tight[0]
+        raise ValueError(f"row curvature {kappa[k]:.4f} 1/m (radius {1 / kappa[k]:.2f} m) at "
+                         f"arc length {float(np.asarray(row.s)[k]):.1f} m is tighter than the "
+                         f"aggregate's minimum turning radius {1 / limit:.2f} m")
+
+
+def as_arrays(row: Row, dtype: Any = None) -> Row:
+    """The row's tables as JAX arrays (for use inside jit)."""
+    return Row(*(jnp.asarray(x, dtype) for x in row))
+
+
+class Projection(NamedTuple):
+    """Frenet coordinates of a point: s (m), lateral (m, + left), heading and curvature of the
+    row there."""
+
+    s: jax.Array
+    lateral: jax.Array
+    heading: jax.Array
+    curvature: jax.Array
+
+
+def project(row: Row, point: jax.Array, s_guess: jax.Array, window: int = 50) -> Projection:
+    """Project `point` (2,) onto the row, searching the `window` segments either side of the
+    sample nearest `s_guess` (jit-able; `window` static). Beyond the ends the nearest end
+    segment is extended (s < 0 or s > length)."""
+    k_count = row.s.shape[0]
+    spacing = row.s[1] - row.s[0]
+    width = min(2 * window + 1, k_count - 1)
+    centre = jnp.round(s_guess / spacing).astype(jnp.int32)
+    first = jnp.clip(centre - window, 0, k_count - 1 - width)
+    starts = jax.lax.dynamic_slice_in_dim(row.xy, first, width, axis=0)
+    ends = jax.lax.dynamic_slice_in_dim(row.xy, first + 1, width, axis=0)
+    seg = ends - starts
+    t = jnp.sum((point - starts) * seg, axis=1) / jnp.sum(seg * seg, axis=1)
+    index = jnp.arange(width) + first
+    # segments at the row's ends extend beyond it; inner ones are clamped to themselves
+    low = jnp.where(index == 0, -jnp.inf, 0.0)
+    high = jnp.where(index == k_count - 2, jnp.inf, 1.0)
+    t = jnp.clip(t, low, high)
+    foot = starts + t[:, None] * seg
+    distance = jnp.sum((point - foot) ** 2, axis=1)
+    j = jnp.argmin(distance)
+    k = first + j
+    tj = t[j]
+    tangent = seg[j] / jnp.linalg.norm(seg[j])
+    offset = point - foot[j]
+    lateral = tangent[0] * offset[1] - tangent[1] * offset[0]
+    w = jnp.clip(tj, 0.0, 1.0)
+    heading = (1 - w) * row.heading[k] + w * row.heading[k + 1]
+    curvature = (1 - w) * row.curvature[k] + w * row.curvature[k + 1]
+    return Projection(row.s[k] + tj * spacing, lateral, heading, curvature)

@@ -1,0 +1,122 @@
+"""Row geometry (hemp_env.envs.rows): built-ins against analytic curves, waypoint rows against
+the circle they sample, the jitted Frenet projection against a brute-force nearest-point
+search on the dense polyline, bad rows, and random rows reproducible from their seed."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hemp_env.envs import rows
+from hemp_env.physics.params import AggregateParams
+
+
+def test_arc_lies_on_its_circle():
+    row = rows.arc(25.0, length=60.0)
+    centre = np.array([0.0, 25.0])
+    np.testing.assert_allclose(np.linalg.norm(row.xy - centre, axis=1), 25.0, atol=1e-9)
+    assert row.heading[-1] == pytest.approx(60.0 / 25.0, rel=1e-12)
+    assert row.length == pytest.approx(60.0)
+    right = rows.arc(-25.0, length=60.0)
+    assert right.xy[-1, 1] < 0 and right.heading[-1] == pytest.approx(-2.4)
+
+
+def test_clothoid_and_s_curve_shapes():
+    row = rows.clothoid(50.0, straight_length=20.0, transition=30.0, length=100.0)
+    k = row.curvature
+    assert np.all(k[row.s <= 20.0] == 0) and k[-1] == pytest.approx(1 / 50.0)
+    # heading gained over the transition: the integral of a linear ramp
+    i = np.searchsorted(row.s, 50.0)
+    assert row.heading[i] == pytest.approx(0.5 * 30.0 / 50.0, rel=1e-6)
+    s = rows.s_curve(40.0, length=200.0)
+    assert np.max(s.curvature) == pytest.approx(1 / 40.0, rel=1e-3)
+    assert abs(s.heading[-1]) < 1e-9  # the left and right bends cancel
+
+
+def test_random_row_is_reproducible_and_bounded():
+    a, b = rows.random_row(7), rows.random_row(7)
+    np.testing.assert_array_equal(a.xy, b.xy)
+    assert not np.allclose(rows.random_row(8).xy, a.xy)
+    assert np.max(np.abs(a.curvature)) <= 1 / 40.0 + 1e-12
+    assert np.max(np.abs(np.diff(a.curvature))) / rows.SPACING <= 1 / 400.0 + 1e-9
+    assert np.all(a.curvature[a.s < 1e-9] == 0)
+    rows.check_followable(a, AggregateParams())
+
+
+def test_waypoints_of_a_circle_give_its_curvature_and_length():
+    angles = np.linspace(0.0, np.pi / 2, 12)
+    points = 30.0 * np.stack([np.sin(angles), 1.0 - np.cos(angles)], axis=1)
+    row = rows.from_waypoints(points)
+    assert row.length == pytest.approx(30.0 * np.pi / 2, rel=1e-3)
+    inner = (row.s > 5.0) & (row.s < row.length - 5.0)
+    np.testing.assert_allclose(row.curvature[inner], 1 / 30.0, rtol=0.02)
+    np.testing.assert_allclose(np.diff(row.s), rows.SPACING)
+
+
+def _brute_force(xy: np.ndarray, point: np.ndarray) -> tuple[float, float]:
+    """(arc length, signed lateral) of the nearest point on the whole polyline."""
+    seg = np.diff(xy, axis=0)
+    t = np.clip(np.sum((point - xy[:-1]) * seg, axis=1) / np.sum(seg * seg, axis=1), 0, 1)
+    foot = xy[:-1] + t[:, None] * seg
+    j = int(np.argmin(np.sum((point - foot) ** 2, axis=1)))
+    tangent = seg[j] / np.linalg.norm(seg[j])
+    offset = point - foot[j]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(seg, axis=1))])
+    return s[j] + t[j] * np.linalg.norm(seg[j]), tangent[0] * offset[1] - tangent[1] * offset[0]
+
+
+def test_projection_equals_brute_force_search():
+    row = rows.s_curve(30.0, length=120.0)
+    table = rows.as_arrays(row, jnp.float64)
+    project = jax.jit(rows.project, static_argnames="window")
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        s_true = rng.uniform(1.0, 119.0)
+        k = int(s_true / rows.SPACING)
+        normal = np.array([-np.sin(row.heading[k]), np.cos(row.heading[k])])
+        point = row.xy[k] + rng.uniform(-2.0, 2.0) * normal
+        guess = s_true + rng.uniform(-3.0, 3.0)  # the previous step's arc length, roughly
+        got = project(table, jnp.asarray(point), jnp.asarray(guess), window=50)
+        s_ref, lateral_ref = _brute_force(row.xy, point)
+        assert float(got.s) == pytest.approx(s_ref, abs=1e-3)  # chord vs arc: ~1e-6 m
+        assert float(got.lateral) == pytest.approx(lateral_ref, abs=1e-9)
+        assert float(got.heading) == pytest.approx(row.heading[k], abs=0.02)
+    # left of a left-turning arc is inside it; beyond the end the last segment extends
+    arc = rows.as_arrays(rows.arc(20.0, length=30.0), jnp.float64)
+    inside = rows.project(arc, jnp.asarray([0.0, 1.0]), jnp.asarray(0.0))
+    assert float(inside.lateral) == pytest.approx(1.0, abs=1e-4)  # the chords: sagitta
+    line = rows.as_arrays(rows.straight(10.0), jnp.float64)
+    beyond = rows.project(line, jnp.asarray([12.0, -0.5]), jnp.asarray(10.0))
+    assert float(beyond.s) == pytest.approx(12.0) and float(beyond.lateral) == pytest.approx(-0.5)
+
+
+@pytest.mark.parametrize("points, message", [
+    (np.zeros((1, 2)), "at least 2 waypoints"),
+    (np.array([[0.0, 0.0], [np.nan, 1.0]]), "waypoint 1 is not finite"),
+    (np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0]]), "waypoints 1 and 2 are the same point"),
+    (np.zeros((3, 3)), "shape (K, 2)"),
+])
+def test_bad_waypoints(points, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        rows.from_waypoints(points)
+
+
+def test_row_files_and_followability(tmp_path):
+    path = tmp_path / "row.csv"
+    path.write_text("x,y\n0,0\n10,0.5\n20,2\n30,4.5\n")
+    row = rows.read_csv(path)
+    assert row.xy[0].tolist() == [0.0, 0.0] and row.length > 30.0
+    with pytest.raises(ValueError, match="cannot read row file"):
+        rows.read_csv(tmp_path / "missing.csv")
+    (tmp_path / "bad.csv").write_text("x,y\n0,zero\n")
+    with pytest.raises(ValueError, match="not a CSV of x, y numbers"):
+        rows.read_csv(tmp_path / "bad.csv")
+    p = AggregateParams()
+    assert rows.min_turning_radius(p) == pytest.approx(2.37 / np.tan(np.radians(30.0)))
+    # the ramp to 1/3 1/m over 5 m passes 1/4.10 1/m at 30 + 5 x 3 / 4.10 = 33.65 m
+    with pytest.raises(ValueError, match=r"at arc length 33.7 m is tighter than the "
+                                         r"aggregate's minimum turning radius 4.10 m"):
+        rows.check_followable(rows.clothoid(3.0, straight_length=30.0, transition=5.0,
+                                            length=50.0), p)
