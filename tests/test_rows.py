@@ -120,3 +120,34 @@ def test_row_files_and_followability(tmp_path):
                                          r"aggregate's minimum turning radius 4.10 m"):
         rows.check_followable(rows.clothoid(3.0, straight_length=30.0, transition=5.0,
                                             length=50.0), p)
+
+
+def test_geojson_row_in_a_local_metric_frame(tmp_path):
+    """A LineString due east then north-east from 50 N, 30 E: one degree of longitude there
+    is 71.70 km (WGS84), so 0.001 deg is 71.70 m; the projected row starts at the origin."""
+    import json
+
+    coordinates = [[30.0, 50.0], [30.001, 50.0], [30.002, 50.0003]]
+    feature = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "properties": {}, "geometry": {"type": "Point",
+                                                          "coordinates": [30, 50]}},
+        {"type": "Feature", "properties": {"row": 1},
+         "geometry": {"type": "LineString", "coordinates": coordinates}}]}
+    path = tmp_path / "row.geojson"
+    path.write_text(json.dumps(feature))
+    row = rows.read_geojson(path)
+    np.testing.assert_allclose(row.xy[0], [0.0, 0.0], atol=1e-9)
+    east = np.argmin(np.abs(row.xy[:, 0] - 71.7))
+    assert abs(row.xy[east, 1]) < 0.2  # still on the eastward leg
+    assert row.length == pytest.approx(71.70 + np.hypot(71.70, 33.36), rel=0.01)
+    (tmp_path / "none.geojson").write_text(json.dumps({"type": "Point",
+                                                       "coordinates": [30, 50]}))
+    with pytest.raises(ValueError, match="holds no GeoJSON LineString"):
+        rows.read_geojson(tmp_path / "none.geojson")
+    (tmp_path / "far.geojson").write_text(json.dumps(
+        {"type": "LineString", "coordinates": [[30, 50], [200, 50]]}))
+    with pytest.raises(ValueError, match="not finite WGS84"):
+        rows.read_geojson(tmp_path / "far.geojson")
+    (tmp_path / "broken.geojson").write_text("{not json")
+    with pytest.raises(ValueError, match="cannot read row file"):
+        rows.read_geojson(tmp_path / "broken.geojson")

@@ -5,8 +5,9 @@ A `Row` holds the curve sampled every `spacing` metres of arc length: positions 
 headings (K,) and curvatures (K,). Built-ins: `straight`, `arc`, `s_curve`, `clothoid`
 (straight into an arc through a linear-curvature transition) and `random_row` (smooth random
 curvature, bounded curvature and curvature rate, reproducible from its seed); a user's row from
-waypoints (`from_waypoints`, (K, 2) metres, smoothed by a cubic spline through the points and
-resampled by arc length) or a CSV file of them (`read_csv`). `check_followable` refuses a row
+waypoints (`from_waypoints`, (K, 2) metres, a cubic spline through the points resampled by
+arc length), a CSV file of them (`read_csv`) or a GeoJSON LineString in WGS84 longitude/latitude
+(`read_geojson`, projected to a local metric frame with pyproj). `check_followable` refuses a row
 whose curvature is tighter than the aggregate's minimum turning radius and says where.
 
 `project(row, point, s_guess, window)` is the Frenet projection used inside jit: a local
@@ -174,6 +175,57 @@ def read_csv(path: str | Path, spacing: float = SPACING) -> Row:
         raise ValueError(f"row file {str(path)!r} is not a CSV of x, y numbers: {err}") \
             from err
     return from_waypoints(points.reshape(-1, 2), spacing)
+
+
+def read_geojson(path: str | Path, spacing: float = SPACING) -> Row:
+    """A row from a GeoJSON LineString (a geometry, a Feature or the first LineString of a
+    FeatureCollection) in WGS84 longitude/latitude, as guidance software and GNSS loggers
+    record a planted row. Projected with pyproj to a local transverse Mercator frame centred
+    on the first point (x east, y north, metres; scale error below 1e-7 within 1 km)."""
+    import json
+
+    from pyproj import CRS, Transformer
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot read row file {str(path)!r}: {err}") from err
+    line = _first_line_string(data)
+    if line is None:
+        raise ValueError(f"row file {str(path)!r} holds no GeoJSON LineString")
+    try:
+        lonlat = np.asarray(line["coordinates"], dtype=np.float64)[:, :2]
+    except (KeyError, TypeError, ValueError, IndexError) as err:
+        raise ValueError(f"row file {str(path)!r}: LineString coordinates must be "
+                         f"[longitude, latitude] pairs") from err
+    if lonlat.shape[0] < 2:
+        raise ValueError(f"a row needs at least 2 waypoints, got {lonlat.shape[0]}")
+    if not np.all(np.isfinite(lonlat)) or np.any(np.abs(lonlat[:, 0]) > 180) or np.any(
+            np.abs(lonlat[:, 1]) > 90):
+        raise ValueError(f"row file {str(path)!r}: coordinates are not finite WGS84 "
+                         f"longitude/latitude in degrees")
+    lon0, lat0 = lonlat[0]
+    local = CRS.from_proj4(f"+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k=1 +x_0=0 +y_0=0 "
+                           f"+ellps=WGS84 +units=m")
+    x, y = Transformer.from_crs("EPSG:4326", local, always_xy=True).transform(lonlat[:, 0],
+                                                                               lonlat[:, 1])
+    return from_waypoints(np.stack([x, y], axis=1), spacing)
+
+
+def _first_line_string(data: Any) -> dict | None:
+    if not isinstance(data, dict):
+        return None
+    if data.get("type") == "LineString":
+        return data
+    if data.get("type") == "Feature":
+        return _first_line_string(data.get("geometry"))
+    if data.get("type") == "FeatureCollection":
+        for feature in data.get("features", []):
+            found = _first_line_string(feature)
+            if found is not None:
+                return found
+    return None
 
 
 def min_turning_radius(p: Any) -> float:
