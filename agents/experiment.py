@@ -284,25 +284,13 @@ class Experiment:
         """Evaluate the saved final model (and the best one) against the baselines on
         `final_eval_episodes` held-out episodes; writes RUN_DIR/report/, prints the table and
         returns `agents.evaluate.evaluate`'s results."""
-        from agents.evaluate import HELD_OUT_SEED, evaluate, resolve_policies
-
         args, run_dir = self.args, self.run_dir
         policies: dict[str, Any] = {args.algo: runs.TrainedPolicy.load(run_dir, self.params)}
         if args.evaluate_best and (run_dir / runs.BEST_MODEL).is_file():
             policies[f"{args.algo}_best"] = runs.TrainedPolicy.load(run_dir / runs.BEST_MODEL,
                                                                     self.params)
-        policies.update(resolve_policies(args.baselines, self.params))
-        started = time.perf_counter()
-        results = evaluate(policies, self.params,
-                           range(HELD_OUT_SEED, HELD_OUT_SEED + args.final_eval_episodes),
-                           run_dir / runs.REPORT, animate=None if args.animate else [],
-                           progress=args.progress_bar, notes=self._report_notes())
-        self.config["final_eval_wall_time_s"] = time.perf_counter() - started
-        self.config["final_eval"] = {name: {k: m[k] for k in FINAL_EVAL_METRICS}
-                                     for name, m in results["metrics"].items()}
-        print("\n" + results["table"], flush=True)
-        print(f"\nreport: {run_dir / runs.REPORT / 'report.md'}", flush=True)
-        return results
+        return compare_with_baselines(policies, args, self.params, run_dir, self.config,
+                                      self._report_notes())
 
     def _report_notes(self) -> list[str]:
         args, run_dir = self.args, self.run_dir
@@ -312,3 +300,25 @@ class Experiment:
                 f"`{run_dir / runs.BEST_MODEL}`, the best of the periodic evaluations on "
                 f"{args.eval_episodes} episodes of other held-out seeds.",
                 f"Peak memory of the training process so far: {peak_memory_mb():.0f} MB."]
+
+
+def compare_with_baselines(policies: dict[str, Any], args: TrainArgs, params: EnvParams,
+                           run_dir: Path, config: dict[str, Any], notes: list[str]
+                           ) -> dict[str, Any]:
+    """The final comparison of either backend: the trained `policies` and `args.baselines`
+    on `final_eval_episodes` held-out episodes; writes RUN_DIR/report/, records the metrics
+    in `config`, prints the table and returns `agents.evaluate.evaluate`'s results."""
+    from agents.evaluate import HELD_OUT_SEED, evaluate, resolve_policies
+
+    policies = {**policies, **resolve_policies(args.baselines, params)}
+    started = time.perf_counter()
+    results = evaluate(policies, params,
+                       range(HELD_OUT_SEED, HELD_OUT_SEED + args.final_eval_episodes),
+                       run_dir / runs.REPORT, animate=None if args.animate else [],
+                       progress=args.progress_bar, notes=notes)
+    config["final_eval_wall_time_s"] = time.perf_counter() - started
+    config["final_eval"] = {name: {k: m[k] for k in FINAL_EVAL_METRICS}
+                            for name, m in results["metrics"].items()}
+    print("\n" + results["table"], flush=True)
+    print(f"\nreport: {run_dir / runs.REPORT / 'report.md'}", flush=True)
+    return results

@@ -12,6 +12,11 @@ the ratios, which are the figures to quote on a shared machine: JAX time / SB3 t
 
     python benchmarks/train_speed.py                      # 1.5 M steps, 8 seeds (~12 min here)
     python benchmarks/train_speed.py --timesteps 300000 --seeds 4 --episodes 16   # quicker
+    python benchmarks/train_speed.py --breakdown      # where an update's time goes (~2 min)
+
+`--breakdown` times, in this process, one update of the shipped ppo.yml (32 envs x 256 steps,
+10 epochs x 8 minibatches) and its rollout alone (the scan of env steps with the policy), for
+one seed and for `--seeds` seeds: medians of wall time and of CPU time per wall second.
 """
 
 from __future__ import annotations
@@ -57,6 +62,36 @@ def header_rms(policies: list[str], episodes: int) -> dict[str, float]:
     return json.loads(result.stdout.strip().splitlines()[-1])
 
 
+def breakdown(n_seeds: int, repeats: int = 7) -> None:
+    """Median wall time of one update and of its rollout, and CPU seconds per wall second."""
+    import jax
+    import jax.numpy as jnp
+
+    import hemp_env  # noqa: F401  (JAX settings)
+    from agents.hyperparams import load_hyperparams
+    from agents.jaxrl.config import PPOConfig
+    from agents.jaxrl.parallel import seed_keys
+    from agents.jaxrl.ppo import PPOTrainer
+    from hemp_env.envs import make_env_params
+
+    config = PPOConfig.from_hyperparams(load_hyperparams("ppo", "HempHarvester-v0"))
+    trainer = PPOTrainer(config, make_env_params("field"), n_seeds)
+    state = jax.jit(trainer.init)(seed_keys(range(n_seeds)))
+    noise = jnp.zeros((config.n_steps, n_seeds, config.n_envs, 1))
+    programs = {"rollout": jax.jit(lambda s: jax.lax.scan(trainer._env_step, s, noise)[0]),
+                "update": jax.jit(lambda s: trainer.update(s)[0])}
+    for name, program in programs.items():
+        jax.block_until_ready(program(state))  # compile
+        walls, cpus = [], []
+        for _ in range(repeats):
+            cpu, wall = time.process_time(), time.perf_counter()
+            jax.block_until_ready(program(state))
+            walls.append(time.perf_counter() - wall)
+            cpus.append((time.process_time() - cpu) / walls[-1])
+        print(f"{n_seeds} seed(s) {name:8s}: {statistics.median(walls):.3f} s per update, "
+              f"{statistics.median(cpus):.2f} CPU-s per s", flush=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--timesteps", type=int, default=1_500_000,
@@ -66,7 +101,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--rounds", type=int, default=1,
                         help="repeat the three trainings; ratios are taken within a round")
     parser.add_argument("--skip-sb3", action="store_true", help="JAX runs only")
+    parser.add_argument("--breakdown", action="store_true",
+                        help="only time one update and its rollout (1 and --seeds seeds)")
     args = parser.parse_args(argv)
+    if args.breakdown:
+        for n_seeds in (1, args.seeds):
+            breakdown(n_seeds)
+        return
 
     rows: list[dict[str, dict[str, float]]] = []
     with tempfile.TemporaryDirectory(prefix="train_speed_") as tmp:

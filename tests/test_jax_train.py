@@ -14,34 +14,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+from training_runs import ROOT, TrainRunner
 
 from agents import runs
 from agents.jaxrl.experiment import crossed, parse_seeds
 from agents.jaxrl.policy import BEST_MODEL, MODEL, JaxPolicy
 from agents.train import main
 
-ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--backend", "jax", "--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128",
         "n_epochs=2", "--eval-freq", "256", "--eval-episodes", "3", "--checkpoint-freq", "256",
         "--final-eval-episodes", "3", "--baselines", "fixed:0", "--episode-steps", "60",
         "--no-progress-bar", "--no-animate"]
-_CACHE: dict[str, str] = {}
-
-
-def _env(**extra: str) -> dict[str, str]:
-    """float32 training as by default; the subprocesses share a persistent compilation cache."""
-    return {**os.environ, "JAX_ENABLE_X64": "0", "JAX_COMPILATION_CACHE_DIR": _CACHE["dir"],
-            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", **extra}
-
-
-def _train(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, env=_env(),
-                          capture_output=True, text=True, timeout=600)
+RUNNER = TrainRunner()
+_env, _train = RUNNER.env, RUNNER.train
 
 
 @pytest.fixture(scope="module", autouse=True)
 def compilation_cache(tmp_path_factory):
-    _CACHE["dir"] = str(tmp_path_factory.mktemp("xla_cache"))
+    RUNNER.cache_dir = str(tmp_path_factory.mktemp("xla_cache"))
 
 
 @pytest.fixture(scope="module")
@@ -149,19 +139,9 @@ def test_bad_arguments_give_clear_errors(argv, message, capsys, tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_stops_after_the_update_and_resume_continues(tmp_path):
-    import signal
-    import time
-
     run_dir = tmp_path / "interrupted"
-    process = subprocess.Popen([sys.executable, "train.py", "--total-timesteps", "10000000",
-                                "--run-dir", str(run_dir), *TINY], cwd=ROOT, env=_env(),
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 300
-    while not list((run_dir / "checkpoints").glob("state_*_steps.npz")):
-        assert time.time() < deadline and process.poll() is None
-        time.sleep(0.5)
-    process.send_signal(signal.SIGINT)
-    out, err = process.communicate(timeout=120)
+    process, out, err = RUNNER.interrupt_at_checkpoint(
+        run_dir, "state_*_steps.npz", "--total-timesteps", "10000000", *TINY)
     assert process.returncode == 130, err[-3000:]
     assert "stopping after this update" in out and "interrupted at" in out
     config = runs.read_config(run_dir)

@@ -4,45 +4,32 @@ bad input is clear."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import yaml
+from training_runs import ROOT, TrainRunner
 
 from agents import runs
 from agents.checkpoints import latest_checkpoint, normalizer_path, replay_buffer_path
 from agents.experiment import Experiment
 from agents.train import TrainArgs, build_parser, main, parse_args
 
-ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128", "n_epochs=1",
         "--eval-freq", "256", "--eval-episodes", "4", "--checkpoint-freq", "256",
         "--final-eval-episodes", "4", "--baselines", "fixed:0", "--episode-steps", "60",
         "--no-progress-bar"]
 
 
-_CACHE: dict[str, str] = {}
-
-
-def _env() -> dict[str, str]:
-    """Training runs in float32 (as by default); the subprocesses share a persistent XLA
-    compilation cache, so only the first one compiles."""
-    return {**os.environ, "JAX_ENABLE_X64": "0", "JAX_COMPILATION_CACHE_DIR": _CACHE["dir"],
-            "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
-
-
-def _train(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "train.py", *args], cwd=ROOT, env=_env(),
-                          capture_output=True, text=True, timeout=600)
+RUNNER = TrainRunner()
+_env, _train = RUNNER.env, RUNNER.train
 
 
 @pytest.fixture(scope="module", autouse=True)
 def compilation_cache(tmp_path_factory):
-    _CACHE["dir"] = str(tmp_path_factory.mktemp("xla_cache"))
+    RUNNER.cache_dir = str(tmp_path_factory.mktemp("xla_cache"))
 
 
 @pytest.fixture(scope="module")
@@ -197,19 +184,9 @@ def test_parse_args():
 
 @pytest.mark.slow
 def test_ctrl_c_saves_a_checkpoint_that_resume_continues(tmp_path):
-    import signal
-    import time
-
     run_dir = tmp_path / "interrupted"
-    process = subprocess.Popen([sys.executable, "train.py", "--total-timesteps", "10000000",
-                                "--run-dir", str(run_dir), *TINY], cwd=ROOT, env=_env(),
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 300
-    while not list((run_dir / "checkpoints").glob("ckpt_*_steps.zip")):
-        assert time.time() < deadline and process.poll() is None
-        time.sleep(1.0)
-    process.send_signal(signal.SIGINT)
-    out, err = process.communicate(timeout=120)
+    process, out, err = RUNNER.interrupt_at_checkpoint(
+        run_dir, "ckpt_*_steps.zip", "--total-timesteps", "10000000", *TINY)
     assert process.returncode == 130, err[-3000:]
     assert "interrupted at" in out
     config = runs.read_config(run_dir)

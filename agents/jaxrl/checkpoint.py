@@ -23,10 +23,15 @@ def save_tree(path: Path, tree: Any, **extra: Any) -> Path:
     leaves = jax.tree_util.tree_leaves(jax.device_get(tree))
     arrays = {f"leaf_{i:05d}": np.asarray(leaf) for i, leaf in enumerate(leaves)}
     arrays.update({f"meta_{k}": np.asarray(v) for k, v in extra.items()})
+    return write_npz(path, arrays)
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
+    """`np.savez` through a temporary file: the file is complete or absent."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, **arrays)
-    tmp.replace(path)  # a checkpoint is complete or absent
+    tmp.replace(path)
     return path
 
 

@@ -27,7 +27,12 @@ import numpy as np
 import yaml
 
 from agents import runs
-from agents.experiment import FINAL_EVAL_METRICS, make_params, peak_memory_mb, resolve_args
+from agents.experiment import (
+    compare_with_baselines,
+    make_params,
+    peak_memory_mb,
+    resolve_args,
+)
 from agents.hyperparams import load_hyperparams
 from agents.jaxrl.checkpoint import checkpoint_path, latest_state, load_tree, save_tree
 from agents.jaxrl.config import PPOConfig
@@ -264,28 +269,16 @@ class JaxExperiment:
     def final_comparison(self) -> dict[str, Any]:
         """Every seed's final model (and best) against the baselines, as the SB3 backend
         does; report in RUN_DIR/report/."""
-        from agents.evaluate import HELD_OUT_SEED, evaluate, resolve_policies
         from agents.jaxrl.policy import JaxPolicy
 
-        args, run_dir = self.args, self.run_dir
         policies: dict[str, Any] = {}
         for seed, folder in zip(self.seeds, self.seed_dirs, strict=True):
             name = "ppo_jax" if len(self.seeds) == 1 else f"ppo_jax_seed{seed}"
             policies[name] = JaxPolicy.load(folder, self.params)
-            if args.evaluate_best and (folder / BEST_MODEL).is_file():
+            if self.args.evaluate_best and (folder / BEST_MODEL).is_file():
                 policies[f"{name}_best"] = JaxPolicy.load(folder / BEST_MODEL, self.params)
-        policies.update(resolve_policies(args.baselines, self.params))
-        started = time.perf_counter()
-        results = evaluate(policies, self.params,
-                           range(HELD_OUT_SEED, HELD_OUT_SEED + args.final_eval_episodes),
-                           run_dir / runs.REPORT, animate=None if args.animate else [],
-                           progress=args.progress_bar, notes=self._report_notes())
-        self.config["final_eval_wall_time_s"] = time.perf_counter() - started
-        self.config["final_eval"] = {name: {k: m[k] for k in FINAL_EVAL_METRICS}
-                                     for name, m in results["metrics"].items()}
-        print("\n" + results["table"], flush=True)
-        print(f"\nreport: {run_dir / runs.REPORT / 'report.md'}", flush=True)
-        return results
+        return compare_with_baselines(policies, self.args, self.params, self.run_dir,
+                                      self.config, self._report_notes())
 
     def _report_notes(self) -> list[str]:
         c = self.config

@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from agents.jaxrl.checkpoint import write_npz
 from agents.jaxrl.distributions import gaussian_sample
 from agents.jaxrl.networks import action_mean
 from agents.jaxrl.normalization import RunningMoments, normalize_obs
@@ -30,11 +31,7 @@ def save_policy(path: Path, params: Any, obs_moments: RunningMoments) -> Path:
     arrays.update({f"pi_{i}_bias": np.asarray(b) for i, (_, b) in enumerate(params["pi"])})
     arrays.update(log_std=np.asarray(params["log_std"]), obs_mean=np.asarray(obs_moments.mean),
                   obs_var=np.asarray(obs_moments.var), obs_count=np.asarray(obs_moments.count))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **arrays)
-    tmp.replace(path)
-    return path
+    return write_npz(path, arrays)
 
 
 def load_policy_arrays(path: Path) -> tuple[dict[str, Any], RunningMoments]:

@@ -1,7 +1,7 @@
 """Random permutations in O(n) inside jit, for shuffling PPO's minibatches.
 
-`jax.random.permutation` sorts random keys; XLA's CPU sort takes about 2-3 ms for 8192
-entries, about a sixth of a PPO epoch here. `permutation` instead applies a keyed bijective
+`jax.random.permutation` sorts random keys, and XLA's CPU sort is slow for the 8192 entries
+of a PPO rollout. `permutation` instead applies a keyed bijective
 integer mix to the indices of the power-of-two domain 2^b >= n (`ROUNDS` rounds of xor with a
 random key, multiplication by a random odd number mod 2^b, and xor-shifts by b/2 and b/3,
 each a bijection of [0, 2^b)) and keeps the images below n in index order (`jnp.nonzero`,
