@@ -134,8 +134,25 @@ def reset_env(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     return obs, state
 
 
-def step_env(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
-          ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+class Advance(NamedTuple):
+    """Stages 1-4 of a control step, shared by every row frame: the new physics (17,), steering
+    angle alpha (rad), traction energy (J), whether the integration stayed finite, the clipped
+    command, the step's field conditions and the sensor noise draws (N_SENSOR_NOISE,)."""
+
+    physics: jax.Array
+    steering_angle: jax.Array
+    traction_energy: jax.Array
+    finite: jax.Array
+    command: jax.Array
+    conditions: Any
+    sensor_noise: jax.Array
+    soil_z: jax.Array
+
+
+def advance(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams,
+            header_along: jax.Array, tractor_along: jax.Array) -> Advance:
+    """Actuator, field conditions at the header's and tractor's along-row positions (m),
+    integration substeps, non-finite guard and the soil-force update of one control step."""
     d, base = params.disturbance, params.aggregate
     dtype = state.physics.dtype
     _, noise = uniform_normal(key, 0, N_AXLES + N_SENSOR_NOISE)
@@ -143,9 +160,7 @@ def step_env(key: jax.Array, state: EnvState, action: jax.Array, params: EnvPara
 
     # stage 1: this step's aggregate and field conditions (held over the substeps)
     p = episode_aggregate(base, d, state.field, state.trailer_load)
-    q = state.physics[:6]
-    header_x = header_point(base, q)[0]
-    conditions = field_conditions(d, state.field, header_x, q[0], state.soil_z)
+    conditions = field_conditions(d, state.field, header_along, tractor_along, state.soil_z)
     target = command * base.max_steering_angle
     dt = params.sim_dt
 
@@ -173,45 +188,89 @@ def step_env(key: jax.Array, state: EnvState, action: jax.Array, params: EnvPara
     physics = jnp.where(finite, physics, state.physics)
     alpha = jnp.where(finite, alpha, state.steering_angle)
     energy = jnp.where(finite, energy, state.traction_energy)
+    soil_z = soil_force_update(d, noise[:N_AXLES], state.soil_z, params.ctrl_dt)
+    return Advance(physics, alpha, energy, finite, command, conditions, noise[N_AXLES:], soil_z)
 
-    # stage 4: disturbance states
-    q, qd = physics[:6], physics[6:12]
-    harvested = jnp.maximum(header_point(base, q)[0] - header_x, 0.0)
-    trailer_load = state.trailer_load + d.trailer_fill * conditions.stalk_density * harvested
-    new_state = EnvState(physics=physics, steering_angle=alpha, last_command=command,
-                         step_count=state.step_count + 1,
-                         soil_z=soil_force_update(d, noise[:N_AXLES], state.soil_z, params.ctrl_dt),
-                         trailer_load=trailer_load, traction_energy=energy, field=state.field)
 
-    # stage 5: termination, reward, observation
-    joints = joint_angles(q)
-    error = header_error(base, q, base.header_offset)
+def next_state(state: EnvState, step: Advance, params: EnvParams, harvested: jax.Array
+               ) -> EnvState:
+    """Stage 4: the new `EnvState`, the trailer `harvested` (m of row cut this step) fuller."""
+    trailer_load = state.trailer_load + (params.disturbance.trailer_fill
+                                         * step.conditions.stalk_density * harvested)
+    return EnvState(physics=step.physics, steering_angle=step.steering_angle,
+                    last_command=step.command, step_count=state.step_count + 1,
+                    soil_z=step.soil_z, trailer_load=trailer_load,
+                    traction_energy=step.traction_energy, field=state.field)
+
+
+class Outcome(NamedTuple):
+    """Stage 5: termination (bool), its cause code, truncation by `max_steps`, reward and its
+    terms."""
+
+    terminated: jax.Array
+    cause: jax.Array
+    truncated: jax.Array
+    reward: jax.Array
+    terms: dict[str, jax.Array]
+
+
+def outcome(params: EnvParams, state: EnvState, new_state: EnvState, finite: jax.Array,
+            header_error: jax.Array, lateral_offset: jax.Array, heading_error: jax.Array,
+            yaw_rate_errors: jax.Array) -> Outcome:
+    """Termination (corridor on the lateral offset and header error, jackknife, non-finite),
+    truncation at `max_steps` and the reward, from the row-frame errors of the new state (m,
+    rad, rad/s (4,))."""
+    joints = joint_angles(new_state.physics[:6])
     exceeded = jnp.abs(joints) > params.jackknife_angle
     jackknife = exceeded[0] | exceeded[1] | exceeded[2]
-    corridor = (jnp.abs(q[1]) > params.corridor_half_width) | (
-        jnp.abs(error) > params.corridor_half_width)
+    corridor = (jnp.abs(lateral_offset) > params.corridor_half_width) | (
+        jnp.abs(header_error) > params.corridor_half_width)
     non_finite = ~finite
     terminated = non_finite | jackknife | corridor
     cause = jnp.where(non_finite, 3, jnp.where(jackknife, 2, jnp.where(corridor, 1, 0)))
     truncated = (new_state.step_count >= params.max_steps) & ~terminated
-    reward, terms = reward_terms(params.reward, error, q[1], q[2], joints, qd[2:6],
-                                 command - state.last_command, terminated)
-    obs = observe(noise[N_AXLES:], d, base, physics, alpha, command, params.include_x1)
-    info = {
-        "termination": cause.astype(jnp.int32),
-        "x1": q[0],
+    reward, terms = reward_terms(params.reward, header_error, lateral_offset, heading_error,
+                                 joints, yaw_rate_errors,
+                                 new_state.last_command - state.last_command, terminated)
+    return Outcome(terminated, cause, truncated, reward, terms)
+
+
+def step_info(params: EnvParams, state: EnvState, new_state: EnvState, step: Advance,
+              result: Outcome, along: jax.Array, header_error: jax.Array,
+              lateral_offset: jax.Array) -> dict[str, Any]:
+    """The step `info` of `INFO_KEYS` (`x1` is `along`, the tractor's along-row position)."""
+    dtype = new_state.physics.dtype
+    return {
+        "termination": result.cause.astype(jnp.int32),
+        "x1": along,
         "time": new_state.step_count.astype(dtype) * params.ctrl_dt,
-        "traction_energy": energy,
-        "traction_power": (energy - state.traction_energy) / params.ctrl_dt,
-        "stalk_density": conditions.stalk_density,
-        "slope": conditions.slope,
-        "trailer_load": trailer_load,
-        "steering_angle": alpha,
-        "header_error": error,
-        "lateral_offset": q[1],
-        "reward_terms": terms,
+        "traction_energy": new_state.traction_energy,
+        "traction_power": (new_state.traction_energy - state.traction_energy) / params.ctrl_dt,
+        "stalk_density": step.conditions.stalk_density,
+        "slope": step.conditions.slope,
+        "trailer_load": new_state.trailer_load,
+        "steering_angle": new_state.steering_angle,
+        "header_error": header_error,
+        "lateral_offset": lateral_offset,
+        "reward_terms": result.terms,
     }
-    return obs, new_state, reward, terminated, truncated, info
+
+
+def step_env(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
+          ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+    d, base = params.disturbance, params.aggregate
+    q = state.physics[:6]
+    header_x = header_point(base, q)[0]
+    step = advance(key, state, action, params, header_x, q[0])
+    q, qd = step.physics[:6], step.physics[6:12]
+    harvested = jnp.maximum(header_point(base, q)[0] - header_x, 0.0)
+    new_state = next_state(state, step, params, harvested)
+    error = header_error(base, q, base.header_offset)
+    result = outcome(params, state, new_state, step.finite, error, q[1], q[2], qd[2:6])
+    obs = observe(step.sensor_noise, d, base, step.physics, step.steering_angle, step.command,
+                  params.include_x1)
+    info = step_info(params, state, new_state, step, result, q[0], error, q[1])
+    return obs, new_state, result.reward, result.terminated, result.truncated, info
 
 
 def reset_slots(num_envs: int) -> int:
@@ -223,30 +282,38 @@ def reset_slots(num_envs: int) -> int:
     return max(1, -(-num_envs // 8))
 
 
-def _fresh_episodes(done: jax.Array, reset_keys: jax.Array, obs: jax.Array, state: EnvState,
-                    params: EnvParams, params_batched: bool) -> tuple[jax.Array, EnvState]:
-    """obs (N, d) and state with the envs where `done` restarted from `reset_env(reset_key)`.
+def take_envs(params: Any, rows: jax.Array, params_axes: Any) -> Any:
+    """The `rows` of batched params: leaves whose `params_axes` entry (a vmap `in_axes`
+    prefix: 0 = one entry per env, None = shared) is 0 are indexed, shared ones kept."""
+    if params_axes is None:
+        return params
+    if params_axes == 0:
+        return jax.tree_util.tree_map(lambda x: x[rows], params)
+    return jax.tree_util.tree_map(lambda axis, sub: take_envs(sub, rows, axis), params_axes,
+                                  params, is_leaf=lambda x: x is None or isinstance(x, int))
+
+
+def fresh_episodes(reset_fn: Any, done: jax.Array, reset_keys: jax.Array, obs: jax.Array,
+                   state: Any, params: Any, params_axes: Any) -> tuple[jax.Array, Any]:
+    """obs (N, d) and state with the envs where `done` restarted from `reset_fn(reset_key)`.
 
     Only the finished envs are reset: up to `reset_slots(N)` of them are gathered, reset and
     scattered back; if more finished, every env is reset and the finished ones selected.
     """
     num_envs = done.shape[0]
     slots = reset_slots(num_envs)
-    in_params = 0 if params_batched else None
 
     def select(new, old):
         return jnp.where(done.reshape(done.shape + (1,) * (old.ndim - 1)), new, old)
 
     def reset_all(_):
-        fresh_obs, fresh_state = jax.vmap(reset_env, in_axes=(0, in_params))(reset_keys, params)
+        fresh_obs, fresh_state = jax.vmap(reset_fn, in_axes=(0, params_axes))(reset_keys, params)
         return select(fresh_obs, obs), jax.tree_util.tree_map(select, fresh_state, state)
 
     def reset_few(_):
         (rows,) = jnp.nonzero(done, size=slots, fill_value=num_envs)  # padding: out of range
-        rows_params = (jax.tree_util.tree_map(lambda x: x[rows], params) if params_batched
-                       else params)
-        fresh_obs, fresh_state = jax.vmap(reset_env, in_axes=(0, in_params))(reset_keys[rows],
-                                                                            rows_params)
+        fresh_obs, fresh_state = jax.vmap(reset_fn, in_axes=(0, params_axes))(
+            reset_keys[rows], take_envs(params, rows, params_axes))
 
         def scatter(old, new):
             return old.at[rows].set(new, mode="drop")  # padding rows are dropped
@@ -258,27 +325,47 @@ def _fresh_episodes(done: jax.Array, reset_keys: jax.Array, obs: jax.Array, stat
     return jax.lax.cond(jnp.sum(done) <= slots, reset_few, reset_all, None)
 
 
+def batched_autoreset(step_fn: Any, reset_fn: Any, keys: jax.Array, state: Any,
+                      action: jax.Array, params: Any, params_axes: Any) -> BatchedStep:
+    """`autoreset_step` for any core with this module's `reset_env`/`step_env` signatures and
+    key protocol; `params_axes` is the vmap `in_axes` prefix of its params."""
+    def advance_env(key, env_state, env_action, env_params):
+        key, step_key, reset_key = split_keys(key)
+        return key, reset_key, step_fn(step_key, env_state, env_action, env_params)
+
+    keys, reset_keys, (obs, new_state, reward, terminated, truncated, info) = jax.vmap(
+        advance_env, in_axes=(0, 0, 0, params_axes))(keys, state, action, params)
+    new_obs, new_state = fresh_episodes(reset_fn, terminated | truncated, reset_keys, obs,
+                                        new_state, params, params_axes)
+    return BatchedStep(keys, new_obs, new_state, reward, terminated, truncated, obs, info)
+
+
+def batched_reset_with(reset_fn: Any, keys: jax.Array, params: Any, params_axes: Any
+                       ) -> tuple[jax.Array, jax.Array, Any]:
+    """`batched_reset` for any core (see `batched_autoreset`)."""
+    def one(key, env_params):
+        key, _, reset_key = split_keys(key)
+        obs, state = reset_fn(reset_key, env_params)
+        return key, obs, state
+
+    return jax.vmap(one, in_axes=(0, params_axes))(keys, params)
+
+
+def _fresh_episodes(done: jax.Array, reset_keys: jax.Array, obs: jax.Array, state: EnvState,
+                    params: EnvParams, params_batched: bool) -> tuple[jax.Array, EnvState]:
+    return fresh_episodes(reset_env, done, reset_keys, obs, state, params,
+                          0 if params_batched else None)
+
+
 def _autoreset_step(keys: jax.Array, state: EnvState, action: jax.Array, params: EnvParams,
                     params_batched: bool = False) -> BatchedStep:
-    def advance(key, env_state, env_action, env_params):
-        key, step_key, reset_key = split_keys(key)
-        return key, reset_key, step_env(step_key, env_state, env_action, env_params)
-
-    keys, reset_keys, (obs, next_state, reward, terminated, truncated, info) = jax.vmap(
-        advance, in_axes=(0, 0, 0, 0 if params_batched else None))(keys, state, action, params)
-    new_obs, next_state = _fresh_episodes(terminated | truncated, reset_keys, obs, next_state,
-                                          params, params_batched)
-    return BatchedStep(keys, new_obs, next_state, reward, terminated, truncated, obs, info)
+    return batched_autoreset(step_env, reset_env, keys, state, action, params,
+                             0 if params_batched else None)
 
 
 def _batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = False
                    ) -> tuple[jax.Array, jax.Array, EnvState]:
-    def one(key, env_params):
-        key, _, reset_key = split_keys(key)
-        obs, state = reset_env(reset_key, env_params)
-        return key, obs, state
-
-    return jax.vmap(one, in_axes=(0, 0 if params_batched else None))(keys, params)
+    return batched_reset_with(reset_env, keys, params, 0 if params_batched else None)
 
 
 @jax.jit

@@ -83,26 +83,41 @@ def observe(noise: jax.Array, d: DisturbanceParams, p: AggregateParams, physics:
     physics: (12,) or (17,) state (q, qd[, tyre slip]); steering_angle (rad); last_command (-).
     """
     q, qd = physics[:6], physics[6:12]
+    return sensor_readings(noise, d, q[1], q[2], joint_angles(q), qd[1], qd[2:6],
+                           forward_speed(qd, q), steering_angle, last_command,
+                           header_error(p, q, p.header_offset),
+                           q[0] if include_x1 else None)
+
+
+def sensor_readings(noise: jax.Array, d: DisturbanceParams, lateral_offset: jax.Array,
+                    heading: jax.Array, joints: jax.Array, lateral_rate: jax.Array,
+                    yaw_rates: jax.Array, speed: jax.Array, steering_angle: jax.Array,
+                    last_command: jax.Array, header_err: jax.Array,
+                    along: jax.Array | None) -> jax.Array:
+    """The `OBS_NAMES` layout (+ `along` as `x1` if given) from true values in a row frame,
+    with the sensor noise of `d` and the bounds applied: lateral offset of C1 (m), tractor
+    heading to the row (rad), joint angles (3,) rad, lateral velocity (m/s), yaw rates (4,)
+    rad/s, forward speed (m/s), steering angle (rad), last command, header error (m)."""
     # noise channels: heading, 3 hitch angles, 4 gyros, y1, header, x1, lateral velocity,
     # speed, steering angle
-    beta1 = q[2] + d.noise_heading * noise[0]
-    joints = joint_angles(q) + d.noise_joint * noise[1:4]
+    beta1 = heading + d.noise_heading * noise[0]
+    joints = joints + d.noise_joint * noise[1:4]
     betas = jnp.stack([beta1, beta1 - joints[0], beta1 - joints[0] - joints[1],
                        beta1 - joints[0] - joints[1] - joints[2]])
     parts = [
-        q[1:2] + d.noise_position * noise[8],
+        lateral_offset + d.noise_position * noise[8],
         betas,
         joints,
-        qd[1:2] + d.noise_velocity * noise[11],
-        qd[2:6] + d.noise_rate * noise[4:8],
-        (forward_speed(qd, q) + d.noise_velocity * noise[12])[None],
-        (steering_angle + d.noise_steering * noise[13])[None],
-        last_command[None],
-        (header_error(p, q, p.header_offset) + d.noise_position * noise[9])[None],
+        lateral_rate + d.noise_velocity * noise[11],
+        yaw_rates + d.noise_rate * noise[4:8],
+        speed + d.noise_velocity * noise[12],
+        steering_angle + d.noise_steering * noise[13],
+        last_command,
+        header_err + d.noise_position * noise[9],
     ]
-    if include_x1:
-        parts.append(q[0:1] + d.noise_position * noise[10])
+    if along is not None:
+        parts.append(along + d.noise_position * noise[10])
     obs = jnp.concatenate([jnp.reshape(x, (-1,)) for x in parts]).astype(jnp.float32)
-    low, high = observation_bounds(include_x1)
+    low, high = observation_bounds(along is not None)
     # last line of defence (the step already falls back to the last finite state): NaN -> 0
     return jnp.clip(jnp.where(jnp.isnan(obs), 0.0, obs), low, high)

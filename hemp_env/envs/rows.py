@@ -101,12 +101,13 @@ def s_curve(radius: float = 40.0, length: float = 200.0, lead: float = 20.0,
     return from_curvature(np.sin(2.0 * np.pi * phase) / abs(radius), spacing)
 
 
-def random_row(seed: int, length: float = 200.0, max_curvature: float = 1.0 / 40.0,
-               max_curvature_rate: float = 1.0 / 400.0, lead: float = 10.0,
-               spacing: float = SPACING) -> Row:
+def random_row(seed: int | tuple[int, ...], length: float = 200.0,
+               max_curvature: float = 1.0 / 40.0, max_curvature_rate: float = 1.0 / 400.0,
+               lead: float = 10.0, spacing: float = SPACING) -> Row:
     """A smooth random row: a sum of random sinusoids in curvature, scaled so that |kappa|
     <= max_curvature (1/m) and |dkappa/ds| <= max_curvature_rate (1/m^2), straight for the
-    first `lead` metres (blended in smoothly). Reproducible from `seed`."""
+    first `lead` metres (blended in smoothly). Reproducible from `seed` (an int or a tuple of
+    ints, as numpy's `default_rng` takes it)."""
     rng = np.random.default_rng(seed)
     s = _samples(length, spacing)
     wavelengths = rng.uniform(40.0, 160.0, size=4)
@@ -253,6 +254,53 @@ def as_arrays(row: Row, dtype: Any = None) -> Row:
     return Row(*(jnp.asarray(x, dtype) for x in row))
 
 
+class RowSet(NamedTuple):
+    """R rows on one arc-length grid, for use inside jit: s (K,) m; xy (R, K, 2) m; heading
+    (R, K) rad; curvature (R, K) 1/m; length (R,) m, each row's own length (a shorter row is
+    continued straight beyond its end to fill the grid)."""
+
+    s: Any
+    xy: Any
+    heading: Any
+    curvature: Any
+    length: Any
+
+    @property
+    def count(self) -> int:
+        return int(np.shape(self.length)[0])
+
+    def row(self, index: int) -> Row:
+        """Row `index` on the host, cut to its own length."""
+        k = int(round(float(np.asarray(self.length)[index]) / float(np.asarray(self.s)[1])))
+        return Row(*(np.asarray(x)[..., :k + 1] if x is self.s else np.asarray(x)[index, :k + 1]
+                     for x in (self.s, self.xy, self.heading, self.curvature)))
+
+
+def row_set(rows: list[Row], dtype: Any = None) -> RowSet:
+    """Stack rows with the same spacing into a `RowSet` of JAX arrays (`dtype`: JAX's default
+    float unless given)."""
+    if not rows:
+        raise ValueError("a row set needs at least one row")
+    spacings = {round(float(np.asarray(r.s)[1] - np.asarray(r.s)[0]), 12) for r in rows}
+    if len(spacings) != 1:
+        raise ValueError(f"rows of a set must share one spacing, got {sorted(spacings)}")
+    spacing = spacings.pop()
+    k_count = max(len(np.asarray(r.s)) for r in rows)
+    xy, heading, curvature = [], [], []
+    for r in rows:
+        r_xy, r_heading = np.asarray(r.xy), np.asarray(r.heading)
+        pad = k_count - r_xy.shape[0]
+        extra = spacing * np.arange(1, pad + 1)
+        tangent = np.array([np.cos(r_heading[-1]), np.sin(r_heading[-1])])
+        xy.append(np.concatenate([r_xy, r_xy[-1] + extra[:, None] * tangent]))
+        heading.append(np.concatenate([r_heading, np.full(pad, r_heading[-1])]))
+        curvature.append(np.concatenate([np.asarray(r.curvature), np.zeros(pad)]))
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    return RowSet(*(jnp.asarray(x, dtype) for x in (
+        spacing * np.arange(k_count), np.stack(xy), np.stack(heading), np.stack(curvature),
+        [r.length for r in rows])))
+
+
 class Projection(NamedTuple):
     """Frenet coordinates of a point: s (m), lateral (m, + left), heading and curvature of the
     row there."""
@@ -263,33 +311,57 @@ class Projection(NamedTuple):
     curvature: jax.Array
 
 
-def project(row: Row, point: jax.Array, s_guess: jax.Array, window: int = 50) -> Projection:
-    """Project `point` (2,) onto the row, searching the `window` segments either side of the
-    sample nearest `s_guess` (jit-able; `window` static). Beyond the ends the nearest end
-    segment is extended (s < 0 or s > length)."""
+def _rows_of(row: Row | RowSet, index: Any) -> tuple[Any, Any, Any]:
+    """(xy (R, K, 2), heading (R, K), curvature (R, K)) and the row index to use."""
+    if isinstance(row, RowSet):
+        return row.xy, row.heading, row.curvature, jnp.asarray(index, jnp.int32)
+    return row.xy[None], row.heading[None], row.curvature[None], jnp.zeros((), jnp.int32)
+
+
+def project(row: Row | RowSet, point: jax.Array, s_guess: jax.Array, window: int = 50,
+            index: Any = 0) -> Projection:
+    """Project `point` (2,) onto the row (row `index` of a `RowSet`), searching the `window`
+    segments either side of the sample nearest `s_guess` (jit-able; `window` static). Beyond
+    the ends the nearest end segment is extended (s < 0 or s > length)."""
+    xy, headings, curvatures, index = _rows_of(row, index)
     k_count = row.s.shape[0]
     spacing = row.s[1] - row.s[0]
     width = min(2 * window + 1, k_count - 1)
     centre = jnp.round(s_guess / spacing).astype(jnp.int32)
     first = jnp.clip(centre - window, 0, k_count - 1 - width)
-    starts = jax.lax.dynamic_slice_in_dim(row.xy, first, width, axis=0)
-    ends = jax.lax.dynamic_slice_in_dim(row.xy, first + 1, width, axis=0)
+    zero = jnp.zeros((), jnp.int32)
+    points = jax.lax.dynamic_slice(xy, (index, first, zero), (1, width + 1, 2))[0]
+    starts, ends = points[:-1], points[1:]
     seg = ends - starts
     t = jnp.sum((point - starts) * seg, axis=1) / jnp.sum(seg * seg, axis=1)
-    index = jnp.arange(width) + first
+    segment = jnp.arange(width) + first
     # segments at the row's ends extend beyond it; inner ones are clamped to themselves
-    low = jnp.where(index == 0, -jnp.inf, 0.0)
-    high = jnp.where(index == k_count - 2, jnp.inf, 1.0)
+    low = jnp.where(segment == 0, -jnp.inf, 0.0)
+    high = jnp.where(segment == k_count - 2, jnp.inf, 1.0)
     t = jnp.clip(t, low, high)
     foot = starts + t[:, None] * seg
     distance = jnp.sum((point - foot) ** 2, axis=1)
     j = jnp.argmin(distance)
-    k = first + j
+    k = first + j.astype(jnp.int32)
     tj = t[j]
     tangent = seg[j] / jnp.linalg.norm(seg[j])
     offset = point - foot[j]
     lateral = tangent[0] * offset[1] - tangent[1] * offset[0]
     w = jnp.clip(tj, 0.0, 1.0)
-    heading = (1 - w) * row.heading[k] + w * row.heading[k + 1]
-    curvature = (1 - w) * row.curvature[k] + w * row.curvature[k + 1]
+    heading_pair = jax.lax.dynamic_slice(headings, (index, k), (1, 2))[0]
+    curvature_pair = jax.lax.dynamic_slice(curvatures, (index, k), (1, 2))[0]
+    heading = (1 - w) * heading_pair[0] + w * heading_pair[1]
+    curvature = (1 - w) * curvature_pair[0] + w * curvature_pair[1]
     return Projection(row.s[k] + tj * spacing, lateral, heading, curvature)
+
+
+def curvature_at(rows: RowSet, index: Any, s: jax.Array) -> jax.Array:
+    """Curvature (1/m) of row `index` at arc lengths `s` (n,), linearly interpolated; held at
+    the first sample before the row and zero past the grid's end (rows continue straight)."""
+    spacing = rows.s[1] - rows.s[0]
+    k_count = rows.s.shape[0]
+    position = jnp.clip(s / spacing, 0.0, k_count - 1.0)
+    k = jnp.minimum(jnp.floor(position).astype(jnp.int32), k_count - 2)
+    w = position - k
+    table = rows.curvature[index]
+    return (1 - w) * table[k] + w * table[k + 1]

@@ -1,0 +1,195 @@
+"""Pure functional core of HempHarvester-v1: the v0 physics steered along a curved crop row.
+
+    obs, state = reset(key, params)                 # params: RowEnvParams
+    obs, state, reward, terminated, truncated, info = step(key, state, action, params)
+
+Same signatures, key protocol and pipeline as `hemp_env.envs.core` (whose stages it reuses);
+what changes is the frame. The row (`RowEnvParams.rows`, the crop strip's centreline) lives in
+the world frame of the physics; every step projects the header centre and the tractor's C1
+onto it (`rows.project`: a local search from the last arc length inside jit), and the errors,
+the reward, the termination and the observation are taken in the row's frame:
+
+- header_error: signed distance (+ left) of the header centre from the row;
+- lateral_offset: that of C1 from the row shifted left by `header_offset` (the line the
+  tractor follows when the header is on the row);
+- heading_error: beta1 minus the row's tangent heading at C1's projection;
+- yaw-rate errors: the yaw rates minus the row's, speed * kappa / (1 - kappa * d) at C1.
+
+The field's stalk density and cross slope are functions of the arc length (header's and
+tractor's), as they are of x in v0; the slope's down-hill direction is the world -y of the
+row's frame. For the straight row this is v0 exactly, shifted by `header_offset` in y.
+
+Start: C1 at the row's start, `header_offset` plus the scenario's lateral perturbation left
+of it, every body along the start tangent plus the scenario's angle perturbations. An episode
+is truncated at `max_steps` or when the header's projection passes the row's end.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from hemp_env._pytree import pytree_dataclass
+from hemp_env.envs import core
+from hemp_env.envs import rows as row_lib
+from hemp_env.envs.disturbances import FIELD_NORMALS, FIELD_UNIFORMS
+from hemp_env.envs.noise import uniform_normal
+from hemp_env.envs.observation import N_SENSOR_NOISE, sensor_readings
+from hemp_env.envs.row_params import RowEnvParams, params_axes
+from hemp_env.physics.kinematics import forward_speed, header_point, joint_angles
+from hemp_env.physics.params import N_AXLES
+
+ROW_INFO_KEYS = (*core.INFO_KEYS, "heading_error", "row_s", "row_curvature", "header_x",
+                 "header_y", "tractor_x", "tractor_y", "row_index")
+"""Scalar entries of the v1 step `info` besides `termination` and `reward_terms`: v0's, then
+heading error (rad), the header's arc length row_s (m) and the row's curvature there (1/m),
+header and C1 world positions (m) and the episode's row (index into the row set)."""
+ROW_DRAW = 0x726F77
+"""`fold_in` tag of the reset key that draws the episode's row from the row set."""
+PREVIEW_BOUND = 1.0
+"""Bound (1/m) of the curvature preview entries of the observation."""
+
+
+@pytree_dataclass()
+class RowState:
+    """State of one v1 environment: env, the v0 `EnvState` (physics in the world frame); row:
+    index of the episode's row in the row set (int32); s_header, s_tractor: arc lengths (m) of
+    the header's and C1's last projections (the next search starts there)."""
+
+    env: core.EnvState
+    row: jax.Array
+    s_header: jax.Array
+    s_tractor: jax.Array
+
+
+def wrap_angle(angle: jax.Array) -> jax.Array:
+    """`angle` (rad) in [-pi, pi] (unchanged, bit for bit, when already inside)."""
+    return angle - 2.0 * math.pi * jnp.round(angle / (2.0 * math.pi))
+
+
+def _track(params: RowEnvParams, row: jax.Array, q: jax.Array, qd: jax.Array,
+           s_header: jax.Array, s_tractor: jax.Array) -> dict[str, jax.Array]:
+    """Row-frame measures of the configuration q (6,) with rates qd (6,)."""
+    base = params.env.aggregate
+    header = header_point(base, q)
+    on_header = row_lib.project(params.rows, header, s_header, params.window, row)
+    on_tractor = row_lib.project(params.rows, q[:2], s_tractor, params.window, row)
+    kappa, tangent = on_tractor.curvature, on_tractor.heading
+    speed = forward_speed(qd, q)
+    yaw_rate = speed * kappa / jnp.maximum(1.0 - kappa * on_tractor.lateral, 0.1)
+    return {
+        "header": header,
+        "s_header": on_header.s,
+        "s_tractor": on_tractor.s,
+        "header_error": on_header.lateral,
+        "lateral_offset": on_tractor.lateral - base.header_offset,
+        "heading_error": wrap_angle(q[2] - tangent),
+        "lateral_rate": -qd[0] * jnp.sin(tangent) + qd[1] * jnp.cos(tangent),
+        "yaw_rate": yaw_rate,
+        "speed": speed,
+        "row_curvature": on_header.curvature,
+    }
+
+
+def _observe(params: RowEnvParams, noise: jax.Array, row: jax.Array, track: dict[str, Any],
+             q: jax.Array, qd: jax.Array, steering_angle: jax.Array,
+             last_command: jax.Array) -> jax.Array:
+    env = params.env
+    readings = sensor_readings(
+        noise, env.disturbance, track["lateral_offset"], track["heading_error"],
+        joint_angles(q), track["lateral_rate"], qd[2:6], track["speed"], steering_angle,
+        last_command, track["header_error"], track["s_header"] if env.include_x1 else None)
+    ahead = track["s_header"] + jnp.asarray(params.preview, q.dtype)
+    preview = row_lib.curvature_at(params.rows, row, ahead).astype(jnp.float32)
+    return jnp.concatenate([readings, jnp.clip(preview, -PREVIEW_BOUND, PREVIEW_BOUND)])
+
+
+def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState]:
+    env = params.env
+    row = jax.random.randint(jax.random.fold_in(key, ROW_DRAW), (), 0,
+                             params.rows.length.shape[0], jnp.int32)
+    # the v0 reset with the same key (row frame: C1 on y = 0 of a straight row), then placed
+    # on the row's start; the observation gets the v0 reset's sensor noise
+    _, state = core.reset_env(key, env)
+    _, normal = uniform_normal(key, FIELD_UNIFORMS, FIELD_NORMALS + 6 + N_AXLES + N_SENSOR_NOISE)
+    q, qd = state.physics[:6], state.physics[6:12]
+    start = params.rows.xy[row, 0]
+    theta = params.rows.heading[row, 0]
+    c, s = jnp.cos(theta), jnp.sin(theta)
+    lateral = q[1] + env.aggregate.header_offset
+    position = start + lateral * jnp.stack([-s, c])
+    q = jnp.concatenate([position, q[2:] + theta])
+    velocity = jnp.stack([c * qd[0] - s * qd[1], s * qd[0] + c * qd[1]])
+    physics = state.physics.at[:6].set(q).at[6:8].set(velocity)
+    state = state.replace(physics=physics)
+    # the header starts behind the row's start, on the start tangent
+    s_header = (header_point(env.aggregate, q) - start) @ jnp.stack([c, s])
+    track = _track(params, row, q, physics[6:12], s_header, jnp.zeros_like(s_header))
+    obs = _observe(params, normal[-N_SENSOR_NOISE:], row, track, q, physics[6:12],
+                   state.steering_angle, state.last_command)
+    return obs, RowState(state, row, track["s_header"], track["s_tractor"])
+
+
+def step_env(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvParams
+             ) -> tuple[jax.Array, RowState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+    env = params.env
+    step = core.advance(key, state.env, action, env, state.s_header, state.s_tractor)
+    q, qd = step.physics[:6], step.physics[6:12]
+    track = _track(params, state.row, q, qd, state.s_header, state.s_tractor)
+    harvested = jnp.maximum(track["s_header"] - state.s_header, 0.0)
+    new_env = core.next_state(state.env, step, env, harvested)
+    result = core.outcome(env, state.env, new_env, step.finite, track["header_error"],
+                          track["lateral_offset"], track["heading_error"],
+                          qd[2:6] - track["yaw_rate"])
+    row_end = track["s_header"] >= params.rows.length[state.row]
+    truncated = result.truncated | (row_end & ~result.terminated)
+    obs = _observe(params, step.sensor_noise, state.row, track, q, qd, step.steering_angle,
+                   step.command)
+    info = core.step_info(env, state.env, new_env, step, result, q[0], track["header_error"],
+                          track["lateral_offset"])
+    info.update(heading_error=track["heading_error"], row_s=track["s_header"],
+                row_curvature=track["row_curvature"], header_x=track["header"][0],
+                header_y=track["header"][1], tractor_x=q[0], tractor_y=q[1],
+                row_index=state.row)
+    new_state = RowState(new_env, state.row, track["s_header"], track["s_tractor"])
+    return obs, new_state, result.reward, result.terminated, truncated, info
+
+
+def observation_size(params: RowEnvParams) -> int:
+    """Length of the v1 observation: the v0 layout (17, or 18 with `include_x1`: then the
+    header's arc length) + one curvature per preview distance."""
+    return 17 + int(params.env.include_x1) + len(params.preview)
+
+
+@jax.jit
+def reset(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState]:
+    """Start an episode: (obs float32, RowState) from a PRNG key and `RowEnvParams`."""
+    return reset_env(key, params)
+
+
+@jax.jit
+def step(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvParams
+         ) -> tuple[jax.Array, RowState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+    """One control step of `ctrl_dt` s (as `hemp_env.envs.core.step`; info has
+    `ROW_INFO_KEYS`)."""
+    return step_env(key, state, action, params)
+
+
+@partial(jax.jit, static_argnames=("params_batched",))
+def autoreset_step(keys: jax.Array, state: RowState, action: jax.Array, params: RowEnvParams,
+                   params_batched: bool = False) -> core.BatchedStep:
+    """Batched step of N envs with same-step autoreset (as `core.autoreset_step`;
+    `params_batched`: `params.env` stacked per env, the rows shared)."""
+    return core.batched_autoreset(step_env, reset_env, keys, state, action, params,
+                                  params_axes(params_batched))
+
+
+@partial(jax.jit, static_argnames=("params_batched",))
+def batched_reset(keys: jax.Array, params: RowEnvParams, params_batched: bool = False
+                  ) -> tuple[jax.Array, jax.Array, RowState]:
+    """Reset N envs: key streams (N,) -> (advanced keys, obs (N, d), batched RowState)."""
+    return core.batched_reset_with(reset_env, keys, params, params_axes(params_batched))

@@ -1,0 +1,131 @@
+"""`RowEnvParams` of HempHarvester-v1: the v0 `EnvParams` plus the rows to follow.
+
+    params = make_row_env_params(row="random", scenario="field")   # or "arc:60", a file, ...
+
+`row` names a built-in (`straight`, `arc`, `s_curve`, `clothoid`, `random`; the curved ones
+take a radius in metres after a colon, e.g. `arc:-60` for a right-hand arc of 60 m, default
+`DEFAULT_RADIUS`), a CSV or GeoJSON file of waypoints, an (K, 2) array of waypoints in metres,
+or a `hemp_env.envs.rows.Row`. `random` is a pool of `pool_size` random rows drawn from
+`row_seed`; every episode takes one of them, chosen by its reset key (`row_seed` 0 for
+training; evaluations use other seeds, so held-out episodes run on rows never trained on).
+Every row is checked against the aggregate's minimum turning radius.
+
+A pytree: the rows are a shared table (`RowSet`, never stacked per env); only `env` is
+batched when a front end runs per-env parameters (`params_axes`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hemp_env._pytree import pytree_dataclass
+from hemp_env.envs import rows as row_lib
+from hemp_env.envs.env_params import EnvParams, make_env_params
+
+ROW_NAMES = ("straight", "arc", "s_curve", "clothoid", "random")
+"""Built-in row names of `make_rows`."""
+DEFAULT_RADIUS = 40.0
+"""Radius (m) of the built-in curved rows (`arc`, `s_curve`, `clothoid`) unless given."""
+ROW_LENGTH = 150.0
+"""Length (m) of the built-in rows: a 60 s episode at working speed covers about 95 m."""
+POOL_SIZE = 256
+"""Random rows in the pool of `row="random"`."""
+PREVIEW_DISTANCES = (0.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0)
+"""Look-ahead distances (m along the row, ahead of the header's projection) of the curvature
+preview in the v1 observation."""
+PROJECTION_WINDOW = 16
+"""Row samples (0.1 m each) searched either side of the last arc length by the projection:
+1.6 m, ten control steps of travel at 1.6 m/s."""
+
+
+@pytree_dataclass(meta=("preview", "window", "row_name"))
+class RowEnvParams:
+    """env: the v0 `EnvParams` (physics, scenario, reward, timing); rows: the `RowSet` the
+    episodes follow; preview: curvature look-ahead distances (m, static); window: projection
+    search half-width in samples (static); row_name: what `row` was (for reports)."""
+
+    env: EnvParams
+    rows: row_lib.RowSet
+    preview: tuple[float, ...] = PREVIEW_DISTANCES
+    window: int = PROJECTION_WINDOW
+    row_name: str = "random"
+
+    def replace(self, **changes: Any) -> RowEnvParams:
+        return dataclasses.replace(self, **changes)
+
+
+def params_axes(batched: bool) -> RowEnvParams | None:
+    """vmap `in_axes` prefix of `RowEnvParams`: per-env `env` (batched) or all shared; the
+    rows are always shared."""
+    if not batched:
+        return None
+    return RowEnvParams(env=0, rows=None)  # type: ignore[arg-type]
+
+
+def _radius(name: str, value: str | None) -> float:
+    if value is None:
+        return DEFAULT_RADIUS
+    try:
+        return float(value)
+    except ValueError as err:
+        raise ValueError(f"row {name!r}: the radius after ':' must be a number in metres, "
+                         f"got {value!r}") from err
+
+
+def make_rows(row: Any = "random", row_seed: int = 0, pool_size: int = POOL_SIZE,
+              length: float = ROW_LENGTH) -> tuple[list[row_lib.Row], str]:
+    """The rows of `row` (see the module docstring) and a name for reports."""
+    if isinstance(row, row_lib.Row):
+        return [row], "custom"
+    if isinstance(row, (str, Path)) and (Path(row).suffix.lower() in (".csv", ".geojson",
+                                                                       ".json")):
+        path = Path(row)
+        reader = row_lib.read_csv if path.suffix.lower() == ".csv" else row_lib.read_geojson
+        return [reader(path)], path.name
+    if isinstance(row, str):
+        name, _, value = row.partition(":")
+        if name not in ROW_NAMES:
+            raise ValueError(f"unknown row {row!r}; valid rows: {list(ROW_NAMES)} (curved ones "
+                             f"with ':RADIUS'), a .csv or .geojson file, or (K, 2) waypoints")
+        if name == "random":
+            if value:
+                raise ValueError("row 'random' takes no radius; set row_seed and pool_size")
+            if isinstance(pool_size, bool) or int(pool_size) != pool_size or pool_size < 1:
+                raise ValueError(f"pool_size must be a positive integer, got {pool_size!r}")
+            return [row_lib.random_row((int(row_seed), i), length=length)
+                    for i in range(int(pool_size))], "random"
+        if name == "straight":
+            if value:
+                raise ValueError("row 'straight' takes no radius")
+            return [row_lib.straight(length)], "straight"
+        radius = _radius(name, value or None)
+        builder = {"arc": row_lib.arc, "s_curve": row_lib.s_curve,
+                   "clothoid": row_lib.clothoid}[name]
+        return [builder(radius, length=length)], row
+    try:
+        points = np.asarray(row, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"row must be a name, a file, (K, 2) waypoints or a Row, got "
+                         f"{type(row).__name__}") from err
+    return [row_lib.from_waypoints(points)], "waypoints"
+
+
+def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_seed: int = 0,
+                        pool_size: int = POOL_SIZE, env_params: EnvParams | None = None,
+                        preview: tuple[float, ...] = PREVIEW_DISTANCES,
+                        **options: Any) -> RowEnvParams:
+    """Validated `RowEnvParams`: `env_params`, or `make_env_params(scenario, **options)`, and
+    the rows of `row`. `ValueError` for a bad row (what and where) or one the aggregate cannot
+    follow (tighter than its minimum turning radius)."""
+    env = make_env_params(scenario, **options) if env_params is None else env_params
+    rows, name = make_rows(row, row_seed, pool_size)
+    for r in rows:
+        row_lib.check_followable(r, env.aggregate)
+    preview = tuple(float(d) for d in preview)
+    if not preview or not all(np.isfinite(preview)) or min(preview) < 0:
+        raise ValueError(f"preview distances must be finite and >= 0 m, got {preview}")
+    return RowEnvParams(env=env, rows=row_lib.row_set(rows), preview=preview, row_name=name)
