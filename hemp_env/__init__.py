@@ -2,7 +2,8 @@
 
 Layers, each importing only those below it: `wrappers` (Gymnasium and SB3 front ends) and
 `analysis` (stability and design) <- `envs` (the functional RL environment) <- `physics` (the
-Lagrange model). Importing `hemp_env` registers `HempHarvester-v0` with Gymnasium.
+Lagrange model). Importing `hemp_env` registers `HempHarvester-v0` (the straight row) and
+`HempHarvester-v1` (curved rows: `hemp_env.envs.row_core`) with Gymnasium.
 """
 
 import gymnasium as _gymnasium
@@ -26,6 +27,7 @@ from hemp_env.physics.simulate import (  # noqa: E402
 __all__ = [
     "SIM_DT",
     "ENV_ID",
+    "ROW_ENV_ID",
     "AggregateParams",
     "EnvParams",
     "FieldConditions",
@@ -40,10 +42,11 @@ __all__ = [
 __version__ = "0.1.0"
 
 ENV_ID = "HempHarvester-v0"
-if ENV_ID not in _gymnasium.registry:
-    _gymnasium.register(
-        id=ENV_ID,
-        entry_point="hemp_env.wrappers.gym_env:HempHarvesterEnv",
-        vector_entry_point="hemp_env.wrappers.vector:HempHarvesterVectorEnv",
-        max_episode_steps=600,
-    )
+ROW_ENV_ID = "HempHarvester-v1"
+for _id, _entry, _vector in (
+        (ENV_ID, "gym_env:HempHarvesterEnv", "vector:HempHarvesterVectorEnv"),
+        (ROW_ENV_ID, "row_env:HempHarvesterRowEnv", "row_env:HempHarvesterRowVectorEnv")):
+    if _id not in _gymnasium.registry:
+        _gymnasium.register(id=_id, entry_point=f"hemp_env.wrappers.{_entry}",
+                            vector_entry_point=f"hemp_env.wrappers.{_vector}",
+                            max_episode_steps=600)

@@ -406,3 +406,54 @@ def batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = Fal
                   ) -> tuple[jax.Array, jax.Array, EnvState]:
     """Reset N envs: key streams (N,) -> (advanced keys (N,), obs (N, d), batched EnvState)."""
     return _batched_reset(keys, params, params_batched)
+
+
+class CoreFunctions(NamedTuple):
+    """What a front end needs of a functional core (hashable: a static jit argument).
+
+    name: the Gymnasium id; reset_env, step_env, autoreset_step, batched_reset: as in this
+    module; info_keys: the step info's scalars; bounds(params): (low, high) float32 arrays of
+    the observation; per_env(params): the part of the params a batched front end stacks per
+    env (an `EnvParams`); shared(params): the rest (passed to jitted calls as is, never
+    flattened or stacked; None for v0); assemble(per_env, shared): the params again;
+    params_axes(params, batched): vmap `in_axes` prefix of the params.
+    """
+
+    name: str
+    reset_env: Any
+    step_env: Any
+    autoreset_step: Any
+    batched_reset: Any
+    info_keys: tuple[str, ...]
+    bounds: Any
+    per_env: Any
+    shared: Any
+    assemble: Any
+    params_axes: Any
+
+
+def _v0_bounds(params: EnvParams) -> Any:
+    from hemp_env.envs.observation import observation_bounds
+
+    return observation_bounds(params.include_x1)
+
+
+def _itself(params: Any) -> Any:
+    return params
+
+
+def _nothing(params: Any) -> None:
+    return None
+
+
+def _v0_assemble(per_env: EnvParams, shared: None) -> EnvParams:
+    return per_env
+
+
+def _v0_axes(params: EnvParams, batched: bool) -> int | None:
+    return 0 if batched else None
+
+
+V0 = CoreFunctions("HempHarvester-v0", reset_env, step_env, autoreset_step, batched_reset,
+                   INFO_KEYS, _v0_bounds, _itself, _nothing, _v0_assemble, _v0_axes)
+"""HempHarvester-v0's functions for the front ends."""

@@ -32,13 +32,16 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import core
 from hemp_env.envs import rows as row_lib
 from hemp_env.envs.disturbances import FIELD_NORMALS, FIELD_UNIFORMS
+from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.noise import uniform_normal
 from hemp_env.envs.observation import N_SENSOR_NOISE, sensor_readings
+from hemp_env.envs.observation import observation_bounds as v0_observation_bounds
 from hemp_env.envs.row_params import RowEnvParams, params_axes
 from hemp_env.physics.kinematics import forward_speed, header_point, joint_angles
 from hemp_env.physics.params import N_AXLES
@@ -185,11 +188,36 @@ def autoreset_step(keys: jax.Array, state: RowState, action: jax.Array, params: 
     """Batched step of N envs with same-step autoreset (as `core.autoreset_step`;
     `params_batched`: `params.env` stacked per env, the rows shared)."""
     return core.batched_autoreset(step_env, reset_env, keys, state, action, params,
-                                  params_axes(params_batched))
+                                  params_axes(params, params_batched))
 
 
 @partial(jax.jit, static_argnames=("params_batched",))
 def batched_reset(keys: jax.Array, params: RowEnvParams, params_batched: bool = False
                   ) -> tuple[jax.Array, jax.Array, RowState]:
     """Reset N envs: key streams (N,) -> (advanced keys, obs (N, d), batched RowState)."""
-    return core.batched_reset_with(reset_env, keys, params, params_axes(params_batched))
+    return core.batched_reset_with(reset_env, keys, params, params_axes(params, params_batched))
+
+
+def observation_bounds(params: RowEnvParams) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32 of the v1 observation: v0's bounds, then the preview's."""
+    low, high = v0_observation_bounds(params.env.include_x1)
+    bound = np.full(len(params.preview), PREVIEW_BOUND, np.float32)
+    return np.concatenate([low, -bound]), np.concatenate([high, bound])
+
+
+def _per_env(params: RowEnvParams) -> EnvParams:
+    return params.env
+
+
+def _shared(params: RowEnvParams) -> RowEnvParams:
+    return params.replace(env=None)
+
+
+def _assemble(per_env: EnvParams, shared: RowEnvParams) -> RowEnvParams:
+    return shared.replace(env=per_env)
+
+
+V1 = core.CoreFunctions("HempHarvester-v1", reset_env, step_env, autoreset_step, batched_reset,
+                        ROW_INFO_KEYS, observation_bounds, _per_env, _shared, _assemble,
+                        params_axes)
+"""HempHarvester-v1's functions for the front ends."""

@@ -42,28 +42,27 @@ PROJECTION_WINDOW = 16
 1.6 m, ten control steps of travel at 1.6 m/s."""
 
 
-@pytree_dataclass(meta=("preview", "window", "row_name"))
+@pytree_dataclass(meta=("preview", "window"))
 class RowEnvParams:
     """env: the v0 `EnvParams` (physics, scenario, reward, timing); rows: the `RowSet` the
     episodes follow; preview: curvature look-ahead distances (m, static); window: projection
-    search half-width in samples (static); row_name: what `row` was (for reports)."""
+    search half-width in samples (static)."""
 
     env: EnvParams
     rows: row_lib.RowSet
     preview: tuple[float, ...] = PREVIEW_DISTANCES
     window: int = PROJECTION_WINDOW
-    row_name: str = "random"
 
     def replace(self, **changes: Any) -> RowEnvParams:
         return dataclasses.replace(self, **changes)
 
 
-def params_axes(batched: bool) -> RowEnvParams | None:
-    """vmap `in_axes` prefix of `RowEnvParams`: per-env `env` (batched) or all shared; the
-    rows are always shared."""
+def params_axes(params: RowEnvParams, batched: bool) -> RowEnvParams | None:
+    """vmap `in_axes` prefix of `params`: per-env `env` (batched) or all shared; the rows are
+    always shared."""
     if not batched:
         return None
-    return RowEnvParams(env=0, rows=None)  # type: ignore[arg-type]
+    return params.replace(env=0, rows=None)
 
 
 def _radius(name: str, value: str | None) -> float:
@@ -122,10 +121,10 @@ def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_see
     the rows of `row`. `ValueError` for a bad row (what and where) or one the aggregate cannot
     follow (tighter than its minimum turning radius)."""
     env = make_env_params(scenario, **options) if env_params is None else env_params
-    rows, name = make_rows(row, row_seed, pool_size)
+    rows, _ = make_rows(row, row_seed, pool_size)
     for r in rows:
         row_lib.check_followable(r, env.aggregate)
     preview = tuple(float(d) for d in preview)
     if not preview or not all(np.isfinite(preview)) or min(preview) < 0:
         raise ValueError(f"preview distances must be finite and >= 0 m, got {preview}")
-    return RowEnvParams(env=env, rows=row_lib.row_set(rows), preview=preview, row_name=name)
+    return RowEnvParams(env=env, rows=row_lib.row_set(rows), preview=preview)

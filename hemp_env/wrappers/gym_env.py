@@ -16,8 +16,7 @@ from gymnasium import spaces
 
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams, make_env_params
-from hemp_env.envs.observation import observation_bounds, observation_size
-from hemp_env.wrappers.packing import FlatLayout, StepLayout, info_dict
+from hemp_env.wrappers.packing import FlatLayout, StepLayout
 from hemp_env.wrappers.render import HumanWindow, Renderer, geometry
 
 RENDER_MODES = ("human", "rgb_array")
@@ -48,29 +47,32 @@ def _wrap(data: jax.Array) -> jax.Array:
     return jax.random.wrap_key_data(data)
 
 
-@partial(jax.jit, static_argnames=("state_layout", "params_layout"))
+@partial(jax.jit, static_argnames=("state_layout", "params_layout", "kind"))
 def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: tuple[jax.Array, ...],
-                state_layout: FlatLayout, params_layout: FlatLayout
+                shared: Any, state_layout: FlatLayout, params_layout: FlatLayout,
+                kind: core.CoreFunctions = core.V0
                 ) -> tuple[jax.Array, tuple[jax.Array, ...], jax.Array]:
-    params = params_layout.unflatten(params_flat)
+    params = kind.assemble(params_layout.unflatten(params_flat), shared)
     stream, _, split_reset = core.split_keys(_wrap(keys[:2]))
     stream_data = jnp.where(use_pending, keys[:2], jax.random.key_data(stream))
     reset_data = jnp.where(use_pending, keys[2:], jax.random.key_data(split_reset))
-    obs, state = core.reset_env(_wrap(reset_data), params)
+    obs, state = kind.reset_env(_wrap(reset_data), params)
     return (jnp.concatenate([stream_data, jnp.zeros_like(stream_data)]),
             state_layout.flatten(state), obs)
 
 
-@partial(jax.jit, static_argnames=("state_layout", "params_layout"))
+@partial(jax.jit, static_argnames=("state_layout", "params_layout", "kind"))
 def _step_flat(keys: jax.Array, state_flat: tuple[jax.Array, ...], action: jax.Array,
-               params_flat: tuple[jax.Array, ...],
-               state_layout: FlatLayout, params_layout: FlatLayout
+               params_flat: tuple[jax.Array, ...], shared: Any,
+               state_layout: FlatLayout, params_layout: FlatLayout,
+               kind: core.CoreFunctions = core.V0
                ) -> tuple[jax.Array, tuple[jax.Array, ...], jax.Array]:
-    params = params_layout.unflatten(params_flat)
+    params = kind.assemble(params_layout.unflatten(params_flat), shared)
     stream, step_key, reset_key = core.split_keys(_wrap(keys[:2]))
-    obs, state, reward, terminated, truncated, info = core.step_env(
+    obs, state, reward, terminated, truncated, info = kind.step_env(
         step_key, state_layout.unflatten(state_flat), action, params)
-    packed = StepLayout(obs.shape[-1]).pack(obs, obs, reward, terminated, truncated, info)
+    packed = StepLayout(obs.shape[-1], kind.info_keys).pack(obs, obs, reward, terminated,
+                                                            truncated, info)
     keys = jnp.concatenate([jax.random.key_data(stream), jax.random.key_data(reset_key)])
     return keys, state_layout.flatten(state), packed
 
@@ -80,26 +82,33 @@ _compile_lock = threading.Lock()
 _compiler: ThreadPoolExecutor | None = None
 
 
-def compile_step_in_background(state_layout: FlatLayout, params_layout: FlatLayout) -> Future:
-    """Ahead-of-time compile `_step_flat` for these layouts in a worker thread.
+def compile_step_in_background(state_layout: FlatLayout, params_layout: FlatLayout,
+                               shared: Any = None, kind: core.CoreFunctions = core.V0
+                               ) -> Future:
+    """Ahead-of-time compile `_step_flat` for these layouts (and `shared` params' shapes) in a
+    worker thread.
 
     XLA compiles outside the GIL, so the step's compile (the longest) overlaps the reset's and
     whatever the caller does before the first step. Returns a future of the compiled step
-    `(keys, state_flat, action, params_flat) -> (keys, state_flat, packed)`, shared by every env
-    with the same layouts.
+    `(keys, state_flat, action, params_flat, shared) -> (keys, state_flat, packed)`, shared by
+    every env with the same layouts.
     """
     global _compiler
     dtype = jnp.result_type(float)
-    key = (state_layout, params_layout, str(dtype))
+    shared_specs = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype),
+                                          shared)
+    key = (state_layout, params_layout, str(dtype), kind.name,
+           str(jax.tree_util.tree_structure(shared)),
+           tuple((s.shape, str(s.dtype)) for s in jax.tree_util.tree_leaves(shared_specs)))
     with _compile_lock:
         if key not in _compiled_steps:
             if _compiler is None:
                 _compiler = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hemp_env-jit")
             specs = (jax.ShapeDtypeStruct((4,), jnp.uint32), state_layout.specs(),
-                     jax.ShapeDtypeStruct((), jnp.float32), params_layout.specs())
+                     jax.ShapeDtypeStruct((), jnp.float32), params_layout.specs(), shared_specs)
             _compiled_steps[key] = _compiler.submit(
                 lambda: _step_flat.lower(*specs, state_layout=state_layout,
-                                         params_layout=params_layout).compile())
+                                         params_layout=params_layout, kind=kind).compile())
         return _compiled_steps[key]
 
 
@@ -178,22 +187,33 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid modes: "
                              f"{[None, *RENDER_MODES]}")
-        self.params = make_params(scenario, env_params, terms=terms, disturbance=disturbance,
-                                  reward=reward, aggregate=aggregate, include_x1=include_x1,
-                                  **env_fields)
-        self.scenario = scenario if env_params is None else "custom"
+        params = make_params(scenario, env_params, terms=terms, disturbance=disturbance,
+                             reward=reward, aggregate=aggregate, include_x1=include_x1,
+                             **env_fields)
+        self._configure(params, scenario if env_params is None else "custom", render_mode,
+                        core.V0)
+
+    def _configure(self, params: Any, scenario: str, render_mode: str | None,
+                   kind: core.CoreFunctions) -> None:
+        """Spaces, layouts and the background compile for `params` of the core `kind`."""
+        self.params = params
+        self.kind = kind
+        env_params = kind.per_env(params)
+        self.scenario = scenario
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.params.ctrl_dt))}
-        low, high = observation_bounds(self.params.include_x1)
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / env_params.ctrl_dt))}
+        low, high = kind.bounds(params)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
 
-        self._params_layout = FlatLayout.of(self.params)
-        self._params_flat = self._params_layout.flatten(self.params)
-        _, state_shape = jax.eval_shape(core.reset, jax.random.key(0), self.params)
+        self._params_layout = FlatLayout.of(env_params)
+        self._params_flat = self._params_layout.flatten(env_params)
+        self._shared = kind.shared(params)
+        _, state_shape = jax.eval_shape(kind.reset_env, jax.random.key(0), params)
         self._state_layout = FlatLayout.of(state_shape)
-        self._step_layout = StepLayout(observation_size(self.params.include_x1))
-        self._compiled_step = compile_step_in_background(self._state_layout, self._params_layout)
+        self._step_layout = StepLayout(low.shape[0], kind.info_keys)
+        self._compiled_step = compile_step_in_background(self._state_layout, self._params_layout,
+                                                         self._shared, kind)
         self._step_fn: Any = None
         self._keys: Any = None  # key data (4,) uint32: stream, reset key of the last step
         self._key_source: np.random.Generator | None = None
@@ -224,7 +244,8 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
             self._key_source = self._np_random
             use_pending = False
         self._keys, self._state_flat, obs = _reset_flat(
-            self._keys, use_pending, self._params_flat, self._state_layout, self._params_layout)
+            self._keys, use_pending, self._params_flat, self._shared, self._state_layout,
+            self._params_layout, self.kind)
         self._stepped = False
         obs = np.array(obs, dtype=np.float32)  # a writable copy
         self._trace, self._unrendered, self._geo = [], [], {}
@@ -232,7 +253,14 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
             self._record({"time": 0.0, "header_error": float(obs[16])}, float(obs[13]))
             if self.render_mode == "human":
                 self.render()
-        return obs, {"x1": 0.0, "time": 0.0}
+        return obs, self._reset_info()
+
+    def _reset_info(self) -> dict[str, Any]:
+        return {"x1": 0.0, "time": 0.0}
+
+    def _extend_info(self, info: dict[str, Any]) -> dict[str, Any]:
+        """Hook for a core's extra step info (v0: none)."""
+        return info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Advance one control step (`ctrl_dt` s); see the class docstring."""
@@ -242,13 +270,13 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._step_fn is None:
             self._step_fn = self._resolve_step()
         self._keys, self._state_flat, packed = self._step_fn(
-            self._keys, self._state_flat, command, self._params_flat)
+            self._keys, self._state_flat, command, self._params_flat, self._shared)
         self._stepped = True
         host = np.asarray(packed)
         d = self._step_layout.obs_size
         obs = host[:d].copy()
         scalars = host[2 * d:2 * d + len(self._step_layout.scalars)].tolist()
-        info = info_dict(scalars)
+        info = self._extend_info(self._step_layout.info(scalars))
         if self.render_mode is not None:
             self._record(info, float(obs[13]))
             if self.render_mode == "human":
@@ -267,7 +295,9 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         centre, trailer rear axle) extended by the states since the last frame."""
         for flat in self._unrendered:
             state = self._state_layout.host_unflatten(tuple(np.asarray(c) for c in flat))
-            self._geo = geometry(self.params.aggregate, state.physics, state.steering_angle)
+            env_state = state if self.kind is core.V0 else state.env
+            self._geo = geometry(self.kind.per_env(self.params).aggregate, env_state.physics,
+                                 env_state.steering_angle)
             self._trace.append(np.stack([self._geo["centres"][0], self._geo["header"],
                                          self._geo["axles"][4]]))
         self._unrendered = []
@@ -280,7 +310,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
             return self._compiled_step.result()
         except Exception:  # noqa: BLE001 - the foreground compile raises it again
             return partial(_step_flat, state_layout=self._state_layout,
-                           params_layout=self._params_layout)
+                           params_layout=self._params_layout, kind=self.kind)
 
     def render(self) -> np.ndarray | None:
         """rgb_array: a (400, 640, 3) uint8 frame; human: show it in a window (returns None)."""
@@ -290,21 +320,25 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._state_flat is None:
             raise gym.error.ResetNeeded("call reset() before render()")
         if self._renderer is None:
-            p = self.params.aggregate
-            self._renderer = Renderer(float(p.header_offset), float(p.working_width))
+            self._renderer = self._make_renderer()
         geo = self._catch_up_geometry()
-        y1 = geo["centres"][0, 1]
-        last = self._last
-        text = (f"t {last.get('time', 0.0):5.1f} s   y1 {y1:+.3f} m   header "
-                f"{last.get('header_error', 0.0):+.3f} m   speed {last.get('speed', 0.0):.2f} m/s"
-                f"   alpha {np.degrees(geo['alpha']):+.1f} deg")
-        frame = self._renderer.draw(geo, np.stack(self._trace), text)
+        frame = self._renderer.draw(geo, np.stack(self._trace), self._status_text(geo))
         if self.render_mode == "rgb_array":
             return frame
         if self._window is None:
             self._window = HumanWindow(self.metadata["render_fps"])
         self._window.show(frame)
         return None
+
+    def _make_renderer(self) -> Renderer:
+        p = self.params.aggregate
+        return Renderer(float(p.header_offset), float(p.working_width))
+
+    def _status_text(self, geo: dict[str, Any]) -> str:
+        last = self._last
+        return (f"t {last.get('time', 0.0):5.1f} s   y1 {geo['centres'][0, 1]:+.3f} m   header "
+                f"{last.get('header_error', 0.0):+.3f} m   speed {last.get('speed', 0.0):.2f} m/s"
+                f"   alpha {np.degrees(geo['alpha']):+.1f} deg")
 
     def close(self) -> None:
         if self._window is not None:

@@ -10,10 +10,14 @@
 `params.env` (same keys and actions give the same episodes); gymnax's `Environment.step` adds
 its auto-reset (the step key split into a transition and a reset key) and the time limit:
 `truncated` is `state.time >= params.max_steps_in_episode` (default: the env params'
-`max_steps`, 600 = 60 s), `terminated` is the core's termination only (corridor, jackknife,
-non-finite). `info` carries the core's entries plus gymnax's `terminated`, `truncated` and
-`final_observation`. Rewards are float32, as the observations. Needs gymnax
-(`pip install "hemp_env[jax]"`).
+`max_steps`, 600 = 60 s; on v1 also the row's end), `terminated` is the core's termination
+only (corridor, jackknife, non-finite). `info` carries the core's entries plus gymnax's
+`terminated`, `truncated` and `final_observation`. Rewards are float32, as the observations.
+Needs gymnax (`pip install "hemp_env[jax]"`).
+
+HempHarvester-v1 (curved rows) is the same class over `RowEnvParams`:
+`HempHarvesterGymnax.from_row("s_curve", "field")` or `HempHarvesterGymnax(row_env_params)`;
+then `params.env` is the `RowEnvParams` and the core is `hemp_env.envs.row_core`.
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ from gymnax.environments import environment, spaces
 
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams, make_env_params
-from hemp_env.envs.observation import observation_bounds
+from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
+from hemp_env.wrappers.vector import core_of
 
 
 @struct.dataclass
@@ -53,24 +58,31 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
     `hemp_env.wrappers.gym_env.HempHarvesterEnv` and docs/environment.md for the semantics.
     """
 
-    def __init__(self, env_params: EnvParams | None = None) -> None:
+    def __init__(self, env_params: EnvParams | RowEnvParams | None = None) -> None:
         super().__init__()
         self._env_params = make_env_params("field") if env_params is None else env_params
+        self._kind = core_of(self._env_params)
 
     @classmethod
     def from_scenario(cls, scenario: str = "field", **overrides: Any) -> HempHarvesterGymnax:
         """The env of a scenario (`nominal`, `field`, `hard`), keywords as `make_env_params`."""
         return cls(make_env_params(scenario, **overrides))
 
+    @classmethod
+    def from_row(cls, row: Any = "random", scenario: str = "field", **options: Any
+                 ) -> HempHarvesterGymnax:
+        """HempHarvester-v1 on `row` (as `make_row_env_params(row, scenario, **options)`)."""
+        return cls(make_row_env_params(row, scenario, **options))
+
     @property
     def default_params(self) -> GymnaxParams:
-        return GymnaxParams(max_steps_in_episode=int(jnp.asarray(self._env_params.max_steps)),
-                            env=self._env_params)
+        steps = self._kind.per_env(self._env_params).max_steps
+        return GymnaxParams(max_steps_in_episode=int(jnp.asarray(steps)), env=self._env_params)
 
     def step_env(self, key: jax.Array, state: GymnaxState, action: jax.Array,
                  params: GymnaxParams) -> tuple[jax.Array, GymnaxState, jax.Array, jax.Array,
                                                 dict[str, Any]]:
-        obs, env_state, reward, terminated, _, info = core.step_env(
+        obs, env_state, reward, terminated, _, info = self._kind.step_env(
             key, state.env_state, action, params.env)
         next_state = GymnaxState(time=state.time + 1, env_state=env_state)
         # float32 like the observation, also under jax_enable_x64: gymnax's wrappers keep
@@ -79,7 +91,7 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
 
     def reset_env(self, key: jax.Array, params: GymnaxParams
                   ) -> tuple[jax.Array, GymnaxState]:
-        obs, env_state = core.reset_env(key, params.env)
+        obs, env_state = self._kind.reset_env(key, params.env)
         return obs, GymnaxState(time=jnp.zeros((), jnp.int32), env_state=env_state)
 
     def observe(self, key: jax.Array, state: GymnaxState, action: Any,
@@ -87,13 +99,21 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
         raise NotImplementedError("observations are noisy and drawn inside step_env; use the "
                                   "observation that reset/step return")
 
+    def is_truncated(self, state: GymnaxState, params: GymnaxParams) -> jax.Array:
+        """gymnax's time limit; on v1 also the header passing the row's end."""
+        truncated = super().is_truncated(state, params)
+        if not isinstance(params.env, RowEnvParams):
+            return truncated
+        rows = params.env.rows
+        return truncated | (state.env_state.s_header >= rows.length[state.env_state.row])
+
     def is_terminated(self, state: GymnaxState, params: GymnaxParams) -> jax.Array:
         raise NotImplementedError("termination is decided inside step_env (the core's "
                                   "corridor, jackknife and non-finite checks)")
 
     @property
     def name(self) -> str:
-        return "HempHarvester-v0"
+        return self._kind.name
 
     @property
     def num_actions(self) -> int:
@@ -103,6 +123,5 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
         return spaces.Box(-1.0, 1.0, (1,), jnp.float32)
 
     def observation_space(self, params: GymnaxParams | None = None) -> spaces.Box:
-        include_x1 = (params or self.default_params).env.include_x1
-        low, high = observation_bounds(include_x1)
+        low, high = self._kind.bounds((params or self.default_params).env)
         return spaces.Box(jnp.asarray(low), jnp.asarray(high), low.shape, jnp.float32)

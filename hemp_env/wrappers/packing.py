@@ -112,18 +112,21 @@ class FlatLayout(NamedTuple):
                      for k in range(0, self.size, chunk))
 
 
-_SCALARS = ("reward", "terminated", "truncated", "termination", *INFO_KEYS,
+def _scalars(info_keys: tuple[str, ...]) -> tuple[str, ...]:
+    return ("reward", "terminated", "truncated", "termination", *info_keys,
             *(f"reward_{t}" for t in (*TERM_NAMES, "termination")))
 
 
 class StepLayout(NamedTuple):
-    """Slices of the packed per-step float32 array (last axis) for an observation of size d."""
+    """Slices of the packed per-step float32 array (last axis) for an observation of size d
+    and the info scalars `info_keys` (v0's `INFO_KEYS` unless given)."""
 
     obs_size: int
+    info_keys: tuple[str, ...] = INFO_KEYS
 
     @property
     def scalars(self) -> tuple[str, ...]:
-        return _SCALARS
+        return _scalars(self.info_keys)
 
     @property
     def size(self) -> int:
@@ -134,7 +137,7 @@ class StepLayout(NamedTuple):
         """One float32 vector: obs, final obs, the scalars."""
         terms = info["reward_terms"]
         scalars = [reward, terminated, truncated, info["termination"],
-                   *(info[k] for k in INFO_KEYS),
+                   *(info[k] for k in self.info_keys),
                    *(terms[t] for t in (*TERM_NAMES, "termination"))]
         scalars = jnp.stack([jnp.asarray(x, jnp.float32) for x in scalars])
         return jnp.concatenate([obs.astype(jnp.float32), final_obs.astype(jnp.float32),
@@ -148,17 +151,21 @@ class StepLayout(NamedTuple):
             out[name] = packed[..., 2 * d + i]
         return out
 
-
-_INFO_INDEX = [(key, _SCALARS.index(key)) for key in INFO_KEYS]
-_TERM_INDEX = [(t, _SCALARS.index(f"reward_{t}")) for t in (*TERM_NAMES, "termination")]
+    def info(self, scalars: list[float]) -> dict[str, Any]:
+        """Gymnasium info of one env from its packed scalars (a list in `scalars` order):
+        Python floats, the termination name and code, and the reward terms."""
+        names = self.scalars
+        code = int(scalars[3])
+        info: dict[str, Any] = {"termination": TERMINATION_CAUSES[code],
+                                "termination_code": code}
+        for i, key in enumerate(self.info_keys):
+            info[key] = scalars[4 + i]
+        start = 4 + len(self.info_keys)
+        info["reward_terms"] = {name[len("reward_"):]: scalars[start + i]
+                                for i, name in enumerate(names[start:])}
+        return info
 
 
 def info_dict(scalars: list[float]) -> dict[str, Any]:
-    """Gymnasium info of one env from its packed scalars (a list in `StepLayout.scalars`
-    order): Python floats, the termination name and code, and the reward terms."""
-    code = int(scalars[3])
-    info: dict[str, Any] = {"termination": TERMINATION_CAUSES[code], "termination_code": code}
-    for key, i in _INFO_INDEX:
-        info[key] = scalars[i]
-    info["reward_terms"] = {t: scalars[i] for t, i in _TERM_INDEX}
-    return info
+    """`StepLayout.info` of the v0 layout."""
+    return StepLayout(0).info(scalars)

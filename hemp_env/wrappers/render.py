@@ -100,10 +100,7 @@ class Renderer:
     def draw(self, geo: dict[str, np.ndarray], traces: np.ndarray | None = None,
              text: str = "") -> np.ndarray:
         """A frame for the geometry `geo` (see `geometry`) and traced paths (n, 3, 2) m."""
-        axles = geo["axles"]
-        front_x = axles[0, 0] + 0.6
-        rear_x = axles[4, 0] - 1.0
-        self.view_centre = np.array([0.5 * (front_x + rear_x), self.strip_centre / 2])
+        self.view_centre = self._view_centre(geo)
         image = Image.new("RGB", (self.width, self.height), FIELD)
         draw = ImageDraw.Draw(image)
         self._draw_field(draw, traces)
@@ -114,6 +111,12 @@ class Renderer:
         if text:
             draw.text((6, 4), text, fill=TEXT)
         return np.asarray(image, dtype=np.uint8)
+
+    def _view_centre(self, geo: dict[str, np.ndarray]) -> np.ndarray:
+        """Midway between the tractor's front and the trailer's rear along x, between the
+        target line and the strip centre across."""
+        axles = geo["axles"]
+        return np.array([0.5 * (axles[0, 0] + 0.6 + axles[4, 0] - 1.0), self.strip_centre / 2])
 
     def _draw_field(self, draw: ImageDraw.ImageDraw, traces: np.ndarray | None) -> None:
         half_view = self.width / self.scale / 2
@@ -183,6 +186,79 @@ class Renderer:
                      outline=WHEEL)
         u, v = self._px(geo["centres"][0])[0]
         draw.ellipse((u - 3, v - 3, u + 3, v + 3), fill=PATH_COLOURS[0])
+
+
+class RowRenderer(Renderer):
+    """`Renderer` for HempHarvester-v1: the view follows the aggregate along a curved row
+    (world frame, x right, y up) and draws the row's crop strip (B wide, centred on the row),
+    the harvested swath, the tractor's line (the row shifted left by the header offset, dashed
+    white), the row (dashed yellow) and arc-length marks every 5 m.
+
+    Args: rows (a `RowSet`; `select` picks the episode's row), header_offset (m), working_width
+    B (m), frame size and view length as `Renderer`.
+    """
+
+    def __init__(self, rows: Any, header_offset: float, working_width: float,
+                 **kwargs: Any) -> None:
+        super().__init__(header_offset, working_width, **kwargs)
+        self.header_offset = float(header_offset)
+        self._rows = rows
+        self.select(0)
+
+    def select(self, index: int) -> None:
+        """Draw row `index` of the row set (on the host)."""
+        row = self._rows.row(index)
+        self.s, self.xy = np.asarray(row.s), np.asarray(row.xy, dtype=np.float64)
+        heading = np.asarray(row.heading, dtype=np.float64)
+        self.normal = np.stack([-np.sin(heading), np.cos(heading)], axis=1)
+
+    def _view_centre(self, geo: dict[str, np.ndarray]) -> np.ndarray:
+        """Midway between the tractor's front axle and the trailer's rear axle."""
+        return 0.5 * (geo["axles"][0] + geo["axles"][4])
+
+    def _visible(self) -> np.ndarray:
+        reach = 0.75 * math.hypot(self.width, self.height) / self.scale
+        return np.linalg.norm(self.xy - self.view_centre, axis=1) < reach
+
+    def _dashed_curve(self, draw: ImageDraw.ImageDraw, points: np.ndarray,
+                      colour: tuple[int, int, int], dash: float) -> None:
+        period = max(int(round(2 * dash / (self.s[1] - self.s[0]))), 2)
+        for k in range(0, len(points) - period // 2, period):
+            draw.line(self._px(points[k:k + period // 2 + 1]), fill=colour, width=2)
+
+    def _draw_field(self, draw: ImageDraw.ImageDraw, traces: np.ndarray | None) -> None:
+        visible = self._visible()
+        if visible.sum() < 2:
+            return
+        first, last = np.flatnonzero(visible)[[0, -1]]
+        xy, normal = self.xy[first:last + 1], self.normal[first:last + 1]
+        half = self.working_width / 2
+        draw.polygon(self._px(np.concatenate([xy + half * normal, (xy - half * normal)[::-1]])),
+                     fill=CROP)
+        # stalk texture: a fixed lattice along the row, so it moves with the field
+        stride = max(int(round(0.5 / (self.s[1] - self.s[0]))), 1)
+        for k in range(0, len(xy), stride):
+            for j, across in enumerate(np.arange(-half + 0.2, half, 0.45)):
+                u, v = self._px(xy[k] + across * normal[k])[0]
+                if j % 2 == (k // stride) % 2:
+                    draw.ellipse((u - 1.5, v - 1.5, u + 1.5, v + 1.5), fill=CROP_DOT)
+        if traces is not None and len(traces) > 2:
+            path = traces[:, 1]
+            tangent = np.gradient(path, axis=0)
+            length = np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
+            across = half * np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / length
+            draw.polygon(self._px(np.concatenate([path + across, (path - across)[::-1]])),
+                         fill=STUBBLE)
+        self._dashed_curve(draw, xy + self.header_offset * normal, TARGET, 1.0)
+        self._dashed_curve(draw, xy, STRIP_LINE, 0.5)
+        marks = np.flatnonzero(np.isclose(np.mod(self.s[first:last + 1] + 1e-6, 5.0), 0.0,
+                                          atol=1e-3))
+        for k in marks:
+            inner = xy[k] - (half + 0.2) * normal[k]
+            outer = xy[k] - (half + 0.8) * normal[k]
+            draw.line(self._px(np.array([inner, outer])), fill=TEXT, width=1)
+            u, v = self._px(outer)[0]
+            draw.text((u + 2, v), f"{self.s[first + k]:.0f} m", fill=TEXT)
 
 
 class HumanWindow:

@@ -21,7 +21,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.observation import observation_bounds
+from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams
 from hemp_env.wrappers.vector import BatchedCore, batched_env_params, normalise_seeds
 
 _DONE_INFO_KEYS = ("x1", "time", "traction_energy")
@@ -29,18 +29,22 @@ _DONE_INFO_KEYS = ("x1", "time", "traction_energy")
 
 class HempHarvesterSB3VecEnv(VecEnv):
     """N HempHarvester-v0 envs as an SB3 `VecEnv` (same options as the Gymnasium env, plus
-    `max_episode_steps`, default 600; `params_batched=True` takes stacked `env_params`)."""
+    `max_episode_steps`, default 600; `params_batched=True` takes stacked `env_params`).
+    With `row` (a v1 row: name, file, waypoints; `row_seed`, `pool_size` for `random`) or
+    v1 `RowEnvParams` as `env_params`, N HempHarvester-v1 envs."""
 
     def __init__(self, num_envs: int = 8, scenario: str = "field", *,
                  max_episode_steps: int | None = 600, terms: dict[str, bool] | None = None,
                  disturbance: dict[str, Any] | None = None, reward: Any = None,
                  aggregate: Any = None, include_x1: bool = False,
-                 env_params: EnvParams | None = None, params_batched: bool = False,
-                 seed: int | None = None, **env_fields: Any) -> None:
+                 env_params: EnvParams | RowEnvParams | None = None,
+                 params_batched: bool = False, seed: int | None = None, row: Any = None,
+                 row_seed: int = 0, pool_size: int = POOL_SIZE, **env_fields: Any) -> None:
         import gymnasium as gym
 
         params = batched_env_params(scenario, env_params, num_envs, params_batched,
                                     max_episode_steps, terms=terms, disturbance=disturbance,
+                                    row=row, row_seed=row_seed, pool_size=pool_size,
                                     reward=reward, aggregate=aggregate, include_x1=include_x1,
                                     **env_fields)
         self.params = params
@@ -49,7 +53,7 @@ class HempHarvesterSB3VecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._rng = np.random.default_rng(seed)
         self.last_info: dict[str, Any] = {}
-        low, high = observation_bounds(params.include_x1)
+        low, high = self._core.kind.bounds(params)
         super().__init__(self._core.num_envs, gym.spaces.Box(low, high, dtype=np.float32),
                          gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32))
         if seed is not None:
@@ -83,7 +87,7 @@ class HempHarvesterSB3VecEnv(VecEnv):
             info["termination"] = core.TERMINATION_CAUSES[int(out["termination"][i])]
             for key in _DONE_INFO_KEYS:
                 info[key] = float(out[key][i])
-        self.last_info = {key: out[key] for key in ("termination", *core.INFO_KEYS)}
+        self.last_info = {key: out[key] for key in ("termination", *self._core.kind.info_keys)}
         return out["obs"].copy(), out["reward"].copy(), dones, infos
 
     def close(self) -> None:

@@ -10,6 +10,7 @@ with seed s + i, given the same actions (also across autoresets).
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -21,19 +22,20 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from hemp_env.envs import core
+from hemp_env.envs import core, row_core
 from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.observation import observation_bounds, observation_size
+from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams, make_row_env_params
 from hemp_env.wrappers.gym_env import check_action, make_params
 from hemp_env.wrappers.packing import StepLayout
 
 _CAUSES = np.asarray(core.TERMINATION_CAUSES)
 
 
-@jax.jit
-def _pack_batch(out: core.BatchedStep) -> jax.Array:
+@partial(jax.jit, static_argnames="info_keys")
+def _pack_batch(out: core.BatchedStep, info_keys: tuple[str, ...] = core.INFO_KEYS
+                ) -> jax.Array:
     """(N, k) float32: each env's obs, final obs and info scalars in `StepLayout` order."""
-    layout = StepLayout(out.obs.shape[-1])
+    layout = StepLayout(out.obs.shape[-1], info_keys)
     return jax.vmap(layout.pack)(out.obs, out.final_obs, out.reward, out.terminated,
                                  out.truncated, out.info)
 
@@ -54,29 +56,38 @@ def keys_from_seeds(seeds: list[int | None], fallback: np.random.Generator,
     return words
 
 
+def core_of(params: Any) -> core.CoreFunctions:
+    """The functional core whose params these are: v1 for `RowEnvParams`, else v0."""
+    return row_core.V1 if isinstance(params, RowEnvParams) else core.V0
+
+
 class BatchedCore:
     """N environments advanced together by the jitted batched core.
 
-    Args: params (shared `EnvParams`, or stacked along a leading axis of size N with
-    `params_batched=True`), num_envs. Shared params are broadcast to N copies, so that every
-    front end runs the one compiled `env.autoreset_step(..., params_batched=True)`.
+    Args: params (shared `EnvParams` of v0 or `RowEnvParams` of v1, whose `EnvParams` may be
+    stacked along a leading axis of size N with `params_batched=True`), num_envs. Shared
+    params are broadcast to N copies (v1's rows stay one shared table), so that every front
+    end runs the one compiled `autoreset_step(..., params_batched=True)` of its core.
     """
 
-    def __init__(self, params: EnvParams, num_envs: int, params_batched: bool = False) -> None:
+    def __init__(self, params: Any, num_envs: int, params_batched: bool = False) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
                 num_envs < 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.kind = kind = core_of(params)
+        per_env = kind.per_env(params)
         if params_batched:
-            leaves = jax.tree_util.tree_leaves(params)
+            leaves = jax.tree_util.tree_leaves(per_env)
             sizes = {np.shape(x)[0] if np.ndim(x) else None for x in leaves}
             if sizes != {int(num_envs)}:
                 raise ValueError(f"batched EnvParams must have leading axis {num_envs} on every "
                                  f"leaf, got sizes {sorted(map(str, sizes))}")
         self.params = params
         self.num_envs = int(num_envs)
-        self._batched_params = params if params_batched else jax.tree_util.tree_map(
-            lambda x: jnp.broadcast_to(x, (self.num_envs, *jnp.shape(x))), params)
-        self.layout = StepLayout(observation_size(params.include_x1))
+        self._batched_params = kind.assemble(per_env if params_batched else jax.tree_util.tree_map(
+            lambda x: jnp.broadcast_to(x, (self.num_envs, *jnp.shape(x))), per_env),
+            kind.shared(params))
+        self.layout = StepLayout(kind.bounds(params)[0].shape[0], kind.info_keys)
         self._keys: jax.Array | None = None
         self._state: core.EnvState | None = None
 
@@ -85,8 +96,8 @@ class BatchedCore:
         current = None if self._keys is None else np.asarray(jax.random.key_data(self._keys))
         words = keys_from_seeds(seeds, fallback, current)
         keys = jax.random.wrap_key_data(jnp.asarray(words))
-        self._keys, obs, self._state = core.batched_reset(keys, self._batched_params,
-                                                          params_batched=True)
+        self._keys, obs, self._state = self.kind.batched_reset(keys, self._batched_params,
+                                                               params_batched=True)
         return np.array(obs, dtype=np.float32)  # a writable copy
 
     def step(self, actions: Any) -> dict[str, np.ndarray]:
@@ -94,27 +105,35 @@ class BatchedCore:
         if self._state is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         action = jnp.asarray(check_action(actions, self.num_envs))
-        out = core.autoreset_step(self._keys, self._state, action, self._batched_params,
-                                  params_batched=True)
+        out = self.kind.autoreset_step(self._keys, self._state, action, self._batched_params,
+                                       params_batched=True)
         self._keys, self._state = out.keys, out.state
-        return self.layout.unpack(np.asarray(_pack_batch(out)))
+        return self.layout.unpack(np.asarray(_pack_batch(out, self.kind.info_keys)))
 
     @property
-    def state(self) -> core.EnvState | None:
+    def state(self) -> Any:
         """The batched device state (for inspection and tests)."""
         return self._state
 
 
-def batched_env_params(scenario: str, env_params: EnvParams | None, num_envs: int,
-                       params_batched: bool, max_episode_steps: int | None,
-                       **options: Any) -> EnvParams:
-    """`EnvParams` of a batched front end: `make_params` plus the episode-length override
-    (one value per env when `params_batched`)."""
+def batched_env_params(scenario: str, env_params: Any, num_envs: int, params_batched: bool,
+                       max_episode_steps: int | None, row: Any = None, row_seed: int = 0,
+                       pool_size: int = POOL_SIZE, **options: Any) -> Any:
+    """Params of a batched front end: `make_params` plus the episode-length override (one
+    value per env when `params_batched`); with a `row` (or v1 `RowEnvParams` given as
+    `env_params`) the `RowEnvParams` of HempHarvester-v1."""
+    rows = None
+    if isinstance(env_params, RowEnvParams):
+        rows, env_params = env_params, env_params.env
     params = make_params(scenario, env_params, **options)
     if max_episode_steps is not None:
         steps = np.full(num_envs, max_episode_steps) if params_batched else max_episode_steps
         params = params.replace(max_steps=steps)
-    return params
+    if rows is not None:
+        return rows.replace(env=params)
+    if row is None:
+        return params
+    return make_row_env_params(row, env_params=params, row_seed=row_seed, pool_size=pool_size)
 
 
 def normalise_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
@@ -151,19 +170,24 @@ class HempHarvesterVectorEnv(VectorEnv):
                  reward: Any = None, aggregate: Any = None, include_x1: bool = False,
                  env_params: EnvParams | None = None, params_batched: bool = False,
                  **env_fields: Any) -> None:
-        if render_mode is not None:
-            raise ValueError("the vector env does not render; render a single "
-                             "gymnasium.make('hemp_env:HempHarvester-v0', render_mode=...) env")
         params = batched_env_params(scenario, env_params, num_envs, params_batched,
                                     max_episode_steps, terms=terms, disturbance=disturbance,
                                     reward=reward, aggregate=aggregate, include_x1=include_x1,
                                     **env_fields)
+        self._setup(params, num_envs, params_batched, render_mode)
+
+    def _setup(self, params: Any, num_envs: int, params_batched: bool,
+               render_mode: str | None) -> None:
+        self._core = BatchedCore(params, num_envs, params_batched)
+        if render_mode is not None:
+            raise ValueError(f"the vector env does not render; render a single gymnasium.make("
+                             f"'hemp_env:{self._core.kind.name}', render_mode=...) env")
         self.params = params
         self.render_mode = None
-        self._core = BatchedCore(params, num_envs, params_batched)
         self.num_envs = self._core.num_envs
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / params.ctrl_dt))}
-        low, high = observation_bounds(params.include_x1)
+        ctrl_dt = self._core.kind.per_env(params).ctrl_dt
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / ctrl_dt))}
+        low, high = self._core.kind.bounds(params)
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -189,8 +213,11 @@ class HempHarvesterVectorEnv(VectorEnv):
         done = terminated | truncated
         codes = out["termination"].astype(np.int64)
         infos: dict[str, Any] = {"termination": _CAUSES[codes], "termination_code": codes}
-        for key in core.INFO_KEYS:
+        for key in self._core.kind.info_keys:
             infos[key] = out[key]
+        if "header_x" in infos:
+            for point in ("header", "tractor"):
+                infos[f"{point}_xy"] = np.stack([infos[f"{point}_x"], infos[f"{point}_y"]], -1)
         infos["reward_terms"] = {name[len("reward_"):]: out[name]
                                  for name in self._core.layout.scalars
                                  if name.startswith("reward_")}
