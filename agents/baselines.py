@@ -27,6 +27,13 @@ import numpy as np
 import scipy.optimize
 
 from agents.lqr import StraightTrim, cached_trim
+from agents.row_reference import (
+    RowPreview,
+    SteadyTurn,
+    line_curvature,
+    split_params,
+    steady_turn,
+)
 from hemp_env.envs import core
 from hemp_env.envs.disturbances import DisturbanceParams
 from hemp_env.envs.env_params import EnvParams
@@ -174,18 +181,33 @@ def calibrated_alpha(params: EnvParams, window: float = DRIFT_WINDOW,
 
 @dataclasses.dataclass(frozen=True)
 class _Geometry:
-    """What the path-tracking laws need of the aggregate and its trim (SI, radians)."""
+    """What the path-tracking laws need of the aggregate, its trim (SI, radians) and, on v1,
+    the row preview of the observation."""
 
     a1: float
     wheelbase: float
     alpha_max: float
     trim: StraightTrim
+    aggregate: Any
+    preview: RowPreview | None
 
     @classmethod
-    def of(cls, params: EnvParams) -> _Geometry:
-        p = params.aggregate
+    def of(cls, params: Any) -> _Geometry:
+        env, preview = split_params(params)
+        p = env.aggregate
         return cls(float(np.asarray(p.a)[0]), float(np.asarray(p.tractor_wheelbase)),
-                   float(np.asarray(p.max_steering_angle)), cached_trim(p))
+                   float(np.asarray(p.max_steering_angle)), cached_trim(p), p, preview)
+
+    def line_curvature(self, obs: np.ndarray, ahead_of_c1: float) -> np.ndarray:
+        """Curvature (N,) 1/m of the tractor's line `ahead_of_c1` m ahead of C1 (0 on v0)."""
+        if self.preview is None:
+            return np.zeros(obs.shape[0])
+        kappa = self.preview.curvature(obs, self.preview.c1_ahead + ahead_of_c1)
+        return line_curvature(kappa, float(np.asarray(self.aggregate.header_offset)))
+
+    def turn(self, kappa: np.ndarray) -> SteadyTurn:
+        """The kinematic steady turn on the line curvatures `kappa` (N,)."""
+        return steady_turn(self.aggregate, kappa)
 
 
 TARGETS = ("tractor", "header")
@@ -212,11 +234,12 @@ class _Integrator:
         self.gain, self.limit, self.dt = gain, limit, dt
 
     @classmethod
-    def checked(cls, params: EnvParams, k_integral: float, integral_limit: float
-                ) -> _Integrator:
-        """An integrator at the env's control period, its gain and limit validated."""
+    def checked(cls, params: Any, k_integral: float, integral_limit: float) -> _Integrator:
+        """An integrator at the env's control period (v0 or v1 params), its gain and limit
+        validated."""
         return cls(_check_gain("k_integral", k_integral),
-                   _check_gain("integral_limit", integral_limit), float(params.ctrl_dt))
+                   _check_gain("integral_limit", integral_limit),
+                   float(split_params(params)[0].ctrl_dt))
 
     def __call__(self, error: np.ndarray, state: Any, episode_start: Any
                  ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -232,12 +255,16 @@ class _Integrator:
         return correction, np.clip(integral + self.dt * error, -bound, bound)
 
 
-def _tracking_error(obs: np.ndarray, target: str, pivot_ahead: float) -> np.ndarray:
+def _tracking_error(obs: np.ndarray, target: str, pivot_ahead: float,
+                    curvature: np.ndarray | float = 0.0) -> np.ndarray:
     """Cross-track error (N,) m, + left: of the tractor point `pivot_ahead` m ahead of C1 along
-    its axis from y = 0 (`target="tractor"`), or the header error (`target="header"`)."""
+    its axis from the tractor's line (y = 0 on v0; on a line of `curvature` the point off the
+    tangent lies curvature pivot^2 / 2 right of it) (`target="tractor"`), or the header error
+    (`target="header"`)."""
     if target == "header":
         return obs[:, OBS_INDEX["header_error"]]
-    return obs[:, OBS_INDEX["y1"]] + pivot_ahead * np.sin(obs[:, OBS_INDEX["beta1"]])
+    return (obs[:, OBS_INDEX["y1"]] + pivot_ahead * np.sin(obs[:, OBS_INDEX["beta1"]])
+            - 0.5 * np.asarray(curvature) * pivot_ahead**2)
 
 
 STANLEY_GAINS = {"tractor": {"k_heading": 0.5, "k_cross": 1.0},
@@ -265,6 +292,11 @@ class Stanley:
     k_heading 0.5, k_cross 1.0 1/s on the tractor; k_heading 1.5, k_cross 1.0 1/s on the header;
     v_soft 0.5 m/s keeps the law smooth at low speed; the integral is off by default
     (k_integral in rad/(m s), clamped at integral_limit rad).
+
+    On a curved row (HempHarvester-v1 params; the observation is in the row's frame) the law
+    adds the curvature feed-forward of `agents.row_reference.steady_turn` at the front axle's
+    curvature (read from the preview): the kinematic steering angle of the turn, and the
+    tractor heading of the turn as the heading reference.
     """
 
     def __init__(self, params: EnvParams, target: str = "tractor",
@@ -286,10 +318,13 @@ class Stanley:
         obs = _batch(observation)
         g = self.geometry
         beta1 = obs[:, OBS_INDEX["beta1"]]
-        error = _tracking_error(obs, self.target, g.a1)  # front axle
+        kappa = g.line_curvature(obs, g.a1)
+        turn = g.turn(kappa)
+        error = _tracking_error(obs, self.target, g.a1, kappa)  # front axle
         speed = np.maximum(obs[:, OBS_INDEX["speed"]], 0.0)
         correction, state = self.integrator(error, state, episode_start)
-        alpha = (g.trim.alpha - self.k_heading * (beta1 - g.trim.beta[0])
+        alpha = (g.trim.alpha + turn.alpha
+                 - self.k_heading * (beta1 - g.trim.beta[0] - turn.heading)
                  - np.arctan(self.k_cross * error / (speed + self.v_soft)) + correction)
         return _actions(alpha, g.alpha_max), state
 
@@ -312,6 +347,11 @@ class PurePursuit:
     (`target="header"`). Default gains (`PURE_PURSUIT_GAINS`, from `agents.tune_baselines`):
     lookahead_time 0.75 s, lookahead_min 3.0 m on the tractor (L_d = 3.0 m at working speed);
     2.0 s, 3.0 m on the header (L_d = 3.1 m); integral off.
+
+    On a curved row (HempHarvester-v1) the goal point lies on the curved line: it is moved
+    left by kappa L_d^2 / 2 with kappa the line's mean curvature over the look-ahead (from the
+    preview), the pivot's offset is measured from the curve, and the travel direction is taken
+    to the tangent at the pivot.
     """
 
     def __init__(self, params: EnvParams, target: str = "tractor",
@@ -333,11 +373,20 @@ class PurePursuit:
         obs = _batch(observation)
         g = self.geometry
         beta1 = obs[:, OBS_INDEX["beta1"]]
-        error = _tracking_error(obs, self.target, g.a1 - g.wheelbase)  # rear axle
+        pivot = g.a1 - g.wheelbase  # rear axle, ahead of C1 (negative: behind)
+        kappa_pivot = g.line_curvature(obs, pivot)
+        error = _tracking_error(obs, self.target, pivot, kappa_pivot)
         speed = np.maximum(obs[:, OBS_INDEX["speed"]], 0.0)
         lookahead = np.maximum(self.lookahead_min, self.lookahead_time * speed)
-        ahead = np.sqrt(np.maximum(lookahead**2 - error**2, 0.0))
-        eta = np.arctan2(-error, ahead) - (beta1 - g.trim.beta[0])
+        if g.preview is None:
+            kappa_ahead = np.zeros_like(error)
+        else:
+            kappa_ahead = np.mean([g.line_curvature(obs, pivot + f * lookahead)
+                                   for f in (0.0, 0.25, 0.5, 0.75, 1.0)], axis=0)
+        goal = -error + 0.5 * kappa_ahead * lookahead**2
+        ahead = np.sqrt(np.maximum(lookahead**2 - goal**2, 0.0))
+        travel = beta1 - pivot * kappa_pivot - g.trim.beta[0]  # heading to the pivot's tangent
+        eta = np.arctan2(goal, ahead) - travel
         curvature = 2.0 * np.sin(eta) / lookahead
         correction, state = self.integrator(error, state, episode_start)
         alpha = g.trim.alpha + np.arctan(g.wheelbase * curvature) + correction

@@ -2,6 +2,7 @@
 
     python -m agents.evaluate                                  # shipped PPO vs all baselines
     python -m agents.evaluate runs/ppo_seed0 lqr fixed:0 --episodes 50 --scenario field
+    python -m agents.evaluate --env-id HempHarvester-v1 --row s_curve   # baselines on a row
     python -m agents.evaluate --help
 
 Python: `evaluate({"ppo": TrainedPolicy.load(run), "lqr": LQRPolicy(params)}, params, seeds)`
@@ -20,6 +21,12 @@ Policy specs (`POLICY_SPECS`): a run folder of either training backend or a mode
 (SB3 .zip, JAX .npz; `name=PATH` names it), `fixed:DEG` (constant angle in degrees, e.g.
 `fixed:0`), `calibrated`, `lqr`, `lqi`, `stanley`, `stanley_header`, `pure_pursuit`,
 `pure_pursuit_header`.
+
+On HempHarvester-v1 (`--env-id HempHarvester-v1 --row ROW`, ROW a built-in name such as `arc`,
+`arc:-60`, `s_curve`, `clothoid`, `random`, or a .csv/.geojson row file) the baselines follow
+the row with their curvature feed-forward; `random` rows come from the held-out row pool
+`HELD_OUT_ROW_SEED` (training uses pool 0). Errors are in the row's frame and distances are
+the header's arc length.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ import numpy as np
 
 from agents.metrics import METRIC_COLUMNS, episode_metrics, policy_metrics
 from agents.rollout import EpisodeBatch, Policy, check_seeds, run_episodes
+from hemp_env.wrappers.vector import core_of
 
 HELD_OUT_SEED = 1_000_000
 """First seed of the final evaluation episodes (training and its periodic evaluation use
@@ -49,6 +57,9 @@ BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "stanley", "stanley_hea
 """The baselines of the default comparison."""
 POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "stanley", "stanley_header",
                 "pure_pursuit", "pure_pursuit_header", "RUN_DIR or MODEL.zip/.npz", "NAME=PATH")
+HELD_OUT_ROW_SEED = 1_000_000
+"""`row_seed` of the random-row pool of evaluations on HempHarvester-v1 (training: 0)."""
+ENV_IDS = ("HempHarvester-v0", "HempHarvester-v1")
 LQI_WEIGHT = 1.0
 """Weight of the header-error integral of the `lqi` baseline (see `agents.lqr.LQRWeights`)."""
 
@@ -57,7 +68,9 @@ def make_baseline(spec: str, params: Any) -> Policy:
     """A baseline policy from its spec (see `POLICY_SPECS`); `ValueError` for unknown specs."""
     from agents import baselines
     from agents.lqr import LQRPolicy
+    from agents.row_reference import split_params
 
+    env_params, _ = split_params(params)
     if spec.startswith("fixed:"):
         try:
             degrees = float(spec.split(":", 1)[1])
@@ -65,9 +78,9 @@ def make_baseline(spec: str, params: Any) -> Policy:
             raise ValueError(f"fixed steering angle spec {spec!r} must be fixed:DEGREES, e.g. "
                              f"fixed:0 or fixed:-0.7") from err
         return baselines.FixedAlpha(math.radians(degrees),
-                                    float(np.asarray(params.aggregate.max_steering_angle)))
+                                    float(np.asarray(env_params.aggregate.max_steering_angle)))
     factories: dict[str, Callable[[], Policy]] = {
-        "calibrated": lambda: baselines.FixedAlpha.calibrated(params),
+        "calibrated": lambda: baselines.FixedAlpha.calibrated(env_params),
         "lqr": lambda: LQRPolicy(params),
         "lqi": lambda: LQRPolicy(params, integral_weight=LQI_WEIGHT),
         "stanley": lambda: baselines.Stanley(params, "tractor"),
@@ -141,7 +154,8 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
     seeds = check_seeds(seeds)
     start = time.perf_counter()
     batches: dict[str, EpisodeBatch] = {}
-    horizon = int(np.asarray(params.max_steps))
+    env_params = core_of(params).per_env(params)
+    horizon = int(np.asarray(env_params.max_steps))
     bar = _progress_bar(progress, len(policies) * horizon)
     try:
         for name, policy in policies.items():
@@ -262,6 +276,7 @@ def write_outputs(out_dir: Path, results: Mapping[str, Any], params: Any,
              "csv": out_dir / "metrics.csv", "lateral_error": out_dir / "lateral_error.png",
              "trajectories": out_dir / "trajectories.png"}
     first = next(iter(batches.values()))
+    params = core_of(params).per_env(params)
     scenario_terms = [t for t, on in params.disturbance.active_terms().items() if on]
     lines = [
         "# Evaluation", "",
@@ -301,19 +316,36 @@ def _file_name(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "_" for c in name).strip("_")
 
 
+def evaluation_params(scenario: str = "field", env_id: str = ENV_IDS[0],
+                      row: str = "random", row_seed: int = HELD_OUT_ROW_SEED) -> Any:
+    """The params of an evaluation: v0's `EnvParams` of the scenario, or v1's `RowEnvParams`
+    of the scenario on `row` (random rows from the pool `row_seed`)."""
+    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.row_params import make_row_env_params
+
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}; valid ids: {list(ENV_IDS)}")
+    if env_id == ENV_IDS[0]:
+        return make_env_params(scenario)
+    return make_row_env_params(row, scenario, row_seed=row_seed)
+
+
 def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int = 50,
                    seed: int = HELD_OUT_SEED, out_dir: str | Path | None = None,
-                   animate: Sequence[str] | None = None, progress: bool = True
-                   ) -> dict[str, Any]:
-    """`evaluate` for policy specs on `episodes` episodes of a named scenario."""
-    from hemp_env.envs.env_params import make_env_params
-
+                   animate: Sequence[str] | None = None, progress: bool = True,
+                   env_id: str = ENV_IDS[0], row: str = "random",
+                   row_seed: int = HELD_OUT_ROW_SEED) -> dict[str, Any]:
+    """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
+    row, see `evaluation_params`)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    params = make_env_params(scenario)
+    params = evaluation_params(scenario, env_id, row, row_seed)
     policies = resolve_policies(specs, params)
+    notes = [] if env_id == ENV_IDS[0] else [
+        f"HempHarvester-v1 on row `{row}`" + (f" (pool seed {row_seed})" if row == "random"
+                                             else "") + ": errors in the row's frame."]
     return evaluate(policies, params, range(seed, seed + episodes), out_dir, animate,
-                    progress)
+                    progress, notes)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -328,6 +360,13 @@ def build_parser() -> argparse.ArgumentParser:
                              f"policy and {', '.join(BASELINE_SPECS)}")
     parser.add_argument("--scenario", default="field",
                         help="env scenario: nominal, field or hard")
+    parser.add_argument("--env-id", default=ENV_IDS[0], choices=ENV_IDS,
+                        help="HempHarvester-v0 (straight row) or HempHarvester-v1 (curved rows)")
+    parser.add_argument("--row", default="random",
+                        help="v1 row: straight, arc[:R], s_curve[:R], clothoid[:R], random, or "
+                             "a .csv/.geojson row file")
+    parser.add_argument("--row-seed", type=int, default=HELD_OUT_ROW_SEED,
+                        help="v1: pool seed of the random rows")
     parser.add_argument("--episodes", type=int, default=50, help="held-out episodes per policy")
     parser.add_argument("--seed", type=int, default=HELD_OUT_SEED,
                         help="seed of the first episode (episode i uses seed + i)")
@@ -344,10 +383,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     from agents.experiment import limit_threads
 
     limit_threads()
-    specs = list(args.policies) or [f"ppo={PRETRAINED}", *BASELINE_SPECS]
+    on_v0 = args.env_id == ENV_IDS[0]
+    specs = list(args.policies) or ([f"ppo={PRETRAINED}"] if on_v0 else []) + list(
+        BASELINE_SPECS)
     try:
         results = evaluate_specs(specs, args.scenario, args.episodes, args.seed, args.out,
-                                 args.animate, not args.no_progress)
+                                 args.animate, not args.no_progress, args.env_id, args.row,
+                                 args.row_seed)
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

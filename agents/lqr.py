@@ -328,12 +328,24 @@ class LQRPolicy:
     is the policy's recurrent `state` (reset where `episode_start`), clamped by anti-windup to
     the range whose contribution fits in the command range.
 
-    Args: params (EnvParams: aggregate, actuator, reward and ctrl_dt), integral_weight (0: plain
-    LQR; > 0: LQI), weights (override the reward-derived `LQRWeights`).
+    Args: params (EnvParams: aggregate, actuator, reward and ctrl_dt; or HempHarvester-v1's
+    `RowEnvParams`), integral_weight (0: plain LQR; > 0: LQI), weights (override the
+    reward-derived `LQRWeights`).
+
+    On a curved row (v1) the controller works about the row's steady turn: the reference
+    x*, u* of the straight trim is moved by the kinematic steady turn
+    (`agents.row_reference.steady_turn`) on the curvature of the tractor's line at C1 (from
+    the observation's preview): the steering angle and heading of the turn, its joint angles,
+    the yaw rates speed x curvature, and a tractor offset that cancels the header's
+    off-tracking (so the reference puts the header, not the tractor, on the row). The gain is
+    the straight-motion gain.
     """
 
-    def __init__(self, params: EnvParams, integral_weight: float = 0.0,
+    def __init__(self, params: Any, integral_weight: float = 0.0,
                  weights: LQRWeights | None = None) -> None:
+        from agents.row_reference import split_params
+
+        params, self.preview = split_params(params)
         self.params = params
         self.weights = weights or LQRWeights.from_reward(params, integral=integral_weight)
         self.design = design_lqr(linearise(params), self.weights)
@@ -350,9 +362,9 @@ class LQRPolicy:
                 ) -> tuple[np.ndarray, Any]:
         obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))
         n = obs.shape[0]
-        model = self.design.model
-        x = lqr_state(obs) - model.x_trim
-        u_prev = obs[:, OBS_INDEX["last_command"]] - model.u_trim
+        x_ref, u_ref = self.reference(obs)
+        x = lqr_state(obs) - x_ref
+        u_prev = obs[:, OBS_INDEX["last_command"]] - u_ref
         parts = [x, u_prev[:, None]]
         new_state = None
         if self.integral:
@@ -364,5 +376,26 @@ class LQRPolicy:
             new_state = np.clip(integral + self.dt * error, -self.integral_limit,
                                 self.integral_limit)
         z = np.concatenate(parts, axis=1)
-        u = model.u_trim - z @ self.K
+        u = u_ref - z @ self.K
         return np.clip(u, -1.0, 1.0).astype(np.float32)[:, None], new_state
+
+    def reference(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x* (N, 12) or (12,), u* (N,) or scalar): the straight trim, moved on v1 by the
+        steady turn on the curvature of the tractor's line at C1."""
+        model = self.design.model
+        if self.preview is None:
+            return model.x_trim, model.u_trim
+        from agents.row_reference import line_curvature, steady_turn
+
+        p = self.params.aggregate
+        kappa = line_curvature(self.preview.curvature(obs, self.preview.c1_ahead),
+                               float(np.asarray(p.header_offset)))
+        turn = steady_turn(p, kappa)
+        heading = turn.heading[:, None] - np.concatenate(
+            [np.zeros((kappa.size, 1)), np.cumsum(turn.joints, axis=1)], axis=1)
+        rate = obs[:, OBS_INDEX["speed"]] * kappa
+        delta = np.concatenate([-turn.header_error[:, None], heading,
+                                np.zeros((kappa.size, 2)), np.repeat(rate[:, None], 4, axis=1),
+                                turn.alpha[:, None]], axis=1)
+        alpha_max = float(np.asarray(p.max_steering_angle))
+        return model.x_trim + delta, model.u_trim + turn.alpha / alpha_max

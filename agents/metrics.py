@@ -86,7 +86,7 @@ def episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
 def policy_metrics(batch: EpisodeBatch) -> dict[str, Any]:
     """The `METRIC_COLUMNS` of one policy's episodes."""
     steps = _steps(batch)
-    dt = float(batch.params.ctrl_dt)
+    dt = float(batch.env_params.ctrl_dt)
     steering_rate = np.diff(batch.steering_angle, axis=1) / dt  # rate over step t-1 -> t
     per_episode = episode_metrics(batch)
     causes = Counter(c for c, t in zip(per_episode["cause"], per_episode["terminated"],

@@ -44,12 +44,17 @@ def lateral_error(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
             ax.set_title(name, fontsize=9, loc="left")
             ax.grid(alpha=0.3)
     for ax in axes[-1]:
-        ax.set_xlabel("distance along the row x1 (m)")
+        ax.set_xlabel("distance along the row (m): x1 on v0, the header's arc length on v1")
     fig.suptitle("lateral error against distance (grey: every episode; colour: the first)",
                  fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.98))
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _episode_rows(batch: EpisodeBatch) -> np.ndarray:
+    """The row index of every v1 episode (from its reset key, as the core draws it)."""
+    return np.asarray(batch.row_index[:, 0], dtype=np.int64)
 
 
 def trajectories(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
@@ -65,9 +70,13 @@ def trajectories(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
                     lw=1.0, label=BODY_NAMES[body])
         ax.plot(batch.header[0, :n_0, 0], batch.header[0, :n_0, 1], lw=1.0, ls="--",
                 color="k", label="header")
-        strip = -float(np.asarray(batch.params.aggregate.header_offset))
-        ax.axhline(0.0, color="0.5", lw=0.6)
-        ax.axhline(strip, color="olive", lw=0.6, ls=":")
+        if batch.on_rows:
+            xy = np.asarray(batch.params.rows.xy)[_episode_rows(batch)[0]]
+            ax.plot(xy[:, 0], xy[:, 1], color="olive", lw=0.6, ls=":", label="row")
+        else:
+            strip = -float(np.asarray(batch.params.aggregate.header_offset))
+            ax.axhline(0.0, color="0.5", lw=0.6)
+            ax.axhline(strip, color="olive", lw=0.6, ls=":")
         ax.set_ylabel("y (m)", fontsize=8)
         ax.set_title(f"{name} (seed {int(batch.seeds[0])})", fontsize=9, loc="left")
         ax.grid(alpha=0.3)
@@ -81,16 +90,22 @@ def trajectories(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
 def episode_frames(batch: EpisodeBatch, episode: int, stride: int = 3, width: int = 480,
                    height: int = 300, title: str = "") -> list[np.ndarray]:
     """Top-down frames (H, W, 3) uint8 of one recorded episode, every `stride`-th step."""
-    from hemp_env.wrappers.render import Renderer, geometry
+    from hemp_env.wrappers.render import Renderer, RowRenderer, geometry
 
-    p = batch.params.aggregate
-    renderer = Renderer(float(np.asarray(p.header_offset)), float(np.asarray(p.working_width)),
-                        width=width, height=height)
+    p = batch.env_params.aggregate
+    size = {"width": width, "height": height}
+    if batch.on_rows:
+        renderer = RowRenderer(batch.params.rows, float(np.asarray(p.header_offset)),
+                               float(np.asarray(p.working_width)), **size)
+        renderer.select(int(_episode_rows(batch)[episode]))
+    else:
+        renderer = Renderer(float(np.asarray(p.header_offset)),
+                            float(np.asarray(p.working_width)), **size)
     n = int(batch.length[episode]) + 1
     traces = np.stack([batch.centres[episode, :n, 0], batch.header[episode, :n],
                        batch.trailer_axle[episode, :n]], axis=1)
     frames = []
-    dt = float(batch.params.ctrl_dt)
+    dt = float(batch.env_params.ctrl_dt)
     for t in list(range(0, n, stride)) + ([n - 1] if (n - 1) % stride else []):
         geo = geometry(p, batch.physics[episode, t], batch.steering_angle[episode, t])
         text = (f"{title}  t {t * dt:4.1f} s  header {batch.header_error[episode, t]:+.3f} m  "

@@ -1,10 +1,13 @@
-"""Batched episode rollouts of any policy on HempHarvester-v0, with the true states recorded.
+"""Batched episode rollouts of any policy on HempHarvester-v0 or -v1, with the true states
+recorded.
 
 `run_episodes(policy, params, seeds)` runs one episode per seed, all in one jitted, vmapped call
 of the environment core per control step, and returns an `EpisodeBatch` of numpy arrays. Episode
 `i` is exactly the episode a single `gymnasium.make("hemp_env:HempHarvester-v0")` env plays after
 `reset(seed=seeds[i])` under the same actions (same key protocol as `hemp_env.envs.core`), so every
-policy evaluated with the same seeds meets the same disturbance realisations.
+policy evaluated with the same seeds meets the same disturbance realisations. With v1's
+`RowEnvParams` the episodes are v1's (`hemp_env.envs.row_core`): errors are recorded in the
+row's frame and `x1` holds the header's arc length along the row.
 
 A policy is anything with SB3's `predict(observation, state, episode_start, deterministic)`
 signature taking a batch of observations (N, d) and returning actions (N, 1) in [-1, 1] and its
@@ -22,9 +25,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.envs import core
+from hemp_env.envs import core, row_core
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.observation import header_error
+from hemp_env.envs.row_params import RowEnvParams
 from hemp_env.physics.kinematics import (
     axle_points,
     forward_speed,
@@ -32,7 +36,7 @@ from hemp_env.physics.kinematics import (
     joint_angles,
     mass_centres,
 )
-from hemp_env.wrappers.vector import keys_from_seeds
+from hemp_env.wrappers.vector import core_of, keys_from_seeds
 
 
 class Policy(Protocol):
@@ -54,10 +58,12 @@ class EpisodeBatch:
     (N, T+1) action applied before the sample (entry 0 is 0); steering_angle alpha; header_error;
     lateral_offset y1; heading beta1; joints (N, T+1, 3); yaw_rates (N, T+1, 4); speed (tractor
     forward speed, m/s); x1; traction_energy (J since reset); centres C1..C4 (N, T+1, 4, 2);
-    header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12).
+    header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12); row_index
+    (N, T+1) the episode's row in v1's row set (0 on v0). On v1 the errors and heading are in
+    the row's frame and x1 is the header's arc length (m).
     """
 
-    params: EnvParams
+    params: Any
     seeds: np.ndarray
     length: np.ndarray
     terminated: np.ndarray
@@ -78,51 +84,75 @@ class EpisodeBatch:
     header: np.ndarray
     trailer_axle: np.ndarray
     physics: np.ndarray
+    row_index: np.ndarray
 
     @property
     def n_episodes(self) -> int:
         return int(self.seeds.shape[0])
 
+    @property
+    def env_params(self) -> EnvParams:
+        """The `EnvParams` (v1: those inside the `RowEnvParams`)."""
+        return core_of(self.params).per_env(self.params)
 
-def _record(params: EnvParams, state: core.EnvState) -> dict[str, jax.Array]:
+    @property
+    def on_rows(self) -> bool:
+        """Whether these are v1 episodes (curved rows)."""
+        return isinstance(self.params, RowEnvParams)
+
+
+def _record(params: Any, state: Any) -> dict[str, jax.Array]:
     """What is recorded of one env state (true values, no sensor noise)."""
-    p = params.aggregate
-    q, qd = state.physics[:6], state.physics[6:12]
+    if isinstance(params, RowEnvParams):
+        env_state = state.env
+        q, qd = env_state.physics[:6], env_state.physics[6:12]
+        track = row_core.measure(params, state.row, q, qd, state.s_header, state.s_tractor)
+        frame = {"header_error": track["header_error"],
+                 "lateral_offset": track["lateral_offset"],
+                 "heading": track["heading_error"], "x1": track["s_header"],
+                 "row_index": state.row}
+        p = params.env.aggregate
+    else:
+        env_state, p = state, params.aggregate
+        q, qd = state.physics[:6], state.physics[6:12]
+        frame = {"header_error": header_error(p, q, p.header_offset), "lateral_offset": q[1],
+                 "heading": q[2], "x1": q[0], "row_index": jnp.zeros((), jnp.int32)}
     return {
-        "steering_angle": state.steering_angle,
-        "header_error": header_error(p, q, p.header_offset),
-        "lateral_offset": q[1],
-        "heading": q[2],
+        "steering_angle": env_state.steering_angle,
+        **frame,
         "joints": joint_angles(q),
         "yaw_rates": qd[2:6],
         "speed": forward_speed(qd, q),
-        "x1": q[0],
-        "traction_energy": state.traction_energy,
+        "traction_energy": env_state.traction_energy,
         "centres": mass_centres(p, q),
         "header": header_point(p, q),
         "trailer_axle": axle_points(p, q)[4],
-        "physics": state.physics,
+        "physics": env_state.physics,
     }
 
 
 @jax.jit
-def _reset_batch(key_data: jax.Array, params: EnvParams
-                 ) -> tuple[jax.Array, jax.Array, core.EnvState, dict[str, jax.Array]]:
+def _reset_batch(key_data: jax.Array, params: Any
+                 ) -> tuple[jax.Array, jax.Array, Any, dict[str, jax.Array]]:
+    kind = core_of(params)
+
     def one(data):
         key, _, reset_key = core.split_keys(jax.random.wrap_key_data(data))
-        obs, state = core.reset_env(reset_key, params)
+        obs, state = kind.reset_env(reset_key, params)
         return jax.random.key_data(key), obs, state, _record(params, state)
 
     return jax.vmap(one)(key_data)
 
 
 @jax.jit
-def _step_batch(key_data: jax.Array, state: core.EnvState, action: jax.Array, params: EnvParams
-                ) -> tuple[jax.Array, jax.Array, core.EnvState, jax.Array, jax.Array,
+def _step_batch(key_data: jax.Array, state: Any, action: jax.Array, params: Any
+                ) -> tuple[jax.Array, jax.Array, Any, jax.Array, jax.Array,
                            jax.Array, jax.Array, dict[str, jax.Array]]:
+    kind = core_of(params)
+
     def one(data, env_state, env_action):
         key, step_key, _ = core.split_keys(jax.random.wrap_key_data(data))
-        obs, new_state, reward, terminated, truncated, info = core.step_env(
+        obs, new_state, reward, terminated, truncated, info = kind.step_env(
             step_key, env_state, env_action, params)
         return (jax.random.key_data(key), obs, new_state, reward, terminated, truncated,
                 info["termination"], _record(params, new_state))
@@ -155,17 +185,18 @@ def policy_actions(policy: Policy, obs: np.ndarray, state: Any, episode_start: n
     return np.clip(actions, -1.0, 1.0), state
 
 
-def run_episodes(policy: Policy, params: EnvParams, seeds: Sequence[int],
+def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
                  progress: Any = None) -> EpisodeBatch:
     """Play one episode per seed with `policy` (deterministic) and record it.
 
-    Args: policy (SB3 `predict` interface, batched), params (shared `EnvParams`: scenario and
-    episode length), seeds (episode seeds, as for `env.reset(seed=...)`), progress (optional
-    callable(n_steps_done) called once per control step, e.g. a tqdm `update`).
+    Args: policy (SB3 `predict` interface, batched), params (shared `EnvParams` of v0 or
+    `RowEnvParams` of v1: scenario, rows and episode length), seeds (episode seeds, as for
+    `env.reset(seed=...)`), progress (optional callable(n_steps_done) called once per control
+    step, e.g. a tqdm `update`).
     Episodes that end early are held (their samples after the end are not `valid`).
     """
     seeds = check_seeds(seeds)
-    n, horizon = seeds.size, int(np.asarray(params.max_steps))
+    n, horizon = seeds.size, int(np.asarray(core_of(params).per_env(params).max_steps))
     words = keys_from_seeds(seeds.tolist(), np.random.default_rng(0), None)
     keys, obs, state, rec = _reset_batch(jnp.asarray(words), params)
     records = {k: [np.asarray(v)] for k, v in rec.items()}

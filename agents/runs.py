@@ -33,6 +33,7 @@ import numpy as np
 import hemp_env
 from hemp_env.envs.env_params import EnvParams, make_env_params
 from hemp_env.envs.observation import OBS_NAMES
+from hemp_env.envs.row_params import RowEnvParams
 
 CONFIG = "config.json"
 ENV_PARAMS = "env_params.json"
@@ -60,14 +61,19 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
-def observation_layout(params: EnvParams) -> list[str]:
-    """Names of the observation components, in order."""
+def observation_layout(params: EnvParams | RowEnvParams) -> list[str]:
+    """Names of the observation components, in order (v1: the row-frame layout, the header's
+    arc length `row_s` with `include_x1`, then the curvature preview)."""
+    if isinstance(params, RowEnvParams):
+        names = [*OBS_NAMES, "row_s"] if params.env.include_x1 else list(OBS_NAMES)
+        return names + [f"curvature_{d:g}m" for d in params.preview]
     return [*OBS_NAMES, "x1"] if params.include_x1 else list(OBS_NAMES)
 
 
-def env_identity(params: EnvParams) -> dict[str, Any]:
+def env_identity(params: EnvParams | RowEnvParams) -> dict[str, Any]:
     """What a trained model is tied to: env id, package version and observation layout."""
-    return {"env_id": hemp_env.ENV_ID, "hemp_env_version": hemp_env.__version__,
+    env_id = hemp_env.ROW_ENV_ID if isinstance(params, RowEnvParams) else hemp_env.ENV_ID
+    return {"env_id": env_id, "hemp_env_version": hemp_env.__version__,
             "observation": observation_layout(params)}
 
 

@@ -74,9 +74,12 @@ def wrap_angle(angle: jax.Array) -> jax.Array:
     return angle - 2.0 * math.pi * jnp.round(angle / (2.0 * math.pi))
 
 
-def _track(params: RowEnvParams, row: jax.Array, q: jax.Array, qd: jax.Array,
+def measure(params: RowEnvParams, row: jax.Array, q: jax.Array, qd: jax.Array,
            s_header: jax.Array, s_tractor: jax.Array) -> dict[str, jax.Array]:
-    """Row-frame measures of the configuration q (6,) with rates qd (6,)."""
+    """Row-frame measures of the configuration q (6,) with rates qd (6,) on row `row`, the
+    projections searched from the arc lengths s_header and s_tractor (m): header point (2,),
+    s_header, s_tractor, header_error, lateral_offset, heading_error, lateral_rate, yaw_rate
+    (the row's), speed and row_curvature (at the header)."""
     base = params.env.aggregate
     header = header_point(base, q)
     on_header = row_lib.project(params.rows, header, s_header, params.window, row)
@@ -131,7 +134,7 @@ def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState
     state = state.replace(physics=physics)
     # the header starts behind the row's start, on the start tangent
     s_header = (header_point(env.aggregate, q) - start) @ jnp.stack([c, s])
-    track = _track(params, row, q, physics[6:12], s_header, jnp.zeros_like(s_header))
+    track = measure(params, row, q, physics[6:12], s_header, jnp.zeros_like(s_header))
     obs = _observe(params, normal[-N_SENSOR_NOISE:], row, track, q, physics[6:12],
                    state.steering_angle, state.last_command)
     return obs, RowState(state, row, track["s_header"], track["s_tractor"])
@@ -142,7 +145,7 @@ def step_env(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvP
     env = params.env
     step = core.advance(key, state.env, action, env, state.s_header, state.s_tractor)
     q, qd = step.physics[:6], step.physics[6:12]
-    track = _track(params, state.row, q, qd, state.s_header, state.s_tractor)
+    track = measure(params, state.row, q, qd, state.s_header, state.s_tractor)
     harvested = jnp.maximum(track["s_header"] - state.s_header, 0.0)
     new_env = core.next_state(state.env, step, env, harvested)
     result = core.outcome(env, state.env, new_env, step.finite, track["header_error"],

@@ -1,0 +1,134 @@
+"""What the classical controllers need to follow a curved row (HempHarvester-v1): the row's
+curvature where the tractor is, from the observation's preview, and the steady turn of the
+aggregate on a curvature (the feed-forward).
+
+`RowPreview.of(params)` reads the curvature preview of a v1 observation (None on v0, where every
+curvature is 0). `steady_turn(p, curvature)` is the kinematic chain in steady turning with
+rolling tyres (no slip: each axle moves along its body, so the turning centre lies on every
+axle's line; a body hitched at radius r with its axle L behind runs the axle at sqrt(r^2 - L^2)):
+the steering angle, the tractor's heading to the row's tangent at C1, the joint angles, the
+yaw rate per unit speed and the header's off-tracking when C1 runs on its line (the row shifted
+left by `header_offset`). All vectorised over curvatures (N,) 1/m, + left.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.row_params import RowEnvParams
+from hemp_env.physics.params import AggregateParams
+
+
+def split_params(params: Any) -> tuple[EnvParams, RowPreview | None]:
+    """(EnvParams, the preview reader) of v0 `EnvParams` (no preview) or v1 `RowEnvParams`."""
+    if isinstance(params, RowEnvParams):
+        return params.env, RowPreview.of(params)
+    return params, None
+
+
+@dataclasses.dataclass(frozen=True)
+class RowPreview:
+    """Where the curvature preview sits in a v1 observation and how far ahead it looks.
+
+    start: index of the first preview entry; distances (n,): m ahead of the header's projection;
+    c1_ahead: C1's distance ahead of the header along the row in straight motion (m).
+    """
+
+    start: int
+    distances: np.ndarray
+    c1_ahead: float
+
+    @classmethod
+    def of(cls, params: RowEnvParams) -> RowPreview:
+        p = params.env.aggregate
+        c1_ahead = float(np.asarray(p.l)[0] - np.asarray(p.a)[0] + np.asarray(p.header_behind))
+        return cls(17 + int(params.env.include_x1), np.asarray(params.preview, np.float64),
+                   c1_ahead)
+
+    def curvature(self, obs: np.ndarray, ahead: float | np.ndarray) -> np.ndarray:
+        """Row curvature (N,) 1/m at `ahead` m ahead of the header (linear between the
+        preview's distances, held beyond them), from observations (N, d)."""
+        table = obs[:, self.start:self.start + self.distances.size]
+        ahead = np.broadcast_to(np.asarray(ahead, np.float64), (obs.shape[0],))
+        return np.array([np.interp(a, self.distances, row) for a, row in zip(ahead, table,
+                                                                             strict=True)])
+
+    def mean_curvature(self, obs: np.ndarray, start: float, stop: float) -> np.ndarray:
+        """Mean curvature (N,) over [start, stop] m ahead of the header (5 samples)."""
+        points = np.linspace(start, stop, 5)
+        return np.mean([self.curvature(obs, a) for a in points], axis=0)
+
+
+def line_curvature(curvature: np.ndarray, header_offset: float) -> np.ndarray:
+    """Curvature (1/m) of the tractor's line, the row shifted left by `header_offset` m."""
+    curvature = np.asarray(curvature, np.float64)
+    return curvature / np.maximum(1.0 - curvature * header_offset, 0.05)
+
+
+class SteadyTurn(NamedTuple):
+    """Kinematic steady turn, each (N,): alpha (rad) front-wheel angle; heading (rad) tractor
+    heading minus the tangent of C1's path; joints (N, 3) rad; yaw_rate_per_speed (1/m, yaw
+    rate over C1's speed); header_error (m, + left) of the header when C1 runs on its line of a
+    row whose tractor line has this curvature."""
+
+    alpha: np.ndarray
+    heading: np.ndarray
+    joints: np.ndarray
+    yaw_rate_per_speed: np.ndarray
+    header_error: np.ndarray
+
+
+def _behind(k: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+    """A point `length` m behind a point moving on curvature k along the body's axis, the body
+    moving along that axis there: (its curvature, its angle about the turning centre)."""
+    return k / np.sqrt(1.0 + (length * k) ** 2), np.arctan(length * k)
+
+
+def _trailing(k: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+    """The axle `length` m behind a hitch on curvature k, its body hitched there: (the axle's
+    curvature, the angle between hitch and axle about the turning centre)."""
+    k_axle = k / np.sqrt(np.maximum(1.0 - (length * k) ** 2, 1e-9))
+    return k_axle, np.arctan(length * k_axle)
+
+
+def steady_turn(p: AggregateParams, curvature: np.ndarray) -> SteadyTurn:
+    """The kinematic steady turn of the aggregate with C1 on a path of `curvature` (N,) 1/m."""
+    kappa = np.atleast_1d(np.asarray(curvature, np.float64))
+    side, k = np.sign(kappa), np.abs(kappa)
+    a, l = np.asarray(p.a, np.float64), np.asarray(p.l, np.float64)
+    wheelbase = float(np.asarray(p.tractor_wheelbase))
+    c1_ahead_of_rear = wheelbase - a[0]
+    hitch_behind_rear = (l[0] - a[0]) - c1_ahead_of_rear
+    # tractor: its rear axle moves along its axis; C1 is ahead of it
+    k_rear = k / np.sqrt(np.maximum(1.0 - (c1_ahead_of_rear * k) ** 2, 1e-9))
+    heading = -side * np.arctan(c1_ahead_of_rear * k_rear)
+    alpha = side * np.arctan(wheelbase * k_rear)
+    k_hitch, to_hitch = _behind(k_rear, hitch_behind_rear)
+    # harvester, hitch mechanism, trailer: axle behind the hitch, next hitch behind the axle
+    lengths = [(float(np.asarray(p.harvester_axle)), l[1] - float(np.asarray(p.harvester_axle))),
+               (float(np.asarray(p.hitch_axle)), l[2] - float(np.asarray(p.hitch_axle))),
+               (float(np.asarray(p.trailer_axle)), 0.0)]
+    joints, lead = [], to_hitch  # angle from the previous axle to this body's hitch
+    for axle, next_hitch in lengths:
+        k_axle, to_axle = _trailing(k_hitch, axle)
+        joints.append(side * (lead + to_axle))
+        if axle == lengths[0][0]:
+            k_harvester_axle = k_axle
+        k_hitch, lead = _behind(k_axle, next_hitch)
+    # the header: header_behind behind the tractor hitch, header_offset right of the axis
+    offset = float(np.asarray(p.header_offset))
+    r_axle = 1.0 / np.maximum(k_harvester_axle, 1e-12)
+    ahead_of_axle = float(np.asarray(p.harvester_axle - p.header_behind))
+    r_header = np.hypot(ahead_of_axle, r_axle + offset)
+    r_row = 1.0 / np.maximum(k, 1e-12) + offset  # the row is header_offset right of C1's line
+    header_error = np.where(k > 1e-9, r_row - r_header, 0.0)
+    # left turns (side +1): inside = left = +; right turns mirror (header to the outside)
+    r_header_right = np.hypot(ahead_of_axle, r_axle - offset)
+    r_row_right = 1.0 / np.maximum(k, 1e-12) - offset
+    header_error = np.where(side >= 0, header_error,
+                            np.where(k > 1e-9, r_header_right - r_row_right, 0.0))
+    return SteadyTurn(alpha, heading, np.stack(joints, axis=1), kappa, header_error)

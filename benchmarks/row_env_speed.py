@@ -1,0 +1,97 @@
+"""Cost of the curved row: HempHarvester-v1's batched step against v0's, in one process.
+
+The v1 step is v0's physics plus two Frenet projections (header and C1, a local search of
+`PROJECTION_WINDOW` samples either side of the last arc length), the curvature preview and the
+row-frame errors; the rows are one shared table. Prints, per batch size, env-steps/s of the
+jitted `autoreset_step` of both cores (as the front ends call them: per-env params broadcast,
+`params_batched=True`) on the `random` row pool (256 rows) and on a single `s_curve`, and the
+time ratio v1 / v0 (target <= 1.3), medians over rounds in which the runners take turns.
+
+    python benchmarks/row_env_speed.py            # 32, 256 and 1024 envs, 7 rounds
+    python benchmarks/row_env_speed.py --quick    # 32 and 1024 envs, 3 rounds
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+from typing import Any
+
+from env_speed import Runner, timed_rounds
+
+
+def batched_runner(num_envs: int, calls: int, row: str | None) -> tuple[Runner, float]:
+    """`calls` calls of a core's jitted `autoreset_step` at `num_envs` (v0 if `row` is None,
+    else v1 on `row`); and its compile time (s)."""
+    import jax
+
+    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.row_params import make_row_env_params
+    from hemp_env.wrappers.vector import core_of
+
+    params: Any = make_env_params("field") if row is None else make_row_env_params(row, "field")
+    kind = core_of(params)
+    per_env = jax.tree_util.tree_map(lambda x: jax.numpy.broadcast_to(x, (num_envs, *x.shape)),
+                                     kind.per_env(params))
+    params = kind.assemble(per_env, kind.shared(params))
+    keys, _, state = kind.batched_reset(jax.random.split(jax.random.key(0), num_envs), params,
+                                        params_batched=True)
+    actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-0.3, maxval=0.3)
+    start = time.perf_counter()
+    box = [kind.autoreset_step(keys, state, actions, params, params_batched=True)]
+    jax.block_until_ready(box[0])
+    compile_s = time.perf_counter() - start
+
+    def run() -> None:
+        out = box[0]
+        for _ in range(calls):
+            out = kind.autoreset_step(out.keys, out.state, actions, params, params_batched=True)
+        jax.block_until_ready(out.obs)
+        box[0] = out
+
+    return (run, num_envs * calls), compile_s
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer sizes and rounds")
+    args = parser.parse_args()
+    rounds = 3 if args.quick else 7
+    sizes = (32, 1024) if args.quick else (32, 256, 1024)
+    import jax
+
+    runners: dict[str, Runner] = {}
+    compile_s: dict[str, float] = {}
+    for n in sizes:
+        calls = max(4, min(200, 8000 // n))
+        for label, row in (("v0", None), ("v1_random", "random"), ("v1_s_curve", "s_curve")):
+            name = f"{label}_{n}"
+            runners[name], compile_s[name] = batched_runner(n, calls, row)
+    rates = timed_rounds(runners, rounds)
+
+    def median(name: str) -> float:
+        return statistics.median(rates[name])
+
+    def time_ratio(name: str, base: str) -> float:
+        return statistics.median(b / a for a, b in zip(rates[name], rates[base], strict=True))
+
+    print(f"# HempHarvester-v1 batched step against v0 ({os.cpu_count()} CPUs, JAX "
+          f"{jax.__version__} on {jax.default_backend()}, load average "
+          f"{os.getloadavg()[0]:.1f} at the end; medians of {rounds} rounds)")
+    print()
+    print("| envs | v0 env-steps/s | v1 random rows env-steps/s | v1 / v0 time | "
+          "v1 s_curve env-steps/s | v1 / v0 time | target |")
+    print("|---|---|---|---|---|---|---|")
+    for n in sizes:
+        print(f"| {n} | {median(f'v0_{n}'):,.0f} | {median(f'v1_random_{n}'):,.0f} | "
+              f"{time_ratio(f'v1_random_{n}', f'v0_{n}'):.3f} | "
+              f"{median(f'v1_s_curve_{n}'):,.0f} | "
+              f"{time_ratio(f'v1_s_curve_{n}', f'v0_{n}'):.3f} | <= 1.3 |")
+    print()
+    print("compile (s): " + ", ".join(f"{k} {v:.1f}" for k, v in compile_s.items()))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,111 @@
+"""Classical controllers on curved rows (HempHarvester-v1): the kinematic steady turn they use
+as feed-forward, their tracking on an arc, and `agents.evaluate --env-id HempHarvester-v1`."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_row_env import kinematic_header_error
+
+from agents import evaluate
+from agents.baselines import PurePursuit, Stanley
+from agents.lqr import LQRPolicy
+from agents.rollout import run_episodes
+from agents.row_reference import line_curvature, steady_turn
+from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.row_params import make_row_env_params
+from hemp_env.physics.kinematics import axle_points
+
+
+@pytest.mark.parametrize("radius", [15.0, 40.0, -25.0, -60.0])
+def test_steady_turn_puts_every_axle_on_a_rolling_circle(radius):
+    """The steady turn's configuration (C1 on its line's circle, headings from the heading and
+    joint angles) has every axle's radius from the turning centre perpendicular to its body
+    (no tyre slips), and its header error is the tests' kinematic off-tracking."""
+    p = make_env_params("nominal").aggregate
+    kappa_row = 1.0 / radius
+    kappa = float(line_curvature(kappa_row, float(p.header_offset)))
+    turn = steady_turn(p, kappa)
+    np.testing.assert_allclose(turn.header_error[0], kinematic_header_error(p, radius)[0],
+                               atol=1e-9)
+    # C1 at the origin on a circle about (0, 1 / kappa) (tangent +x); heading to the tangent
+    beta1 = float(turn.heading[0])
+    betas = beta1 - np.concatenate([[0.0], np.cumsum(turn.joints[0])])
+    q = jnp.asarray(np.concatenate([[0.0, 0.0], betas]))
+    centre = np.array([0.0, 1.0 / kappa])
+    axles = np.asarray(axle_points(p, q))
+    for body, axle in ((0, 1), (1, 2), (2, 3), (3, 4)):
+        radial = axles[axle] - centre
+        forward = np.array([math.cos(betas[body]), math.sin(betas[body])])
+        assert abs(radial @ forward) < 1e-9 * np.linalg.norm(radial) + 1e-12
+    # the front wheels, turned by alpha, roll on their circle too
+    front = axles[0] - centre
+    wheel = beta1 + float(turn.alpha[0])
+    assert abs(front @ np.array([math.cos(wheel), math.sin(wheel)])) < 1e-9 * np.linalg.norm(
+        front)
+
+
+def test_baselines_follow_an_arc_with_the_header_on_the_row():
+    """Nominal arc of 40 m: the header-aware laws and LQI keep the header within a few cm and
+    stay in the corridor; the tractor-line Stanley keeps the tractor near its line (tyre slip
+    leaves a few cm), so its header runs off by more than the kinematic off-tracking."""
+    params = make_row_env_params("arc:40", "nominal", episode_duration=50.0)
+    seeds = [0, 1]
+    p = params.env.aggregate
+    off_tracking = float(steady_turn(p, line_curvature(1 / 40, float(p.header_offset)))
+                         .header_error[0])
+    results = {}
+    for name, policy in {"lqi": LQRPolicy(params, integral_weight=1.0),
+                         "stanley_header": Stanley(params, "header"),
+                         "pure_pursuit_header": PurePursuit(params, "header"),
+                         "stanley": Stanley(params, "tractor")}.items():
+        batch = run_episodes(policy, params, seeds)
+        assert not batch.terminated.any(), name
+        late = batch.valid & (np.arange(batch.valid.shape[1]) > 250)  # after 25 s
+        results[name] = (np.sqrt(np.mean(batch.header_error[late] ** 2)),
+                         np.sqrt(np.mean(batch.lateral_offset[late] ** 2)))
+    assert results["lqi"][0] < 0.01
+    assert results["stanley_header"][0] < 0.03 and results["pure_pursuit_header"][0] < 0.03
+    header, tractor = results["stanley"]
+    assert tractor < 0.05 and header > off_tracking > 0.08
+
+
+def test_v0_observations_give_the_straight_row_laws():
+    """On v0 params (no preview) the row-aware code paths reduce to the straight-row laws:
+    a v1 observation of the straight row gives the same actions as its first 17 entries."""
+    v1 = make_row_env_params("straight", "field")
+    v0 = v1.env
+    rng = np.random.default_rng(0)
+    obs = np.zeros((16, 24))
+    obs[:, :17] = 0.02 * rng.standard_normal((16, 17))
+    obs[:, 13] = 1.5
+    for make in (lambda p: LQRPolicy(p), lambda p: Stanley(p, "header"),
+                 lambda p: PurePursuit(p, "tractor")):
+        a0, _ = make(v0).predict(obs[:, :17])
+        a1, _ = make(v1).predict(obs)
+        np.testing.assert_allclose(a1, a0, atol=1e-7)
+
+
+def test_evaluate_cli_on_a_row(tmp_path):
+    out = tmp_path / "eval"
+    code = evaluate.main(["lqi", "stanley_header", "--env-id", "HempHarvester-v1", "--row",
+                          "s_curve", "--episodes", "2", "--out", str(out), "--no-progress",
+                          "--animate", "lqi"])
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())["metrics"]
+    assert set(metrics) == {"lqi", "stanley_header"}
+    assert metrics["lqi"]["terminated"] == 0
+    assert "row `s_curve`" in (out / "report.md").read_text()
+    assert (out / "episode_lqi.gif").stat().st_size > 1000
+    assert evaluate.main(["lqi", "--env-id", "HempHarvester-v1", "--row", "spiral",
+                          "--episodes", "1", "--out", str(out), "--no-progress"]) == 2
+
+
+def test_a_v0_model_is_refused_on_v1():
+    with pytest.raises(ValueError, match="HempHarvester-v0.*not 'HempHarvester-v1'"):
+        evaluate.resolve_policies([str(evaluate.PRETRAINED)],
+                                  evaluate.evaluation_params("field", "HempHarvester-v1"))
