@@ -110,7 +110,8 @@ def split_keys(key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     return keys[0], keys[1], keys[2]
 
 
-def reset_env(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
+def reset_state(key: jax.Array, params: EnvParams) -> tuple[EnvState, jax.Array]:
+    """The reset's `EnvState` and the sensor-noise draws (N_SENSOR_NOISE,) of its observation."""
     d = params.disturbance
     dtype = jnp.result_type(float)
     uniform, normal = uniform_normal(key, FIELD_UNIFORMS,
@@ -129,8 +130,13 @@ def reset_env(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     state = EnvState(physics=physics, steering_angle=zero, last_command=zero,
                      step_count=jnp.zeros((), jnp.int32), soil_z=z[6:6 + N_AXLES],
                      trailer_load=zero, traction_energy=zero, field=field)
-    obs = observe(z[6 + N_AXLES:], d, params.aggregate, state.physics, zero, zero,
-                  params.include_x1)
+    return state, z[6 + N_AXLES:]
+
+
+def reset_env(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
+    state, noise = reset_state(key, params)
+    obs = observe(noise, params.disturbance, params.aggregate, state.physics,
+                  state.steering_angle, state.last_command, params.include_x1)
     return obs, state
 
 

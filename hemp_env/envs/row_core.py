@@ -37,14 +37,11 @@ import numpy as np
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import core
 from hemp_env.envs import rows as row_lib
-from hemp_env.envs.disturbances import FIELD_NORMALS, FIELD_UNIFORMS
 from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.noise import uniform_normal
-from hemp_env.envs.observation import N_SENSOR_NOISE, sensor_readings
 from hemp_env.envs.observation import observation_bounds as v0_observation_bounds
+from hemp_env.envs.observation import sensor_readings
 from hemp_env.envs.row_params import RowEnvParams, params_axes
 from hemp_env.physics.kinematics import forward_speed, header_point, joint_angles
-from hemp_env.physics.params import N_AXLES
 
 ROW_INFO_KEYS = (*core.INFO_KEYS, "heading_error", "row_s", "row_curvature", "header_x",
                  "header_y", "tractor_x", "tractor_y", "row_index")
@@ -120,8 +117,7 @@ def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState
                              params.rows.length.shape[0], jnp.int32)
     # the v0 reset with the same key (row frame: C1 on y = 0 of a straight row), then placed
     # on the row's start; the observation gets the v0 reset's sensor noise
-    _, state = core.reset_env(key, env)
-    _, normal = uniform_normal(key, FIELD_UNIFORMS, FIELD_NORMALS + 6 + N_AXLES + N_SENSOR_NOISE)
+    state, noise = core.reset_state(key, env)
     q, qd = state.physics[:6], state.physics[6:12]
     start = params.rows.xy[row, 0]
     theta = params.rows.heading[row, 0]
@@ -135,7 +131,7 @@ def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState
     # the header starts behind the row's start, on the start tangent
     s_header = (header_point(env.aggregate, q) - start) @ jnp.stack([c, s])
     track = measure(params, row, q, physics[6:12], s_header, jnp.zeros_like(s_header))
-    obs = _observe(params, normal[-N_SENSOR_NOISE:], row, track, q, physics[6:12],
+    obs = _observe(params, noise, row, track, q, physics[6:12],
                    state.steering_angle, state.last_command)
     return obs, RowState(state, row, track["s_header"], track["s_tractor"])
 

@@ -37,9 +37,10 @@ POOL_SIZE = 256
 PREVIEW_DISTANCES = (0.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0)
 """Look-ahead distances (m along the row, ahead of the header's projection) of the curvature
 preview in the v1 observation."""
-PROJECTION_WINDOW = 16
-"""Row samples (0.1 m each) searched either side of the last arc length by the projection:
-1.6 m, ten control steps of travel at 1.6 m/s."""
+PROJECTION_WINDOW = 6
+"""Row samples (0.1 m each) searched either side of the last arc length by the projection
+(0.6 m): it follows a point that moves up to 0.6 m per control step, 6 m/s at ctrl_dt 0.1 s
+(`make_row_env_params` refuses an initial speed above half of that)."""
 
 
 @pytree_dataclass(meta=("preview", "window"))
@@ -127,4 +128,9 @@ def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_see
     preview = tuple(float(d) for d in preview)
     if not preview or not all(np.isfinite(preview)) or min(preview) < 0:
         raise ValueError(f"preview distances must be finite and >= 0 m, got {preview}")
+    reach = PROJECTION_WINDOW * row_lib.SPACING / env.ctrl_dt  # m/s the projection follows
+    speed = float(np.max(np.asarray(env.initial_speed)))
+    if speed > 0.5 * reach:
+        raise ValueError(f"initial speed {speed} m/s is above half of the {reach:.1f} m/s the "
+                         f"row projection follows at ctrl_dt {env.ctrl_dt} s")
     return RowEnvParams(env=env, rows=row_lib.row_set(rows), preview=preview)

@@ -363,5 +363,4 @@ def curvature_at(rows: RowSet, index: Any, s: jax.Array) -> jax.Array:
     position = jnp.clip(s / spacing, 0.0, k_count - 1.0)
     k = jnp.minimum(jnp.floor(position).astype(jnp.int32), k_count - 2)
     w = position - k
-    table = rows.curvature[index]
-    return (1 - w) * table[k] + w * table[k + 1]
+    return (1 - w) * rows.curvature[index, k] + w * rows.curvature[index, k + 1]
