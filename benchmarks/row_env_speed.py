@@ -5,7 +5,10 @@ The v1 step is v0's physics plus two Frenet projections (header and C1, a local 
 row-frame errors; the rows are one shared table. Prints, per batch size, env-steps/s of the
 jitted `autoreset_step` of both cores (as the front ends call them: per-env params broadcast,
 `params_batched=True`) on the `random` row pool (256 rows) and on a single `s_curve`, and the
-time ratio v1 / v0 (target <= 1.3), medians over rounds in which the runners take turns.
+time ratio v1 / v0 (target <= 1.3); the same for steps inside one jitted `lax.scan` (the compute
+alone, as JAX-native trainers run it) and through the SB3 VecEnv adapter at 32 envs (what SB3
+training steps: packing and host transfer included); medians over rounds in which the runners
+take turns.
 
     python benchmarks/row_env_speed.py            # 32, 256 and 1024 envs, 7 rounds
     python benchmarks/row_env_speed.py --quick    # 32 and 1024 envs, 3 rounds
@@ -54,6 +57,67 @@ def batched_runner(num_envs: int, calls: int, row: str | None) -> tuple[Runner, 
     return (run, num_envs * calls), compile_s
 
 
+def scan_runner(num_envs: int, calls: int, row: str | None) -> Runner:
+    """`calls` batched steps inside one jitted `lax.scan` (as JAX-native trainers run the env:
+    no dispatch or output buffers per step; rewards summed), v0 or v1 on `row`."""
+    import jax
+
+    from hemp_env.envs import core
+    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.row_params import make_row_env_params
+    from hemp_env.wrappers.vector import core_of
+
+    params: Any = make_env_params("field") if row is None else make_row_env_params(row, "field")
+    kind = core_of(params)
+    per_env = jax.tree_util.tree_map(lambda x: jax.numpy.broadcast_to(x, (num_envs, *x.shape)),
+                                     kind.per_env(params))
+    params = kind.assemble(per_env, kind.shared(params))
+    axes = kind.params_axes(params, True)
+    keys, _, state = kind.batched_reset(jax.random.split(jax.random.key(0), num_envs), params,
+                                        params_batched=True)
+    actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-0.3, maxval=0.3)
+
+    @jax.jit
+    def steps(keys, state):
+        def one(carry, _):
+            out = core.batched_autoreset(kind.step_env, kind.reset_env, *carry, actions,
+                                         params, axes)
+            return (out.keys, out.state), out.reward.sum()
+
+        carry, rewards = jax.lax.scan(one, (keys, state), None, length=calls)
+        return carry, rewards.sum()
+
+    box = [steps(keys, state)]
+    jax.block_until_ready(box[0])
+
+    def run() -> None:
+        box[0] = steps(*box[0][0])
+        jax.block_until_ready(box[0])
+
+    return run, num_envs * calls
+
+
+def adapter_runner(num_envs: int, calls: int, row: str | None) -> Runner:
+    """`calls` steps of the SB3 VecEnv adapter (the training path: one jitted call, packing
+    and host transfer per step) at `num_envs`, v0 or v1 on `row`."""
+    import numpy as np
+
+    from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
+
+    venv = HempHarvesterSB3VecEnv(num_envs=num_envs, row=row, seed=0)
+    venv.reset()
+    actions = np.zeros((num_envs, 1), np.float32)
+    venv.step_async(actions)
+    venv.step_wait()  # compile
+
+    def run() -> None:
+        for _ in range(calls):
+            venv.step_async(actions)
+            venv.step_wait()
+
+    return run, num_envs * calls
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer sizes and rounds")
@@ -69,6 +133,11 @@ def main() -> None:
         for label, row in (("v0", None), ("v1_random", "random"), ("v1_s_curve", "s_curve")):
             name = f"{label}_{n}"
             runners[name], compile_s[name] = batched_runner(n, calls, row)
+    for label, row in (("sb3_v0", None), ("sb3_v1", "random")):
+        runners[label] = adapter_runner(32, 100, row)
+    for n in sizes:
+        for label, row in (("scan_v0", None), ("scan_v1", "random")):
+            runners[f"{label}_{n}"] = scan_runner(n, max(4, min(200, 8000 // n)), row)
     rates = timed_rounds(runners, rounds)
 
     def median(name: str) -> float:
@@ -89,6 +158,12 @@ def main() -> None:
               f"{time_ratio(f'v1_random_{n}', f'v0_{n}'):.3f} | "
               f"{median(f'v1_s_curve_{n}'):,.0f} | "
               f"{time_ratio(f'v1_s_curve_{n}', f'v0_{n}'):.3f} | <= 1.3 |")
+    for n in sizes:
+        print(f"| {n}, in one jitted scan | {median(f'scan_v0_{n}'):,.0f} | "
+              f"{median(f'scan_v1_{n}'):,.0f} | "
+              f"{time_ratio(f'scan_v1_{n}', f'scan_v0_{n}'):.3f} | | | <= 1.3 |")
+    print(f"| 32, SB3 adapter (training path) | {median('sb3_v0'):,.0f} | "
+          f"{median('sb3_v1'):,.0f} | {time_ratio('sb3_v1', 'sb3_v0'):.3f} | | | <= 1.3 |")
     print()
     print("compile (s): " + ", ".join(f"{k} {v:.1f}" for k, v in compile_s.items()))
 

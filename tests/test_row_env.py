@@ -72,11 +72,12 @@ def kinematic_header_error(p, radius: float) -> tuple[float, float]:
     return side * (abs(radius) - r_header), heading
 
 
-@pytest.mark.parametrize("radius", [20.0, -20.0])
-def test_steady_header_error_on_an_arc_is_the_kinematic_off_tracking(radius):
-    """Stiff tyres (10x cornering stiffness, high adhesion) at working speed, no disturbances,
-    the tractor held on its line by a PI law with the kinematic steering feed-forward: after
-    the transient, the header error equals the kinematic chain's off-tracking within 1 cm."""
+def steady_arc_run(radius: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Header errors and lateral offsets (m) after 60-130 m of an arc of `radius` with stiff
+    tyres (10x cornering stiffness, high adhesion) at working speed, no disturbances, the
+    tractor held on its line by a PI law with the kinematic steering feed-forward; and the
+    kinematic off-tracking (docs/environment.md quotes `h.mean()` and `e` of
+    `h, _, e = steady_arc_run(20.0)`, run with `tests/` on the path)."""
     base = make_row_env_params("straight").env.aggregate
     params = make_row_env_params(
         f"arc:{radius}", "nominal", episode_duration=120.0, sim_dt=0.025,
@@ -104,9 +105,17 @@ def test_steady_header_error_on_an_arc_is_the_kinematic_off_tracking(radius):
         jax.random.key(1), 900)))
     steady = (row_s > 60.0) & (row_s < 130.0)
     assert steady.sum() > 300
-    assert np.max(np.abs(lateral[steady])) < 0.005   # the tractor is on its line
-    assert abs(expected) > 0.15                      # a real off-tracking to check
-    np.testing.assert_allclose(header[steady], expected, atol=0.01)
+    return header[steady], lateral[steady], expected
+
+
+@pytest.mark.parametrize("radius", [20.0, -20.0])
+def test_steady_header_error_on_an_arc_is_the_kinematic_off_tracking(radius):
+    """Stiff tyres at working speed, the tractor held on its line (`steady_arc_run`): after
+    the transient, the header error equals the kinematic chain's off-tracking within 1 cm."""
+    header, lateral, expected = steady_arc_run(radius)
+    assert np.max(np.abs(lateral)) < 0.005   # the tractor is on its line
+    assert abs(expected) > 0.15              # a real off-tracking to check
+    np.testing.assert_allclose(header, expected, atol=0.01)
 
 
 def test_start_on_the_row_and_end_at_its_end():

@@ -304,7 +304,8 @@ def fresh_episodes(reset_fn: Any, done: jax.Array, reset_keys: jax.Array, obs: j
     """obs (N, d) and state with the envs where `done` restarted from `reset_fn(reset_key)`.
 
     Only the finished envs are reset: up to `reset_slots(N)` of them are gathered, reset and
-    scattered back; if more finished, every env is reset and the finished ones selected.
+    scattered back; if more finished, every env is reset and the finished ones selected; if
+    none finished, nothing is computed.
     """
     num_envs = done.shape[0]
     slots = reset_slots(num_envs)
@@ -326,9 +327,13 @@ def fresh_episodes(reset_fn: Any, done: jax.Array, reset_keys: jax.Array, obs: j
 
         return scatter(obs, fresh_obs), jax.tree_util.tree_map(scatter, state, fresh_state)
 
-    if slots >= num_envs:
-        return reset_all(None)
-    return jax.lax.cond(jnp.sum(done) <= slots, reset_few, reset_all, None)
+    def reset_some(_):
+        if slots >= num_envs:
+            return reset_all(None)
+        return jax.lax.cond(jnp.sum(done) <= slots, reset_few, reset_all, None)
+
+    # most steps end no episode: then no reset is computed at all
+    return jax.lax.cond(jnp.any(done), reset_some, lambda _: (obs, state), None)
 
 
 def batched_autoreset(step_fn: Any, reset_fn: Any, keys: jax.Array, state: Any,

@@ -32,6 +32,9 @@ DEFAULT_RADIUS = 40.0
 """Radius (m) of the built-in curved rows (`arc`, `s_curve`, `clothoid`) unless given."""
 ROW_LENGTH = 150.0
 """Length (m) of the built-in rows: a 60 s episode at working speed covers about 95 m."""
+S_CURVE_LENGTH = 90.0
+"""Length (m) of the built-in `s_curve`: 10 m straight, then both bends within one 60 s
+episode at working speed."""
 POOL_SIZE = 256
 """Random rows in the pool of `row="random"`."""
 PREVIEW_DISTANCES = (0.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0)
@@ -103,8 +106,9 @@ def make_rows(row: Any = "random", row_seed: int = 0, pool_size: int = POOL_SIZE
                 raise ValueError("row 'straight' takes no radius")
             return [row_lib.straight(length)], "straight"
         radius = _radius(name, value or None)
-        builder = {"arc": row_lib.arc, "s_curve": row_lib.s_curve,
-                   "clothoid": row_lib.clothoid}[name]
+        if name == "s_curve":
+            return [row_lib.s_curve(radius, length=S_CURVE_LENGTH, lead=10.0)], row
+        builder = {"arc": row_lib.arc, "clothoid": row_lib.clothoid}[name]
         return [builder(radius, length=length)], row
     try:
         points = np.asarray(row, dtype=np.float64)
