@@ -214,6 +214,8 @@ _TABLE_COLUMNS = (
     ("header_rms_m", "header RMS (m)", "{:.4f}"),
     ("header_p95_m", "header p95 (m)", "{:.4f}"),
     ("header_max_m", "header max (m)", "{:.3f}"),
+    ("header_rms_acquisition_m", "header RMS 0-10 s (m)", "{:.4f}"),
+    ("header_rms_tracking_m", "header RMS after 10 s (m)", "{:.4f}"),
     ("tractor_rms_m", "tractor RMS (m)", "{:.4f}"),
     ("tractor_p95_m", "tractor p95 (m)", "{:.4f}"),
     ("tractor_max_m", "tractor max (m)", "{:.3f}"),

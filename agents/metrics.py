@@ -6,6 +6,9 @@ units, angles in degrees for reporting):
 
 - `header_rms_m`, `header_p95_m`, `header_max_m`: header lateral error from the crop strip
   centre: RMS, 95th percentile and maximum of its magnitude (m);
+- `header_rms_acquisition_m`, `header_rms_tracking_m`: header RMS over the first
+  `ACQUISITION_TIME` s of the episodes (recovering from the start perturbation) and after it
+  (steady tracking) (m);
 - `tractor_rms_m`, `tractor_p95_m`, `tractor_max_m`: tractor lateral error y1 (mass centre C1
   from the target line), the same statistics (m);
 - `heading_rms_deg`: RMS of the tractor heading beta1 against the row (deg);
@@ -30,8 +33,11 @@ import numpy as np
 
 from agents.rollout import EpisodeBatch
 
+ACQUISITION_TIME = 10.0
+"""Seconds after the start counted as acquisition (the rest of an episode is tracking)."""
 METRIC_COLUMNS = (
-    "header_rms_m", "header_p95_m", "header_max_m",
+    "header_rms_m", "header_p95_m", "header_max_m", "header_rms_acquisition_m",
+    "header_rms_tracking_m",
     "tractor_rms_m", "tractor_p95_m", "tractor_max_m",
     "heading_rms_deg", "joint_rms_deg", "yaw_rate_rms_deg_s", "steering_rate_rms_deg_s",
     "terminated", "termination_causes", "mean_return", "energy_kj_per_m", "distance_m",
@@ -93,6 +99,9 @@ def policy_metrics(batch: EpisodeBatch) -> dict[str, Any]:
                                        strict=True) if t)
     metrics: dict[str, Any] = {}
     metrics.update(_stats(batch.header_error[steps], "header", "m"))
+    acquisition = steps & (np.arange(steps.shape[1]) * dt <= ACQUISITION_TIME + 1e-9)[None]
+    metrics["header_rms_acquisition_m"] = _rms(batch.header_error[acquisition])
+    metrics["header_rms_tracking_m"] = _rms(batch.header_error[steps & ~acquisition])
     metrics.update(_stats(batch.lateral_offset[steps], "tractor", "m"))
     metrics["heading_rms_deg"] = float(np.degrees(_rms(batch.heading[steps])))
     metrics["joint_rms_deg"] = float(np.degrees(_rms(batch.joints[steps])))

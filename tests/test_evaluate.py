@@ -86,7 +86,8 @@ def test_metrics_of_hand_made_episodes(results):
     energy: 10.5 kJ/m, 10.5 m on average; steering at 1 deg/s; reward 0.5 per step."""
     res, _ = results
     batch = res["batches"]["stanley"]
-    assert res["metrics"]["stanley"] == policy_metrics(batch)  # the report uses the recording
+    # the report uses the recording (8 s episodes: no tracking samples, NaN in both)
+    assert json.dumps(res["metrics"]["stanley"]) == json.dumps(policy_metrics(batch))
     n, samples = batch.header_error.shape
     assert (n, samples) == (4, 81)
     length = np.array([80, 80, 80, 40])
@@ -122,6 +123,28 @@ def test_metrics_of_hand_made_episodes(results):
     assert m["mean_return"] == pytest.approx(35.0, rel=1e-12)
     assert m["terminated"] == 1 and m["termination_causes"] == "corridor:1"
     assert m["episodes"] == 4
+
+
+def test_header_rms_is_split_into_acquisition_and_tracking(results, monkeypatch):
+    """With a 4 s acquisition: header errors of 0.2 m up to 4 s and 0.05 m after give those
+    RMS values in the two columns (the episode that ended at 4 s counts only in the first)."""
+    import agents.metrics as metrics_module
+
+    monkeypatch.setattr(metrics_module, "ACQUISITION_TIME", 4.0)
+    res, _ = results
+    batch = res["batches"]["stanley"]
+    length = np.array([80, 80, 80, 40])
+    t = np.arange(batch.header_error.shape[1])
+    valid = t[None, :] <= length[:, None]
+    header = np.where(t <= 40, 0.2, 0.05)[None].repeat(4, 0)
+    header[:, 0] = 5.0
+    header[~valid] = 9.0
+    made = dataclasses.replace(batch, length=length, valid=valid, terminated=length < 80,
+                               cause=np.array(["none", "none", "none", "corridor"]),
+                               header_error=header)
+    m = policy_metrics(made)
+    assert m["header_rms_acquisition_m"] == pytest.approx(0.2, rel=1e-12)
+    assert m["header_rms_tracking_m"] == pytest.approx(0.05, rel=1e-12)
 
 
 def drawn_resistance(params, seeds) -> float:

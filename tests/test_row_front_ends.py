@@ -3,6 +3,8 @@ gymnax env and the curved-row rendering, all against the functional core."""
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
@@ -121,3 +123,23 @@ def test_render_draws_the_curved_strip_and_follows_the_aggregate():
     tractor = np.all(frame == np.array([200, 45, 35], np.uint8), axis=-1).sum()
     assert crop > 0.02 and tractor > 100
     assert not np.array_equal(first, frame)
+
+
+def test_rows_from_files_through_make(tmp_path):
+    """A CSV of waypoints (metres) and a GeoJSON LineString (WGS84) give followable v1 rows:
+    the curvature preview sees the waypoints' bend."""
+    s = np.linspace(0.0, 120.0, 25)
+    xy = np.stack([s, 0.002 * s**2], axis=1)  # a gentle left bend, curvature ~0.004 1/m
+    csv = tmp_path / "row.csv"
+    csv.write_text("x,y\n" + "\n".join(f"{x},{y}" for x, y in xy))
+    lon0, lat0 = 30.5, 50.4
+    lonlat = [[float(lon0 + x / (111_320.0 * np.cos(np.radians(lat0)))),
+               float(lat0 + y / 110_540.0)] for x, y in xy]
+    geojson = tmp_path / "row.geojson"
+    geojson.write_text(json.dumps({"type": "Feature", "geometry": {
+        "type": "LineString", "coordinates": lonlat}}))
+    for path in (csv, geojson):
+        env = gym.make("hemp_env:HempHarvester-v1", row=str(path), scenario="nominal")
+        obs, _ = env.reset(seed=0)
+        assert 0.002 < obs[-1] < 0.006 and obs[17] > 0.0
+        assert env.unwrapped.params.rows.length[0] > 119.0
