@@ -19,8 +19,8 @@ trained model and the calibrated fixed angle).
 
 Policy specs (`POLICY_SPECS`): a run folder of either training backend or a model file in one
 (SB3 .zip, JAX .npz; `name=PATH` names it), `fixed:DEG` (constant angle in degrees, e.g.
-`fixed:0`), `calibrated`, `lqr`, `lqi`, `stanley`, `stanley_header`, `pure_pursuit`,
-`pure_pursuit_header`.
+`fixed:0`), `calibrated`, `lqr`, `lqi`, `mpc` (`agents.mpc`), `stanley`, `stanley_header`,
+`pure_pursuit`, `pure_pursuit_header`.
 
 On HempHarvester-v1 (`--env-id HempHarvester-v1 --row ROW`, ROW a built-in name such as `arc`,
 `arc:-60`, `s_curve`, `clothoid`, `random`, or a .csv/.geojson row file) the baselines follow
@@ -52,10 +52,10 @@ HELD_OUT_SEED = 1_000_000
 seeds far below, see `agents.train`)."""
 PRETRAINED = Path(__file__).resolve().parent / "pretrained" / "ppo_field"
 """The shipped PPO run folder."""
-BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "stanley", "stanley_header",
+BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "mpc", "stanley", "stanley_header",
                   "pure_pursuit", "pure_pursuit_header")
 """The baselines of the default comparison."""
-POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "stanley", "stanley_header",
+POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "mpc", "stanley", "stanley_header",
                 "pure_pursuit", "pure_pursuit_header", "RUN_DIR or MODEL.zip/.npz", "NAME=PATH")
 HELD_OUT_ROW_SEED = 1_000_000
 """`row_seed` of the random-row pool of evaluations on HempHarvester-v1 (training: 0)."""
@@ -68,6 +68,7 @@ def make_baseline(spec: str, params: Any) -> Policy:
     """A baseline policy from its spec (see `POLICY_SPECS`); `ValueError` for unknown specs."""
     from agents import baselines
     from agents.lqr import LQRPolicy
+    from agents.mpc import MPCPolicy
     from agents.row_reference import split_params
 
     env_params, _ = split_params(params)
@@ -83,6 +84,7 @@ def make_baseline(spec: str, params: Any) -> Policy:
         "calibrated": lambda: baselines.FixedAlpha.calibrated(env_params),
         "lqr": lambda: LQRPolicy(params),
         "lqi": lambda: LQRPolicy(params, integral_weight=LQI_WEIGHT),
+        "mpc": lambda: MPCPolicy(params, integral_weight=LQI_WEIGHT),
         "stanley": lambda: baselines.Stanley(params, "tractor"),
         "stanley_header": lambda: baselines.Stanley(params, "header"),
         "pure_pursuit": lambda: baselines.PurePursuit(params, "tractor"),
@@ -357,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("policies", nargs="*",
                         help="policy specs: a run folder or model .zip (NAME=PATH to name it), "
-                             "fixed:DEG, calibrated, lqr, lqi, stanley, stanley_header, "
+                             "fixed:DEG, calibrated, lqr, lqi, mpc, stanley, stanley_header, "
                              "pure_pursuit, pure_pursuit_header. Default: the shipped PPO "
                              f"policy and {', '.join(BASELINE_SPECS)}")
     parser.add_argument("--scenario", default="field",

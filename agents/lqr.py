@@ -254,7 +254,8 @@ class LQRDesign(NamedTuple):
     """The augmented model z = (x - x*, u_prev - u*, [integral]) and its LQR solution.
 
     u = u* - K z; A_z, B_z the augmented discrete model; P the Riccati solution;
-    closed_loop = A_z - B_z K (its spectral radius is below 1 for a stabilising gain).
+    closed_loop = A_z - B_z K (its spectral radius is below 1 for a stabilising gain); Q, R, S
+    the stage cost z' Q z + v' R v + 2 z' S v of v = u - u*.
     """
 
     K: np.ndarray
@@ -264,6 +265,9 @@ class LQRDesign(NamedTuple):
     closed_loop: np.ndarray
     model: LinearModel
     weights: LQRWeights
+    Q: np.ndarray
+    R: np.ndarray
+    S: np.ndarray
 
     @property
     def spectral_radius(self) -> float:
@@ -306,7 +310,7 @@ def design_lqr(model: LinearModel, weights: LQRWeights) -> LQRDesign:
     P = scipy.linalg.solve_discrete_are(A_z, B_z, Q, R, s=S)
     K = np.linalg.solve(R + B_z.T @ P @ B_z, B_z.T @ P @ A_z + S.T)
     return LQRDesign(K=K, A_z=A_z, B_z=B_z, P=P, closed_loop=A_z - B_z @ K, model=model,
-                     weights=weights)
+                     weights=weights, Q=Q, R=R, S=S)
 
 
 def lqr_state(obs: np.ndarray) -> np.ndarray:

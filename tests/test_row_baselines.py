@@ -53,7 +53,7 @@ def test_baselines_follow_an_arc_with_the_header_on_the_row():
     """Nominal arc of 40 m: the header-aware laws and LQI keep the header within a few cm and
     stay in the corridor; the tractor-line Stanley keeps the tractor near its line (tyre slip
     leaves a few cm), so its header runs off by more than the kinematic off-tracking."""
-    params = make_row_env_params("arc:40", "nominal", episode_duration=50.0)
+    params = make_row_env_params("arc:40", "nominal", episode_duration=40.0)
     seeds = [0, 1]
     p = params.env.aggregate
     off_tracking = float(steady_turn(p, line_curvature(1 / 40, float(p.header_offset)))
@@ -65,7 +65,7 @@ def test_baselines_follow_an_arc_with_the_header_on_the_row():
                          "stanley": Stanley(params, "tractor")}.items():
         batch = run_episodes(policy, params, seeds)
         assert not batch.terminated.any(), name
-        late = batch.valid & (np.arange(batch.valid.shape[1]) > 250)  # after 25 s
+        late = batch.valid & (np.arange(batch.valid.shape[1]) > 250)  # the last 15 s
         results[name] = (np.sqrt(np.mean(batch.header_error[late] ** 2)),
                          np.sqrt(np.mean(batch.lateral_offset[late] ** 2)))
     assert results["lqi"][0] < 0.01

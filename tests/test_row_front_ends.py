@@ -98,11 +98,11 @@ def test_gymnax_v1_matches_the_core():
     params = env.default_params
     assert env.name == "HempHarvester-v1"
     assert env.observation_space(params).shape == (24,)
-    obs, state = env.reset_env(jax.random.key(1), params)
+    obs, state = jax.jit(env.reset_env)(jax.random.key(1), params)
     core_obs, core_state = row_core.reset(jax.random.key(1), params.env)
     np.testing.assert_allclose(obs, core_obs)
-    obs, state, reward, terminated, info = env.step_env(jax.random.key(2), state,
-                                                        jnp.array([0.2]), params)
+    obs, state, reward, terminated, info = jax.jit(env.step_env)(
+        jax.random.key(2), state, jnp.array([0.2]), params)
     core_obs, *_ = row_core.step(jax.random.key(2), core_state, 0.2, params.env)
     np.testing.assert_allclose(obs, core_obs, atol=1e-6)
     assert int(state.time) == 1

@@ -1,0 +1,271 @@
+"""Model-predictive steering: receding-horizon control on the linearised model of the project's
+own JAX physics, with the steering limits as constraints and, on curved rows, the row ahead.
+
+Model. The 12 states of `agents.lqr` (y1, beta1..beta4, x1 and y1 rates, yaw rates, steering
+angle alpha with the actuator's first-order lag), discretised at `ctrl_dt` about the straight
+trim as the env steps them (`agents.lqr.linearise`), augmented like LQI with the previous
+command and the integral of the header error. On a curved row (HempHarvester-v1) the states are
+the observation's row-frame quantities, and the row's curvature kappa enters as a known input:
+in the Frenet frame each heading to the row turns at -v kappa (v the trim speed), the velocity
+across the row at -v^2 kappa, and the row 3.3 m behind C1, where the header is, lies
+kappa ds^2 / 2 left of C1's tangent (so the header error is the linear model's minus that).
+The curvature over the horizon comes from the observation's preview, at C1's predicted arc
+lengths.
+
+Problem. Minimise over the command increments du_0..du_(H-1) (horizon H, default 30 steps =
+3 s) the LQI stage cost of `agents.lqr` (the second-order expansion of the env's reward, with
+the header-error integral) over the horizon plus the LQI Riccati cost-to-go at its end, subject
+to |du_k| <= steering_rate_limit ctrl_dt / max_steering_angle (the command moves no faster than
+the wheels can follow) and |u_k| <= 1 (a quadratic penalty). The problem is a QP with a constant
+Hessian: one Newton step from the warm start (the previous solution shifted by one step) gives
+the unconstrained optimum, clipped to the box, and a fixed number of projected accelerated-
+gradient (FISTA) iterations handle the active constraints; jitted and vectorised over envs.
+Unconstrained and with kappa = 0 the solution is the LQI law itself (test).
+
+State estimate. Only the observation is used: a steady-state Kalman filter on the same linear
+model (full-state measurement `lqr_state(obs)` with the scenario's sensor noise stds; process
+noise std half of it per step; `KalmanFilter`). Assumptions: nominal field conditions (no
+cross-slope, stalk density 1, no soil force: the integral absorbs what they leave), the tyres'
+transient slip at equilibrium, the straight-trim speed, and the aggregate's default parameters.
+
+    policy = MPCPolicy(params)          # v0 EnvParams or v1 RowEnvParams
+    actions, state = policy.predict(obs, state, episode_start)
+"""
+
+from __future__ import annotations
+
+import math
+from functools import partial
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import scipy.linalg
+
+from agents.lqr import LQRPolicy, lqr_state
+from agents.row_reference import line_curvature
+from hemp_env.envs.observation import OBS_INDEX
+
+HORIZON = 30
+"""Prediction horizon (control steps): 3 s at ctrl_dt 0.1 s."""
+ITERATIONS = 30
+"""FISTA iterations per control step."""
+RANGE_PENALTY = 100.0
+"""Weight of the squared excess of |u| over 1 (command units) in the MPC cost."""
+INTEGRAL_WEIGHT = 1.0
+"""Header-error integral weight, as the `lqi` baseline (`agents.evaluate.LQI_WEIGHT`)."""
+
+
+class MPCState(NamedTuple):
+    """Per-env recurrent state: x_hat (N, 12) the filtered deviation from the trim; integral
+    (N,) of the header error (m s); plan (N, H) the last command increments (warm start);
+    u_prev (N,) the last command."""
+
+    x_hat: np.ndarray
+    integral: np.ndarray
+    plan: np.ndarray
+    u_prev: np.ndarray
+
+
+class KalmanFilter(NamedTuple):
+    """Steady-state Kalman filter x+ = A x + B v + G kappa, y = x + noise: gain (12, 12)."""
+
+    gain: np.ndarray
+
+    @classmethod
+    def design(cls, A: np.ndarray, measurement_std: np.ndarray,
+               process_fraction: float = 0.5) -> KalmanFilter:
+        R = np.diag(np.maximum(measurement_std, 1e-6) ** 2)
+        Q = (process_fraction ** 2) * R
+        P = scipy.linalg.solve_discrete_are(A.T, np.eye(A.shape[0]), Q, R)
+        gain = P @ np.linalg.inv(P + R)
+        return cls(gain)
+
+
+def measurement_std(params: Any) -> np.ndarray:
+    """Noise std (12,) of `lqr_state(obs)` for the scenario's sensors (beta2..4 are the noisy
+    heading minus noisy joint angles)."""
+    d = params.disturbance
+    pos, head, joint, rate, vel, steer = (float(np.asarray(getattr(d, f"noise_{n}"))) for n in (
+        "position", "heading", "joint", "rate", "velocity", "steering"))
+    betas = [math.sqrt(head**2 + k * joint**2) for k in range(4)]
+    return np.array([pos, *betas, vel, vel, rate, rate, rate, rate, steer])
+
+
+class _Problem(NamedTuple):
+    """The jitted problem's constant arrays."""
+
+    A: jax.Array
+    B: jax.Array
+    G: jax.Array
+    Q: jax.Array
+    R: jax.Array
+    S: jax.Array
+    P: jax.Array
+    header_row: jax.Array
+    header_kappa: jax.Array
+    header_weight: jax.Array
+    dt: jax.Array
+    du_max: jax.Array
+    u_trim: jax.Array
+    hessian_step: jax.Array
+    hessian_inverse: jax.Array
+
+
+def _augmented(problem: _Problem, z: jax.Array, v: jax.Array, kappa: jax.Array,
+               kappa_header: jax.Array) -> jax.Array:
+    """One step of the augmented deviation z = (x - x*, u_prev - u*, integral) (14,)."""
+    x = problem.A @ z[:12] + problem.B[:, 0] * v + problem.G * kappa
+    error = problem.header_row @ z[:12] + problem.header_kappa * kappa_header
+    return jnp.concatenate([x, v[None], (z[13] + problem.dt * error)[None]])
+
+
+def _cost(problem: _Problem, increments: jax.Array, z0: jax.Array, kappa: jax.Array,
+          kappa_header: jax.Array) -> jax.Array:
+    """Predicted cost (scalar) of command increments (H,) from z0 (14,); kappa, kappa_header
+    (H,) the row curvature at C1 and at the header's midpoint to C1 along the horizon."""
+    v = z0[12] + jnp.cumsum(increments)  # command deviations u_k - u*
+
+    def stage(z, inputs):
+        v_k, k_k, kh_k = inputs
+        linear = problem.header_row @ z[:12]
+        header = linear + problem.header_kappa * kh_k
+        cost = z @ problem.Q @ z + problem.R[0, 0] * v_k**2 + 2.0 * (z @ problem.S[:, 0]) * v_k
+        # Q weighs the header error's linear part; with curvature the error is `header`
+        cost = cost + problem.header_weight * (header**2 - linear**2)
+        u = v_k + problem.u_trim
+        cost = cost + RANGE_PENALTY * jnp.maximum(jnp.abs(u) - 1.0, 0.0) ** 2
+        return _augmented(problem, z, v_k, k_k, kh_k), cost
+
+    z_end, costs = jax.lax.scan(stage, z0, (v, kappa, kappa_header))
+    return jnp.sum(costs) + z_end @ problem.P @ z_end
+
+
+@partial(jax.jit, static_argnames=("iterations",))
+def _solve(problem: _Problem, z0: jax.Array, plan: jax.Array, kappa: jax.Array,
+           kappa_header: jax.Array, iterations: int) -> jax.Array:
+    """FISTA on the command increments (N, H) with the box |du| <= du_max, per env."""
+    grad = jax.grad(_cost, argnums=1)
+
+    def one(z0_i, plan_i, kappa_i, kappa_header_i):
+        # the cost is quadratic with a constant Hessian (but for the range penalty): a Newton
+        # step from the warm start gives the unconstrained optimum, clipped to the box ...
+        newton = plan_i - problem.hessian_inverse @ grad(problem, plan_i, z0_i, kappa_i,
+                                                          kappa_header_i)
+
+        def body(carry, _):
+            w, y, t = carry
+            g = grad(problem, y, z0_i, kappa_i, kappa_header_i)
+            w_next = jnp.clip(y - problem.hessian_step * g, -problem.du_max, problem.du_max)
+            t_next = 0.5 * (1.0 + jnp.sqrt(1.0 + 4.0 * t * t))
+            y_next = w_next + (t - 1.0) / t_next * (w_next - w)
+            return (w_next, y_next, t_next), None
+
+        # ... and projected accelerated gradient steps handle the constraints from there
+        start = jnp.clip(newton, -problem.du_max, problem.du_max)
+        (w, _, _), _ = jax.lax.scan(body, (start, start, jnp.ones(())), None,
+                                    length=iterations)
+        return w
+
+    return jax.vmap(one)(z0, plan, kappa, kappa_header)
+
+
+class MPCPolicy:
+    """Linear MPC with constraints, preview and a Kalman filter; SB3 `predict` interface (the
+    recurrent `state` is an `MPCState`, reset where `episode_start`). See the module docstring.
+
+    Args: params (v0 `EnvParams` or v1 `RowEnvParams`), horizon (steps), iterations (FISTA per
+    step), integral_weight (the LQI integral weight).
+    """
+
+    def __init__(self, params: Any, horizon: int = HORIZON, iterations: int = ITERATIONS,
+                 integral_weight: float = INTEGRAL_WEIGHT) -> None:
+        if int(horizon) < 1 or int(iterations) < 1:
+            raise ValueError(f"horizon and iterations must be >= 1, got {horizon}, {iterations}")
+        self.horizon, self.iterations = int(horizon), int(iterations)
+        self.lqi = LQRPolicy(params, integral_weight=integral_weight)
+        self.preview = self.lqi.preview
+        env = self.lqi.params
+        design, model = self.lqi.design, self.lqi.design.model
+        p = env.aggregate
+        self.alpha_max = float(np.asarray(p.max_steering_angle))
+        self.header_offset = float(np.asarray(p.header_offset))
+        speed = float(model.trim.speed)
+        # curvature input: headings turn at -v kappa, the cross-row velocity at -v^2 kappa
+        g_c = np.zeros(12)
+        g_c[1:5] = -speed
+        g_c[6] = -speed**2
+        block = np.zeros((13, 13))
+        block[:12, :12] = model.A_c
+        block[:12, 12] = g_c
+        G = scipy.linalg.expm(block * model.dt)[:12, 12]
+        self.c1_behind_header = self.preview.c1_ahead if self.preview is not None else 3.32
+        du_max = (float(np.asarray(env.steering_rate_limit)) * model.dt / self.alpha_max)
+        problem = _Problem(
+            A=jnp.asarray(model.A), B=jnp.asarray(model.B), G=jnp.asarray(G),
+            Q=jnp.asarray(design.Q), R=jnp.asarray(design.R), S=jnp.asarray(design.S),
+            P=jnp.asarray(design.P), header_row=jnp.asarray(model.header_row),
+            header_kappa=jnp.asarray(-0.5 * self.c1_behind_header**2),
+            header_weight=jnp.asarray(design.weights.header), dt=jnp.asarray(model.dt),
+            du_max=jnp.asarray(du_max), u_trim=jnp.asarray(model.u_trim),
+            hessian_step=jnp.asarray(0.0), hessian_inverse=jnp.zeros((self.horizon,
+                                                                       self.horizon)))
+        zero = jnp.zeros(self.horizon)
+        hessian = jax.hessian(_cost, argnums=1)(problem, zero, jnp.zeros(14), zero, zero)
+        self.hessian = np.asarray(hessian)
+        lipschitz = float(np.max(np.linalg.eigvalsh(0.5 * (self.hessian + self.hessian.T))))
+        self.problem = problem._replace(hessian_step=jnp.asarray(1.0 / lipschitz),
+                                        hessian_inverse=jnp.asarray(np.linalg.inv(hessian)))
+        self.model = model
+        self.filter = KalmanFilter.design(model.A, measurement_std(env))
+        self.G = G
+        self.dt = model.dt
+        self.speed = speed
+        self.integral_limit = self.lqi.integral_limit
+
+    def _curvatures(self, obs: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Line curvature (N, H) at C1's and at the header-C1 midpoint's predicted positions."""
+        n = obs.shape[0]
+        if self.preview is None:
+            zero = np.zeros((n, self.horizon))
+            return zero, zero
+        travel = np.maximum(speed, 0.0)[:, None] * self.dt * np.arange(self.horizon)[None]
+        c1 = self.preview.c1_ahead + travel
+        mid = 0.5 * self.preview.c1_ahead + travel
+        kappa = np.stack([self.preview.curvature(obs, c1[:, k]) for k in range(self.horizon)], 1)
+        kappa_mid = np.stack([self.preview.curvature(obs, mid[:, k])
+                              for k in range(self.horizon)], 1)
+        return line_curvature(kappa, self.header_offset), kappa_mid
+
+    def predict(self, observation: np.ndarray, state: MPCState | None = None,
+                episode_start: np.ndarray | None = None, deterministic: bool = True
+                ) -> tuple[np.ndarray, MPCState]:
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))
+        n = obs.shape[0]
+        model = self.model
+        measured = lqr_state(obs) - model.x_trim
+        u_prev = obs[:, OBS_INDEX["last_command"]]
+        kappa, kappa_mid = self._curvatures(obs, obs[:, OBS_INDEX["speed"]])
+        fresh = np.ones(n, bool) if state is None else (
+            np.zeros(n, bool) if episode_start is None else np.asarray(episode_start, bool))
+        if state is None:
+            state = MPCState(measured.copy(), np.zeros(n), np.zeros((n, self.horizon)),
+                             u_prev.copy())
+        # Kalman filter: predict with the last command and the curvature, correct with obs
+        predicted = (state.x_hat @ model.A.T + (state.u_prev - model.u_trim)[:, None]
+                     * model.B[:, 0][None] + kappa[:, :1] * self.G[None])
+        x_hat = predicted + (measured - predicted) @ self.filter.gain.T
+        x_hat = np.where(fresh[:, None], measured, x_hat)
+        integral = np.where(fresh, 0.0, state.integral)
+        plan = np.where(fresh[:, None], 0.0, state.plan)
+        z0 = np.concatenate([x_hat, (u_prev - model.u_trim)[:, None], integral[:, None]], 1)
+        increments = np.asarray(_solve(self.problem, jnp.asarray(z0), jnp.asarray(plan),
+                                       jnp.asarray(kappa), jnp.asarray(kappa_mid),
+                                       self.iterations))
+        u = np.clip(u_prev + increments[:, 0], -1.0, 1.0)
+        header = obs[:, OBS_INDEX["header_error"]]
+        integral = np.clip(integral + self.dt * header, -self.integral_limit,
+                           self.integral_limit)
+        plan = np.concatenate([increments[:, 1:], np.zeros((n, 1))], axis=1)
+        return u.astype(np.float32)[:, None], MPCState(x_hat, integral, plan, u)

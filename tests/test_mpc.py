@@ -1,0 +1,80 @@
+"""The MPC baseline (`agents.mpc`): the LQI law when no constraint binds, its constraints, its
+state estimate and its preview on curved rows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.lqr import LQRPolicy
+from agents.mpc import KalmanFilter, MPCPolicy
+from agents.rollout import run_episodes
+from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.row_params import make_row_env_params
+
+
+@pytest.fixture(scope="module")
+def field():
+    return make_env_params("field")
+
+
+def _observations(n: int, size: int = 17, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    obs = np.zeros((n, size))
+    obs[:, :17] = 0.01 * rng.standard_normal((n, 17))
+    obs[:, 13] = 1.54
+    return obs
+
+
+def test_unconstrained_mpc_is_the_lqi_law(field):
+    """First step of an episode (the estimate is the measurement), small errors (no
+    constraint binds), a straight row: the receding-horizon solution with the LQI cost-to-go
+    is the LQI action."""
+    obs = _observations(8)
+    lqi, _ = LQRPolicy(field, integral_weight=1.0).predict(obs)
+    mpc, _ = MPCPolicy(field).predict(obs)
+    np.testing.assert_allclose(mpc, lqi, atol=2e-5)
+
+
+def test_command_increments_respect_the_steering_rate(field):
+    """A large header error: LQI would jump the command; the MPC moves it by at most the
+    steering rate limit times ctrl_dt per step, and keeps |u| <= 1."""
+    obs = _observations(4)
+    obs[:, 0] = np.array([0.8, -0.8, 1.2, -1.2])      # y1
+    obs[:, 1] = np.array([0.2, -0.2, 0.3, -0.3])      # heading
+    obs[:, 16] = np.array([0.5, -0.5, 1.0, -1.0])     # header error
+    obs[:, 15] = 0.2
+    policy = MPCPolicy(field)
+    u, state = policy.predict(obs)
+    step = float(np.asarray(field.steering_rate_limit)) * 0.1 / np.radians(30.0)
+    assert np.all(np.abs(u[:, 0] - 0.2) <= step + 1e-6)
+    lqi, _ = LQRPolicy(field, integral_weight=1.0).predict(obs)
+    assert np.max(np.abs(lqi[:, 0] - 0.2)) > 2 * step  # the constraint did bind
+    assert state.plan.shape == (4, policy.horizon) and np.all(np.abs(u) <= 1.0)
+
+
+def test_filter_and_episode_starts(field):
+    """The Kalman filter's gain is a contraction, the state is reset where an episode starts,
+    and bad settings are refused."""
+    policy = MPCPolicy(field, horizon=10, iterations=5)
+    assert isinstance(policy.filter, KalmanFilter)
+    assert np.max(np.abs(np.linalg.eigvals(np.eye(12) - policy.filter.gain))) < 1.0
+    obs = _observations(2)
+    _, state = policy.predict(obs)
+    _, state = policy.predict(obs + 0.01, state, np.array([False, False]))
+    _, fresh = policy.predict(obs, state, np.array([True, False]))
+    # env 0 restarts its integral with this step's header error, env 1 keeps accumulating
+    assert fresh.integral[0] == pytest.approx(0.1 * obs[0, 16], rel=1e-9)
+    assert fresh.integral[1] == pytest.approx(state.integral[1] + 0.1 * obs[1, 16], rel=1e-9)
+    with pytest.raises(ValueError, match="horizon and iterations"):
+        MPCPolicy(field, horizon=0)
+
+
+def test_mpc_follows_a_curved_row_with_the_preview():
+    """Nominal arc of 40 m, two episodes of 30 s: no termination and the header within 5 cm
+    in the last 10 s."""
+    params = make_row_env_params("arc:40", "nominal", episode_duration=30.0)
+    batch = run_episodes(MPCPolicy(params, horizon=20, iterations=10), params, [0, 1])
+    assert not batch.terminated.any()
+    late = batch.valid & (np.arange(batch.valid.shape[1]) > 200)
+    assert np.sqrt(np.mean(batch.header_error[late] ** 2)) < 0.05
