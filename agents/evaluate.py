@@ -195,9 +195,11 @@ def default_animated(policies: Mapping[str, Policy]) -> list[str]:
     """The first trained model and the calibrated fixed angle (those present)."""
     from agents.baselines import FixedAlpha
     from agents.jaxrl.policy import JaxPolicy
+    from agents.jaxrl.residual import ResidualPolicy
     from agents.runs import TrainedPolicy
 
-    chosen = [n for n, p in policies.items() if isinstance(p, TrainedPolicy | JaxPolicy)][:1]
+    trained = TrainedPolicy | JaxPolicy | ResidualPolicy
+    chosen = [n for n, p in policies.items() if isinstance(p, trained)][:1]
     chosen += [n for n, p in policies.items()
                if isinstance(p, FixedAlpha) and n.startswith("calibrated")][:1]
     return chosen

@@ -66,11 +66,26 @@ def default_run_dir(args: TrainArgs) -> Path:
     return Path("runs") / f"{args.algo}_{args.scenario}_seed{args.seed}"
 
 
+def reward_overrides(texts: list[str]) -> dict[str, float] | None:
+    """`--reward NAME=VALUE` texts as a dict of floats (None when empty)."""
+    values = {}
+    for text in texts:
+        name, sep, value = text.partition("=")
+        try:
+            values[name] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name:
+            raise ValueError(f"reward override {text!r} must be NAME=NUMBER")
+    return values or None
+
+
 def make_params(args: TrainArgs) -> EnvParams:
-    """The env params of the run's scenario and episode length."""
-    if args.episode_steps is None:
-        return make_env_params(args.scenario)
-    return make_env_params(args.scenario, max_steps=args.episode_steps)
+    """The env params of the run's scenario, reward overrides and episode length."""
+    options: dict[str, Any] = {"reward": reward_overrides(list(args.reward))}
+    if args.episode_steps is not None:
+        options["max_steps"] = args.episode_steps
+    return make_env_params(args.scenario, **options)
 
 
 def make_vec_env(params: EnvParams, n_envs: int, seed: int, normalize: dict[str, Any] | None,

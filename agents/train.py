@@ -51,6 +51,9 @@ class TrainArgs:
                           "end with the env, agents.jaxrl)")
     seeds: str | None = _field(None, "jax backend: several seeds trained together in one "
                                "vmapped program, e.g. 0-7 or 0,3,5 (default: --seed)")
+    residual_scale: float = _field(0.0, "jax backend: learn a correction on top of LQI with this "
+                                   "authority in command units (agents.jaxrl.residual; 0: "
+                                   "the policy steers alone)")
     mesh: str = _field("auto", "jax backend: device layout SEEDSxENVS, e.g. 2x1 (auto: the "
                        "devices that divide the seed count, on the seed axis)")
     env_id: str = _field("HempHarvester-v0", "env id: the key looked up in the "
@@ -68,6 +71,9 @@ class TrainArgs:
     hyperparams: list[str] = _field([], "overrides KEY=VALUE (YAML values, dotted keys for "
                                     "nested entries), e.g. learning_rate=1e-4 "
                                     "policy_kwargs.net_arch=[128,128]", nargs="*")
+    reward: list[str] = _field([], "env reward overrides NAME=VALUE (fields of "
+                               "hemp_env.envs.rewards.RewardParams), e.g. header_scale=0.03",
+                               nargs="*")
     episode_steps: int | None = _field(None, "episode length in control steps (default 600 = "
                                        "60 s)")
     run_dir: str | None = _field(None, "run folder (default: runs/ALGO_SCENARIO_seedSEED)")
@@ -97,8 +103,11 @@ class TrainArgs:
         """`ValueError` naming the first invalid argument."""
         if self.backend not in BACKENDS:
             raise ValueError(f"unknown backend {self.backend!r}; valid: {list(BACKENDS)}")
-        if self.backend == "sb3" and (self.seeds is not None or self.mesh != "auto"):
-            raise ValueError("--seeds and --mesh need --backend jax")
+        if self.backend == "sb3" and (self.seeds is not None or self.mesh != "auto"
+                                      or self.residual_scale != 0):
+            raise ValueError("--seeds and --mesh need --backend jax, as does --residual-scale")
+        if not 0.0 <= self.residual_scale <= 2.0:
+            raise ValueError(f"--residual-scale must lie in [0, 2], got {self.residual_scale}")
         if self.algo not in ALGORITHM_NAMES:
             raise ValueError(f"unknown algorithm {self.algo!r}; valid: {list(ALGORITHM_NAMES)}")
         from hemp_env.envs.disturbances import SCENARIOS
@@ -139,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
             parser.add_argument(flag, nargs=f.metadata.get("nargs", "*"), default=default,
                                 help=text)
         else:
-            convert = int if "int" in kind else str
+            convert = int if "int" in kind else float if "float" in kind else str
             parser.add_argument(flag, type=convert, default=default, help=text)
     return parser
 

@@ -20,18 +20,19 @@ from agents.jaxrl.networks import action_mean
 from agents.jaxrl.normalization import RunningMoments, normalize_obs
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams
-from hemp_env.wrappers.vector import keys_from_seeds
+from hemp_env.wrappers.vector import core_of, keys_from_seeds
 
 
 class HeldOutEvaluator:
     """A jitted function of (params, obs_moments) with a leading seed axis."""
 
     def __init__(self, config: PPOConfig, env_params: EnvParams, n_episodes: int,
-                 first_seed: int) -> None:
+                 first_seed: int, kind: core.CoreFunctions | None = None) -> None:
         seeds = list(range(first_seed, first_seed + n_episodes))
         self.key_data = jnp.asarray(keys_from_seeds(seeds, np.random.default_rng(0), None))
         self.config, self.env_params = config, env_params
-        self.horizon = int(np.asarray(env_params.max_steps))
+        self.kind = core_of(env_params) if kind is None else kind
+        self.horizon = int(np.asarray(self.kind.per_env(env_params).max_steps))
         self._run = jax.jit(jax.vmap(self._episodes, in_axes=(0, 0, None)))
 
     def __call__(self, params: Any, obs_moments: RunningMoments) -> dict[str, np.ndarray]:
@@ -43,12 +44,12 @@ class HeldOutEvaluator:
 
         def reset(data: jax.Array) -> tuple[jax.Array, jax.Array, core.EnvState]:
             key, _, reset_key = core.split_keys(data)
-            obs, state = core.reset_env(reset_key, p)
+            obs, state = self.kind.reset_env(reset_key, p)
             return key, obs, state
 
         def step(data, state, action):
             key, step_key, _ = core.split_keys(data)
-            obs, state, reward, terminated, truncated, info = core.step_env(
+            obs, state, reward, terminated, truncated, info = self.kind.step_env(
                 step_key, state, action, p)
             return key, obs, state, reward, terminated, truncated, info["header_error"]
 

@@ -97,6 +97,11 @@ class JaxExperiment:
         self.hyperparams = {**self.hyperparams, "n_timesteps": total, "n_envs": n_envs}
         self.ppo = PPOConfig.from_hyperparams(self.hyperparams)
         self.params = make_params(self.args)
+        self.kind = None
+        if self.args.residual_scale:
+            from agents.jaxrl.residual import residual_core
+
+            self.kind = residual_core(self.params, self.args.residual_scale)
         from agents.jaxrl.parallel import parse_mesh
 
         self.mesh = parse_mesh(self.args.mesh, len(self.seeds), n_envs)
@@ -131,7 +136,9 @@ class JaxExperiment:
                 "hyperparams": self.hyperparams, "jax_ppo": self.ppo.to_dict(),
                 "mesh": dict(self.mesh.shape), "args": dataclasses.asdict(args),
                 "versions": runs.package_versions(), "num_timesteps": 0, "status": "started",
-                "train_wall_time_s": 0.0, "compile_time_s": 0.0}
+                "train_wall_time_s": 0.0, "compile_time_s": 0.0,
+                "residual": ({"base": "lqi", "scale": args.residual_scale}
+                             if args.residual_scale else None)}
 
     def write_settings(self) -> None:
         self.config = self.seed_config(self.seeds[0])
@@ -166,7 +173,7 @@ class JaxExperiment:
         from agents.jaxrl.parallel import CompiledPPO, seed_keys
 
         started = time.perf_counter()
-        program = CompiledPPO(self.ppo, self.params, self.mesh, len(self.seeds))
+        program = CompiledPPO(self.ppo, self.params, self.mesh, len(self.seeds), self.kind)
         if self.checkpoint is None:
             self.write_settings()
             state = program.init(seed_keys(self.seeds))
@@ -178,8 +185,8 @@ class JaxExperiment:
         compile_s = program.compile(state)
         self.config["total_timesteps"] = self.ppo.total_timesteps
         self.config["args"]["total_timesteps"] = self.ppo.total_timesteps
-        evaluator = (HeldOutEvaluator(self.ppo, self.params, self.args.eval_episodes, EVAL_SEED)
-                     if self.args.eval_freq > 0 else None)
+        evaluator = (HeldOutEvaluator(self.ppo, self.params, self.args.eval_episodes, EVAL_SEED,
+                                      self.kind) if self.args.eval_freq > 0 else None)
         logs = TrainingLogs(self.seed_dirs, self.args.eval_episodes, resume=bool(self.checkpoint))
         status, state = self.learn(program, state, evaluator, logs)
         logs.close()
@@ -269,14 +276,16 @@ class JaxExperiment:
     def final_comparison(self) -> dict[str, Any]:
         """Every seed's final model (and best) against the baselines, as the SB3 backend
         does; report in RUN_DIR/report/."""
-        from agents.jaxrl.policy import JaxPolicy
+        from agents.runs import load_trained_policy
 
         policies: dict[str, Any] = {}
         for seed, folder in zip(self.seeds, self.seed_dirs, strict=True):
             name = "ppo_jax" if len(self.seeds) == 1 else f"ppo_jax_seed{seed}"
-            policies[name] = JaxPolicy.load(folder, self.params)
+            if self.args.residual_scale:
+                name = name.replace("ppo_jax", "ppo_jax_residual")
+            policies[name] = load_trained_policy(folder, self.params)
             if self.args.evaluate_best and (folder / BEST_MODEL).is_file():
-                policies[f"{name}_best"] = JaxPolicy.load(folder / BEST_MODEL, self.params)
+                policies[f"{name}_best"] = load_trained_policy(folder / BEST_MODEL, self.params)
         return compare_with_baselines(policies, self.args, self.params, self.run_dir,
                                       self.config, self._report_notes())
 

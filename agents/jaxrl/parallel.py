@@ -72,10 +72,10 @@ class CompiledPPO:
     jitted `shard_map` (state buffers donated). `trainer` is the `PPOTrainer` it runs."""
 
     def __init__(self, config: PPOConfig, env_params: EnvParams, mesh: Mesh,
-                 n_seeds: int = 1) -> None:
+                 n_seeds: int = 1, kind: Any = None) -> None:
         self.mesh = mesh
-        self.trainer = PPOTrainer(config, env_params, n_seeds, env_axis=ENV_AXIS)
-        plain = PPOTrainer(config, env_params, n_seeds)
+        self.trainer = PPOTrainer(config, env_params, n_seeds, env_axis=ENV_AXIS, kind=kind)
+        plain = PPOTrainer(config, env_params, n_seeds, kind=kind)
         keys = jax.ShapeDtypeStruct((n_seeds, 2), jnp.uint32)
         self.state_shapes = jax.eval_shape(plain.init, keys)
         specs = state_specs(self.state_shapes)

@@ -70,8 +70,9 @@ class JaxPolicy:
         self._key = jax.random.PRNGKey(0)
 
     @classmethod
-    def load(cls, path: str | Path, params: Any = None) -> JaxPolicy:
-        """Load and, given env `params`, check the run was trained for that env."""
+    def load(cls, path: str | Path, params: Any = None) -> Any:
+        """Load and, given env `params`, check the run was trained for that env; a residual
+        run (`agents.jaxrl.residual`) gives its `ResidualPolicy` around the network."""
         from agents import runs
 
         path = Path(path)
@@ -84,11 +85,18 @@ class JaxPolicy:
         if params is not None:
             runs.check_identity(config.get("env", {}), params, f"policy {str(file)!r}")
         policy_params, moments = load_policy_arrays(file)
-        expected = len(config["env"]["observation"])
+        residual = config.get("residual")
+        expected = len(config["env"]["observation"]) + (2 if residual else 0)
         if policy_params["pi"][0][0].shape[0] != expected:
             raise ValueError(f"policy {str(file)!r} takes {policy_params['pi'][0][0].shape[0]} "
                              f"observations, the run's env gives {expected}")
-        return cls(policy_params, moments, config["jax_ppo"], file)
+        network = cls(policy_params, moments, config["jax_ppo"], file)
+        if not residual:
+            return network
+        from agents.jaxrl.residual import ResidualPolicy
+
+        env_params = params if params is not None else runs.load_env_params(run_dir)
+        return ResidualPolicy(network, env_params, residual["scale"])
 
     def _action_mean(self, params: dict[str, Any], moments: RunningMoments,
                      obs: jax.Array) -> jax.Array:

@@ -32,7 +32,7 @@ from agents.jaxrl.networks import Params, actor_critic, init_params
 from agents.jaxrl.shuffle import permutation
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.observation import observation_size
+from hemp_env.wrappers.vector import core_of
 
 ADAM_EPSILON = 1e-5
 """SB3's PPO optimizer epsilon."""
@@ -152,14 +152,15 @@ class PPOTrainer:
     """
 
     def __init__(self, config: PPOConfig, env_params: EnvParams, n_seeds: int = 1,
-                 env_axis: str | None = None) -> None:
+                 env_axis: str | None = None, kind: core.CoreFunctions | None = None) -> None:
         if n_seeds < 1:
             raise ValueError(f"n_seeds must be >= 1, got {n_seeds}")
         self.config = config
         self.env_params = env_params
         self.n_seeds = n_seeds
         self.env_axis = env_axis
-        self.obs_size = observation_size(env_params.include_x1)
+        self.kind = core_of(env_params) if kind is None else kind
+        self.obs_size = int(self.kind.bounds(env_params)[0].shape[0])
         self.action_size = 1
         steps_per_update = config.n_epochs * config.n_minibatches
 
@@ -179,7 +180,7 @@ class PPOTrainer:
         net_key, env_key, rng = jax.random.split(key, 3)
         params = init_params(net_key, c, self.obs_size, self.action_size)
         env_keys = jax.random.split(env_key, c.n_envs)
-        env_keys, obs, env_state = core.batched_reset(env_keys, self.env_params)
+        env_keys, obs, env_state = self.kind.batched_reset(env_keys, self.env_params)
         obs_moments = norm.init_moments((self.obs_size,))
         if c.norm_obs:  # VecNormalize updates its statistics with the reset observations
             obs_moments = norm.update_moments(obs_moments, obs)
@@ -247,9 +248,10 @@ class PPOTrainer:
         def unfold(x: jax.Array) -> jax.Array:
             return x.reshape((s, n) + x.shape[1:])
 
-        step = core.autoreset_step(fold(state.env_keys),
-                                   jax.tree_util.tree_map(fold, state.env_state),
-                                   jnp.clip(fold(action)[:, 0], -1.0, 1.0), self.env_params)
+        step = self.kind.autoreset_step(fold(state.env_keys),
+                                        jax.tree_util.tree_map(fold, state.env_state),
+                                        jnp.clip(fold(action)[:, 0], -1.0, 1.0),
+                                        self.env_params)
         step = jax.tree_util.tree_map(unfold, step)
         state, reward, time_limit, final_obs, ended = jax.vmap(self._observe)(state, step)
         done = ended["done"]

@@ -1,0 +1,153 @@
+"""Residual steering on top of LQI: the learned policy corrects the best classical controller.
+
+The command applied to the env is `u = clip(u_lqi + scale * a, -1, 1)`: u_lqi the LQI law of
+`agents.lqr` (the `lqi` baseline: LQR with the header-error integral, its integral kept with the
+same anti-windup clamp; designed with the default reward whatever reward the policy trains
+on), a in [-1, 1] the policy's action, `scale` (command units) the authority
+of the correction. The policy observes the env's observation plus the LQI integral (divided by
+its clamp, so in [-1, 1]) and u_lqi: it has the integral's memory and knows what LQI will do. A
+policy whose action is 0 is LQI itself, so training starts from LQI's performance and PPO's
+exploration acts around it.
+
+`residual_core(params, scale)` is the functional core of this task for the JAX trainer
+(`hemp_env.envs.core.CoreFunctions`, the v0 core inside); `ResidualPolicy` plays a trained
+residual policy with SB3's `predict` (numpy LQI, the JAX policy network), so `agents.evaluate`
+evaluates it on the plain env. v0 only (on curved rows the LQI reference comes from the
+preview on the host).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from agents.lqr import LQRPolicy
+from hemp_env._pytree import pytree_dataclass
+from hemp_env.envs import core
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.observation import OBS_INDEX
+from hemp_env.envs.rewards import RewardParams
+
+LQI_WEIGHT = 1.0
+"""Header-error integral weight of the LQI underneath (as the `lqi` baseline)."""
+EXTRA_OBSERVATIONS = ("lqi_integral", "lqi_command")
+"""What the residual policy observes beyond the env's observation, in order."""
+
+
+@pytree_dataclass()
+class ResidualState:
+    """env: the v0 `EnvState`; obs: the env's last raw observation (d,) float32; integral:
+    the LQI's header-error integral (m s)."""
+
+    env: core.EnvState
+    obs: jax.Array
+    integral: jax.Array
+
+
+def base_lqi(params: EnvParams) -> LQRPolicy:
+    """The `lqi` baseline of `params`' aggregate and actuator, designed with the default reward
+    (whatever reward the residual policy is trained on)."""
+    return LQRPolicy(params.replace(reward=RewardParams.default()), integral_weight=LQI_WEIGHT)
+
+
+class LQILaw:
+    """The LQI law of `agents.lqr.LQRPolicy` in JAX (one env): constants from its design."""
+
+    def __init__(self, params: EnvParams) -> None:
+        policy = base_lqi(params)
+        model = policy.design.model
+        self.K = np.asarray(policy.K, np.float64)
+        self.x_trim = np.asarray(model.x_trim, np.float64)
+        self.u_trim = float(model.u_trim)
+        self.limit = float(policy.integral_limit)
+        self.dt = float(policy.dt)
+
+    def command(self, obs: jax.Array, integral: jax.Array) -> jax.Array:
+        """u_lqi for the raw observation (d,) and the integral (as `LQRPolicy.predict`)."""
+        i = OBS_INDEX
+        o = obs.astype(integral.dtype)
+        beta1, y1_rate = o[i["beta1"]], o[i["y1_rate"]]
+        x1_rate = (o[i["speed"]] - y1_rate * jnp.sin(beta1)) / jnp.cos(beta1)
+        x = jnp.stack([o[i["y1"]], beta1, o[i["beta2"]], o[i["beta3"]], o[i["beta4"]], x1_rate,
+                       y1_rate, o[i["beta1_rate"]], o[i["beta2_rate"]], o[i["beta3_rate"]],
+                       o[i["beta4_rate"]], o[i["steering_angle"]]]) - self.x_trim
+        z = jnp.concatenate([x, (o[i["last_command"]] - self.u_trim)[None], integral[None]])
+        return jnp.clip(self.u_trim - z @ self.K.astype(integral.dtype), -1.0, 1.0)
+
+    def next_integral(self, obs: jax.Array, integral: jax.Array) -> jax.Array:
+        error = obs[OBS_INDEX["header_error"]].astype(integral.dtype)
+        return jnp.clip(integral + self.dt * error, -self.limit, self.limit)
+
+    def augment(self, obs: jax.Array, integral: jax.Array) -> jax.Array:
+        """The residual policy's observation (d + 2,) float32."""
+        extra = jnp.stack([integral / self.limit, self.command(obs, integral)])
+        return jnp.concatenate([obs, extra.astype(jnp.float32)])
+
+
+def residual_core(params: EnvParams, scale: float) -> core.CoreFunctions:
+    """The residual task's functional core (see the module docstring)."""
+    if not isinstance(params, EnvParams):
+        raise ValueError("residual steering needs HempHarvester-v0 EnvParams")
+    if not (0.0 < scale <= 2.0):
+        raise ValueError(f"residual scale must lie in (0, 2] command units, got {scale}")
+    law = LQILaw(params)
+    low, high = core.V0.bounds(params)
+
+    def reset_env(key: jax.Array, p: EnvParams) -> tuple[jax.Array, ResidualState]:
+        obs, state = core.reset_env(key, p)
+        integral = jnp.zeros((), state.physics.dtype)
+        return law.augment(obs, integral), ResidualState(state, obs, integral)
+
+    def step_env(key: jax.Array, state: ResidualState, action: jax.Array, p: EnvParams
+                 ) -> tuple[jax.Array, ResidualState, Any, Any, Any, dict[str, Any]]:
+        correction = jnp.clip(jnp.reshape(jnp.asarray(action, state.integral.dtype), ()),
+                              -1.0, 1.0)
+        command = jnp.clip(law.command(state.obs, state.integral) + scale * correction,
+                           -1.0, 1.0)
+        obs, env, reward, terminated, truncated, info = core.step_env(key, state.env, command,
+                                                                      p)
+        integral = law.next_integral(state.obs, state.integral)
+        return (law.augment(obs, integral), ResidualState(env, obs, integral), reward,
+                terminated, truncated, info)
+
+    def autoreset_step(keys, state, action, p, params_batched=False):
+        return core.batched_autoreset(step_env, reset_env, keys, state, action, p,
+                                      0 if params_batched else None)
+
+    def batched_reset(keys, p, params_batched=False):
+        return core.batched_reset_with(reset_env, keys, p, 0 if params_batched else None)
+
+    def bounds(_: EnvParams) -> tuple[np.ndarray, np.ndarray]:
+        return (np.concatenate([low, [-1.0, -1.0]]).astype(np.float32),
+                np.concatenate([high, [1.0, 1.0]]).astype(np.float32))
+
+    return core.CoreFunctions(f"{core.V0.name}+residual-lqi", reset_env, step_env,
+                              autoreset_step, batched_reset, core.INFO_KEYS, bounds,
+                              core.V0.per_env, core.V0.shared, core.V0.assemble,
+                              core.V0.params_axes)
+
+
+class ResidualPolicy:
+    """A trained residual policy on the plain env (SB3 `predict`; the recurrent state is the
+    LQI integral per env, reset where `episode_start`)."""
+
+    def __init__(self, network: Any, params: EnvParams, scale: float) -> None:
+        self.network, self.scale = network, float(scale)
+        self.lqi = base_lqi(params)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
+        n = obs.shape[0]
+        integral = np.zeros(n) if state is None else np.asarray(state, np.float64).copy()
+        if episode_start is not None:
+            integral[np.asarray(episode_start, bool)] = 0.0
+        u_lqi, next_integral = self.lqi.predict(obs, integral, None)
+        extra = np.stack([integral / self.lqi.integral_limit, u_lqi[:, 0]], axis=1)
+        action, _ = self.network.predict(np.concatenate([obs, extra], axis=1).astype(np.float32),
+                                         deterministic=deterministic)
+        command = np.clip(u_lqi + self.scale * action, -1.0, 1.0)
+        return command.astype(np.float32), next_integral
