@@ -194,8 +194,8 @@ def test_policy_specs_and_their_errors(short, tmp_path):
     assert isinstance(make_baseline("fixed:-0.5", short), FixedAlpha)
     named = resolve_policies(["zero=fixed:0", "fixed:1.5"], short)
     assert list(named) == ["zero", "fixed 1.500 deg"]
-    with pytest.raises(ValueError, match="unknown policy 'mpc'"):
-        make_baseline("mpc", short)
+    with pytest.raises(ValueError, match="unknown policy 'dqn'"):
+        make_baseline("dqn", short)
     with pytest.raises(ValueError, match="fixed:DEGREES"):
         make_baseline("fixed:left", short)
     with pytest.raises(FileNotFoundError, match="does not exist"):
@@ -207,6 +207,6 @@ def test_policy_specs_and_their_errors(short, tmp_path):
 
 
 def test_command_line_reports_bad_input(capsys, tmp_path):
-    assert main(["mpc", "--out", str(tmp_path)]) == 2
-    assert "unknown policy 'mpc'" in capsys.readouterr().err
+    assert main(["dqn", "--out", str(tmp_path)]) == 2
+    assert "unknown policy 'dqn'" in capsys.readouterr().err
     assert "--episodes" in build_parser().format_help()
