@@ -1,0 +1,137 @@
+"""The evaluation matrix: every policy on every task, in one command and one report.
+
+    python -m agents.matrix                                    # shipped agents + baselines
+    python -m agents.matrix runs/my_run lqi mpc --episodes 20 --out runs/matrix
+
+Tasks (`TASKS`): HempHarvester-v0 `field` and `hard`, HempHarvester-v1 `arc`, `s_curve` and
+`random` (`field`; random rows from the held-out pool), and the generalisation aggregates of
+`agents/aggregates/` on v0 `field` (a 5.7 t trailer, a 0.6 m longer drawbar, 30 % softer
+tyres: parameter files no agent trains on). Each task runs `agents.evaluate` on the same
+held-out episodes (seeds 1000000 + i) for every policy that fits it (a v0 model does not take
+v1's observation: such a cell reads `n/a`) and keeps its full report in `OUT/<task>/`.
+`OUT/matrix.md` and `OUT/matrix.json` hold header RMS over the whole episode, over the first
+10 s (acquisition) and after (tracking), and the terminated episodes, per policy and task. The
+classical baselines are designed for each aggregate (they know the model); the learned agents
+are not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from agents.evaluate import HELD_OUT_ROW_SEED, HELD_OUT_SEED, evaluate, resolve_policies
+
+AGGREGATES = Path(__file__).resolve().parent / "aggregates"
+"""Parameter files of the generalisation aggregates."""
+TASKS: dict[str, dict[str, Any]] = {
+    "v0_field": {"env_id": "HempHarvester-v0", "scenario": "field"},
+    "v0_hard": {"env_id": "HempHarvester-v0", "scenario": "hard"},
+    "v1_arc": {"env_id": "HempHarvester-v1", "scenario": "field", "row": "arc"},
+    "v1_s_curve": {"env_id": "HempHarvester-v1", "scenario": "field", "row": "s_curve"},
+    "v1_random": {"env_id": "HempHarvester-v1", "scenario": "field", "row": "random"},
+    **{f"v0_field_{f.stem}": {"env_id": "HempHarvester-v0", "scenario": "field",
+                              "aggregate": str(f)} for f in sorted(AGGREGATES.glob("*.toml"))},
+}
+"""Task name -> settings."""
+DEFAULT_POLICIES = ("calibrated", "lqr", "lqi", "mpc", "stanley_header", "pure_pursuit_header")
+COLUMNS = (("header_rms_m", "header RMS"), ("header_rms_acquisition_m", "0-10 s"),
+           ("header_rms_tracking_m", "after 10 s"), ("terminated", "terminated"))
+
+
+def task_params(task: dict[str, Any]) -> Any:
+    """The params of a task (`TASKS` entry)."""
+    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.row_params import make_row_env_params
+    from hemp_env.physics.params_file import load_params
+
+    options = {}
+    if "aggregate" in task:
+        options["aggregate"] = load_params(task["aggregate"])
+    if task["env_id"] == "HempHarvester-v0":
+        return make_env_params(task["scenario"], **options)
+    return make_row_env_params(task["row"], task["scenario"], row_seed=HELD_OUT_ROW_SEED,
+                               **options)
+
+
+def run_matrix(specs: Sequence[str], tasks: Sequence[str], episodes: int, out: Path,
+               progress: bool = False) -> dict[str, dict[str, Any]]:
+    """Evaluate the policy specs on the tasks; metrics[task][policy] (None where the policy
+    does not fit the task). Writes the per-task reports and matrix.md/json under `out`."""
+    from hemp_env.envs.env_params import make_env_params
+
+    resolve_policies(specs, make_env_params("field"))  # bad specs fail here, not per task
+    results: dict[str, dict[str, Any]] = {}
+    for name in tasks:
+        params = task_params(TASKS[name])
+        policies = {}
+        for spec in specs:
+            try:
+                policies.update(resolve_policies([spec], params))
+            except ValueError:
+                continue  # e.g. a v0 model on v1's observation
+        seeds = range(HELD_OUT_SEED, HELD_OUT_SEED + episodes)
+        report = evaluate(policies, params, seeds, out / name, animate=[], progress=progress)
+        results[name] = report["metrics"]
+    write_matrix(results, out)
+    return results
+
+
+def write_matrix(results: dict[str, dict[str, Any]], out: Path) -> None:
+    policies = list(dict.fromkeys(p for metrics in results.values() for p in metrics))
+    lines = ["# Evaluation matrix", "",
+             "Header RMS (m) over the whole episode / the first 10 s / after 10 s, and "
+             "terminated episodes, on the same held-out episodes per task "
+             "(`python -m agents.matrix`).", "",
+             "| policy | " + " | ".join(results) + " |",
+             "|---|" + "---|" * len(results)]
+    for policy in policies:
+        cells = []
+        for metrics in results.values():
+            m = metrics.get(policy)
+            cells.append("n/a" if m is None else
+                         f"{m['header_rms_m']:.4f} / {m['header_rms_acquisition_m']:.4f} / "
+                         f"{m['header_rms_tracking_m']:.4f} ({m['terminated']})")
+        lines.append(f"| {policy} | " + " | ".join(cells) + " |")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "matrix.md").write_text("\n".join(lines) + "\n")
+    summary = {task: {p: {key: m[key] for key, _ in COLUMNS} for p, m in metrics.items()}
+               for task, metrics in results.items()}
+    (out / "matrix.json").write_text(json.dumps({"tasks": TASKS, "metrics": summary},
+                                                indent=2) + "\n")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.matrix",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("policies", nargs="*", help="policy specs of agents.evaluate "
+                        f"(default: the shipped agents and {', '.join(DEFAULT_POLICIES)})")
+    parser.add_argument("--tasks", nargs="*", default=list(TASKS), choices=list(TASKS),
+                        help="tasks to run (default: all)")
+    parser.add_argument("--episodes", type=int, default=50, help="held-out episodes per task")
+    parser.add_argument("--out", default="runs/matrix", help="output folder")
+    parser.add_argument("--progress", action="store_true", help="show progress bars")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        print("error: --episodes must be >= 1", file=sys.stderr)
+        return 2
+    from agents.evaluate import PRETRAINED
+    from agents.experiment import limit_threads
+
+    limit_threads()
+    specs = list(args.policies) or [f"ppo={PRETRAINED}", *DEFAULT_POLICIES]
+    try:
+        run_matrix(specs, args.tasks, args.episodes, Path(args.out), args.progress)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print((Path(args.out) / "matrix.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
