@@ -76,7 +76,9 @@ def run_matrix(specs: Sequence[str], tasks: Sequence[str], episodes: int, out: P
                 continue  # e.g. a v0 model on v1's observation
         seeds = range(HELD_OUT_SEED, HELD_OUT_SEED + episodes)
         report = evaluate(policies, params, seeds, out / name, animate=[], progress=progress)
-        results[name] = report["metrics"]
+        # one row for the calibrated angle, whatever angle each aggregate calibrates to
+        results[name] = {("calibrated" if p.startswith("calibrated ") else p): m
+                         for p, m in report["metrics"].items()}
     write_matrix(results, out)
     return results
 
