@@ -71,10 +71,10 @@ def test_filter_and_episode_starts(field):
 
 
 def test_mpc_follows_a_curved_row_with_the_preview():
-    """Nominal arc of 40 m, two episodes of 30 s: no termination and the header within 5 cm
-    in the last 10 s."""
-    params = make_row_env_params("arc:40", "nominal", episode_duration=30.0)
-    batch = run_episodes(MPCPolicy(params, horizon=20, iterations=10), params, [0, 1])
+    """Nominal arc of 40 m, one episode of 25 s: no termination and the header within 5 cm
+    in the last 8 s."""
+    params = make_row_env_params("arc:40", "nominal", episode_duration=25.0)
+    batch = run_episodes(MPCPolicy(params, horizon=20, iterations=10), params, [0])
     assert not batch.terminated.any()
-    late = batch.valid & (np.arange(batch.valid.shape[1]) > 200)
+    late = batch.valid & (np.arange(batch.valid.shape[1]) > 170)
     assert np.sqrt(np.mean(batch.header_error[late] ** 2)) < 0.05

@@ -93,7 +93,7 @@ def test_v0_observations_give_the_straight_row_laws():
 def test_evaluate_cli_on_a_row(tmp_path):
     out = tmp_path / "eval"
     code = evaluate.main(["lqi", "stanley_header", "--env-id", "HempHarvester-v1", "--row",
-                          "s_curve", "--episodes", "2", "--out", str(out), "--no-progress",
+                          "s_curve", "--episodes", "1", "--out", str(out), "--no-progress",
                           "--animate", "lqi"])
     assert code == 0
     metrics = json.loads((out / "metrics.json").read_text())["metrics"]

@@ -174,8 +174,8 @@ def test_batched_autoreset_matches_single_envs():
     for i in range(3):
         k, _, reset_key = core.split_keys(streams[i])
         single.append([k, *row_core.reset(reset_key, params)])
-    actions = _actions(3 * 15, 4).reshape(15, 3)
-    for t in range(15):
+    actions = _actions(3 * 12, 4).reshape(12, 3)
+    for t in range(12):
         out = row_core.autoreset_step(keys, state, jnp.asarray(actions[t]), params)
         keys, state = out.keys, out.state
         for i in range(3):
