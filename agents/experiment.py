@@ -80,12 +80,30 @@ def reward_overrides(texts: list[str]) -> dict[str, float] | None:
     return values or None
 
 
-def make_params(args: TrainArgs) -> EnvParams:
-    """The env params of the run's scenario, reward overrides and episode length."""
+def make_params(args: TrainArgs) -> Any:
+    """The env params of the run's scenario, reward overrides and episode length; on
+    HempHarvester-v1 the `RowEnvParams` of `args.row` (random rows: the training pool 0)."""
     options: dict[str, Any] = {"reward": reward_overrides(list(args.reward))}
     if args.episode_steps is not None:
         options["max_steps"] = args.episode_steps
-    return make_env_params(args.scenario, **options)
+    params = make_env_params(args.scenario, **options)
+    if args.env_id == "HempHarvester-v1":
+        from hemp_env.envs.row_params import make_row_env_params
+
+        return make_row_env_params(args.row, env_params=params)
+    return params
+
+
+def held_out_params(params: Any) -> Any:
+    """The params of final evaluations: random rows from the held-out pool on v1."""
+    from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
+
+    if isinstance(params, RowEnvParams) and params.source and params.source[0] == "random":
+        from agents.evaluate import HELD_OUT_ROW_SEED
+
+        return make_row_env_params("random", env_params=params.env, row_seed=HELD_OUT_ROW_SEED,
+                                   pool_size=params.source[2], preview=params.preview)
+    return params
 
 
 def make_vec_env(params: EnvParams, n_envs: int, seed: int, normalize: dict[str, Any] | None,
@@ -325,6 +343,7 @@ def compare_with_baselines(policies: dict[str, Any], args: TrainArgs, params: En
     in `config`, prints the table and returns `agents.evaluate.evaluate`'s results."""
     from agents.evaluate import HELD_OUT_SEED, evaluate, resolve_policies
 
+    params = held_out_params(params)
     policies = {**policies, **resolve_policies(args.baselines, params)}
     started = time.perf_counter()
     results = evaluate(policies, params,

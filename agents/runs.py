@@ -84,10 +84,19 @@ def _plain(value: Any) -> Any:
     return array.astype(np.float64).tolist()
 
 
-def env_params_to_dict(params: EnvParams) -> dict[str, Any]:
-    """Every field of concrete, unbatched `EnvParams` as plain JSON-able values (SI units)."""
+def env_params_to_dict(params: EnvParams | RowEnvParams) -> dict[str, Any]:
+    """Every field of concrete, unbatched `EnvParams` as plain JSON-able values (SI units);
+    v1's `RowEnvParams` add `row` (the row, pool seed and pool size that rebuild the rows)."""
     import dataclasses
 
+    if isinstance(params, RowEnvParams):
+        if not params.source:
+            raise ValueError("rows given as arrays cannot be stored in a run folder: pass a "
+                             "row name or a .csv/.geojson file")
+        row, row_seed, pool_size = params.source
+        return {**env_params_to_dict(params.env),
+                "row": {"row": row, "row_seed": row_seed, "pool_size": pool_size,
+                        "preview": list(params.preview)}}
     def fields(obj: Any) -> dict[str, Any]:
         return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
 
@@ -102,8 +111,15 @@ def env_params_to_dict(params: EnvParams) -> dict[str, Any]:
     }
 
 
-def env_params_from_dict(values: dict[str, Any]) -> EnvParams:
+def env_params_from_dict(values: dict[str, Any]) -> EnvParams | RowEnvParams:
     """Inverse of `env_params_to_dict` (a `ValueError` names missing or invalid entries)."""
+    if "row" in values:
+        from hemp_env.envs.row_params import make_row_env_params
+
+        row = values["row"]
+        env = env_params_from_dict({k: v for k, v in values.items() if k != "row"})
+        return make_row_env_params(row["row"], env_params=env, row_seed=row["row_seed"],
+                                   pool_size=row["pool_size"], preview=tuple(row["preview"]))
     required = ("aggregate", "disturbance", "reward", "max_steps", *ENV_FIELDS, "ctrl_dt",
                 "sim_dt", "include_x1")
     missing = [k for k in required if k not in values]

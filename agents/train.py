@@ -58,6 +58,8 @@ class TrainArgs:
                        "devices that divide the seed count, on the seed axis)")
     env_id: str = _field("HempHarvester-v0", "env id: the key looked up in the "
                          "hyperparameter file")
+    row: str = _field("random", "HempHarvester-v1: the row to train on (a built-in name such "
+                      "as random, arc:60, s_curve, or a .csv/.geojson file)")
     scenario: str = _field("field", "env scenario for training and evaluation: nominal, field "
                            "or hard")
     seed: int = _field(0, "seed of torch, numpy and the training envs (env i gets seed + i)")

@@ -46,16 +46,20 @@ PROJECTION_WINDOW = 6
 (`make_row_env_params` refuses an initial speed above half of that)."""
 
 
-@pytree_dataclass(meta=("preview", "window"))
+@pytree_dataclass(meta=("preview", "window", "source"))
 class RowEnvParams:
     """env: the v0 `EnvParams` (physics, scenario, reward, timing); rows: the `RowSet` the
     episodes follow; preview: curvature look-ahead distances (m, static); window: projection
-    search half-width in samples (static)."""
+    search half-width in samples (static); source: (row, row_seed, pool_size) of
+    `make_row_env_params` when `row` was a name or a file (rebuilds the rows, e.g. from a run
+    folder), () for rows given as arrays.
+    """
 
     env: EnvParams
     rows: row_lib.RowSet
     preview: tuple[float, ...] = PREVIEW_DISTANCES
     window: int = PROJECTION_WINDOW
+    source: tuple = ()
 
     def replace(self, **changes: Any) -> RowEnvParams:
         return dataclasses.replace(self, **changes)
@@ -137,4 +141,6 @@ def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_see
     if speed > 0.5 * reach:
         raise ValueError(f"initial speed {speed} m/s is above half of the {reach:.1f} m/s the "
                          f"row projection follows at ctrl_dt {env.ctrl_dt} s")
-    return RowEnvParams(env=env, rows=row_lib.row_set(rows), preview=preview)
+    source = ((str(row), int(row_seed), int(pool_size)) if isinstance(row, (str, Path))
+              else ())
+    return RowEnvParams(env=env, rows=row_lib.row_set(rows), preview=preview, source=source)

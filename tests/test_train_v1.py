@@ -1,0 +1,47 @@
+"""Training on curved rows (`train.py --env-id HempHarvester-v1`): the run folder stores the
+rows it trained on, evaluation finds the run's env, and v1 params survive the JSON round trip."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from training_runs import TrainRunner
+
+from agents import evaluate, runs
+from agents.experiment import held_out_params
+from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
+
+
+def test_row_params_survive_the_run_folder_json():
+    params = make_row_env_params("random", "hard", row_seed=3, pool_size=4)
+    again = runs.env_params_from_dict(json.loads(json.dumps(runs.env_params_to_dict(params))))
+    assert isinstance(again, RowEnvParams) and again.source == ("random", 3, 4)
+    np.testing.assert_array_equal(np.asarray(again.rows.xy), np.asarray(params.rows.xy))
+    held_out = held_out_params(params)
+    assert held_out.source[1] == evaluate.HELD_OUT_ROW_SEED
+    assert not np.allclose(np.asarray(held_out.rows.xy), np.asarray(params.rows.xy))
+    with pytest.raises(ValueError, match="cannot be stored"):
+        runs.env_params_to_dict(make_row_env_params([[0.0, 0.0], [30.0, 1.0]]))
+
+
+def test_jax_training_on_an_arc(tmp_path):
+    run = tmp_path / "v1"
+    result = TrainRunner().train(
+        "--backend", "jax", "--env-id", "HempHarvester-v1", "--row", "arc:60",
+        "--total-timesteps", "4096", "--n-envs", "8", "--eval-freq", "0",
+        "--checkpoint-freq", "0", "--final-eval-episodes", "1", "--baselines", "lqi",
+        "--no-animate", "--no-progress-bar", "--run-dir", str(run))
+    assert result.returncode == 0, result.stderr
+    config = runs.read_config(run)
+    assert config["env"]["env_id"] == "HempHarvester-v1"
+    assert config["env"]["observation"][-1] == "curvature_20m"
+    params = runs.load_env_params(run)
+    assert params.source == ("arc:60", 0, 256) and set(config["final_eval"]) == {"ppo_jax",
+                                                                                "lqi"}
+    policy = runs.load_trained_policy(run, evaluate.evaluation_params(
+        "field", "HempHarvester-v1", "s_curve"))
+    assert policy.predict(np.zeros((3, 24), np.float32))[0].shape == (3, 1)
+    with pytest.raises(ValueError, match="HempHarvester-v1"):
+        runs.load_trained_policy(run, evaluate.evaluation_params("field"))
