@@ -198,8 +198,9 @@ class _Geometry:
         return cls(float(np.asarray(p.a)[0]), float(np.asarray(p.tractor_wheelbase)),
                    float(np.asarray(p.max_steering_angle)), cached_trim(p), p, preview)
 
-    def line_curvature(self, obs: np.ndarray, ahead_of_c1: float) -> np.ndarray:
-        """Curvature (N,) 1/m of the tractor's line `ahead_of_c1` m ahead of C1 (0 on v0)."""
+    def line_curvature(self, obs: np.ndarray, ahead_of_c1: float | np.ndarray) -> np.ndarray:
+        """Curvature (1/m) of the tractor's line `ahead_of_c1` m ahead of C1: (N,) for a
+        scalar or (N,), (N, H) for (N, H); 0 on v0."""
         if self.preview is None:
             return np.zeros(obs.shape[0])
         kappa = self.preview.curvature(obs, self.preview.c1_ahead + ahead_of_c1)
@@ -381,8 +382,8 @@ class PurePursuit:
         if g.preview is None:
             kappa_ahead = np.zeros_like(error)
         else:
-            kappa_ahead = np.mean([g.line_curvature(obs, pivot + f * lookahead)
-                                   for f in (0.0, 0.25, 0.5, 0.75, 1.0)], axis=0)
+            ahead = pivot + lookahead[:, None] * np.linspace(0.0, 1.0, 5)[None]
+            kappa_ahead = np.mean(g.line_curvature(obs, ahead), axis=1)
         goal = -error + 0.5 * kappa_ahead * lookahead**2
         ahead = np.sqrt(np.maximum(lookahead**2 - goal**2, 0.0))
         travel = beta1 - pivot * kappa_pivot - g.trim.beta[0]  # heading to the pivot's tangent

@@ -313,13 +313,14 @@ def design_lqr(model: LinearModel, weights: LQRWeights) -> LQRDesign:
                      weights=weights, Q=Q, R=R, S=S)
 
 
-def lqr_state(obs: np.ndarray) -> np.ndarray:
-    """LQR states (N, 12) from observations (N, d): x1_rate from the forward speed and y1_rate."""
+def lqr_state(obs: Any, xp: Any = np) -> Any:
+    """LQR states (N, 12) from observations (N, d): x1_rate from the forward speed and y1_rate.
+    `xp`: the array module (numpy, or jax.numpy inside jit)."""
     i = OBS_INDEX
     beta1 = obs[:, i["beta1"]]
     y1_rate = obs[:, i["y1_rate"]]
-    x1_rate = (obs[:, i["speed"]] - y1_rate * np.sin(beta1)) / np.cos(beta1)
-    return np.stack([obs[:, i["y1"]], beta1, obs[:, i["beta2"]], obs[:, i["beta3"]],
+    x1_rate = (obs[:, i["speed"]] - y1_rate * xp.sin(beta1)) / xp.cos(beta1)
+    return xp.stack([obs[:, i["y1"]], beta1, obs[:, i["beta2"]], obs[:, i["beta3"]],
                      obs[:, i["beta4"]], x1_rate, y1_rate, obs[:, i["beta1_rate"]],
                      obs[:, i["beta2_rate"]], obs[:, i["beta3_rate"]],
                      obs[:, i["beta4_rate"]], obs[:, i["steering_angle"]]], axis=1)

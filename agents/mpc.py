@@ -94,11 +94,15 @@ def measurement_std(params: Any) -> np.ndarray:
 
 
 class _Problem(NamedTuple):
-    """The jitted problem's constant arrays."""
+    """The jitted problem's constant arrays: the LQI design's augmented model A_z (14, 14), B_z
+    (14, 1), the curvature inputs G_z (C1's curvature) and H_z (the header's) (14,), its cost
+    Q, R, S, P, the header row, kappa coefficient and weight of the header term, the increment
+    bound, the trim command and the solver's step and inverse Hessian."""
 
-    A: jax.Array
-    B: jax.Array
-    G: jax.Array
+    A_z: jax.Array
+    B_z: jax.Array
+    G_z: jax.Array
+    H_z: jax.Array
     Q: jax.Array
     R: jax.Array
     S: jax.Array
@@ -106,7 +110,6 @@ class _Problem(NamedTuple):
     header_row: jax.Array
     header_kappa: jax.Array
     header_weight: jax.Array
-    dt: jax.Array
     du_max: jax.Array
     u_trim: jax.Array
     hessian_step: jax.Array
@@ -116,9 +119,8 @@ class _Problem(NamedTuple):
 def _augmented(problem: _Problem, z: jax.Array, v: jax.Array, kappa: jax.Array,
                kappa_header: jax.Array) -> jax.Array:
     """One step of the augmented deviation z = (x - x*, u_prev - u*, integral) (14,)."""
-    x = problem.A @ z[:12] + problem.B[:, 0] * v + problem.G * kappa
-    error = problem.header_row @ z[:12] + problem.header_kappa * kappa_header
-    return jnp.concatenate([x, v[None], (z[13] + problem.dt * error)[None]])
+    return (problem.A_z @ z + problem.B_z[:, 0] * v + problem.G_z * kappa
+            + problem.H_z * kappa_header)
 
 
 def _cost(problem: _Problem, increments: jax.Array, z0: jax.Array, kappa: jax.Array,
@@ -183,6 +185,9 @@ class MPCPolicy:
                  integral_weight: float = INTEGRAL_WEIGHT) -> None:
         if int(horizon) < 1 or int(iterations) < 1:
             raise ValueError(f"horizon and iterations must be >= 1, got {horizon}, {iterations}")
+        if not integral_weight > 0:
+            raise ValueError(f"the MPC's cost is LQI's: integral_weight must be > 0, got "
+                             f"{integral_weight}")
         self.horizon, self.iterations = int(horizon), int(iterations)
         self.lqi = LQRPolicy(params, integral_weight=integral_weight)
         self.preview = self.lqi.preview
@@ -200,14 +205,18 @@ class MPCPolicy:
         block[:12, :12] = model.A_c
         block[:12, 12] = g_c
         G = scipy.linalg.expm(block * model.dt)[:12, 12]
-        self.c1_behind_header = self.preview.c1_ahead if self.preview is not None else 3.32
+        # the row behind C1, where the header is, lies kappa ds^2 / 2 left of C1's tangent
+        ds = float(np.asarray(p.l)[0] - np.asarray(p.a)[0] + np.asarray(p.header_behind))
+        header_kappa = -0.5 * ds**2
         du_max = (float(np.asarray(env.steering_rate_limit)) * model.dt / self.alpha_max)
         problem = _Problem(
-            A=jnp.asarray(model.A), B=jnp.asarray(model.B), G=jnp.asarray(G),
+            A_z=jnp.asarray(design.A_z), B_z=jnp.asarray(design.B_z),
+            G_z=jnp.asarray(np.concatenate([G, [0.0, 0.0]])),
+            H_z=jnp.asarray(np.concatenate([np.zeros(13), [model.dt * header_kappa]])),
             Q=jnp.asarray(design.Q), R=jnp.asarray(design.R), S=jnp.asarray(design.S),
             P=jnp.asarray(design.P), header_row=jnp.asarray(model.header_row),
-            header_kappa=jnp.asarray(-0.5 * self.c1_behind_header**2),
-            header_weight=jnp.asarray(design.weights.header), dt=jnp.asarray(model.dt),
+            header_kappa=jnp.asarray(header_kappa),
+            header_weight=jnp.asarray(design.weights.header),
             du_max=jnp.asarray(du_max), u_trim=jnp.asarray(model.u_trim),
             hessian_step=jnp.asarray(0.0), hessian_inverse=jnp.zeros((self.horizon,
                                                                        self.horizon)))
@@ -221,7 +230,6 @@ class MPCPolicy:
         self.filter = KalmanFilter.design(model.A, measurement_std(env))
         self.G = G
         self.dt = model.dt
-        self.speed = speed
         self.integral_limit = self.lqi.integral_limit
 
     def _curvatures(self, obs: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -233,10 +241,8 @@ class MPCPolicy:
         travel = np.maximum(speed, 0.0)[:, None] * self.dt * np.arange(self.horizon)[None]
         c1 = self.preview.c1_ahead + travel
         mid = 0.5 * self.preview.c1_ahead + travel
-        kappa = np.stack([self.preview.curvature(obs, c1[:, k]) for k in range(self.horizon)], 1)
-        kappa_mid = np.stack([self.preview.curvature(obs, mid[:, k])
-                              for k in range(self.horizon)], 1)
-        return line_curvature(kappa, self.header_offset), kappa_mid
+        return (line_curvature(self.preview.curvature(obs, c1), self.header_offset),
+                self.preview.curvature(obs, mid))
 
     def predict(self, observation: np.ndarray, state: MPCState | None = None,
                 episode_start: np.ndarray | None = None, deterministic: bool = True

@@ -50,17 +50,20 @@ class RowPreview:
                    c1_ahead)
 
     def curvature(self, obs: np.ndarray, ahead: float | np.ndarray) -> np.ndarray:
-        """Row curvature (N,) 1/m at `ahead` m ahead of the header (linear between the
-        preview's distances, held beyond them), from observations (N, d)."""
+        """Row curvature (1/m) at `ahead` m ahead of the header, linear between the preview's
+        distances and held beyond them, from observations (N, d): (N,) for a scalar or (N,)
+        `ahead`, (N, H) for (N, H)."""
         table = obs[:, self.start:self.start + self.distances.size]
-        ahead = np.broadcast_to(np.asarray(ahead, np.float64), (obs.shape[0],))
-        return np.array([np.interp(a, self.distances, row) for a, row in zip(ahead, table,
-                                                                             strict=True)])
-
-    def mean_curvature(self, obs: np.ndarray, start: float, stop: float) -> np.ndarray:
-        """Mean curvature (N,) over [start, stop] m ahead of the header (5 samples)."""
-        points = np.linspace(start, stop, 5)
-        return np.mean([self.curvature(obs, a) for a in points], axis=0)
+        ahead = np.asarray(ahead, np.float64)
+        points = np.broadcast_to(ahead.reshape(ahead.shape[0], -1) if ahead.ndim else ahead,
+                                 (obs.shape[0], ahead.shape[1] if ahead.ndim == 2 else 1))
+        d = self.distances
+        clipped = np.clip(points, d[0], d[-1])
+        k = np.clip(np.searchsorted(d, clipped, side="right") - 1, 0, d.size - 2)
+        w = (clipped - d[k]) / (d[k + 1] - d[k])
+        rows = np.arange(obs.shape[0])[:, None]
+        value = (1.0 - w) * table[rows, k] + w * table[rows, k + 1]
+        return value if ahead.ndim == 2 else value[:, 0]
 
 
 def line_curvature(curvature: np.ndarray, header_offset: float) -> np.ndarray:

@@ -27,6 +27,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from typing import Any
 
 COLD_START = """
 import time
@@ -77,34 +78,52 @@ LAG_FREE = {"integrator": "rkc2", "aggregate": {"relaxation_length": (0.0,) * 5}
 """Env options of the lag-free tyre model, one RKC2 step per control period."""
 
 
-def core_runner(num_envs: int, calls: int, **options) -> tuple[Runner, float]:
-    """`calls` calls of the jitted `env.autoreset_step` at `num_envs` (env `options` of
-    `make_env_params`); and its compile time."""
+def batched_setup(params: Any, num_envs: int) -> tuple[Any, Any, Any, Any]:
+    """(core functions, params, key streams, state) of `num_envs` envs of v0 `EnvParams` or
+    v1 `RowEnvParams`, as the front ends call the core: the per-env params broadcast to one
+    copy per env (`params_batched=True`)."""
     import jax
 
-    from hemp_env.envs import core as env
-    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.wrappers.vector import core_of
 
-    shared = make_env_params("field", **options)
-    # as the front ends call it: params broadcast to one copy per env
-    params = jax.tree_util.tree_map(lambda x: jax.numpy.broadcast_to(x, (num_envs, *x.shape)),
-                                    shared)
-    keys, _, state = env.batched_reset(jax.random.split(jax.random.key(0), num_envs), params,
-                                       params_batched=True)
-    actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-1.0, maxval=1.0)
+    kind = core_of(params)
+    per_env = jax.tree_util.tree_map(lambda x: jax.numpy.broadcast_to(x, (num_envs, *x.shape)),
+                                     kind.per_env(params))
+    params = kind.assemble(per_env, kind.shared(params))
+    keys, _, state = kind.batched_reset(jax.random.split(jax.random.key(0), num_envs), params,
+                                        params_batched=True)
+    return kind, params, keys, state
+
+
+def batched_runner(params: Any, num_envs: int, calls: int, amplitude: float = 1.0
+                   ) -> tuple[Runner, float]:
+    """`calls` calls of the core's jitted `autoreset_step` at `num_envs` under uniform random
+    commands in +-`amplitude`; and its compile time (s)."""
+    import jax
+
+    kind, params, keys, state = batched_setup(params, num_envs)
+    actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-amplitude,
+                                 maxval=amplitude)
     start = time.perf_counter()
-    box = [env.autoreset_step(keys, state, actions, params, params_batched=True)]
+    box = [kind.autoreset_step(keys, state, actions, params, params_batched=True)]
     jax.block_until_ready(box[0])
     compile_s = time.perf_counter() - start
 
     def run() -> None:
         out = box[0]
         for _ in range(calls):
-            out = env.autoreset_step(out.keys, out.state, actions, params, params_batched=True)
+            out = kind.autoreset_step(out.keys, out.state, actions, params, params_batched=True)
         jax.block_until_ready(out.obs)
         box[0] = out
 
     return (run, num_envs * calls), compile_s
+
+
+def core_runner(num_envs: int, calls: int, **options) -> tuple[Runner, float]:
+    """`batched_runner` of v0 (env `options` of `make_env_params`)."""
+    from hemp_env.envs.env_params import make_env_params
+
+    return batched_runner(make_env_params("field", **options), num_envs, calls)
 
 
 def physics_runner(num_envs: int, calls: int) -> Runner:

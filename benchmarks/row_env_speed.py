@@ -19,42 +19,17 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import time
 from typing import Any
 
-from env_speed import Runner, timed_rounds
+from env_speed import Runner, batched_runner, batched_setup, timed_rounds
 
 
-def batched_runner(num_envs: int, calls: int, row: str | None) -> tuple[Runner, float]:
-    """`calls` calls of a core's jitted `autoreset_step` at `num_envs` (v0 if `row` is None,
-    else v1 on `row`); and its compile time (s)."""
-    import jax
-
+def row_params(row: str | None) -> Any:
+    """`field` params: v0's if `row` is None, else v1's on `row`."""
     from hemp_env.envs.env_params import make_env_params
     from hemp_env.envs.row_params import make_row_env_params
-    from hemp_env.wrappers.vector import core_of
 
-    params: Any = make_env_params("field") if row is None else make_row_env_params(row, "field")
-    kind = core_of(params)
-    per_env = jax.tree_util.tree_map(lambda x: jax.numpy.broadcast_to(x, (num_envs, *x.shape)),
-                                     kind.per_env(params))
-    params = kind.assemble(per_env, kind.shared(params))
-    keys, _, state = kind.batched_reset(jax.random.split(jax.random.key(0), num_envs), params,
-                                        params_batched=True)
-    actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-0.3, maxval=0.3)
-    start = time.perf_counter()
-    box = [kind.autoreset_step(keys, state, actions, params, params_batched=True)]
-    jax.block_until_ready(box[0])
-    compile_s = time.perf_counter() - start
-
-    def run() -> None:
-        out = box[0]
-        for _ in range(calls):
-            out = kind.autoreset_step(out.keys, out.state, actions, params, params_batched=True)
-        jax.block_until_ready(out.obs)
-        box[0] = out
-
-    return (run, num_envs * calls), compile_s
+    return make_env_params("field") if row is None else make_row_env_params(row, "field")
 
 
 def scan_runner(num_envs: int, calls: int, row: str | None) -> Runner:
@@ -63,18 +38,9 @@ def scan_runner(num_envs: int, calls: int, row: str | None) -> Runner:
     import jax
 
     from hemp_env.envs import core
-    from hemp_env.envs.env_params import make_env_params
-    from hemp_env.envs.row_params import make_row_env_params
-    from hemp_env.wrappers.vector import core_of
 
-    params: Any = make_env_params("field") if row is None else make_row_env_params(row, "field")
-    kind = core_of(params)
-    per_env = jax.tree_util.tree_map(lambda x: jax.numpy.broadcast_to(x, (num_envs, *x.shape)),
-                                     kind.per_env(params))
-    params = kind.assemble(per_env, kind.shared(params))
+    kind, params, keys, state = batched_setup(row_params(row), num_envs)
     axes = kind.params_axes(params, True)
-    keys, _, state = kind.batched_reset(jax.random.split(jax.random.key(0), num_envs), params,
-                                        params_batched=True)
     actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-0.3, maxval=0.3)
 
     @jax.jit
@@ -132,7 +98,7 @@ def main() -> None:
         calls = max(4, min(200, 8000 // n))
         for label, row in (("v0", None), ("v1_random", "random"), ("v1_s_curve", "s_curve")):
             name = f"{label}_{n}"
-            runners[name], compile_s[name] = batched_runner(n, calls, row)
+            runners[name], compile_s[name] = batched_runner(row_params(row), n, calls, 0.3)
     for label, row in (("sb3_v0", None), ("sb3_v1", "random")):
         runners[label] = adapter_runner(32, 100, row)
     for n in sizes:

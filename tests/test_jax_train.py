@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-from training_runs import ROOT, TrainRunner
+from training_runs import ROOT, cached_runner
 
 from agents import runs
 from agents.jaxrl.experiment import crossed, parse_seeds
@@ -25,13 +25,8 @@ TINY = ["--backend", "jax", "--n-envs", "4", "--hyperparams", "n_steps=64", "bat
         "n_epochs=2", "--eval-freq", "256", "--eval-episodes", "3", "--checkpoint-freq", "256",
         "--final-eval-episodes", "3", "--baselines", "fixed:0", "--episode-steps", "60",
         "--no-progress-bar", "--no-animate"]
-RUNNER = TrainRunner()
+RUNNER, compilation_cache = cached_runner()
 _env, _train = RUNNER.env, RUNNER.train
-
-
-@pytest.fixture(scope="module", autouse=True)
-def compilation_cache(tmp_path_factory):
-    RUNNER.cache_dir = str(tmp_path_factory.mktemp("xla_cache"))
 
 
 @pytest.fixture(scope="module")

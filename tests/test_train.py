@@ -10,7 +10,7 @@ import sys
 
 import pytest
 import yaml
-from training_runs import ROOT, TrainRunner
+from training_runs import ROOT, cached_runner
 
 from agents import runs
 from agents.checkpoints import latest_checkpoint, normalizer_path, replay_buffer_path
@@ -23,13 +23,8 @@ TINY = ["--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128", "n_epo
         "--no-progress-bar"]
 
 
-RUNNER = TrainRunner()
+RUNNER, compilation_cache = cached_runner()
 _env, _train = RUNNER.env, RUNNER.train
-
-
-@pytest.fixture(scope="module", autouse=True)
-def compilation_cache(tmp_path_factory):
-    RUNNER.cache_dir = str(tmp_path_factory.mktemp("xla_cache"))
 
 
 @pytest.fixture(scope="module")

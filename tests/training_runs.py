@@ -10,8 +10,24 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def cached_runner() -> tuple[TrainRunner, Any]:
+    """A test module's `TrainRunner` and its autouse fixture `compilation_cache`, which gives
+    the runner one persistent XLA cache per module (assign both at module level)."""
+    runner = TrainRunner()
+
+    @pytest.fixture(scope="module", autouse=True)
+    def compilation_cache(tmp_path_factory: Any) -> str:
+        runner.cache_dir = str(tmp_path_factory.mktemp("xla_cache"))
+        return runner.cache_dir
+
+    return runner, compilation_cache
 
 
 class TrainRunner:

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from agents.lqr import LQRPolicy
+from agents.lqr import LQRPolicy, lqr_state
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams
@@ -67,14 +67,10 @@ class LQILaw:
 
     def command(self, obs: jax.Array, integral: jax.Array) -> jax.Array:
         """u_lqi for the raw observation (d,) and the integral (as `LQRPolicy.predict`)."""
-        i = OBS_INDEX
         o = obs.astype(integral.dtype)
-        beta1, y1_rate = o[i["beta1"]], o[i["y1_rate"]]
-        x1_rate = (o[i["speed"]] - y1_rate * jnp.sin(beta1)) / jnp.cos(beta1)
-        x = jnp.stack([o[i["y1"]], beta1, o[i["beta2"]], o[i["beta3"]], o[i["beta4"]], x1_rate,
-                       y1_rate, o[i["beta1_rate"]], o[i["beta2_rate"]], o[i["beta3_rate"]],
-                       o[i["beta4_rate"]], o[i["steering_angle"]]]) - self.x_trim
-        z = jnp.concatenate([x, (o[i["last_command"]] - self.u_trim)[None], integral[None]])
+        x = lqr_state(o[None], jnp)[0] - self.x_trim
+        z = jnp.concatenate([x, (o[OBS_INDEX["last_command"]] - self.u_trim)[None],
+                             integral[None]])
         return jnp.clip(self.u_trim - z @ self.K.astype(integral.dtype), -1.0, 1.0)
 
     def next_integral(self, obs: jax.Array, integral: jax.Array) -> jax.Array:

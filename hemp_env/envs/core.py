@@ -42,7 +42,7 @@ from hemp_env.envs.disturbances import (
 )
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.noise import uniform_normal
-from hemp_env.envs.observation import N_SENSOR_NOISE, header_error, observe
+from hemp_env.envs.observation import N_SENSOR_NOISE, header_error, observation_bounds, observe
 from hemp_env.envs.rewards import reward_terms
 from hemp_env.physics.dynamics import (
     drive_power,
@@ -444,8 +444,6 @@ class CoreFunctions(NamedTuple):
 
 
 def _v0_bounds(params: EnvParams) -> Any:
-    from hemp_env.envs.observation import observation_bounds
-
     return observation_bounds(params.include_x1)
 
 

@@ -311,8 +311,8 @@ class Projection(NamedTuple):
     curvature: jax.Array
 
 
-def _rows_of(row: Row | RowSet, index: Any) -> tuple[Any, Any, Any]:
-    """(xy (R, K, 2), heading (R, K), curvature (R, K)) and the row index to use."""
+def _rows_of(row: Row | RowSet, index: Any) -> tuple[Any, Any, Any, jax.Array]:
+    """(xy (R, K, 2), heading (R, K), curvature (R, K), the row index to use)."""
     if isinstance(row, RowSet):
         return row.xy, row.heading, row.curvature, jnp.asarray(index, jnp.int32)
     return row.xy[None], row.heading[None], row.curvature[None], jnp.zeros((), jnp.int32)

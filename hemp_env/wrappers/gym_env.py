@@ -249,11 +249,12 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         self._stepped = False
         obs = np.array(obs, dtype=np.float32)  # a writable copy
         self._trace, self._unrendered, self._geo = [], [], {}
+        info = self._reset_info()
         if self.render_mode is not None:
             self._record({"time": 0.0, "header_error": float(obs[16])}, float(obs[13]))
             if self.render_mode == "human":
                 self.render()
-        return obs, self._reset_info()
+        return obs, info
 
     def _reset_info(self) -> dict[str, Any]:
         return {"x1": 0.0, "time": 0.0}

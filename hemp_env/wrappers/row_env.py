@@ -76,11 +76,9 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid modes: "
                              f"{[None, *RENDER_MODES]}")
-        params = batched_env_params(scenario, env_params, 1, False, None, row=row,
-                                    row_seed=row_seed, pool_size=pool_size, **options)
-        if not isinstance(params, RowEnvParams):  # row=None with v0 EnvParams
-            params = batched_env_params(scenario, params, 1, False, None, row="random",
-                                        row_seed=row_seed, pool_size=pool_size)
+        params = batched_env_params(scenario, env_params, 1, False, None,
+                                    row="random" if row is None else row, row_seed=row_seed,
+                                    pool_size=pool_size, **options)
         label = scenario if env_params is None else "custom"
         self._configure(params, label, render_mode, row_core.V1)
         self.row = row
@@ -89,7 +87,8 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
         state = self._state_layout.host_unflatten(tuple(np.asarray(c) for c in
                                                         self._state_flat))
         physics = np.asarray(state.env.physics)
-        return {"x1": float(physics[0]), "time": 0.0, "row_index": int(state.row),
+        self._episode_row = int(state.row)  # the renderer draws this row
+        return {"x1": float(physics[0]), "time": 0.0, "row_index": self._episode_row,
                 "row_s": float(state.s_header), "tractor_xy": physics[:2].copy()}
 
     def _extend_info(self, info: dict[str, Any]) -> dict[str, Any]:
@@ -98,7 +97,6 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
     def _record(self, info: dict[str, Any], speed: float) -> None:
         super()._record(info, speed)
         self._last["lateral_offset"] = info.get("lateral_offset", 0.0)
-        self._last["row_index"] = info.get("row_index", self._last.get("row_index", 0))
 
     def _make_renderer(self) -> RowRenderer:
         p = self.params.env.aggregate
@@ -114,9 +112,7 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
         if self._renderer is None and self.render_mode is not None:
             self._renderer = self._make_renderer()
         if self._renderer is not None and self._state_flat is not None:
-            state = self._state_layout.host_unflatten(tuple(np.asarray(c) for c in
-                                                            self._state_flat))
-            self._renderer.select(int(state.row))
+            self._renderer.select(self._episode_row)
         return super().render()
 
 
@@ -130,9 +126,8 @@ class HempHarvesterRowVectorEnv(HempHarvesterVectorEnv):
                  row_seed: int = 0, pool_size: int = POOL_SIZE,
                  env_params: EnvParams | RowEnvParams | None = None,
                  params_batched: bool = False, **options: Any) -> None:
-        if env_params is not None and not isinstance(env_params, RowEnvParams) and row is None:
-            row = "random"
         params = batched_env_params(scenario, env_params, num_envs, params_batched,
-                                    max_episode_steps, row=row, row_seed=row_seed,
+                                    max_episode_steps, row="random" if row is None else row,
+                                    row_seed=row_seed,
                                     pool_size=pool_size, **options)
         self._setup(params, num_envs, params_batched, render_mode)
