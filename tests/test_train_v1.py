@@ -26,6 +26,7 @@ def test_row_params_survive_the_run_folder_json():
         runs.env_params_to_dict(make_row_env_params([[0.0, 0.0], [30.0, 1.0]]))
 
 
+@pytest.mark.slow
 def test_jax_training_on_an_arc(tmp_path):
     run = tmp_path / "v1"
     result = TrainRunner().train(
