@@ -33,6 +33,9 @@ from agents.hyperparams import ALGORITHM_NAMES
 __all__ = ["BACKENDS", "TrainArgs", "build_parser", "main", "parse_args", "train"]
 
 BACKENDS = ("sb3", "jax")
+JAX_ALGORITHMS = ("ppo", "apg")
+"""Algorithms of the jax backend: PPO (`agents.jaxrl.ppo`) and the analytic policy gradient
+through the simulator (`agents.jaxrl.apg`)."""
 
 
 def _field(default: Any, help: str, **kwargs: Any) -> Any:  # noqa: A002
@@ -46,7 +49,8 @@ def _field(default: Any, help: str, **kwargs: Any) -> Any:  # noqa: A002
 class TrainArgs:
     """Arguments of a training run (each field is a `train.py` flag, `_` written `-`)."""
 
-    algo: str = _field("ppo", "algorithm: ppo, sac or td3")
+    algo: str = _field("ppo", "algorithm: ppo, sac or td3 (sb3 backend); ppo or apg "
+                       "(jax backend; apg: backpropagation through the simulator)")
     backend: str = _field("sb3", "sb3 (stable-baselines3 + torch) or jax (PPO compiled end to "
                           "end with the env, agents.jaxrl)")
     seeds: str | None = _field(None, "jax backend: several seeds trained together in one "
@@ -110,8 +114,10 @@ class TrainArgs:
             raise ValueError("--seeds and --mesh need --backend jax, as does --residual-scale")
         if not 0.0 <= self.residual_scale <= 2.0:
             raise ValueError(f"--residual-scale must lie in [0, 2], got {self.residual_scale}")
-        if self.algo not in ALGORITHM_NAMES:
-            raise ValueError(f"unknown algorithm {self.algo!r}; valid: {list(ALGORITHM_NAMES)}")
+        valid = ALGORITHM_NAMES if self.backend == "sb3" else JAX_ALGORITHMS
+        if self.algo not in valid:
+            raise ValueError(f"unknown algorithm {self.algo!r} for the {self.backend} backend; "
+                             f"valid: {list(valid)}")
         from hemp_env.envs.disturbances import SCENARIOS
 
         if self.scenario not in SCENARIOS:
@@ -163,7 +169,12 @@ def parse_args(argv: Sequence[str] | None = None) -> TrainArgs:
 def train(args: TrainArgs) -> dict[str, Any]:
     """Run (or resume) training and the final comparison; returns the run's config dict."""
     if args.resume:
-        args.backend = runs.read_config(args.resume).get("backend", "sb3")
+        stored = runs.read_config(args.resume)
+        args.backend, args.algo = stored.get("backend", "sb3"), stored.get("algo", args.algo)
+    if args.backend == "jax" and args.algo == "apg":
+        from agents.jaxrl.apg_experiment import APGExperiment
+
+        return APGExperiment(args).run()
     if args.backend == "jax":
         from agents.jaxrl.experiment import JaxExperiment
 

@@ -90,7 +90,7 @@ class JaxPolicy:
         if policy_params["pi"][0][0].shape[0] != expected:
             raise ValueError(f"policy {str(file)!r} takes {policy_params['pi'][0][0].shape[0]} "
                              f"observations, the run's env gives {expected}")
-        network = cls(policy_params, moments, config["jax_ppo"], file)
+        network = cls(policy_params, moments, config.get("policy") or config["jax_ppo"], file)
         if not residual:
             return network
         from agents.jaxrl.residual import ResidualPolicy

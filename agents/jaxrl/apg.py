@@ -1,0 +1,245 @@
+"""Analytic policy gradient: a steering policy trained by backpropagation through the
+differentiable JAX simulator, on the evaluation's own objective.
+
+Each update plays `n_envs` whole episodes (fresh seeds from the run's key stream) with the
+deterministic policy, in one jitted scan of the env's `step_env`, and takes the gradient of
+the mean squared header error (m^2, the square of the header RMS that every evaluation
+reports; plus `smooth_weight` x the mean squared steering-angle change) with respect to the network
+weights, through the policy, the actuator, the RK4 integration of the Lagrange equations and
+the tyres (Brax's APG and SHAC work this way). The gradient is exact for the sampled episodes,
+so it has none of the variance of a likelihood-ratio (PPO) estimate, and the objective is the
+header RMS itself, not a reward proxy. Steps after an episode's termination do not count.
+
+The policy is a residual on LQI (`agents.jaxrl.residual`): the last layer starts at zero, so
+training starts from LQI, and the network sees LQI's integral and command. The observation
+normaliser is fixed before training, from LQI's observations on `n_envs` episodes. Saved in
+the JAX PPO's `model.npz` format (`agents.jaxrl.policy`), so `agents.evaluate`,
+`agents.matrix` and `agents.export` take APG runs as they are.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from agents.jaxrl.networks import ACTIVATION_FUNCTIONS, _mlp, action_mean
+from agents.jaxrl.normalization import RunningMoments, normalize_obs
+from hemp_env.envs import core
+from hemp_env.wrappers.vector import keys_from_seeds
+
+
+@dataclasses.dataclass(frozen=True)
+class APGConfig:
+    """n_envs: episodes per gradient step; n_updates: gradient steps; learning_rate: Adam's
+    step, decayed linearly to 0 over the run when `lr_schedule` is "linear"; max_grad_norm:
+    global-norm clip; layers: hidden sizes; activation: a name of
+    `agents.jaxrl.networks.ACTIVATION_FUNCTIONS`; smooth_weight: weight of the mean squared
+    steering-angle change per step (rad^2) against the header MSE (m^2); clip_obs: normalised
+    observation clip; residual_scale: the correction's authority on top of LQI (command
+    units)."""
+
+    n_envs: int = 32
+    n_updates: int = 300
+    learning_rate: float = 3e-4
+    lr_schedule: str = "linear"
+    max_grad_norm: float = 1.0
+    layers: tuple[int, ...] = (64, 64)
+    activation: str = "Tanh"
+    smooth_weight: float = 0.0
+    clip_obs: float = 10.0
+    residual_scale: float = 0.3
+
+    def validate(self) -> None:
+        if self.n_envs < 1 or self.n_updates < 1:
+            raise ValueError(f"n_envs and n_updates must be >= 1, got {self.n_envs}, "
+                             f"{self.n_updates}")
+        if not (self.learning_rate > 0 and self.max_grad_norm > 0 and self.clip_obs > 0):
+            raise ValueError("learning_rate, max_grad_norm and clip_obs must be > 0")
+        if self.lr_schedule not in ("linear", "constant"):
+            raise ValueError(f"lr_schedule must be linear or constant, got "
+                             f"{self.lr_schedule!r}")
+        if self.activation not in ACTIVATION_FUNCTIONS:
+            raise ValueError(f"unknown activation {self.activation!r}; valid: "
+                             f"{sorted(ACTIVATION_FUNCTIONS)}")
+        if any(int(n) < 1 for n in self.layers):
+            raise ValueError(f"layer sizes must be >= 1, got {self.layers}")
+        if not self.smooth_weight >= 0:
+            raise ValueError(f"smooth_weight must be >= 0, got {self.smooth_weight}")
+        if not 0.0 < self.residual_scale <= 2.0:
+            raise ValueError(f"residual_scale must lie in (0, 2], got {self.residual_scale}")
+
+    def to_dict(self) -> dict[str, Any]:
+        values = dataclasses.asdict(self)
+        values["layers"] = list(self.layers)
+        return values
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> APGConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ValueError(f"unknown APG setting(s) {unknown}; valid: {sorted(names)}")
+        values = dict(values)
+        if "layers" in values:
+            values["layers"] = tuple(int(n) for n in values["layers"])
+        config = cls(**values)
+        config.validate()
+        return config
+
+    def policy_settings(self) -> dict[str, Any]:
+        """What `agents.jaxrl.policy.JaxPolicy` needs to play the saved network."""
+        return {"activation": self.activation, "norm_obs": True, "clip_obs": self.clip_obs}
+
+
+class APGState(NamedTuple):
+    """params: the policy network ({"pi": layers, "log_std": (1,)}); opt_state: Adam's;
+    key: the episode key stream; update: gradient steps done."""
+
+    params: Any
+    opt_state: Any
+    key: jax.Array
+    update: jax.Array
+
+
+def init_network(key: jax.Array, obs_size: int, config: APGConfig) -> dict[str, Any]:
+    """Orthogonal hidden layers (gain sqrt 2) and a zero output layer: the zero correction."""
+    layers = _mlp(key, (obs_size, *config.layers, 1), 1.0, True)
+    weight, bias = layers[-1]
+    layers[-1] = (jnp.zeros_like(weight), jnp.zeros_like(bias))
+    return {"pi": layers, "log_std": jnp.zeros(1, jnp.float32)}
+
+
+def _policy_action(params: Any, moments: RunningMoments, obs: jax.Array, config: APGConfig
+                   ) -> jax.Array:
+    """The deterministic action (1,) in [-1, 1], as `JaxPolicy.predict` computes it."""
+    x = normalize_obs(moments, obs, config.clip_obs)
+    return jnp.clip(action_mean(params, x, config.activation), -1.0, 1.0)
+
+
+def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params: Any,
+            moments: RunningMoments, key_data: jax.Array, horizon: int
+            ) -> dict[str, jax.Array]:
+    """One episode from the env key data (2,) (the key protocol of `agents.rollout`):
+    header MSE (m^2) and mean squared steering-angle change per step (rad^2) over its steps
+    before termination,
+    the number of those steps and whether it terminated."""
+    stream, _, reset_key = core.split_keys(jax.random.wrap_key_data(key_data))
+    obs, state = kind.reset_env(reset_key, env_params)
+
+    def body(carry, _):
+        stream, obs, state, alive, last = carry
+        stream, step_key, _ = core.split_keys(stream)
+        action = _policy_action(params, moments, obs, config)
+        obs, state, _, terminated, _, info = kind.step_env(step_key, state, action,
+                                                           env_params)
+        angle = info["steering_angle"]
+        weight = alive.astype(angle.dtype)
+        out = (weight * info["header_error"] ** 2, weight * (angle - last) ** 2, weight)
+        return (stream, obs, state, alive & ~terminated, angle), out
+
+    carry = (stream, obs, state, jnp.asarray(True), jnp.zeros((), jnp.result_type(float)))
+    (_, _, _, alive, _), (sq_error, sq_change, weight) = jax.lax.scan(
+        jax.checkpoint(body), carry, None, length=horizon)
+    steps = jnp.maximum(jnp.sum(weight), 1.0)
+    return {"header_mse": jnp.sum(sq_error) / steps, "change_ms": jnp.sum(sq_change) / steps,
+            "steps": jnp.sum(weight), "terminated": ~alive}
+
+
+def make_episodes(kind: core.CoreFunctions, env_params: Any, config: APGConfig,
+                  horizon: int) -> Any:
+    """Batched `episode`: fn(params, moments, key_data (N, 2)) -> dict of (N,) arrays."""
+    def run(params, moments, key_data):
+        return jax.vmap(lambda k: episode(kind, env_params, config, params, moments, k,
+                                          horizon))(key_data)
+
+    return run
+
+
+def observation_moments(kind: core.CoreFunctions, env_params: Any, config: APGConfig,
+                        obs_size: int, key: jax.Array, horizon: int) -> RunningMoments:
+    """Mean and variance of the observations of `n_envs` episodes under the zero correction
+    (LQI)."""
+    def one(key_data):
+        stream, _, reset_key = core.split_keys(jax.random.wrap_key_data(key_data))
+        obs, state = kind.reset_env(reset_key, env_params)
+
+        def body(carry, _):
+            stream, obs, state = carry
+            stream, step_key, _ = core.split_keys(stream)
+            new_obs, state, *_ = kind.step_env(step_key, state, jnp.zeros(1), env_params)
+            return (stream, new_obs, state), obs
+
+        return jax.lax.scan(body, (stream, obs, state), None, length=horizon)[1]
+
+    keys = jax.random.key_data(jax.random.split(key, config.n_envs))
+    obs = jax.jit(jax.vmap(one))(keys).reshape(-1, obs_size).astype(jnp.float32)
+    return RunningMoments(jnp.mean(obs, axis=0), jnp.var(obs, axis=0),
+                          jnp.asarray(obs.shape[0], jnp.float32))
+
+
+class APGTrainer:
+    """The jitted update and validation of an APG run.
+
+    Args: config, kind (the residual core of `agents.jaxrl.residual.residual_core`), env_params
+    (v0 `EnvParams`), obs_size, horizon (control steps per episode), validation_seeds (episode
+    seeds of the validation that picks the best model).
+    """
+
+    def __init__(self, config: APGConfig, kind: core.CoreFunctions, env_params: Any,
+                 obs_size: int, horizon: int, validation_seeds: Sequence[int]) -> None:
+        config.validate()
+        self.config, self.kind, self.env_params = config, kind, env_params
+        self.obs_size, self.horizon = obs_size, horizon
+        schedule: Any = (optax.linear_schedule(config.learning_rate, 0.0, config.n_updates)
+                         if config.lr_schedule == "linear" else config.learning_rate)
+        self.optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
+                                     optax.adam(schedule))
+        self.episodes = make_episodes(kind, env_params, config, horizon)
+        self.validation_keys = jnp.asarray(keys_from_seeds(
+            [int(s) for s in validation_seeds], np.random.default_rng(0), None))
+        self.update = jax.jit(self._update, donate_argnums=0)
+        self.validate = jax.jit(self._validate)
+
+    def init(self, key: jax.Array) -> tuple[APGState, RunningMoments]:
+        """(fresh state, the fixed observation moments) from the run's key."""
+        net_key, moment_key, stream = jax.random.split(key, 3)
+        params = init_network(net_key, self.obs_size, self.config)
+        moments = observation_moments(self.kind, self.env_params, self.config, self.obs_size,
+                                      moment_key, self.horizon)
+        return (APGState(params, self.optimizer.init(params), jax.random.key_data(stream),
+                         jnp.zeros((), jnp.int32)), moments)
+
+    def _loss(self, params: Any, moments: RunningMoments, key_data: jax.Array
+              ) -> tuple[jax.Array, dict[str, jax.Array]]:
+        out = self.episodes(params, moments, key_data)
+        loss = jnp.mean(out["header_mse"] + self.config.smooth_weight * out["change_ms"])
+        return loss, out
+
+    def _update(self, state: APGState, moments: RunningMoments
+                ) -> tuple[APGState, dict[str, jax.Array]]:
+        stream, batch = jax.random.split(jax.random.wrap_key_data(state.key))
+        key_data = jax.random.key_data(jax.random.split(batch, self.config.n_envs))
+        (loss, out), grad = jax.value_and_grad(self._loss, has_aux=True)(
+            state.params, moments, key_data)
+        finite = jnp.all(jnp.asarray([jnp.all(jnp.isfinite(g))
+                                      for g in jax.tree_util.tree_leaves(grad)]))
+        grad = jax.tree_util.tree_map(lambda g: jnp.where(finite, g, 0.0), grad)
+        updates, opt_state = self.optimizer.update(grad, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
+        metrics = {"loss": loss, "header_rms": jnp.sqrt(jnp.mean(out["header_mse"])),
+                   "terminated": jnp.mean(out["terminated"].astype(jnp.float32)),
+                   "grad_norm": optax.global_norm(grad), "finite": finite}
+        return APGState(params, opt_state, jax.random.key_data(stream),
+                        state.update + 1), metrics
+
+    def _validate(self, params: Any, moments: RunningMoments) -> dict[str, jax.Array]:
+        out = self.episodes(params, moments, self.validation_keys)
+        weight = jnp.maximum(out["steps"], 1.0)
+        return {"header_rms": jnp.sqrt(jnp.sum(out["header_mse"] * weight) / jnp.sum(weight)),
+                "terminated": jnp.sum(out["terminated"].astype(jnp.int32))}

@@ -1,0 +1,109 @@
+"""Analytic policy gradient (`agents.jaxrl.apg`): the zero-initialised policy is LQI, the
+gradient through the simulator equals finite differences, and train.py runs, saves, resumes
+and evaluates an APG run."""
+
+from __future__ import annotations
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from agents.jaxrl.apg import APGConfig, episode, init_network
+from agents.jaxrl.normalization import RunningMoments
+from agents.jaxrl.residual import base_lqi, residual_core
+from agents.rollout import run_episodes
+from agents.train import TrainArgs
+from hemp_env.envs.env_params import make_env_params
+from hemp_env.wrappers.vector import keys_from_seeds
+from tests.training_runs import cached_runner
+
+STEPS = 40
+runner, compilation_cache = cached_runner()
+
+
+@pytest.fixture(scope="module")
+def short_field():
+    return make_env_params("field", max_steps=STEPS)
+
+
+def _moments(size: int) -> RunningMoments:
+    return RunningMoments(jnp.zeros(size), jnp.ones(size), jnp.asarray(1.0))
+
+
+def test_zero_network_plays_lqi_and_its_gradient_matches_finite_differences(short_field):
+    """Episode 7's header MSE under the zero-initialised network equals the `lqi` baseline's
+    on the same episode (recorded by `run_episodes`), and the derivative of that MSE with
+    respect to the output bias (the correction's constant part) through the whole episode
+    equals a central difference."""
+    config = APGConfig(n_envs=1, n_updates=1)
+    kind = residual_core(short_field, config.residual_scale)
+    size = kind.bounds(short_field)[0].shape[0]
+    params = init_network(jax.random.key(0), size, config)
+    moments = _moments(size)
+    key_data = jnp.asarray(keys_from_seeds([7], np.random.default_rng(0), None)[0])
+
+    def mse(bias: jax.Array) -> jax.Array:
+        p = {**params, "pi": [*params["pi"][:-1], (params["pi"][-1][0], bias)]}
+        return episode(kind, short_field, config, p, moments, key_data, STEPS)["header_mse"]
+
+    lqi = run_episodes(base_lqi(short_field), short_field, [7])
+    want = float(np.mean(lqi.header_error[0, 1:] ** 2))
+    bias = jnp.zeros(1)
+    np.testing.assert_allclose(float(mse(bias)), want, rtol=1e-6)
+    grad = float(jax.grad(lambda b: mse(b))(bias)[0])
+    h = 1e-4
+    central = (float(mse(bias + h)) - float(mse(bias - h))) / (2 * h)
+    assert abs(grad) > 1e-6
+    np.testing.assert_allclose(grad, central, rtol=1e-4)
+
+
+def test_apg_settings_are_checked():
+    with pytest.raises(ValueError, match="unknown APG setting"):
+        APGConfig.from_dict({"n_env": 4})
+    with pytest.raises(ValueError, match="residual_scale"):
+        APGConfig.from_dict({"residual_scale": 0.0})
+    with pytest.raises(ValueError, match="for the sb3 backend"):
+        TrainArgs(algo="apg").validate()
+    with pytest.raises(ValueError, match="for the jax backend"):
+        TrainArgs(algo="sac", backend="jax").validate()
+
+
+@pytest.mark.slow
+def test_apg_run_trains_saves_resumes_and_is_evaluated(tmp_path):
+    run = tmp_path / "apg"
+    common = ("--backend", "jax", "--algo", "apg", "--episode-steps", "30",
+              "--eval-episodes", "2", "--final-eval-episodes", "2", "--baselines", "lqi",
+              "--no-animate", "--no-progress-bar", "--eval-freq", "60")
+    done = runner.train(*common, "--run-dir", str(run), "--hyperparams", "n_envs=2",
+                        "n_updates=2")
+    assert done.returncode == 0, done.stderr[-2000:]
+    config = json.loads((run / "config.json").read_text())
+    assert config["algo"] == "apg" and config["status"] == "complete"
+    assert config["residual"] == {"base": "lqi", "scale": 0.3}
+    assert config["num_timesteps"] == 2 * 2 * 30 and "apg_residual" in config["final_eval"]
+    assert (run / "model.npz").is_file() and list((run / "checkpoints").glob("state_*"))
+    resumed = runner.train("--resume", str(run), "--total-timesteps", "240")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "resuming" in resumed.stdout
+    rows = (run / "progress.csv").read_text().strip().splitlines()
+    assert [int(r.split(",")[0]) for r in rows[1:]] == [1, 2, 3, 4]
+    assert json.loads((run / "config.json").read_text())["num_timesteps"] == 240
+
+
+@pytest.mark.slow
+def test_foresight_reference_improves_on_lqi_and_replays_exactly(short_field):
+    """The foresight commands, replayed through `run_episodes`, give the optimised header RMS
+    and no more than LQI's on the same episodes."""
+    from agents.metrics import policy_metrics
+    from agents.oracle import foresight
+
+    seeds = [3, 4]
+    warm, best, result = foresight(short_field, seeds, iterations=5)
+    assert result.history[-1] <= result.history[0]
+    rms = policy_metrics(best)["header_rms_m"]
+    np.testing.assert_allclose(rms, result.history[-1], rtol=1e-6)
+    assert rms < policy_metrics(warm)["header_rms_m"]
+    assert not best.terminated.any()
