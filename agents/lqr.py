@@ -384,9 +384,10 @@ class LQRPolicy:
         u = u_ref - z @ self.K
         return np.clip(u, -1.0, 1.0).astype(np.float32)[:, None], new_state
 
-    def reference(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def reference(self, obs: Any, xp: Any = np) -> tuple[Any, Any]:
         """(x* (N, 12) or (12,), u* (N,) or scalar): the straight trim, moved on v1 by the
-        steady turn on the curvature of the tractor's line at C1."""
+        steady turn on the curvature of the tractor's line at C1. `xp`: the array module of
+        `obs` (numpy, or jax.numpy inside jit)."""
         model = self.design.model
         if self.preview is None:
             return model.x_trim, model.u_trim
@@ -394,13 +395,14 @@ class LQRPolicy:
 
         p = self.params.aggregate
         kappa = line_curvature(self.preview.curvature(obs, self.preview.c1_ahead),
-                               float(np.asarray(p.header_offset)))
-        turn = steady_turn(p, kappa)
-        heading = turn.heading[:, None] - np.concatenate(
-            [np.zeros((kappa.size, 1)), np.cumsum(turn.joints, axis=1)], axis=1)
+                               float(np.asarray(p.header_offset)), xp)
+        turn = steady_turn(p, kappa, xp)
+        n = kappa.shape[0]
+        heading = turn.heading[:, None] - xp.concatenate(
+            [xp.zeros((n, 1)), xp.cumsum(turn.joints, axis=1)], axis=1)
         rate = obs[:, OBS_INDEX["speed"]] * kappa
-        delta = np.concatenate([-turn.header_error[:, None], heading,
-                                np.zeros((kappa.size, 2)), np.repeat(rate[:, None], 4, axis=1),
+        delta = xp.concatenate([-turn.header_error[:, None], heading,
+                                xp.zeros((n, 2)), xp.repeat(rate[:, None], 4, axis=1),
                                 turn.alpha[:, None]], axis=1)
         alpha_max = float(np.asarray(p.max_steering_angle))
         return model.x_trim + delta, model.u_trim + turn.alpha / alpha_max

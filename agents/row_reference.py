@@ -49,10 +49,10 @@ class RowPreview:
         return cls(17 + int(params.env.include_x1), np.asarray(params.preview, np.float64),
                    c1_ahead)
 
-    def curvature(self, obs: np.ndarray, ahead: float | np.ndarray) -> np.ndarray:
+    def curvature(self, obs: Any, ahead: float | np.ndarray) -> Any:
         """Row curvature (1/m) at `ahead` m ahead of the header, linear between the preview's
-        distances and held beyond them, from observations (N, d): (N,) for a scalar or (N,)
-        `ahead`, (N, H) for (N, H)."""
+        distances and held beyond them, from observations (N, d) (numpy, or jax inside jit;
+        `ahead` is numpy): (N,) for a scalar or (N,) `ahead`, (N, H) for (N, H)."""
         table = obs[:, self.start:self.start + self.distances.size]
         ahead = np.asarray(ahead, np.float64)
         points = np.broadcast_to(ahead.reshape(ahead.shape[0], -1) if ahead.ndim else ahead,
@@ -66,10 +66,10 @@ class RowPreview:
         return value if ahead.ndim == 2 else value[:, 0]
 
 
-def line_curvature(curvature: np.ndarray, header_offset: float) -> np.ndarray:
+def line_curvature(curvature: Any, header_offset: float, xp: Any = np) -> Any:
     """Curvature (1/m) of the tractor's line, the row shifted left by `header_offset` m."""
-    curvature = np.asarray(curvature, np.float64)
-    return curvature / np.maximum(1.0 - curvature * header_offset, 0.05)
+    curvature = xp.asarray(curvature, float)
+    return curvature / xp.maximum(1.0 - curvature * header_offset, 0.05)
 
 
 class SteadyTurn(NamedTuple):
@@ -85,53 +85,54 @@ class SteadyTurn(NamedTuple):
     header_error: np.ndarray
 
 
-def _behind(k: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+def _behind(k: Any, length: float, xp: Any = np) -> tuple[Any, Any]:
     """A point `length` m behind a point moving on curvature k along the body's axis, the body
     moving along that axis there: (its curvature, its angle about the turning centre)."""
-    return k / np.sqrt(1.0 + (length * k) ** 2), np.arctan(length * k)
+    return k / xp.sqrt(1.0 + (length * k) ** 2), xp.arctan(length * k)
 
 
-def _trailing(k: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
+def _trailing(k: Any, length: float, xp: Any = np) -> tuple[Any, Any]:
     """The axle `length` m behind a hitch on curvature k, its body hitched there: (the axle's
     curvature, the angle between hitch and axle about the turning centre)."""
-    k_axle = k / np.sqrt(np.maximum(1.0 - (length * k) ** 2, 1e-9))
-    return k_axle, np.arctan(length * k_axle)
+    k_axle = k / xp.sqrt(xp.maximum(1.0 - (length * k) ** 2, 1e-9))
+    return k_axle, xp.arctan(length * k_axle)
 
 
-def steady_turn(p: AggregateParams, curvature: np.ndarray) -> SteadyTurn:
-    """The kinematic steady turn of the aggregate with C1 on a path of `curvature` (N,) 1/m."""
-    kappa = np.atleast_1d(np.asarray(curvature, np.float64))
-    side, k = np.sign(kappa), np.abs(kappa)
+def steady_turn(p: AggregateParams, curvature: Any, xp: Any = np) -> SteadyTurn:
+    """The kinematic steady turn of the aggregate with C1 on a path of `curvature` (N,) 1/m.
+    `xp`: the array module of `curvature` (numpy, or jax.numpy inside jit; `p` concrete)."""
+    kappa = xp.atleast_1d(xp.asarray(curvature, float))
+    side, k = xp.sign(kappa), xp.abs(kappa)
     a, l = np.asarray(p.a, np.float64), np.asarray(p.l, np.float64)
     wheelbase = float(np.asarray(p.tractor_wheelbase))
     c1_ahead_of_rear = wheelbase - a[0]
     hitch_behind_rear = (l[0] - a[0]) - c1_ahead_of_rear
     # tractor: its rear axle moves along its axis; C1 is ahead of it
-    k_rear = k / np.sqrt(np.maximum(1.0 - (c1_ahead_of_rear * k) ** 2, 1e-9))
-    heading = -side * np.arctan(c1_ahead_of_rear * k_rear)
-    alpha = side * np.arctan(wheelbase * k_rear)
-    k_hitch, to_hitch = _behind(k_rear, hitch_behind_rear)
+    k_rear = k / xp.sqrt(xp.maximum(1.0 - (c1_ahead_of_rear * k) ** 2, 1e-9))
+    heading = -side * xp.arctan(c1_ahead_of_rear * k_rear)
+    alpha = side * xp.arctan(wheelbase * k_rear)
+    k_hitch, to_hitch = _behind(k_rear, hitch_behind_rear, xp)
     # harvester, hitch mechanism, trailer: axle behind the hitch, next hitch behind the axle
     lengths = [(float(np.asarray(p.harvester_axle)), l[1] - float(np.asarray(p.harvester_axle))),
                (float(np.asarray(p.hitch_axle)), l[2] - float(np.asarray(p.hitch_axle))),
                (float(np.asarray(p.trailer_axle)), 0.0)]
     joints, lead = [], to_hitch  # angle from the previous axle to this body's hitch
     for axle, next_hitch in lengths:
-        k_axle, to_axle = _trailing(k_hitch, axle)
+        k_axle, to_axle = _trailing(k_hitch, axle, xp)
         joints.append(side * (lead + to_axle))
         if axle == lengths[0][0]:
             k_harvester_axle = k_axle
-        k_hitch, lead = _behind(k_axle, next_hitch)
+        k_hitch, lead = _behind(k_axle, next_hitch, xp)
     # the header: header_behind behind the tractor hitch, header_offset right of the axis
     offset = float(np.asarray(p.header_offset))
-    r_axle = 1.0 / np.maximum(k_harvester_axle, 1e-12)
-    ahead_of_axle = float(np.asarray(p.harvester_axle - p.header_behind))
-    r_header = np.hypot(ahead_of_axle, r_axle + offset)
-    r_row = 1.0 / np.maximum(k, 1e-12) + offset  # the row is header_offset right of C1's line
-    header_error = np.where(k > 1e-9, r_row - r_header, 0.0)
+    r_axle = 1.0 / xp.maximum(k_harvester_axle, 1e-12)
+    ahead_of_axle = float(np.asarray(p.harvester_axle)) - float(np.asarray(p.header_behind))
+    r_header = xp.hypot(ahead_of_axle, r_axle + offset)
+    r_row = 1.0 / xp.maximum(k, 1e-12) + offset  # the row is header_offset right of C1's line
+    header_error = xp.where(k > 1e-9, r_row - r_header, 0.0)
     # left turns (side +1): inside = left = +; right turns mirror (header to the outside)
-    r_header_right = np.hypot(ahead_of_axle, r_axle - offset)
-    r_row_right = 1.0 / np.maximum(k, 1e-12) - offset
-    header_error = np.where(side >= 0, header_error,
-                            np.where(k > 1e-9, r_header_right - r_row_right, 0.0))
-    return SteadyTurn(alpha, heading, np.stack(joints, axis=1), kappa, header_error)
+    r_header_right = xp.hypot(ahead_of_axle, r_axle - offset)
+    r_row_right = 1.0 / xp.maximum(k, 1e-12) - offset
+    header_error = xp.where(side >= 0, header_error,
+                            xp.where(k > 1e-9, r_header_right - r_row_right, 0.0))
+    return SteadyTurn(alpha, heading, xp.stack(joints, axis=1), kappa, header_error)

@@ -70,3 +70,24 @@ def test_residual_needs_the_jax_backend_and_a_valid_scale(field):
     with pytest.raises(ValueError, match="residual scale"):
         residual_core(field, 0.0)
     assert core.V0.name in residual_core(field, 0.5).name
+
+
+def test_zero_correction_is_lqi_on_a_curved_row():
+    """On HempHarvester-v1 the residual core's JAX LQI (about the row's steady turn, from the
+    preview) applies the numpy `lqi` baseline's commands, step for step on a 40 m arc."""
+    from hemp_env.envs.row_params import make_row_env_params
+
+    params = make_row_env_params("arc:40", "field")
+    kind = residual_core(params, 0.3)
+    obs, state = kind.reset_env(jax.random.key(3), params)
+    assert obs.shape == (26,) and kind.bounds(params)[0].shape == (26,)
+    lqi, integral = base_lqi(params), None
+    step = jax.jit(kind.step_env)
+    curvatures = []
+    for t in range(60):
+        raw = np.asarray(state.obs)[None]
+        curvatures.append(raw[0, 17:24])
+        want, integral = lqi.predict(raw, integral, np.array([t == 0]))
+        obs, state, *_ = step(jax.random.key(t + 1), state, jnp.zeros(1), params)
+        np.testing.assert_allclose(float(state.env.env.last_command), want[0, 0], atol=1e-5)
+    assert np.max(np.abs(curvatures)) > 1e-3  # the preview saw the curve

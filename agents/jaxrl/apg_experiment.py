@@ -31,6 +31,7 @@ from agents.jaxrl.checkpoint import checkpoint_path, latest_state, load_tree, sa
 from agents.jaxrl.experiment import StopRequest, crossed, default_run_dir
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.policy import BEST_MODEL, MODEL, save_policy
+from hemp_env.wrappers.vector import core_of
 
 if TYPE_CHECKING:
     from agents.train import TrainArgs
@@ -47,8 +48,6 @@ class APGExperiment:
     def __init__(self, args: TrainArgs) -> None:
         self.args = resolve_args(args)
         self.args.validate()
-        if self.args.env_id != "HempHarvester-v0":
-            raise ValueError("--algo apg trains the residual on LQI, on HempHarvester-v0 only")
         if self.args.reward:
             raise ValueError("--algo apg minimises the header error itself: --reward does not "
                              "apply")
@@ -68,7 +67,7 @@ class APGExperiment:
             if self.args.n_envs:
                 self.hyperparams["n_envs"] = self.args.n_envs
         self.params = make_params(self.args)
-        self.horizon = int(np.asarray(self.params.max_steps))
+        self.horizon = int(np.asarray(core_of(self.params).per_env(self.params).max_steps))
         values = dict(self.hyperparams)
         if self.args.total_timesteps:
             n_envs = int(values.get("n_envs", APGConfig.n_envs))

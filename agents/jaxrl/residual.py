@@ -10,10 +10,11 @@ policy whose action is 0 is LQI itself, so training starts from LQI's performanc
 exploration acts around it.
 
 `residual_core(params, scale)` is the functional core of this task for the JAX trainer
-(`hemp_env.envs.core.CoreFunctions`, the v0 core inside); `ResidualPolicy` plays a trained
-residual policy with SB3's `predict` (numpy LQI, the JAX policy network), so `agents.evaluate`
-evaluates it on the plain env. v0 only (on curved rows the LQI reference comes from the
-preview on the host).
+(`hemp_env.envs.core.CoreFunctions`, the v0 or v1 core inside); `ResidualPolicy` plays a
+trained residual policy with SB3's `predict` (numpy LQI, the JAX policy network), so
+`agents.evaluate` evaluates it on the plain env. On curved rows (v1 `RowEnvParams`) the LQI
+works about the row's steady turn from the observation's preview, in JAX as in numpy
+(`LQRPolicy.reference`).
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.observation import OBS_INDEX
 from hemp_env.envs.rewards import RewardParams
+from hemp_env.envs.row_params import RowEnvParams
+from hemp_env.wrappers.vector import core_of
 
 LQI_WEIGHT = 1.0
 """Header-error integral weight of the LQI underneath (as the `lqi` baseline)."""
@@ -39,39 +42,44 @@ EXTRA_OBSERVATIONS = ("lqi_integral", "lqi_command")
 
 @pytree_dataclass()
 class ResidualState:
-    """env: the v0 `EnvState`; obs: the env's last raw observation (d,) float32; integral:
-    the LQI's header-error integral (m s)."""
+    """env: the v0 `EnvState` or v1 `RowState`; obs: the env's last raw observation (d,)
+    float32; integral: the LQI's header-error integral (m s)."""
 
-    env: core.EnvState
+    env: Any
     obs: jax.Array
     integral: jax.Array
 
 
-def base_lqi(params: EnvParams) -> LQRPolicy:
-    """The `lqi` baseline of `params`' aggregate and actuator, designed with the default reward
-    (whatever reward the residual policy is trained on)."""
-    return LQRPolicy(params.replace(reward=RewardParams.default()), integral_weight=LQI_WEIGHT)
+def base_lqi(params: EnvParams | RowEnvParams) -> LQRPolicy:
+    """The `lqi` baseline of `params`' aggregate and actuator (and rows), designed with the
+    default reward (whatever reward the residual policy is trained on)."""
+    default = RewardParams.default()
+    if isinstance(params, RowEnvParams):
+        params = params.replace(env=params.env.replace(reward=default))
+    else:
+        params = params.replace(reward=default)
+    return LQRPolicy(params, integral_weight=LQI_WEIGHT)
 
 
 class LQILaw:
     """The LQI law of `agents.lqr.LQRPolicy` in JAX (one env): constants from its design."""
 
-    def __init__(self, params: EnvParams) -> None:
-        policy = base_lqi(params)
-        model = policy.design.model
+    def __init__(self, params: EnvParams | RowEnvParams) -> None:
+        self.policy = policy = base_lqi(params)
         self.K = np.asarray(policy.K, np.float64)
-        self.x_trim = np.asarray(model.x_trim, np.float64)
-        self.u_trim = float(model.u_trim)
         self.limit = float(policy.integral_limit)
         self.dt = float(policy.dt)
 
     def command(self, obs: jax.Array, integral: jax.Array) -> jax.Array:
         """u_lqi for the raw observation (d,) and the integral (as `LQRPolicy.predict`)."""
-        o = obs.astype(integral.dtype)
-        x = lqr_state(o[None], jnp)[0] - self.x_trim
-        z = jnp.concatenate([x, (o[OBS_INDEX["last_command"]] - self.u_trim)[None],
+        o = obs.astype(integral.dtype)[None]
+        x_ref, u_ref = self.policy.reference(o, jnp)
+        x_ref = jnp.reshape(jnp.asarray(x_ref, integral.dtype), (-1, x_ref.shape[-1]))[0]
+        u_ref = jnp.reshape(jnp.asarray(u_ref, integral.dtype), (-1,))[0]
+        x = lqr_state(o, jnp)[0] - x_ref
+        z = jnp.concatenate([x, (o[0, OBS_INDEX["last_command"]] - u_ref)[None],
                              integral[None]])
-        return jnp.clip(self.u_trim - z @ self.K.astype(integral.dtype), -1.0, 1.0)
+        return jnp.clip(u_ref - z @ self.K.astype(integral.dtype), -1.0, 1.0)
 
     def next_integral(self, obs: jax.Array, integral: jax.Array) -> jax.Array:
         error = obs[OBS_INDEX["header_error"]].astype(integral.dtype)
@@ -83,54 +91,55 @@ class LQILaw:
         return jnp.concatenate([obs, extra.astype(jnp.float32)])
 
 
-def residual_core(params: EnvParams, scale: float) -> core.CoreFunctions:
+def residual_core(params: EnvParams | RowEnvParams, scale: float) -> core.CoreFunctions:
     """The residual task's functional core (see the module docstring)."""
-    if not isinstance(params, EnvParams):
-        raise ValueError("residual steering needs HempHarvester-v0 EnvParams")
+    if not isinstance(params, (EnvParams, RowEnvParams)):
+        raise ValueError("residual steering needs HempHarvester-v0 EnvParams or -v1 "
+                         "RowEnvParams")
     if not (0.0 < scale <= 2.0):
         raise ValueError(f"residual scale must lie in (0, 2] command units, got {scale}")
     law = LQILaw(params)
-    low, high = core.V0.bounds(params)
+    inner = core_of(params)
+    low, high = inner.bounds(params)
 
-    def reset_env(key: jax.Array, p: EnvParams) -> tuple[jax.Array, ResidualState]:
-        obs, state = core.reset_env(key, p)
-        integral = jnp.zeros((), state.physics.dtype)
+    def reset_env(key: jax.Array, p: Any) -> tuple[jax.Array, ResidualState]:
+        obs, state = inner.reset_env(key, p)
+        integral = jnp.zeros((), jnp.result_type(float))
         return law.augment(obs, integral), ResidualState(state, obs, integral)
 
-    def step_env(key: jax.Array, state: ResidualState, action: jax.Array, p: EnvParams
+    def step_env(key: jax.Array, state: ResidualState, action: jax.Array, p: Any
                  ) -> tuple[jax.Array, ResidualState, Any, Any, Any, dict[str, Any]]:
         correction = jnp.clip(jnp.reshape(jnp.asarray(action, state.integral.dtype), ()),
                               -1.0, 1.0)
         command = jnp.clip(law.command(state.obs, state.integral) + scale * correction,
                            -1.0, 1.0)
-        obs, env, reward, terminated, truncated, info = core.step_env(key, state.env, command,
-                                                                      p)
+        obs, env, reward, terminated, truncated, info = inner.step_env(key, state.env,
+                                                                       command, p)
         integral = law.next_integral(state.obs, state.integral)
         return (law.augment(obs, integral), ResidualState(env, obs, integral), reward,
                 terminated, truncated, info)
 
     def autoreset_step(keys, state, action, p, params_batched=False):
         return core.batched_autoreset(step_env, reset_env, keys, state, action, p,
-                                      0 if params_batched else None)
+                                      inner.params_axes(p, params_batched))
 
     def batched_reset(keys, p, params_batched=False):
-        return core.batched_reset_with(reset_env, keys, p, 0 if params_batched else None)
+        return core.batched_reset_with(reset_env, keys, p, inner.params_axes(p, params_batched))
 
-    def bounds(_: EnvParams) -> tuple[np.ndarray, np.ndarray]:
+    def bounds(_: Any) -> tuple[np.ndarray, np.ndarray]:
         return (np.concatenate([low, [-1.0, -1.0]]).astype(np.float32),
                 np.concatenate([high, [1.0, 1.0]]).astype(np.float32))
 
-    return core.CoreFunctions(f"{core.V0.name}+residual-lqi", reset_env, step_env,
-                              autoreset_step, batched_reset, core.INFO_KEYS, bounds,
-                              core.V0.per_env, core.V0.shared, core.V0.assemble,
-                              core.V0.params_axes)
+    return core.CoreFunctions(f"{inner.name}+residual-lqi", reset_env, step_env,
+                              autoreset_step, batched_reset, inner.info_keys, bounds,
+                              inner.per_env, inner.shared, inner.assemble, inner.params_axes)
 
 
 class ResidualPolicy:
     """A trained residual policy on the plain env (SB3 `predict`; the recurrent state is the
     LQI integral per env, reset where `episode_start`)."""
 
-    def __init__(self, network: Any, params: EnvParams, scale: float) -> None:
+    def __init__(self, network: Any, params: EnvParams | RowEnvParams, scale: float) -> None:
         self.network, self.scale = network, float(scale)
         self.lqi = base_lqi(params)
 
