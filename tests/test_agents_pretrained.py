@@ -41,3 +41,26 @@ def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):
     assert ppo["header_rms_m"] < 0.031
     assert ppo["mean_return"] > 578.0
     assert np.all(np.abs(agent.header_error[agent.valid]) < 0.15)
+
+
+@pytest.mark.parametrize("name", ["apg_field", "apg_hard"])
+def test_shipped_apg_agents_beat_lqi_on_their_scenario(name):
+    """The recommended v0 agents (APG residuals on LQI) play as `ResidualPolicy` and keep
+    their lead over LQI on the four held-out episodes of the scenario they trained on (at
+    most 0.95x LQI's header RMS, no termination); the 50-episode figures are in the
+    README."""
+    from agents.evaluate import PRETRAINED_DIR
+    from agents.jaxrl.residual import ResidualPolicy
+    from agents.lqr import LQRPolicy
+    from agents.runs import load_trained_policy
+
+    folder = PRETRAINED_DIR / name
+    config = read_config(folder)
+    assert config["algo"] == "apg" and config["status"] == "complete"
+    params = make_env_params(config["scenario"])
+    policy = load_trained_policy(folder, params)
+    assert isinstance(policy, ResidualPolicy)
+    agent = policy_metrics(run_episodes(policy, params, SEEDS))
+    lqi = policy_metrics(run_episodes(LQRPolicy(params, integral_weight=1.0), params, SEEDS))
+    assert agent["terminated"] == 0
+    assert agent["header_rms_m"] < 0.95 * lqi["header_rms_m"]
