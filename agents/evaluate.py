@@ -50,8 +50,17 @@ from hemp_env.wrappers.vector import core_of
 HELD_OUT_SEED = 1_000_000
 """First seed of the final evaluation episodes (training and its periodic evaluation use
 seeds far below, see `agents.train`)."""
-PRETRAINED = Path(__file__).resolve().parent / "pretrained" / "ppo_field"
+PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+"""The shipped run folders."""
+PRETRAINED = PRETRAINED_DIR / "ppo_field"
 """The shipped PPO run folder."""
+SHIPPED_AGENTS = {
+    "HempHarvester-v0": {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field"},
+    "HempHarvester-v1": {"apg_v1": "apg_v1_random"},
+}
+"""Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
+recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`
+and, for v1, on random rows) and the SB3 PPO."""
 BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "mpc", "stanley", "stanley_header",
                   "pure_pursuit", "pure_pursuit_header")
 """The baselines of the default comparison."""
@@ -62,6 +71,11 @@ HELD_OUT_ROW_SEED = 1_000_000
 ENV_IDS = ("HempHarvester-v0", "HempHarvester-v1")
 LQI_WEIGHT = 1.0
 """Weight of the header-error integral of the `lqi` baseline (see `agents.lqr.LQRWeights`)."""
+
+
+def shipped_specs(env_id: str) -> list[str]:
+    """`NAME=PATH` specs of the shipped agents of `env_id` (`SHIPPED_AGENTS`)."""
+    return [f"{name}={PRETRAINED_DIR / folder}" for name, folder in SHIPPED_AGENTS[env_id].items()]
 
 
 def make_baseline(spec: str, params: Any) -> Policy:
@@ -362,8 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("policies", nargs="*",
                         help="policy specs: a run folder or model .zip (NAME=PATH to name it), "
                              "fixed:DEG, calibrated, lqr, lqi, mpc, stanley, stanley_header, "
-                             "pure_pursuit, pure_pursuit_header. Default: the shipped PPO "
-                             f"policy and {', '.join(BASELINE_SPECS)}")
+                             "pure_pursuit, pure_pursuit_header. Default: the shipped agents "
+                             f"of the env id and {', '.join(BASELINE_SPECS)}")
     parser.add_argument("--scenario", default="field",
                         help="env scenario: nominal, field or hard")
     parser.add_argument("--env-id", default=ENV_IDS[0], choices=ENV_IDS,
@@ -389,9 +403,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from agents.experiment import limit_threads
 
     limit_threads()
-    on_v0 = args.env_id == ENV_IDS[0]
-    specs = list(args.policies) or ([f"ppo={PRETRAINED}"] if on_v0 else []) + list(
-        BASELINE_SPECS)
+    specs = list(args.policies) or shipped_specs(args.env_id) + list(BASELINE_SPECS)
     try:
         results = evaluate_specs(specs, args.scenario, args.episodes, args.seed, args.out,
                                  args.animate, not args.no_progress, args.env_id, args.row,

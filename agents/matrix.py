@@ -58,13 +58,23 @@ def task_params(task: dict[str, Any]) -> Any:
                                **options)
 
 
+def check_specs(specs: Sequence[str]) -> None:
+    """Every spec must give a policy for v0 or v1 (bad specs fail here, not per task)."""
+    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.row_params import make_row_env_params
+
+    for spec in specs:
+        try:
+            resolve_policies([spec], make_env_params("field"))
+        except ValueError:
+            resolve_policies([spec], make_row_env_params("arc", "field"))
+
+
 def run_matrix(specs: Sequence[str], tasks: Sequence[str], episodes: int, out: Path,
                progress: bool = False) -> dict[str, dict[str, Any]]:
     """Evaluate the policy specs on the tasks; metrics[task][policy] (None where the policy
     does not fit the task). Writes the per-task reports and matrix.md/json under `out`."""
-    from hemp_env.envs.env_params import make_env_params
-
-    resolve_policies(specs, make_env_params("field"))  # bad specs fail here, not per task
+    check_specs(specs)
     results: dict[str, dict[str, Any]] = {}
     for name in tasks:
         params = task_params(TASKS[name])
@@ -121,11 +131,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.episodes < 1:
         print("error: --episodes must be >= 1", file=sys.stderr)
         return 2
-    from agents.evaluate import PRETRAINED
+    from agents.evaluate import ENV_IDS, shipped_specs
     from agents.experiment import limit_threads
 
     limit_threads()
-    specs = list(args.policies) or [f"ppo={PRETRAINED}", *DEFAULT_POLICIES]
+    specs = list(args.policies) or [*(s for e in ENV_IDS for s in shipped_specs(e)),
+                                    *DEFAULT_POLICIES]
     try:
         run_matrix(specs, args.tasks, args.episodes, Path(args.out), args.progress)
     except (ValueError, FileNotFoundError) as err:

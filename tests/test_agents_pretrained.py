@@ -43,13 +43,13 @@ def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):
     assert np.all(np.abs(agent.header_error[agent.valid]) < 0.15)
 
 
-@pytest.mark.parametrize("name", ["apg_field", "apg_hard"])
-def test_shipped_apg_agents_beat_lqi_on_their_scenario(name):
-    """The recommended v0 agents (APG residuals on LQI) play as `ResidualPolicy` and keep
-    their lead over LQI on the four held-out episodes of the scenario they trained on (at
-    most 0.95x LQI's header RMS, no termination); the 50-episode figures are in the
-    README."""
-    from agents.evaluate import PRETRAINED_DIR
+@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_v1_random"])
+def test_shipped_apg_agents_beat_lqi_on_their_task(name):
+    """The recommended agents (APG residuals on LQI) play as `ResidualPolicy` and keep their
+    lead over LQI on four held-out episodes of the task they trained on (v1: random rows of
+    the held-out pool; at most 0.95x LQI's header RMS, no termination); the 50-episode
+    figures are in the README."""
+    from agents.evaluate import PRETRAINED_DIR, evaluation_params
     from agents.jaxrl.residual import ResidualPolicy
     from agents.lqr import LQRPolicy
     from agents.runs import load_trained_policy
@@ -57,10 +57,22 @@ def test_shipped_apg_agents_beat_lqi_on_their_scenario(name):
     folder = PRETRAINED_DIR / name
     config = read_config(folder)
     assert config["algo"] == "apg" and config["status"] == "complete"
-    params = make_env_params(config["scenario"])
+    params = evaluation_params(config["scenario"], config["env_id"])
     policy = load_trained_policy(folder, params)
     assert isinstance(policy, ResidualPolicy)
     agent = policy_metrics(run_episodes(policy, params, SEEDS))
     lqi = policy_metrics(run_episodes(LQRPolicy(params, integral_weight=1.0), params, SEEDS))
     assert agent["terminated"] == 0
     assert agent["header_rms_m"] < 0.95 * lqi["header_rms_m"]
+
+
+def test_the_default_evaluation_plays_every_shipped_agent():
+    """`python -m agents.evaluate` without policies takes the shipped agents of the env id:
+    each folder exists and loads on that env's evaluation params."""
+    from agents.evaluate import ENV_IDS, evaluation_params, resolve_policies, shipped_specs
+
+    for env_id in ENV_IDS:
+        specs = shipped_specs(env_id)
+        assert specs and any(s.startswith("apg") for s in specs)
+        policies = resolve_policies(specs, evaluation_params("field", env_id))
+        assert list(policies) == [s.split("=", 1)[0] for s in specs]
