@@ -91,3 +91,40 @@ def test_zero_correction_is_lqi_on_a_curved_row():
         obs, state, *_ = step(jax.random.key(t + 1), state, jnp.zeros(1), params)
         np.testing.assert_allclose(float(state.env.env.last_command), want[0, 0], atol=1e-5)
     assert np.max(np.abs(curvatures)) > 1e-3  # the preview saw the curve
+
+
+class _Recorder:
+    """A zero network that records what it is given."""
+
+    def __init__(self):
+        self.inputs = []
+
+    def predict(self, obs, deterministic=True):
+        self.inputs.append(np.array(obs))
+        return np.zeros((obs.shape[0], 1), np.float32), None
+
+
+def test_history_frame_stack_is_the_same_in_the_core_and_the_wrapper(field):
+    """With history 3 the core's observation holds the three previous raw observations
+    (the first one repeated at the reset), and `ResidualPolicy` hands its network the same
+    inputs across an episode start."""
+    kind = residual_core(field, 0.3, history=3)
+    assert kind.bounds(field)[0].shape == (19 + 3 * 17,)
+    recorder = _Recorder()
+    wrapper, wrapper_state = ResidualPolicy(recorder, field, 0.3, history=3), None
+    step, reset = jax.jit(kind.step_env), jax.jit(kind.reset_env)
+    raws = []
+    obs, state = reset(jax.random.key(0), field)
+    for t in range(8):
+        if t == 5:  # a new episode
+            obs, state = reset(jax.random.key(9), field)
+        raw = np.asarray(state.obs)
+        raws.append(raw)
+        _, wrapper_state = wrapper.predict(raw[None], wrapper_state, np.array([t in (0, 5)]))
+        np.testing.assert_allclose(recorder.inputs[-1][0], np.asarray(obs), atol=1e-5)
+        first = 0 if t < 5 else 5
+        want = [raws[max(t - k, first)] for k in (1, 2, 3)]
+        np.testing.assert_array_equal(np.asarray(obs)[19:], np.concatenate(want))
+        obs, state, *_ = step(jax.random.key(t + 1), state, jnp.zeros(1), field)
+    with pytest.raises(ValueError, match="history"):
+        residual_core(field, 0.3, history=-1)

@@ -42,7 +42,8 @@ class APGConfig:
     `agents.jaxrl.networks.ACTIVATION_FUNCTIONS`; smooth_weight: weight of the mean squared
     steering-angle change per step (rad^2) against the header MSE (m^2); clip_obs: normalised
     observation clip; residual_scale: the correction's authority on top of LQI (command
-    units)."""
+    units); history: previous observations the policy also sees (a frame stack,
+    `agents.jaxrl.residual`)."""
 
     n_envs: int = 32
     n_updates: int = 300
@@ -54,6 +55,7 @@ class APGConfig:
     smooth_weight: float = 0.0
     clip_obs: float = 10.0
     residual_scale: float = 0.3
+    history: int = 0
 
     def validate(self) -> None:
         if self.n_envs < 1 or self.n_updates < 1:
@@ -73,6 +75,8 @@ class APGConfig:
             raise ValueError(f"smooth_weight must be >= 0, got {self.smooth_weight}")
         if not 0.0 < self.residual_scale <= 2.0:
             raise ValueError(f"residual_scale must lie in (0, 2], got {self.residual_scale}")
+        if int(self.history) != self.history or self.history < 0:
+            raise ValueError(f"history must be an integer >= 0, got {self.history}")
 
     def to_dict(self) -> dict[str, Any]:
         values = dataclasses.asdict(self)

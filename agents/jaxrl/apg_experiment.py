@@ -101,7 +101,8 @@ class APGExperiment:
             "total_timesteps": self.apg.n_updates * self.steps_per_update,
             "hyperparams": self.hyperparams, "apg": self.apg.to_dict(),
             "policy": self.apg.policy_settings(), "args": dataclasses.asdict(args),
-            "residual": {"base": "lqi", "scale": self.apg.residual_scale},
+            "residual": {"base": "lqi", "scale": self.apg.residual_scale,
+                         "history": self.apg.history},
             "versions": runs.package_versions(), "num_timesteps": 0, "status": "started",
             "train_wall_time_s": 0.0, "compile_time_s": 0.0}
         self.write_config()
@@ -118,7 +119,7 @@ class APGExperiment:
         from agents.jaxrl.residual import residual_core
 
         started = time.perf_counter()
-        kind = residual_core(self.params, self.apg.residual_scale)
+        kind = residual_core(self.params, self.apg.residual_scale, self.apg.history)
         obs_size = kind.bounds(self.params)[0].shape[0]
         validation = range(EVAL_SEED, EVAL_SEED + self.args.eval_episodes)
         trainer = APGTrainer(self.apg, kind, self.params, obs_size, self.horizon, validation)

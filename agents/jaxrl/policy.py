@@ -86,7 +86,9 @@ class JaxPolicy:
             runs.check_identity(config.get("env", {}), params, f"policy {str(file)!r}")
         policy_params, moments = load_policy_arrays(file)
         residual = config.get("residual")
-        expected = len(config["env"]["observation"]) + (2 if residual else 0)
+        size = len(config["env"]["observation"])
+        history = int(residual.get("history", 0)) if residual else 0
+        expected = size + (2 + history * size if residual else 0)
         if policy_params["pi"][0][0].shape[0] != expected:
             raise ValueError(f"policy {str(file)!r} takes {policy_params['pi'][0][0].shape[0]} "
                              f"observations, the run's env gives {expected}")
@@ -96,7 +98,7 @@ class JaxPolicy:
         from agents.jaxrl.residual import ResidualPolicy
 
         env_params = params if params is not None else runs.load_env_params(run_dir)
-        return ResidualPolicy(network, env_params, residual["scale"])
+        return ResidualPolicy(network, env_params, residual["scale"], history)
 
     def _action_mean(self, params: dict[str, Any], moments: RunningMoments,
                      obs: jax.Array) -> jax.Array:

@@ -9,7 +9,11 @@ its clamp, so in [-1, 1]) and u_lqi: it has the integral's memory and knows what
 policy whose action is 0 is LQI itself, so training starts from LQI's performance and PPO's
 exploration acts around it.
 
-`residual_core(params, scale)` is the functional core of this task for the JAX trainer
+With `history` K > 0 the policy also observes the K previous raw observations (most recent
+first; at the reset, the first observation repeated): a frame stack, so a learned part can
+estimate rates and disturbances from the recent past.
+
+`residual_core(params, scale, history)` is the functional core of this task for the JAX trainer
 (`hemp_env.envs.core.CoreFunctions`, the v0 or v1 core inside); `ResidualPolicy` plays a
 trained residual policy with SB3's `predict` (numpy LQI, the JAX policy network), so
 `agents.evaluate` evaluates it on the plain env. On curved rows (v1 `RowEnvParams`) the LQI
@@ -43,11 +47,13 @@ EXTRA_OBSERVATIONS = ("lqi_integral", "lqi_command")
 @pytree_dataclass()
 class ResidualState:
     """env: the v0 `EnvState` or v1 `RowState`; obs: the env's last raw observation (d,)
-    float32; integral: the LQI's header-error integral (m s)."""
+    float32; integral: the LQI's header-error integral (m s); past: the K previous raw
+    observations (K, d), most recent first (K = 0: none)."""
 
     env: Any
     obs: jax.Array
     integral: jax.Array
+    past: jax.Array
 
 
 def base_lqi(params: EnvParams | RowEnvParams) -> LQRPolicy:
@@ -85,19 +91,22 @@ class LQILaw:
         error = obs[OBS_INDEX["header_error"]].astype(integral.dtype)
         return jnp.clip(integral + self.dt * error, -self.limit, self.limit)
 
-    def augment(self, obs: jax.Array, integral: jax.Array) -> jax.Array:
-        """The residual policy's observation (d + 2,) float32."""
+    def augment(self, obs: jax.Array, integral: jax.Array, past: jax.Array) -> jax.Array:
+        """The residual policy's observation (d + 2 + K d,) float32."""
         extra = jnp.stack([integral / self.limit, self.command(obs, integral)])
-        return jnp.concatenate([obs, extra.astype(jnp.float32)])
+        return jnp.concatenate([obs, extra.astype(jnp.float32), jnp.ravel(past)])
 
 
-def residual_core(params: EnvParams | RowEnvParams, scale: float) -> core.CoreFunctions:
+def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int = 0
+                  ) -> core.CoreFunctions:
     """The residual task's functional core (see the module docstring)."""
     if not isinstance(params, (EnvParams, RowEnvParams)):
         raise ValueError("residual steering needs HempHarvester-v0 EnvParams or -v1 "
                          "RowEnvParams")
     if not (0.0 < scale <= 2.0):
         raise ValueError(f"residual scale must lie in (0, 2] command units, got {scale}")
+    if int(history) != history or history < 0:
+        raise ValueError(f"history must be an integer >= 0, got {history}")
     law = LQILaw(params)
     inner = core_of(params)
     low, high = inner.bounds(params)
@@ -105,7 +114,8 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float) -> core.CoreFu
     def reset_env(key: jax.Array, p: Any) -> tuple[jax.Array, ResidualState]:
         obs, state = inner.reset_env(key, p)
         integral = jnp.zeros((), jnp.result_type(float))
-        return law.augment(obs, integral), ResidualState(state, obs, integral)
+        past = jnp.repeat(obs[None], history, axis=0)
+        return law.augment(obs, integral, past), ResidualState(state, obs, integral, past)
 
     def step_env(key: jax.Array, state: ResidualState, action: jax.Array, p: Any
                  ) -> tuple[jax.Array, ResidualState, Any, Any, Any, dict[str, Any]]:
@@ -116,8 +126,9 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float) -> core.CoreFu
         obs, env, reward, terminated, truncated, info = inner.step_env(key, state.env,
                                                                        command, p)
         integral = law.next_integral(state.obs, state.integral)
-        return (law.augment(obs, integral), ResidualState(env, obs, integral), reward,
-                terminated, truncated, info)
+        past = jnp.concatenate([state.obs[None], state.past[:-1]])[:history]
+        return (law.augment(obs, integral, past), ResidualState(env, obs, integral, past),
+                reward, terminated, truncated, info)
 
     def autoreset_step(keys, state, action, p, params_batched=False):
         return core.batched_autoreset(step_env, reset_env, keys, state, action, p,
@@ -127,8 +138,8 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float) -> core.CoreFu
         return core.batched_reset_with(reset_env, keys, p, inner.params_axes(p, params_batched))
 
     def bounds(_: Any) -> tuple[np.ndarray, np.ndarray]:
-        return (np.concatenate([low, [-1.0, -1.0]]).astype(np.float32),
-                np.concatenate([high, [1.0, 1.0]]).astype(np.float32))
+        return (np.concatenate([low, [-1.0, -1.0], np.tile(low, history)]).astype(np.float32),
+                np.concatenate([high, [1.0, 1.0], np.tile(high, history)]).astype(np.float32))
 
     return core.CoreFunctions(f"{inner.name}+residual-lqi", reset_env, step_env,
                               autoreset_step, batched_reset, inner.info_keys, bounds,
@@ -137,22 +148,32 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float) -> core.CoreFu
 
 class ResidualPolicy:
     """A trained residual policy on the plain env (SB3 `predict`; the recurrent state is the
-    LQI integral per env, reset where `episode_start`)."""
+    LQI integral per env (N,), with `history` K > 0 the pair (integral, past observations
+    (N, K, d)); reset where `episode_start`)."""
 
-    def __init__(self, network: Any, params: EnvParams | RowEnvParams, scale: float) -> None:
-        self.network, self.scale = network, float(scale)
+    def __init__(self, network: Any, params: EnvParams | RowEnvParams, scale: float,
+                 history: int = 0) -> None:
+        self.network, self.scale, self.history = network, float(scale), int(history)
         self.lqi = base_lqi(params)
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
         n = obs.shape[0]
-        integral = np.zeros(n) if state is None else np.asarray(state, np.float64).copy()
+        integral, past = (state, None) if not self.history or state is None else state
+        integral = np.zeros(n) if integral is None else np.asarray(integral, np.float64).copy()
+        repeated = np.repeat(obs[:, None], self.history, axis=1)
+        past = repeated if past is None else np.asarray(past, np.float32).copy()
         if episode_start is not None:
-            integral[np.asarray(episode_start, bool)] = 0.0
+            start = np.asarray(episode_start, bool)
+            integral[start] = 0.0
+            past[start] = repeated[start]
         u_lqi, next_integral = self.lqi.predict(obs, integral, None)
         extra = np.stack([integral / self.lqi.integral_limit, u_lqi[:, 0]], axis=1)
-        action, _ = self.network.predict(np.concatenate([obs, extra], axis=1).astype(np.float32),
-                                         deterministic=deterministic)
+        inputs = np.concatenate([obs, extra, past.reshape(n, -1)], axis=1).astype(np.float32)
+        action, _ = self.network.predict(inputs, deterministic=deterministic)
         command = np.clip(u_lqi + self.scale * action, -1.0, 1.0)
-        return command.astype(np.float32), next_integral
+        if not self.history:
+            return command.astype(np.float32), next_integral
+        next_past = np.concatenate([obs[:, None], past[:, :-1]], axis=1)
+        return command.astype(np.float32), (next_integral, next_past)
