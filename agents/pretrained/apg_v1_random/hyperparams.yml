@@ -11,3 +11,4 @@ HempHarvester-v1:
   smooth_weight: 0.0
   clip_obs: 10.0
   residual_scale: 0.3
+  history: 4
