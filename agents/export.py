@@ -10,10 +10,17 @@ in [-1, 1] (times the max steering angle, 30 deg, is the target front-wheel angl
 Nodes: (obs - mean) / sqrt(var + eps) clipped to +-clip_obs (VecNormalize's statistics, or the
 JAX normaliser's), the actor's MLP (MatMul, Add, Tanh/Relu/Elu), SAC's tanh squash, a clip to
 [-1, 1]. Any ONNX runtime runs it (`onnxruntime.InferenceSession(path).run(None,
-{"observation": obs})`), at the env's control rate `ctrl_dt` (0.1 s). Memory-free policies only:
-a policy that keeps a recurrent state is refused. Needs `onnx` (`pip install "hemp_env[export]"`).
+{"observation": obs})`), at the env's control rate `ctrl_dt` (0.1 s). Needs `onnx`
+(`pip install "hemp_env[export]"`).
 
-Supported: SB3 PPO/A2C (`MlpPolicy`), SAC and TD3 runs, and JAX PPO runs (`--backend jax`).
+Supported: SB3 PPO/A2C (`MlpPolicy`), SAC and TD3 runs, JAX PPO runs (`--backend jax`), and
+residual-on-LQI runs on HempHarvester-v0 (`--residual-scale`, `--algo apg`, without an
+observation history). A residual graph holds the whole controller: the LQI law of
+`agents.lqr` (its state from the observation, the trim, the gain), the network on the
+observation, LQI's scaled integral and command, and the clipped sum; it is stateful, with a
+second input `lqi_integral` (N, 1) (m s, 0 at the start of a row) and a second output
+`next_lqi_integral` to feed back at the next step. Residual runs on curved rows (the steady
+turn from the preview) and with a history are refused.
 """
 
 from __future__ import annotations
@@ -117,43 +124,55 @@ def jax_arrays(policy: Any) -> PolicyArrays:
     return PolicyArrays(layers, ACTIVATIONS[policy.activation], False, mean, std, clip)
 
 
-def onnx_model(arrays: PolicyArrays, metadata: dict[str, str]) -> Any:
-    """The ONNX `ModelProto` of the policy (see the module docstring)."""
-    import onnx
-    from onnx import TensorProto, helper, numpy_helper
+class _Graph:
+    """Nodes and float32 initialisers of an ONNX graph under construction."""
 
-    initializers, nodes = [], []
+    def __init__(self) -> None:
+        self.nodes: list[Any] = []
+        self.initializers: list[Any] = []
 
-    def constant(name: str, value: Any) -> str:
-        initializers.append(numpy_helper.from_array(np.asarray(value, np.float32), name))
+    def constant(self, name: str, value: Any, dtype: Any = np.float32) -> str:
+        from onnx import numpy_helper
+
+        self.initializers.append(numpy_helper.from_array(np.asarray(value, dtype), name))
         return name
 
-    x = "observation"
+    def node(self, op: str, inputs: list[str], output: str, **attrs: Any) -> str:
+        from onnx import helper
+
+        self.nodes.append(helper.make_node(op, inputs, [output], **attrs))
+        return output
+
+
+def _policy_nodes(g: _Graph, arrays: PolicyArrays, x: str, prefix: str = "") -> str:
+    """Normalisation, MLP, squash and clip of `arrays` applied to `x`; the output's name."""
     if arrays.mean is not None:
-        nodes += [helper.make_node("Sub", [x, constant("obs_mean", arrays.mean)], ["centred"]),
-                  helper.make_node("Div", ["centred", constant("obs_std", arrays.std)],
-                                   ["scaled"]),
-                  helper.make_node("Clip", ["scaled", constant("clip_low", -arrays.clip),
-                                            constant("clip_high", arrays.clip)], ["normalised"])]
-        x = "normalised"
+        x = g.node("Sub", [x, g.constant(f"{prefix}obs_mean", arrays.mean)], f"{prefix}centred")
+        x = g.node("Div", [x, g.constant(f"{prefix}obs_std", arrays.std)], f"{prefix}scaled")
+        x = g.node("Clip", [x, g.constant(f"{prefix}clip_low", -arrays.clip),
+                            g.constant(f"{prefix}clip_high", arrays.clip)],
+                   f"{prefix}normalised")
     for i, (weight, bias) in enumerate(arrays.layers):
-        nodes += [helper.make_node("MatMul", [x, constant(f"w{i}", weight)], [f"mm{i}"]),
-                  helper.make_node("Add", [f"mm{i}", constant(f"b{i}", bias)], [f"z{i}"])]
-        x = f"z{i}"
+        x = g.node("MatMul", [x, g.constant(f"{prefix}w{i}", weight)], f"{prefix}mm{i}")
+        x = g.node("Add", [x, g.constant(f"{prefix}b{i}", bias)], f"{prefix}z{i}")
         if i < len(arrays.layers) - 1:
-            nodes.append(helper.make_node(arrays.activation, [x], [f"h{i}"]))
-            x = f"h{i}"
+            x = g.node(arrays.activation, [x], f"{prefix}h{i}")
     if arrays.squash:
-        nodes.append(helper.make_node("Tanh", [x], ["squashed"]))
-        x = "squashed"
-    nodes.append(helper.make_node("Clip", [x, constant("action_low", -1.0),
-                                           constant("action_high", 1.0)], ["steering_command"]))
-    n_obs, n_act = arrays.layers[0][0].shape[0], arrays.layers[-1][0].shape[1]
+        x = g.node("Tanh", [x], f"{prefix}squashed")
+    return g.node("Clip", [x, g.constant(f"{prefix}action_low", -1.0),
+                           g.constant(f"{prefix}action_high", 1.0)], f"{prefix}action")
+
+
+def _finish(g: _Graph, inputs: list[tuple[str, int]], outputs: list[tuple[str, int]],
+            metadata: dict[str, str]) -> Any:
+    import onnx
+    from onnx import TensorProto, helper
+
     graph = helper.make_graph(
-        nodes, "hemp_env_steering_policy",
-        [helper.make_tensor_value_info("observation", TensorProto.FLOAT, ["batch", n_obs])],
-        [helper.make_tensor_value_info("steering_command", TensorProto.FLOAT,
-                                       ["batch", n_act])], initializers)
+        g.nodes, "hemp_env_steering_policy",
+        [helper.make_tensor_value_info(n, TensorProto.FLOAT, ["batch", d]) for n, d in inputs],
+        [helper.make_tensor_value_info(n, TensorProto.FLOAT, ["batch", d]) for n, d in outputs],
+        g.initializers)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
                               producer_name="hemp_env")
     for key, value in metadata.items():
@@ -163,25 +182,106 @@ def onnx_model(arrays: PolicyArrays, metadata: dict[str, str]) -> Any:
     return model
 
 
+def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
+    """The stateful ONNX `ModelProto` of a v0 `ResidualPolicy` (see the module docstring)."""
+    from agents.lqr import LQR_STATE_NAMES
+    from hemp_env.envs.observation import OBS_INDEX
+
+    if policy.lqi.preview is not None or policy.history:
+        raise ValueError("only residual policies on HempHarvester-v0 without an observation "
+                         "history can be exported (the curved-row reference and the frame "
+                         "stack are not in the ONNX graph)")
+    lqi, arrays = policy.lqi, jax_arrays(policy.network)
+    model = lqi.design.model
+    K = np.asarray(lqi.K, np.float64)
+    n_obs = arrays.layers[0][0].shape[0] - 2
+    g = _Graph()
+
+    def column(name: str) -> str:
+        return g.node("Gather", ["observation", g.constant(f"i_{name}", [OBS_INDEX[name]],
+                                                           np.int64)], name, axis=1)
+
+    # the LQR state: observed columns, x1_rate = (speed - y1_rate sin beta1) / cos beta1
+    beta1, y1_rate, speed = column("beta1"), column("y1_rate"), column("speed")
+    along = g.node("Sub", [speed, g.node("Mul", [y1_rate, g.node("Sin", [beta1], "sin_b1")],
+                                         "cross_part")], "along_part")
+    x1_rate = g.node("Div", [along, g.node("Cos", [beta1], "cos_b1")], "x1_rate")
+    observed = {"alpha": "steering_angle"}  # the LQR state alpha is the observed angle
+    select = np.zeros((n_obs, len(LQR_STATE_NAMES)))
+    for j, name in enumerate(LQR_STATE_NAMES):
+        if name != "x1_rate":
+            select[OBS_INDEX[observed.get(name, name)], j] = 1.0
+    k_state = K[:len(LQR_STATE_NAMES)]
+    # u_lqi = u* - (x - x*) K_x - (u_prev - u*) K_u - integral K_i
+    offset = float(model.u_trim + model.x_trim @ k_state + model.u_trim * K[-2])
+    gain = g.node("MatMul", ["observation", g.constant("obs_to_gain", select @ k_state[:, None])],
+                  "observed_gain")
+    gain = g.node("Add", [gain, g.node("Mul", [x1_rate, g.constant(
+        "k_x1_rate", [K[LQR_STATE_NAMES.index("x1_rate")]])], "x1_rate_gain")], "state_gain")
+    gain = g.node("Add", [gain, g.node("Mul", [column("last_command"), g.constant(
+        "k_command", [K[-2]])], "command_gain")], "state_command_gain")
+    gain = g.node("Add", [gain, g.node("Mul", ["lqi_integral", g.constant(
+        "k_integral", [K[-1]])], "integral_gain")], "lqi_gain")
+    u_lqi = g.node("Clip", [g.node("Sub", [g.constant("lqi_offset", [offset]), gain],
+                                   "u_lqi_raw"), g.constant("u_low", -1.0),
+                            g.constant("u_high", 1.0)], "u_lqi")
+    scaled = g.node("Div", ["lqi_integral", g.constant("integral_limit",
+                                                       [lqi.integral_limit])], "scaled_integral")
+    inputs = g.node("Concat", ["observation", scaled, u_lqi], "network_input", axis=1)
+    action = _policy_nodes(g, arrays, inputs)
+    command = g.node("Add", [u_lqi, g.node("Mul", [action, g.constant(
+        "residual_scale", [policy.scale])], "correction")], "command_raw")
+    g.node("Clip", [command, g.constant("command_low", -1.0),
+                    g.constant("command_high", 1.0)], "steering_command")
+    step = g.node("Mul", [column("header_error"), g.constant("ctrl_dt", [lqi.dt])],
+                  "integral_step")
+    g.node("Clip", [g.node("Add", ["lqi_integral", step], "integral_raw"),
+                    g.constant("integral_low", -lqi.integral_limit),
+                    g.constant("integral_high", lqi.integral_limit)], "next_lqi_integral")
+    return _finish(g, [("observation", n_obs), ("lqi_integral", 1)],
+                   [("steering_command", 1), ("next_lqi_integral", 1)], metadata)
+
+
+def onnx_model(arrays: PolicyArrays, metadata: dict[str, str]) -> Any:
+    """The ONNX `ModelProto` of a memory-free policy (see the module docstring)."""
+    g = _Graph()
+    action = _policy_nodes(g, arrays, "observation")
+    g.node("Identity", [action], "steering_command")
+    n_obs, n_act = arrays.layers[0][0].shape[0], arrays.layers[-1][0].shape[1]
+    return _finish(g, [("observation", n_obs)], [("steering_command", n_act)], metadata)
+
+
+def _ctrl_dt(params: Any) -> float:
+    from hemp_env.wrappers.vector import core_of
+
+    return float(core_of(params).per_env(params).ctrl_dt)
+
+
 def export(path: str | Path, out: str | Path) -> Path:
     """Write the ONNX model of the policy at `path` (a run folder or a model file in one)."""
     import onnx
 
     from agents import runs
     from agents.jaxrl.policy import JaxPolicy
+    from agents.jaxrl.residual import ResidualPolicy
 
     policy = runs.load_trained_policy(path)
-    arrays = jax_arrays(policy) if isinstance(policy, JaxPolicy) else sb3_arrays(policy)
     config = runs.read_config(runs.run_folder_of(Path(path)))
     env = config.get("env", {})
     metadata = {"env_id": str(env.get("env_id")), "hemp_env_version":
                 str(env.get("hemp_env_version")), "observation": json.dumps(
                     env.get("observation", [])), "source": str(Path(path)),
-                "ctrl_dt_s": str(runs.load_env_params(runs.run_folder_of(Path(path))).ctrl_dt),
+                "ctrl_dt_s": str(_ctrl_dt(runs.load_env_params(runs.run_folder_of(Path(path))))),
                 "action": "steering command in [-1, 1] x max_steering_angle (+ left)"}
+    if isinstance(policy, ResidualPolicy):
+        metadata["residual"] = json.dumps(config.get("residual"))
+        model = residual_model(policy, metadata)
+    else:
+        model = onnx_model(jax_arrays(policy) if isinstance(policy, JaxPolicy)
+                           else sb3_arrays(policy), metadata)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    onnx.save(onnx_model(arrays, metadata), str(out))
+    onnx.save(model, str(out))
     return out
 
 

@@ -72,3 +72,31 @@ def test_command_line(tmp_path, capsys):
     assert "error" in capsys.readouterr().err
     with pytest.raises(ValueError, match="cannot export"):
         export._torch_layers([object()])
+
+
+def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
+    """The recommended v0 agent (APG residual on LQI) exports with its LQI inside: fed its
+    own `next_lqi_integral`, onnxruntime's commands over 80 steps of observations around the
+    training distribution (two envs) equal `ResidualPolicy.predict`'s within 1e-5 and its
+    integral the policy's; a curved-row residual is refused."""
+    from agents.evaluate import PRETRAINED_DIR
+
+    folder = PRETRAINED_DIR / "apg_field"
+    out = export.export(folder, tmp_path / "apg.onnx")
+    policy = load_trained_policy(folder)
+    session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["observation", "lqi_integral"]
+    moments = policy.network.obs_moments
+    rng = np.random.default_rng(1)
+    obs = (np.asarray(moments.mean[:17]) + 0.5 * np.sqrt(np.asarray(moments.var[:17]))
+           * rng.standard_normal((80, 2, 17))).astype(np.float32)
+    state, integral = None, np.zeros((2, 1), np.float32)
+    for t in range(80):
+        want, state = policy.predict(obs[t], state, np.array([t == 0, t == 0]))
+        got, integral = session.run(["steering_command", "next_lqi_integral"],
+                                    {"observation": obs[t], "lqi_integral": integral})
+        np.testing.assert_allclose(got, want, atol=1e-5)
+        np.testing.assert_allclose(integral[:, 0], state, atol=1e-6)
+    assert np.ptp(state) > 0  # the integral moved
+    with pytest.raises(ValueError, match="curved-row"):
+        export.export(PRETRAINED_DIR / "apg_v1_random", tmp_path / "v1.onnx")
