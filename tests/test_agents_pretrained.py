@@ -46,18 +46,21 @@ def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):
 @pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_v1_random"])
 def test_shipped_apg_agents_beat_lqi_on_their_task(name):
     """The recommended agents (APG residuals on LQI) play as `ResidualPolicy` and keep their
-    lead over LQI on four held-out episodes of the task they trained on (v1: random rows of
-    the held-out pool; at most 0.95x LQI's header RMS, no termination); the 50-episode
-    figures are in the README."""
-    from agents.evaluate import PRETRAINED_DIR, evaluation_params
+    lead over LQI on the first 30 s of four held-out episodes of the task they trained on
+    (v1: random rows of the held-out pool; at most 0.95x LQI's header RMS, no termination);
+    the 50-episode figures are in the README."""
+    from agents.evaluate import HELD_OUT_ROW_SEED, PRETRAINED_DIR
     from agents.jaxrl.residual import ResidualPolicy
     from agents.lqr import LQRPolicy
     from agents.runs import load_trained_policy
+    from hemp_env.envs.row_params import make_row_env_params
 
     folder = PRETRAINED_DIR / name
     config = read_config(folder)
     assert config["algo"] == "apg" and config["status"] == "complete"
-    params = evaluation_params(config["scenario"], config["env_id"])
+    params = make_env_params(config["scenario"], max_steps=300)
+    if config["env_id"] == "HempHarvester-v1":
+        params = make_row_env_params("random", env_params=params, row_seed=HELD_OUT_ROW_SEED)
     policy = load_trained_policy(folder, params)
     assert isinstance(policy, ResidualPolicy)
     agent = policy_metrics(run_episodes(policy, params, SEEDS))

@@ -52,10 +52,12 @@ def test_zero_network_plays_lqi_and_its_gradient_matches_finite_differences(shor
     lqi = run_episodes(base_lqi(short_field), short_field, [7])
     want = float(np.mean(lqi.header_error[0, 1:] ** 2))
     bias = jnp.zeros(1)
-    np.testing.assert_allclose(float(mse(bias)), want, rtol=1e-6)
-    grad = float(jax.grad(lambda b: mse(b))(bias)[0])
+    value_and_grad = jax.jit(jax.value_and_grad(mse))  # one compile for all three points
+    value, grad = value_and_grad(bias)
+    np.testing.assert_allclose(float(value), want, rtol=1e-6)
+    grad = float(grad[0])
     h = 1e-4
-    central = (float(mse(bias + h)) - float(mse(bias - h))) / (2 * h)
+    central = (float(value_and_grad(bias + h)[0]) - float(value_and_grad(bias - h)[0])) / (2 * h)
     assert abs(grad) > 1e-6
     np.testing.assert_allclose(grad, central, rtol=1e-4)
 

@@ -121,7 +121,7 @@ def test_policy_checks(two_seed_run, tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["--backend", "tf"], "unknown backend 'tf'"),
     (["--seeds", "0-3"], "--seeds and --mesh need --backend jax"),
-    (["--backend", "jax", "--algo", "sac"], "trains ppo only"),
+    (["--backend", "jax", "--algo", "sac"], "unknown algorithm 'sac' for the jax backend"),
     (["--backend", "jax", "--seeds", "2-1"], "--seeds '2-1'"),
     (["--backend", "jax", "--hyperparams", "use_sde=true"], "['use_sde'] not implemented"),
     (["--backend", "jax", "--seeds", "0-2", "--mesh", "3x1"], "mesh 3x1 needs 3 devices"),
