@@ -1,6 +1,6 @@
-"""Analytic policy gradient (`agents.jaxrl.apg`): the zero-initialised policy is LQI, the
-gradient through the simulator equals finite differences, and train.py runs, saves, resumes
-and evaluates an APG run."""
+"""Analytic policy gradient (`agents.jaxrl.apg`): the zero-initialised policy is LQI, and
+(slow tests) the gradient through the simulator equals finite differences, train.py runs,
+saves, resumes and evaluates an APG run, and the foresight reference beats LQI."""
 
 from __future__ import annotations
 
@@ -33,11 +33,9 @@ def _moments(size: int) -> RunningMoments:
     return RunningMoments(jnp.zeros(size), jnp.ones(size), jnp.asarray(1.0))
 
 
-def test_zero_network_plays_lqi_and_its_gradient_matches_finite_differences(short_field):
-    """Episode 7's header MSE under the zero-initialised network equals the `lqi` baseline's
-    on the same episode (recorded by `run_episodes`), and the derivative of that MSE with
-    respect to the output bias (the correction's constant part) through the whole episode
-    equals a central difference."""
+def _episode_mse(short_field):
+    """(header MSE of episode 7 as a function of the output bias, the LQI baseline's MSE on
+    that episode, recorded by `run_episodes`)."""
     config = APGConfig(n_envs=1, n_updates=1)
     kind = residual_core(short_field, config.residual_scale)
     size = kind.bounds(short_field)[0].shape[0]
@@ -50,9 +48,23 @@ def test_zero_network_plays_lqi_and_its_gradient_matches_finite_differences(shor
         return episode(kind, short_field, config, p, moments, key_data, STEPS)["header_mse"]
 
     lqi = run_episodes(base_lqi(short_field), short_field, [7])
-    want = float(np.mean(lqi.header_error[0, 1:] ** 2))
-    bias = jnp.zeros(1)
+    return mse, float(np.mean(lqi.header_error[0, 1:] ** 2))
+
+
+def test_zero_network_plays_lqi(short_field):
+    """Episode 7's header MSE under the zero-initialised network equals the `lqi`
+    baseline's on the same episode: training starts at LQI."""
+    mse, want = _episode_mse(short_field)
+    np.testing.assert_allclose(float(jax.jit(mse)(jnp.zeros(1))), want, rtol=1e-6)
+
+
+@pytest.mark.slow
+def test_gradient_through_the_episode_matches_finite_differences(short_field):
+    """The derivative of the header MSE with respect to the output bias (the correction's
+    constant part) through the whole episode equals a central difference."""
+    mse, want = _episode_mse(short_field)
     value_and_grad = jax.jit(jax.value_and_grad(mse))  # one compile for all three points
+    bias = jnp.zeros(1)
     value, grad = value_and_grad(bias)
     np.testing.assert_allclose(float(value), want, rtol=1e-6)
     grad = float(grad[0])

@@ -42,6 +42,7 @@ class _Zero:
         return np.zeros((obs.shape[0], 1), np.float32), None
 
 
+@pytest.mark.slow
 def test_zero_correction_is_lqi_in_the_core_and_the_wrapper(field):
     """The residual core stepped with action 0 applies LQI's commands (the env's steering
     command equals the baseline's on the raw observation, its integral carried), and the
@@ -107,11 +108,13 @@ class _Recorder:
 def test_history_frame_stack_is_the_same_in_the_core_and_the_wrapper(field):
     """With history 3 the core's observation holds the three previous raw observations
     (the first one repeated at the reset), and `ResidualPolicy` hands its network the same
-    inputs across an episode start."""
+    inputs across an episode start; with a zero network its commands are LQI's, and the core
+    applies them."""
     kind = residual_core(field, 0.3, history=3)
     assert kind.bounds(field)[0].shape == (19 + 3 * 17,)
     recorder = _Recorder()
     wrapper, wrapper_state = ResidualPolicy(recorder, field, 0.3, history=3), None
+    lqi, integral = base_lqi(field), None
     step, reset = jax.jit(kind.step_env), jax.jit(kind.reset_env)
     raws = []
     obs, state = reset(jax.random.key(0), field)
@@ -120,11 +123,15 @@ def test_history_frame_stack_is_the_same_in_the_core_and_the_wrapper(field):
             obs, state = reset(jax.random.key(9), field)
         raw = np.asarray(state.obs)
         raws.append(raw)
-        _, wrapper_state = wrapper.predict(raw[None], wrapper_state, np.array([t in (0, 5)]))
+        start = np.array([t in (0, 5)])
+        command, wrapper_state = wrapper.predict(raw[None], wrapper_state, start)
+        lqi_command, integral = lqi.predict(raw[None], integral, start)
+        np.testing.assert_allclose(command, lqi_command, atol=1e-6)
         np.testing.assert_allclose(recorder.inputs[-1][0], np.asarray(obs), atol=1e-5)
         first = 0 if t < 5 else 5
         want = [raws[max(t - k, first)] for k in (1, 2, 3)]
         np.testing.assert_array_equal(np.asarray(obs)[19:], np.concatenate(want))
         obs, state, *_ = step(jax.random.key(t + 1), state, jnp.zeros(1), field)
+        np.testing.assert_allclose(float(state.env.last_command), lqi_command[0, 0], atol=1e-5)
     with pytest.raises(ValueError, match="history"):
         residual_core(field, 0.3, history=-1)
