@@ -34,7 +34,7 @@ import optax
 
 from agents.lqr import LQRPolicy
 from agents.metrics import policy_metrics
-from agents.rollout import EpisodeBatch, _record, check_seeds, run_episodes
+from agents.rollout import EpisodeBatch, check_seeds, run_episodes
 from hemp_env.envs import core
 from hemp_env.wrappers.vector import core_of, keys_from_seeds
 
@@ -82,8 +82,8 @@ def header_errors(commands: jax.Array, keys: EpisodeKeys, params: Any) -> jax.Ar
     def one(state, step_keys, u):
         def body(s, inputs):
             step_key, command = inputs
-            _, s, _, _, _, _ = kind.step_env(step_key, s, command[None], params)
-            return s, _record(params, s)["header_error"]
+            _, s, _, _, _, info = kind.step_env(step_key, s, command[None], params)
+            return s, info["header_error"]
 
         return jax.lax.scan(body, state, (step_keys, u))[1]
 

@@ -129,10 +129,9 @@ def _policy_action(params: Any, moments: RunningMoments, obs: jax.Array, config:
 def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params: Any,
             moments: RunningMoments, key_data: jax.Array, horizon: int
             ) -> dict[str, jax.Array]:
-    """One episode from the env key data (2,) (the key protocol of `agents.rollout`):
-    header MSE (m^2) and mean squared steering-angle change per step (rad^2) over its steps
-    before termination,
-    the number of those steps and whether it terminated."""
+    """One episode from the env key data (2,) (the key protocol of `agents.rollout`): the
+    header MSE (m^2) and the mean squared steering-angle change per step (rad^2) over its
+    steps up to termination, the number of those steps and whether it terminated."""
     stream, _, reset_key = core.split_keys(jax.random.wrap_key_data(key_data))
     obs, state = kind.reset_env(reset_key, env_params)
 

@@ -27,8 +27,8 @@ from agents import runs
 from agents.experiment import compare_with_baselines, make_params, peak_memory_mb, resolve_args
 from agents.hyperparams import load_hyperparams
 from agents.jaxrl.apg import APGConfig, APGState, APGTrainer
-from agents.jaxrl.checkpoint import checkpoint_path, latest_state, load_tree, save_tree
-from agents.jaxrl.experiment import StopRequest, crossed, default_run_dir
+from agents.jaxrl.checkpoint import checkpoint_path, load_tree, save_tree
+from agents.jaxrl.experiment import StopRequest, crossed, default_run_dir, resume_checkpoint
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.policy import BEST_MODEL, MODEL, save_policy
 from hemp_env.wrappers.vector import core_of
@@ -75,18 +75,7 @@ class APGExperiment:
                                                    / (n_envs * self.horizon)))
         self.apg = APGConfig.from_dict(values)
         self.steps_per_update = self.apg.n_envs * self.horizon
-        self.checkpoint = self._checkpoint()
-
-    def _checkpoint(self) -> tuple[Path, int] | None:
-        if self.args.resume:
-            found = latest_state(self.run_dir / runs.CHECKPOINTS)
-            if found is None:
-                raise FileNotFoundError(f"{str(self.run_dir)!r} has no checkpoint to resume")
-            return found
-        if self.run_dir.exists() and any(self.run_dir.iterdir()):
-            raise FileExistsError(f"run folder {str(self.run_dir)!r} exists and is not empty: "
-                                  f"pass --resume {self.run_dir} or another --run-dir")
-        return None
+        self.checkpoint = resume_checkpoint(self.run_dir, bool(self.args.resume))
 
     def write_settings(self) -> None:
         args = self.args
@@ -123,11 +112,10 @@ class APGExperiment:
         obs_size = kind.bounds(self.params)[0].shape[0]
         validation = range(EVAL_SEED, EVAL_SEED + self.args.eval_episodes)
         trainer = APGTrainer(self.apg, kind, self.params, obs_size, self.horizon, validation)
-        fresh, moments = trainer.init(jax.random.PRNGKey(self.args.seed))
-        template = (fresh, moments, np.zeros((), np.float32))
+        key = jax.random.PRNGKey(self.args.seed)
         if self.checkpoint is None:
             self.write_settings()
-            state = fresh
+            state, moments = trainer.init(key)
             # the zero correction is LQI: a best model must beat it on the validation episodes
             start = jax.device_get(trainer.validate(state.params, moments))
             best = float(start["header_rms"]) if int(start["terminated"]) == 0 else math.inf
@@ -136,7 +124,8 @@ class APGExperiment:
                   flush=True)
         else:
             path, steps = self.checkpoint
-            (state, moments, best), _ = load_tree(path, jax.device_get(template))
+            template = (*jax.eval_shape(trainer.init, key), np.zeros((), np.float32))
+            (state, moments, best), _ = load_tree(path, template)
             state, moments = jax.device_put((state, moments))
             best = float(best)
             print(f"resuming {self.run_dir} from {path.name} at {steps} steps", flush=True)

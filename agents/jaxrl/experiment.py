@@ -76,6 +76,20 @@ def default_run_dir(args: TrainArgs, seeds: list[int]) -> Path:
     return Path("runs") / f"{args.algo}_jax_{args.scenario}_{tag}"
 
 
+def resume_checkpoint(run_dir: Path, resume: bool) -> tuple[Path, int] | None:
+    """(newest checkpoint, its step count) of a run to resume; None for a new run, whose
+    folder must be absent or empty (`FileNotFoundError` / `FileExistsError` otherwise)."""
+    if resume:
+        found = latest_state(run_dir / runs.CHECKPOINTS)
+        if found is None:
+            raise FileNotFoundError(f"{str(run_dir)!r} has no checkpoint to resume")
+        return found
+    if run_dir.exists() and any(run_dir.iterdir()):
+        raise FileExistsError(f"run folder {str(run_dir)!r} exists and is not empty: "
+                              f"pass --resume {run_dir} or another --run-dir")
+    return None
+
+
 class JaxExperiment:
     """A JAX PPO run of one or more seeds from its `TrainArgs` (checked on construction)."""
 
@@ -105,7 +119,7 @@ class JaxExperiment:
         from agents.jaxrl.parallel import parse_mesh
 
         self.mesh = parse_mesh(self.args.mesh, len(self.seeds), n_envs)
-        self.checkpoint = self._checkpoint()
+        self.checkpoint = resume_checkpoint(self.run_dir, bool(self.args.resume))
 
     @property
     def seed_dirs(self) -> list[Path]:
@@ -113,17 +127,6 @@ class JaxExperiment:
         if len(self.seeds) == 1:
             return [self.run_dir]
         return [self.run_dir / f"seed{s}" for s in self.seeds]
-
-    def _checkpoint(self) -> tuple[Path, int] | None:
-        if self.args.resume:
-            found = latest_state(self.run_dir / runs.CHECKPOINTS)
-            if found is None:
-                raise FileNotFoundError(f"{str(self.run_dir)!r} has no checkpoint to resume")
-            return found
-        if self.run_dir.exists() and any(self.run_dir.iterdir()):
-            raise FileExistsError(f"run folder {str(self.run_dir)!r} exists and is not empty: "
-                                  f"pass --resume {self.run_dir} or another --run-dir")
-        return None
 
     # -------------------------------------------------------------- run folder
     def seed_config(self, seed: int) -> dict[str, Any]:
