@@ -13,6 +13,7 @@ from hemp_env.analysis.sweep import evaluate_points
 from hemp_env.physics.operating_point import OperatingPoint
 
 
+@pytest.mark.slow  # 17-20 s; the default run keeps the suite under 10 minutes
 def test_sweep_command_reads_a_parameter_file(tmp_path, capsys):
     """End to end: parameter file in, tables and figures out, numbers equal to the library's.
     `--chunk 8` reuses the batch shape compiled by the sweep tests."""

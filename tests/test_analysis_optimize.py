@@ -44,6 +44,7 @@ def direct_objective(values, duration: float) -> tuple[np.ndarray, float]:
     return np.asarray(rms), float(metrics[METRICS.index("decay_rate")])
 
 
+@pytest.mark.slow  # 30-40 s; the default run keeps the suite under 10 minutes
 def test_optimiser_reaches_the_known_optimum_of_the_header_arm():
     """A case with a known optimum. The stalk draft acts along the harvester axis at the
     header, so the header's position along that axis (`header_behind`) does not enter the
