@@ -30,6 +30,7 @@ def end_state(p: AggregateParams) -> jax.Array:
     return jnp.stack([q[1], q[2], q[5]])
 
 
+@pytest.mark.slow  # 17 s; the env-step gradient test stays in the default run
 def test_simulate_gradients_equal_central_differences():
     p = AggregateParams.default()
     jacobian = jax.jit(jax.jacrev(end_state))(p)  # no validation fires on the cotangent trees
