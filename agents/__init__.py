@@ -1,16 +1,21 @@
-"""Agents for HempHarvester-v0: baselines, LQR, SB3 training and evaluation against them.
+"""Agents for the hemp harvester envs: classical controllers, learners, training, evaluation.
 
-Modules: `baselines` (fixed and calibrated steering angle, Stanley, pure pursuit), `lqr` (trim,
-linear model, LQR/LQI), `rollout` (batched episodes with the true states recorded), `metrics`,
-`evaluate` (`python -m agents.evaluate`), `plots`, `runs` (run folders, loading trained models),
-`tune_baselines` (gain search of the path trackers); training: `train` (the CLI, `python
-train.py`), `experiment` (one run, start to report), `hyperparams` (files, overrides, safe
-`policy_kwargs`), `callbacks`, `checkpoints`. Every policy
-has SB3's `predict(observation, state, episode_start, deterministic)` signature.
+Layers, each importing only those below it (import-linter contracts in pyproject.toml):
+
+- commands: `train` (`python train.py`), `evaluate`, `matrix`, `tune`, `tune_baselines`,
+  `export`, `oracle` (each `python -m agents.NAME`);
+- `training` (the experiment skeleton and its trainers) | `deployment` (ONNX export);
+- `evaluation` (rollouts, metrics, reports, policy specs and loading, the foresight reference);
+- learners: `sb3` (stable-baselines3) | `jaxrl` (JAX PPO, APG, the residual on LQI);
+- `control` (LQR/LQI, MPC, Stanley, pure pursuit, fixed angle; no learning code);
+- `common` (seed ranges and the episode key protocol, task params, run folders,
+  hyperparameter files).
+
+Every policy has SB3's `predict(observation, state, episode_start, deterministic)` signature.
 """
 
-from agents.baselines import FixedAlpha, PurePursuit, Stanley, calibrated_alpha
-from agents.lqr import LQRPolicy, linearise, straight_trim
+from agents.control.baselines import FixedAlpha, PurePursuit, Stanley, calibrated_alpha
+from agents.control.lqr import LQRPolicy, linearise, straight_trim
 
 __all__ = ["FixedAlpha", "LQRPolicy", "PurePursuit", "Stanley", "calibrated_alpha",
            "linearise", "straight_trim"]

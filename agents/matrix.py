@@ -24,50 +24,35 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.evaluate import HELD_OUT_ROW_SEED, HELD_OUT_SEED, evaluate, resolve_policies
+from agents.common.episodes import HELD_OUT_SEED
+from agents.common.tasks import ENV_IDS, task_params
+from agents.evaluation.compare import evaluate
+from agents.evaluation.policies import resolve_policies, shipped_specs
 
 AGGREGATES = Path(__file__).resolve().parent / "aggregates"
 """Parameter files of the generalisation aggregates."""
 TASKS: dict[str, dict[str, Any]] = {
-    "v0_field": {"env_id": "HempHarvester-v0", "scenario": "field"},
-    "v0_hard": {"env_id": "HempHarvester-v0", "scenario": "hard"},
-    "v1_arc": {"env_id": "HempHarvester-v1", "scenario": "field", "row": "arc"},
-    "v1_s_curve": {"env_id": "HempHarvester-v1", "scenario": "field", "row": "s_curve"},
-    "v1_random": {"env_id": "HempHarvester-v1", "scenario": "field", "row": "random"},
-    **{f"v0_field_{f.stem}": {"env_id": "HempHarvester-v0", "scenario": "field",
+    "v0_field": {"env_id": ENV_IDS[0], "scenario": "field"},
+    "v0_hard": {"env_id": ENV_IDS[0], "scenario": "hard"},
+    "v1_arc": {"env_id": ENV_IDS[1], "scenario": "field", "row": "arc"},
+    "v1_s_curve": {"env_id": ENV_IDS[1], "scenario": "field", "row": "s_curve"},
+    "v1_random": {"env_id": ENV_IDS[1], "scenario": "field", "row": "random"},
+    **{f"v0_field_{f.stem}": {"env_id": ENV_IDS[0], "scenario": "field",
                               "aggregate": str(f)} for f in sorted(AGGREGATES.glob("*.toml"))},
 }
-"""Task name -> settings."""
+"""Task name -> settings (keywords of `agents.common.tasks.task_params`)."""
 DEFAULT_POLICIES = ("calibrated", "lqr", "lqi", "mpc", "stanley_header", "pure_pursuit_header")
 COLUMNS = (("header_rms_m", "header RMS"), ("header_rms_acquisition_m", "0-10 s"),
            ("header_rms_tracking_m", "after 10 s"), ("terminated", "terminated"))
 
 
-def task_params(task: dict[str, Any]) -> Any:
-    """The params of a task (`TASKS` entry)."""
-    from hemp_env.envs.env_params import make_env_params
-    from hemp_env.envs.row_params import make_row_env_params
-    from hemp_env.physics.params_file import load_params
-
-    options = {}
-    if "aggregate" in task:
-        options["aggregate"] = load_params(task["aggregate"])
-    if task["env_id"] == "HempHarvester-v0":
-        return make_env_params(task["scenario"], **options)
-    return make_row_env_params(task["row"], task["scenario"], row_seed=HELD_OUT_ROW_SEED,
-                               **options)
-
-
 def check_specs(specs: Sequence[str]) -> None:
     """Every spec must give a policy for v0 or v1 (bad specs fail here, not per task)."""
-    from hemp_env.envs.env_params import make_env_params
-    from hemp_env.envs.row_params import make_row_env_params
-
     for spec in specs:
         try:
-            resolve_policies([spec], make_env_params("field"))
+            resolve_policies([spec], task_params(ENV_IDS[0]))
         except ValueError:
-            resolve_policies([spec], make_row_env_params("arc", "field"))
+            resolve_policies([spec], task_params(ENV_IDS[1], row="arc"))
 
 
 def run_matrix(specs: Sequence[str], tasks: Sequence[str], episodes: int, out: Path,
@@ -77,7 +62,7 @@ def run_matrix(specs: Sequence[str], tasks: Sequence[str], episodes: int, out: P
     check_specs(specs)
     results: dict[str, dict[str, Any]] = {}
     for name in tasks:
-        params = task_params(TASKS[name])
+        params = task_params(**TASKS[name])
         policies = {}
         for spec in specs:
             try:
@@ -131,10 +116,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.episodes < 1:
         print("error: --episodes must be >= 1", file=sys.stderr)
         return 2
-    from agents.evaluate import ENV_IDS, shipped_specs
-    from agents.experiment import limit_threads
-
-    limit_threads()
     specs = list(args.policies) or [*(s for e in ENV_IDS for s in shipped_specs(e)),
                                     *DEFAULT_POLICIES]
     try:

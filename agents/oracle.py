@@ -1,192 +1,24 @@
-"""The foresight reference: the steering of a driver who knows the whole episode in advance.
-
-For each held-out episode (its seed fixes the start perturbation, the field and every
-disturbance draw), the command sequence u_1..u_T is optimised by gradient descent through the
-differentiable JAX simulator (the env's own `step_env`, same key protocol as
-`agents.rollout`) to minimise the episode's mean squared header error (plus an optional small
-weight on command changes). It starts from a causal controller's commands (LQI's by default),
-so it never ends worse than that controller, and is then replayed through `run_episodes` and
-scored by the same metrics as every policy.
-
-No causal policy can do better than the true foresight optimum: it sees only the past. The
-optimisation is local (L-BFGS on u = tanh(theta), a fixed number of iterations), so its result is
-an upper estimate of that optimum; the gap between a controller and this reference is how much
-any controller could still gain, and the split into the first 10 s and after says where.
+"""`python -m agents.oracle`: the foresight reference on held-out episodes, against LQI.
 
     python -m agents.oracle --scenario field --episodes 50
     python -m agents.oracle --env-id HempHarvester-v1 --row random --episodes 50
+
+For each episode the command sequence is optimised with the whole future known
+(`agents.evaluation.foresight`); the result estimates the best any controller could do.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
-import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
 
-import jax
-import jax.numpy as jnp
-import numpy as np
-import optax
-
-from agents.lqr import LQRPolicy
-from agents.metrics import policy_metrics
-from agents.rollout import EpisodeBatch, check_seeds, run_episodes
-from hemp_env.envs import core
-from hemp_env.wrappers.vector import core_of, keys_from_seeds
-
-ITERATIONS = 300
-"""L-BFGS iterations on each episode's command sequence."""
-SMOOTH_WEIGHT = 0.0
-"""Weight of the mean squared command change (command units^2) against the header MSE (m^2)."""
-TANH_LIMIT = 0.999
-"""Warm-start commands are clipped to +-this before arctanh."""
-
-
-class EpisodeKeys(NamedTuple):
-    """The randomness of N episodes: reset states and the step keys (N, T) of every step."""
-
-    state: Any
-    step_keys: jax.Array
-
-
-def episode_keys(params: Any, seeds: Sequence[int]) -> EpisodeKeys:
-    """Reset states and per-step keys of the episodes `seeds`, as `run_episodes` draws them."""
-    seeds = check_seeds(seeds)
-    kind = core_of(params)
-    horizon = int(np.asarray(kind.per_env(params).max_steps))
-    words = jnp.asarray(keys_from_seeds(seeds.tolist(), np.random.default_rng(0), None))
-
-    def one(data):
-        key, _, reset_key = core.split_keys(jax.random.wrap_key_data(data))
-        _, state = kind.reset_env(reset_key, params)
-
-        def next_key(k, _):
-            k, step_key, _ = core.split_keys(k)
-            return k, step_key
-
-        _, step_keys = jax.lax.scan(next_key, key, None, length=horizon)
-        return state, step_keys
-
-    state, step_keys = jax.jit(jax.vmap(one))(words)
-    return EpisodeKeys(state, step_keys)
-
-
-def header_errors(commands: jax.Array, keys: EpisodeKeys, params: Any) -> jax.Array:
-    """True header errors (N, T) (m) after each of the commands (N, T) in [-1, 1]."""
-    kind = core_of(params)
-
-    def one(state, step_keys, u):
-        def body(s, inputs):
-            step_key, command = inputs
-            _, s, _, _, _, info = kind.step_env(step_key, s, command[None], params)
-            return s, info["header_error"]
-
-        return jax.lax.scan(body, state, (step_keys, u))[1]
-
-    return jax.vmap(one)(keys.state, keys.step_keys, commands)
-
-
-def _episode_objective(theta: jax.Array, state: Any, step_keys: jax.Array, params: Any,
-                       smooth_weight: float) -> jax.Array:
-    """Header MSE (m^2) of one episode's commands tanh(theta) (T,), plus the smoothing term."""
-    u = jnp.tanh(theta)
-    keys = EpisodeKeys(jax.tree.map(lambda x: x[None], state), step_keys[None])
-    errors = header_errors(u[None], keys, params)[0]
-    return jnp.mean(errors**2) + smooth_weight * jnp.mean(jnp.diff(u) ** 2)
-
-
-class ForesightResult(NamedTuple):
-    """commands (N, T) of the foresight steering; history: the objective's root (m; the header
-    RMS over all episodes without smoothing) per iteration, index 0 the warm start; seconds:
-    optimisation time."""
-
-    commands: np.ndarray
-    history: np.ndarray
-    seconds: float
-
-
-def optimise(params: Any, seeds: Sequence[int], warm_start: np.ndarray,
-             iterations: int = ITERATIONS, smooth_weight: float = SMOOTH_WEIGHT,
-             progress: Any = None) -> ForesightResult:
-    """Foresight commands for the episodes `seeds`, from `warm_start` commands (N, T).
-
-    L-BFGS (optax, zoom line search) on each episode's own objective, vmapped over episodes;
-    per episode the best iterate is kept, so the result is never worse than the warm start.
-    `progress`: optional callable(iteration, root of the mean objective over episodes)."""
-    if iterations < 0 or not smooth_weight >= 0:
-        raise ValueError(f"need iterations >= 0 and smooth_weight >= 0; got {iterations}, "
-                         f"{smooth_weight}")
-    keys = episode_keys(params, seeds)
-    horizon = keys.step_keys.shape[1]
-    warm_start = np.asarray(warm_start, np.float64)
-    if warm_start.shape != (len(seeds), horizon):
-        raise ValueError(f"warm_start must have shape {(len(seeds), horizon)}, got "
-                         f"{warm_start.shape}")
-    theta = jnp.asarray(np.arctanh(np.clip(warm_start, -TANH_LIMIT, TANH_LIMIT)),
-                        jnp.result_type(float))
-    optimizer = optax.lbfgs()
-
-    def one(theta_i, opt_state_i, state_i, step_keys_i):
-        def objective(t):
-            return _episode_objective(t, state_i, step_keys_i, params, smooth_weight)
-
-        value, grad = optax.value_and_grad_from_state(objective)(theta_i, state=opt_state_i)
-        updates, opt_state_i = optimizer.update(grad, opt_state_i, theta_i, value=value,
-                                                grad=grad, value_fn=objective)
-        return optax.apply_updates(theta_i, updates), opt_state_i, value
-
-    update = jax.jit(jax.vmap(one))
-    start = time.perf_counter()
-    opt_state = jax.vmap(optimizer.init)(theta)
-    best_theta, best_value, history = theta, None, []
-    for i in range(iterations + 1):
-        new_theta, new_opt_state, value = update(theta, opt_state, keys.state, keys.step_keys)
-        value = np.asarray(value)  # each episode's objective at theta
-        value = np.where(np.isfinite(value), value, np.inf)
-        best_value = value if best_value is None else best_value
-        better = value <= best_value
-        best_theta = jnp.where(jnp.asarray(better)[:, None], theta, best_theta)
-        best_value = np.where(better, value, best_value)
-        history.append(math.sqrt(float(np.mean(best_value))))
-        if progress is not None:
-            progress(i, history[-1])
-        theta, opt_state = new_theta, new_opt_state
-    return ForesightResult(np.asarray(jnp.tanh(best_theta)), np.asarray(history),
-                           time.perf_counter() - start)
-
-
-class CommandSequence:
-    """Replays fixed command sequences (N, T) as a policy (SB3 `predict`; the recurrent state is
-    the step index)."""
-
-    def __init__(self, commands: np.ndarray) -> None:
-        self.commands = np.asarray(commands, np.float32)
-
-    def predict(self, observation: np.ndarray, state: Any = None,
-                episode_start: np.ndarray | None = None, deterministic: bool = True
-                ) -> tuple[np.ndarray, Any]:
-        t = 0 if state is None else int(state)
-        n = np.atleast_2d(observation).shape[0]
-        if n != self.commands.shape[0] or t >= self.commands.shape[1]:
-            raise ValueError(f"CommandSequence holds {self.commands.shape} commands; asked for "
-                             f"step {t} of {n} episodes")
-        return self.commands[:, t, None], t + 1
-
-
-def foresight(params: Any, seeds: Sequence[int], warm_policy: Any = None,
-              **options: Any) -> tuple[EpisodeBatch, EpisodeBatch, ForesightResult]:
-    """(warm-start policy's episodes, foresight episodes, optimisation result); `warm_policy`
-    defaults to LQI; options go to `optimise`."""
-    warm_policy = warm_policy or LQRPolicy(params, integral_weight=1.0)
-    warm = run_episodes(warm_policy, params, seeds)
-    if not np.all(warm.length == warm.length.max()) or warm.terminated.any():
-        raise ValueError("the warm-start policy must finish every episode (none terminated)")
-    result = optimise(params, seeds, warm.command[:, 1:], **options)
-    return warm, run_episodes(CommandSequence(result.commands), params, seeds), result
+from agents.common.episodes import HELD_OUT_SEED
+from agents.common.tasks import ENV_IDS, task_params
+from agents.evaluation.foresight import ITERATIONS, SMOOTH_WEIGHT, foresight
+from agents.evaluation.metrics import policy_metrics
+from agents.evaluation.rollout import EpisodeBatch
 
 
 def _summary(batch: EpisodeBatch) -> dict[str, float]:
@@ -197,8 +29,6 @@ def _summary(batch: EpisodeBatch) -> dict[str, float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from agents.evaluate import ENV_IDS, HELD_OUT_SEED, evaluation_params
-
     parser = argparse.ArgumentParser(prog="python -m agents.oracle", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env-id", default=ENV_IDS[0], choices=ENV_IDS)
@@ -211,7 +41,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="write foresight.json here")
     args = parser.parse_args(argv)
     try:
-        params = evaluation_params(args.scenario, args.env_id, args.row)
+        params = task_params(args.env_id, args.scenario, args.row)
         seeds = list(range(args.seed, args.seed + args.episodes))
 
         def report(i: int, rms: float) -> None:

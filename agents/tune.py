@@ -4,16 +4,16 @@
     python -m agents.tune --storage journal.log --study ppo_field --trials 10   # one worker
     python -m agents.tune --storage sqlite:///shared.db --study ppo_field      # another
 
-Every trial samples PPO hyperparameters (`sample_ppo`: learning rate, rollout length, batch
-size, epochs, discount, GAE lambda, clip range, entropy bonus, initial log-std, network size;
-with `--reward`, also the header term's kernel scale of the env reward), trains one seed with
+Every trial samples PPO hyperparameters (`sample_ppo`: learning rate, rollout length, batch size,
+epochs, discount, GAE lambda, clip range, entropy bonus, initial log-std, network size; with
+`--reward`, also the header term's kernel scale of the env reward), trains one seed with
 `agents.jaxrl` (the whole update jitted; `--steps` env steps), and evaluates the deterministic
-policy `--evals` times during training on `--episodes` held-out episodes (seeds `TUNE_SEED` +
-i, disjoint from training, from the periodic evaluation's and from the final evaluation's).
-The objective, minimised, is the mean header RMS (m) plus 1 per terminated episode's share
-(a policy that leaves the corridor loses to any that does not). Optuna's TPE sampler proposes
-trials and its median pruner stops a trial whose intermediate objective is worse than the
-median of earlier trials at the same step.
+policy `--evals` times during training on `--episodes` held-out episodes (seeds
+`agents.common.episodes.TUNE_SEED` + i, disjoint from training, from the periodic evaluation's and
+from the final evaluation's). The objective, minimised, is the mean header RMS (m) plus 1 per
+terminated episode's share (a policy that leaves the corridor loses to any that does not). Optuna's
+TPE sampler proposes trials and its median pruner stops a trial whose intermediate objective is
+worse than the median of earlier trials at the same step.
 
 The study is stored in SQLite under the run folder by default (`study.db`); `--storage` takes
 any Optuna storage URL (`sqlite:///path.db`, `postgresql://...`) or a journal file path (a file
@@ -37,13 +37,14 @@ from typing import Any
 
 import numpy as np
 
-TUNE_SEED = 700_000
-"""First seed of the trials' held-out episodes."""
-ENV_ID = "HempHarvester-v0"
+from agents.common.episodes import TUNE_SEED
+from agents.common.tasks import ENV_IDS
+
+ENV_ID = ENV_IDS[0]
 
 
 def sample_ppo(trial: Any, n_envs: int, tune_reward: bool) -> tuple[list[str], float | None]:
-    """Hyperparameter overrides (`KEY=VALUE` for `agents.hyperparams.apply_override`) and,
+    """Hyperparameter overrides (`KEY=VALUE` for `agents.common.hyperparams.apply_override`) and,
     with `tune_reward`, the reward's header kernel scale (m) of one trial."""
     n_steps = trial.suggest_categorical("n_steps", [64, 128, 256, 512])
     batches = [b for b in (256, 512, 1024, 2048) if (n_envs * n_steps) % b == 0]
@@ -80,7 +81,7 @@ class Objective:
         import jax
         import optuna
 
-        from agents.hyperparams import apply_override, load_hyperparams
+        from agents.common.hyperparams import apply_override, load_hyperparams
         from agents.jaxrl.config import PPOConfig
         from agents.jaxrl.evaluation import HeldOutEvaluator
         from agents.jaxrl.parallel import seed_keys
@@ -187,9 +188,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         if getattr(args, name) < 1:
             print(f"error: --{name.replace('_', '-')} must be >= 1", file=sys.stderr)
             return 2
-    from agents.experiment import limit_threads
-
-    limit_threads()
     run_dir = Path(args.run_dir or f"runs/tune_{args.study}")
     run_dir.mkdir(parents=True, exist_ok=True)
     storage = args.storage or f"sqlite:///{(run_dir / 'study.db').resolve()}"

@@ -3,11 +3,12 @@
     python -m agents.tune_baselines                 # field scenario, 16 tuning episodes
     python -m agents.tune_baselines --episodes 32 --out runs/tuning.json
 
-Every candidate plays the same `TUNING_SEED` + i episodes (disjoint from the periodic and final
-evaluation seeds); the gains with the highest mean return of the env reward, among candidates
-without a terminated episode, are the defaults of `agents.baselines`. The reward is the
-objective the trained agents and the LQR weights use too. Prints one line per candidate
-(header RMS, terminations, mean return) and the choice per controller and target.
+Every candidate plays the same `agents.common.episodes.BASELINE_TUNING_SEED` + i episodes (disjoint
+from the periodic and final evaluation seeds); the gains with the highest mean return of the env
+reward, among candidates without a terminated episode, are the defaults of
+`agents.control.baselines`. The reward is the objective the trained agents and the LQR weights use
+too. Prints one line per candidate (header RMS, terminations, mean return) and the choice per
+controller and target.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-TUNING_SEED = 900_000
-"""First seed of the tuning episodes."""
+from agents.common.episodes import BASELINE_TUNING_SEED
+
 GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
     "stanley": {"k_heading": (0.5, 1.0, 1.5, 2.0, 3.0), "k_cross": (0.3, 0.6, 1.0, 1.5, 2.0,
                                                                      3.0)},
@@ -36,13 +37,13 @@ GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
 def tune(scenario: str = "field", episodes: int = 16, progress: bool = True
          ) -> dict[str, Any]:
     """Run the grid for both controllers and both targets; returns every score and the best."""
-    from agents.baselines import PurePursuit, Stanley
-    from agents.metrics import policy_metrics
-    from agents.rollout import run_episodes
+    from agents.control.baselines import PurePursuit, Stanley
+    from agents.evaluation.metrics import policy_metrics
+    from agents.evaluation.rollout import run_episodes
     from hemp_env.envs.env_params import make_env_params
 
     params = make_env_params(scenario)
-    seeds = list(range(TUNING_SEED, TUNING_SEED + episodes))
+    seeds = list(range(BASELINE_TUNING_SEED, BASELINE_TUNING_SEED + episodes))
     classes = {"stanley": Stanley, "pure_pursuit": PurePursuit}
     scores: list[dict[str, Any]] = []
     best: dict[str, dict[str, Any]] = {}
@@ -73,9 +74,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="tuning episodes per candidate (default: 16)")
     parser.add_argument("--out", default=None, help="write all scores to this JSON file")
     args = parser.parse_args(argv)
-    from agents.experiment import limit_threads
-
-    limit_threads()
     result = tune(args.scenario, args.episodes)
     for label, row in result["best"].items():
         print(f"best {label}: {row}")

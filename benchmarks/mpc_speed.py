@@ -1,6 +1,6 @@
 """Compute time of the MPC baseline per control step, pinned to one CPU core.
 
-`agents.mpc.MPCPolicy.predict` for one env (what a tractor's guidance computer runs every
+`agents.control.mpc.MPCPolicy.predict` for one env (what a tractor's guidance computer runs every
 `ctrl_dt` = 0.1 s: Kalman filter, the horizon's curvature, the jitted Newton step and FISTA
 iterations) on v0 and on v1 (random rows), against the LQI law's `predict` in the same run;
 medians over 300 calls after a warm-up. Real time needs well under 100 ms per step.
@@ -34,9 +34,9 @@ def main() -> None:
     import jax
     import numpy as np
 
-    from agents.evaluate import evaluation_params
-    from agents.lqr import LQRPolicy
-    from agents.mpc import MPCPolicy
+    from agents.common.tasks import task_params
+    from agents.control.lqr import LQRPolicy
+    from agents.control.mpc import MPCPolicy
 
     print(f"# MPC compute per control step (1 env, {len(os.sched_getaffinity(0))} core, JAX "
           f"{jax.__version__} on {jax.default_backend()}; medians of 300 calls)")
@@ -44,7 +44,7 @@ def main() -> None:
     print("| env | MPC (ms) | LQI (ms) | MPC / LQI | real-time budget |")
     print("|---|---|---|---|---|")
     for env_id, row in (("HempHarvester-v0", "random"), ("HempHarvester-v1", "random")):
-        params = evaluation_params("field", env_id, row)
+        params = task_params(env_id, "field", row)
         size = 17 if env_id.endswith("v0") else 24
         obs = np.zeros((1, size))
         obs[0, 13] = 1.54

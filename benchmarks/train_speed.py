@@ -52,7 +52,7 @@ def train(run_dir: Path, timesteps: int, *flags: str) -> dict[str, float]:
 
 def header_rms(policies: list[str], episodes: int) -> dict[str, float]:
     """Held-out header RMS (m) of each policy (run folder) on the same episodes."""
-    code = ("import json, sys\nfrom agents.evaluate import evaluate_specs\n"
+    code = ("import json, sys\nfrom agents.evaluation.compare import evaluate_specs\n"
             "r = evaluate_specs(sys.argv[2:], episodes=int(sys.argv[1]), out_dir=None)\n"
             "print(json.dumps({k: m['header_rms_m'] for k, m in r['metrics'].items()}))")
     result = subprocess.run([sys.executable, "-c", code, str(episodes), *policies], cwd=ROOT,
@@ -68,7 +68,7 @@ def breakdown(n_seeds: int, repeats: int = 7) -> None:
     import jax.numpy as jnp
 
     import hemp_env  # noqa: F401  (JAX settings)
-    from agents.hyperparams import load_hyperparams
+    from agents.common.hyperparams import load_hyperparams
     from agents.jaxrl.config import PPOConfig
     from agents.jaxrl.parallel import seed_keys
     from agents.jaxrl.ppo import PPOTrainer

@@ -18,10 +18,10 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
-from agents.evaluate import HELD_OUT_SEED, LQI_WEIGHT  # noqa: E402
-from agents.lqr import LQRPolicy  # noqa: E402
-from agents.metrics import policy_metrics  # noqa: E402
-from agents.rollout import run_episodes  # noqa: E402
+from agents.common.episodes import HELD_OUT_SEED  # noqa: E402
+from agents.control.lqr import LQI_WEIGHT, LQRPolicy  # noqa: E402
+from agents.evaluation.metrics import policy_metrics  # noqa: E402
+from agents.evaluation.rollout import run_episodes  # noqa: E402
 from hemp_env import AggregateParams  # noqa: E402
 from hemp_env.analysis.linear import stability_summary  # noqa: E402
 from hemp_env.envs.env_params import make_env_params  # noqa: E402

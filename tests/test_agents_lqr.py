@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from agents.lqr import (
+from agents.control.lqr import (
     LQR_STATE_NAMES,
     LQRPolicy,
     LQRWeights,
@@ -18,11 +18,12 @@ from agents.lqr import (
     lqr_state,
     straight_trim,
 )
-from agents.rollout import run_episodes
+from agents.evaluation.rollout import run_episodes
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.envs.rewards import reward_terms
 from hemp_env.physics.dynamics import state_derivative
-from hemp_env.physics.forces import FieldConditions, static_axle_loads
+from hemp_env.physics.forces import FieldConditions
+from hemp_env.physics.statics import static_axle_loads
 
 SEEDS = [920_000, 920_001, 920_002, 920_003]
 _RATE = jax.jit(state_derivative)

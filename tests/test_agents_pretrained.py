@@ -6,11 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.baselines import FixedAlpha
-from agents.evaluate import HELD_OUT_SEED, PRETRAINED
-from agents.metrics import policy_metrics
-from agents.rollout import run_episodes
-from agents.runs import TrainedPolicy, read_config
+from agents.common.episodes import HELD_OUT_SEED
+from agents.common.runs import read_config
+from agents.control.baselines import FixedAlpha
+from agents.evaluation.metrics import policy_metrics
+from agents.evaluation.policies import PRETRAINED
+from agents.evaluation.rollout import run_episodes
+from agents.sb3.policy import TrainedPolicy
 from hemp_env.envs.env_params import make_env_params
 
 SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
@@ -49,10 +51,10 @@ def test_shipped_apg_agents_beat_lqi_on_their_task(name):
     lead over LQI on the first 30 s of four held-out episodes of the task they trained on
     (v1: random rows of the held-out pool; at most 0.95x LQI's header RMS, no termination);
     the 50-episode figures are in the README."""
-    from agents.evaluate import HELD_OUT_ROW_SEED, PRETRAINED_DIR
+    from agents.common.episodes import HELD_OUT_ROW_SEED
+    from agents.control.lqr import LQRPolicy
+    from agents.evaluation.policies import PRETRAINED_DIR, load_trained_policy
     from agents.jaxrl.residual import ResidualPolicy
-    from agents.lqr import LQRPolicy
-    from agents.runs import load_trained_policy
     from hemp_env.envs.row_params import make_row_env_params
 
     folder = PRETRAINED_DIR / name
@@ -72,10 +74,11 @@ def test_shipped_apg_agents_beat_lqi_on_their_task(name):
 def test_the_default_evaluation_plays_every_shipped_agent():
     """`python -m agents.evaluate` without policies takes the shipped agents of the env id:
     each folder exists and loads on that env's evaluation params."""
-    from agents.evaluate import ENV_IDS, evaluation_params, resolve_policies, shipped_specs
+    from agents.common.tasks import ENV_IDS, task_params
+    from agents.evaluation.policies import resolve_policies, shipped_specs
 
     for env_id in ENV_IDS:
         specs = shipped_specs(env_id)
         assert specs and any(s.startswith("apg") for s in specs)
-        policies = resolve_policies(specs, evaluation_params("field", env_id))
+        policies = resolve_policies(specs, task_params(env_id))
         assert list(policies) == [s.split("=", 1)[0] for s in specs]

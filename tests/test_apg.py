@@ -11,11 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from agents.evaluation.rollout import run_episodes
 from agents.jaxrl.apg import APGConfig, episode, init_network
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.residual import base_lqi, residual_core
-from agents.rollout import run_episodes
-from agents.train import TrainArgs
+from agents.training.settings import TrainArgs
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.wrappers.vector import keys_from_seeds
 from tests.training_runs import cached_runner
@@ -111,7 +111,7 @@ def test_apg_run_trains_saves_resumes_and_is_evaluated(tmp_path):
 def test_foresight_reference_improves_on_lqi_and_replays_exactly(short_field):
     """The foresight commands, replayed through `run_episodes`, give the optimised header RMS
     and no more than LQI's on the same episodes."""
-    from agents.metrics import policy_metrics
+    from agents.evaluation.metrics import policy_metrics
     from agents.oracle import foresight
 
     seeds = [3, 4]

@@ -26,8 +26,9 @@ from hemp_env.envs.noise import uniform_normal
 from hemp_env.envs.observation import OBS_INDEX, observation_bounds, observation_size
 from hemp_env.envs.rewards import TERM_NAMES, RewardParams, reward_terms
 from hemp_env.physics.dynamics import drive_power, steady_slip
-from hemp_env.physics.forces import FieldConditions, static_axle_loads
+from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.kinematics import point_velocities
+from hemp_env.physics.statics import static_axle_loads
 
 N_ENVS = 4  # as in test_env_gym and test_env_sb3: one compile of the batched step
 

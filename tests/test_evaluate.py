@@ -13,16 +13,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from agents.baselines import FixedAlpha
-from agents.evaluate import (
-    build_parser,
-    evaluate,
-    main,
-    make_baseline,
-    markdown_table,
-    resolve_policies,
-)
-from agents.metrics import METRIC_COLUMNS, policy_metrics
+from agents.control.baselines import FixedAlpha
+from agents.evaluate import build_parser, main
+from agents.evaluation.compare import evaluate
+from agents.evaluation.metrics import METRIC_COLUMNS, policy_metrics
+from agents.evaluation.policies import make_baseline, resolve_policies
+from agents.evaluation.report import markdown_table
 from hemp_env.envs import core
 from hemp_env.envs.disturbances import episode_aggregate
 from hemp_env.envs.env_params import make_env_params
@@ -128,7 +124,7 @@ def test_metrics_of_hand_made_episodes(results):
 def test_header_rms_is_split_into_acquisition_and_tracking(results, monkeypatch):
     """With a 4 s acquisition: header errors of 0.2 m up to 4 s and 0.05 m after give those
     RMS values in the two columns (the episode that ended at 4 s counts only in the first)."""
-    import agents.metrics as metrics_module
+    import agents.evaluation.metrics as metrics_module
 
     monkeypatch.setattr(metrics_module, "ACQUISITION_TIME", 4.0)
     res, _ = results

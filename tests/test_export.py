@@ -13,12 +13,11 @@ import onnxruntime
 import pytest
 
 from agents import export
-from agents.evaluate import PRETRAINED
+from agents.evaluation.policies import PRETRAINED, load_trained_policy
 from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.networks import init_params
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.policy import JaxPolicy
-from agents.runs import load_trained_policy
 
 
 def _observations(mean: np.ndarray, std: np.ndarray, n: int = 1000) -> np.ndarray:
@@ -79,7 +78,7 @@ def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
     own `next_lqi_integral`, onnxruntime's commands over 80 steps of observations around the
     training distribution (two envs) equal `ResidualPolicy.predict`'s within 1e-5 and its
     integral the policy's; a curved-row residual is refused."""
-    from agents.evaluate import PRETRAINED_DIR
+    from agents.evaluation.policies import PRETRAINED_DIR
 
     folder = PRETRAINED_DIR / "apg_field"
     out = export.export(folder, tmp_path / "apg.onnx")

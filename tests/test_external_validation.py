@@ -27,9 +27,10 @@ from reference_mechanics import kinematic_turn_radii
 
 import hemp_env
 from hemp_env.analysis.linear import linearise
-from hemp_env.physics.forces import static_axle_loads, turning_resistance_moment
+from hemp_env.physics.forces import turning_resistance_moment
 from hemp_env.physics.kinematics import axle_points, point_velocities
 from hemp_env.physics.operating_point import OperatingPoint
+from hemp_env.physics.statics import static_axle_loads
 
 TURN_SLIP = 6.7  # 1/m: about 1 / (contact-patch half-length of 0.15 m)
 CASES = {"working": (1.65, np.pi / 40), "transport": (8.5, 0.01)}  # drive setting m/s, delta rad

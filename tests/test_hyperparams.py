@@ -1,4 +1,4 @@
-"""agents.hyperparams: files, overrides, schedules and the safe policy_kwargs parser."""
+"""agents.common.hyperparams: files, overrides, schedules and the safe policy_kwargs parser."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import pytest
 import torch
 import yaml
 
-from agents.hyperparams import (
+from agents.common.hyperparams import (
     ALGORITHM_NAMES,
     HYPERPARAMS_DIR,
     SPECIAL_KEYS,

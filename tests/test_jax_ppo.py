@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from agents.hyperparams import load_hyperparams
+from agents.common.hyperparams import load_hyperparams
 from agents.jaxrl import normalization as norm
 from agents.jaxrl.checkpoint import latest_state, load_tree, save_tree
 from agents.jaxrl.config import PPOConfig

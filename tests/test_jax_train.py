@@ -16,10 +16,13 @@ import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from training_runs import ROOT, cached_runner
 
-from agents import runs
-from agents.jaxrl.experiment import crossed, parse_seeds
-from agents.jaxrl.policy import BEST_MODEL, MODEL, JaxPolicy
+from agents.common import runs
+from agents.common.runs import JAX_BEST_MODEL as BEST_MODEL
+from agents.common.runs import JAX_MODEL as MODEL
+from agents.jaxrl.policy import JaxPolicy
 from agents.train import main
+from agents.training.experiment import crossed
+from agents.training.jax_ppo import parse_seeds
 
 TINY = ["--backend", "jax", "--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128",
         "n_epochs=2", "--eval-freq", "256", "--eval-episodes", "3", "--checkpoint-freq", "256",
@@ -94,7 +97,7 @@ def test_resume_continues_and_evaluate_plays_jax_runs(two_seed_run, tmp_path):
     assert runs.read_config(run_dir / "seed4")["num_timesteps"] == 768
     with np.load(run_dir / "seed4" / "evaluations.npz") as log:
         assert log["timesteps"].tolist() == [256, 512, 768]
-    from agents.evaluate import evaluate_specs
+    from agents.evaluation.compare import evaluate_specs
 
     out = evaluate_specs([str(run_dir / "seed3"), f"best={run_dir / 'seed4' / BEST_MODEL}",
                           "fixed:0"], episodes=2, out_dir=None)

@@ -1,8 +1,11 @@
-"""The package imports only downward: import-linter contracts of pyproject.toml.
+"""The packages import only downward: import-linter contracts of pyproject.toml.
 
 Layers (top to bottom): `hemp_env.wrappers | hemp_env.analysis` (independent of each other) ->
 `hemp_env.envs` -> `hemp_env.physics`; nothing under `hemp_env` imports `agents`; the physics
-and the functional env import no RL front end or plotting library.
+and the functional env import no RL front end or plotting library. `agents`: the commands ->
+`training | deployment` -> `evaluation` -> `sb3 | jaxrl` -> `control` -> `common`, control
+imports no learning code, and no two siblings at any depth of either package import each
+other (no circle anywhere). The JAX training backend runs without SB3 or torch.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ def run_linter(root: Path) -> subprocess.CompletedProcess:
 def test_import_contracts_are_kept():
     result = run_linter(ROOT)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "3 kept, 0 broken" in result.stdout
+    assert "6 kept, 0 broken" in result.stdout
 
 
 def test_an_upward_import_breaks_the_layer_contract(tmp_path):
@@ -45,3 +48,40 @@ def test_an_upward_import_breaks_the_layer_contract(tmp_path):
     assert "hemp_env.physics.params -> hemp_env.wrappers.gym_env" in result.stdout
     assert "the model and the functional env need no RL front end or plotting BROKEN" in (
         result.stdout)
+
+
+def test_agents_upward_imports_and_circles_break_the_contracts(tmp_path):
+    """A controller importing a learner, and a circle between two modules of one package,
+    are both reported."""
+    for name in ("hemp_env", "agents"):
+        shutil.copytree(ROOT / name, tmp_path / name,
+                        ignore=shutil.ignore_patterns("__pycache__", "pretrained"))
+    shutil.copy(ROOT / "pyproject.toml", tmp_path)
+    mpc = tmp_path / "agents" / "control" / "mpc.py"
+    mpc.write_text(mpc.read_text() + "\nfrom agents.jaxrl import residual  # noqa\n")
+    episodes = tmp_path / "agents" / "common" / "episodes.py"
+    episodes.write_text(episodes.read_text() + "\nfrom agents.common import tasks  # noqa\n")
+    result = run_linter(tmp_path)
+    assert result.returncode == 1
+    assert "control imports no learning code BROKEN" in result.stdout
+    assert "agents.control.mpc -> agents.jaxrl.residual" in result.stdout
+    assert "no import circle anywhere: siblings at every depth import one way BROKEN" in (
+        result.stdout)
+    assert "No cycles are allowed in agents.common" in result.stdout
+
+
+def test_the_jax_backend_imports_no_sb3_or_torch():
+    """`train.py --algo apg` and `--backend jax` set their runs up (settings, hyperparameters,
+    env params, the trainer's config) without importing stable_baselines3 or torch."""
+    code = (
+        "import sys\n"
+        "from agents.train import parse_args, trainer\n"
+        "for argv in (['--algo', 'apg'], ['--backend', 'jax', '--algo', 'ppo']):\n"
+        "    args = parse_args(argv + ['--run-dir', 'unused_run_folder'])\n"
+        "    trainer(args)(args)\n"
+        "from agents.training import apg, jax_ppo  # noqa\n"
+        "loaded = [m for m in ('stable_baselines3', 'torch') if m in sys.modules]\n"
+        "assert not loaded, loaded\n")
+    result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                            text=True, check=False)
+    assert result.returncode == 0, result.stderr

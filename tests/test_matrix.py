@@ -7,7 +7,7 @@ import json
 import pytest
 
 from agents import matrix
-from agents.evaluate import PRETRAINED
+from agents.evaluation.policies import PRETRAINED
 
 
 def test_tasks_cover_both_envs_and_the_generalisation_aggregates():

@@ -1,14 +1,14 @@
-"""The MPC baseline (`agents.mpc`): the LQI law when no constraint binds, its constraints, its
-state estimate and its preview on curved rows."""
+"""The MPC baseline (`agents.control.mpc`): the LQI law when no constraint binds, its
+constraints, its state estimate and its preview on curved rows."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from agents.lqr import LQRPolicy
-from agents.mpc import KalmanFilter, MPCPolicy
-from agents.rollout import run_episodes
+from agents.control.lqr import LQRPolicy
+from agents.control.mpc import KalmanFilter, MPCPolicy
+from agents.evaluation.rollout import run_episodes
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.envs.row_params import make_row_env_params
 

@@ -80,9 +80,9 @@ from pathlib import Path
 root = Path({str(unpacked)!r})
 assert Path(agents.__file__).is_relative_to(root), agents.__file__
 assert Path(hemp_env.__file__).is_relative_to(root), hemp_env.__file__
-from agents.hyperparams import load_hyperparams
-from agents.evaluate import PRETRAINED
-from agents.runs import read_config
+from agents.common.hyperparams import load_hyperparams
+from agents.evaluation.policies import PRETRAINED
+from agents.common.runs import read_config
 print(load_hyperparams("ppo", "HempHarvester-v0")["n_envs"])
 assert Path(PRETRAINED).is_relative_to(root) and (PRETRAINED / "model.zip").is_file()
 print(read_config(PRETRAINED)["algo"])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hemp_env import AggregateParams
-from hemp_env.physics.forces import static_axle_loads
+from hemp_env.physics.statics import static_axle_loads
 
 
 @pytest.fixture(scope="module")

@@ -44,8 +44,8 @@ import pytest
 
 import hemp_env
 from hemp_env.analysis.linear import linearise
-from hemp_env.physics.forces import static_axle_loads
 from hemp_env.physics.operating_point import OperatingPoint
+from hemp_env.physics.statics import static_axle_loads
 
 TOWED_SCALE = 1e-6  # mass and inertia factor of the hitch mechanism and the trailer body
 TOWED_CORNERING = 50.0  # 1/rad: their cornering coefficient, keeps their modes far away

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from agents.jaxrl.residual import LQILaw, ResidualPolicy, base_lqi, residual_core
-from agents.train import TrainArgs
+from agents.training.settings import TrainArgs
 from hemp_env.envs import core
 from hemp_env.envs.env_params import make_env_params
 

@@ -12,10 +12,12 @@ import pytest
 from test_row_env import kinematic_header_error
 
 from agents import evaluate
-from agents.baselines import PurePursuit, Stanley
-from agents.lqr import LQRPolicy
-from agents.rollout import run_episodes
-from agents.row_reference import line_curvature, steady_turn
+from agents.common.tasks import task_params
+from agents.control.baselines import PurePursuit, Stanley
+from agents.control.lqr import LQRPolicy
+from agents.control.row_reference import line_curvature, steady_turn
+from agents.evaluation.policies import PRETRAINED, resolve_policies
+from agents.evaluation.rollout import run_episodes
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.envs.row_params import make_row_env_params
 from hemp_env.physics.kinematics import axle_points
@@ -107,5 +109,4 @@ def test_evaluate_cli_on_a_row(tmp_path):
 
 def test_a_v0_model_is_refused_on_v1():
     with pytest.raises(ValueError, match="HempHarvester-v0.*not 'HempHarvester-v1'"):
-        evaluate.resolve_policies([str(evaluate.PRETRAINED)],
-                                  evaluate.evaluation_params("field", "HempHarvester-v1"))
+        resolve_policies([str(PRETRAINED)], task_params("HempHarvester-v1"))

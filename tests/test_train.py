@@ -1,4 +1,4 @@
-"""train.py and agents.experiment: a tiny run writes a complete run folder, resume continues it,
+"""train.py and agents.training.sb3: a tiny run writes a complete run folder, resume continues it,
 bad input is clear."""
 
 from __future__ import annotations
@@ -12,10 +12,11 @@ import pytest
 import yaml
 from training_runs import ROOT, cached_runner
 
-from agents import runs
-from agents.checkpoints import latest_checkpoint, normalizer_path, replay_buffer_path
-from agents.experiment import Experiment
+from agents.common import runs
+from agents.sb3.checkpoints import latest_checkpoint, normalizer_path, replay_buffer_path
+from agents.sb3.policy import TrainedPolicy
 from agents.train import TrainArgs, build_parser, main, parse_args
+from agents.training.sb3 import SB3Experiment as Experiment
 
 TINY = ["--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128", "n_epochs=1",
         "--eval-freq", "256", "--eval-episodes", "4", "--checkpoint-freq", "256",
@@ -104,12 +105,12 @@ def test_latest_checkpoint_and_its_files(tiny_run, tmp_path):
 
 def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
     run_dir, _ = tiny_run
-    policy = runs.TrainedPolicy.load(run_dir)
+    policy = TrainedPolicy.load(run_dir)
     import numpy as np
 
     actions, _ = policy.predict(np.zeros((3, 17), np.float32))
     assert actions.shape == (3, 1) and np.all(np.abs(actions) <= 1)
-    best = runs.TrainedPolicy.load(run_dir / runs.BEST_MODEL)
+    best = TrainedPolicy.load(run_dir / runs.BEST_MODEL)
     assert best.predict(np.zeros((1, 17), np.float32))[0].shape == (1, 1)
 
     changed = tmp_path / "layout"
@@ -118,20 +119,20 @@ def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
     config["env"]["observation"] = config["env"]["observation"][::-1]
     runs.write_json(changed / runs.CONFIG, config)
     with pytest.raises(ValueError, match="observation layout"):
-        runs.TrainedPolicy.load(changed)
+        TrainedPolicy.load(changed)
     config["env"]["observation"] = runs.read_config(run_dir)["env"]["observation"]
     config["env"]["env_id"] = "HempHarvester-v1"
     runs.write_json(changed / runs.CONFIG, config)
     with pytest.raises(ValueError, match="different env version"):
-        runs.TrainedPolicy.load(changed)
+        TrainedPolicy.load(changed)
     from hemp_env.envs.env_params import make_env_params
 
     with pytest.raises(ValueError, match="observation layout"):
-        runs.TrainedPolicy.load(run_dir, make_env_params("field", include_x1=True))
+        TrainedPolicy.load(run_dir, make_env_params("field", include_x1=True))
     with pytest.raises(FileNotFoundError, match="not a run folder"):
-        runs.TrainedPolicy.load(tmp_path)
+        TrainedPolicy.load(tmp_path)
     with pytest.raises(FileNotFoundError, match="not found"):
-        runs.TrainedPolicy.load(run_dir / "missing.zip")
+        TrainedPolicy.load(run_dir / "missing.zip")
 
 
 def test_existing_run_folder_is_not_overwritten(tiny_run, capsys):

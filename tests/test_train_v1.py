@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 from training_runs import TrainRunner
 
-from agents import evaluate, runs
-from agents.experiment import held_out_params
+from agents.common import runs
+from agents.common.episodes import HELD_OUT_ROW_SEED
+from agents.common.tasks import held_out, task_params
+from agents.evaluation.policies import load_trained_policy
 from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
 
 
@@ -19,9 +21,9 @@ def test_row_params_survive_the_run_folder_json():
     again = runs.env_params_from_dict(json.loads(json.dumps(runs.env_params_to_dict(params))))
     assert isinstance(again, RowEnvParams) and again.source == ("random", 3, 4)
     np.testing.assert_array_equal(np.asarray(again.rows.xy), np.asarray(params.rows.xy))
-    held_out = held_out_params(params)
-    assert held_out.source[1] == evaluate.HELD_OUT_ROW_SEED
-    assert not np.allclose(np.asarray(held_out.rows.xy), np.asarray(params.rows.xy))
+    evaluated = held_out(params)
+    assert evaluated.source[1] == HELD_OUT_ROW_SEED
+    assert not np.allclose(np.asarray(evaluated.rows.xy), np.asarray(params.rows.xy))
     with pytest.raises(ValueError, match="cannot be stored"):
         runs.env_params_to_dict(make_row_env_params([[0.0, 0.0], [30.0, 1.0]]))
 
@@ -41,8 +43,8 @@ def test_jax_training_on_an_arc(tmp_path):
     params = runs.load_env_params(run)
     assert params.source == ("arc:60", 0, 256) and set(config["final_eval"]) == {"ppo_jax",
                                                                                 "lqi"}
-    policy = runs.load_trained_policy(run, evaluate.evaluation_params(
-        "field", "HempHarvester-v1", "s_curve"))
+    policy = load_trained_policy(run, task_params(
+        "HempHarvester-v1", "field", "s_curve"))
     assert policy.predict(np.zeros((3, 24), np.float32))[0].shape == (3, 1)
     with pytest.raises(ValueError, match="HempHarvester-v1"):
-        runs.load_trained_policy(run, evaluate.evaluation_params("field"))
+        load_trained_policy(run, task_params("HempHarvester-v0"))

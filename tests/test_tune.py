@@ -13,7 +13,7 @@ import optuna
 import pytest
 
 from agents import tune
-from agents.hyperparams import apply_override, load_hyperparams
+from agents.common.hyperparams import apply_override, load_hyperparams
 from agents.jaxrl.config import PPOConfig
 
 

@@ -22,8 +22,7 @@ import jax
 import numpy as np
 import pytest
 
-from agents.evaluate import LQI_WEIGHT
-from agents.lqr import LQRPolicy, linearise, straight_trim
+from agents.control.lqr import LQI_WEIGHT, LQRPolicy, linearise, straight_trim
 from hemp_env import AggregateParams
 from hemp_env.analysis.cli import main
 from hemp_env.envs.env_params import make_env_params

@@ -1,7 +1,11 @@
-"""The JAX backend of `train.py`: PPO compiled end to end with the functional env.
+"""The JAX learners: PPO compiled end to end with the functional env, and the analytic policy
+gradient through the differentiable simulator.
 
-Modules: `config` (PPOConfig from the hyperparameter files), `networks`, `distributions`,
-`normalization`, `shuffle`, `ppo` (the trainer), `parallel` (seeds and envs on a device mesh),
-`evaluation` (held-out episodes inside jit), `checkpoint`, `policy` (a trained JAX run as an
-evaluation policy), `experiment` (run folders). Needs the `jax` extra (optax).
+Modules (brax-like, one algorithm per file): `config` (PPOConfig from the hyperparameter
+files), `networks`, `distributions`, `normalization`, `shuffle`, `ppo` (the PPO update),
+`parallel` (seeds and envs on a device mesh), `evaluation` (held-out episodes inside jit),
+`apg` (APG's config, episodes and update), `residual` (the residual-on-LQI task core and
+policy), `checkpoint` (training-state files), `policy` (a trained network as an evaluation
+policy). Their runs are `agents.training.jax_ppo` and `agents.training.apg`. Needs the `jax`
+extra (optax).
 """

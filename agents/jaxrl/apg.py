@@ -13,8 +13,8 @@ header RMS itself, not a reward proxy. Steps after an episode's termination do n
 The policy is a residual on LQI (`agents.jaxrl.residual`): the last layer starts at zero, so
 training starts from LQI, and the network sees LQI's integral and command. The observation
 normaliser is fixed before training, from LQI's observations on `n_envs` episodes. Saved in
-the JAX PPO's `model.npz` format (`agents.jaxrl.policy`), so `agents.evaluate`,
-`agents.matrix` and `agents.export` take APG runs as they are.
+the JAX PPO's `model.npz` format (`agents.jaxrl.policy`), so evaluation, the matrix and
+the ONNX export take APG runs as they are. The run itself is `agents.training.apg`.
 """
 
 from __future__ import annotations
@@ -25,13 +25,12 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 
+from agents.common.episodes import episode_key_data, play_step, start_episode
 from agents.jaxrl.networks import ACTIVATION_FUNCTIONS, _mlp, action_mean
 from agents.jaxrl.normalization import RunningMoments, normalize_obs
 from hemp_env.envs import core
-from hemp_env.wrappers.vector import keys_from_seeds
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,18 +128,16 @@ def _policy_action(params: Any, moments: RunningMoments, obs: jax.Array, config:
 def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params: Any,
             moments: RunningMoments, key_data: jax.Array, horizon: int
             ) -> dict[str, jax.Array]:
-    """One episode from the env key data (2,) (the key protocol of `agents.rollout`): the
+    """One episode from the env key data (2,) (the key protocol of `agents.common.episodes`): the
     header MSE (m^2) and the mean squared steering-angle change per step (rad^2) over its
     steps up to termination, the number of those steps and whether it terminated."""
-    stream, _, reset_key = core.split_keys(jax.random.wrap_key_data(key_data))
-    obs, state = kind.reset_env(reset_key, env_params)
+    stream, obs, state = start_episode(kind, env_params, key_data)
 
     def body(carry, _):
         stream, obs, state, alive, last = carry
-        stream, step_key, _ = core.split_keys(stream)
         action = _policy_action(params, moments, obs, config)
-        obs, state, _, terminated, _, info = kind.step_env(step_key, state, action,
-                                                           env_params)
+        stream, obs, state, _, terminated, _, info = play_step(kind, env_params, stream, state,
+                                                               action)
         angle = info["steering_angle"]
         weight = alive.astype(angle.dtype)
         out = (weight * info["header_error"] ** 2, weight * (angle - last) ** 2, weight)
@@ -169,13 +166,12 @@ def observation_moments(kind: core.CoreFunctions, env_params: Any, config: APGCo
     """Mean and variance of the observations of `n_envs` episodes under the zero correction
     (LQI)."""
     def one(key_data):
-        stream, _, reset_key = core.split_keys(jax.random.wrap_key_data(key_data))
-        obs, state = kind.reset_env(reset_key, env_params)
+        stream, obs, state = start_episode(kind, env_params, key_data)
 
         def body(carry, _):
             stream, obs, state = carry
-            stream, step_key, _ = core.split_keys(stream)
-            new_obs, state, *_ = kind.step_env(step_key, state, jnp.zeros(1), env_params)
+            stream, new_obs, state, *_ = play_step(kind, env_params, stream, state,
+                                                   jnp.zeros(1))
             return (stream, new_obs, state), obs
 
         return jax.lax.scan(body, (stream, obs, state), None, length=horizon)[1]
@@ -204,8 +200,7 @@ class APGTrainer:
         self.optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
                                      optax.adam(schedule))
         self.episodes = make_episodes(kind, env_params, config, horizon)
-        self.validation_keys = jnp.asarray(keys_from_seeds(
-            [int(s) for s in validation_seeds], np.random.default_rng(0), None))
+        self.validation_keys = episode_key_data([int(s) for s in validation_seeds])
         self.update = jax.jit(self._update, donate_argnums=0)
         self.validate = jax.jit(self._validate)
 

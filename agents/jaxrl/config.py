@@ -1,7 +1,7 @@
 """PPO settings of the JAX backend, read from the same hyperparameter files as the SB3 backend.
 
 `PPOConfig.from_hyperparams(hp)` takes the entry of an env id in `agents/hyperparams/ppo.yml`
-(rl-zoo format, see `agents.hyperparams`): the keys SB3's PPO takes that this implementation
+(rl-zoo format, see `agents.common.hyperparams`): the keys SB3's PPO takes that this implementation
 has (`JAX_PPO_KEYS`), `n_timesteps`, `n_envs`, `policy: MlpPolicy` and `normalize`. A key that
 SB3 takes but this backend does not implement (e.g. `use_sde`, `clip_range_vf`, `target_kl`)
 is a `ValueError` naming it, so that a file never trains something else than it says.
@@ -13,7 +13,13 @@ import dataclasses
 import math
 from typing import Any
 
-from agents.hyperparams import class_name, policy_kwargs_literal
+from agents.common.hyperparams import (
+    ACTIVATION_NAMES,
+    class_name,
+    normalize_settings,
+    parse_linear,
+    policy_kwargs_literal,
+)
 
 JAX_PPO_KEYS = ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "learning_rate",
                 "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "normalize_advantage",
@@ -22,7 +28,6 @@ JAX_PPO_KEYS = ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "lea
 OTHER_KEYS = ("n_timesteps", "n_envs", "policy", "normalize")
 POLICY_KEYS = ("net_arch", "activation_fn", "log_std_init", "ortho_init")
 """`policy_kwargs` entries the JAX policy implements."""
-ACTIVATIONS = ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,8 +74,8 @@ class PPOConfig:
             raise ValueError("n_epochs must be >= 1")
         if self.lr_schedule not in ("linear", "constant"):
             raise ValueError(f"lr_schedule must be linear or constant, got {self.lr_schedule!r}")
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(f"activation {self.activation!r}; valid: {list(ACTIVATIONS)}")
+        if self.activation not in ACTIVATION_NAMES:
+            raise ValueError(f"activation {self.activation!r}; valid: {list(ACTIVATION_NAMES)}")
 
     @property
     def rollout_size(self) -> int:
@@ -102,17 +107,17 @@ class PPOConfig:
             values["total_timesteps"] = int(float(hyperparams["n_timesteps"]))
         if "n_envs" in hyperparams:
             values["n_envs"] = int(hyperparams["n_envs"])
-        lr = values.get("learning_rate", cls.learning_rate)
+        lr, linear = parse_linear("learning_rate", values.get("learning_rate", cls.learning_rate))
         if isinstance(lr, str):
-            if not lr.startswith("lin_"):
-                raise ValueError(f"learning_rate {lr!r}: a number or lin_X")
-            try:
-                values["learning_rate"], values["lr_schedule"] = float(lr[4:]), "linear"
-            except ValueError as err:
-                raise ValueError(f"learning_rate {lr!r}: lin_X needs a number X") from err
+            raise ValueError(f"learning_rate {lr!r}: a number or lin_X")
+        values["learning_rate"] = lr
+        if linear:
+            values["lr_schedule"] = "linear"
         if isinstance(values.get("clip_range"), str):
             raise ValueError("jax backend: clip_range must be a number (no schedule)")
-        values.update(_normalize_values(hyperparams.get("normalize", True)))
+        normalize = normalize_settings(hyperparams.get("normalize", True))
+        values.update(normalize if normalize is not None
+                      else {"norm_obs": False, "norm_reward": False})
         values.update(_policy_values(hyperparams.get("policy_kwargs")))
         for key in ("n_steps", "batch_size", "n_epochs"):
             if key in values:
@@ -125,19 +130,6 @@ class PPOConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
-
-
-def _normalize_values(value: Any) -> dict[str, Any]:
-    if value is False:
-        return {"norm_obs": False, "norm_reward": False}
-    if value is True:
-        return {}
-    if not isinstance(value, dict):
-        raise ValueError(f"normalize must be true, false or a mapping, got {value!r}")
-    unknown = sorted(set(value) - {"norm_obs", "norm_reward", "clip_obs", "clip_reward"})
-    if unknown:
-        raise ValueError(f"normalize: unknown key(s) {unknown}")
-    return {k: (float(v) if k.startswith("clip") else bool(v)) for k, v in value.items()}
 
 
 def _policy_values(raw: Any) -> dict[str, Any]:

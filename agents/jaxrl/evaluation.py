@@ -1,10 +1,11 @@
-"""Periodic evaluation of JAX PPO runs inside jit, on the held-out seeds of SB3's
-`EvalCallback` (`agents.callbacks.EVAL_SEED` + i): the same episodes, deterministic actions.
+"""Periodic evaluation of JAX PPO runs inside jit, on the validation seeds of SB3's
+`EvalCallback` (`agents.common.episodes.VALIDATION_SEED` + i): the same episodes, deterministic
+actions, the key protocol of `agents.common.episodes`.
 
 `HeldOutEvaluator(config, env_params, n_episodes)(params, obs_moments)` plays one episode per
 seed for every run (leading seed axis S) and returns per-episode returns, header RMS (m) and
 termination flags, (S, n_episodes) each. Episodes that end early are held, as in
-`agents.rollout.run_episodes`.
+`agents.evaluation.rollout.run_episodes`.
 """
 
 from __future__ import annotations
@@ -15,12 +16,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from agents.common.episodes import episode_key_data, play_step, start_episode
 from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.networks import action_mean
 from agents.jaxrl.normalization import RunningMoments, normalize_obs
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams
-from hemp_env.wrappers.vector import core_of, keys_from_seeds
+from hemp_env.wrappers.vector import core_of
 
 
 class HeldOutEvaluator:
@@ -28,8 +30,7 @@ class HeldOutEvaluator:
 
     def __init__(self, config: PPOConfig, env_params: EnvParams, n_episodes: int,
                  first_seed: int, kind: core.CoreFunctions | None = None) -> None:
-        seeds = list(range(first_seed, first_seed + n_episodes))
-        self.key_data = jnp.asarray(keys_from_seeds(seeds, np.random.default_rng(0), None))
+        self.key_data = episode_key_data(range(first_seed, first_seed + n_episodes))
         self.config, self.env_params = config, env_params
         self.kind = core_of(env_params) if kind is None else kind
         self.horizon = int(np.asarray(self.kind.per_env(env_params).max_steps))
@@ -43,15 +44,12 @@ class HeldOutEvaluator:
         c, p = self.config, self.env_params
 
         def reset(data: jax.Array) -> tuple[jax.Array, jax.Array, core.EnvState]:
-            key, _, reset_key = core.split_keys(data)
-            obs, state = self.kind.reset_env(reset_key, p)
-            return key, obs, state
+            return start_episode(self.kind, p, data)
 
-        def step(data, state, action):
-            key, step_key, _ = core.split_keys(data)
-            obs, state, reward, terminated, truncated, info = self.kind.step_env(
-                step_key, state, action, p)
-            return key, obs, state, reward, terminated, truncated, info["header_error"]
+        def step(stream, state, action):
+            stream, obs, state, reward, terminated, truncated, info = play_step(
+                self.kind, p, stream, state, action)
+            return stream, obs, state, reward, terminated, truncated, info["header_error"]
 
         keys, obs, state = jax.vmap(reset)(key_data)
         n = key_data.shape[0]

@@ -1,4 +1,4 @@
-"""A trained JAX PPO policy: saved as `model.npz`, loaded as an evaluation policy.
+"""A trained JAX policy (PPO or APG): saved as `model.npz`, loaded as an evaluation policy.
 
 `model.npz` holds the policy network (`pi` layers), `log_std` and the observation
 normaliser's mean, variance and count of one seed, plus the settings that give them meaning
@@ -15,13 +15,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from agents.common import runs
 from agents.jaxrl.checkpoint import write_npz
 from agents.jaxrl.distributions import gaussian_sample
 from agents.jaxrl.networks import action_mean
 from agents.jaxrl.normalization import RunningMoments, normalize_obs
-
-MODEL = "model.npz"
-BEST_MODEL = "best_model.npz"
 
 
 def save_policy(path: Path, params: Any, obs_moments: RunningMoments) -> Path:
@@ -54,7 +52,7 @@ def load_policy_arrays(path: Path) -> tuple[dict[str, Any], RunningMoments]:
 
 
 class JaxPolicy:
-    """A JAX PPO policy as a batched, SB3-style `predict` (deterministic: the mean).
+    """A JAX policy network as a batched, SB3-style `predict` (deterministic: the mean).
 
     Load with `JaxPolicy.load(path)`, path a JAX run folder (its `model.npz`) or a policy
     .npz inside one (`best_model.npz`).
@@ -73,11 +71,9 @@ class JaxPolicy:
     def load(cls, path: str | Path, params: Any = None) -> Any:
         """Load and, given env `params`, check the run was trained for that env; a residual
         run (`agents.jaxrl.residual`) gives its `ResidualPolicy` around the network."""
-        from agents import runs
-
         path = Path(path)
         run_dir = path if path.is_dir() else path.parent
-        file = path / MODEL if path.is_dir() else path
+        file = path / runs.JAX_MODEL if path.is_dir() else path
         config = runs.read_config(run_dir)
         if config.get("backend") != "jax":
             raise ValueError(f"{str(run_dir)!r} is not a JAX run (backend "

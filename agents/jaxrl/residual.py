@@ -1,13 +1,12 @@
 """Residual steering on top of LQI: the learned policy corrects the best classical controller.
 
 The command applied to the env is `u = clip(u_lqi + scale * a, -1, 1)`: u_lqi the LQI law of
-`agents.lqr` (the `lqi` baseline: LQR with the header-error integral, its integral kept with the
-same anti-windup clamp; designed with the default reward whatever reward the policy trains
-on), a in [-1, 1] the policy's action, `scale` (command units) the authority
-of the correction. The policy observes the env's observation plus the LQI integral (divided by
-its clamp, so in [-1, 1]) and u_lqi: it has the integral's memory and knows what LQI will do. A
-policy whose action is 0 is LQI itself, so training starts from LQI's performance and PPO's
-exploration acts around it.
+`agents.control.lqr` (the `lqi` baseline: LQR with the header-error integral, its integral kept
+with the same anti-windup clamp; designed with the default reward whatever reward the policy trains
+on), a in [-1, 1] the policy's action, `scale` (command units) the authority of the correction. The
+policy observes the env's observation plus the LQI integral (divided by its clamp, so in [-1, 1])
+and u_lqi: it has the integral's memory and knows what LQI will do. A policy whose action is 0 is
+LQI itself, so training starts from LQI's performance and PPO's exploration acts around it.
 
 With `history` K > 0 the policy also observes the K previous raw observations (most recent
 first; at the reset, the first observation repeated): a frame stack, so a learned part can
@@ -29,17 +28,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from agents.lqr import LQRPolicy, lqr_state
+from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.observation import OBS_INDEX
 from hemp_env.envs.rewards import RewardParams
 from hemp_env.envs.row_params import RowEnvParams
 from hemp_env.wrappers.vector import core_of
 
-LQI_WEIGHT = 1.0
-"""Header-error integral weight of the LQI underneath (as the `lqi` baseline)."""
 EXTRA_OBSERVATIONS = ("lqi_integral", "lqi_command")
 """What the residual policy observes beyond the env's observation, in order."""
 
@@ -68,28 +64,19 @@ def base_lqi(params: EnvParams | RowEnvParams) -> LQRPolicy:
 
 
 class LQILaw:
-    """The LQI law of `agents.lqr.LQRPolicy` in JAX (one env): constants from its design."""
+    """The LQI law of `base_lqi(params)` for one env inside jit (`LQRPolicy.command` and
+    `next_integral` with jax.numpy), and the residual policy's observation."""
 
     def __init__(self, params: EnvParams | RowEnvParams) -> None:
-        self.policy = policy = base_lqi(params)
-        self.K = np.asarray(policy.K, np.float64)
-        self.limit = float(policy.integral_limit)
-        self.dt = float(policy.dt)
+        self.policy = base_lqi(params)
+        self.limit = float(self.policy.integral_limit)
 
     def command(self, obs: jax.Array, integral: jax.Array) -> jax.Array:
-        """u_lqi for the raw observation (d,) and the integral (as `LQRPolicy.predict`)."""
-        o = obs.astype(integral.dtype)[None]
-        x_ref, u_ref = self.policy.reference(o, jnp)
-        x_ref = jnp.reshape(jnp.asarray(x_ref, integral.dtype), (-1, x_ref.shape[-1]))[0]
-        u_ref = jnp.reshape(jnp.asarray(u_ref, integral.dtype), (-1,))[0]
-        x = lqr_state(o, jnp)[0] - x_ref
-        z = jnp.concatenate([x, (o[0, OBS_INDEX["last_command"]] - u_ref)[None],
-                             integral[None]])
-        return jnp.clip(u_ref - z @ self.K.astype(integral.dtype), -1.0, 1.0)
+        """u_lqi for the raw observation (d,) and the integral (m s)."""
+        return self.policy.command(obs.astype(integral.dtype)[None], integral[None], jnp)[0]
 
     def next_integral(self, obs: jax.Array, integral: jax.Array) -> jax.Array:
-        error = obs[OBS_INDEX["header_error"]].astype(integral.dtype)
-        return jnp.clip(integral + self.dt * error, -self.limit, self.limit)
+        return self.policy.next_integral(obs[None], integral[None], jnp)[0]
 
     def augment(self, obs: jax.Array, integral: jax.Array, past: jax.Array) -> jax.Array:
         """The residual policy's observation (d + 2 + K d,) float32."""

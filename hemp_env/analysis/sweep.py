@@ -28,8 +28,8 @@ from hemp_env.analysis.design import (
 )
 from hemp_env.analysis.linear import linearise, summarise
 from hemp_env.analysis.sensitivity import METRICS, metric_vector
-from hemp_env.physics.forces import static_axle_loads
 from hemp_env.physics.params import AggregateParams
+from hemp_env.physics.statics import static_axle_loads
 from hemp_env.physics.trim import TRIM_TOLERANCE, trim_vector
 
 

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 from hemp_env.physics.kinematics import AXLE_BODY, align_items, axes, body_first
 from hemp_env.physics.linalg import sum_items
 from hemp_env.physics.params import N_AXLES, AggregateParams
+from hemp_env.physics.statics import static_axle_loads
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,29 +43,6 @@ class FieldConditions:
 jax.tree_util.register_dataclass(
     FieldConditions, data_fields=["stalk_density", "slope", "soil_force"], meta_fields=[]
 )
-
-
-def static_axle_loads(p: AggregateParams, xp: Any = jnp) -> jax.Array:
-    """Vertical loads on the 5 axles on level ground from masses and geometry, (5, *batch) N.
-
-    Statics of the chain from the rear: the trailer rests on its rear axle and the king pin, the
-    hitch mechanism on its axle and O3, the harvester on its axle and O2, the tractor on its two
-    axles (its hitch load lifts the front axle). `xp=numpy` evaluates it on the host (used by
-    parameter validation, which must not compile anything).
-    """
-    g = p.gravity
-    m, a, l = (xp.moveaxis(xp.asarray(v), -1, 0) for v in (p.m, p.a, p.l))
-    trailer = m[3] * g * a[3] / p.trailer_axle
-    king_pin = m[3] * g - trailer
-    hitch = (m[2] * g * a[2] + king_pin * l[2]) / p.hitch_axle
-    o3_load = m[2] * g + king_pin - hitch
-    harvester = (m[1] * g * a[1] + o3_load * l[1]) / p.harvester_axle
-    o2_load = m[1] * g + o3_load - harvester
-    behind_rear = l[0] - p.tractor_wheelbase  # rear axle -> hitch O2
-    rear_to_centre = p.tractor_wheelbase - a[0]
-    front = (m[0] * g * rear_to_centre - o2_load * behind_rear) / p.tractor_wheelbase
-    rear = m[0] * g + o2_load - front
-    return xp.stack([front, rear, harvester, hitch, trailer])
 
 
 def kinematic_slip(v_long: jax.Array, v_lat: jax.Array, v_eps: jax.Array) -> jax.Array:

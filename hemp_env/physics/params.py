@@ -21,6 +21,8 @@ import jax
 import numpy as np
 
 from hemp_env._pytree import float_array, validated
+from hemp_env.physics import params_file
+from hemp_env.physics.statics import static_axle_loads
 
 N_BODIES = 4
 N_AXLES = 5
@@ -222,16 +224,15 @@ class AggregateParams:
 
     @classmethod
     def load(cls, path: str | Any) -> AggregateParams:
-        """Parameters from a TOML or YAML file (missing names keep their defaults)."""
-        from hemp_env.physics.params_file import load_params
-
-        return load_params(path)
+        """Parameters from a TOML or YAML file (missing names keep their defaults, unknown
+        names raise `ValueError`, `hemp_env.physics.params_file`)."""
+        return cls.from_dict(params_file.read_table(path))
 
     def save(self, path: str | Any) -> Any:
-        """Write all parameters to a TOML or YAML file (chosen by suffix); returns the path."""
-        from hemp_env.physics.params_file import save_params
-
-        return save_params(self, path)
+        """Write all parameters (unbatched) to a TOML or YAML file (chosen by suffix), with
+        their units; returns the path."""
+        units = {f.name: f.metadata["unit"] for f in dataclasses.fields(self)}
+        return params_file.write_table(self.to_dict(), units, path)
 
     def to_dict(self) -> dict[str, float | list[float]]:
         """Plain-Python values (floats or nested lists), e.g. for TOML/YAML/JSON files."""
@@ -264,8 +265,6 @@ class AggregateParams:
                                  f"got {value.tolist()}")
         if not np.all(np.asarray(self.max_steering_angle) < np.pi / 2):
             raise ValueError("parameter 'max_steering_angle' must be below pi/2 rad")
-        from hemp_env.physics.forces import static_axle_loads  # local: forces imports this module
-
         host = SimpleNamespace(**{k: np.asarray(getattr(self, k)) for k in self.field_names()})
         loads = static_axle_loads(host, xp=np)
         if not np.all(loads > 0):

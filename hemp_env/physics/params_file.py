@@ -1,4 +1,4 @@
-"""Reading and writing `AggregateParams` as TOML or YAML files.
+"""The file format of `AggregateParams.load` and `save`: flat TOML or YAML tables.
 
 A file holds a flat table `name = value` (numbers or lists of numbers, SI units, the field names of
 `AggregateParams`). Missing names keep their default, unknown names raise `ValueError`, so a user
@@ -13,13 +13,12 @@ from typing import Any
 
 import yaml
 
-from hemp_env.physics.params import AggregateParams
-
 SUFFIXES = (".toml", ".yaml", ".yml")
 
 
-def load_params(path: str | Path) -> AggregateParams:
-    """Parameters from a .toml/.yaml/.yml file; unspecified fields take the defaults."""
+def read_table(path: str | Path) -> dict[str, Any]:
+    """The `name = value` table of a .toml/.yaml/.yml file (`FileNotFoundError`, or
+    `ValueError` naming the file for a bad suffix, syntax or layout)."""
     path = Path(path)
     _check_suffix(path)
     if not path.is_file():
@@ -32,16 +31,16 @@ def load_params(path: str | Path) -> AggregateParams:
     values = {} if values is None else values
     if not isinstance(values, dict):
         raise ValueError(f"parameter file {path} must hold a table of name = value")
-    return AggregateParams.from_dict(values)
+    return values
 
 
-def save_params(params: AggregateParams, path: str | Path) -> Path:
-    """Write every field of `params` (unbatched) to a .toml/.yaml/.yml file; returns the path."""
+def write_table(values: dict[str, Any], units: dict[str, str], path: str | Path) -> Path:
+    """Write the table `values` (numbers and lists of numbers; TOML with `units` as comments)
+    to a .toml/.yaml/.yml file; returns the path."""
     path = Path(path)
     _check_suffix(path)
-    values = params.to_dict()
     if path.suffix == ".toml":
-        text = _to_toml(values)
+        text = _to_toml(values, units)
     else:
         text = yaml.safe_dump(values, sort_keys=False)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -54,11 +53,8 @@ def _check_suffix(path: Path) -> None:
         raise ValueError(f"parameter file must end in one of {SUFFIXES}, got '{path.name}'")
 
 
-def _to_toml(values: dict[str, Any]) -> str:
+def _to_toml(values: dict[str, Any], units: dict[str, str]) -> str:
     """A flat TOML table of floats and (nested) lists of floats, with units as comments."""
-    import dataclasses
-
-    units = {f.name: f.metadata["unit"] for f in dataclasses.fields(AggregateParams)}
     lines = ["# hemp_env AggregateParams (SI units)"]
     for name, value in values.items():
         lines.append(f"{name} = {_toml_value(value)}  # {units[name]}")

@@ -31,9 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from hemp_env.physics.dynamics import bias_forces, generalized_forces
-from hemp_env.physics.forces import FieldConditions, static_axle_loads
+from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.operating_point import OperatingPoint
 from hemp_env.physics.params import N_AXLES, AggregateParams
+from hemp_env.physics.statics import static_axle_loads
 
 MAX_ITERATIONS = 40
 MAX_ANGLE_STEP = 0.05  # rad: Newton steps in the angles are clipped to this for robustness

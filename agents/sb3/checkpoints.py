@@ -11,7 +11,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from agents.runs import CHECKPOINTS, MODEL, VECNORMALIZE, read_config
+from agents.common.runs import CHECKPOINTS, MODEL, VECNORMALIZE, read_config
 
 REPLAY_BUFFER = "replay_buffer.pkl"
 """Replay buffer of a finished SAC/TD3 run (for `--resume`)."""

@@ -1,27 +1,28 @@
-"""Run folders: what a training run writes, and loading a trained policy back with checks.
+"""Run folders: the files a training run writes, their names, and reading them back.
 
-A run folder holds:
+A run folder of either backend holds:
 
-- `config.json`: algorithm, env id and version, observation layout, seed, the resolved
-  hyperparameters, the training arguments, package versions, status, step count, wall time and
-  peak memory;
+- `config.json`: algorithm, backend, env id and version, observation layout, seed(s), the
+  resolved hyperparameters, the training arguments, package versions, status, step count,
+  wall time, compile time (JAX) and peak memory;
 - `env_params.json`: the full `EnvParams` of training (aggregate, disturbances, reward,
-  actuator, timing);
+  actuator, timing; on curved rows the row that rebuilds them);
 - `hyperparams.yml`: the resolved hyperparameters, in the hyperparameter-file format;
-- `model.zip`, `vecnormalize.pkl`: the final model and its VecNormalize statistics;
-- `best_model.zip`, `best_vecnormalize.pkl`: the best model of the periodic evaluation on
-  held-out seeds;
-- `replay_buffer.pkl`: the replay buffer of a finished SAC/TD3 run;
-- `checkpoints/`: periodic checkpoints (model, VecNormalize, replay buffer for SAC/TD3);
-- `evaluations.npz`: the periodic evaluation log (SB3 `EvalCallback`);
+- the final model and the best model of the periodic evaluation on held-out seeds: SB3
+  `model.zip`, `best_model.zip` with `vecnormalize.pkl`, `best_vecnormalize.pkl` (and
+  `replay_buffer.pkl` for SAC/TD3, `agents.sb3.checkpoints`); JAX `model.npz`,
+  `best_model.npz` (`agents.jaxrl.policy`);
+- `checkpoints/`: periodic checkpoints of the whole training state;
+- `evaluations.npz`: the periodic evaluation log; APG's `progress.csv`;
 - `tb/`: TensorBoard logs;
-- `report/`: the final evaluation against the baselines (see `agents.evaluate`).
+- `report/`: the final evaluation against the baselines (`agents.evaluation`).
+
+Loading a trained policy from a folder is `agents.evaluation.policies.load_trained_policy`.
 """
 
 from __future__ import annotations
 
 import json
-import pickle
 import platform
 import warnings
 from importlib import metadata
@@ -41,6 +42,8 @@ HYPERPARAMS = "hyperparams.yml"
 MODEL = "model.zip"
 VECNORMALIZE = "vecnormalize.pkl"
 BEST_MODEL = "best_model.zip"
+JAX_MODEL = "model.npz"
+JAX_BEST_MODEL = "best_model.npz"
 CHECKPOINTS = "checkpoints"
 REPORT = "report"
 ENV_FIELDS = ("steering_rate_limit", "steering_time_constant", "corridor_half_width",
@@ -48,6 +51,14 @@ ENV_FIELDS = ("steering_rate_limit", "steering_time_constant", "corridor_half_wi
 
 PACKAGES = ("hemp_env", "jax", "jaxlib", "numpy", "scipy", "gymnasium", "stable_baselines3",
             "torch", "tensorboard")
+
+
+def default_run_dir(algo: str, backend: str, scenario: str, seeds: list[int]) -> Path:
+    """`runs/ALGO_SCENARIO_seedS` (SB3) or `runs/ALGO_jax_SCENARIO_seedS`, with
+    `seedsFIRST-LAST` for several seeds trained together."""
+    tag = f"seed{seeds[0]}" if len(seeds) == 1 else f"seeds{seeds[0]}-{seeds[-1]}"
+    middle = "_jax" if backend == "jax" else ""
+    return Path("runs") / f"{algo}{middle}_{scenario}_{tag}"
 
 
 def package_versions() -> dict[str, str]:
@@ -166,64 +177,6 @@ def check_identity(stored: dict[str, Any], params: EnvParams, source: str) -> No
                       f"this is {current['hemp_env_version']}", stacklevel=3)
 
 
-class TrainedPolicy:
-    """A trained SB3 model with its VecNormalize observation statistics, as a batched policy.
-
-    Load with `TrainedPolicy.load(path)`, path a run folder (its `model.zip`) or a model file
-    inside one (e.g. `best_model.zip`, a checkpoint). `predict` normalises raw observations the
-    way training saw them and returns deterministic actions.
-    """
-
-    def __init__(self, model: Any, normalizer: Any, config: dict[str, Any], path: Path) -> None:
-        self.model = model
-        self.normalizer = normalizer
-        self.config = config
-        self.path = path
-
-    @classmethod
-    def load(cls, path: str | Path, params: EnvParams | None = None,
-             device: str = "cpu") -> TrainedPolicy:
-        """Load and check against the env `params` (default: the run's own env params)."""
-        from agents.hyperparams import ALGORITHM_NAMES, algorithm_class
-
-        path = Path(path)
-        if path.is_dir():
-            run_dir, model_path = path, path / MODEL
-        elif path.suffix == ".zip":
-            run_dir = path.parent
-            while run_dir != run_dir.parent and not (run_dir / CONFIG).is_file():
-                run_dir = run_dir.parent
-            model_path = path
-        else:
-            raise FileNotFoundError(f"{str(path)!r} is neither a run folder nor a model .zip")
-        config = read_config(run_dir)
-        if not model_path.is_file():
-            raise FileNotFoundError(f"model file {str(model_path)!r} not found")
-        algo = config.get("algo")
-        if algo not in ALGORITHM_NAMES:
-            raise ValueError(f"{str(run_dir)!r}: unknown algorithm {algo!r} in {CONFIG}; "
-                             f"valid: {list(ALGORITHM_NAMES)}")
-        if params is None:
-            params = load_env_params(run_dir)
-        check_identity(config.get("env", {}), params, f"model {str(model_path)!r}")
-        model = algorithm_class(algo).load(str(model_path), device=device)
-        expected = (len(observation_layout(params)),)
-        if tuple(model.observation_space.shape) != expected:
-            raise ValueError(f"model {str(model_path)!r} takes observations of shape "
-                             f"{model.observation_space.shape}, the env gives {expected}")
-        normalizer = load_normalizer(run_dir, model_path) if config.get("normalize") else None
-        return cls(model, normalizer, config, model_path)
-
-    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        obs = np.asarray(observation, dtype=np.float32)
-        if self.normalizer is not None:
-            obs = self.normalizer.normalize_obs(obs)
-        actions, state = self.model.predict(obs, state=state, episode_start=episode_start,
-                                            deterministic=deterministic)
-        return np.asarray(actions, dtype=np.float32).reshape(-1, 1), state
-
-
 def run_folder_of(path: Path) -> Path:
     """The run folder of a run folder or of a model file inside one (its nearest ancestor
     with a config.json)."""
@@ -235,42 +188,9 @@ def run_folder_of(path: Path) -> Path:
     return folder
 
 
-def load_trained_policy(path: str | Path, params: EnvParams | None = None) -> Any:
-    """A trained policy of either backend: `TrainedPolicy` for SB3 runs (.zip models),
-    `agents.jaxrl.policy.JaxPolicy` for JAX runs (.npz); a JAX run of several seeds needs one
-    of its seed folders (`ValueError` listing them)."""
-    path = Path(path)
-    config = read_config(run_folder_of(path))
-    if config.get("backend", "sb3") != "jax":
-        return TrainedPolicy.load(path, params)
-    from agents.jaxrl.policy import MODEL, JaxPolicy
-
-    if path.is_dir() and not (path / MODEL).is_file() and len(config.get("seeds", [])) > 1:
-        seeds = [str(path / f"seed{s}") for s in config["seeds"]]
-        raise ValueError(f"{str(path)!r} is a JAX run of {len(seeds)} seeds: give one of "
-                         f"{seeds}")
-    return JaxPolicy.load(path, params)
-
-
 def load_env_params(run_dir: str | Path) -> EnvParams:
     """The training `EnvParams` stored in a run folder."""
     path = Path(run_dir) / ENV_PARAMS
     if not path.is_file():
         raise FileNotFoundError(f"{str(path)!r} not found")
     return env_params_from_dict(json.loads(path.read_text()))
-
-
-def load_normalizer(run_dir: Path, model_path: Path) -> Any:
-    """The VecNormalize statistics saved next to `model_path` (checkpoint) or in the run."""
-    candidates = [model_path.with_name(model_path.stem.replace("model", "vecnormalize")
-                                       + ".pkl"),
-                  model_path.parent / VECNORMALIZE, run_dir / VECNORMALIZE]
-    if model_path.parent.name == CHECKPOINTS:
-        steps = model_path.stem.split("_")[-2] if model_path.stem.endswith("steps") else ""
-        candidates.insert(0, model_path.parent / f"ckpt_vecnormalize_{steps}_steps.pkl")
-    for candidate in candidates:
-        if candidate.is_file():
-            with candidate.open("rb") as handle:
-                return pickle.load(handle)
-    raise FileNotFoundError(f"VecNormalize statistics for {str(model_path)!r} not found "
-                            f"(looked for {[str(c) for c in candidates]})")

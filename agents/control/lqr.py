@@ -47,6 +47,9 @@ LQR_STATE_NAMES = ("y1", "beta1", "beta2", "beta3", "beta4", "x1_rate", "y1_rate
                    "beta1_rate", "beta2_rate", "beta3_rate", "beta4_rate", "alpha")
 """States of the linear model (SI units, radians)."""
 N_LQR = len(LQR_STATE_NAMES)
+LQI_WEIGHT = 1.0
+"""Weight of the header-error integral of the LQI design (`LQRWeights.integral`): the `lqi`
+baseline, the LQI inside the residual agents and the MPC's cost."""
 
 
 def _float64(tree: Any) -> Any:
@@ -339,7 +342,7 @@ class LQRPolicy:
 
     On a curved row (v1) the controller works about the row's steady turn: the reference
     x*, u* of the straight trim is moved by the kinematic steady turn
-    (`agents.row_reference.steady_turn`) on the curvature of the tractor's line at C1 (from
+    (`agents.control.row_reference.steady_turn`) on the curvature of the tractor's line at C1 (from
     the observation's preview): the steering angle and heading of the turn, its joint angles,
     the yaw rates speed x curvature, and a tractor offset that cancels the header's
     off-tracking (so the reference puts the header, not the tractor, on the row). The gain is
@@ -348,7 +351,7 @@ class LQRPolicy:
 
     def __init__(self, params: Any, integral_weight: float = 0.0,
                  weights: LQRWeights | None = None) -> None:
-        from agents.row_reference import split_params
+        from agents.control.row_reference import split_params
 
         params, self.preview = split_params(params)
         self.params = params
@@ -362,27 +365,37 @@ class LQRPolicy:
         else:
             self.integral_limit = 0.0
 
+    def command(self, obs: Any, integral: Any = None, xp: Any = np) -> Any:
+        """The law u = clip(u* - K z, -1, 1) (N,) for observations (N, d) and, for LQI, the
+        header-error integrals (N,) (m s). `xp`: the array module (numpy, or jax.numpy inside
+        jit); the gains are float64 numpy, cast to the observations' dtype."""
+        x_ref, u_ref = self.reference(obs, xp)
+        x = lqr_state(obs, xp) - x_ref
+        u_prev = obs[:, OBS_INDEX["last_command"]] - u_ref
+        parts = [x, u_prev[:, None]]
+        if self.integral:
+            parts.append(xp.reshape(integral, (-1, 1)).astype(x.dtype))
+        z = xp.concatenate(parts, axis=1)
+        return xp.clip(u_ref - z @ self.K.astype(z.dtype), -1.0, 1.0)
+
+    def next_integral(self, obs: Any, integral: Any, xp: Any = np) -> Any:
+        """The integral (N,) after this step's header error, clamped (anti-windup) to the
+        range whose contribution fits in the command range."""
+        error = obs[:, OBS_INDEX["header_error"]].astype(integral.dtype)
+        return xp.clip(integral + self.dt * error, -self.integral_limit, self.integral_limit)
+
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None, deterministic: bool = True
                 ) -> tuple[np.ndarray, Any]:
         obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))
+        if not self.integral:
+            return self.command(obs).astype(np.float32)[:, None], None
         n = obs.shape[0]
-        x_ref, u_ref = self.reference(obs)
-        x = lqr_state(obs) - x_ref
-        u_prev = obs[:, OBS_INDEX["last_command"]] - u_ref
-        parts = [x, u_prev[:, None]]
-        new_state = None
-        if self.integral:
-            integral = np.zeros(n) if state is None else np.asarray(state, np.float64).copy()
-            if episode_start is not None:
-                integral[np.asarray(episode_start, bool)] = 0.0
-            parts.append(integral[:, None])
-            error = obs[:, OBS_INDEX["header_error"]]
-            new_state = np.clip(integral + self.dt * error, -self.integral_limit,
-                                self.integral_limit)
-        z = np.concatenate(parts, axis=1)
-        u = u_ref - z @ self.K
-        return np.clip(u, -1.0, 1.0).astype(np.float32)[:, None], new_state
+        integral = np.zeros(n) if state is None else np.asarray(state, np.float64).copy()
+        if episode_start is not None:
+            integral[np.asarray(episode_start, bool)] = 0.0
+        u = self.command(obs, integral)
+        return u.astype(np.float32)[:, None], self.next_integral(obs, integral)
 
     def reference(self, obs: Any, xp: Any = np) -> tuple[Any, Any]:
         """(x* (N, 12) or (12,), u* (N,) or scalar): the straight trim, moved on v1 by the
@@ -391,7 +404,7 @@ class LQRPolicy:
         model = self.design.model
         if self.preview is None:
             return model.x_trim, model.u_trim
-        from agents.row_reference import line_curvature, steady_turn
+        from agents.control.row_reference import line_curvature, steady_turn
 
         p = self.params.aggregate
         kappa = line_curvature(self.preview.curvature(obs, self.preview.c1_ahead),

@@ -1,9 +1,9 @@
 """Model-predictive steering: receding-horizon control on the linearised model of the project's
 own JAX physics, with the steering limits as constraints and, on curved rows, the row ahead.
 
-Model. The 12 states of `agents.lqr` (y1, beta1..beta4, x1 and y1 rates, yaw rates, steering
+Model. The 12 states of `agents.control.lqr` (y1, beta1..beta4, x1 and y1 rates, yaw rates, steering
 angle alpha with the actuator's first-order lag), discretised at `ctrl_dt` about the straight
-trim as the env steps them (`agents.lqr.linearise`), augmented like LQI with the previous
+trim as the env steps them (`agents.control.lqr.linearise`), augmented like LQI with the previous
 command and the integral of the header error. On a curved row (HempHarvester-v1) the states are
 the observation's row-frame quantities, and the row's curvature kappa enters as a known input:
 in the Frenet frame each heading to the row turns at -v kappa (v the trim speed), the velocity
@@ -12,15 +12,15 @@ kappa ds^2 / 2 left of C1's tangent (so the header error is the linear model's m
 The curvature over the horizon comes from the observation's preview, at C1's predicted arc
 lengths.
 
-Problem. Minimise over the command increments du_0..du_(H-1) (horizon H, default 30 steps =
-3 s) the LQI stage cost of `agents.lqr` (the second-order expansion of the env's reward, with
-the header-error integral) over the horizon plus the LQI Riccati cost-to-go at its end, subject
-to |du_k| <= steering_rate_limit ctrl_dt / max_steering_angle (the command moves no faster than
-the wheels can follow) and |u_k| <= 1 (a quadratic penalty). The problem is a QP with a constant
-Hessian: one Newton step from the warm start (the previous solution shifted by one step) gives
-the unconstrained optimum, clipped to the box, and a fixed number of projected accelerated-
-gradient (FISTA) iterations handle the active constraints; jitted and vectorised over envs.
-Unconstrained and with kappa = 0 the solution is the LQI law itself (test).
+Problem. Minimise over the command increments du_0..du_(H-1) (horizon H, default 30 steps = 3 s)
+the LQI stage cost of `agents.control.lqr` (the second-order expansion of the env's reward, with
+the header-error integral) over the horizon plus the LQI Riccati cost-to-go at its end, subject to
+|du_k| <= steering_rate_limit ctrl_dt / max_steering_angle (the command moves no faster than the
+wheels can follow) and |u_k| <= 1 (a quadratic penalty). The problem is a QP with a constant
+Hessian: one Newton step from the warm start (the previous solution shifted by one step) gives the
+unconstrained optimum, clipped to the box, and a fixed number of projected accelerated- gradient
+(FISTA) iterations handle the active constraints; jitted and vectorised over envs. Unconstrained
+and with kappa = 0 the solution is the LQI law itself (test).
 
 State estimate. Only the observation is used: a steady-state Kalman filter on the same linear
 model (full-state measurement `lqr_state(obs)` with the scenario's sensor noise stds; process
@@ -43,8 +43,8 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from agents.lqr import LQRPolicy, lqr_state
-from agents.row_reference import line_curvature
+from agents.control.lqr import LQI_WEIGHT, LQRPolicy, lqr_state
+from agents.control.row_reference import line_curvature
 from hemp_env.envs.observation import OBS_INDEX
 
 HORIZON = 30
@@ -53,8 +53,6 @@ ITERATIONS = 30
 """FISTA iterations per control step."""
 RANGE_PENALTY = 100.0
 """Weight of the squared excess of |u| over 1 (command units) in the MPC cost."""
-INTEGRAL_WEIGHT = 1.0
-"""Header-error integral weight, as the `lqi` baseline (`agents.evaluate.LQI_WEIGHT`)."""
 
 
 class MPCState(NamedTuple):
@@ -182,7 +180,7 @@ class MPCPolicy:
     """
 
     def __init__(self, params: Any, horizon: int = HORIZON, iterations: int = ITERATIONS,
-                 integral_weight: float = INTEGRAL_WEIGHT) -> None:
+                 integral_weight: float = LQI_WEIGHT) -> None:
         if int(horizon) < 1 or int(iterations) < 1:
             raise ValueError(f"horizon and iterations must be >= 1, got {horizon}, {iterations}")
         if not integral_weight > 0:
@@ -270,8 +268,6 @@ class MPCPolicy:
                                        jnp.asarray(kappa), jnp.asarray(kappa_mid),
                                        self.iterations))
         u = np.clip(u_prev + increments[:, 0], -1.0, 1.0)
-        header = obs[:, OBS_INDEX["header_error"]]
-        integral = np.clip(integral + self.dt * header, -self.integral_limit,
-                           self.integral_limit)
+        integral = self.lqi.next_integral(obs, integral)
         plan = np.concatenate([increments[:, 1:], np.zeros((n, 1))], axis=1)
         return u.astype(np.float32)[:, None], MPCState(x_hat, integral, plan, u)

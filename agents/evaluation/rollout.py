@@ -4,15 +4,15 @@ recorded.
 `run_episodes(policy, params, seeds)` runs one episode per seed, all in one jitted, vmapped call
 of the environment core per control step, and returns an `EpisodeBatch` of numpy arrays. Episode
 `i` is exactly the episode a single `gymnasium.make("hemp_env:HempHarvester-v0")` env plays after
-`reset(seed=seeds[i])` under the same actions (same key protocol as `hemp_env.envs.core`), so every
-policy evaluated with the same seeds meets the same disturbance realisations. With v1's
+`reset(seed=seeds[i])` under the same actions (the key protocol of `agents.common.episodes`), so
+every policy evaluated with the same seeds meets the same disturbance realisations. With v1's
 `RowEnvParams` the episodes are v1's (`hemp_env.envs.row_core`): errors are recorded in the
 row's frame and `x1` holds the header's arc length along the row.
 
 A policy is anything with SB3's `predict(observation, state, episode_start, deterministic)`
 signature taking a batch of observations (N, d) and returning actions (N, 1) in [-1, 1] and its
-recurrent state (baselines in `agents.baselines`, `agents.lqr`; trained models in
-`agents.runs.TrainedPolicy`).
+recurrent state (the classical controllers of `agents.control`; trained models loaded by
+`agents.evaluation.policies`).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from agents.common.episodes import check_seeds, episode_key_data, play_step, start_episode
 from hemp_env.envs import core, row_core
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.observation import header_error
@@ -36,7 +37,7 @@ from hemp_env.physics.kinematics import (
     joint_angles,
     mass_centres,
 )
-from hemp_env.wrappers.vector import core_of, keys_from_seeds
+from hemp_env.wrappers.vector import core_of
 
 
 class Policy(Protocol):
@@ -137,9 +138,8 @@ def _reset_batch(key_data: jax.Array, params: Any
     kind = core_of(params)
 
     def one(data):
-        key, _, reset_key = core.split_keys(jax.random.wrap_key_data(data))
-        obs, state = kind.reset_env(reset_key, params)
-        return jax.random.key_data(key), obs, state, _record(params, state)
+        stream, obs, state = start_episode(kind, params, data)
+        return jax.random.key_data(stream), obs, state, _record(params, state)
 
     return jax.vmap(one)(key_data)
 
@@ -151,23 +151,12 @@ def _step_batch(key_data: jax.Array, state: Any, action: jax.Array, params: Any
     kind = core_of(params)
 
     def one(data, env_state, env_action):
-        key, step_key, _ = core.split_keys(jax.random.wrap_key_data(data))
-        obs, new_state, reward, terminated, truncated, info = kind.step_env(
-            step_key, env_state, env_action, params)
-        return (jax.random.key_data(key), obs, new_state, reward, terminated, truncated,
+        stream, obs, new_state, reward, terminated, truncated, info = play_step(
+            kind, params, jax.random.wrap_key_data(data), env_state, env_action)
+        return (jax.random.key_data(stream), obs, new_state, reward, terminated, truncated,
                 info["termination"], _record(params, new_state))
 
     return jax.vmap(one)(key_data, state, action)
-
-
-def check_seeds(seeds: Sequence[int]) -> np.ndarray:
-    """Seeds as an int64 array; `ValueError` for an empty, non-integer or negative list."""
-    array = np.asarray(list(seeds))
-    if array.ndim != 1 or array.size == 0:
-        raise ValueError(f"need a non-empty list of episode seeds, got {seeds!r}")
-    if not np.issubdtype(array.dtype, np.integer) or np.any(array < 0):
-        raise ValueError(f"episode seeds must be non-negative integers, got {array.tolist()}")
-    return array.astype(np.int64)
 
 
 def policy_actions(policy: Policy, obs: np.ndarray, state: Any, episode_start: np.ndarray,
@@ -197,8 +186,7 @@ def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
     """
     seeds = check_seeds(seeds)
     n, horizon = seeds.size, int(np.asarray(core_of(params).per_env(params).max_steps))
-    words = keys_from_seeds(seeds.tolist(), np.random.default_rng(0), None)
-    keys, obs, state, rec = _reset_batch(jnp.asarray(words), params)
+    keys, obs, state, rec = _reset_batch(episode_key_data(seeds), params)
     records = {k: [np.asarray(v)] for k, v in rec.items()}
     rewards, commands = [np.zeros(n)], [np.zeros(n)]
     obs = np.asarray(obs)

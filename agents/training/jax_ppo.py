@@ -1,45 +1,33 @@
-"""One JAX-backend training run (`python train.py --backend jax`), possibly of several seeds.
+"""The JAX PPO trainer of the experiment skeleton (`python train.py --backend jax`), possibly of
+several seeds.
 
-`JaxExperiment(args).run()` mirrors `agents.experiment.Experiment` with the same run-folder
-contract (`agents.runs`): config.json (with `"backend": "jax"`, the resolved `PPOConfig` as
-`jax_ppo`, the mesh and the compile time), env_params.json, hyperparams.yml, the final policy
-`model.npz` and the best periodic-evaluation policy `best_model.npz` (`agents.jaxrl.policy`),
-evaluations.npz, TensorBoard scalars in tb/, checkpoints/ of the whole training state
-(`agents.jaxrl.checkpoint`, every `--checkpoint-freq` env steps, at Ctrl-C and at the end),
-`--resume`, and the final comparison in report/.
+`JaxPPOExperiment` has the run-folder contract of `agents.common.runs`: config.json (with
+`"backend": "jax"`, the resolved `PPOConfig` as `jax_ppo`, the mesh and the compile time),
+env_params.json, hyperparams.yml, the final policy `model.npz` and the best periodic-evaluation
+policy `best_model.npz` (`agents.jaxrl.policy`), evaluations.npz, TensorBoard scalars in tb/,
+checkpoints/ of the whole training state (`agents.jaxrl.checkpoint`, every `--checkpoint-freq`
+env steps, at Ctrl-C and at the end), `--resume`, and the final comparison in report/.
 
 With `--seeds 0-7` the seeds train together in one compiled program (`agents.jaxrl.parallel`);
 the run folder then holds the shared config.json, checkpoints/ and report/, and one folder per
 seed, `seedK/`, each a run folder of its own (config.json, model.npz, best_model.npz,
-evaluations.npz, tb/) that `agents.evaluate` loads like a single-seed run.
+evaluations.npz, tb/) that the evaluation loads like a single-seed run.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import signal
-import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-import yaml
 
-from agents import runs
-from agents.experiment import (
-    compare_with_baselines,
-    make_params,
-    peak_memory_mb,
-    resolve_args,
-)
-from agents.hyperparams import load_hyperparams
+from agents.common import runs
+from agents.common.episodes import VALIDATION_SEED
 from agents.jaxrl.checkpoint import checkpoint_path, latest_state, load_tree, save_tree
 from agents.jaxrl.config import PPOConfig
-from agents.jaxrl.policy import BEST_MODEL, MODEL, save_policy
-
-if TYPE_CHECKING:
-    from agents.train import TrainArgs
+from agents.jaxrl.policy import save_policy
+from agents.training.experiment import Experiment, StopRequest, crossed, peak_memory_mb
 
 TB_TAGS = {"episode_return": "rollout/ep_rew_mean", "episode_length": "rollout/ep_len_mean",
            "episode_header_rms": "rollout/header_rms_m", "policy_loss": "train/policy_loss",
@@ -70,47 +58,19 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def default_run_dir(args: TrainArgs, seeds: list[int]) -> Path:
-    """`runs/ppo_jax_SCENARIO_seedS`, or `..._seedsFIRST-LAST` for several seeds."""
-    tag = f"seed{seeds[0]}" if len(seeds) == 1 else f"seeds{seeds[0]}-{seeds[-1]}"
-    return Path("runs") / f"{args.algo}_jax_{args.scenario}_{tag}"
+class JaxPPOExperiment(Experiment):
+    """A JAX PPO run of one or more seeds (`--seeds`), optionally a residual on LQI."""
 
+    backend = "jax"
 
-def resume_checkpoint(run_dir: Path, resume: bool) -> tuple[Path, int] | None:
-    """(newest checkpoint, its step count) of a run to resume; None for a new run, whose
-    folder must be absent or empty (`FileNotFoundError` / `FileExistsError` otherwise)."""
-    if resume:
-        found = latest_state(run_dir / runs.CHECKPOINTS)
-        if found is None:
-            raise FileNotFoundError(f"{str(run_dir)!r} has no checkpoint to resume")
-        return found
-    if run_dir.exists() and any(run_dir.iterdir()):
-        raise FileExistsError(f"run folder {str(run_dir)!r} exists and is not empty: "
-                              f"pass --resume {run_dir} or another --run-dir")
-    return None
+    def seed_list(self) -> list[int]:
+        return parse_seeds(self.args.seeds) if self.args.seeds else [self.args.seed]
 
-
-class JaxExperiment:
-    """A JAX PPO run of one or more seeds from its `TrainArgs` (checked on construction)."""
-
-    def __init__(self, args: TrainArgs) -> None:
-        self.args = resolve_args(args)
-        self.args.validate()
-        if self.args.algo != "ppo":
-            raise ValueError(f"--backend jax trains ppo only, not {self.args.algo!r}")
-        self.seeds = (parse_seeds(self.args.seeds) if self.args.seeds
-                      else [self.args.seed])
-        self.run_dir = (Path(self.args.run_dir) if self.args.run_dir
-                        else default_run_dir(self.args, self.seeds))
-        self.config: dict[str, Any] = runs.read_config(self.run_dir) if self.args.resume else {}
-        self.hyperparams = (self.config["hyperparams"] if self.args.resume else
-                            load_hyperparams("ppo", self.args.env_id,
-                                             self.args.hyperparams_file, self.args.hyperparams))
-        total = int(self.args.total_timesteps or float(self.hyperparams.get("n_timesteps", 1e6)))
+    def setup(self) -> None:
         n_envs = int(self.args.n_envs or self.hyperparams.get("n_envs", 16))
-        self.hyperparams = {**self.hyperparams, "n_timesteps": total, "n_envs": n_envs}
+        self.hyperparams = {**self.hyperparams, "n_timesteps": self.total_timesteps,
+                            "n_envs": n_envs}
         self.ppo = PPOConfig.from_hyperparams(self.hyperparams)
-        self.params = make_params(self.args)
         self.kind = None
         if self.args.residual_scale:
             from agents.jaxrl.residual import residual_core
@@ -119,7 +79,9 @@ class JaxExperiment:
         from agents.jaxrl.parallel import parse_mesh
 
         self.mesh = parse_mesh(self.args.mesh, len(self.seeds), n_envs)
-        self.checkpoint = resume_checkpoint(self.run_dir, bool(self.args.resume))
+
+    def find_checkpoint(self) -> tuple[Path, int] | None:
+        return latest_state(self.run_dir / runs.CHECKPOINTS)
 
     @property
     def seed_dirs(self) -> list[Path]:
@@ -129,53 +91,40 @@ class JaxExperiment:
         return [self.run_dir / f"seed{s}" for s in self.seeds]
 
     # -------------------------------------------------------------- run folder
-    def seed_config(self, seed: int) -> dict[str, Any]:
-        """config.json of one seed's run folder (the group's for a single seed)."""
-        args = self.args
-        return {"algo": "ppo", "backend": "jax", "env_id": args.env_id,
-                "env": runs.env_identity(self.params), "scenario": args.scenario,
-                "seed": seed, "seeds": self.seeds, "n_envs": self.ppo.n_envs,
-                "total_timesteps": self.ppo.total_timesteps, "normalize": self.ppo.norm_obs,
-                "hyperparams": self.hyperparams, "jax_ppo": self.ppo.to_dict(),
-                "mesh": dict(self.mesh.shape), "args": dataclasses.asdict(args),
-                "versions": runs.package_versions(), "num_timesteps": 0, "status": "started",
-                "train_wall_time_s": 0.0, "compile_time_s": 0.0,
-                "residual": ({"base": "lqi", "scale": args.residual_scale}
-                             if args.residual_scale else None)}
+    def settings(self, seed: int | None = None) -> dict[str, Any]:
+        """config.json of the run (of one seed's folder with `seed`)."""
+        return {**super().settings(), "seed": self.seeds[0] if seed is None else seed,
+                "n_envs": self.ppo.n_envs, "total_timesteps": self.ppo.total_timesteps,
+                "normalize": self.ppo.norm_obs, "jax_ppo": self.ppo.to_dict(),
+                "mesh": dict(self.mesh.shape), "compile_time_s": 0.0,
+                "residual": ({"base": "lqi", "scale": self.args.residual_scale}
+                             if self.args.residual_scale else None)}
 
-    def write_settings(self) -> None:
-        self.config = self.seed_config(self.seeds[0])
+    def write_settings(self, folders: list[Path] | None = None) -> None:
+        super().write_settings(self.seed_dirs)
         for seed, folder in zip(self.seeds, self.seed_dirs, strict=True):
-            folder.mkdir(parents=True, exist_ok=True)
-            runs.write_json(folder / runs.ENV_PARAMS, runs.env_params_to_dict(self.params))
-            (folder / runs.HYPERPARAMS).write_text(
-                yaml.safe_dump({self.args.env_id: self.hyperparams}, sort_keys=False))
             if folder != self.run_dir:
-                runs.write_json(folder / runs.CONFIG, self.seed_config(seed))
-        self.write_config()
+                runs.write_json(folder / runs.CONFIG, self.settings(seed))
 
     def write_config(self) -> None:
         """config.json of the run and of each seed's folder, with the progress so far."""
-        self.config["peak_memory_mb"] = peak_memory_mb()
-        runs.write_json(self.run_dir / runs.CONFIG, self.config)
+        super().write_config()
         if len(self.seeds) > 1:
             shared = ("num_timesteps", "status", "train_wall_time_s", "compile_time_s",
                       "total_timesteps", "peak_memory_mb", "resumed_from_steps")
             for seed, folder in zip(self.seeds, self.seed_dirs, strict=True):
                 config = runs.read_config(folder) if (folder / runs.CONFIG).is_file() else \
-                    self.seed_config(seed)
+                    self.settings(seed)
                 config.update({k: self.config[k] for k in shared if k in self.config})
                 config["args"]["total_timesteps"] = self.config["total_timesteps"]
                 runs.write_json(folder / runs.CONFIG, config)
 
     # -------------------------------------------------------------- training
-    def run(self) -> dict[str, Any]:
-        """Train to `total_timesteps`, save, compare with the baselines; the config dict."""
-        from agents.callbacks import EVAL_SEED
+    def train(self) -> str:
+        """Compile, train to `total_timesteps` or Ctrl-C, save every seed's policy."""
         from agents.jaxrl.evaluation import HeldOutEvaluator
         from agents.jaxrl.parallel import CompiledPPO, seed_keys
 
-        started = time.perf_counter()
         program = CompiledPPO(self.ppo, self.params, self.mesh, len(self.seeds), self.kind)
         if self.checkpoint is None:
             self.write_settings()
@@ -188,24 +137,15 @@ class JaxExperiment:
         compile_s = program.compile(state)
         self.config["total_timesteps"] = self.ppo.total_timesteps
         self.config["args"]["total_timesteps"] = self.ppo.total_timesteps
-        evaluator = (HeldOutEvaluator(self.ppo, self.params, self.args.eval_episodes, EVAL_SEED,
-                                      self.kind) if self.args.eval_freq > 0 else None)
-        logs = TrainingLogs(self.seed_dirs, self.args.eval_episodes, resume=bool(self.checkpoint))
+        evaluator = (HeldOutEvaluator(self.ppo, self.params, self.args.eval_episodes,
+                                      VALIDATION_SEED, self.kind)
+                     if self.args.eval_freq > 0 else None)
+        logs = TrainingLogs(self.seed_dirs, self.args.eval_episodes, resume=self.resuming)
         status, state = self.learn(program, state, evaluator, logs)
         logs.close()
-        self.save_policies(state, MODEL)
-        elapsed = time.perf_counter() - started
-        self.config.update(status=status,
-                           train_wall_time_s=float(self.config.get("train_wall_time_s", 0.0))
-                           + elapsed,
-                           compile_time_s=float(self.config.get("compile_time_s", 0.0))
-                           + compile_s,
-                           resumed_from_steps=self.checkpoint[1] if self.checkpoint else None)
-        self.write_config()
-        if status == "complete" and self.args.final_eval_episodes > 0:
-            self.final_comparison()
-            self.write_config()
-        return self.config
+        self.save_policies(state, runs.JAX_MODEL)
+        self.config["compile_time_s"] = float(self.config.get("compile_time_s", 0.0)) + compile_s
+        return status
 
     def learn(self, program: Any, state: Any, evaluator: Any, logs: TrainingLogs
               ) -> tuple[str, Any]:
@@ -244,8 +184,7 @@ class JaxExperiment:
             except RuntimeError:  # stopped inside an update: its donated input is gone
                 found = latest_state(self.run_dir / runs.CHECKPOINTS)
                 path, steps = found if found else (None, 0)
-            print(f"\ninterrupted at {steps} steps: saved {path}; continue with "
-                  f"python train.py --resume {self.run_dir}", flush=True)
+            self.interrupted(steps, path)
         finally:
             stop.release()
             if bar is not None:
@@ -273,60 +212,28 @@ class JaxExperiment:
         result = evaluator(state.params, state.obs_moments)
         improved = logs.evaluation(steps, result)
         if improved:
-            self.save_policies(state, BEST_MODEL, improved)
+            self.save_policies(state, runs.JAX_BEST_MODEL, improved)
 
     # -------------------------------------------------------------- final comparison
-    def final_comparison(self) -> dict[str, Any]:
-        """Every seed's final model (and best) against the baselines, as the SB3 backend
-        does; report in RUN_DIR/report/."""
-        from agents.runs import load_trained_policy
-
+    def trained_policies(self) -> dict[str, Any]:
+        """Every seed's final model (and best)."""
         policies: dict[str, Any] = {}
         for seed, folder in zip(self.seeds, self.seed_dirs, strict=True):
             name = "ppo_jax" if len(self.seeds) == 1 else f"ppo_jax_seed{seed}"
             if self.args.residual_scale:
                 name = name.replace("ppo_jax", "ppo_jax_residual")
-            policies[name] = load_trained_policy(folder, self.params)
-            if self.args.evaluate_best and (folder / BEST_MODEL).is_file():
-                policies[f"{name}_best"] = load_trained_policy(folder / BEST_MODEL, self.params)
-        return compare_with_baselines(policies, self.args, self.params, self.run_dir,
-                                      self.config, self._report_notes())
+            policies[name] = self.load_policy(folder)
+            if self.args.evaluate_best and (folder / runs.JAX_BEST_MODEL).is_file():
+                policies[f"{name}_best"] = self.load_policy(folder / runs.JAX_BEST_MODEL)
+        return policies
 
-    def _report_notes(self) -> list[str]:
+    def report_notes(self) -> list[str]:
         c = self.config
         return [f"JAX PPO: {len(self.seeds)} seed(s) {self.seeds}, {c['num_timesteps']} env "
                 f"steps each, training {c['train_wall_time_s'] / 60:.1f} min (compile "
                 f"{c['compile_time_s']:.0f} s); `_best`: the best of the periodic evaluations "
                 f"on {self.args.eval_episodes} episodes of other held-out seeds.",
                 f"Peak memory of the training process so far: {peak_memory_mb():.0f} MB."]
-
-
-class StopRequest:
-    """Ctrl-C as a request honoured between updates: the update donates the state's buffers,
-    so interrupting it would leave no state to checkpoint. A second Ctrl-C interrupts at
-    once (the newest checkpoint on disk stays)."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._previous: Any = None
-        if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._request)
-
-    def _request(self, signum: int, frame: Any) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
-        print("\nstopping after this update (Ctrl-C again to stop at once)", flush=True)
-
-    def release(self) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
-
-
-def crossed(steps: int, step_size: int, every: int) -> bool:
-    """Whether `steps` passed a multiple of `every` (> 0) in the last `step_size` steps."""
-    return every > 0 and steps // every > (steps - step_size) // every
 
 
 def progress_bar(enabled: bool, total: int, done: int, n_seeds: int) -> Any:

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from agents.rollout import EpisodeBatch  # noqa: E402
+from agents.evaluation.rollout import EpisodeBatch  # noqa: E402
 
 BODY_NAMES = ("tractor C1", "harvester C2", "hitch C3", "trailer C4")
 

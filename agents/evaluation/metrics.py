@@ -1,4 +1,4 @@
-"""Per-policy metrics of recorded episodes (`agents.rollout.EpisodeBatch`).
+"""Per-policy metrics of recorded episodes (`agents.evaluation.rollout.EpisodeBatch`).
 
 Step metrics pool every control step of every episode (the samples after each action, up to the
 episode's end); per-episode values are in `episode_metrics`. Columns (`METRIC_COLUMNS`, SI
@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.rollout import EpisodeBatch
+from agents.evaluation.rollout import EpisodeBatch
 
 ACQUISITION_TIME = 10.0
 """Seconds after the start counted as acquisition (the rest of an episode is tracking)."""

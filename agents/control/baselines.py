@@ -6,7 +6,7 @@
   simulator (see `calibrated_alpha`).
 - `Stanley`, `PurePursuit`: the two path-tracking laws of open-source tractor autosteer, acting
   on the tractor's own error (`target="tractor"`) or on the header error (`target="header"`).
-- The LQR controller lives in `agents.lqr`.
+- The LQR/LQI controller lives in `agents.control.lqr`, the MPC in `agents.control.mpc`.
 
 Every policy takes a batch of observations (N, d) (or one observation (d,)) and returns actions
 (N, 1) float32 in [-1, 1] (steering command: target angle / max steering angle). Policies with
@@ -26,8 +26,8 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.optimize
 
-from agents.lqr import StraightTrim, cached_trim
-from agents.row_reference import (
+from agents.control.lqr import StraightTrim, cached_trim
+from agents.control.row_reference import (
     RowPreview,
     SteadyTurn,
     line_curvature,
@@ -144,14 +144,14 @@ def calibrated_alpha(params: EnvParams, window: float = DRIFT_WINDOW,
                      tolerance: float = 1e-7) -> float:
     """The fixed steering angle (rad) that holds the nominal aggregate straight.
 
-    From the env's start (straight motion at working speed, wheels straight), a fixed angle
-    alpha lets the aggregate settle into its crab angles and then run on an arc whose curvature
-    grows with alpha - alpha_trim. The calibration finds, by Brent's root finding on nominal
-    runs of the env's simulator (`params` with the disturbances off, `CALIBRATION_DURATION`
-    long; actuator and aggregate kept), the alpha whose header has no net lateral drift over
-    the last `window` metres. It lies close to the trim angle of steady straight motion
-    (`agents.lqr.straight_trim`), which zeroes the yaw rate but leaves the heading the start-up
-    transient gave (see docs/agents.md). Cached per params (and float precision).
+    From the env's start (straight motion at working speed, wheels straight), a fixed angle alpha
+    lets the aggregate settle into its crab angles and then run on an arc whose curvature grows
+    with alpha - alpha_trim. The calibration finds, by Brent's root finding on nominal runs of the
+    env's simulator (`params` with the disturbances off, `CALIBRATION_DURATION` long; actuator and
+    aggregate kept), the alpha whose header has no net lateral drift over the last `window` metres.
+    It lies close to the trim angle of steady straight motion (`agents.control.lqr.straight_trim`),
+    which zeroes the yaw rate but leaves the heading the start-up transient gave (see
+    docs/agents.md). Cached per params (and float precision).
     """
     key = (*_fingerprint(nominal_params(params)), window, tolerance)
     if key in _CALIBRATION:
@@ -294,10 +294,10 @@ class Stanley:
     v_soft 0.5 m/s keeps the law smooth at low speed; the integral is off by default
     (k_integral in rad/(m s), clamped at integral_limit rad).
 
-    On a curved row (HempHarvester-v1 params; the observation is in the row's frame) the law
-    adds the curvature feed-forward of `agents.row_reference.steady_turn` at the front axle's
-    curvature (read from the preview): the kinematic steering angle of the turn, and the
-    tractor heading of the turn as the heading reference.
+    On a curved row (HempHarvester-v1 params; the observation is in the row's frame) the law adds
+    the curvature feed-forward of `agents.control.row_reference.steady_turn` at the front axle's
+    curvature (read from the preview): the kinematic steering angle of the turn, and the tractor
+    heading of the turn as the heading reference.
     """
 
     def __init__(self, params: EnvParams, target: str = "tractor",

@@ -1,49 +1,39 @@
-"""Hyperparameters of a training run, rl-baselines3-zoo style.
+"""Hyperparameter files and the values in them, rl-baselines3-zoo style, for every backend.
 
 A YAML file per algorithm (default: the package's `agents/hyperparams/ALGO.yml`) maps env ids
-to hyperparameters. `SPECIAL_KEYS` are read by the training script; every other key is a
-constructor argument of the SB3 algorithm. Values as in rl-zoo: `lin_X` is a linear schedule
-from X to 0, `policy_kwargs` a mapping or a `dict(...)` string, parsed without evaluating code
-(`parse_policy_kwargs`).
+to hyperparameters; `--hyperparams KEY=VALUE` overrides entries (`apply_override`). The value
+forms every backend reads the same way are parsed here, once: `lin_X` (a linear schedule from X
+to 0, `parse_linear`), `normalize` (true, false or a mapping, `normalize_settings`),
+`policy_kwargs` (a mapping or a `dict(...)` string, read without evaluating code,
+`policy_kwargs_literal`) and the torch class names in it (`class_name`, `ACTIVATION_NAMES`).
+The SB3 constructor keywords built from them are `agents.sb3.algorithms`; the JAX PPO's are
+`agents.jaxrl.config`.
 """
 
 from __future__ import annotations
 
 import ast
 import copy
-import importlib
-import inspect
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
-ALGORITHM_NAMES = ("ppo", "sac", "td3")
-SPECIAL_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "noise_type", "noise_std")
-"""Hyperparameter-file keys that are not arguments of the algorithm's constructor."""
-SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
-"""Keys whose value may be a `lin_X` schedule."""
 HYPERPARAMS_DIR: Traversable = resources.files("agents") / "hyperparams"
 """The shipped hyperparameter files, `ALGO.yml`."""
+ACTIVATION_NAMES = ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU")
+"""Hidden-layer activations every backend implements (torch class names)."""
 TORCH_CLASSES = {
-    "activation_fn": ("torch.nn", ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU")),
+    "activation_fn": ("torch.nn", ACTIVATION_NAMES),
     "optimizer_class": ("torch.optim", ("Adam", "AdamW", "Adamax", "NAdam", "RAdam", "RMSprop",
                                         "SGD", "Adagrad")),
 }
 """`policy_kwargs` entries that name a torch class: (module, accepted class names)."""
-
-
-def algorithm_class(name: str) -> type:
-    """The SB3 class of an algorithm name; `ValueError` listing the valid names otherwise."""
-    if name not in ALGORITHM_NAMES:
-        raise ValueError(f"unknown algorithm {name!r}; valid: {list(ALGORITHM_NAMES)}")
-    import stable_baselines3
-
-    return getattr(stable_baselines3, name.upper())
+NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward")
+"""Keys of a `normalize` mapping (VecNormalize's names)."""
 
 
 # ------------------------------------------------------------------ files and overrides
@@ -95,86 +85,39 @@ def yaml_value(text: str) -> Any:
     return value
 
 
-# ------------------------------------------------------------------ algorithm arguments
-def linear_schedule(start: float) -> Callable[[float], float]:
-    """rl-zoo's `lin_X`: `start` times SB3's progress remaining (1 at the start, 0 at the end)."""
-
-    def schedule(progress_remaining: float) -> float:
-        return progress_remaining * start
-
-    return schedule
-
-
-def parse_schedule(key: str, value: Any) -> Any:
-    """A `lin_X` string as `linear_schedule(X)`; any other value unchanged."""
+# ------------------------------------------------------------------ value forms
+def parse_linear(key: str, value: Any) -> tuple[Any, bool]:
+    """(start value, whether it is a `lin_X` schedule) of a hyperparameter value: `lin_X`
+    gives (X, True), any other value (value, False); `ValueError` for `lin_` without a
+    number."""
     if not (isinstance(value, str) and value.startswith("lin_")):
-        return value
+        return value, False
     try:
-        return linear_schedule(float(value[4:]))
+        return float(value[4:]), True
     except ValueError as err:
         raise ValueError(f"{key} {value!r}: lin_X needs a number X") from err
 
 
-def algorithm_kwargs(algo: str, hyperparams: dict[str, Any], n_actions: int = 1
-                     ) -> dict[str, Any]:
-    """Constructor keywords of the SB3 algorithm from the hyperparameters; `ValueError` for
-    names the algorithm does not take. `n_actions`: size of the action noise of `noise_type`."""
-    cls = algorithm_class(algo)
-    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}
-    kwargs = {k: v for k, v in hyperparams.items() if k not in SPECIAL_KEYS}
-    unknown = sorted(set(kwargs) - accepted)
-    if unknown:
-        raise ValueError(f"{algo}: unknown hyperparameter(s) {unknown}; valid: "
-                         f"{sorted(accepted | set(SPECIAL_KEYS))}")
-    for key in SCHEDULE_KEYS:
-        if key in kwargs:
-            kwargs[key] = parse_schedule(key, kwargs[key])
-    if "policy_kwargs" in kwargs:
-        kwargs["policy_kwargs"] = parse_policy_kwargs(kwargs["policy_kwargs"])
-    noise = hyperparams.get("noise_type")
-    if noise is not None:
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        if noise != "normal":
-            raise ValueError(f"noise_type {noise!r} is not supported (use 'normal')")
-        std = float(hyperparams.get("noise_std", 0.1))
-        kwargs["action_noise"] = NormalActionNoise(np.zeros(n_actions), std * np.ones(n_actions))
-    return kwargs
-
-
-def normalize_kwargs(hyperparams: dict[str, Any], gamma: float) -> dict[str, Any] | None:
-    """VecNormalize keywords from the `normalize` entry (True, False or a mapping); None for
-    no normalisation."""
-    value = hyperparams.get("normalize", True)
+def normalize_settings(value: Any) -> dict[str, Any] | None:
+    """The `normalize` entry (true, false or a mapping of `NORMALIZE_KEYS`) as VecNormalize's
+    settings with its defaults (norm_obs, norm_reward on, clips 10); None for false."""
     if value is False:
         return None
-    kwargs = {"norm_obs": True, "norm_reward": True, "gamma": gamma}
+    settings: dict[str, Any] = {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0,
+                                "clip_reward": 10.0}
     if isinstance(value, dict):
-        unknown = sorted(set(value) - {"norm_obs", "norm_reward", "clip_obs", "clip_reward"})
+        unknown = sorted(set(value) - set(NORMALIZE_KEYS))
         if unknown:
-            raise ValueError(f"normalize: unknown key(s) {unknown}")
-        kwargs.update(value)
+            raise ValueError(f"normalize: unknown key(s) {unknown}; valid: "
+                             f"{list(NORMALIZE_KEYS)}")
+        settings.update({k: (float(v) if k.startswith("clip") else bool(v))
+                         for k, v in value.items()})
     elif value is not True:
         raise ValueError(f"normalize must be true, false or a mapping, got {value!r}")
-    return kwargs
+    return settings
 
 
 # ------------------------------------------------------------------ policy_kwargs
-def parse_policy_kwargs(raw: Any) -> dict[str, Any]:
-    """`policy_kwargs` as SB3 takes them, from a mapping (YAML) or an rl-zoo string such as
-    `"dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"`; None gives `{}`.
-
-    Strings may hold only dict literals, `dict(key=value, ...)`, lists, tuples, numbers,
-    strings, booleans, None and negative numbers, plus torch names as the values of
-    `TORCH_CLASSES` entries. Those entries (from strings or mappings) name the class as
-    `nn.ReLU`, `th.nn.ReLU`, `torch.nn.ReLU` or a string (`"relu"`, `"ReLU"`, `"nn.ReLU"`;
-    optimizers likewise with `optim.`) and become the torch class. Anything else is a
-    `ValueError` naming it.
-    """
-    return {key: torch_class(key, value) if key in TORCH_CLASSES else value
-            for key, value in policy_kwargs_literal(raw).items()}
-
-
 def policy_kwargs_literal(raw: Any) -> dict[str, Any]:
     """`policy_kwargs` as a plain mapping, from a mapping or a string (read as
     `parse_policy_kwargs` does), with torch names left as written; None gives `{}`."""
@@ -188,17 +131,6 @@ def policy_kwargs_literal(raw: Any) -> dict[str, Any]:
         if not isinstance(key, str):
             raise ValueError(f"policy_kwargs: key {key!r} is not a string")
     return dict(raw)
-
-
-def torch_class(key: str, value: Any) -> type:
-    """The torch class that `value` names for the `TORCH_CLASSES` entry `key` (the class
-    itself, or a name with or without its module prefix, in any case, `_` ignored)."""
-    module_name, names = TORCH_CLASSES[key]
-    if isinstance(value, type) and value.__name__ in names:
-        module = importlib.import_module(module_name)
-        if getattr(module, value.__name__) is value:
-            return value
-    return getattr(importlib.import_module(module_name), class_name(key, value))
 
 
 def class_name(key: str, value: Any) -> str:

@@ -11,11 +11,9 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
-from agents.runs import CHECKPOINTS
+from agents.common.episodes import VALIDATION_SEED
+from agents.common.runs import CHECKPOINTS
 
-EVAL_SEED = 500_000
-"""First seed of the periodic evaluation episodes (training envs use seed .. seed + n_envs - 1
-and the key streams that follow; the final evaluation starts at `agents.evaluate.HELD_OUT_SEED`)."""
 BEST_VECNORMALIZE = "best_vecnormalize.pkl"
 """VecNormalize statistics of the best model of the periodic evaluation."""
 
@@ -35,11 +33,12 @@ class SaveNormalizer(BaseCallback):
 
 
 class HeldOutEval(EvalCallback):
-    """EvalCallback whose every evaluation replays the same held-out seeds (`EVAL_SEED` + i)."""
+    """EvalCallback whose every evaluation replays the same validation seeds
+    (`VALIDATION_SEED` + i)."""
 
     def _on_step(self) -> bool:
         if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-            self.eval_env.seed(EVAL_SEED)
+            self.eval_env.seed(VALIDATION_SEED)
         return super()._on_step()
 
 

@@ -1,0 +1,50 @@
+"""The env params of a task: env id, scenario, row and aggregate, for training and evaluation.
+
+`task_params(env_id, scenario, row=..., row_seed=..., aggregate=..., **options)` gives v0's
+`EnvParams` or v1's `RowEnvParams`; training, the evaluation, the matrix and the foresight
+reference all build their params here. `held_out(params)` moves random rows of training params
+to the held-out row pool of the final evaluation.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import hemp_env
+from agents.common.episodes import HELD_OUT_ROW_SEED, TRAINING_ROW_SEED
+from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
+from hemp_env.physics.params import AggregateParams
+
+ENV_IDS = (hemp_env.ENV_ID, hemp_env.ROW_ENV_ID)
+"""The env ids agents train and play on: the straight row, curved rows."""
+
+
+def task_params(env_id: str = ENV_IDS[0], scenario: str = "field", row: str = "random",
+                row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
+                **options: Any) -> Any:
+    """v0's `EnvParams` of the scenario (with `make_env_params` `options`), or v1's
+    `RowEnvParams` of them on `row` (random rows from the pool `row_seed`); `aggregate` a
+    parameter file (.toml/.json) of the machine. `ValueError` for an unknown env id."""
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}; valid ids: {list(ENV_IDS)}")
+    if aggregate is not None:
+        options["aggregate"] = AggregateParams.load(aggregate)
+    params = make_env_params(scenario, **options)
+    if env_id == ENV_IDS[0]:
+        return params
+    return make_row_env_params(row, env_params=params, row_seed=row_seed)
+
+
+def training_params(env_id: str, scenario: str, row: str, **options: Any) -> Any:
+    """`task_params` with random rows from the training pool."""
+    return task_params(env_id, scenario, row, TRAINING_ROW_SEED, **options)
+
+
+def held_out(params: Any) -> Any:
+    """The params of final evaluations: random rows from the held-out pool on v1, else
+    `params` itself."""
+    if isinstance(params, RowEnvParams) and params.source and params.source[0] == "random":
+        return make_row_env_params("random", env_params=params.env, row_seed=HELD_OUT_ROW_SEED,
+                                   pool_size=params.source[2], preview=params.preview)
+    return params

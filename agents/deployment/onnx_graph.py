@@ -1,0 +1,323 @@
+"""A trained steering policy as an ONNX graph, for a tractor's guidance computer.
+
+The command is `python -m agents.export`. The ONNX graph is the deterministic policy with its
+observation normalisation inside: input `observation` float32 (N, D) in the env's raw observation
+layout (the run's `config.json` lists it; also in the model's metadata `observation`), output
+`steering_command` float32 (N, 1) in [-1, 1] (times the max steering angle, 30 deg, is the target
+front-wheel angle, + left). Nodes: (obs - mean) / sqrt(var + eps) clipped to +-clip_obs
+(VecNormalize's statistics, or the JAX normaliser's), the actor's MLP (MatMul, Add and the hidden
+activation: any of `agents.common.hyperparams.ACTIVATION_NAMES`, GELU and SiLU written out of
+elementary nodes), SAC's tanh squash, a clip to [-1, 1]. Any ONNX runtime runs it
+(`onnxruntime.InferenceSession(path).run(None, {"observation": obs})`), at the env's control rate
+`ctrl_dt` (0.1 s). Needs `onnx` (`pip install "hemp_env[export]"`).
+
+Supported: SB3 PPO/A2C (`MlpPolicy`), SAC and TD3 runs, JAX PPO runs (`--backend jax`), and
+residual-on-LQI runs on HempHarvester-v0 (`--residual-scale`, `--algo apg`, without an
+observation history). A residual graph holds the whole controller: the LQI law of
+`agents.control.lqr` (its state from the observation, the trim, the gain; the same gains
+`LQRPolicy.command` uses), the network on the
+observation, LQI's scaled integral and command, and the clipped sum; it is stateful, with a
+second input `lqi_integral` (N, 1) (m s, 0 at the start of a row) and a second output
+`next_lqi_integral` to feed back at the next step. Residual runs on curved rows (the steady
+turn from the preview) and with a history are refused.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from agents.common import runs
+from agents.common.hyperparams import ACTIVATION_NAMES
+from agents.evaluation.policies import load_trained_policy
+
+OPSET = 17
+"""ONNX opset of the exported graph."""
+ONNX_OPS = {"Tanh": "Tanh", "ReLU": "Relu", "ELU": "Elu", "LeakyReLU": "LeakyRelu"}
+"""Hidden activations that are one ONNX operator (torch class / JAX backend name -> op); GELU
+(exact, torch's default; `GELU_tanh` the tanh approximation, jax.nn.gelu's default) and SiLU
+are built from elementary nodes (`_activation`)."""
+LEAKY_SLOPE = 0.01
+"""Negative slope of LeakyReLU (torch's and jax.nn.leaky_relu's default)."""
+
+
+class PolicyArrays(NamedTuple):
+    """A deterministic MLP policy as arrays: layers [(W (in, out), b (out,))], hidden
+    activation (a name of `ACTIVATION_NAMES` or GELU_tanh), squash (tanh on the output,
+    SAC/TD3), the normaliser's mean, std = sqrt(var + eps) (D,) and clip (None: no
+    normalisation)."""
+
+    layers: list[tuple[np.ndarray, np.ndarray]]
+    activation: str
+    squash: bool
+    mean: np.ndarray | None
+    std: np.ndarray | None
+    clip: float | None
+
+
+def _torch_layers(modules: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], str | None, bool]:
+    """(layers, activation, ends with tanh) of a sequence of torch Linear/activation modules."""
+    import torch
+
+    layers, activation, squash = [], None, False
+    items = list(modules)
+    for i, module in enumerate(items):
+        name = type(module).__name__
+        if isinstance(module, torch.nn.Linear):
+            layers.append((module.weight.detach().cpu().numpy().T.astype(np.float32),
+                           module.bias.detach().cpu().numpy().astype(np.float32)))
+        elif name in ACTIVATION_NAMES:
+            if i == len(items) - 1 and name == "Tanh":
+                squash = True
+            elif name == "LeakyReLU" and module.negative_slope != LEAKY_SLOPE:
+                raise ValueError(f"cannot export LeakyReLU with slope {module.negative_slope}")
+            else:
+                approximate = name == "GELU" and module.approximate == "tanh"
+                activation = "GELU_tanh" if approximate else name
+        else:
+            raise ValueError(f"cannot export a {type(module).__name__} layer")
+    return layers, activation, squash
+
+
+def sb3_arrays(policy: Any) -> PolicyArrays:
+    """`PolicyArrays` of an `agents.sb3.policy.TrainedPolicy` (SB3 PPO/A2C, SAC, TD3)."""
+    import torch
+
+    model = policy.model
+    net = model.policy
+    if getattr(net, "features_extractor", None) is not None and type(
+            net.features_extractor).__name__ != "FlattenExtractor":
+        raise ValueError(f"cannot export the {type(net.features_extractor).__name__} features")
+    if hasattr(net, "mlp_extractor"):  # on-policy actor-critic: action_net(policy_net(obs))
+        if getattr(net, "use_sde", False):
+            raise ValueError("cannot export a gSDE policy")
+        hidden, activation, _ = _torch_layers(net.mlp_extractor.policy_net)
+        head, _, _ = _torch_layers([net.action_net])
+        layers, squash = hidden + head, False
+    elif hasattr(net, "actor") and hasattr(net.actor, "latent_pi"):  # SAC: tanh(mu(latent))
+        hidden, activation, _ = _torch_layers(net.actor.latent_pi)
+        head, _, _ = _torch_layers([net.actor.mu])
+        layers, squash = hidden + head, True
+    elif hasattr(net, "actor") and isinstance(net.actor.mu, torch.nn.Sequential):  # TD3
+        layers, activation, squash = _torch_layers(net.actor.mu)
+    else:
+        raise ValueError(f"cannot export the policy {type(net).__name__}")
+    low, high = model.action_space.low, model.action_space.high
+    if not (np.allclose(low, -1.0) and np.allclose(high, 1.0)):
+        raise ValueError("only policies with the Box(-1, 1) action space can be exported")
+    norm = policy.normalizer
+    if norm is not None and norm.norm_obs:
+        mean = norm.obs_rms.mean.astype(np.float32)
+        std = np.sqrt(norm.obs_rms.var + norm.epsilon).astype(np.float32)
+        clip = float(norm.clip_obs)
+    else:
+        mean = std = clip = None
+    return PolicyArrays(layers, activation or "Tanh", squash, mean, std, clip)
+
+
+def jax_arrays(policy: Any) -> PolicyArrays:
+    """`PolicyArrays` of an `agents.jaxrl.policy.JaxPolicy` (EPSILON as its normaliser)."""
+    from agents.jaxrl.normalization import EPSILON
+
+    layers = [(np.asarray(w, np.float32), np.asarray(b, np.float32))
+              for w, b in policy.params["pi"]]
+    if policy.norm_obs:
+        mean = np.asarray(policy.obs_moments.mean, np.float32)
+        std = np.sqrt(np.asarray(policy.obs_moments.var) + EPSILON).astype(np.float32)
+        clip = policy.clip_obs
+    else:
+        mean = std = clip = None
+    # jax.nn.gelu is the tanh approximation by default
+    activation = "GELU_tanh" if policy.activation == "GELU" else policy.activation
+    return PolicyArrays(layers, activation, False, mean, std, clip)
+
+
+class _Graph:
+    """Nodes and float32 initialisers of an ONNX graph under construction."""
+
+    def __init__(self) -> None:
+        self.nodes: list[Any] = []
+        self.initializers: list[Any] = []
+
+    def constant(self, name: str, value: Any, dtype: Any = np.float32) -> str:
+        from onnx import numpy_helper
+
+        self.initializers.append(numpy_helper.from_array(np.asarray(value, dtype), name))
+        return name
+
+    def node(self, op: str, inputs: list[str], output: str, **attrs: Any) -> str:
+        from onnx import helper
+
+        self.nodes.append(helper.make_node(op, inputs, [output], **attrs))
+        return output
+
+
+def _activation(g: _Graph, name: str, x: str, out: str) -> str:
+    """The hidden activation `name` applied to `x`, written as ONNX nodes ending in `out`."""
+    if name in ONNX_OPS:
+        attrs = {"alpha": LEAKY_SLOPE} if name == "LeakyReLU" else {}
+        return g.node(ONNX_OPS[name], [x], out, **attrs)
+    if name == "SiLU":
+        return g.node("Mul", [x, g.node("Sigmoid", [x], f"{out}_sigmoid")], out)
+    if name == "GELU":  # 0.5 x (1 + erf(x / sqrt 2))
+        inner = g.node("Erf", [g.node("Mul", [x, g.constant(f"{out}_c", 1 / math.sqrt(2))],
+                                      f"{out}_scaled")], f"{out}_erf")
+    elif name == "GELU_tanh":  # 0.5 x (1 + tanh(sqrt(2 / pi) (x + 0.044715 x^3)))
+        cube = g.node("Mul", [g.node("Mul", [x, x], f"{out}_sq"), x], f"{out}_cube")
+        poly = g.node("Add", [x, g.node("Mul", [cube, g.constant(f"{out}_k", 0.044715)],
+                                        f"{out}_kc")], f"{out}_poly")
+        inner = g.node("Tanh", [g.node("Mul", [poly, g.constant(
+            f"{out}_c", math.sqrt(2 / math.pi))], f"{out}_scaled")], f"{out}_tanh")
+    else:
+        raise ValueError(f"cannot export the activation {name!r}; valid: "
+                         f"{[*ACTIVATION_NAMES, 'GELU_tanh']}")
+    half = g.node("Mul", [x, g.constant(f"{out}_half", 0.5)], f"{out}_half_x")
+    return g.node("Mul", [half, g.node("Add", [inner, g.constant(f"{out}_one", 1.0)],
+                                       f"{out}_one_plus")], out)
+
+
+def _policy_nodes(g: _Graph, arrays: PolicyArrays, x: str, prefix: str = "") -> str:
+    """Normalisation, MLP, squash and clip of `arrays` applied to `x`; the output's name."""
+    if arrays.mean is not None:
+        x = g.node("Sub", [x, g.constant(f"{prefix}obs_mean", arrays.mean)], f"{prefix}centred")
+        x = g.node("Div", [x, g.constant(f"{prefix}obs_std", arrays.std)], f"{prefix}scaled")
+        x = g.node("Clip", [x, g.constant(f"{prefix}clip_low", -arrays.clip),
+                            g.constant(f"{prefix}clip_high", arrays.clip)],
+                   f"{prefix}normalised")
+    for i, (weight, bias) in enumerate(arrays.layers):
+        x = g.node("MatMul", [x, g.constant(f"{prefix}w{i}", weight)], f"{prefix}mm{i}")
+        x = g.node("Add", [x, g.constant(f"{prefix}b{i}", bias)], f"{prefix}z{i}")
+        if i < len(arrays.layers) - 1:
+            x = _activation(g, arrays.activation, x, f"{prefix}h{i}")
+    if arrays.squash:
+        x = g.node("Tanh", [x], f"{prefix}squashed")
+    return g.node("Clip", [x, g.constant(f"{prefix}action_low", -1.0),
+                           g.constant(f"{prefix}action_high", 1.0)], f"{prefix}action")
+
+
+def _finish(g: _Graph, inputs: list[tuple[str, int]], outputs: list[tuple[str, int]],
+            metadata: dict[str, str]) -> Any:
+    import onnx
+    from onnx import TensorProto, helper
+
+    graph = helper.make_graph(
+        g.nodes, "hemp_env_steering_policy",
+        [helper.make_tensor_value_info(n, TensorProto.FLOAT, ["batch", d]) for n, d in inputs],
+        [helper.make_tensor_value_info(n, TensorProto.FLOAT, ["batch", d]) for n, d in outputs],
+        g.initializers)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                              producer_name="hemp_env")
+    for key, value in metadata.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    onnx.checker.check_model(model)
+    return model
+
+
+def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
+    """The stateful ONNX `ModelProto` of a v0 `ResidualPolicy` (see the module docstring)."""
+    from agents.control.lqr import LQR_STATE_NAMES
+    from hemp_env.envs.observation import OBS_INDEX
+
+    if policy.lqi.preview is not None or policy.history:
+        raise ValueError("only residual policies on HempHarvester-v0 without an observation "
+                         "history can be exported (the curved-row reference and the frame "
+                         "stack are not in the ONNX graph)")
+    lqi, arrays = policy.lqi, jax_arrays(policy.network)
+    model = lqi.design.model
+    K = np.asarray(lqi.K, np.float64)
+    n_obs = arrays.layers[0][0].shape[0] - 2
+    g = _Graph()
+
+    def column(name: str) -> str:
+        return g.node("Gather", ["observation", g.constant(f"i_{name}", [OBS_INDEX[name]],
+                                                           np.int64)], name, axis=1)
+
+    # the LQR state: observed columns, x1_rate = (speed - y1_rate sin beta1) / cos beta1
+    beta1, y1_rate, speed = column("beta1"), column("y1_rate"), column("speed")
+    along = g.node("Sub", [speed, g.node("Mul", [y1_rate, g.node("Sin", [beta1], "sin_b1")],
+                                         "cross_part")], "along_part")
+    x1_rate = g.node("Div", [along, g.node("Cos", [beta1], "cos_b1")], "x1_rate")
+    observed = {"alpha": "steering_angle"}  # the LQR state alpha is the observed angle
+    select = np.zeros((n_obs, len(LQR_STATE_NAMES)))
+    for j, name in enumerate(LQR_STATE_NAMES):
+        if name != "x1_rate":
+            select[OBS_INDEX[observed.get(name, name)], j] = 1.0
+    k_state = K[:len(LQR_STATE_NAMES)]
+    # u_lqi = u* - (x - x*) K_x - (u_prev - u*) K_u - integral K_i
+    offset = float(model.u_trim + model.x_trim @ k_state + model.u_trim * K[-2])
+    gain = g.node("MatMul", ["observation", g.constant("obs_to_gain", select @ k_state[:, None])],
+                  "observed_gain")
+    gain = g.node("Add", [gain, g.node("Mul", [x1_rate, g.constant(
+        "k_x1_rate", [K[LQR_STATE_NAMES.index("x1_rate")]])], "x1_rate_gain")], "state_gain")
+    gain = g.node("Add", [gain, g.node("Mul", [column("last_command"), g.constant(
+        "k_command", [K[-2]])], "command_gain")], "state_command_gain")
+    gain = g.node("Add", [gain, g.node("Mul", ["lqi_integral", g.constant(
+        "k_integral", [K[-1]])], "integral_gain")], "lqi_gain")
+    u_lqi = g.node("Clip", [g.node("Sub", [g.constant("lqi_offset", [offset]), gain],
+                                   "u_lqi_raw"), g.constant("u_low", -1.0),
+                            g.constant("u_high", 1.0)], "u_lqi")
+    scaled = g.node("Div", ["lqi_integral", g.constant("integral_limit",
+                                                       [lqi.integral_limit])], "scaled_integral")
+    inputs = g.node("Concat", ["observation", scaled, u_lqi], "network_input", axis=1)
+    action = _policy_nodes(g, arrays, inputs)
+    command = g.node("Add", [u_lqi, g.node("Mul", [action, g.constant(
+        "residual_scale", [policy.scale])], "correction")], "command_raw")
+    g.node("Clip", [command, g.constant("command_low", -1.0),
+                    g.constant("command_high", 1.0)], "steering_command")
+    step = g.node("Mul", [column("header_error"), g.constant("ctrl_dt", [lqi.dt])],
+                  "integral_step")
+    g.node("Clip", [g.node("Add", ["lqi_integral", step], "integral_raw"),
+                    g.constant("integral_low", -lqi.integral_limit),
+                    g.constant("integral_high", lqi.integral_limit)], "next_lqi_integral")
+    return _finish(g, [("observation", n_obs), ("lqi_integral", 1)],
+                   [("steering_command", 1), ("next_lqi_integral", 1)], metadata)
+
+
+def onnx_model(arrays: PolicyArrays, metadata: dict[str, str]) -> Any:
+    """The ONNX `ModelProto` of a memory-free policy (see the module docstring)."""
+    g = _Graph()
+    action = _policy_nodes(g, arrays, "observation")
+    g.node("Identity", [action], "steering_command")
+    n_obs, n_act = arrays.layers[0][0].shape[0], arrays.layers[-1][0].shape[1]
+    return _finish(g, [("observation", n_obs)], [("steering_command", n_act)], metadata)
+
+
+def _ctrl_dt(params: Any) -> float:
+    from hemp_env.wrappers.vector import core_of
+
+    return float(core_of(params).per_env(params).ctrl_dt)
+
+
+def export(path: str | Path, out: str | Path) -> Path:
+    """Write the ONNX model of the policy at `path` (a run folder or a model file in one)."""
+    import onnx
+
+    from agents.jaxrl.policy import JaxPolicy
+    from agents.jaxrl.residual import ResidualPolicy
+
+    if not Path(path).exists():
+        raise FileNotFoundError(f"{str(path)!r} does not exist: give a run folder or a model "
+                                f"file (.zip, .npz) inside one")
+    policy = load_trained_policy(path)
+    config = runs.read_config(runs.run_folder_of(Path(path)))
+    env = config.get("env", {})
+    metadata = {"env_id": str(env.get("env_id")), "hemp_env_version":
+                str(env.get("hemp_env_version")), "observation": json.dumps(
+                    env.get("observation", [])), "source": str(Path(path)),
+                "ctrl_dt_s": str(_ctrl_dt(runs.load_env_params(runs.run_folder_of(Path(path))))),
+                "action": "steering command in [-1, 1] x max_steering_angle (+ left)"}
+    if isinstance(policy, ResidualPolicy):
+        metadata["residual"] = json.dumps(config.get("residual"))
+        model = residual_model(policy, metadata)
+    else:
+        model = onnx_model(jax_arrays(policy) if isinstance(policy, JaxPolicy)
+                           else sb3_arrays(policy), metadata)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    onnx.save(model, str(out))
+    return out

@@ -1,0 +1,122 @@
+"""Every policy on the same held-out episodes: `evaluate` and its spec-level form.
+
+    evaluate({"apg": load_trained_policy(run), "lqi": LQRPolicy(params, LQI_WEIGHT)}, params,
+             range(HELD_OUT_SEED, HELD_OUT_SEED + 50), out_dir="runs/evaluation")
+    evaluate_specs(["agents/pretrained/apg_field", "lqi", "mpc"], scenario="field")
+
+Every policy plays the episodes of the same seeds (`agents.common.episodes.HELD_OUT_SEED` +
+0..N-1 by default, never used in training), so all meet the same disturbance realisations.
+Outputs (`agents.evaluation.report`): `report.md` (Markdown table and notes), `metrics.json`
+(metrics, per-episode values, seeds, settings), `metrics.csv` (one row per policy, columns
+`policy` + `agents.evaluation.metrics.METRIC_COLUMNS`), `lateral_error.png`, `trajectories.png`,
+and `episode_<policy>.gif` for the policies chosen by `animate` (by default the first trained
+model and the calibrated fixed angle). On HempHarvester-v1 the errors are in the row's frame
+and distances are the header's arc length; `random` rows come from the held-out row pool.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.common.episodes import HELD_OUT_ROW_SEED, HELD_OUT_SEED, check_seeds
+from agents.common.tasks import ENV_IDS, task_params
+from agents.evaluation.metrics import episode_metrics, policy_metrics
+from agents.evaluation.policies import is_trained, resolve_policies
+from agents.evaluation.report import markdown_table, write_outputs
+from agents.evaluation.rollout import EpisodeBatch, Policy, run_episodes
+from hemp_env.wrappers.vector import core_of
+
+
+def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
+             out_dir: str | Path | None = None, animate: Sequence[str] | None = None,
+             progress: bool = True, notes: Sequence[str] = ()) -> dict[str, Any]:
+    """Run every policy on the episodes of `seeds` and (with `out_dir`) write all outputs.
+
+    Args: policies (name -> policy with SB3's `predict`), params (`EnvParams` of the scenario),
+    seeds (episode seeds, shared by all policies), out_dir (folder for the outputs; None: only
+    return the results), animate (policy names to render as GIF; default the first trained
+    model and the calibrated fixed angle, if present), progress (tqdm bar), notes (lines added
+    to the report).
+    Returns: {"metrics": {name: metrics}, "episodes": {name: per-episode values}, "batches":
+    {name: EpisodeBatch}, "table": Markdown table, "seeds": [...], "wall_time_s": ...}.
+    """
+    if not policies:
+        raise ValueError("evaluate needs at least one policy")
+    seeds = check_seeds(seeds)
+    start = time.perf_counter()
+    batches: dict[str, EpisodeBatch] = {}
+    env_params = core_of(params).per_env(params)
+    horizon = int(np.asarray(env_params.max_steps))
+    bar = _progress_bar(progress, len(policies) * horizon)
+    try:
+        for name, policy in policies.items():
+            if bar is not None:
+                bar.set_description(f"evaluating {name}")
+            batch = run_episodes(policy, params, seeds,
+                                 progress=None if bar is None else bar.update)
+            if bar is not None:
+                bar.update(horizon - int(batch.length.max()))
+            batches[name] = batch
+    finally:
+        if bar is not None:
+            bar.close()
+    metrics = {name: policy_metrics(b) for name, b in batches.items()}
+    results: dict[str, Any] = {
+        "metrics": metrics,
+        "episodes": {name: episode_metrics(b) for name, b in batches.items()},
+        "batches": batches,
+        "table": markdown_table(metrics),
+        "seeds": seeds.tolist(),
+        "wall_time_s": time.perf_counter() - start,
+    }
+    if out_dir is not None:
+        if animate is None:
+            animate = default_animated(policies)
+        unknown = [a for a in animate if a not in policies]
+        if unknown:
+            raise ValueError(f"cannot animate {unknown}: not among the policies "
+                             f"{list(policies)}")
+        write_outputs(Path(out_dir), results, params, animate, notes)
+    return results
+
+
+def default_animated(policies: Mapping[str, Policy]) -> list[str]:
+    """The first trained model and the calibrated fixed angle (those present)."""
+    from agents.control.baselines import FixedAlpha
+
+    chosen = [n for n, p in policies.items() if is_trained(p)][:1]
+    chosen += [n for n, p in policies.items()
+               if isinstance(p, FixedAlpha) and n.startswith("calibrated")][:1]
+    return chosen
+
+
+def _progress_bar(enabled: bool, total: int) -> Any:
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="step", leave=False, file=sys.stderr)
+
+
+def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int = 50,
+                   seed: int = HELD_OUT_SEED, out_dir: str | Path | None = None,
+                   animate: Sequence[str] | None = None, progress: bool = True,
+                   env_id: str = ENV_IDS[0], row: str = "random",
+                   row_seed: int = HELD_OUT_ROW_SEED) -> dict[str, Any]:
+    """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
+    row, see `agents.common.tasks.task_params`)."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    params = task_params(env_id, scenario, row, row_seed)
+    policies = resolve_policies(specs, params)
+    notes = [] if env_id == ENV_IDS[0] else [
+        f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row == "random"
+                                             else "") + ": errors in the row's frame."]
+    return evaluate(policies, params, range(seed, seed + episodes), out_dir, animate,
+                    progress, notes)

@@ -1,0 +1,138 @@
+"""Policies by name: the classical controllers' specs, the shipped agents and trained runs.
+
+A policy spec (`POLICY_SPECS`) is one of: `fixed:DEG` (constant angle in degrees, e.g.
+`fixed:0`), `calibrated`, `lqr`, `lqi`, `mpc`, `stanley`, `stanley_header`, `pure_pursuit`,
+`pure_pursuit_header` (`agents.control`); a run folder of either training backend or a model
+file in one (SB3 .zip, JAX .npz); `NAME=SPEC` names it in tables. `SHIPPED_AGENTS` lists the
+trained agents that ship in `agents/pretrained/`. `load_trained_policy` loads a run of either
+backend (`agents.sb3.policy.TrainedPolicy`, `agents.jaxrl.policy.JaxPolicy` and its
+residual-on-LQI form) and checks it against the env it is to play.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.common import runs
+from agents.evaluation.rollout import Policy
+
+PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
+"""The shipped run folders."""
+PRETRAINED = PRETRAINED_DIR / "ppo_field"
+"""The shipped PPO run folder."""
+SHIPPED_AGENTS = {
+    "HempHarvester-v0": {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field"},
+    "HempHarvester-v1": {"apg_v1": "apg_v1_random"},
+}
+"""Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
+recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`
+and, for v1, on random rows) and the SB3 PPO."""
+BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "mpc", "stanley", "stanley_header",
+                  "pure_pursuit", "pure_pursuit_header")
+"""The baselines of the default comparison."""
+POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "mpc", "stanley", "stanley_header",
+                "pure_pursuit", "pure_pursuit_header", "RUN_DIR or MODEL.zip/.npz", "NAME=PATH")
+
+
+def shipped_specs(env_id: str) -> list[str]:
+    """`NAME=PATH` specs of the shipped agents of `env_id` (`SHIPPED_AGENTS`)."""
+    return [f"{name}={PRETRAINED_DIR / folder}" for name, folder in SHIPPED_AGENTS[env_id].items()]
+
+
+def make_baseline(spec: str, params: Any) -> Policy:
+    """A baseline policy from its spec (see `POLICY_SPECS`); `ValueError` for unknown specs."""
+    from agents.control import baselines
+    from agents.control.lqr import LQI_WEIGHT, LQRPolicy
+    from agents.control.mpc import MPCPolicy
+    from agents.control.row_reference import split_params
+
+    env_params, _ = split_params(params)
+    if spec.startswith("fixed:"):
+        try:
+            degrees = float(spec.split(":", 1)[1])
+        except ValueError as err:
+            raise ValueError(f"fixed steering angle spec {spec!r} must be fixed:DEGREES, e.g. "
+                             f"fixed:0 or fixed:-0.7") from err
+        return baselines.FixedAlpha(math.radians(degrees),
+                                    float(np.asarray(env_params.aggregate.max_steering_angle)))
+    factories: dict[str, Callable[[], Policy]] = {
+        "calibrated": lambda: baselines.FixedAlpha.calibrated(env_params),
+        "lqr": lambda: LQRPolicy(params),
+        "lqi": lambda: LQRPolicy(params, integral_weight=LQI_WEIGHT),
+        "mpc": lambda: MPCPolicy(params, integral_weight=LQI_WEIGHT),
+        "stanley": lambda: baselines.Stanley(params, "tractor"),
+        "stanley_header": lambda: baselines.Stanley(params, "header"),
+        "pure_pursuit": lambda: baselines.PurePursuit(params, "tractor"),
+        "pure_pursuit_header": lambda: baselines.PurePursuit(params, "header"),
+    }
+    if spec not in factories:
+        raise ValueError(f"unknown policy {spec!r}: give a run folder or model .zip, or one of "
+                         f"{list(POLICY_SPECS[:-2])}")
+    return factories[spec]()
+
+
+def baseline_label(spec: str) -> str:
+    """Table name of a baseline spec (`fixed:0` -> `fixed 0.000 deg`)."""
+    if spec.startswith("fixed:"):
+        return f"fixed {float(spec.split(':', 1)[1]):.3f} deg"
+    return spec
+
+
+def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
+    """Policies by table name from specs; trained models are checked against `params`."""
+    policies: dict[str, Policy] = {}
+    for spec in specs:
+        name, _, target = spec.rpartition("=")
+        if not name:
+            target = spec
+        looks_like_path = ("/" in target or target.endswith((".zip", ".npz"))
+                           or Path(target).exists())
+        if looks_like_path:
+            path = Path(target)
+            if not path.exists():
+                raise FileNotFoundError(f"policy {spec!r}: {str(path)!r} does not exist")
+            label = name or (path.name if path.is_dir() else f"{path.parent.name}/{path.stem}")
+            policies[label] = load_trained_policy(path, params)
+        else:
+            policy = make_baseline(target, params)
+            if target == "calibrated":
+                label = name or f"calibrated {math.degrees(policy.alpha):.3f} deg"
+            else:
+                label = name or baseline_label(target)
+            policies[label] = policy
+    if len(policies) != len(specs):
+        raise ValueError(f"policy names must be unique, got {list(specs)}")
+    return policies
+
+
+def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
+    """A trained policy of either backend: `TrainedPolicy` for SB3 runs (.zip models),
+    `JaxPolicy` (or its `ResidualPolicy`) for JAX runs (.npz); a JAX run of several seeds
+    needs one of its seed folders (`ValueError` listing them)."""
+    path = Path(path)
+    config = runs.read_config(runs.run_folder_of(path))
+    if config.get("backend", "sb3") != "jax":
+        from agents.sb3.policy import TrainedPolicy
+
+        return TrainedPolicy.load(path, params)
+    from agents.jaxrl.policy import JaxPolicy
+
+    if path.is_dir() and not (path / runs.JAX_MODEL).is_file() and len(config.get("seeds", [])) > 1:
+        seeds = [str(path / f"seed{s}") for s in config["seeds"]]
+        raise ValueError(f"{str(path)!r} is a JAX run of {len(seeds)} seeds: give one of "
+                         f"{seeds}")
+    return JaxPolicy.load(path, params)
+
+
+def is_trained(policy: Policy) -> bool:
+    """Whether `policy` is a trained agent of either backend (not a classical controller)."""
+    from agents.jaxrl.policy import JaxPolicy
+    from agents.jaxrl.residual import ResidualPolicy
+    from agents.sb3.policy import TrainedPolicy
+
+    return isinstance(policy, TrainedPolicy | JaxPolicy | ResidualPolicy)

@@ -1,0 +1,114 @@
+"""SB3 algorithms from hyperparameters: the class of a name and its constructor keywords.
+
+`algorithm_kwargs(algo, hyperparams)` turns an entry of a hyperparameter file
+(`agents.common.hyperparams`) into the keywords of SB3's constructor: `SPECIAL_KEYS` are read
+by the training run, not passed; `lin_X` schedules become callables of SB3's progress;
+`policy_kwargs` get their torch classes; `noise_type: normal` becomes the action noise.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from agents.common.hyperparams import (
+    TORCH_CLASSES,
+    class_name,
+    normalize_settings,
+    parse_linear,
+    policy_kwargs_literal,
+)
+
+ALGORITHM_NAMES = ("ppo", "sac", "td3")
+SPECIAL_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "noise_type", "noise_std")
+"""Hyperparameter-file keys that are not arguments of the algorithm's constructor."""
+SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
+"""Keys whose value may be a `lin_X` schedule."""
+
+
+def algorithm_class(name: str) -> type:
+    """The SB3 class of an algorithm name; `ValueError` listing the valid names otherwise."""
+    if name not in ALGORITHM_NAMES:
+        raise ValueError(f"unknown algorithm {name!r}; valid: {list(ALGORITHM_NAMES)}")
+    import stable_baselines3
+
+    return getattr(stable_baselines3, name.upper())
+
+
+def linear_schedule(start: float) -> Callable[[float], float]:
+    """rl-zoo's `lin_X`: `start` times SB3's progress remaining (1 at the start, 0 at the end)."""
+
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * start
+
+    return schedule
+
+
+def parse_schedule(key: str, value: Any) -> Any:
+    """A `lin_X` string as `linear_schedule(X)`; any other value unchanged."""
+    start, linear = parse_linear(key, value)
+    return linear_schedule(start) if linear else value
+
+
+def algorithm_kwargs(algo: str, hyperparams: dict[str, Any], n_actions: int = 1
+                     ) -> dict[str, Any]:
+    """Constructor keywords of the SB3 algorithm from the hyperparameters; `ValueError` for
+    names the algorithm does not take. `n_actions`: size of the action noise of `noise_type`."""
+    cls = algorithm_class(algo)
+    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}
+    kwargs = {k: v for k, v in hyperparams.items() if k not in SPECIAL_KEYS}
+    unknown = sorted(set(kwargs) - accepted)
+    if unknown:
+        raise ValueError(f"{algo}: unknown hyperparameter(s) {unknown}; valid: "
+                         f"{sorted(accepted | set(SPECIAL_KEYS))}")
+    for key in SCHEDULE_KEYS:
+        if key in kwargs:
+            kwargs[key] = parse_schedule(key, kwargs[key])
+    if "policy_kwargs" in kwargs:
+        kwargs["policy_kwargs"] = parse_policy_kwargs(kwargs["policy_kwargs"])
+    noise = hyperparams.get("noise_type")
+    if noise is not None:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        if noise != "normal":
+            raise ValueError(f"noise_type {noise!r} is not supported (use 'normal')")
+        std = float(hyperparams.get("noise_std", 0.1))
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(n_actions), std * np.ones(n_actions))
+    return kwargs
+
+
+def normalize_kwargs(hyperparams: dict[str, Any], gamma: float) -> dict[str, Any] | None:
+    """VecNormalize keywords from the `normalize` entry (`normalize_settings`) and the
+    discount `gamma`; None for no normalisation."""
+    settings = normalize_settings(hyperparams.get("normalize", True))
+    return None if settings is None else {**settings, "gamma": gamma}
+
+
+def parse_policy_kwargs(raw: Any) -> dict[str, Any]:
+    """`policy_kwargs` as SB3 takes them, from a mapping (YAML) or an rl-zoo string such as
+    `"dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)"`; None gives `{}`.
+
+    Strings may hold only dict literals, `dict(key=value, ...)`, lists, tuples, numbers,
+    strings, booleans, None and negative numbers, plus torch names as the values of
+    `TORCH_CLASSES` entries. Those entries (from strings or mappings) name the class as
+    `nn.ReLU`, `th.nn.ReLU`, `torch.nn.ReLU` or a string (`"relu"`, `"ReLU"`, `"nn.ReLU"`;
+    optimizers likewise with `optim.`) and become the torch class. Anything else is a
+    `ValueError` naming it.
+    """
+    return {key: torch_class(key, value) if key in TORCH_CLASSES else value
+            for key, value in policy_kwargs_literal(raw).items()}
+
+
+def torch_class(key: str, value: Any) -> type:
+    """The torch class that `value` names for the `TORCH_CLASSES` entry `key` (the class
+    itself, or a name with or without its module prefix, in any case, `_` ignored)."""
+    module_name, names = TORCH_CLASSES[key]
+    if isinstance(value, type) and value.__name__ in names:
+        module = importlib.import_module(module_name)
+        if getattr(module, value.__name__) is value:
+            return value
+    return getattr(importlib.import_module(module_name), class_name(key, value))
