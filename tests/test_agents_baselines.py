@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import hemp_env  # noqa: F401  (registers the env)
-from agents import baselines
+from agents.control import baselines
 from agents.evaluation.rollout import run_episodes
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.envs.observation import OBS_INDEX

@@ -1,5 +1,6 @@
-"""ONNX export (`agents.export`): onnxruntime's actions equal the policy's own on 1000
-observations, for the shipped SB3 PPO and for a JAX PPO policy."""
+"""ONNX export (`agents.export`, `agents.deployment.onnx_graph`): onnxruntime's actions equal
+the policy's own on 1000 observations, for the shipped SB3 PPO and for JAX policies of every
+hidden activation."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import onnxruntime
 import pytest
 
 from agents import export
+from agents.deployment import onnx_graph
 from agents.evaluation.policies import PRETRAINED, load_trained_policy
 from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.networks import init_params
@@ -32,7 +34,7 @@ def _onnx_actions(path: Path, obs: np.ndarray) -> np.ndarray:
 
 
 def test_shipped_ppo_exports_with_its_normalisation(tmp_path):
-    out = export.export(PRETRAINED, tmp_path / "ppo.onnx")
+    out = onnx_graph.export(PRETRAINED, tmp_path / "ppo.onnx")
     policy = load_trained_policy(PRETRAINED)
     rms = policy.normalizer.obs_rms
     obs = _observations(rms.mean, np.sqrt(rms.var))
@@ -44,7 +46,8 @@ def test_shipped_ppo_exports_with_its_normalisation(tmp_path):
     assert meta["env_id"] == "HempHarvester-v0" and "header_error" in meta["observation"]
 
 
-def test_jax_policy_exports(tmp_path):
+@pytest.mark.parametrize("activation", ["Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU"])
+def test_jax_policy_exports(tmp_path, activation):
     config = PPOConfig.from_hyperparams({"n_envs": 4, "n_steps": 8, "batch_size": 8})
     params = init_params(jax.random.key(3), config, 17, 1)
     params["pi"][-1] = (params["pi"][-1][0] * 50.0, params["pi"][-1][1] + 0.1)  # not ~0
@@ -52,9 +55,9 @@ def test_jax_policy_exports(tmp_path):
     moments = RunningMoments(jnp.asarray(rng.normal(size=17), jnp.float32),
                              jnp.asarray(rng.uniform(0.01, 2.0, 17), jnp.float32),
                              jnp.asarray(100.0))
-    policy = JaxPolicy(params, moments, {"activation": "Tanh", "norm_obs": True,
+    policy = JaxPolicy(params, moments, {"activation": activation, "norm_obs": True,
                                          "clip_obs": 10.0}, tmp_path)
-    model = export.onnx_model(export.jax_arrays(policy), {"source": "test"})
+    model = onnx_graph.onnx_model(onnx_graph.jax_arrays(policy), {"source": "test"})
     path = tmp_path / "jax.onnx"
     onnx.save(model, str(path))
     obs = _observations(np.asarray(moments.mean), np.sqrt(np.asarray(moments.var)))
@@ -70,7 +73,7 @@ def test_command_line(tmp_path, capsys):
     assert export.main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "x.onnx")]) == 2
     assert "error" in capsys.readouterr().err
     with pytest.raises(ValueError, match="cannot export"):
-        export._torch_layers([object()])
+        onnx_graph._torch_layers([object()])
 
 
 def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
@@ -81,7 +84,7 @@ def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
     from agents.evaluation.policies import PRETRAINED_DIR
 
     folder = PRETRAINED_DIR / "apg_field"
-    out = export.export(folder, tmp_path / "apg.onnx")
+    out = onnx_graph.export(folder, tmp_path / "apg.onnx")
     policy = load_trained_policy(folder)
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == ["observation", "lqi_integral"]
@@ -98,4 +101,22 @@ def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
         np.testing.assert_allclose(integral[:, 0], state, atol=1e-6)
     assert np.ptp(state) > 0  # the integral moved
     with pytest.raises(ValueError, match="curved-row"):
-        export.export(PRETRAINED_DIR / "apg_v1_random", tmp_path / "v1.onnx")
+        onnx_graph.export(PRETRAINED_DIR / "apg_v1_random", tmp_path / "v1.onnx")
+
+
+@pytest.mark.parametrize("name", ["GELU", "SiLU", "LeakyReLU", "ELU"])
+def test_torch_activations_export(tmp_path, name):
+    """An SB3-style torch MLP with each activation gives onnxruntime's outputs = torch's."""
+    import torch
+
+    torch.manual_seed(0)
+    layers = torch.nn.Sequential(torch.nn.Linear(17, 32), getattr(torch.nn, name)(),
+                                 torch.nn.Linear(32, 1))
+    weights, activation, squash = onnx_graph._torch_layers(layers)
+    arrays = onnx_graph.PolicyArrays(weights, activation, squash, None, None, None)
+    path = tmp_path / f"{name}.onnx"
+    onnx.save(onnx_graph.onnx_model(arrays, {"source": "test"}), str(path))
+    obs = _observations(np.zeros(17), np.ones(17), n=200)
+    with torch.no_grad():
+        want = np.clip(layers(torch.as_tensor(obs)).numpy(), -1.0, 1.0)
+    np.testing.assert_allclose(_onnx_actions(path, obs), want, atol=1e-5)

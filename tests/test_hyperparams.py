@@ -1,4 +1,5 @@
-"""agents.common.hyperparams: files, overrides, schedules and the safe policy_kwargs parser."""
+"""agents.common.hyperparams and agents.sb3.algorithms: files, overrides, schedules, the safe
+policy_kwargs parser and SB3's constructor keywords."""
 
 from __future__ import annotations
 
@@ -6,14 +7,12 @@ import pytest
 import torch
 import yaml
 
-from agents.common.hyperparams import (
+from agents.common.hyperparams import HYPERPARAMS_DIR, apply_override, load_hyperparams
+from agents.sb3.algorithms import (
     ALGORITHM_NAMES,
-    HYPERPARAMS_DIR,
     SPECIAL_KEYS,
     algorithm_class,
     algorithm_kwargs,
-    apply_override,
-    load_hyperparams,
     normalize_kwargs,
     parse_policy_kwargs,
     parse_schedule,

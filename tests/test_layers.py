@@ -28,6 +28,14 @@ def run_linter(root: Path) -> subprocess.CompletedProcess:
                           text=True, check=False)
 
 
+def copy_project(folder: Path) -> None:
+    """The packages' sources and pyproject.toml, copied to `folder` to break a contract."""
+    for name in ("hemp_env", "agents"):
+        shutil.copytree(ROOT / name, folder / name,
+                        ignore=shutil.ignore_patterns("__pycache__", "pretrained"))
+    shutil.copy(ROOT / "pyproject.toml", folder)
+
+
 def test_import_contracts_are_kept():
     result = run_linter(ROOT)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -36,10 +44,7 @@ def test_import_contracts_are_kept():
 
 def test_an_upward_import_breaks_the_layer_contract(tmp_path):
     """The contracts can fail: the physics importing the Gymnasium front end is reported."""
-    for name in ("hemp_env", "agents"):
-        shutil.copytree(ROOT / name, tmp_path / name,
-                        ignore=shutil.ignore_patterns("__pycache__", "pretrained"))
-    shutil.copy(ROOT / "pyproject.toml", tmp_path)
+    copy_project(tmp_path)
     params = tmp_path / "hemp_env" / "physics" / "params.py"
     params.write_text(params.read_text() + "\nfrom hemp_env.wrappers import gym_env  # noqa\n")
     result = run_linter(tmp_path)
@@ -53,10 +58,7 @@ def test_an_upward_import_breaks_the_layer_contract(tmp_path):
 def test_agents_upward_imports_and_circles_break_the_contracts(tmp_path):
     """A controller importing a learner, and a circle between two modules of one package,
     are both reported."""
-    for name in ("hemp_env", "agents"):
-        shutil.copytree(ROOT / name, tmp_path / name,
-                        ignore=shutil.ignore_patterns("__pycache__", "pretrained"))
-    shutil.copy(ROOT / "pyproject.toml", tmp_path)
+    copy_project(tmp_path)
     mpc = tmp_path / "agents" / "control" / "mpc.py"
     mpc.write_text(mpc.read_text() + "\nfrom agents.jaxrl import residual  # noqa\n")
     episodes = tmp_path / "agents" / "common" / "episodes.py"

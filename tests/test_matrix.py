@@ -7,6 +7,7 @@ import json
 import pytest
 
 from agents import matrix
+from agents.common.tasks import task_params
 from agents.evaluation.policies import PRETRAINED
 
 
@@ -14,7 +15,7 @@ def test_tasks_cover_both_envs_and_the_generalisation_aggregates():
     assert {"v0_field", "v0_hard", "v1_arc", "v1_s_curve", "v1_random"} <= set(matrix.TASKS)
     aggregates = [t for t in matrix.TASKS.values() if "aggregate" in t]
     assert len(aggregates) == 3
-    loaded = matrix.task_params(matrix.TASKS["v0_field_loaded_trailer"])
+    loaded = task_params(**matrix.TASKS["v0_field_loaded_trailer"])
     assert float(loaded.aggregate.m[3]) == 5700.0
 
 

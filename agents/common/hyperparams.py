@@ -100,11 +100,11 @@ def parse_linear(key: str, value: Any) -> tuple[Any, bool]:
 
 def normalize_settings(value: Any) -> dict[str, Any] | None:
     """The `normalize` entry (true, false or a mapping of `NORMALIZE_KEYS`) as VecNormalize's
-    settings with its defaults (norm_obs, norm_reward on, clips 10); None for false."""
+    settings: norm_obs and norm_reward (on unless set) and the clips that are set (VecNormalize's
+    default 10 otherwise); None for false."""
     if value is False:
         return None
-    settings: dict[str, Any] = {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0,
-                                "clip_reward": 10.0}
+    settings: dict[str, Any] = {"norm_obs": True, "norm_reward": True}
     if isinstance(value, dict):
         unknown = sorted(set(value) - set(NORMALIZE_KEYS))
         if unknown:
