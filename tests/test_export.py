@@ -100,8 +100,38 @@ def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
         np.testing.assert_allclose(got, want, atol=1e-5)
         np.testing.assert_allclose(integral[:, 0], state, atol=1e-6)
     assert np.ptp(state) > 0  # the integral moved
-    with pytest.raises(ValueError, match="curved-row"):
-        onnx_graph.export(PRETRAINED_DIR / "apg_v1_random", tmp_path / "v1.onnx")
+
+
+def test_shipped_curved_row_agent_exports_with_its_reference_and_frame_stack(tmp_path):
+    """The curved-row agent (steady-turn reference from the preview, a 4-observation frame
+    stack) exports: fed its own integral and frame stack, onnxruntime's commands over 60 steps
+    of two envs on rows of different curvature equal `ResidualPolicy.predict`'s within 1e-5."""
+    from agents.evaluation.policies import PRETRAINED_DIR
+
+    folder = PRETRAINED_DIR / "apg_v1_random"
+    out = onnx_graph.export(folder, tmp_path / "v1.onnx")
+    policy = load_trained_policy(folder)
+    session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    names = [i.name for i in session.get_inputs()]
+    assert names == ["observation", "lqi_integral", "past_observations"]
+    d = policy.lqi.preview.start + policy.lqi.preview.distances.size
+    moments = policy.network.obs_moments
+    rng = np.random.default_rng(2)
+    obs = (np.asarray(moments.mean[:d]) + 0.5 * np.sqrt(np.asarray(moments.var[:d]))
+           * rng.standard_normal((60, 2, d))).astype(np.float32)
+    preview = slice(policy.lqi.preview.start, d)
+    obs[:, 0, preview] = 1 / 40.0  # a tight left arc
+    obs[:, 1, preview] = -1 / 15.0  # a tighter right one
+    state, integral = None, np.zeros((2, 1), np.float32)
+    past = np.tile(obs[0], (1, policy.history))  # the first observation repeated
+    for t in range(60):
+        want, state = policy.predict(obs[t], state, np.array([t == 0, t == 0]))
+        got, integral, past = session.run(
+            ["steering_command", "next_lqi_integral", "next_past_observations"],
+            {"observation": obs[t], "lqi_integral": integral, "past_observations": past})
+        np.testing.assert_allclose(got, want, atol=1e-5)
+        np.testing.assert_allclose(integral[:, 0], state[0], atol=1e-6)
+        np.testing.assert_allclose(past, state[1].reshape(2, -1), atol=0)
 
 
 @pytest.mark.parametrize("name", ["GELU", "SiLU", "LeakyReLU", "ELU"])

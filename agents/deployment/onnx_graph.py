@@ -12,14 +12,17 @@ elementary nodes), SAC's tanh squash, a clip to [-1, 1]. Any ONNX runtime runs i
 `ctrl_dt` (0.1 s). Needs `onnx` (`pip install "hemp_env[export]"`).
 
 Supported: SB3 PPO/A2C (`MlpPolicy`), SAC and TD3 runs, JAX PPO runs (`--backend jax`), and
-residual-on-LQI runs on HempHarvester-v0 (`--residual-scale`, `--algo apg`, without an
-observation history). A residual graph holds the whole controller: the LQI law of
-`agents.control.lqr` (its state from the observation, the trim, the gain; the same gains
-`LQRPolicy.command` uses), the network on the
-observation, LQI's scaled integral and command, and the clipped sum; it is stateful, with a
-second input `lqi_integral` (N, 1) (m s, 0 at the start of a row) and a second output
-`next_lqi_integral` to feed back at the next step. Residual runs on curved rows (the steady
-turn from the preview) and with a history are refused.
+residual-on-LQI runs (`--residual-scale`, `--algo apg`) on both tasks, with or without an
+observation history. A residual graph holds the whole controller: the LQI law of
+`agents.control.lqr` (its state from the observation, the trim and the gains of
+`LQRPolicy.command`; on curved rows the steady-turn reference of `LQRPolicy.reference`, read
+from the observation's preview at C1 and a table of `steady_turn` over the curvatures the
+aggregate can follow), the network on the observation, LQI's scaled integral and command (and
+the frame stack), and the clipped sum. It is stateful: a second input `lqi_integral` (N, 1)
+(m s, 0 at the start of a row) with the output `next_lqi_integral` to feed back at the next
+step, and with a history K a third input `past_observations` (N, K D) (the K previous raw
+observations, most recent first; at the start of a row the first observation repeated) with the
+output `next_past_observations`.
 """
 
 from __future__ import annotations
@@ -137,11 +140,13 @@ def jax_arrays(policy: Any) -> PolicyArrays:
 
 
 class _Graph:
-    """Nodes and float32 initialisers of an ONNX graph under construction."""
+    """Nodes and float32 initialisers of an ONNX graph under construction; `n_obs`: the width
+    of its observation input."""
 
-    def __init__(self) -> None:
+    def __init__(self, n_obs: int = 0) -> None:
         self.nodes: list[Any] = []
         self.initializers: list[Any] = []
+        self.n_obs = n_obs
 
     def constant(self, name: str, value: Any, dtype: Any = np.float32) -> str:
         from onnx import numpy_helper
@@ -218,52 +223,138 @@ def _finish(g: _Graph, inputs: list[tuple[str, int]], outputs: list[tuple[str, i
     return model
 
 
+TURN_TABLE_POINTS = 4001
+"""Grid points of the steady-turn table over the line curvatures the aggregate can follow (the
+curved-row LQI reference in the graph; linear interpolation, error below 1e-8 rad)."""
+
+
+def turn_table(lqi: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(line curvatures (P,) 1/m, reference offsets (P, 6)) of `lqi`'s curved-row reference
+    `LQRPolicy.reference`: the state offsets of y1, beta1..beta4 and alpha from the straight
+    trim on the steady turn of each curvature (the yaw rates, speed x curvature, are formed in
+    the graph); the curvature range is that of the tightest turn the steering allows."""
+    from agents.control.row_reference import steady_turn
+
+    p = lqi.params.aggregate
+    wheelbase = float(np.asarray(p.tractor_wheelbase))
+    k_max = 1.05 * math.tan(float(np.asarray(p.max_steering_angle))) / wheelbase
+    kappa = np.linspace(-k_max, k_max, TURN_TABLE_POINTS)
+    turn = steady_turn(p, kappa)
+    heading = turn.heading[:, None] - np.concatenate(
+        [np.zeros((kappa.size, 1)), np.cumsum(turn.joints, axis=1)], axis=1)
+    return kappa, np.concatenate([-turn.header_error[:, None], heading, turn.alpha[:, None]],
+                                 axis=1)
+
+
+def _reference_nodes(g: _Graph, lqi: Any, speed: str) -> tuple[str, str]:
+    """(x* (N, 12), u* (N, 1)) of `LQRPolicy.reference` on the observation's row preview: the
+    preview read at C1 (constant interpolation weights), the tractor line's curvature, the
+    steady-turn table interpolated at it."""
+    from agents.control.lqr import N_LQR
+
+    model, preview = lqi.design.model, lqi.preview
+    p = lqi.params.aggregate
+    alpha_max = float(np.asarray(p.max_steering_angle))
+    d = preview.distances
+    ahead = float(np.clip(preview.c1_ahead, d[0], d[-1]))
+    k = int(np.clip(np.searchsorted(d, ahead, side="right") - 1, 0, d.size - 2))
+    w = (ahead - d[k]) / (d[k + 1] - d[k])
+    row = np.zeros((g.n_obs, 1))
+    row[preview.start + k, 0], row[preview.start + k + 1, 0] = 1.0 - w, w
+    kappa = g.node("MatMul", ["observation", g.constant("preview_at_c1", row)], "row_kappa")
+    offset = float(np.asarray(p.header_offset))
+    denominator = g.node("Max", [g.node("Sub", [g.constant("one", [1.0]), g.node(
+        "Mul", [kappa, g.constant("header_offset", [offset])], "kappa_offset")],
+                                        "one_minus"), g.constant("min_denominator", [0.05])],
+                         "line_denominator")
+    line = g.node("Div", [kappa, denominator], "line_kappa")
+    grid, table = turn_table(lqi)
+    step = float(grid[1] - grid[0])
+    position = g.node("Div", [g.node("Sub", [line, g.constant("grid_start", [grid[0]])],
+                                     "from_start"), g.constant("grid_step", [step])],
+                      "grid_position")
+    position = g.node("Clip", [position, g.constant("position_low", 0.0),
+                               g.constant("position_high", float(grid.size - 1) - 1e-9)],
+                      "grid_clipped")
+    floor = g.node("Floor", [position], "grid_floor")
+    fraction = g.node("Sub", [position, floor], "grid_fraction")
+    index = g.node("Cast", [floor], "grid_index", to=7)  # int64
+    index = g.node("Squeeze", [index, g.constant("axis_one", [1], np.int64)], "grid_rows")
+    lower = g.node("Gather", [g.constant("turn_table", table), index], "table_lower", axis=0)
+    upper = g.node("Gather", [g.constant("turn_table_next", np.concatenate(
+        [table[1:], table[-1:]])), index], "table_upper", axis=0)
+    offsets = g.node("Add", [lower, g.node("Mul", [fraction, g.node(
+        "Sub", [upper, lower], "table_slope")], "table_step")], "turn_offsets")  # (N, 6)
+    rate = g.node("Mul", [speed, line], "turn_rate")
+    # scatter the table's 6 columns and the 4 yaw rates into the 12 LQR states
+    place = np.zeros((6, N_LQR))
+    for column, state in enumerate((0, 1, 2, 3, 4, 11)):
+        place[column, state] = 1.0
+    rates = np.zeros((1, N_LQR))
+    rates[0, 7:11] = 1.0
+    delta = g.node("Add", [g.node("MatMul", [offsets, g.constant("place_offsets", place)],
+                                  "placed_offsets"),
+                           g.node("MatMul", [rate, g.constant("place_rates", rates)],
+                                  "placed_rates")], "reference_delta")
+    x_ref = g.node("Add", [delta, g.constant("x_trim", model.x_trim[None])], "x_ref")
+    alpha = g.node("Gather", [offsets, g.constant("alpha_column", [5], np.int64)],
+                   "turn_alpha", axis=1)
+    u_ref = g.node("Add", [g.constant("u_trim", [model.u_trim]), g.node(
+        "Div", [alpha, g.constant("alpha_max", [alpha_max])], "turn_command")], "u_ref")
+    return x_ref, u_ref
+
+
 def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
-    """The stateful ONNX `ModelProto` of a v0 `ResidualPolicy` (see the module docstring)."""
-    from agents.control.lqr import LQR_STATE_NAMES
+    """The stateful ONNX `ModelProto` of a `ResidualPolicy` on either task (see the module
+    docstring): the LQI law `LQRPolicy.command` with its gains, on curved rows about the
+    steady turn from the preview, the network on the observation, LQI's scaled integral and
+    command and the frame stack, the clipped sum, and the next integral and frame stack."""
+    from agents.control.lqr import LQR_STATE_NAMES, N_LQR
     from hemp_env.envs.observation import OBS_INDEX
 
-    if policy.lqi.preview is not None or policy.history:
-        raise ValueError("only residual policies on HempHarvester-v0 without an observation "
-                         "history can be exported (the curved-row reference and the frame "
-                         "stack are not in the ONNX graph)")
     lqi, arrays = policy.lqi, jax_arrays(policy.network)
     model = lqi.design.model
     K = np.asarray(lqi.K, np.float64)
-    n_obs = arrays.layers[0][0].shape[0] - 2
-    g = _Graph()
+    history = policy.history
+    n_obs = (arrays.layers[0][0].shape[0] - 2) // (1 + history)
+    g = _Graph(n_obs)
 
     def column(name: str) -> str:
         return g.node("Gather", ["observation", g.constant(f"i_{name}", [OBS_INDEX[name]],
                                                            np.int64)], name, axis=1)
 
-    # the LQR state: observed columns, x1_rate = (speed - y1_rate sin beta1) / cos beta1
+    # the LQR state x (N, 12): observed columns, x1_rate = (speed - y1_rate sin beta1) / cos beta1
     beta1, y1_rate, speed = column("beta1"), column("y1_rate"), column("speed")
     along = g.node("Sub", [speed, g.node("Mul", [y1_rate, g.node("Sin", [beta1], "sin_b1")],
                                          "cross_part")], "along_part")
     x1_rate = g.node("Div", [along, g.node("Cos", [beta1], "cos_b1")], "x1_rate")
     observed = {"alpha": "steering_angle"}  # the LQR state alpha is the observed angle
-    select = np.zeros((n_obs, len(LQR_STATE_NAMES)))
+    select = np.zeros((n_obs, N_LQR))
     for j, name in enumerate(LQR_STATE_NAMES):
         if name != "x1_rate":
             select[OBS_INDEX[observed.get(name, name)], j] = 1.0
-    k_state = K[:len(LQR_STATE_NAMES)]
-    # u_lqi = u* - (x - x*) K_x - (u_prev - u*) K_u - integral K_i
-    offset = float(model.u_trim + model.x_trim @ k_state + model.u_trim * K[-2])
-    gain = g.node("MatMul", ["observation", g.constant("obs_to_gain", select @ k_state[:, None])],
-                  "observed_gain")
-    gain = g.node("Add", [gain, g.node("Mul", [x1_rate, g.constant(
-        "k_x1_rate", [K[LQR_STATE_NAMES.index("x1_rate")]])], "x1_rate_gain")], "state_gain")
-    gain = g.node("Add", [gain, g.node("Mul", [column("last_command"), g.constant(
-        "k_command", [K[-2]])], "command_gain")], "state_command_gain")
-    gain = g.node("Add", [gain, g.node("Mul", ["lqi_integral", g.constant(
-        "k_integral", [K[-1]])], "integral_gain")], "lqi_gain")
-    u_lqi = g.node("Clip", [g.node("Sub", [g.constant("lqi_offset", [offset]), gain],
-                                   "u_lqi_raw"), g.constant("u_low", -1.0),
+    unit = np.zeros((1, N_LQR))
+    unit[0, LQR_STATE_NAMES.index("x1_rate")] = 1.0
+    x = g.node("Add", [g.node("MatMul", ["observation", g.constant("select", select)],
+                              "observed_states"),
+                       g.node("MatMul", [x1_rate, g.constant("x1_rate_unit", unit)],
+                              "x1_rate_state")], "lqr_state")
+    if lqi.preview is None:
+        x_ref, u_ref = g.constant("x_trim", model.x_trim[None]), g.constant("u_trim",
+                                                                            [model.u_trim])
+    else:
+        x_ref, u_ref = _reference_nodes(g, lqi, speed)
+    # u_lqi = clip(u* - [x - x*, u_prev - u*, integral] K, -1, 1)
+    z = g.node("Concat", [g.node("Sub", [x, x_ref], "x_deviation"),
+                          g.node("Sub", [column("last_command"), u_ref], "u_deviation"),
+                          "lqi_integral"], "lqi_z", axis=1)
+    u_lqi = g.node("Clip", [g.node("Sub", [u_ref, g.node("MatMul", [z, g.constant(
+        "lqi_gain", K[:, None])], "lqi_feedback")], "u_lqi_raw"), g.constant("u_low", -1.0),
                             g.constant("u_high", 1.0)], "u_lqi")
     scaled = g.node("Div", ["lqi_integral", g.constant("integral_limit",
                                                        [lqi.integral_limit])], "scaled_integral")
-    inputs = g.node("Concat", ["observation", scaled, u_lqi], "network_input", axis=1)
+    parts = ["observation", scaled, u_lqi] + (["past_observations"] if history else [])
+    inputs = g.node("Concat", parts, "network_input", axis=1)
     action = _policy_nodes(g, arrays, inputs)
     command = g.node("Add", [u_lqi, g.node("Mul", [action, g.constant(
         "residual_scale", [policy.scale])], "correction")], "command_raw")
@@ -274,8 +365,16 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
     g.node("Clip", [g.node("Add", ["lqi_integral", step], "integral_raw"),
                     g.constant("integral_low", -lqi.integral_limit),
                     g.constant("integral_high", lqi.integral_limit)], "next_lqi_integral")
-    return _finish(g, [("observation", n_obs), ("lqi_integral", 1)],
-                   [("steering_command", 1), ("next_lqi_integral", 1)], metadata)
+    graph_inputs = [("observation", n_obs), ("lqi_integral", 1)]
+    graph_outputs = [("steering_command", 1), ("next_lqi_integral", 1)]
+    if history:
+        older = g.node("Slice", ["past_observations", g.constant("keep_start", [0], np.int64),
+                                 g.constant("keep_end", [(history - 1) * n_obs], np.int64),
+                                 g.constant("keep_axis", [1], np.int64)], "older_observations")
+        g.node("Concat", ["observation", older], "next_past_observations", axis=1)
+        graph_inputs.append(("past_observations", history * n_obs))
+        graph_outputs.append(("next_past_observations", history * n_obs))
+    return _finish(g, graph_inputs, graph_outputs, metadata)
 
 
 def onnx_model(arrays: PolicyArrays, metadata: dict[str, str]) -> Any:
