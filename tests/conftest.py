@@ -1,8 +1,25 @@
-"""Test configuration: float64 everywhere so that accuracy assertions are meaningful.
+"""Test configuration: float64 everywhere so that accuracy assertions are meaningful, and one
+persistent XLA compilation cache for the session.
 
 The default float32 path is checked separately in a subprocess (test_simulate_inputs.py).
+
+The cache (`COMPILATION_CACHE`, ignored by git) is shared by the parallel workers of
+pytest-xdist and by the `train.py` subprocesses of the training tests (`training_runs.py`):
+a function that two workers, or two runs, compile is compiled once. Its size limit turns on
+JAX's file lock around every read and write, which makes it safe for several processes.
+Executables are keyed by their program and compile options, so a changed function is simply
+compiled anew.
 """
+
+from pathlib import Path
 
 import jax
 
+COMPILATION_CACHE = Path(__file__).resolve().parents[1] / ".jax_cache"
+COMPILATION_CACHE_MAX_BYTES = 4 * 1024**3
+
 jax.config.update("jax_enable_x64", True)
+jax.config.update("jax_compilation_cache_dir", str(COMPILATION_CACHE))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+jax.config.update("jax_compilation_cache_max_size", COMPILATION_CACHE_MAX_BYTES)

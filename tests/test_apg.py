@@ -18,10 +18,10 @@ from agents.jaxrl.residual import base_lqi, residual_core
 from agents.training.settings import TrainArgs
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.wrappers.vector import keys_from_seeds
-from tests.training_runs import cached_runner
+from tests.training_runs import TrainRunner
 
 STEPS = 40
-runner, compilation_cache = cached_runner()
+runner = TrainRunner()
 
 
 @pytest.fixture(scope="module")

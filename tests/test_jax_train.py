@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-from training_runs import ROOT, cached_runner
+from training_runs import ROOT, TrainRunner
 
 from agents.common import runs
 from agents.common.runs import JAX_BEST_MODEL as BEST_MODEL
@@ -28,7 +28,7 @@ TINY = ["--backend", "jax", "--n-envs", "4", "--hyperparams", "n_steps=64", "bat
         "n_epochs=2", "--eval-freq", "256", "--eval-episodes", "3", "--checkpoint-freq", "256",
         "--final-eval-episodes", "3", "--baselines", "fixed:0", "--episode-steps", "60",
         "--no-progress-bar", "--no-animate"]
-RUNNER, compilation_cache = cached_runner()
+RUNNER = TrainRunner()
 _env, _train = RUNNER.env, RUNNER.train
 
 

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 import yaml
-from training_runs import ROOT, cached_runner
+from training_runs import ROOT, TrainRunner
 
 from agents.common import runs
 from agents.sb3.checkpoints import latest_checkpoint, normalizer_path, replay_buffer_path
@@ -24,12 +24,12 @@ TINY = ["--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128", "n_epo
         "--no-progress-bar"]
 
 
-RUNNER, compilation_cache = cached_runner()
+RUNNER = TrainRunner()
 _env, _train = RUNNER.env, RUNNER.train
 
 
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory, compilation_cache):
+def tiny_run(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("runs") / "tiny"
     result = _train("--total-timesteps", "512", "--run-dir", str(run_dir), "--seed", "3", *TINY)
     assert result.returncode == 0, result.stderr[-3000:]

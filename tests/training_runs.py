@@ -1,6 +1,7 @@
 """Running train.py in subprocesses for the training tests of both backends: float32 as by
-default, one persistent XLA compilation cache per test module (only the first run compiles),
-and a run interrupted with Ctrl-C once its first checkpoint is on disk."""
+default, the session's persistent XLA compilation cache (`conftest.COMPILATION_CACHE`: only
+the first run of a program compiles it), and a run interrupted with Ctrl-C once its first
+checkpoint is on disk."""
 
 from __future__ import annotations
 
@@ -10,34 +11,19 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
-import pytest
+from conftest import COMPILATION_CACHE, COMPILATION_CACHE_MAX_BYTES
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def cached_runner() -> tuple[TrainRunner, Any]:
-    """A test module's `TrainRunner` and its autouse fixture `compilation_cache`, which gives
-    the runner one persistent XLA cache per module (assign both at module level)."""
-    runner = TrainRunner()
-
-    @pytest.fixture(scope="module", autouse=True)
-    def compilation_cache(tmp_path_factory: Any) -> str:
-        runner.cache_dir = str(tmp_path_factory.mktemp("xla_cache"))
-        return runner.cache_dir
-
-    return runner, compilation_cache
-
-
 class TrainRunner:
-    """`python train.py ...` with the module's compilation cache in `cache_dir`."""
-
-    def __init__(self) -> None:
-        self.cache_dir = ""
+    """`python train.py ...` in float32 with the session's compilation cache."""
 
     def env(self, **extra: str) -> dict[str, str]:
-        return {**os.environ, "JAX_ENABLE_X64": "0", "JAX_COMPILATION_CACHE_DIR": self.cache_dir,
+        return {**os.environ, "JAX_ENABLE_X64": "0",
+                "JAX_COMPILATION_CACHE_DIR": str(COMPILATION_CACHE),
+                "JAX_COMPILATION_CACHE_MAX_SIZE": str(COMPILATION_CACHE_MAX_BYTES),
                 "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", **extra}
 
     def train(self, *args: str) -> subprocess.CompletedProcess:
