@@ -48,5 +48,7 @@ for _id, _entry, _vector in (
         (ROW_ENV_ID, "row_env:HempHarvesterRowEnv", "row_env:HempHarvesterRowVectorEnv")):
     if _id not in _gymnasium.registry:
         _gymnasium.register(id=_id, entry_point=f"hemp_env.wrappers.{_entry}",
-                            vector_entry_point=f"hemp_env.wrappers.{_vector}",
-                            max_episode_steps=600)
+                            vector_entry_point=f"hemp_env.wrappers.{_vector}")
+# No registered TimeLimit: the env truncates at its own `max_steps` (`episode_duration`, default
+# 60 s = 600 steps), which `gymnasium.make(..., max_episode_steps=N)` sets (gym_env.HempHarvesterEnv
+# .spec); `env.spec.max_episode_steps` reports it.

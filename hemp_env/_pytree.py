@@ -16,6 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hemp_env._names import suggestion
+
 T = TypeVar("T")
 
 
@@ -74,5 +76,6 @@ def replace_checked(obj: T, changes: Mapping[str, Any], convert: Callable[[str, 
     names = [f.name for f in dataclasses.fields(obj)]
     unknown = sorted(set(changes) - set(names))
     if unknown:
-        raise ValueError(f"unknown {type(obj).__name__} field(s) {unknown}; valid names: {names}")
+        raise ValueError(f"unknown {type(obj).__name__} field {unknown[0]!r}"
+                         f"{suggestion(unknown[0], names)}; valid names: {names}")
     return validated(dataclasses.replace(obj, **{k: convert(k, v) for k, v in changes.items()}))

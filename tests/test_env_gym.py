@@ -39,8 +39,8 @@ def _rollout(environment, seed: int, actions) -> list[np.ndarray]:
 
 def test_registered_on_import(env):
     assert hemp_env.ENV_ID in gym.registry
-    spec = gym.spec(hemp_env.ENV_ID)
-    assert spec.max_episode_steps == 600
+    assert gym.spec(hemp_env.ENV_ID).max_episode_steps is None  # the env's own length rules
+    assert env.spec.max_episode_steps == 600
     assert isinstance(env.unwrapped, HempHarvesterEnv)
     assert env.unwrapped.scenario == "field"
     assert env.observation_space.shape == (17,) and env.observation_space.dtype == np.float32

@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hemp_env._names import check_names, unknown_name
 from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
 from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.linalg import sum_items
@@ -126,15 +127,13 @@ class DisturbanceParams:
     def preset(cls, scenario: str) -> DisturbanceParams:
         """The amplitudes of a named scenario (see `SCENARIOS`)."""
         if scenario not in SCENARIOS:
-            raise ValueError(f"unknown scenario {scenario!r}; valid scenarios: {list(SCENARIOS)}")
+            raise unknown_name("scenario", scenario, list(SCENARIOS))
         return validated(cls(**{k: float_array(k, v) for k, v in SCENARIOS[scenario].items()}))
 
     def with_terms(self, terms: Mapping[str, bool], scenario: str = "field") -> DisturbanceParams:
         """Switch terms on (True: the values of `scenario`, or of `field` if that is nominal)
         or off (False: amplitudes zero). Unknown term names raise `ValueError`."""
-        unknown = sorted(set(terms) - set(TERMS))
-        if unknown:
-            raise ValueError(f"unknown disturbance term(s) {unknown}; valid terms: {list(TERMS)}")
+        check_names("disturbance term", terms, list(TERMS))
         source = SCENARIOS["field" if scenario == "nominal" else scenario]
         changes = {}
         for term, enabled in terms.items():

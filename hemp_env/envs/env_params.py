@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hemp_env._names import check_names, unknown_name
 from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
 from hemp_env.envs.disturbances import SCENARIOS, DisturbanceParams
 from hemp_env.envs.rewards import RewardParams
@@ -70,6 +72,13 @@ _ENV_DEFAULTS: dict[str, float] = {
     "jackknife_angle": math.radians(40.0),
     "initial_speed": WORKING_SPEED,
 }
+OBS_SPEED_LIMIT = 10.0
+"""Bound (m/s) of the speed and lateral-velocity observations: `initial_speed` must lie below."""
+OBS_OFFSET_LIMIT = 10.0
+"""Bound (m) of the y1 and header-error observations: `corridor_half_width` must not exceed it."""
+OPTION_NAMES = ("scenario", "terms", "disturbance", "reward", "aggregate", "episode_duration",
+                "max_steps", "ctrl_dt", "sim_dt", "include_x1", "integrator", *_ENV_DEFAULTS)
+"""Keywords of `make_env_params`: the environment options of every front end."""
 
 
 @pytree_dataclass(meta=("ctrl_dt", "sim_dt", "include_x1", "integrator"))
@@ -132,28 +141,38 @@ class EnvParams:
         steps = np.asarray(self.max_steps)
         if not np.issubdtype(steps.dtype, np.integer) or not np.all(steps >= 1):
             raise ValueError(f"max_steps must be a positive integer, got {steps.tolist()}")
-        positive = ("steering_rate_limit", "corridor_half_width", "initial_speed")
-        for name in (*positive, "steering_time_constant", "jackknife_angle"):
+        for name, (low, high, brackets, reason) in FIELD_RANGES.items():
             value = np.asarray(getattr(self, name))
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"'{name}' must be finite, got {value.tolist()}")
-            if name in positive and not np.all(value > 0):
-                raise ValueError(f"'{name}' must be > 0, got {value.tolist()}")
-        if not np.all(np.asarray(self.steering_time_constant) >= 0):
-            raise ValueError("'steering_time_constant' must be >= 0")
-        angle = np.asarray(self.jackknife_angle)
-        if not np.all((angle > 0) & (angle < np.pi)):
-            raise ValueError(f"'jackknife_angle' must lie in (0, pi) rad, got {angle.tolist()}")
+            above = value >= low if brackets[0] == "[" else value > low
+            below = value <= high if brackets[1] == "]" else value < high
+            if not np.all(above & below):
+                raise ValueError(f"'{name}' = {value.tolist()} is outside {brackets[0]}{low:g}, "
+                                 f"{high:g}{brackets[1]}: {reason}")
 
     def replace(self, **changes: Any) -> EnvParams:
         """A new `EnvParams` with `changes` applied (validated)."""
         return replace_checked(self, changes, _convert_env_field)
 
 
+FIELD_RANGES: dict[str, tuple[float, float, str, str]] = {
+    "steering_rate_limit": (0.0, math.inf, "()", "a steering rate limit of 0 never steers"),
+    "steering_time_constant": (0.0, 5.0, "[]", "a lag is >= 0 s, and one above 5 s leaves the "
+                               "aggregate no steering within a corridor's width of travel"),
+    "corridor_half_width": (0.0, OBS_OFFSET_LIMIT, "(]", "the y1 and header-error "
+                            "observations saturate at 10 m, so a wider corridor hides the error"),
+    "jackknife_angle": (0.0, math.pi, "()", "joint angles are observed within +-pi rad"),
+    "initial_speed": (0.0, OBS_SPEED_LIMIT, "()", "the speed observation saturates at 10 m/s, "
+                      "and the aggregate must move forward"),
+}
+"""Accepted values of the scalar `EnvParams` fields (SI units): (low, high, brackets: "(]"
+and so on for open and closed ends, the physical reason)."""
+
+
 def _check_integrator(integrator: str) -> None:
     if integrator not in MAX_SIM_DT:
-        raise ValueError(f"unknown integrator {integrator!r}; valid integrators: "
-                         f"{list(INTEGRATORS)}")
+        raise unknown_name("integrator", integrator, INTEGRATORS)
 
 
 def _check_timing(ctrl_dt: float, sim_dt: float, integrator: str, relaxed: bool) -> None:
@@ -214,24 +233,24 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         terms: switch disturbance terms on/off, e.g. `{"slope": False}` (names in `TERMS`).
         disturbance: overrides of single `DisturbanceParams` fields.
         reward: `RewardParams` or overrides of its fields.
-        aggregate: `AggregateParams` or overrides of its fields (default parameter set).
-        episode_duration: episode length (s), default 60; or give `max_steps` directly.
+        aggregate: `AggregateParams`, overrides of its fields (default parameter set) or a
+            parameter file (`AggregateParams.load`: .toml, .json, .yaml).
+        episode_duration: episode length (s), default 60; or give `max_steps` directly (both
+            only when they agree).
         ctrl_dt, sim_dt: control period and integration step (s); sim_dt defaults to
             `default_sim_dt` (ctrl_dt for rk4 with relaxed tyres).
         include_x1: append x1 to the observation.
         integrator: "rk4" (default) or "rkc2" (see `EnvParams`).
         env_fields: steering_rate_limit, steering_time_constant, corridor_half_width,
-            jackknife_angle, initial_speed (SI units, defaults in `_ENV_DEFAULTS`).
+            jackknife_angle, initial_speed (SI units, defaults in `_ENV_DEFAULTS`, ranges in
+            `FIELD_RANGES`).
     Raises:
-        ValueError: unknown scenario, term or field names (listing the valid ones), bad values.
+        ValueError: unknown scenario, term or field names (the closest and all valid ones),
+            values out of range (with the reason).
     """
     if scenario not in SCENARIOS:
-        raise ValueError(f"unknown scenario {scenario!r}; valid scenarios: {list(SCENARIOS)}")
-    unknown = sorted(set(env_fields) - set(_ENV_DEFAULTS))
-    if unknown:
-        valid = [*_ENV_DEFAULTS, "episode_duration", "max_steps", "ctrl_dt", "sim_dt",
-                 "include_x1", "integrator", "terms", "disturbance", "reward", "aggregate"]
-        raise ValueError(f"unknown environment parameter(s) {unknown}; valid names: {valid}")
+        raise unknown_name("scenario", scenario, SCENARIOS)
+    check_names("option", env_fields, OPTION_NAMES)
     _check_integrator(integrator)  # before `default_sim_dt` looks it up
     dist = DisturbanceParams.preset(scenario)
     if terms:
@@ -244,8 +263,13 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         reward_params = RewardParams.default()
         if reward:
             reward_params = reward_params.replace(**reward)
+    if isinstance(aggregate, (str, Path)):
+        aggregate = AggregateParams.load(aggregate)
     if isinstance(aggregate, AggregateParams):
         aggregate_params = aggregate
+    elif aggregate is not None and not isinstance(aggregate, Mapping):
+        raise ValueError(f"aggregate must be an AggregateParams, a mapping of its fields or a "
+                         f"parameter file (.toml, .json, .yaml), got {type(aggregate).__name__}")
     else:
         aggregate_params = AggregateParams.default()
         if aggregate:
@@ -255,20 +279,40 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         sim_dt = (default_sim_dt(integrator, ctrl_dt, relaxed)
                   if isinstance(ctrl_dt, (int, float)) else ctrl_dt)
     _check_timing(ctrl_dt, sim_dt, integrator, relaxed)
-    if max_steps is not None and episode_duration is not None:
-        raise ValueError("give either episode_duration or max_steps, not both")
-    if max_steps is None:
-        duration = EPISODE_DURATION if episode_duration is None else episode_duration
-        if not (np.isfinite(duration) and duration >= ctrl_dt):
-            raise ValueError(f"episode_duration must be at least ctrl_dt = {ctrl_dt} s, "
-                             f"got {duration}")
-        max_steps = int(round(duration / ctrl_dt))
+    max_steps = episode_steps(ctrl_dt, episode_duration, max_steps)
     values = {**_ENV_DEFAULTS, **env_fields}
     return validated(EnvParams(
         aggregate=aggregate_params, disturbance=dist, reward=reward_params,
         max_steps=_steps_array(max_steps), **{k: float_array(k, v) for k, v in values.items()},
         ctrl_dt=float(ctrl_dt), sim_dt=float(sim_dt), include_x1=bool(include_x1),
         integrator=integrator))
+
+
+def episode_steps(ctrl_dt: float, episode_duration: float | None = None,
+                  max_steps: Any = None) -> Any:
+    """Episode length in control steps from `episode_duration` (s) or `max_steps` (either, or
+    both when they agree; `EPISODE_DURATION` when neither is given)."""
+    if episode_duration is None:
+        return steps_of(EPISODE_DURATION, ctrl_dt) if max_steps is None else max_steps
+    try:
+        duration = float(episode_duration)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"episode_duration must be a number of seconds, got "
+                         f"{episode_duration!r}") from err
+    steps = steps_of(duration, ctrl_dt)
+    if max_steps is not None and np.any(np.asarray(max_steps) != steps):
+        raise ValueError(f"episode_duration = {duration} s is {steps} control steps of "
+                         f"{ctrl_dt} s, but max_steps = {np.asarray(max_steps).tolist()}: give "
+                         f"one of them")
+    return steps
+
+
+def steps_of(duration: float, ctrl_dt: float) -> int:
+    """Control steps of an episode of `duration` seconds (at least ctrl_dt)."""
+    if not (math.isfinite(duration) and duration >= ctrl_dt - 1e-12):
+        raise ValueError(f"episode_duration must be at least ctrl_dt = {ctrl_dt} s, "
+                         f"got {duration}")
+    return int(round(duration / ctrl_dt))
 
 
 def stack_env_params(params: list[EnvParams]) -> EnvParams:
@@ -282,6 +326,6 @@ def stack_env_params(params: list[EnvParams]) -> EnvParams:
     return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *params)
 
 
-__all__ = ["CTRL_DT", "ENV_RK4_DT", "EPISODE_DURATION", "WORKING_SPEED", "EnvParams",
-           "default_sim_dt", "max_sim_dt",
+__all__ = ["CTRL_DT", "ENV_RK4_DT", "EPISODE_DURATION", "FIELD_RANGES", "OPTION_NAMES",
+           "WORKING_SPEED", "EnvParams", "default_sim_dt", "episode_steps", "max_sim_dt",
            "make_env_params", "stack_env_params"]

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from hemp_env._names import suggestion
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import rows as row_lib
 from hemp_env.envs.env_params import EnvParams, make_env_params
@@ -96,8 +97,9 @@ def make_rows(row: Any = "random", row_seed: int = 0, pool_size: int = POOL_SIZE
     if isinstance(row, str):
         name, _, value = row.partition(":")
         if name not in ROW_NAMES:
-            raise ValueError(f"unknown row {row!r}; valid rows: {list(ROW_NAMES)} (curved ones "
-                             f"with ':RADIUS'), a .csv or .geojson file, or (K, 2) waypoints")
+            raise ValueError(f"unknown row {row!r}{suggestion(name, ROW_NAMES)}; valid rows: "
+                             f"{list(ROW_NAMES)} (curved ones with ':RADIUS'), a .csv or "
+                             f".geojson file, or (K, 2) waypoints")
         if name == "random":
             if value:
                 raise ValueError("row 'random' takes no radius; set row_seed and pool_size")

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import sys
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
@@ -14,12 +16,17 @@ import jax.numpy as jnp
 import numpy as np
 from gymnasium import spaces
 
+from hemp_env._names import check_names
 from hemp_env.envs import core
-from hemp_env.envs.env_params import EnvParams, make_env_params
+from hemp_env.envs.env_params import OPTION_NAMES, EnvParams, make_env_params
 from hemp_env.wrappers.packing import FlatLayout, StepLayout
 from hemp_env.wrappers.render import HumanWindow, Renderer, geometry
 
 RENDER_MODES = ("human", "rgb_array")
+OPTIONS = ("render_mode", "env_params", *OPTION_NAMES)
+"""The `gymnasium.make` options of HempHarvester-v0 (docs/environment.md has the table)."""
+LENGTH_OPTIONS = ("episode_duration", "max_steps", "env_params")
+"""Options that set the episode length; `max_episode_steps` must agree with them."""
 
 
 def key_from_rng(rng: np.random.Generator) -> np.ndarray:
@@ -39,6 +46,41 @@ def make_params(scenario: str, env_params: EnvParams | None, **kwargs: Any) -> E
     if given:
         raise ValueError(f"pass either env_params or the options {given}, not both")
     return env_params
+
+
+def with_episode_steps(params: Any, kind: core.CoreFunctions, steps: int | None,
+                       length_given: bool) -> Any:
+    """`params` with `max_steps = steps` (gymnasium's `max_episode_steps`), unless `steps` is
+    None; `ValueError` if the options set another episode length (`length_given`)."""
+    per_env = kind.per_env(params)
+    if steps is None or np.all(np.asarray(per_env.max_steps) == steps):
+        return params
+    if length_given:
+        current = np.asarray(per_env.max_steps)
+        raise ValueError(f"max_episode_steps = {steps} disagrees with the episode length of "
+                         f"{current.tolist()} control steps ({(current * per_env.ctrl_dt).tolist()}"
+                         f" s) that episode_duration, max_steps or env_params set: give one of "
+                         f"them")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"max_episode_steps must be a positive integer, got {steps!r}")
+    return kind.assemble(per_env.replace(max_steps=int(steps)), kind.shared(params))
+
+
+def make_time_limit() -> int | None:
+    """The TimeLimit that the calling `gymnasium.make` applies after creating the env: its
+    `max_episode_steps` argument, else that of the spec it makes; None when there is none (or
+    no `gymnasium.make` is calling). Called while `make` sets the new env's spec."""
+    frame = sys._getframe(1)
+    while frame is not None and not (frame.f_code.co_name == "make" and frame.f_globals.get(
+            "__name__") == "gymnasium.envs.registration"):
+        frame = frame.f_back
+    if frame is None:
+        return None
+    steps = frame.f_locals.get("max_episode_steps")
+    if steps is None:
+        spec = frame.f_locals.get("env_spec")
+        steps = getattr(spec, "max_episode_steps", None)
+    return None if steps is None or steps == -1 else steps
 
 
 # The single env keeps its keys as raw data (4,) uint32: [stream key, reset key of the last
@@ -164,7 +206,10 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     a |joint angle| exceeds `jackknife_angle` (40 deg: "jackknife"), or the simulation gives a
     non-finite state ("non_finite": the observation stays finite); `info["termination"]` names
     the cause ("none" otherwise). Truncated after `max_steps` control steps (600 = 60 s), and
-    by `gymnasium.make`'s TimeLimit (`max_episode_steps`, default 600), whichever comes first.
+    when the header passes a v1 row's end. `gymnasium.make(..., max_episode_steps=N)` sets
+    `max_steps = N`; `episode_duration` (s), `max_steps` and `max_episode_steps` must agree
+    when more than one is given. `env.spec.max_episode_steps` is the episode length and
+    `env.spec.kwargs` the options (with `scenario` and `max_steps`).
 
     ## Info
     termination, termination_code, x1 (m), time (s), traction_energy (J since reset),
@@ -174,8 +219,9 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
     `gymnasium.make("hemp_env:HempHarvester-v0", scenario="field", render_mode=None,
     terms=None, disturbance=None, reward=None, aggregate=None, include_x1=False,
-    env_params=None, **env_fields)`: see `hemp_env.envs.env_params.make_env_params`; `env_params`
-    replaces all of them.
+    env_params=None, **env_fields)`: see `hemp_env.envs.env_params.make_env_params` and the
+    table in docs/environment.md; `env_params` replaces all of them. Unknown names raise
+    `ValueError` with the closest valid one.
     """
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
@@ -187,11 +233,44 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid modes: "
                              f"{[None, *RENDER_MODES]}")
+        check_names("option", env_fields, OPTIONS)
         params = make_params(scenario, env_params, terms=terms, disturbance=disturbance,
                              reward=reward, aggregate=aggregate, include_x1=include_x1,
                              **env_fields)
+        self._length_given = env_params is not None or any(k in env_fields
+                                                           for k in LENGTH_OPTIONS)
         self._configure(params, scenario if env_params is None else "custom", render_mode,
                         core.V0)
+
+    @property
+    def spec(self) -> gym.envs.registration.EnvSpec | None:
+        """The spec `gymnasium.make` gave: the episode length as `max_episode_steps`, the
+        options (with `scenario` and `max_steps`) as `kwargs`."""
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, value: gym.envs.registration.EnvSpec | None) -> None:
+        if value is not None:
+            steps = make_time_limit()
+            if steps is not None:
+                self._configure(with_episode_steps(self.params, self.kind, steps,
+                                                   self._length_given),
+                                self.scenario, self.render_mode, self.kind)
+            kwargs = dict(value.kwargs)
+            if "env_params" not in kwargs:
+                kwargs = {"scenario": self.scenario, **self._default_options(), **kwargs,
+                          "max_steps": self.max_steps}
+            value = dataclasses.replace(value, max_episode_steps=self.max_steps, kwargs=kwargs)
+        self.__dict__["_spec"] = value
+
+    def _default_options(self) -> dict[str, Any]:
+        """Options recorded in the spec besides the given ones (v1: its row)."""
+        return {}
+
+    @property
+    def max_steps(self) -> int:
+        """Episode length in control steps (truncation)."""
+        return int(np.asarray(self.kind.per_env(self.params).max_steps))
 
     def _configure(self, params: Any, scenario: str, render_mode: str | None,
                    kind: core.CoreFunctions) -> None:

@@ -11,12 +11,16 @@ from typing import Any
 
 import numpy as np
 
+from hemp_env._names import check_names
 from hemp_env.envs import row_core
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams
-from hemp_env.wrappers.gym_env import RENDER_MODES, HempHarvesterEnv
+from hemp_env.wrappers.gym_env import LENGTH_OPTIONS, OPTIONS, RENDER_MODES, HempHarvesterEnv
 from hemp_env.wrappers.render import RowRenderer
 from hemp_env.wrappers.vector import HempHarvesterVectorEnv, batched_env_params
+
+ROW_OPTIONS = ("row", "row_seed", "pool_size", *OPTIONS)
+"""The `gymnasium.make` options of HempHarvester-v1."""
 
 
 def _with_points(info: dict[str, Any]) -> dict[str, Any]:
@@ -76,12 +80,18 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid modes: "
                              f"{[None, *RENDER_MODES]}")
+        check_names("option", options, ROW_OPTIONS)
         params = batched_env_params(scenario, env_params, 1, False, None,
                                     row="random" if row is None else row, row_seed=row_seed,
                                     pool_size=pool_size, **options)
         label = scenario if env_params is None else "custom"
-        self._configure(params, label, render_mode, row_core.V1)
+        self._length_given = env_params is not None or any(k in options
+                                                           for k in LENGTH_OPTIONS)
         self.row = row
+        self._configure(params, label, render_mode, row_core.V1)
+
+    def _default_options(self) -> dict[str, Any]:
+        return {"row": "random" if self.row is None else self.row}
 
     def _reset_info(self) -> dict[str, Any]:
         state = self._state_layout.host_unflatten(tuple(np.asarray(c) for c in
@@ -126,6 +136,8 @@ class HempHarvesterRowVectorEnv(HempHarvesterVectorEnv):
                  row_seed: int = 0, pool_size: int = POOL_SIZE,
                  env_params: EnvParams | RowEnvParams | None = None,
                  params_batched: bool = False, **options: Any) -> None:
+        check_names("option", options, (*ROW_OPTIONS, "num_envs", "max_episode_steps",
+                                         "params_batched"))
         params = batched_env_params(scenario, env_params, num_envs, params_batched,
                                     max_episode_steps, row="random" if row is None else row,
                                     row_seed=row_seed,

@@ -19,9 +19,11 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from hemp_env._names import check_names
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams
+from hemp_env.wrappers.row_env import ROW_OPTIONS
 from hemp_env.wrappers.vector import BatchedCore, batched_env_params, normalise_seeds
 
 _DONE_INFO_KEYS = ("x1", "time", "traction_energy")
@@ -29,12 +31,13 @@ _DONE_INFO_KEYS = ("x1", "time", "traction_energy")
 
 class HempHarvesterSB3VecEnv(VecEnv):
     """N HempHarvester-v0 envs as an SB3 `VecEnv` (same options as the Gymnasium env, plus
-    `max_episode_steps`, default 600; `params_batched=True` takes stacked `env_params`).
+    `max_episode_steps`, default the options' episode length; `params_batched=True` takes
+    stacked `env_params`).
     With `row` (a v1 row: name, file, waypoints; `row_seed`, `pool_size` for `random`) or
     v1 `RowEnvParams` as `env_params`, N HempHarvester-v1 envs."""
 
     def __init__(self, num_envs: int = 8, scenario: str = "field", *,
-                 max_episode_steps: int | None = 600, terms: dict[str, bool] | None = None,
+                 max_episode_steps: int | None = None, terms: dict[str, bool] | None = None,
                  disturbance: dict[str, Any] | None = None, reward: Any = None,
                  aggregate: Any = None, include_x1: bool = False,
                  env_params: EnvParams | RowEnvParams | None = None,
@@ -42,6 +45,8 @@ class HempHarvesterSB3VecEnv(VecEnv):
                  row_seed: int = 0, pool_size: int = POOL_SIZE, **env_fields: Any) -> None:
         import gymnasium as gym
 
+        check_names("option", env_fields, (*ROW_OPTIONS, "num_envs", "max_episode_steps",
+                                           "params_batched", "seed"))
         params = batched_env_params(scenario, env_params, num_envs, params_batched,
                                     max_episode_steps, terms=terms, disturbance=disturbance,
                                     row=row, row_seed=row_seed, pool_size=pool_size,

@@ -22,10 +22,17 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from hemp_env._names import check_names
 from hemp_env.envs import core, row_core
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams, make_row_env_params
-from hemp_env.wrappers.gym_env import check_action, make_params
+from hemp_env.wrappers.gym_env import (
+    LENGTH_OPTIONS,
+    OPTIONS,
+    check_action,
+    make_params,
+    with_episode_steps,
+)
 from hemp_env.wrappers.packing import StepLayout
 
 _CAUSES = np.asarray(core.TERMINATION_CAUSES)
@@ -120,15 +127,15 @@ def batched_env_params(scenario: str, env_params: Any, num_envs: int, params_bat
                        max_episode_steps: int | None, row: Any = None, row_seed: int = 0,
                        pool_size: int = POOL_SIZE, **options: Any) -> Any:
     """Params of a batched front end: `make_params` plus the episode-length override (one
-    value per env when `params_batched`); with a `row` (or v1 `RowEnvParams` given as
+    value per env when `params_batched`; it must agree with `episode_duration`, `max_steps`
+    or `env_params` where those are given); with a `row` (or v1 `RowEnvParams` given as
     `env_params`) the `RowEnvParams` of HempHarvester-v1."""
     rows = None
+    length_given = env_params is not None or any(k in options for k in LENGTH_OPTIONS)
     if isinstance(env_params, RowEnvParams):
         rows, env_params = env_params, env_params.env
     params = make_params(scenario, env_params, **options)
-    if max_episode_steps is not None:
-        steps = np.full(num_envs, max_episode_steps) if params_batched else max_episode_steps
-        params = params.replace(max_steps=steps)
+    params = with_episode_steps(params, core.V0, max_episode_steps, length_given)
     if rows is not None:
         return rows.replace(env=params)
     if row is None:
@@ -170,6 +177,8 @@ class HempHarvesterVectorEnv(VectorEnv):
                  reward: Any = None, aggregate: Any = None, include_x1: bool = False,
                  env_params: EnvParams | None = None, params_batched: bool = False,
                  **env_fields: Any) -> None:
+        check_names("option", env_fields, (*OPTIONS, "num_envs", "max_episode_steps",
+                                           "params_batched"))
         params = batched_env_params(scenario, env_params, num_envs, params_batched,
                                     max_episode_steps, terms=terms, disturbance=disturbance,
                                     reward=reward, aggregate=aggregate, include_x1=include_x1,
