@@ -93,9 +93,10 @@ def test_projection_equals_brute_force_search():
 
 
 @pytest.mark.parametrize("points, message", [
-    (np.zeros((1, 2)), "at least 2 waypoints"),
+    (np.zeros((1, 2)), "at least 2 distinct waypoints, got 1"),
     (np.array([[0.0, 0.0], [np.nan, 1.0]]), "waypoint 1 is not finite"),
-    (np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0]]), "waypoints 1 and 2 are the same point"),
+    (np.zeros((4, 2)), "at least 2 distinct waypoints, got 1 (3 repeated fixes dropped)"),
+    (np.array([[5.0, 1.0], [5.0, 1.004]]), "got 1 (1 repeated fixes dropped)"),  # zero length
     (np.zeros((3, 3)), "shape (K, 2)"),
 ])
 def test_bad_waypoints(points, message):
@@ -151,3 +152,47 @@ def test_geojson_row_in_a_local_metric_frame(tmp_path):
     (tmp_path / "broken.geojson").write_text("{not json")
     with pytest.raises(ValueError, match="cannot read row file"):
         rows.read_geojson(tmp_path / "broken.geojson")
+
+
+def test_repeated_fixes_are_dropped_and_counted(tmp_path):
+    """A tractor standing still logs the same fix again: dropped, counted, the row unchanged."""
+    track = np.array([[0.0, 0.0], [10.0, 0.5], [20.0, 2.0], [30.0, 4.5]])
+    stopped = np.insert(track, 2, [track[1], track[1] + 0.004, track[1]], axis=0)
+    kept, dropped = rows.drop_repeated(stopped)
+    assert dropped == 3 and np.array_equal(kept, track)
+    np.testing.assert_allclose(rows.from_waypoints(stopped).xy, rows.from_waypoints(track).xy)
+    path = tmp_path / "stopped.csv"
+    path.write_text("x,y\n" + "\n".join(f"{x},{y}" for x, y in stopped) + "\n")
+    row, count = rows.read_row(path)
+    assert count == 3 and row.length == pytest.approx(rows.from_waypoints(track).length)
+
+
+@pytest.mark.parametrize("name", ["field_row_3", "field_row_7"])
+def test_shipped_rows(name):
+    from hemp_env.envs.row_params import make_row_env_params, make_rows
+
+    path = rows.SHIPPED_ROWS[name]
+    assert path.suffix == {"field_row_3": ".csv", "field_row_7": ".geojson"}[name]
+    row, dropped = rows.read_row(path)
+    assert 150.0 < row.length < 300.0 and dropped > 0  # a recorded-looking row with a stop
+    curvature = np.abs(np.asarray(row.curvature))
+    assert 1 / 100 < curvature.max() < 1 / 30  # curved, and within the agents' training range
+    rows.check_followable(row, AggregateParams())
+    by_name, label, count = make_rows(name)
+    by_path, _, _ = make_rows(str(path))
+    assert label == name and count == dropped
+    np.testing.assert_allclose(by_name[0].xy, by_path[0].xy)
+    params = make_row_env_params(name)
+    assert params.dropped_fixes == dropped and params.source[0] == name
+
+
+def test_shipped_row_in_the_env_and_misspelt_names():
+    import gymnasium as gym
+
+    import hemp_env
+
+    env = gym.make(hemp_env.ROW_ENV_ID, row="field_row_7")
+    _, info = env.reset(seed=0)
+    assert info["dropped_fixes"] == rows.read_row(rows.SHIPPED_ROWS["field_row_7"])[1]
+    with pytest.raises(ValueError, match="did you mean 'field_row_7'"):
+        gym.make(hemp_env.ROW_ENV_ID, row="field_row7")

@@ -4,7 +4,9 @@
 
 `row` names a built-in (`straight`, `arc`, `s_curve`, `clothoid`, `random`; the curved ones
 take a radius in metres after a colon, e.g. `arc:-60` for a right-hand arc of 60 m, default
-`DEFAULT_RADIUS`), a CSV or GeoJSON file of waypoints, an (K, 2) array of waypoints in metres,
+`DEFAULT_RADIUS`), a shipped example row (`field_row_3`, `field_row_7`: `rows.SHIPPED_ROWS`),
+a CSV or GeoJSON file of waypoints (repeated consecutive fixes dropped and counted in
+`RowEnvParams.dropped_fixes`), an (K, 2) array of waypoints in metres,
 or a `hemp_env.envs.rows.Row`. `random` is a pool of `pool_size` random rows drawn from
 `row_seed`; every episode takes one of them, chosen by its reset key (`row_seed` 0 for
 training; evaluations use other seeds, so held-out episodes run on rows never trained on).
@@ -47,13 +49,14 @@ PROJECTION_WINDOW = 6
 (`make_row_env_params` refuses an initial speed above half of that)."""
 
 
-@pytree_dataclass(meta=("preview", "window", "source"))
+@pytree_dataclass(meta=("preview", "window", "source", "dropped_fixes"))
 class RowEnvParams:
     """env: the v0 `EnvParams` (physics, scenario, reward, timing); rows: the `RowSet` the
     episodes follow; preview: curvature look-ahead distances (m, static); window: projection
     search half-width in samples (static); source: (row, row_seed, pool_size) of
     `make_row_env_params` when `row` was a name or a file (rebuilds the rows, e.g. from a run
-    folder), () for rows given as arrays.
+    folder), () for rows given as arrays; dropped_fixes: repeated consecutive waypoints dropped
+    when the row was read (static).
     """
 
     env: EnvParams
@@ -61,6 +64,7 @@ class RowEnvParams:
     preview: tuple[float, ...] = PREVIEW_DISTANCES
     window: int = PROJECTION_WINDOW
     source: tuple = ()
+    dropped_fixes: int = 0
 
     def replace(self, **changes: Any) -> RowEnvParams:
         return dataclasses.replace(self, **changes)
@@ -85,43 +89,46 @@ def _radius(name: str, value: str | None) -> float:
 
 
 def make_rows(row: Any = "random", row_seed: int = 0, pool_size: int = POOL_SIZE,
-              length: float = ROW_LENGTH) -> tuple[list[row_lib.Row], str]:
-    """The rows of `row` (see the module docstring) and a name for reports."""
+              length: float = ROW_LENGTH) -> tuple[list[row_lib.Row], str, int]:
+    """The rows of `row` (see the module docstring), a name for reports and the number of
+    repeated waypoints dropped from a row file or waypoints."""
     if isinstance(row, row_lib.Row):
-        return [row], "custom"
-    if isinstance(row, (str, Path)) and (Path(row).suffix.lower() in (".csv", ".geojson",
-                                                                       ".json")):
-        path = Path(row)
-        reader = row_lib.read_csv if path.suffix.lower() == ".csv" else row_lib.read_geojson
-        return [reader(path)], path.name
+        return [row], "custom", 0
+    shipped = isinstance(row, str) and row in row_lib.SHIPPED_ROWS
+    if shipped or isinstance(row, (str, Path)) and (Path(row).suffix.lower() in (
+            ".csv", ".geojson", ".json")):
+        path = row_lib.SHIPPED_ROWS[row] if shipped else Path(row)
+        read, dropped = row_lib.read_row(path)
+        return [read], str(row) if shipped else path.name, dropped
     if isinstance(row, str):
         name, _, value = row.partition(":")
         if name not in ROW_NAMES:
-            raise ValueError(f"unknown row {row!r}{suggestion(name, ROW_NAMES)}; valid rows: "
-                             f"{list(ROW_NAMES)} (curved ones with ':RADIUS'), a .csv or "
-                             f".geojson file, or (K, 2) waypoints")
+            valid = [*ROW_NAMES, *row_lib.SHIPPED_ROWS]
+            raise ValueError(f"unknown row {row!r}{suggestion(name, valid)}; valid rows: "
+                             f"{valid} (curved ones with ':RADIUS'), a .csv or .geojson file, "
+                             f"or (K, 2) waypoints")
         if name == "random":
             if value:
                 raise ValueError("row 'random' takes no radius; set row_seed and pool_size")
             if isinstance(pool_size, bool) or int(pool_size) != pool_size or pool_size < 1:
                 raise ValueError(f"pool_size must be a positive integer, got {pool_size!r}")
             return [row_lib.random_row((int(row_seed), i), length=length)
-                    for i in range(int(pool_size))], "random"
+                    for i in range(int(pool_size))], "random", 0
         if name == "straight":
             if value:
                 raise ValueError("row 'straight' takes no radius")
-            return [row_lib.straight(length)], "straight"
+            return [row_lib.straight(length)], "straight", 0
         radius = _radius(name, value or None)
         if name == "s_curve":
-            return [row_lib.s_curve(radius, length=S_CURVE_LENGTH, lead=10.0)], row
+            return [row_lib.s_curve(radius, length=S_CURVE_LENGTH, lead=10.0)], row, 0
         builder = {"arc": row_lib.arc, "clothoid": row_lib.clothoid}[name]
-        return [builder(radius, length=length)], row
+        return [builder(radius, length=length)], row, 0
     try:
         points = np.asarray(row, dtype=np.float64)
     except (TypeError, ValueError) as err:
         raise ValueError(f"row must be a name, a file, (K, 2) waypoints or a Row, got "
                          f"{type(row).__name__}") from err
-    return [row_lib.from_waypoints(points)], "waypoints"
+    return [row_lib.from_waypoints(points)], "waypoints", row_lib.drop_repeated(points)[1]
 
 
 def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_seed: int = 0,
@@ -132,7 +139,7 @@ def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_see
     the rows of `row`. `ValueError` for a bad row (what and where) or one the aggregate cannot
     follow (tighter than its minimum turning radius)."""
     env = make_env_params(scenario, **options) if env_params is None else env_params
-    rows, _ = make_rows(row, row_seed, pool_size)
+    rows, _, dropped = make_rows(row, row_seed, pool_size)
     for r in rows:
         row_lib.check_followable(r, env.aggregate)
     preview = tuple(float(d) for d in preview)
@@ -145,4 +152,5 @@ def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_see
                          f"row projection follows at ctrl_dt {env.ctrl_dt} s")
     source = ((str(row), int(row_seed), int(pool_size)) if isinstance(row, (str, Path))
               else ())
-    return RowEnvParams(env=env, rows=row_lib.row_set(rows), preview=preview, source=source)
+    return RowEnvParams(env=env, rows=row_lib.row_set(rows), preview=preview, source=source,
+                        dropped_fixes=dropped)

@@ -6,9 +6,12 @@ headings (K,) and curvatures (K,). Built-ins: `straight`, `arc`, `s_curve`, `clo
 (straight into an arc through a linear-curvature transition) and `random_row` (smooth random
 curvature, bounded curvature and curvature rate, reproducible from its seed); a user's row from
 waypoints (`from_waypoints`, (K, 2) metres, a cubic spline through the points resampled by
-arc length), a CSV file of them (`read_csv`) or a GeoJSON LineString in WGS84 longitude/latitude
-(`read_geojson`, projected to a local metric frame with pyproj). `check_followable` refuses a row
-whose curvature is tighter than the aggregate's minimum turning radius and says where.
+arc length; repeated consecutive fixes, a tractor standing still, are dropped), a CSV file of
+them (`read_csv`) or a GeoJSON LineString in WGS84 longitude/latitude (`read_geojson`,
+projected to a local metric frame with pyproj); `read_row` reads either and counts the dropped
+fixes. Example rows ship in `hemp_env/envs/data/rows/` (`SHIPPED_ROWS`, by name).
+`check_followable` refuses a row whose curvature is tighter than the aggregate's minimum turning
+radius and says where.
 
 `project(row, point, s_guess, window)` is the Frenet projection used inside jit: a local
 search of `window` samples either side of the previous arc length, refined on the nearest
@@ -27,6 +30,14 @@ import numpy as np
 
 SPACING = 0.1
 """Arc-length step of the row tables (m)."""
+REPEAT_TOLERANCE = 0.01
+"""Distance (m) below which a waypoint repeats the previous one (a GNSS fix logged while the
+tractor stands still, within RTK resolution); `from_waypoints` drops it."""
+ROWS_DIR = Path(__file__).resolve().parent / "data" / "rows"
+"""The example rows that ship with the package."""
+SHIPPED_ROWS = {path.stem: path for path in sorted(ROWS_DIR.glob("*"))
+                if path.suffix in (".csv", ".geojson")}
+"""Name -> file of the shipped example rows (`row="field_row_7"`)."""
 
 
 class Row(NamedTuple):
@@ -123,25 +134,35 @@ def random_row(seed: int | tuple[int, ...], length: float = 200.0,
     return from_curvature(kappa * scale, spacing)
 
 
-def from_waypoints(points: Any, spacing: float = SPACING) -> Row:
-    """The row through waypoints (K, 2) in metres: a cubic spline through them by chord
-    length, resampled every `spacing` metres of arc length. `ValueError` for fewer than 2
-    points, non-finite values or repeated consecutive points (with their index)."""
-    from scipy.interpolate import CubicSpline
-
+def drop_repeated(points: Any, tolerance: float = REPEAT_TOLERANCE) -> tuple[np.ndarray, int]:
+    """Waypoints (K, 2) without those within `tolerance` m of the previous kept one, and how
+    many were dropped. `ValueError` for a wrong shape or non-finite values (with the index)."""
     pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise ValueError(f"row waypoints must be an array of shape (K, 2), got {pts.shape}")
-    if pts.shape[0] < 2:
-        raise ValueError(f"a row needs at least 2 waypoints, got {pts.shape[0]}")
     bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
     if bad.size:
         raise ValueError(f"row waypoint {bad[0]} is not finite: {pts[bad[0]].tolist()}")
+    keep = [0] if len(pts) else []
+    for k in range(1, len(pts)):
+        if np.linalg.norm(pts[k] - pts[keep[-1]]) >= tolerance:
+            keep.append(k)
+    return pts[keep], len(pts) - len(keep)
+
+
+def from_waypoints(points: Any, spacing: float = SPACING) -> Row:
+    """The row through waypoints (K, 2) in metres: a cubic spline through them by chord
+    length, resampled every `spacing` metres of arc length. Repeated consecutive waypoints
+    (closer than `REPEAT_TOLERANCE`) are dropped (`read_row` counts them). `ValueError` for
+    fewer than 2 distinct points or non-finite values (with their index)."""
+    from scipy.interpolate import CubicSpline
+
+    pts, dropped = drop_repeated(points)
+    if pts.shape[0] < 2:
+        repeated = f" ({dropped} repeated fixes dropped)" if dropped else ""
+        raise ValueError(f"a row needs at least 2 distinct waypoints, got {pts.shape[0]}"
+                         f"{repeated}")
     chords = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    repeated = np.flatnonzero(chords < 1e-9)
-    if repeated.size:
-        raise ValueError(f"row waypoints {repeated[0]} and {repeated[0] + 1} are the same "
-                         f"point {pts[repeated[0]].tolist()}")
     u = np.concatenate([[0.0], np.cumsum(chords)])
     spline = CubicSpline(u, pts, bc_type="not-a-knot")
     dense = np.linspace(0.0, u[-1], max(int(u[-1] / spacing) * 10, 20) + 1)
@@ -158,8 +179,23 @@ def from_waypoints(points: Any, spacing: float = SPACING) -> Row:
     return Row(s, xy, heading, curvature)
 
 
+def read_row(path: str | Path, spacing: float = SPACING) -> tuple[Row, int]:
+    """The row of a .csv (`read_csv`) or .geojson/.json file (`read_geojson`) and the number
+    of repeated consecutive fixes dropped from it."""
+    path = Path(path)
+    points = (csv_points(path) if path.suffix.lower() == ".csv" else geojson_points(path))
+    _, dropped = drop_repeated(points)
+    return from_waypoints(points, spacing), dropped
+
+
 def read_csv(path: str | Path, spacing: float = SPACING) -> Row:
-    """A row from a CSV file of x, y waypoints in metres (one header line allowed)."""
+    """A row from a CSV file of x, y waypoints in metres (one header line allowed; further
+    columns, e.g. time, are ignored)."""
+    return from_waypoints(csv_points(path), spacing)
+
+
+def csv_points(path: str | Path) -> np.ndarray:
+    """The x, y waypoints (K, 2) of a CSV row file, in metres."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -175,7 +211,7 @@ def read_csv(path: str | Path, spacing: float = SPACING) -> Row:
     except ValueError as err:
         raise ValueError(f"row file {str(path)!r} is not a CSV of x, y numbers: {err}") \
             from err
-    return from_waypoints(points.reshape(-1, 2), spacing)
+    return points.reshape(-1, 2)
 
 
 def read_geojson(path: str | Path, spacing: float = SPACING) -> Row:
@@ -183,6 +219,12 @@ def read_geojson(path: str | Path, spacing: float = SPACING) -> Row:
     FeatureCollection) in WGS84 longitude/latitude, as guidance software and GNSS loggers
     record a planted row. Projected with pyproj to a local transverse Mercator frame centred
     on the first point (x east, y north, metres; scale error below 1e-7 within 1 km)."""
+    return from_waypoints(geojson_points(path), spacing)
+
+
+def geojson_points(path: str | Path) -> np.ndarray:
+    """The waypoints (K, 2) of a GeoJSON row file in the local metric frame of its first
+    point (see `read_geojson`)."""
     import json
 
     from pyproj import CRS, Transformer
@@ -211,7 +253,7 @@ def read_geojson(path: str | Path, spacing: float = SPACING) -> Row:
                            f"+ellps=WGS84 +units=m")
     x, y = Transformer.from_crs("EPSG:4326", local, always_xy=True).transform(lonlat[:, 0],
                                                                                lonlat[:, 1])
-    return from_waypoints(np.stack([x, y], axis=1), spacing)
+    return np.stack([x, y], axis=1)
 
 
 def _first_line_string(data: Any) -> dict | None:

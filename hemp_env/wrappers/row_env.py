@@ -61,14 +61,16 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
     ## Info
     v0's entries (x1 is C1's world x) plus heading_error (rad), row_s (header's arc length, m),
     row_curvature (1/m there), header_xy and tractor_xy ((2,) world frame, m; also as
-    header_x, ...), row_index (the episode's row in the set).
+    header_x, ...), row_index (the episode's row in the set); the reset's info also has
+    dropped_fixes (repeated consecutive fixes dropped from a row file or waypoints).
 
     ## Arguments
     `gymnasium.make("hemp_env:HempHarvester-v1", row="random", scenario="field",
     render_mode=None, row_seed=0, pool_size=256, env_params=None, **options)`: `row` is a
     built-in name (`straight`, `arc`, `s_curve`, `clothoid` with `:RADIUS` in m, `random`), a
-    .csv/.geojson file, (K, 2) waypoints or a `Row` (`hemp_env.envs.row_params`); `options` as
-    v0's; `env_params` is a v0 `EnvParams` or a whole `RowEnvParams`.
+    shipped example row (`field_row_3`, `field_row_7`), a .csv/.geojson file, (K, 2) waypoints
+    or a `Row` (`hemp_env.envs.row_params`); `options` as v0's; `env_params` is a v0
+    `EnvParams` or a whole `RowEnvParams`.
     """
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
@@ -99,7 +101,8 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
         physics = np.asarray(state.env.physics)
         self._episode_row = int(state.row)  # the renderer draws this row
         return {"x1": float(physics[0]), "time": 0.0, "row_index": self._episode_row,
-                "row_s": float(state.s_header), "tractor_xy": physics[:2].copy()}
+                "row_s": float(state.s_header), "tractor_xy": physics[:2].copy(),
+                "dropped_fixes": self.params.dropped_fixes}
 
     def _extend_info(self, info: dict[str, Any]) -> dict[str, Any]:
         return _with_points(info)
