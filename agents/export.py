@@ -2,6 +2,7 @@
 
     python -m agents.export RUN_DIR --out policy.onnx            # the run's model
     python -m agents.export RUN_DIR/best_model.zip --out best.onnx
+    python -m agents.export apg_field --out apg_field.onnx       # a shipped agent
 
 The graph, its inputs and outputs: `agents.deployment.onnx_graph`.
 """
@@ -11,21 +12,32 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
+from agents.common.cli import HelpFormatter, add_out, fail
 from agents.deployment.onnx_graph import export
+from agents.evaluation.policies import PRETRAINED_DIR, SHIPPED_NAMES
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m agents.export",
+                                     description="Export a trained policy to ONNX.",
+                                     formatter_class=HelpFormatter)
+    parser.add_argument("path", help="a shipped agent's name (" + ", ".join(SHIPPED_NAMES)
+                        + "), a run folder or a model file (.zip, .npz) inside one")
+    add_out(parser, "policy.onnx", "ONNX file to write")
+    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m agents.export",
-                                     description="Export a trained policy to ONNX.")
-    parser.add_argument("path", help="run folder or model file (.zip, .npz) inside one")
-    parser.add_argument("--out", default="policy.onnx", help="ONNX file to write")
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
+    path = Path(args.path)
+    if args.path in SHIPPED_NAMES and not path.exists():
+        path = PRETRAINED_DIR / args.path
     try:
-        out = export(args.path, args.out)
+        out = export(path, args.out)
     except (ValueError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        return fail(err)
     print(f"wrote {out}")
     return 0
 

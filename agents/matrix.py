@@ -2,13 +2,15 @@
 
     python -m agents.matrix                                    # shipped agents + baselines
     python -m agents.matrix runs/my_run lqi mpc --episodes 20 --out runs/matrix
+    python -m agents.matrix apg_field lqi --aggregate my_machine.toml   # your machine as well
 
 Tasks (`TASKS`): HempHarvester-v0 `field` and `hard`, HempHarvester-v1 `arc`, `s_curve` and
 `random` (`field`; random rows from the held-out pool), and the generalisation aggregates of
 `agents/aggregates/` on v0 `field` (a 5.7 t trailer, a 0.6 m longer drawbar, 30 % softer
-tyres: parameter files no agent trains on). Each task runs `agents.evaluate` on the same
-held-out episodes (seeds 1000000 + i) for every policy that fits it (a v0 model does not take
-v1's observation: such a cell reads `n/a`) and keeps its full report in `OUT/<task>/`.
+tyres: parameter files no agent trains on; `--aggregate FILE` adds one more). Each task runs
+`agents.evaluate` on the same held-out episodes (seeds `--episode-seed` + i, default
+1000000 + i) for every policy that fits it (a v0 model does not take v1's observation: such a
+cell reads `n/a`) and keeps its full report in `OUT/<task>/`.
 `OUT/matrix.md` and `OUT/matrix.json` hold header RMS over the whole episode, over the first
 10 s (acquisition) and after (tracking), and the terminated episodes, per policy and task. The
 classical baselines are designed for each aggregate (they know the model); the learned agents
@@ -24,6 +26,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from agents.common.cli import HelpFormatter, add_episodes, add_out, add_progress, fail
 from agents.common.episodes import HELD_OUT_SEED
 from agents.common.tasks import ENV_IDS, task_params
 from agents.evaluation.compare import evaluate
@@ -55,30 +58,42 @@ def check_specs(specs: Sequence[str]) -> None:
             resolve_policies([spec], task_params(ENV_IDS[1], row="arc"))
 
 
+def aggregate_task(path: str) -> dict[str, dict[str, Any]]:
+    """The task of a machine's parameter file on v0 `field`: {name: settings}."""
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"aggregate file {path!r} does not exist")
+    return {f"v0_field_{Path(path).stem}": {"env_id": ENV_IDS[0], "scenario": "field",
+                                            "aggregate": str(path)}}
+
+
 def run_matrix(specs: Sequence[str], tasks: Sequence[str], episodes: int, out: Path,
-               progress: bool = False) -> dict[str, dict[str, Any]]:
-    """Evaluate the policy specs on the tasks; metrics[task][policy] (None where the policy
-    does not fit the task). Writes the per-task reports and matrix.md/json under `out`."""
+               progress: bool = False, episode_seed: int = HELD_OUT_SEED,
+               extra: dict[str, dict[str, Any]] | None = None) -> dict[str, dict[str, Any]]:
+    """Evaluate the policy specs on the tasks (names of `TASKS` or of `extra`, more tasks'
+    settings); metrics[task][policy] (None where the policy does not fit the task). Writes the
+    per-task reports and matrix.md/json under `out`."""
     check_specs(specs)
+    known = {**TASKS, **(extra or {})}
     results: dict[str, dict[str, Any]] = {}
     for name in tasks:
-        params = task_params(**TASKS[name])
+        params = task_params(**known[name])
         policies = {}
         for spec in specs:
             try:
                 policies.update(resolve_policies([spec], params))
             except ValueError:
                 continue  # e.g. a v0 model on v1's observation
-        seeds = range(HELD_OUT_SEED, HELD_OUT_SEED + episodes)
+        seeds = range(episode_seed, episode_seed + episodes)
         report = evaluate(policies, params, seeds, out / name, animate=[], progress=progress)
         # one row for the calibrated angle, whatever angle each aggregate calibrates to
         results[name] = {("calibrated" if p.startswith("calibrated ") else p): m
                          for p, m in report["metrics"].items()}
-    write_matrix(results, out)
+    write_matrix(results, out, {name: known[name] for name in tasks})
     return results
 
 
-def write_matrix(results: dict[str, dict[str, Any]], out: Path) -> None:
+def write_matrix(results: dict[str, dict[str, Any]], out: Path,
+                 tasks: dict[str, dict[str, Any]] | None = None) -> None:
     policies = list(dict.fromkeys(p for metrics in results.values() for p in metrics))
     lines = ["# Evaluation matrix", "",
              "Header RMS (m) over the whole episode / the first 10 s / after 10 s, and "
@@ -98,31 +113,39 @@ def write_matrix(results: dict[str, dict[str, Any]], out: Path) -> None:
     (out / "matrix.md").write_text("\n".join(lines) + "\n")
     summary = {task: {p: {key: m[key] for key, _ in COLUMNS} for p, m in metrics.items()}
                for task, metrics in results.items()}
-    (out / "matrix.json").write_text(json.dumps({"tasks": TASKS, "metrics": summary},
+    (out / "matrix.json").write_text(json.dumps({"tasks": tasks or TASKS, "metrics": summary},
                                                 indent=2) + "\n")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m agents.matrix",
-                                     description=__doc__.splitlines()[0])
+                                     description=__doc__.splitlines()[0],
+                                     formatter_class=HelpFormatter)
     parser.add_argument("policies", nargs="*", help="policy specs of agents.evaluate "
                         f"(default: the shipped agents and {', '.join(DEFAULT_POLICIES)})")
     parser.add_argument("--tasks", nargs="*", default=list(TASKS), choices=list(TASKS),
-                        help="tasks to run (default: all)")
-    parser.add_argument("--episodes", type=int, default=50, help="held-out episodes per task")
-    parser.add_argument("--out", default="runs/matrix", help="output folder")
-    parser.add_argument("--progress", action="store_true", help="show progress bars")
-    args = parser.parse_args(argv)
+                        help="tasks to run (default: all, and the --aggregate task)")
+    parser.add_argument("--aggregate", default=None, metavar="FILE",
+                        help="one more task: this machine's parameter file on "
+                             f"{ENV_IDS[0]} field")
+    add_episodes(parser, 50, HELD_OUT_SEED)
+    add_out(parser, "runs/matrix", "output folder")
+    add_progress(parser)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     if args.episodes < 1:
-        print("error: --episodes must be >= 1", file=sys.stderr)
-        return 2
+        return fail("--episodes must be >= 1")
     specs = list(args.policies) or [*(s for e in ENV_IDS for s in shipped_specs(e)),
                                     *DEFAULT_POLICIES]
     try:
-        run_matrix(specs, args.tasks, args.episodes, Path(args.out), args.progress)
+        extra = aggregate_task(args.aggregate) if args.aggregate else {}
+        run_matrix(specs, [*args.tasks, *extra], args.episodes, Path(args.out),
+                   args.progress, args.episode_seed, extra)
     except (ValueError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        return fail(err)
     print((Path(args.out) / "matrix.md").read_text())
     return 0
 

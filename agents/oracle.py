@@ -14,8 +14,17 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
+from agents.common.cli import (
+    HelpFormatter,
+    add_episodes,
+    add_out,
+    add_progress,
+    add_task,
+    fail,
+    task_row,
+)
 from agents.common.episodes import HELD_OUT_SEED
-from agents.common.tasks import ENV_IDS, task_params
+from agents.common.tasks import task_params
 from agents.evaluation.foresight import ITERATIONS, SMOOTH_WEIGHT, foresight
 from agents.evaluation.metrics import policy_metrics
 from agents.evaluation.rollout import EpisodeBatch
@@ -28,31 +37,39 @@ def _summary(batch: EpisodeBatch) -> dict[str, float]:
                               "terminated")}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m agents.oracle", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env-id", default=ENV_IDS[0], choices=ENV_IDS)
-    parser.add_argument("--scenario", default="field")
-    parser.add_argument("--row", default="random", help="v1 row (name or file)")
-    parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--seed", type=int, default=HELD_OUT_SEED, help="first episode seed")
-    parser.add_argument("--iterations", type=int, default=ITERATIONS)
-    parser.add_argument("--smooth-weight", type=float, default=SMOOTH_WEIGHT)
-    parser.add_argument("--out", type=Path, default=None, help="write foresight.json here")
-    args = parser.parse_args(argv)
+                                     formatter_class=HelpFormatter)
+    add_task(parser)
+    add_episodes(parser, 50, HELD_OUT_SEED)
+    parser.add_argument("--iterations", type=int, default=ITERATIONS,
+                        help=f"optimiser iterations (default: {ITERATIONS})")
+    parser.add_argument("--smooth-weight", type=float, default=SMOOTH_WEIGHT,
+                        help=f"weight of the steering-rate term (default: {SMOOTH_WEIGHT})")
+    add_out(parser, None, "write foresight.json into this folder (default: none)")
+    add_progress(parser)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     try:
-        params = task_params(args.env_id, args.scenario, args.row)
-        seeds = list(range(args.seed, args.seed + args.episodes))
+        if args.episodes < 1 or args.iterations < 1:
+            raise ValueError("--episodes and --iterations must be >= 1")
+        row = task_row(args.env_id, args.row)
+        params = task_params(args.env_id, args.scenario, row, aggregate=args.aggregate)
+        seeds = list(range(args.episode_seed, args.episode_seed + args.episodes))
 
         def report(i: int, rms: float) -> None:
-            if i % 50 == 0:
+            if args.progress and i % 50 == 0:
                 print(f"iteration {i:4d}: header RMS {rms * 100:.3f} cm", flush=True)
 
         warm, best, result = foresight(params, seeds, iterations=args.iterations,
                                        smooth_weight=args.smooth_weight, progress=report)
-    except ValueError as error:
-        parser.exit(2, f"error: {error}\n")
-    out = {"env_id": args.env_id, "scenario": args.scenario, "row": args.row,
+    except (ValueError, FileNotFoundError) as error:
+        return fail(error)
+    out = {"env_id": args.env_id, "scenario": args.scenario, "row": row,
+           "aggregate": args.aggregate,
            "seeds": [seeds[0], seeds[-1]], "iterations": args.iterations,
            "seconds": result.seconds, "lqi": _summary(warm), "foresight": _summary(best)}
     for name in ("lqi", "foresight"):
@@ -62,8 +79,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{s['header_rms_tracking_m'] * 100:.2f}), steering rate "
               f"{s['steering_rate_rms_deg_s']:.1f} deg/s, terminated {s['terminated']}")
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "foresight.json").write_text(json.dumps(out, indent=2))
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        (Path(args.out) / "foresight.json").write_text(json.dumps(out, indent=2))
     return 0
 
 

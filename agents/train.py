@@ -1,10 +1,11 @@
 """`python train.py`: train an agent to steer the hemp harvesting aggregate and compare it with
 the baselines.
 
-    python train.py                       # PPO with agents/hyperparams/ppo.yml, 'field' scenario
-    python train.py --algo apg            # analytic policy gradient on LQI (jax backend)
+    python train.py                       # the recommended agent: APG residual on LQI, 'field'
+    python train.py --recipe apg_v1_random   # the settings of a shipped agent (RECIPES)
+    python train.py --algo ppo            # SB3 PPO with agents/hyperparams/ppo.yml
     python train.py --algo sac --seed 1 --hyperparams learning_rate=1e-4 batch_size=512
-    python train.py --resume runs/ppo_field_seed0 --total-timesteps 4000000
+    python train.py --resume runs/apg_field_seed0 --total-timesteps 4000000
     python train.py --help
 
 The command line only: the parser (one flag per field of
@@ -27,7 +28,8 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from agents.common import runs
-from agents.training.settings import TrainArgs
+from agents.common.cli import fail
+from agents.training.settings import TrainArgs, recipe_args
 
 if TYPE_CHECKING:
     from agents.training.experiment import Experiment
@@ -41,41 +43,53 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python train.py",
         description="Train an agent to steer the hemp harvesting aggregate along its row, then "
                     "compare it with fixed-angle and classical baselines on held-out episodes.",
-        epilog="Hyperparameters: agents/hyperparams/{ppo,sac,td3,apg}.yml. Run folder contents: "
-               "see agents/common/runs.py. Exit status 2 on bad input, 130 after Ctrl-C.")
+        epilog="Hyperparameters: agents/hyperparams/{apg,ppo,sac,td3}.yml. Run folder contents: "
+               "see agents/common/runs.py. Every flag: docs/cli.md. Exit status 2 on bad input, "
+               "130 after Ctrl-C.")
     for f in dataclasses.fields(TrainArgs):
-        flag = "--" + f.name.replace("_", "-")
+        flags = [f.metadata.get("flag", "--" + f.name.replace("_", "-")),
+                 *f.metadata.get("aliases", ())]
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         kind = f.type if isinstance(f.type, str) else str(f.type)
         text = f.metadata["help"]
+        extra = {k: f.metadata[k] for k in ("choices", "metavar") if k in f.metadata}
         if default not in (None, []) and kind != "bool":
             shown = " ".join(default) if isinstance(default, list) else default
             text += f" (default: {shown})"
         if kind == "bool":
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default,
+            parser.add_argument(*flags, dest=f.name, action=argparse.BooleanOptionalAction,
+                                default=default,
                                 help=text + f" (default: {'on' if default else 'off'})")
         elif "list" in kind:
-            parser.add_argument(flag, nargs=f.metadata.get("nargs", "*"), default=default,
-                                help=text)
+            parser.add_argument(*flags, dest=f.name, nargs=f.metadata.get("nargs", "*"),
+                                default=default, help=text, **extra)
         else:
             convert = int if "int" in kind else float if "float" in kind else str
-            parser.add_argument(flag, type=convert, default=default, help=text)
+            parser.add_argument(*flags, dest=f.name, type=convert, default=default, help=text,
+                                **extra)
     return parser
 
 
 def parse_args(argv: Sequence[str] | None = None) -> TrainArgs:
-    """`TrainArgs` from the command line `argv` (default: `sys.argv[1:]`)."""
-    return TrainArgs(**vars(build_parser().parse_args(argv)))
+    """`TrainArgs` from the command line `argv` (default: `sys.argv[1:]`); with `--recipe
+    NAME` the shipped agent's settings, overridden by the flags given."""
+    parser = build_parser()
+    args = vars(parser.parse_args(argv))
+    if args["recipe"] is None:
+        return TrainArgs(**args)
+    for action in parser._actions:
+        action.default = argparse.SUPPRESS
+    given = vars(parser.parse_args(argv))
+    return TrainArgs(**{**recipe_args(args["recipe"]), **given})
 
 
 def trainer(args: TrainArgs) -> type[Experiment]:
-    """The trainer of the run's backend and algorithm (a resumed run's own); `--algo apg` is
-    the jax backend's."""
+    """The trainer of the run's backend and algorithm (a resumed run's own); without
+    `--backend`, apg runs on the jax backend and ppo, sac, td3 on sb3."""
     if args.resume:
         stored = runs.read_config(args.resume)
         args.backend, args.algo = stored.get("backend", "sb3"), stored.get("algo", args.algo)
-    if args.algo == "apg":
-        args.backend = "jax"
+    args.backend = args.resolved_backend
     if args.backend != "jax":
         from agents.training.sb3 import SB3Experiment
 
@@ -100,10 +114,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     try:
         args = parse_args(argv)
+    except SystemExit as stop:  # --help, or argparse's own error line
+        return int(stop.code or 0)
+    try:
         config = train(args)
     except (ValueError, FileNotFoundError, FileExistsError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        return fail(err)
     summary = {k: config.get(k) for k in ("status", "num_timesteps", "train_wall_time_s",
                                           "peak_memory_mb")}
     print(json.dumps(summary), flush=True)

@@ -3,10 +3,12 @@
     python -m agents.tune --trials 40 --steps 500000                 # study in runs/tune_.../
     python -m agents.tune --storage journal.log --study ppo_field --trials 10   # one worker
     python -m agents.tune --storage sqlite:///shared.db --study ppo_field      # another
+    python -m agents.tune --reward header_weight=0.6 --tune-reward --aggregate my_machine.toml
 
 Every trial samples PPO hyperparameters (`sample_ppo`: learning rate, rollout length, batch size,
 epochs, discount, GAE lambda, clip range, entropy bonus, initial log-std, network size; with
-`--reward`, also the header term's kernel scale of the env reward), trains one seed with
+`--tune-reward`, also the header term's kernel scale of the env reward; `--reward NAME=VALUE`
+fixes reward fields as in train.py), trains one seed with
 `agents.jaxrl` (the whole update jitted; `--steps` env steps), and evaluates the deterministic
 policy `--evals` times during training on `--episodes` held-out episodes (seeds
 `agents.common.episodes.TUNE_SEED` + i, disjoint from training, from the periodic evaluation's and
@@ -15,7 +17,9 @@ terminated episode's share (a policy that leaves the corridor loses to any that 
 TPE sampler proposes trials and its median pruner stops a trial whose intermediate objective is
 worse than the median of earlier trials at the same step.
 
-The study is stored in SQLite under the run folder by default (`study.db`); `--storage` takes
+Every input (scenario, row, machine file, reward names, storage) is checked before a study
+is created or opened (`check_inputs`). The study is stored in SQLite under the run folder by
+default (`study.db`); `--storage` takes
 any Optuna storage URL (`sqlite:///path.db`, `postgresql://...`) or a journal file path (a file
 several processes, or machines on a shared file system, can append to safely), so several
 worker processes work on one study: each runs `--trials` trials of the study named `--study`
@@ -37,10 +41,22 @@ from typing import Any
 
 import numpy as np
 
+from agents.common.cli import (
+    HelpFormatter,
+    add_episodes,
+    add_out,
+    add_progress,
+    add_reward,
+    add_task,
+    fail,
+    reward_overrides,
+    task_row,
+)
 from agents.common.episodes import TUNE_SEED
-from agents.common.tasks import ENV_IDS
+from agents.common.tasks import task_params, training_params
 
-ENV_ID = ENV_IDS[0]
+STORAGE_SCHEMES = ("sqlite", "postgresql", "mysql")
+"""URL schemes of `--storage` (any other value is a journal file path)."""
 
 
 def sample_ppo(trial: Any, n_envs: int, tune_reward: bool) -> tuple[list[str], float | None]:
@@ -86,21 +102,20 @@ class Objective:
         from agents.jaxrl.evaluation import HeldOutEvaluator
         from agents.jaxrl.parallel import seed_keys
         from agents.jaxrl.ppo import PPOTrainer
-        from hemp_env.envs.env_params import make_env_params
 
         args = self.args
-        overrides, scale = sample_ppo(trial, args.n_envs, args.reward)
-        hyperparams = load_hyperparams("ppo", ENV_ID)
+        overrides, scale = sample_ppo(trial, args.n_envs, args.tune_reward)
+        hyperparams = load_hyperparams("ppo", args.env_id)
         for text in (*overrides, f"n_timesteps={args.steps}", f"n_envs={args.n_envs}"):
             apply_override(hyperparams, text)
         config = PPOConfig.from_hyperparams(hyperparams)
-        reward = {"header_scale": scale} if scale is not None else None
-        params = make_env_params(args.scenario, reward=reward)
+        reward = {**(reward_overrides(args.reward) or {}),
+                  **({"header_scale": scale} if scale is not None else {})}
+        params, held_out = task_params_of(args, reward or None)
         trainer = PPOTrainer(config, params, n_seeds=1)
         state = jax.jit(trainer.init)(seed_keys([args.seed]))
         update = jax.jit(trainer.update)
-        evaluate = HeldOutEvaluator(config, make_env_params(args.scenario), args.episodes,
-                                    TUNE_SEED)
+        evaluate = HeldOutEvaluator(config, held_out, args.episodes, args.episode_seed)
         per_update = config.n_envs * config.n_steps
         n_updates = max(1, args.steps // per_update)
         checkpoints = sorted({max(1, round(n_updates * (k + 1) / args.evals))
@@ -117,6 +132,35 @@ class Objective:
                 if trial.should_prune():
                     raise optuna.TrialPruned()
         return value
+
+
+def task_params_of(args: argparse.Namespace, reward: dict[str, float] | None) -> tuple[Any, Any]:
+    """(training params with `reward`, held-out evaluation params) of the tuned task."""
+    row = task_row(args.env_id, args.row)
+    return (training_params(args.env_id, args.scenario, row, aggregate=args.aggregate,
+                            reward=reward),
+            task_params(args.env_id, args.scenario, row, aggregate=args.aggregate))
+
+
+def check_inputs(args: argparse.Namespace) -> None:
+    """`ValueError` for the first bad input, before any study or folder is created: counts,
+    the task (scenario, row, machine file), reward names and values, the storage."""
+    for name in ("trials", "steps", "n_envs", "evals", "episodes"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1")
+    task_params_of(args, reward_overrides(args.reward))
+    if args.storage and "://" in args.storage:
+        scheme = args.storage.split("://", 1)[0].split("+", 1)[0]
+        if scheme not in STORAGE_SCHEMES:
+            raise ValueError(f"--storage {args.storage!r}: unknown URL scheme {scheme!r}; "
+                             f"valid: {list(STORAGE_SCHEMES)} or a journal file path")
+    elif args.storage and Path(args.storage).is_dir():
+        raise ValueError(f"--storage {args.storage!r} is a folder: give a journal file path "
+                         f"or a storage URL")
+    try:
+        import optuna  # noqa: F401
+    except ImportError as err:
+        raise ValueError("agents.tune needs optuna: pip install -e '.[tune]'") from err
 
 
 def open_study(storage: str, study_name: str, seed: int) -> Any:
@@ -160,19 +204,20 @@ def write_results(study: Any, run_dir: Path) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m agents.tune", description=__doc__.split(
-        "\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "\n\n")[0], formatter_class=HelpFormatter)
     parser.add_argument("--trials", type=int, default=20, help="trials run by this worker")
     parser.add_argument("--steps", type=int, default=500_000, help="env steps per trial")
     parser.add_argument("--n-envs", type=int, default=32, help="parallel envs per trial")
     parser.add_argument("--evals", type=int, default=4,
                         help="intermediate evaluations per trial (the pruner's steps)")
-    parser.add_argument("--episodes", type=int, default=20, help="held-out episodes per eval")
-    parser.add_argument("--scenario", default="field", help="nominal, field or hard")
-    parser.add_argument("--reward", action="store_true",
+    add_episodes(parser, 20, TUNE_SEED, seed_alias=False)
+    add_task(parser)
+    add_reward(parser)
+    parser.add_argument("--tune-reward", action="store_true",
                         help="also tune the reward's header kernel scale")
     parser.add_argument("--seed", type=int, default=0, help="training seed of every trial")
-    parser.add_argument("--run-dir", default=None,
-                        help="output folder (default runs/tune_<study>)")
+    add_out(parser, None, "output folder (default runs/tune_<study>)", aliases=("--run-dir",))
+    add_progress(parser, default=False)
     parser.add_argument("--study", default="ppo_field", help="study name")
     parser.add_argument("--storage", default=None,
                         help="Optuna storage URL or journal file (default: sqlite under the "
@@ -184,16 +229,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    for name in ("trials", "steps", "n_envs", "evals", "episodes"):
-        if getattr(args, name) < 1:
-            print(f"error: --{name.replace('_', '-')} must be >= 1", file=sys.stderr)
-            return 2
-    run_dir = Path(args.run_dir or f"runs/tune_{args.study}")
+    try:
+        check_inputs(args)
+    except (ValueError, FileNotFoundError) as err:
+        return fail(err)
+    run_dir = Path(args.out or f"runs/tune_{args.study}")
     run_dir.mkdir(parents=True, exist_ok=True)
     storage = args.storage or f"sqlite:///{(run_dir / 'study.db').resolve()}"
     seed = args.sampler_seed if args.sampler_seed is not None else time.time_ns() % 2**31
     study = open_study(storage, args.study, seed)
-    study.optimize(Objective(args), n_trials=args.trials, gc_after_trial=True)
+    study.optimize(Objective(args), n_trials=args.trials, gc_after_trial=True,
+                   show_progress_bar=args.progress)
     write_results(study, run_dir)
     best = json.loads((run_dir / "best.json").read_text()) if (
         run_dir / "best.json").is_file() else None

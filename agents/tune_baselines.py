@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.common.cli import HelpFormatter, add_episodes, add_out, add_progress, add_task, fail
 from agents.common.episodes import BASELINE_TUNING_SEED
 
 GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
@@ -34,16 +35,18 @@ GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
 """Candidate gains per controller (full factorial)."""
 
 
-def tune(scenario: str = "field", episodes: int = 16, progress: bool = True
+def tune(scenario: str = "field", episodes: int = 16, progress: bool = True,
+         episode_seed: int = BASELINE_TUNING_SEED, aggregate: str | None = None
          ) -> dict[str, Any]:
-    """Run the grid for both controllers and both targets; returns every score and the best."""
+    """Run the grid for both controllers and both targets (on the machine of the parameter
+    file `aggregate`, default the default one); returns every score and the best."""
     from agents.control.baselines import PurePursuit, Stanley
     from agents.evaluation.metrics import policy_metrics
     from agents.evaluation.rollout import run_episodes
     from hemp_env.envs.env_params import make_env_params
 
-    params = make_env_params(scenario)
-    seeds = list(range(BASELINE_TUNING_SEED, BASELINE_TUNING_SEED + episodes))
+    params = make_env_params(scenario, aggregate=aggregate)
+    seeds = list(range(episode_seed, episode_seed + episodes))
     classes = {"stanley": Stanley, "pure_pursuit": PurePursuit}
     scores: list[dict[str, Any]] = []
     best: dict[str, dict[str, Any]] = {}
@@ -66,15 +69,26 @@ def tune(scenario: str = "field", episodes: int = 16, progress: bool = True
     return {"scenario": scenario, "seeds": seeds, "scores": scores, "best": best}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m agents.tune_baselines",
-                                     description=__doc__.split("\n")[0])
-    parser.add_argument("--scenario", default="field", help="env scenario (default: field)")
-    parser.add_argument("--episodes", type=int, default=16,
-                        help="tuning episodes per candidate (default: 16)")
-    parser.add_argument("--out", default=None, help="write all scores to this JSON file")
-    args = parser.parse_args(argv)
-    result = tune(args.scenario, args.episodes)
+                                     description=__doc__.split("\n")[0],
+                                     formatter_class=HelpFormatter)
+    add_task(parser, env_id=False, row=False)
+    add_episodes(parser, 16, BASELINE_TUNING_SEED)
+    add_out(parser, None, "write all scores to this JSON file")
+    add_progress(parser)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.episodes < 1:
+            raise ValueError("--episodes must be >= 1")
+        result = tune(args.scenario, args.episodes, args.progress, args.episode_seed,
+                      args.aggregate)
+    except (ValueError, FileNotFoundError) as err:
+        return fail(err)
     for label, row in result["best"].items():
         print(f"best {label}: {row}")
     if args.out:

@@ -10,7 +10,6 @@ rows), 3 mm of RTK position noise, and a stop where the same fix repeats (droppe
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 from pyproj import CRS, Transformer

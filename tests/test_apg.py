@@ -80,7 +80,7 @@ def test_apg_settings_are_checked():
     with pytest.raises(ValueError, match="residual_scale"):
         APGConfig.from_dict({"residual_scale": 0.0})
     with pytest.raises(ValueError, match="for the sb3 backend"):
-        TrainArgs(algo="apg").validate()
+        TrainArgs(algo="apg", backend="sb3").validate()
     with pytest.raises(ValueError, match="for the jax backend"):
         TrainArgs(algo="sac", backend="jax").validate()
 

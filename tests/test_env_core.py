@@ -442,11 +442,11 @@ def test_terms_in_the_running_env(field, nominal):
 def test_scenario_and_parameter_errors():
     with pytest.raises(ValueError, match="valid scenarios"):
         make_env_params("muddy")
-    with pytest.raises(ValueError, match="valid terms"):
+    with pytest.raises(ValueError, match="valid disturbance terms"):
         make_env_params("field", terms={"rain": False})
     with pytest.raises(ValueError, match="valid names"):
         make_env_params("field", disturbance={"wind": 1.0})
-    with pytest.raises(ValueError, match="valid names"):
+    with pytest.raises(ValueError, match="valid options"):
         make_env_params("field", top_speed=3.0)
     with pytest.raises(ValueError, match="integer"):
         make_env_params("field", sim_dt=0.03)

@@ -24,7 +24,8 @@ from agents.train import main
 from agents.training.experiment import crossed
 from agents.training.jax_ppo import parse_seeds
 
-TINY = ["--backend", "jax", "--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128",
+TINY = ["--backend", "jax", "--algo", "ppo", "--n-envs", "4", "--hyperparams", "n_steps=64",
+        "batch_size=128",
         "n_epochs=2", "--eval-freq", "256", "--eval-episodes", "3", "--checkpoint-freq", "256",
         "--final-eval-episodes", "3", "--baselines", "fixed:0", "--episode-steps", "60",
         "--no-progress-bar", "--no-animate"]
@@ -122,7 +123,7 @@ def test_policy_checks(two_seed_run, tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--backend", "tf"], "unknown backend 'tf'"),
+    (["--backend", "tf"], "invalid choice: 'tf'"),
     (["--seeds", "0-3"], "--seeds and --mesh need --backend jax"),
     (["--backend", "jax", "--algo", "sac"], "unknown algorithm 'sac' for the jax backend"),
     (["--backend", "jax", "--seeds", "2-1"], "--seeds '2-1'"),
@@ -131,7 +132,7 @@ def test_policy_checks(two_seed_run, tmp_path):
     (["--backend", "jax", "--mesh", "two"], "--mesh 'two'"),
 ])
 def test_bad_arguments_give_clear_errors(argv, message, capsys, tmp_path):
-    assert main([*argv, "--run-dir", str(tmp_path / "run")]) == 2
+    assert main(["--algo", "ppo", *argv, "--run-dir", str(tmp_path / "run")]) == 2
     assert message in capsys.readouterr().err
 
 

@@ -18,7 +18,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = {"hemp-train": "agents.train:main", "hemp-evaluate": "agents.evaluate:main",
-           "hemp-analysis": "hemp_env.analysis.cli:main",
+           "hemp-matrix": "agents.matrix:main", "hemp-export": "agents.export:main",
+           "hemp-tune": "agents.tune:main", "hemp-tune-baselines": "agents.tune_baselines:main",
+           "hemp-oracle": "agents.oracle:main", "hemp-analysis": "hemp_env.analysis.cli:main",
            "hemp-paper": "hemp_env.analysis.paper:main"}
 
 
@@ -28,7 +30,7 @@ def wheel(tmp_path_factory) -> Path:
     source = tmp_path_factory.mktemp("source")
     for name in ("hemp_env", "agents"):
         shutil.copytree(ROOT / name, source / name, ignore=shutil.ignore_patterns("__pycache__"))
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy(ROOT / name, source)
     out = tmp_path_factory.mktemp("wheel")
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
@@ -57,7 +59,15 @@ def test_wheel_holds_every_module_and_the_package_data(wheel):
     data |= {f"agents/pretrained/ppo_field/{name}" for name in (
         "model.zip", "best_model.zip", "vecnormalize.pkl", "config.json", "env_params.json",
         "hyperparams.yml", "report/report.md")}
-    assert data <= names, sorted(data - names)
+    data |= {f"agents/aggregates/{p.name}" for p in (ROOT / "agents/aggregates").glob("*.toml")}
+    data |= {f"hemp_env/envs/data/rows/{name}" for name in ("field_row_3.csv",
+                                                            "field_row_7.geojson")}
+    assert len(data) > 20 and data <= names, sorted(data - names)
+    shipped = {str(p.relative_to(ROOT)) for package in ("hemp_env", "agents")
+               for p in (ROOT / package).rglob("*") if p.is_file() and "__pycache__" not in
+               p.parts and p.suffix not in (".py", ".pyc")}
+    assert shipped <= names, sorted(shipped - names)  # every data file of both packages
+    assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
     assert not any(n.startswith(("tests/", "benchmarks/", "docs/")) for n in names)
     (entry_points,) = [n for n in names if n.endswith(".dist-info/entry_points.txt")]
     text = zipfile.ZipFile(wheel).read(entry_points).decode()
@@ -96,3 +106,43 @@ def test_commands_run_from_the_wheel(unpacked, module):
     out = run_from_wheel(unpacked, f"import runpy, sys; sys.argv = ['{module}', '--help']; "
                                    f"runpy.run_module('{module}', run_name='__main__')")
     assert "usage:" in out
+
+
+@pytest.mark.slow
+def test_fresh_venv_evaluates_a_shipped_agent_and_an_aggregate_task(wheel, tmp_path):
+    """The wheel installed into a fresh venv (the dependencies from this interpreter's
+    site-packages, nothing downloaded), its commands run from a folder outside the checkout."""
+    import site
+    import sysconfig
+
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    python = venv / "bin" / "python"
+    purelib = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig."
+                              "get_paths()['purelib'])"], check=True, capture_output=True,
+                             text=True).stdout.strip()
+    parents = [*site.getsitepackages(), sysconfig.get_paths()["purelib"]]
+    Path(purelib, "dependencies.pth").write_text("\n".join(dict.fromkeys(parents)) + "\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    subprocess.run([str(python), "-m", "pip", "install", "--no-deps", "--no-index",
+                    "--ignore-installed", "--quiet", str(wheel)], check=True, env=env,
+                   capture_output=True)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+
+    def command(*args: str) -> str:
+        result = subprocess.run([str(venv / "bin" / args[0]), *args[1:]], cwd=work, env=env,
+                                capture_output=True, text=True, check=False, timeout=900)
+        assert result.returncode == 0, result.stderr[-3000:]
+        return result.stdout
+
+    where = subprocess.run([str(python), "-c", "import agents, hemp_env; print(agents.__file__,"
+                            " hemp_env.__file__)"], cwd=work, env=env, capture_output=True,
+                           text=True, check=True).stdout.split()
+    assert all(Path(w).is_relative_to(Path(purelib)) for w in where), where
+    out = command("hemp-evaluate", "apg_field", "lqi", "--episodes", "2", "--out", "eval",
+                  "--no-progress")
+    assert "apg_field" in out and (work / "eval" / "report.md").is_file()
+    command("hemp-matrix", "lqi", "--tasks", "v0_field_loaded_trailer", "--episodes", "2",
+            "--out", "matrix", "--no-progress")
+    assert "v0_field_loaded_trailer" in (work / "matrix" / "matrix.md").read_text()

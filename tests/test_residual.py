@@ -65,7 +65,7 @@ def test_zero_correction_is_lqi_in_the_core_and_the_wrapper(field):
 
 def test_residual_needs_the_jax_backend_and_a_valid_scale(field):
     with pytest.raises(ValueError, match="as does --residual-scale"):
-        TrainArgs(residual_scale=0.3).validate()
+        TrainArgs(algo="ppo", residual_scale=0.3).validate()
     with pytest.raises(ValueError, match="residual-scale"):
         TrainArgs(backend="jax", residual_scale=3.0).validate()
     with pytest.raises(ValueError, match="residual scale"):

@@ -18,7 +18,8 @@ from agents.sb3.policy import TrainedPolicy
 from agents.train import TrainArgs, build_parser, main, parse_args
 from agents.training.sb3 import SB3Experiment as Experiment
 
-TINY = ["--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128", "n_epochs=1",
+TINY = ["--algo", "ppo", "--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128",
+        "n_epochs=1",
         "--eval-freq", "256", "--eval-episodes", "4", "--checkpoint-freq", "256",
         "--final-eval-episodes", "4", "--baselines", "fixed:0", "--episode-steps", "60",
         "--no-progress-bar"]
@@ -137,13 +138,13 @@ def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
 
 def test_existing_run_folder_is_not_overwritten(tiny_run, capsys):
     run_dir, _ = tiny_run
-    assert main(["--run-dir", str(run_dir), "--total-timesteps", "64"]) == 2
+    assert main(["--algo", "ppo", "--out", str(run_dir), "--total-timesteps", "64"]) == 2
     assert "exists and is not empty" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--algo", "dqn"], "unknown algorithm 'dqn'"),
-    (["--scenario", "swamp"], "unknown scenario 'swamp'"),
+    (["--algo", "dqn"], "invalid choice: 'dqn'"),
+    (["--scenario", "swamp"], "invalid choice: 'swamp'"),
     (["--resume", "/nonexistent/run"], "does not exist"),
     (["--hyperparams-file", "/nonexistent/ppo.yml"], "not found"),
     (["--hyperparams", "learning_rat=1e-3"], "unknown hyperparameter(s) ['learning_rat']"),
@@ -155,7 +156,7 @@ def test_existing_run_folder_is_not_overwritten(tiny_run, capsys):
      "call \"__import__('os')\" is not allowed"),
 ])
 def test_bad_arguments_give_clear_errors(argv, message, capsys, tmp_path):
-    assert main([*argv, "--run-dir", str(tmp_path / "run")]) == 2
+    assert main(["--algo", "ppo", *argv, "--run-dir", str(tmp_path / "run")]) == 2
     assert message in capsys.readouterr().err
 
 

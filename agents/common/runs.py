@@ -179,12 +179,18 @@ def check_identity(stored: dict[str, Any], params: EnvParams, source: str) -> No
 
 def run_folder_of(path: Path) -> Path:
     """The run folder of a run folder or of a model file inside one (its nearest ancestor
-    with a config.json)."""
+    with a config.json); `FileNotFoundError` naming `path` when it does not exist or lies in
+    no run folder."""
+    if not path.exists():
+        raise FileNotFoundError(f"{str(path)!r} does not exist")
     if path.is_dir():
         return path
     folder = path.parent
     while folder != folder.parent and not (folder / CONFIG).is_file():
         folder = folder.parent
+    if not (folder / CONFIG).is_file():
+        raise FileNotFoundError(f"{str(path)!r} lies in no run folder (no {CONFIG} beside it or "
+                                f"above it)")
     return folder
 
 

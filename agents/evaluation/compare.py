@@ -108,12 +108,13 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
                    seed: int = HELD_OUT_SEED, out_dir: str | Path | None = None,
                    animate: Sequence[str] | None = None, progress: bool = True,
                    env_id: str = ENV_IDS[0], row: str = "random",
-                   row_seed: int = HELD_OUT_ROW_SEED) -> dict[str, Any]:
+                   row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None
+                   ) -> dict[str, Any]:
     """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
-    row, see `agents.common.tasks.task_params`)."""
+    row, see `agents.common.tasks.task_params`; `aggregate` a machine's parameter file)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    params = task_params(env_id, scenario, row, row_seed)
+    params = task_params(env_id, scenario, row, row_seed, aggregate)
     policies = resolve_policies(specs, params)
     notes = [] if env_id == ENV_IDS[0] else [
         f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row == "random"

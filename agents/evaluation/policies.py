@@ -2,16 +2,21 @@
 
 A policy spec (`POLICY_SPECS`) is one of: `fixed:DEG` (constant angle in degrees, e.g.
 `fixed:0`), `calibrated`, `lqr`, `lqi`, `mpc`, `stanley`, `stanley_header`, `pure_pursuit`,
-`pure_pursuit_header` (`agents.control`); a run folder of either training backend or a model
-file in one (SB3 .zip, JAX .npz); `NAME=SPEC` names it in tables. `SHIPPED_AGENTS` lists the
-trained agents that ship in `agents/pretrained/`. `load_trained_policy` loads a run of either
-backend (`agents.sb3.policy.TrainedPolicy`, `agents.jaxrl.policy.JaxPolicy` and its
-residual-on-LQI form) and checks it against the env it is to play.
+`pure_pursuit_header` (`agents.control`); a shipped agent by name (`apg_field`, `apg_hard`,
+`apg_v1_random`, `ppo_field`); a run folder of either training backend or a model file in one
+(SB3 .zip, JAX .npz); `module:Class`, an importable class constructed with the env params or an
+object with SB3's `predict` (`import_policy`); `NAME=SPEC` names it in tables.
+`SHIPPED_AGENTS` lists the trained agents that ship in `agents/pretrained/`.
+`load_trained_policy` loads a run of either backend (`agents.sb3.policy.TrainedPolicy`,
+`agents.jaxrl.policy.JaxPolicy` and its residual-on-LQI form) and checks it against the env it
+is to play.
 """
 
 from __future__ import annotations
 
+import importlib
 import math
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +25,7 @@ import numpy as np
 
 from agents.common import runs
 from agents.evaluation.rollout import Policy
+from hemp_env._names import suggestion
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 """The shipped run folders."""
@@ -36,7 +42,12 @@ BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "mpc", "stanley", "stan
                   "pure_pursuit", "pure_pursuit_header")
 """The baselines of the default comparison."""
 POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "mpc", "stanley", "stanley_header",
-                "pure_pursuit", "pure_pursuit_header", "RUN_DIR or MODEL.zip/.npz", "NAME=PATH")
+                "pure_pursuit", "pure_pursuit_header", "SHIPPED_NAME", "RUN_DIR or MODEL.zip/.npz",
+                "module:Class", "NAME=SPEC")
+SHIPPED_NAMES = tuple(folder for agents in SHIPPED_AGENTS.values() for folder in agents.values())
+"""The shipped agents as policy specs: their folder names."""
+IMPORT_SPEC = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
+"""`module:Class` (a spec that is neither `fixed:DEG` nor a file)."""
 
 
 def shipped_specs(env_id: str) -> list[str]:
@@ -71,9 +82,27 @@ def make_baseline(spec: str, params: Any) -> Policy:
         "pure_pursuit_header": lambda: baselines.PurePursuit(params, "header"),
     }
     if spec not in factories:
-        raise ValueError(f"unknown policy {spec!r}: give a run folder or model .zip, or one of "
-                         f"{list(POLICY_SPECS[:-2])}")
+        valid = [*factories, *SHIPPED_NAMES]
+        raise ValueError(f"unknown policy {spec!r}{suggestion(spec, valid)}: give a run folder, "
+                         f"a model file, module:Class, or one of {['fixed:DEG', *valid]}")
     return factories[spec]()
+
+
+def import_policy(spec: str, params: Any) -> Policy:
+    """The policy of a `module:Class` spec: the class constructed with the env params, or the
+    object itself when it has SB3's `predict`; `ValueError` saying what is missing."""
+    module_name, _, attribute = spec.partition(":")
+    try:
+        target = getattr(importlib.import_module(module_name), attribute)
+    except ImportError as err:
+        raise ValueError(f"policy {spec!r}: cannot import {module_name!r} ({err})") from err
+    except AttributeError as err:
+        raise ValueError(f"policy {spec!r}: {module_name!r} has no {attribute!r}") from err
+    policy = target(params) if isinstance(target, type) else target
+    if not callable(getattr(policy, "predict", None)):
+        raise ValueError(f"policy {spec!r} has no predict(observation, state, episode_start, "
+                         f"deterministic) method (SB3's interface)")
+    return policy
 
 
 def baseline_label(spec: str) -> str:
@@ -92,7 +121,11 @@ def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
             target = spec
         looks_like_path = ("/" in target or target.endswith((".zip", ".npz"))
                            or Path(target).exists())
-        if looks_like_path:
+        if target in SHIPPED_NAMES and not Path(target).exists():
+            policies[name or target] = load_trained_policy(PRETRAINED_DIR / target, params)
+        elif IMPORT_SPEC.match(target) and not target.startswith("fixed:"):
+            policies[name or target] = import_policy(target, params)
+        elif looks_like_path:
             path = Path(target)
             if not path.exists():
                 raise FileNotFoundError(f"policy {spec!r}: {str(path)!r} does not exist")

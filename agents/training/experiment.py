@@ -108,7 +108,7 @@ class Experiment:
             if self.run_dir.exists() and any(self.run_dir.iterdir()):
                 raise FileExistsError(f"run folder {str(self.run_dir)!r} exists and is not "
                                       f"empty: pass --resume {self.run_dir} or another "
-                                      f"--run-dir")
+                                      f"--out")
         self.resumed_from = self.checkpoint[1] if self.checkpoint else None
 
     # -------------------------------------------------------------- the trainer's part

@@ -2,8 +2,10 @@
 resumed run takes them back.
 
 `TrainArgs` is what every trainer reads (`agents.training.experiment`); the command line
-(`agents.train`) builds its parser from the fields. With `--resume` the run's stored settings
-win, but for `RESUME_OVERRIDES` given anew (`resolve_args`).
+(`agents.train`) builds its parser from the fields. The defaults are the recommended agent's
+(`agents/pretrained/apg_field`: APG residual on LQI, `field`); `RECIPES` name the shipped
+agents, whose settings `recipe_args` reads back from their config.json. With `--resume` the
+run's stored settings win, but for `RESUME_OVERRIDES` given anew (`resolve_args`).
 """
 
 from __future__ import annotations
@@ -13,8 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from agents.common import runs
+from agents.common.cli import reward_overrides, task_row
 from agents.common.tasks import ENV_IDS, training_params
 from agents.sb3.algorithms import ALGORITHM_NAMES
+from hemp_env._names import suggestion, unknown_name
+from hemp_env.envs.disturbances import SCENARIOS
 
 BACKENDS = ("sb3", "jax")
 JAX_ALGORITHMS = ("ppo", "apg")
@@ -23,6 +28,14 @@ through the simulator (`agents.jaxrl.apg`)."""
 RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "evaluate_best",
                     "animate", "progress_bar", "verbose", "torch_threads", "mesh")
 """Flags that `--resume` takes from the command line; every other setting is the run's own."""
+RECIPES = ("apg_field", "apg_hard", "apg_v1_random", "ppo_field")
+"""`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
+NOT_RECIPE = ("run_dir", "resume", "recipe", "progress_bar", "verbose", "torch_threads")
+"""Settings of a stored run that are not part of its recipe (where and how it ran)."""
+DEFAULT_BASELINES = ["fixed:0", "calibrated", "lqi", "mpc", "stanley_header",
+                     "pure_pursuit_header"]
+"""Baselines of the final comparison: the fixed angle, LQI, MPC and the header-targeting
+geometric controllers."""
 
 
 def _field(default: Any, help: str, **kwargs: Any) -> Any:  # noqa: A002
@@ -36,10 +49,16 @@ def _field(default: Any, help: str, **kwargs: Any) -> Any:  # noqa: A002
 class TrainArgs:
     """Arguments of a training run (each field is a `train.py` flag, `_` written `-`)."""
 
-    algo: str = _field("ppo", "algorithm: ppo, sac or td3 (sb3 backend); ppo or apg "
-                       "(jax backend; apg: backpropagation through the simulator)")
-    backend: str = _field("sb3", "sb3 (stable-baselines3 + torch) or jax (PPO compiled end to "
-                          "end with the env, agents.jaxrl; --algo apg needs it)")
+    recipe: str | None = _field(None, "train a shipped agent again: its settings from "
+                                "agents/pretrained/NAME/config.json (flags given as well win)",
+                                choices=RECIPES)
+    algo: str = _field("apg", "algorithm: apg (analytic policy gradient through the simulator, "
+                       "a residual on LQI: the recommended agent; jax backend), ppo, sac or td3 "
+                       "(sb3 backend; ppo also on the jax backend)",
+                       choices=("apg", *ALGORITHM_NAMES))
+    backend: str | None = _field(None, "sb3 (stable-baselines3 + torch) or jax (compiled end "
+                                 "to end with the env, agents.jaxrl) (default: jax for apg, "
+                                 "sb3 for ppo, sac, td3)", choices=BACKENDS)
     seeds: str | None = _field(None, "jax backend: several seeds trained together in one "
                                "vmapped program, e.g. 0-7 or 0,3,5 (default: --seed)")
     residual_scale: float = _field(0.0, "jax backend: learn a correction on top of LQI with this "
@@ -47,13 +66,17 @@ class TrainArgs:
                                    "the policy steers alone)")
     mesh: str = _field("auto", "jax backend: device layout SEEDSxENVS, e.g. 2x1 (auto: the "
                        "devices that divide the seed count, on the seed axis)")
-    env_id: str = _field("HempHarvester-v0", "env id: the key looked up in the "
-                         "hyperparameter file")
-    row: str = _field("random", "HempHarvester-v1: the row to train on (a built-in name such "
-                      "as random, arc:60, s_curve, or a .csv/.geojson file)")
-    scenario: str = _field("field", "env scenario for training and evaluation: nominal, field "
-                           "or hard")
-    seed: int = _field(0, "seed of torch, numpy and the training envs (env i gets seed + i)")
+    env_id: str = _field(ENV_IDS[0], "env id (also the key looked up in the hyperparameter "
+                         "file)", choices=ENV_IDS)
+    row: str | None = _field(None, f"{ENV_IDS[1]} only: the row to train on (a built-in name "
+                             "such as random, arc:60, s_curve, a shipped row or a "
+                             ".csv/.geojson file; default: random)")
+    scenario: str = _field("field", "env scenario for training and evaluation",
+                           choices=tuple(SCENARIOS))
+    aggregate: str | None = _field(None, "the machine's parameter file (.toml, .json, .yaml; "
+                                   "default: the default machine)", metavar="FILE")
+    seed: int = _field(0, "training seed: torch, numpy and the training envs (env i gets seed "
+                       "+ i); held-out episodes have their own seeds")
     total_timesteps: int | None = _field(None, "env steps to train for (default: n_timesteps "
                                          "of the hyperparameter file); with --resume the new "
                                          "total")
@@ -64,53 +87,59 @@ class TrainArgs:
     hyperparams: list[str] = _field([], "overrides KEY=VALUE (YAML values, dotted keys for "
                                     "nested entries), e.g. learning_rate=1e-4 "
                                     "policy_kwargs.net_arch=[128,128]", nargs="*")
-    reward: list[str] = _field([], "env reward overrides NAME=VALUE (fields of "
+    reward: list[str] = _field([], "env reward overrides (fields of "
                                "hemp_env.envs.rewards.RewardParams), e.g. header_scale=0.03",
-                               nargs="*")
+                               nargs="*", metavar="NAME=VALUE")
     episode_steps: int | None = _field(None, "episode length in control steps (default 600 = "
                                        "60 s)")
-    run_dir: str | None = _field(None, "run folder (default: runs/ALGO_SCENARIO_seedSEED)")
+    run_dir: str | None = _field(None, "run folder (default: runs/ALGO_SCENARIO_seedSEED)",
+                                 flag="--out", aliases=("--run-dir",))
     resume: str | None = _field(None, "continue the run in this folder from its latest "
                                 "checkpoint with its own settings; --total-timesteps (a new "
-                                "total), the final-evaluation flags, --progress-bar, --verbose "
+                                "total), the final-evaluation flags, --progress, --verbose "
                                 "and --torch-threads may be given anew")
-    eval_freq: int = _field(50_000, "env steps between periodic evaluations (0: none)")
-    eval_episodes: int = _field(16, "held-out episodes per periodic evaluation")
+    eval_freq: int = _field(96_000, "env steps between periodic evaluations (0: none)")
+    eval_episodes: int = _field(32, "held-out episodes per periodic evaluation")
     checkpoint_freq: int = _field(250_000, "env steps between checkpoints (0: none)")
     final_eval_episodes: int = _field(50, "held-out episodes of the final comparison (0: skip "
                                       "it)")
-    baselines: list[str] = _field(["fixed:0", "calibrated", "lqr", "lqi", "stanley",
-                                   "stanley_header", "pure_pursuit", "pure_pursuit_header"],
-                                  "baselines of the final comparison (specs of "
-                                  "agents.evaluate)", nargs="*")
+    baselines: list[str] = _field(DEFAULT_BASELINES, "baselines of the final comparison "
+                                  "(policy specs of agents.evaluate)", nargs="*")
     evaluate_best: bool = _field(True, "also evaluate the best model of the periodic "
                                  "evaluation (row ALGO_best) in the final comparison")
-    animate: bool = _field(True, "render GIFs of one episode of the agent and of the "
+    animate: bool = _field(False, "render GIFs of one episode of the agent and of the "
                            "calibrated fixed angle in the final report")
-    progress_bar: bool = _field(True, "show SB3's progress bar")
+    progress_bar: bool = _field(True, "show progress (SB3's bar, the final comparison's)",
+                                flag="--progress", aliases=("--progress-bar",))
     torch_threads: int = _field(1, "torch CPU threads")
     device: str = _field("cpu", "torch device")
     verbose: int = _field(0, "SB3 verbosity (0, 1, 2)")
 
+    @property
+    def resolved_backend(self) -> str:
+        """`backend`, or when unset the algorithm's: jax for apg, sb3 otherwise."""
+        return self.backend or ("jax" if self.algo == "apg" else "sb3")
+
     def validate(self) -> None:
         """`ValueError` naming the first invalid argument."""
-        if self.backend not in BACKENDS:
-            raise ValueError(f"unknown backend {self.backend!r}; valid: {list(BACKENDS)}")
-        if self.backend == "sb3" and (self.seeds is not None or self.mesh != "auto"
-                                      or self.residual_scale != 0):
+        backend = self.resolved_backend
+        if backend not in BACKENDS:
+            raise unknown_name("backend", backend, BACKENDS)
+        if backend == "sb3" and (self.seeds is not None or self.mesh != "auto"
+                                 or self.residual_scale != 0):
             raise ValueError("--seeds and --mesh need --backend jax, as does --residual-scale")
         if not 0.0 <= self.residual_scale <= 2.0:
             raise ValueError(f"--residual-scale must lie in [0, 2], got {self.residual_scale}")
-        valid = ALGORITHM_NAMES if self.backend == "sb3" else JAX_ALGORITHMS
+        valid = ALGORITHM_NAMES if backend == "sb3" else JAX_ALGORITHMS
         if self.algo not in valid:
-            raise ValueError(f"unknown algorithm {self.algo!r} for the {self.backend} backend; "
-                             f"valid: {list(valid)}")
+            raise ValueError(f"unknown algorithm {self.algo!r}{suggestion(self.algo, valid)} "
+                             f"for the {backend} backend; valid: {list(valid)}")
         if self.env_id not in ENV_IDS:
-            raise ValueError(f"unknown env id {self.env_id!r}; valid: {list(ENV_IDS)}")
-        from hemp_env.envs.disturbances import SCENARIOS
-
+            raise unknown_name("env id", self.env_id, ENV_IDS)
         if self.scenario not in SCENARIOS:
-            raise ValueError(f"unknown scenario {self.scenario!r}; valid: {list(SCENARIOS)}")
+            raise unknown_name("scenario", self.scenario, list(SCENARIOS))
+        task_row(self.env_id, self.row)
+        reward_overrides(self.reward)
         for name in ("total_timesteps", "n_envs", "episode_steps"):
             value = getattr(self, name)
             if value is not None and value < 1:
@@ -122,13 +151,39 @@ class TrainArgs:
             raise ValueError("--eval-episodes and --torch-threads must be >= 1")
 
 
+def stored_args(config: dict[str, Any]) -> dict[str, Any]:
+    """The `TrainArgs` fields of a run's config.json, in today's form: a run stored before a
+    setting existed gets the value it ran with (sb3 backend, no row on the straight task,
+    PPO's periodic evaluation and its full baseline set)."""
+    stored = dict(config["args"])
+    stored.setdefault("backend", config.get("backend", "sb3"))
+    if stored.get("env_id") == ENV_IDS[0] and stored.get("row") == "random":
+        stored["row"] = None  # stored before --row became an error on the straight task
+    names = {f.name for f in dataclasses.fields(TrainArgs)}
+    return {k: v for k, v in stored.items() if k in names}
+
+
+def recipe_args(name: str) -> dict[str, Any]:
+    """The settings (`TrainArgs` fields) of the shipped agent `name` (`RECIPES`), with its
+    own hyperparameter file."""
+    from agents.evaluation.policies import PRETRAINED_DIR
+
+    if name not in RECIPES:
+        raise unknown_name("recipe", name, RECIPES)
+    folder = PRETRAINED_DIR / name
+    settings = {k: v for k, v in stored_args(runs.read_config(folder)).items()
+                if k not in NOT_RECIPE}
+    settings["hyperparams_file"] = str(folder / runs.HYPERPARAMS)
+    return settings
+
+
 def resolve_args(args: TrainArgs) -> TrainArgs:
     """`args`, or with `--resume` the run's stored arguments, with the `RESUME_OVERRIDES`
     flags that `args` sets to other than their defaults."""
     if not args.resume:
         return args
     run_dir = Path(args.resume)
-    resumed = type(args)(**runs.read_config(run_dir)["args"])
+    resumed = type(args)(**stored_args(runs.read_config(run_dir)))
     resumed.resume = resumed.run_dir = str(run_dir)
     defaults = type(args)()
     for name in RESUME_OVERRIDES:
@@ -137,24 +192,11 @@ def resolve_args(args: TrainArgs) -> TrainArgs:
     return resumed
 
 
-def reward_overrides(texts: list[str]) -> dict[str, float] | None:
-    """`--reward NAME=VALUE` texts as a dict of floats (None when empty)."""
-    values = {}
-    for text in texts:
-        name, sep, value = text.partition("=")
-        try:
-            values[name] = float(value)
-        except ValueError:
-            sep = ""
-        if not sep or not name:
-            raise ValueError(f"reward override {text!r} must be NAME=NUMBER")
-    return values or None
-
-
 def make_params(args: TrainArgs) -> Any:
     """The env params of the run's env id, scenario, row (random rows: the training pool),
-    reward overrides and episode length."""
+    machine, reward overrides and episode length."""
     options: dict[str, Any] = {"reward": reward_overrides(list(args.reward))}
     if args.episode_steps is not None:
         options["max_steps"] = args.episode_steps
-    return training_params(args.env_id, args.scenario, args.row, **options)
+    return training_params(args.env_id, args.scenario, task_row(args.env_id, args.row),
+                           aggregate=args.aggregate, **options)

@@ -1,0 +1,141 @@
+"""The flag vocabulary every command shares (`docs/cli.md`), and its one error line.
+
+`--env-id`, `--scenario` (choices shown), `--row` (HempHarvester-v1 only: an error on the
+straight row), `--aggregate FILE`, `--episodes`, `--episode-seed` (the first held-out
+episode; `--seed` is training's seed only), `--out`, `--progress/--no-progress`,
+`--reward NAME=VALUE`. A command prints `error: ...` and exits 2 on bad input (`fail`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from agents.common.tasks import ENV_IDS
+from hemp_env._names import check_names
+from hemp_env.envs.disturbances import SCENARIOS
+from hemp_env.envs.rewards import RewardParams
+
+DEFAULT_ROW = "random"
+"""The row of HempHarvester-v1 when `--row` is not given."""
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Help with each flag's default (unless its text already tells it, or it is None) and
+    the description as written."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or action.default in (None, argparse.SUPPRESS, []) or (
+                not action.option_strings):
+            return text
+        return text + " (default: %(default)s)"
+
+
+def fail(message: Any) -> int:
+    """Print `error: message` to stderr; the exit status 2 of bad input."""
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool = True,
+             aggregate: bool = True) -> None:
+    """`--env-id`, `--scenario`, `--row` and `--aggregate` of the task to play."""
+    if env_id:
+        parser.add_argument("--env-id", default=ENV_IDS[0], choices=ENV_IDS,
+                            help=f"{ENV_IDS[0]} (straight row) or {ENV_IDS[1]} (curved rows) "
+                                 f"(default: %(default)s)")
+    parser.add_argument("--scenario", default="field", choices=list(SCENARIOS),
+                        help="disturbance scenario (default: %(default)s)")
+    if row:
+        parser.add_argument("--row", default=None,
+                            help=f"{ENV_IDS[1]} only: straight, arc[:R], s_curve[:R], "
+                                 f"clothoid[:R], random, a shipped row (field_row_3, "
+                                 f"field_row_7) or a .csv/.geojson file (default: "
+                                 f"{DEFAULT_ROW})")
+    if aggregate:
+        parser.add_argument("--aggregate", default=None, metavar="FILE",
+                            help="the machine's parameter file (.toml, .json, .yaml; "
+                                 "hemp_env.AggregateParams.load; default: the default machine)")
+
+
+def task_row(env_id: str, row: str | None) -> str:
+    """The row of the task: `row` (`DEFAULT_ROW` when None) on v1; `ValueError` for a row given
+    on the straight task."""
+    if env_id == ENV_IDS[0]:
+        if row is not None:
+            raise ValueError(f"--row {row} needs --env-id {ENV_IDS[1]}: {ENV_IDS[0]} is the "
+                             f"straight row")
+        return DEFAULT_ROW
+    return DEFAULT_ROW if row is None else row
+
+
+def add_episodes(parser: argparse.ArgumentParser, episodes: int, episode_seed: int,
+                 seed_alias: bool = True) -> None:
+    """`--episodes` and `--episode-seed` (episode i uses seed + i); with `seed_alias` the old
+    `--seed` of the first episode is accepted with a deprecation line (commands that do not
+    train)."""
+    parser.add_argument("--episodes", type=int, default=episodes,
+                        help="held-out episodes, per policy and evaluation (default: "
+                             "%(default)s)")
+    parser.add_argument("--episode-seed", type=int, default=episode_seed,
+                        help="seed of the first held-out episode, episode i uses seed + i "
+                             "(default: %(default)s)")
+    if seed_alias:
+        parser.add_argument("--seed", type=int, dest="episode_seed", action=DeprecatedAlias,
+                            new="--episode-seed", help=argparse.SUPPRESS)
+
+
+class DeprecatedAlias(argparse.Action):
+    """An old flag that sets its new one's value and says so on stderr."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, new: str,
+                 **kwargs: Any) -> None:
+        self.new = new
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        print(f"warning: {option_string} is deprecated here; use {self.new}", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def add_out(parser: argparse.ArgumentParser, default: str | None, what: str,
+            aliases: Sequence[str] = ()) -> None:
+    """`--out` (and old names `aliases`, still accepted) for the output folder or file."""
+    shown = "" if default is None or "default" in what else " (default: %(default)s)"
+    parser.add_argument("--out", *aliases, default=default, help=what + shown)
+
+
+def add_progress(parser: argparse.ArgumentParser, default: bool = True,
+                 aliases: Sequence[str] = ()) -> None:
+    """`--progress/--no-progress` (argparse.BooleanOptionalAction)."""
+    parser.add_argument("--progress", *aliases, dest="progress", default=default,
+                        action=argparse.BooleanOptionalAction,
+                        help="show progress (default: %(default)s)")
+
+
+def add_reward(parser: argparse.ArgumentParser) -> None:
+    """`--reward NAME=VALUE ...`: env reward overrides."""
+    parser.add_argument("--reward", nargs="*", default=[], metavar="NAME=VALUE",
+                        help="env reward overrides (fields of hemp_env.envs.rewards."
+                             "RewardParams), e.g. header_scale=0.03 (default: none)")
+
+
+def reward_overrides(texts: Sequence[str]) -> dict[str, float] | None:
+    """`--reward NAME=VALUE` texts as a dict of floats (None when empty); `ValueError` for
+    another form or an unknown name (with the closest one)."""
+    values = {}
+    for text in texts:
+        name, sep, value = text.partition("=")
+        try:
+            values[name] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep or not name:
+            raise ValueError(f"reward override {text!r} must be NAME=NUMBER")
+    check_names("reward field", values, [f.name for f in dataclasses.fields(RewardParams)])
+    return values or None
