@@ -14,6 +14,7 @@ import pytest
 
 from agents import tune
 from agents.common.hyperparams import apply_override, load_hyperparams
+from agents.common.tasks import ENV_IDS
 from agents.jaxrl.config import PPOConfig
 
 
@@ -24,7 +25,7 @@ def test_every_sampled_trial_is_a_valid_ppo_config():
     for _ in range(25):
         trial = study.ask()
         overrides, scale = tune.sample_ppo(trial, 32, tune_reward=True)
-        hyperparams = load_hyperparams("ppo", tune.ENV_ID)
+        hyperparams = load_hyperparams("ppo", ENV_IDS[0])
         for text in overrides:
             apply_override(hyperparams, text)
         config = PPOConfig.from_hyperparams(hyperparams)
