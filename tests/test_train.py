@@ -18,8 +18,8 @@ from agents.sb3.policy import TrainedPolicy
 from agents.train import TrainArgs, build_parser, main, parse_args
 from agents.training.sb3 import SB3Experiment as Experiment
 
-TINY = ["--algo", "ppo", "--n-envs", "4", "--hyperparams", "n_steps=64", "batch_size=128",
-        "n_epochs=1",
+TINY = ["--algo", "ppo", "--animate", "--n-envs", "4", "--hyperparams", "n_steps=64",
+        "batch_size=128", "n_epochs=1",
         "--eval-freq", "256", "--eval-episodes", "4", "--checkpoint-freq", "256",
         "--final-eval-episodes", "4", "--baselines", "fixed:0", "--episode-steps", "60",
         "--no-progress-bar"]
@@ -132,7 +132,7 @@ def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
         TrainedPolicy.load(run_dir, make_env_params("field", include_x1=True))
     with pytest.raises(FileNotFoundError, match="not a run folder"):
         TrainedPolicy.load(tmp_path)
-    with pytest.raises(FileNotFoundError, match="not found"):
+    with pytest.raises(FileNotFoundError, match="missing.zip' does not exist"):
         TrainedPolicy.load(run_dir / "missing.zip")
 
 
