@@ -3,17 +3,16 @@ episodes, with a report.
 
     python -m agents.evaluate                                  # shipped agents vs all baselines
     python -m agents.evaluate apg_field runs/ppo_seed0 lqi fixed:0 --episodes 50
-    python -m agents.evaluate --env-id HempHarvester-v1 --row s_curve   # baselines on a row
+    python -m agents.evaluate --env-id HempHarvesterCurved-v1 --row s_curve   # baselines on a row
     python -m agents.evaluate lqi mypkg.control:MyController --aggregate my_machine.toml
     python -m agents.evaluate --help
 
-Policy specs: `agents.evaluation.policies` (a shipped agent's name, a run folder or model
-file, `module:Class`, `NAME=SPEC`, `fixed:DEG`, `calibrated`, `lqr`, `lqi`, `mpc`, `stanley`,
-`stanley_header`, `pure_pursuit`, `pure_pursuit_header`). The evaluation itself and its
-outputs: `agents.evaluation.compare`.
-On HempHarvester-v1 (`--env-id HempHarvester-v1 --row ROW`, ROW a built-in name such as `arc`,
-`arc:-60`, `s_curve`, `clothoid`, `random`, or a .csv/.geojson row file) random rows come from
-the held-out row pool.
+Policy specs: `agents.evaluation.policies` (a shipped agent's name, a run folder or model file,
+`module:Class`, `NAME=SPEC`, `fixed:DEG`, `calibrated`, `lqr`, `lqi`, `mpc`, `stanley`,
+`stanley_header`, `pure_pursuit`, `pure_pursuit_header`). The evaluation itself and its outputs:
+`agents.evaluation.compare`. On HempHarvesterCurved-v1 (`--env-id HempHarvesterCurved-v1 --row
+ROW`, ROW a built-in name such as `arc`, `arc:-60`, `s_curve`, `clothoid`, `random`, or a
+.csv/.geojson row file) random rows come from the held-out row pool.
 """
 
 from __future__ import annotations

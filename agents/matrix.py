@@ -4,17 +4,16 @@
     python -m agents.matrix runs/my_run lqi mpc --episodes 20 --out runs/matrix
     python -m agents.matrix apg_field lqi --aggregate my_machine.toml   # your machine as well
 
-Tasks (`TASKS`): HempHarvester-v0 `field` and `hard`, HempHarvester-v1 `arc`, `s_curve` and
-`random` (`field`; random rows from the held-out pool), and the generalisation aggregates of
-`agents/aggregates/` on v0 `field` (a 5.7 t trailer, a 0.6 m longer drawbar, 30 % softer
-tyres: parameter files no agent trains on; `--aggregate FILE` adds one more). Each task runs
-`agents.evaluate` on the same held-out episodes (seeds `--episode-seed` + i, default
-1000000 + i) for every policy that fits it (a v0 model does not take v1's observation: such a
-cell reads `n/a`) and keeps its full report in `OUT/<task>/`.
-`OUT/matrix.md` and `OUT/matrix.json` hold header RMS over the whole episode, over the first
-10 s (acquisition) and after (tracking), and the terminated episodes, per policy and task. The
-classical baselines are designed for each aggregate (they know the model); the learned agents
-are not.
+Tasks (`TASKS`): HempHarvesterStraight-v1 `field` and `hard`, HempHarvesterCurved-v1 `arc`,
+`s_curve` and `random` (`field`; random rows from the held-out pool), and the generalisation
+aggregates of `agents/aggregates/` on v0 `field` (a 5.7 t trailer, a 0.6 m longer drawbar, 30 %
+softer tyres: parameter files no agent trains on; `--aggregate FILE` adds one more). Each task runs
+`agents.evaluate` on the same held-out episodes (seeds `--episode-seed` + i, default 1000000 + i)
+for every policy that fits it (a v0 model does not take v1's observation: such a cell reads `n/a`)
+and keeps its full report in `OUT/<task>/`. `OUT/matrix.md` and `OUT/matrix.json` hold header RMS
+over the whole episode, over the first 10 s (acquisition) and after (tracking), and the terminated
+episodes, per policy and task. The classical baselines are designed for each aggregate (they know
+the model); the learned agents are not.
 """
 
 from __future__ import annotations
@@ -35,13 +34,14 @@ from agents.evaluation.policies import resolve_policies, shipped_specs
 AGGREGATES = Path(__file__).resolve().parent / "aggregates"
 """Parameter files of the generalisation aggregates."""
 TASKS: dict[str, dict[str, Any]] = {
-    "v0_field": {"env_id": ENV_IDS[0], "scenario": "field"},
-    "v0_hard": {"env_id": ENV_IDS[0], "scenario": "hard"},
-    "v1_arc": {"env_id": ENV_IDS[1], "scenario": "field", "row": "arc"},
-    "v1_s_curve": {"env_id": ENV_IDS[1], "scenario": "field", "row": "s_curve"},
-    "v1_random": {"env_id": ENV_IDS[1], "scenario": "field", "row": "random"},
-    **{f"v0_field_{f.stem}": {"env_id": ENV_IDS[0], "scenario": "field",
-                              "aggregate": str(f)} for f in sorted(AGGREGATES.glob("*.toml"))},
+    "straight_field": {"env_id": ENV_IDS[0], "scenario": "field"},
+    "straight_hard": {"env_id": ENV_IDS[0], "scenario": "hard"},
+    "curved_arc": {"env_id": ENV_IDS[1], "scenario": "field", "row": "arc"},
+    "curved_s_curve": {"env_id": ENV_IDS[1], "scenario": "field", "row": "s_curve"},
+    "curved_random": {"env_id": ENV_IDS[1], "scenario": "field", "row": "random"},
+    **{f"straight_field_{f.stem}": {"env_id": ENV_IDS[0], "scenario": "field",
+                                    "aggregate": str(f)}
+       for f in sorted(AGGREGATES.glob("*.toml"))},
 }
 """Task name -> settings (keywords of `agents.common.tasks.task_params`)."""
 DEFAULT_POLICIES = ("calibrated", "lqr", "lqi", "mpc", "stanley_header", "pure_pursuit_header")
@@ -62,7 +62,7 @@ def aggregate_task(path: str) -> dict[str, dict[str, Any]]:
     """The task of a machine's parameter file on v0 `field`: {name: settings}."""
     if not Path(path).is_file():
         raise FileNotFoundError(f"aggregate file {path!r} does not exist")
-    return {f"v0_field_{Path(path).stem}": {"env_id": ENV_IDS[0], "scenario": "field",
+    return {f"straight_field_{Path(path).stem}": {"env_id": ENV_IDS[0], "scenario": "field",
                                             "aggregate": str(path)}}
 
 

@@ -1,7 +1,7 @@
 """`python -m agents.oracle`: the foresight reference on held-out episodes, against LQI.
 
     python -m agents.oracle --scenario field --episodes 50
-    python -m agents.oracle --env-id HempHarvester-v1 --row random --episodes 50
+    python -m agents.oracle --env-id HempHarvesterCurved-v1 --row random --episodes 50
 
 For each episode the command sequence is optimised with the whole future known
 (`agents.evaluation.foresight`); the result estimates the best any controller could do.

@@ -43,7 +43,8 @@ def main() -> None:
     print()
     print("| env | MPC (ms) | LQI (ms) | MPC / LQI | real-time budget |")
     print("|---|---|---|---|---|")
-    for env_id, row in (("HempHarvester-v0", "random"), ("HempHarvester-v1", "random")):
+    for env_id, row in (("HempHarvesterStraight-v1", "random"),
+                        ("HempHarvesterCurved-v1", "random")):
         params = task_params(env_id, "field", row)
         size = 17 if env_id.endswith("v0") else 24
         obs = np.zeros((1, size))

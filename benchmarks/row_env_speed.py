@@ -1,4 +1,4 @@
-"""Cost of the curved row: HempHarvester-v1's batched step against v0's, in one process.
+"""Cost of the curved row: HempHarvesterCurved-v1's batched step against v0's, in one process.
 
 The v1 step is v0's physics plus two Frenet projections (header and C1, a local search of
 `PROJECTION_WINDOW` samples either side of the last arc length), the curvature preview and the
@@ -96,7 +96,8 @@ def main() -> None:
     compile_s: dict[str, float] = {}
     for n in sizes:
         calls = max(4, min(200, 8000 // n))
-        for label, row in (("v0", None), ("v1_random", "random"), ("v1_s_curve", "s_curve")):
+        for label, row in (("v0", None), ("curved_random", "random"),
+                           ("curved_s_curve", "s_curve")):
             name = f"{label}_{n}"
             runners[name], compile_s[name] = batched_runner(row_params(row), n, calls, 0.3)
     for label, row in (("sb3_v0", None), ("sb3_v1", "random")):
@@ -112,7 +113,7 @@ def main() -> None:
     def time_ratio(name: str, base: str) -> float:
         return statistics.median(b / a for a, b in zip(rates[name], rates[base], strict=True))
 
-    print(f"# HempHarvester-v1 batched step against v0 ({os.cpu_count()} CPUs, JAX "
+    print(f"# HempHarvesterCurved-v1 batched step against v0 ({os.cpu_count()} CPUs, JAX "
           f"{jax.__version__} on {jax.default_backend()}, load average "
           f"{os.getloadavg()[0]:.1f} at the end; medians of {rounds} rounds)")
     print()

@@ -2,8 +2,8 @@
 
 Layers, each importing only those below it: `wrappers` (Gymnasium and SB3 front ends) and
 `analysis` (stability and design) <- `envs` (the functional RL environment) <- `physics` (the
-Lagrange model). Importing `hemp_env` registers `HempHarvester-v0` (the straight row) and
-`HempHarvester-v1` (curved rows: `hemp_env.envs.row_core`) with Gymnasium.
+Lagrange model). Importing `hemp_env` registers `HempHarvesterStraight-v1` (the straight row) and
+`HempHarvesterCurved-v1` (curved rows: `hemp_env.envs.row_core`) with Gymnasium.
 """
 
 import gymnasium as _gymnasium
@@ -27,6 +27,8 @@ from hemp_env.physics.simulate import (  # noqa: E402
 __all__ = [
     "SIM_DT",
     "ENV_ID",
+    "LEGACY_ENV_IDS",
+    "canonical_env_id",
     "ROW_ENV_ID",
     "AggregateParams",
     "EnvParams",
@@ -41,8 +43,24 @@ __all__ = [
 ]
 __version__ = "0.1.0"
 
-ENV_ID = "HempHarvester-v0"
-ROW_ENV_ID = "HempHarvester-v1"
+ENV_ID = "HempHarvesterStraight-v1"
+"""The straight-row task. Version 1: the step integrates the steering actuator and the traction
+work with the physics (convergent at the integrator's order) and has the relaxed tyres; the same
+task before those revisions was `HempHarvester-v0`."""
+ROW_ENV_ID = "HempHarvesterCurved-v1"
+"""The curved-row task (built-in, random or recorded rows), on the same step as `ENV_ID`; before
+that revision it was registered as `HempHarvester-v1`."""
+LEGACY_ENV_IDS = {"HempHarvester-v0": ENV_ID, "HempHarvester-v1": ROW_ENV_ID}
+"""Former ids -> the task they name now. Not registered with Gymnasium (two tasks under one name
+made every `gym.make` of the older one warn); run folders and command lines that name them
+are read as the current ids (`canonical_env_id`)."""
+
+
+def canonical_env_id(env_id: str) -> str:
+    """The current id of `env_id` (a former id is mapped by `LEGACY_ENV_IDS`)."""
+    return LEGACY_ENV_IDS.get(env_id, env_id)
+
+
 for _id, _entry, _vector in (
         (ENV_ID, "gym_env:HempHarvesterEnv", "vector:HempHarvesterVectorEnv"),
         (ROW_ENV_ID, "row_env:HempHarvesterRowEnv", "row_env:HempHarvesterRowVectorEnv")):

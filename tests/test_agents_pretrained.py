@@ -61,7 +61,7 @@ def test_shipped_apg_agents_beat_lqi_on_their_task(name):
     config = read_config(folder)
     assert config["algo"] == "apg" and config["status"] == "complete"
     params = make_env_params(config["scenario"], max_steps=300)
-    if config["env_id"] == "HempHarvester-v1":
+    if config["env_id"] == "HempHarvesterCurved-v1":
         params = make_row_env_params("random", env_params=params, row_seed=HELD_OUT_ROW_SEED)
     policy = load_trained_policy(folder, params)
     assert isinstance(policy, ResidualPolicy)

@@ -174,7 +174,7 @@ def test_matrix_takes_a_machine_file(tmp_path):
     assert matrix.main(["lqi", "--tasks", "--aggregate", str(machine), "--episodes", "1",
                         "--out", str(out), "--no-progress"]) == 0
     summary = json.loads((out / "matrix.json").read_text())
-    assert list(summary["metrics"]) == ["v0_field_my_machine"]
-    assert summary["tasks"]["v0_field_my_machine"]["aggregate"] == str(machine)
+    assert list(summary["metrics"]) == ["straight_field_my_machine"]
+    assert summary["tasks"]["straight_field_my_machine"]["aggregate"] == str(machine)
     assert matrix.main(["lqi", "--aggregate", str(tmp_path / "none.toml"), "--out",
                         str(out)]) == 2

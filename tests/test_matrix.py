@@ -12,31 +12,34 @@ from agents.evaluation.policies import PRETRAINED
 
 
 def test_tasks_cover_both_envs_and_the_generalisation_aggregates():
-    assert {"v0_field", "v0_hard", "v1_arc", "v1_s_curve", "v1_random"} <= set(matrix.TASKS)
+    assert {"straight_field", "straight_hard", "curved_arc", "curved_s_curve",
+            "curved_random"} <= set(matrix.TASKS)
     aggregates = [t for t in matrix.TASKS.values() if "aggregate" in t]
     assert len(aggregates) == 3
-    loaded = task_params(**matrix.TASKS["v0_field_loaded_trailer"])
+    loaded = task_params(**matrix.TASKS["straight_field_loaded_trailer"])
     assert float(loaded.aggregate.m[3]) == 5700.0
 
 
 def test_the_report_marks_policies_that_do_not_fit(tmp_path):
     m = {"header_rms_m": 0.02, "header_rms_acquisition_m": 0.04,
          "header_rms_tracking_m": 0.01, "terminated": 0}
-    matrix.write_matrix({"v0_field": {"ppo": m, "lqi": m}, "v1_arc": {"lqi": m}}, tmp_path)
+    matrix.write_matrix({"straight_field": {"ppo": m, "lqi": m}, "curved_arc": {"lqi": m}},
+                        tmp_path)
     table = (tmp_path / "matrix.md").read_text().splitlines()
     assert table[-2] == "| ppo | 0.0200 / 0.0400 / 0.0100 (0) | n/a |"
-    assert json.loads((tmp_path / "matrix.json").read_text())["metrics"]["v1_arc"] == {"lqi": m}
+    assert json.loads((tmp_path / "matrix.json").read_text())["metrics"]["curved_arc"] == {"lqi": m}
 
 
 @pytest.mark.slow
 def test_one_report_with_na_where_a_policy_does_not_fit(tmp_path):
     out = tmp_path / "matrix"
-    code = matrix.main([f"ppo={PRETRAINED}", "lqi", "--tasks", "v0_field", "v1_arc",
+    code = matrix.main([f"ppo={PRETRAINED}", "lqi", "--tasks", "straight_field", "curved_arc",
                         "--episodes", "1", "--out", str(out)])
     assert code == 0
     table = (out / "matrix.md").read_text()
     assert "| ppo |" in table and "n/a" in table  # the v0 model on v1's observation
     metrics = json.loads((out / "matrix.json").read_text())["metrics"]
-    assert set(metrics["v0_field"]) == {"ppo", "lqi"} and set(metrics["v1_arc"]) == {"lqi"}
-    assert (out / "v1_arc" / "report.md").is_file()
-    assert matrix.main(["dqn", "--tasks", "v0_field", "--out", str(out)]) == 2
+    assert set(metrics["straight_field"]) == {"ppo", "lqi"}
+    assert set(metrics["curved_arc"]) == {"lqi"}
+    assert (out / "curved_arc" / "report.md").is_file()
+    assert matrix.main(["dqn", "--tasks", "straight_field", "--out", str(out)]) == 2

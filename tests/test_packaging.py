@@ -93,7 +93,7 @@ assert Path(hemp_env.__file__).is_relative_to(root), hemp_env.__file__
 from agents.common.hyperparams import load_hyperparams
 from agents.evaluation.policies import PRETRAINED
 from agents.common.runs import read_config
-print(load_hyperparams("ppo", "HempHarvester-v0")["n_envs"])
+print(load_hyperparams("ppo", "HempHarvesterStraight-v1")["n_envs"])
 assert Path(PRETRAINED).is_relative_to(root) and (PRETRAINED / "model.zip").is_file()
 print(read_config(PRETRAINED)["algo"])
 """)
@@ -143,6 +143,6 @@ def test_fresh_venv_evaluates_a_shipped_agent_and_an_aggregate_task(wheel, tmp_p
     out = command("hemp-evaluate", "apg_field", "lqi", "--episodes", "2", "--out", "eval",
                   "--no-progress")
     assert "apg_field" in out and (work / "eval" / "report.md").is_file()
-    command("hemp-matrix", "lqi", "--tasks", "v0_field_loaded_trailer", "--episodes", "2",
+    command("hemp-matrix", "lqi", "--tasks", "straight_field_loaded_trailer", "--episodes", "2",
             "--out", "matrix", "--no-progress")
-    assert "v0_field_loaded_trailer" in (work / "matrix" / "matrix.md").read_text()
+    assert "straight_field_loaded_trailer" in (work / "matrix" / "matrix.md").read_text()

@@ -74,7 +74,7 @@ def test_residual_needs_the_jax_backend_and_a_valid_scale(field):
 
 
 def test_zero_correction_is_lqi_on_a_curved_row():
-    """On HempHarvester-v1 the residual core's JAX LQI (about the row's steady turn, from the
+    """On HempHarvesterCurved-v1 the residual core's JAX LQI (about the row's steady turn, from the
     preview) applies the numpy `lqi` baseline's commands, step for step on a 40 m arc."""
     from hemp_env.envs.row_params import make_row_env_params
 

@@ -1,4 +1,4 @@
-"""Training on curved rows (`train.py --env-id HempHarvester-v1`): the run folder stores the
+"""Training on curved rows (`train.py --env-id HempHarvesterCurved-v1`): the run folder stores the
 rows it trained on, evaluation finds the run's env, and v1 params survive the JSON round trip."""
 
 from __future__ import annotations
@@ -32,19 +32,19 @@ def test_row_params_survive_the_run_folder_json():
 def test_jax_training_on_an_arc(tmp_path):
     run = tmp_path / "v1"
     result = TrainRunner().train(
-        "--backend", "jax", "--env-id", "HempHarvester-v1", "--row", "arc:60",
+        "--backend", "jax", "--env-id", "HempHarvesterCurved-v1", "--row", "arc:60",
         "--total-timesteps", "4096", "--n-envs", "8", "--eval-freq", "0",
         "--checkpoint-freq", "0", "--final-eval-episodes", "1", "--baselines", "lqi",
         "--no-animate", "--no-progress-bar", "--run-dir", str(run))
     assert result.returncode == 0, result.stderr
     config = runs.read_config(run)
-    assert config["env"]["env_id"] == "HempHarvester-v1"
+    assert config["env"]["env_id"] == "HempHarvesterCurved-v1"
     assert config["env"]["observation"][-1] == "curvature_20m"
     params = runs.load_env_params(run)
     assert params.source == ("arc:60", 0, 256) and set(config["final_eval"]) == {"ppo_jax",
                                                                                 "lqi"}
     policy = load_trained_policy(run, task_params(
-        "HempHarvester-v1", "field", "s_curve"))
+        "HempHarvesterCurved-v1", "field", "s_curve"))
     assert policy.predict(np.zeros((3, 24), np.float32))[0].shape == (3, 1)
-    with pytest.raises(ValueError, match="HempHarvester-v1"):
-        load_trained_policy(run, task_params("HempHarvester-v0"))
+    with pytest.raises(ValueError, match="HempHarvesterCurved-v1"):
+        load_trained_policy(run, task_params("HempHarvesterStraight-v1"))

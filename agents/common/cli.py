@@ -1,6 +1,6 @@
 """The flag vocabulary every command shares (`docs/cli.md`), and its one error line.
 
-`--env-id`, `--scenario` (choices shown), `--row` (HempHarvester-v1 only: an error on the
+`--env-id`, `--scenario` (choices shown), `--row` (HempHarvesterCurved-v1 only: an error on the
 straight row), `--aggregate FILE`, `--episodes`, `--episode-seed` (the first held-out
 episode; `--seed` is training's seed only), `--out`, `--progress/--no-progress`,
 `--reward NAME=VALUE`. A command prints `error: ...` and exits 2 on bad input (`fail`).
@@ -15,12 +15,13 @@ from collections.abc import Sequence
 from typing import Any
 
 from agents.common.tasks import ENV_IDS
+from hemp_env import canonical_env_id
 from hemp_env._names import check_names
 from hemp_env.envs.disturbances import SCENARIOS
 from hemp_env.envs.rewards import RewardParams
 
 DEFAULT_ROW = "random"
-"""The row of HempHarvester-v1 when `--row` is not given."""
+"""The row of HempHarvesterCurved-v1 when `--row` is not given."""
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -45,7 +46,7 @@ def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool 
              aggregate: bool = True) -> None:
     """`--env-id`, `--scenario`, `--row` and `--aggregate` of the task to play."""
     if env_id:
-        parser.add_argument("--env-id", default=ENV_IDS[0], choices=ENV_IDS,
+        parser.add_argument("--env-id", default=ENV_IDS[0], choices=ENV_IDS, type=canonical_env_id,
                             help=f"{ENV_IDS[0]} (straight row) or {ENV_IDS[1]} (curved rows) "
                                  f"(default: %(default)s)")
     parser.add_argument("--scenario", default="field", choices=list(SCENARIOS),

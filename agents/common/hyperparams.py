@@ -22,6 +22,8 @@ from typing import Any
 
 import yaml
 
+from hemp_env import canonical_env_id
+
 HYPERPARAMS_DIR: Traversable = resources.files("agents") / "hyperparams"
 """The shipped hyperparameter files, `ALGO.yml`."""
 ACTIVATION_NAMES = ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU")
@@ -47,6 +49,8 @@ def load_hyperparams(algo: str, env_id: str, path: str | Path | None = None,
         content = yaml.safe_load(file.read_text()) or {}
     except yaml.YAMLError as err:
         raise ValueError(f"{str(file)!r} is not valid YAML: {err}") from err
+    env_id = canonical_env_id(env_id)
+    content = {canonical_env_id(key): value for key, value in content.items()}
     if env_id not in content:
         raise ValueError(f"{str(file)!r} has no entry for env id {env_id!r} "
                          f"(entries: {sorted(content)})")

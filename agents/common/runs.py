@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 import hemp_env
+from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import EnvParams, make_env_params
 from hemp_env.envs.observation import OBS_NAMES
 from hemp_env.envs.row_params import RowEnvParams
@@ -166,7 +167,7 @@ def read_config(run_dir: str | Path) -> dict[str, Any]:
 def check_identity(stored: dict[str, Any], params: EnvParams, source: str) -> None:
     """`ValueError` if a model trained for `stored` cannot run on an env with `params`."""
     current = env_identity(params)
-    if stored.get("env_id") != current["env_id"]:
+    if canonical_env_id(stored.get("env_id", "")) != current["env_id"]:
         raise ValueError(f"{source} was trained on {stored.get('env_id')!r}, not "
                          f"{current['env_id']!r}: a different env version")
     if list(stored.get("observation", [])) != current["observation"]:

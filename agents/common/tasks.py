@@ -12,6 +12,7 @@ from typing import Any
 
 import hemp_env
 from agents.common.episodes import HELD_OUT_ROW_SEED, TRAINING_ROW_SEED
+from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
 from hemp_env.physics.params import AggregateParams
@@ -26,6 +27,7 @@ def task_params(env_id: str = ENV_IDS[0], scenario: str = "field", row: str = "r
     """v0's `EnvParams` of the scenario (with `make_env_params` `options`), or v1's
     `RowEnvParams` of them on `row` (random rows from the pool `row_seed`); `aggregate` a
     parameter file (.toml/.json) of the machine. `ValueError` for an unknown env id."""
+    env_id = canonical_env_id(env_id)
     if env_id not in ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}; valid ids: {list(ENV_IDS)}")
     if aggregate is not None:

@@ -336,7 +336,7 @@ class LQRPolicy:
     is the policy's recurrent `state` (reset where `episode_start`), clamped by anti-windup to
     the range whose contribution fits in the command range.
 
-    Args: params (EnvParams: aggregate, actuator, reward and ctrl_dt; or HempHarvester-v1's
+    Args: params (EnvParams: aggregate, actuator, reward and ctrl_dt; or HempHarvesterCurved-v1's
     `RowEnvParams`), integral_weight (0: plain LQR; > 0: LQI), weights (override the
     reward-derived `LQRWeights`).
 

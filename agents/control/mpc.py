@@ -1,16 +1,15 @@
 """Model-predictive steering: receding-horizon control on the linearised model of the project's
 own JAX physics, with the steering limits as constraints and, on curved rows, the row ahead.
 
-Model. The 12 states of `agents.control.lqr` (y1, beta1..beta4, x1 and y1 rates, yaw rates, steering
-angle alpha with the actuator's first-order lag), discretised at `ctrl_dt` about the straight
-trim as the env steps them (`agents.control.lqr.linearise`), augmented like LQI with the previous
-command and the integral of the header error. On a curved row (HempHarvester-v1) the states are
-the observation's row-frame quantities, and the row's curvature kappa enters as a known input:
-in the Frenet frame each heading to the row turns at -v kappa (v the trim speed), the velocity
-across the row at -v^2 kappa, and the row 3.3 m behind C1, where the header is, lies
-kappa ds^2 / 2 left of C1's tangent (so the header error is the linear model's minus that).
-The curvature over the horizon comes from the observation's preview, at C1's predicted arc
-lengths.
+Model. The 12 states of `agents.control.lqr` (y1, beta1..beta4, x1 and y1 rates, yaw rates,
+steering angle alpha with the actuator's first-order lag), discretised at `ctrl_dt` about the
+straight trim as the env steps them (`agents.control.lqr.linearise`), augmented like LQI with the
+previous command and the integral of the header error. On a curved row (HempHarvesterCurved-v1) the
+states are the observation's row-frame quantities, and the row's curvature kappa enters as a known
+input: in the Frenet frame each heading to the row turns at -v kappa (v the trim speed), the
+velocity across the row at -v^2 kappa, and the row 3.3 m behind C1, where the header is, lies kappa
+ds^2 / 2 left of C1's tangent (so the header error is the linear model's minus that). The curvature
+over the horizon comes from the observation's preview, at C1's predicted arc lengths.
 
 Problem. Minimise over the command increments du_0..du_(H-1) (horizon H, default 30 steps = 3 s)
 the LQI stage cost of `agents.control.lqr` (the second-order expansion of the env's reward, with

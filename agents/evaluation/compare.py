@@ -10,7 +10,7 @@ Outputs (`agents.evaluation.report`): `report.md` (Markdown table and notes), `m
 (metrics, per-episode values, seeds, settings), `metrics.csv` (one row per policy, columns
 `policy` + `agents.evaluation.metrics.METRIC_COLUMNS`), `lateral_error.png`, `trajectories.png`,
 and `episode_<policy>.gif` for the policies chosen by `animate` (by default the first trained
-model and the calibrated fixed angle). On HempHarvester-v1 the errors are in the row's frame
+model and the calibrated fixed angle). On HempHarvesterCurved-v1 the errors are in the row's frame
 and distances are the header's arc length; `random` rows come from the held-out row pool.
 """
 

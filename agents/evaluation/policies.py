@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+import hemp_env
 from agents.common import runs
 from agents.evaluation.rollout import Policy
 from hemp_env._names import suggestion
@@ -32,8 +33,8 @@ PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 PRETRAINED = PRETRAINED_DIR / "ppo_field"
 """The shipped PPO run folder."""
 SHIPPED_AGENTS = {
-    "HempHarvester-v0": {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field"},
-    "HempHarvester-v1": {"apg_v1": "apg_v1_random"},
+    hemp_env.ENV_ID: {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field"},
+    hemp_env.ROW_ENV_ID: {"apg_v1": "apg_v1_random"},
 }
 """Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
 recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`

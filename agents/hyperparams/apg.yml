@@ -1,6 +1,6 @@
 # APG hyperparameters per env id (agents.jaxrl.apg.APGConfig fields). Override any entry:
 #   python train.py --backend jax --algo apg --hyperparams learning_rate=3e-4 n_updates=500
-HempHarvester-v0: &default
+HempHarvesterStraight-v1: &default
   n_envs: 32            # episodes per gradient step
   n_updates: 300        # gradient steps (300 x 32 x 600 = 5.76 M env steps)
   learning_rate: 1.0e-3 # Adam, decayed linearly to 0
@@ -11,5 +11,5 @@ HempHarvester-v0: &default
   smooth_weight: 0.0    # weight of the mean squared steering-angle change (rad^2)
   clip_obs: 10.0
   residual_scale: 0.3   # the correction's authority on top of LQI (command units)
-# HempHarvester-v1 (curved rows; the residual's LQI works about the row's steady turn)
-HempHarvester-v1: *default
+# HempHarvesterCurved-v1 (curved rows; the residual's LQI works about the row's steady turn)
+HempHarvesterCurved-v1: *default

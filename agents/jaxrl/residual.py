@@ -88,7 +88,7 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int =
                   ) -> core.CoreFunctions:
     """The residual task's functional core (see the module docstring)."""
     if not isinstance(params, (EnvParams, RowEnvParams)):
-        raise ValueError("residual steering needs HempHarvester-v0 EnvParams or -v1 "
+        raise ValueError("residual steering needs HempHarvesterStraight-v1 EnvParams or -v1 "
                          "RowEnvParams")
     if not (0.0 < scale <= 2.0):
         raise ValueError(f"residual scale must lie in (0, 2] command units, got {scale}")

@@ -18,6 +18,7 @@ from agents.common import runs
 from agents.common.cli import reward_overrides, task_row
 from agents.common.tasks import ENV_IDS, training_params
 from agents.sb3.algorithms import ALGORITHM_NAMES
+from hemp_env import canonical_env_id
 from hemp_env._names import suggestion, unknown_name
 from hemp_env.envs.disturbances import SCENARIOS
 
@@ -134,6 +135,7 @@ class TrainArgs:
         if self.algo not in valid:
             raise ValueError(f"unknown algorithm {self.algo!r}{suggestion(self.algo, valid)} "
                              f"for the {backend} backend; valid: {list(valid)}")
+        self.env_id = canonical_env_id(self.env_id)
         if self.env_id not in ENV_IDS:
             raise unknown_name("env id", self.env_id, ENV_IDS)
         if self.scenario not in SCENARIOS:

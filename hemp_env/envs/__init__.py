@@ -1,4 +1,4 @@
-"""The functional RL environment of HempHarvester-v0 (gymnax style, pure JAX).
+"""The functional RL environment of HempHarvesterStraight-v1 (gymnax style, pure JAX).
 
     from hemp_env import envs
     params = envs.make_env_params("field")

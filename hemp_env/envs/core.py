@@ -1,4 +1,4 @@
-"""Pure functional core of HempHarvester-v0 (gymnax style): `reset` and `step`.
+"""Pure functional core of HempHarvesterStraight-v1 (gymnax style): `reset` and `step`.
 
     obs, state = reset(key, params)
     obs, state, reward, terminated, truncated, info = step(key, state, action, params)
@@ -463,6 +463,6 @@ def _v0_axes(params: EnvParams, batched: bool) -> int | None:
     return 0 if batched else None
 
 
-V0 = CoreFunctions("HempHarvester-v0", reset_env, step_env, autoreset_step, batched_reset,
+V0 = CoreFunctions("HempHarvesterStraight-v1", reset_env, step_env, autoreset_step, batched_reset,
                    INFO_KEYS, _v0_bounds, _itself, _nothing, _v0_assemble, _v0_axes)
-"""HempHarvester-v0's functions for the front ends."""
+"""HempHarvesterStraight-v1's functions for the front ends."""

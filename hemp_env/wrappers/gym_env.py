@@ -1,4 +1,4 @@
-"""Gymnasium front end `HempHarvesterEnv` (id `HempHarvester-v0`) over the jitted core."""
+"""Gymnasium front end `HempHarvesterEnv` (id `HempHarvesterStraight-v1`) over the jitted core."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from hemp_env.wrappers.render import HumanWindow, Renderer, geometry
 
 RENDER_MODES = ("human", "rgb_array")
 OPTIONS = ("render_mode", "env_params", *OPTION_NAMES)
-"""The `gymnasium.make` options of HempHarvester-v0 (docs/environment.md has the table)."""
+"""The `gymnasium.make` options of HempHarvesterStraight-v1 (docs/environment.md has the table)."""
 LENGTH_OPTIONS = ("episode_duration", "max_steps", "env_params")
 """Options that set the episode length; `max_episode_steps` must agree with them."""
 
@@ -217,7 +217,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     steering_angle (rad), header_error (m), lateral_offset (m), reward_terms (dict).
 
     ## Arguments
-    `gymnasium.make("hemp_env:HempHarvester-v0", scenario="field", render_mode=None,
+    `gymnasium.make("hemp_env:HempHarvesterStraight-v1", scenario="field", render_mode=None,
     terms=None, disturbance=None, reward=None, aggregate=None, include_x1=False,
     env_params=None, **env_fields)`: see `hemp_env.envs.env_params.make_env_params` and the
     table in docs/environment.md; `env_params` replaces all of them. Unknown names raise

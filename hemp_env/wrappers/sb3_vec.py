@@ -30,11 +30,11 @@ _DONE_INFO_KEYS = ("x1", "time", "traction_energy")
 
 
 class HempHarvesterSB3VecEnv(VecEnv):
-    """N HempHarvester-v0 envs as an SB3 `VecEnv` (same options as the Gymnasium env, plus
+    """N HempHarvesterStraight-v1 envs as an SB3 `VecEnv` (same options as the Gymnasium env, plus
     `max_episode_steps`, default the options' episode length; `params_batched=True` takes
     stacked `env_params`).
     With `row` (a v1 row: name, file, waypoints; `row_seed`, `pool_size` for `random`) or
-    v1 `RowEnvParams` as `env_params`, N HempHarvester-v1 envs."""
+    v1 `RowEnvParams` as `env_params`, N HempHarvesterCurved-v1 envs."""
 
     def __init__(self, num_envs: int = 8, scenario: str = "field", *,
                  max_episode_steps: int | None = None, terms: dict[str, bool] | None = None,

@@ -2,7 +2,7 @@
 
 `BatchedCore` holds N env states on the device and the N per-env key streams, and advances all
 of them with one jitted call per step (`env.autoreset_step`: same-step autoreset inside jit).
-`HempHarvesterVectorEnv` (reachable through `gymnasium.make_vec("hemp_env:HempHarvester-v0",
+`HempHarvesterVectorEnv` (reachable through `gymnasium.make_vec("hemp_env:HempHarvesterStraight-v1",
 num_envs=N, vectorization_mode="vector_entry_point")`) and the SB3 adapter in `sb3_vec` both
 drive it. Env i reset with seed s + i behaves exactly like a single `HempHarvesterEnv` reset
 with seed s + i, given the same actions (also across autoresets).
@@ -129,7 +129,7 @@ def batched_env_params(scenario: str, env_params: Any, num_envs: int, params_bat
     """Params of a batched front end: `make_params` plus the episode-length override (one
     value per env when `params_batched`; it must agree with `episode_duration`, `max_steps`
     or `env_params` where those are given); with a `row` (or v1 `RowEnvParams` given as
-    `env_params`) the `RowEnvParams` of HempHarvester-v1."""
+    `env_params`) the `RowEnvParams` of HempHarvesterCurved-v1."""
     rows = None
     length_given = env_params is not None or any(k in options for k in LENGTH_OPTIONS)
     if isinstance(env_params, RowEnvParams):
@@ -156,7 +156,7 @@ def normalise_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[
 
 
 class HempHarvesterVectorEnv(VectorEnv):
-    """N HempHarvester-v0 envs in one jitted call per step (same-step autoreset).
+    """N HempHarvesterStraight-v1 envs in one jitted call per step (same-step autoreset).
 
     Spaces, reward and episode end as in `hemp_env.wrappers.gym_env.HempHarvesterEnv`. `step`
     returns the first observation of the new episode for envs that just finished; their last
