@@ -12,11 +12,10 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
 from agents.common.cli import HelpFormatter, add_out, fail
 from agents.deployment.onnx_graph import export
-from agents.evaluation.policies import PRETRAINED_DIR, SHIPPED_NAMES
+from agents.evaluation.policies import SHIPPED_NAMES
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,11 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    path = Path(args.path)
-    if args.path in SHIPPED_NAMES and not path.exists():
-        path = PRETRAINED_DIR / args.path
     try:
-        out = export(path, args.out)
+        out = export(args.path, args.out)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
     print(f"wrote {out}")

@@ -36,7 +36,8 @@ import numpy as np
 
 from agents.common import runs
 from agents.common.hyperparams import ACTIVATION_NAMES
-from agents.evaluation.policies import load_trained_policy
+from agents.evaluation.policies import load_trained_policy, trained_path
+from hemp_env import canonical_env_id
 
 OPSET = 17
 """ONNX opset of the exported graph."""
@@ -393,19 +394,21 @@ def _ctrl_dt(params: Any) -> float:
 
 
 def export(path: str | Path, out: str | Path) -> Path:
-    """Write the ONNX model of the policy at `path` (a run folder or a model file in one)."""
+    """Write the ONNX model of the policy at `path` (a run folder, a model file in one or a
+    shipped agent's name); the metadata name the current env id."""
     import onnx
 
     from agents.jaxrl.policy import JaxPolicy
     from agents.jaxrl.residual import ResidualPolicy
 
-    if not Path(path).exists():
+    path = trained_path(path)
+    if not path.exists():
         raise FileNotFoundError(f"{str(path)!r} does not exist: give a run folder or a model "
                                 f"file (.zip, .npz) inside one")
     policy = load_trained_policy(path)
     config = runs.read_config(runs.run_folder_of(Path(path)))
     env = config.get("env", {})
-    metadata = {"env_id": str(env.get("env_id")), "hemp_env_version":
+    metadata = {"env_id": canonical_env_id(str(env.get("env_id"))), "hemp_env_version":
                 str(env.get("hemp_env_version")), "observation": json.dumps(
                     env.get("observation", [])), "source": str(Path(path)),
                 "ctrl_dt_s": str(_ctrl_dt(runs.load_env_params(runs.run_folder_of(Path(path))))),

@@ -123,7 +123,7 @@ def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
         looks_like_path = ("/" in target or target.endswith((".zip", ".npz"))
                            or Path(target).exists())
         if target in SHIPPED_NAMES and not Path(target).exists():
-            policies[name or target] = load_trained_policy(PRETRAINED_DIR / target, params)
+            policies[name or target] = load_trained_policy(target, params)
         elif IMPORT_SPEC.match(target) and not target.startswith("fixed:"):
             policies[name or target] = import_policy(target, params)
         elif looks_like_path:
@@ -144,11 +144,20 @@ def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
     return policies
 
 
+def trained_path(path: str | Path) -> Path:
+    """The run folder or model file `path` names: a shipped agent's name (`SHIPPED_NAMES`, when
+    no such file is here) is its folder under `PRETRAINED_DIR`."""
+    if str(path) in SHIPPED_NAMES and not Path(path).exists():
+        return PRETRAINED_DIR / str(path)
+    return Path(path)
+
+
 def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
-    """A trained policy of either backend: `TrainedPolicy` for SB3 runs (.zip models),
-    `JaxPolicy` (or its `ResidualPolicy`) for JAX runs (.npz); a JAX run of several seeds
-    needs one of its seed folders (`ValueError` listing them)."""
-    path = Path(path)
+    """A trained policy of either backend from a run folder, a model file in one or a shipped
+    agent's name (`trained_path`): `TrainedPolicy` for SB3 runs (.zip models), `JaxPolicy` (or
+    its `ResidualPolicy`) for JAX runs (.npz); a JAX run of several seeds needs one of its seed
+    folders (`ValueError` listing them)."""
+    path = trained_path(path)
     config = runs.read_config(runs.run_folder_of(path))
     if config.get("backend", "sb3") != "jax":
         from agents.sb3.policy import TrainedPolicy
