@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hemp_env.envs import actuator
 from hemp_env.envs import core as env
 from hemp_env.envs.disturbances import (
     SCENARIOS,
@@ -27,6 +28,7 @@ from hemp_env.envs.observation import OBS_INDEX, observation_bounds, observation
 from hemp_env.envs.rewards import TERM_NAMES, RewardParams, reward_terms
 from hemp_env.physics.dynamics import drive_power, steady_slip
 from hemp_env.physics.forces import FieldConditions, static_axle_loads
+from hemp_env.physics.integrators import rk4_step
 from hemp_env.physics.kinematics import point_velocities
 
 N_ENVS = 4  # as in test_env_gym and test_env_sb3: one compile of the batched step
@@ -473,19 +475,25 @@ def test_scenario_and_parameter_errors():
 
 
 def test_steering_actuator_rate_limit_and_lag():
-    dt, rate, tau = 0.025, math.radians(25.0), 0.15
-    alpha, history = 0.0, []
-    for _ in range(400):
-        alpha = float(env.steering_update(jnp.asarray(alpha), jnp.asarray(0.5), dt,
-                                          jnp.asarray(rate), jnp.asarray(tau)))
-        history.append(alpha)
-    steps = np.diff([0.0, *history])
-    assert np.all(steps <= rate * dt + 1e-9)  # never faster than 25 deg/s
-    assert history[0] == pytest.approx(rate * dt)  # a big step is rate-limited
-    assert history[-1] == pytest.approx(0.5, abs=1e-4)  # and the angle arrives
-    small = float(env.steering_update(jnp.asarray(0.0), jnp.asarray(0.01), dt, jnp.asarray(rate),
-                                      jnp.asarray(tau)))
-    assert small == pytest.approx(0.01 * (1.0 - math.exp(-dt / tau)))  # a small one lags
+    """The smooth saturating lag: never faster than the rate limit, a big step moves at about
+    the limit, a small one lags with tau; `steering_update` is its exact solution (checked
+    against a fine RK4 integration of `steering_rate`)."""
+    rate, tau = math.radians(25.0), 0.15
+    args = (jnp.asarray(rate), jnp.asarray(tau))
+    alphas = np.linspace(-0.6, 0.6, 25)
+    rates = np.asarray(actuator.steering_rate(jnp.asarray(alphas), jnp.asarray(0.5), *args))
+    assert np.all(np.abs(rates) < rate)  # never faster than 25 deg/s
+    big = float(actuator.steering_rate(jnp.asarray(0.0), jnp.asarray(0.5), *args))
+    assert big == pytest.approx(rate, rel=1e-4)  # a big step is rate-limited
+    small = float(actuator.steering_rate(jnp.asarray(0.0), jnp.asarray(1e-4), *args))
+    assert small == pytest.approx(1e-4 / tau, rel=1e-6)  # a small one lags
+    alpha, dt = jnp.asarray(-0.2), 0.001
+    for _ in range(100):
+        alpha = rk4_step(lambda a: actuator.steering_rate(a, jnp.asarray(0.5), *args), alpha, dt)
+    exact = float(actuator.steering_update(jnp.asarray(-0.2), jnp.asarray(0.5), 0.1, *args))
+    assert float(alpha) == pytest.approx(exact, abs=1e-10)
+    settled = float(actuator.steering_update(jnp.asarray(0.0), jnp.asarray(0.5), 40.0, *args))
+    assert settled == pytest.approx(0.5, abs=1e-6)  # and the angle arrives
 
 
 _REWARD = jax.jit(jax.vmap(reward_terms, in_axes=(None, 0, 0, 0, 0, 0, 0, 0)))

@@ -13,6 +13,8 @@ import scipy.linalg
 
 from hemp_env.physics.integrators import (
     INTEGRATORS,
+    REAL_STABILITY,
+    amplification,
     integrate_substeps,
     rk4_step,
     rkc2_coefficients,
@@ -73,15 +75,29 @@ def test_rkc2_coefficients_reject_too_few_stages():
         rkc2_coefficients(1)
 
 
-def test_integrate_substeps_updates_the_control_before_each_substep():
-    """dx/dt = u with u halved before each of 3 substeps of 0.1 s: x = 0.1 (u/2 + u/4 + u/8);
-    `after` sums over the substeps."""
-    final, control, total = integrate_substeps(
-        "rk4", lambda x, u: jnp.broadcast_to(u, x.shape), jnp.zeros(1), jnp.asarray(1.0),
-        0.1, 3, lambda u: 0.5 * u, lambda x, u: x[0])
-    assert float(control) == pytest.approx(0.125)
-    assert float(final[0]) == pytest.approx(0.1 * (0.5 + 0.25 + 0.125), rel=1e-14)
-    assert float(total) == pytest.approx(0.1 * (0.5 + 0.75 + 0.875), rel=1e-14)
+def test_integrate_substeps_is_repeated_steps():
+    """n substeps of integrate_substeps equal n calls of the method's step."""
+    f = lambda y: jnp.asarray(A) @ y  # noqa: E731
+    x0 = jnp.asarray([1.0, 0.0, -1.0])
+    for name, step in INTEGRATORS.items():
+        expected = x0
+        for _ in range(3):
+            expected = step(f, expected, 0.1)
+        got = integrate_substeps(name, f, x0, 0.1, 3)
+        np.testing.assert_allclose(np.asarray(got), np.asarray(expected), rtol=1e-14)
+        np.testing.assert_allclose(np.asarray(integrate_substeps(name, f, x0, 0.1, 1)),
+                                   np.asarray(step(f, x0, 0.1)), rtol=1e-15)
+
+
+def test_amplification_matches_one_step_on_the_test_equation():
+    """`amplification` (host) equals |one step| of y' = z y from y = 1 (complex z), and
+    REAL_STABILITY bounds each method's real interval."""
+    for name, step in INTEGRATORS.items():
+        for z in (-1.0, -2.5 + 1.5j, 0.3j, -8.0):
+            y = complex(step(lambda y, z=z: z * y, jnp.ones(1, jnp.complex128), 1.0)[0])
+            assert amplification(name, z) == pytest.approx(abs(y), rel=1e-12)
+        edge = REAL_STABILITY[name]
+        assert amplification(name, -0.999 * edge) <= 1.0 < amplification(name, -1.01 * edge)
 
 
 def test_rk4_matches_the_matrix_exponential_over_many_steps():

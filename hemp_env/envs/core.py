@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from hemp_env._pytree import pytree_dataclass
-from hemp_env.envs.actuator import steering_update
+from hemp_env.envs.actuator import steering_rate
 from hemp_env.envs.disturbances import (
     FIELD_NORMALS,
     FIELD_UNIFORMS,
@@ -44,12 +44,7 @@ from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.noise import uniform_normal
 from hemp_env.envs.observation import N_SENSOR_NOISE, header_error, observation_bounds, observe
 from hemp_env.envs.rewards import reward_terms
-from hemp_env.physics.dynamics import (
-    drive_power,
-    state_derivative,
-    step_constants,
-    with_tyre_states,
-)
+from hemp_env.physics.dynamics import derivative_and_power, step_constants, with_tyre_states
 from hemp_env.physics.integrators import integrate_substeps
 from hemp_env.physics.kinematics import header_point, joint_angles
 from hemp_env.physics.linalg import sum_items
@@ -164,30 +159,26 @@ def advance(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParam
     _, noise = uniform_normal(key, 0, N_AXLES + N_SENSOR_NOISE)
     command = jnp.clip(jnp.reshape(jnp.asarray(action, dtype), ()), -1.0, 1.0)
 
-    # stage 1: this step's aggregate and field conditions (held over the substeps)
+    # stage 1: this step's aggregate and field conditions (inputs held over the control step)
     p = episode_aggregate(base, d, state.field, state.trailer_load)
     conditions = field_conditions(d, state.field, header_along, tractor_along, state.soil_z)
     target = command * base.max_steering_angle
-    dt = params.sim_dt
+    constants = step_constants(p, conditions)
+    n = state.physics.shape[0]
 
-    # stage 2: actuator (updated every sim_dt, held over each substep) + integration substeps
-    # of the physics core, with the work of the driven axle
-    def actuator(alpha):
-        return steering_update(alpha, target, dt, params.steering_rate_limit,
-                               params.steering_time_constant)
+    # stage 2: integration substeps of (physics, steering angle, traction work): the actuator
+    # and the work of the driven axle are states of the same ODE, integrated in the same stages
+    def derivative(x: jax.Array) -> jax.Array:
+        rate, power = derivative_and_power(p, x[:n], x[n], conditions, constants)
+        steer = steering_rate(x[n], target, params.steering_rate_limit,
+                              params.steering_time_constant)
+        return jnp.concatenate([rate, steer[None], power[None]])
 
-    constants = step_constants(p, conditions)  # held over the substeps
-
-    def work(x, a):
-        return dt * drive_power(p, x, a, conditions, constants)
-
-    def derivative(x, a):
-        return state_derivative(p, x, a, conditions, constants=constants)
-
-    physics, alpha, work_done = integrate_substeps(
-        params.integrator, derivative, state.physics, state.steering_angle, dt,
-        params.n_substeps, actuator, work)
-    energy = state.traction_energy + work_done
+    start = jnp.concatenate([state.physics, state.steering_angle[None], jnp.zeros(1, dtype)])
+    end = integrate_substeps(params.integrator, derivative, start, params.sim_dt,
+                             params.n_substeps)
+    physics, alpha = end[:n], end[n]
+    energy = state.traction_energy + end[n + 1]
 
     # stage 3: a non-finite result never leaks out: keep the last finite state and terminate
     finite = jnp.isfinite(sum_items(physics) + alpha + energy)  # NaN and inf propagate

@@ -19,6 +19,7 @@ from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, val
 from hemp_env.envs.disturbances import SCENARIOS, DisturbanceParams
 from hemp_env.envs.rewards import RewardParams
 from hemp_env.physics.dynamics import tyre_states_needed
+from hemp_env.physics.integrators import REAL_STABILITY
 from hemp_env.physics.params import AggregateParams
 
 CTRL_DT = 0.1
@@ -43,6 +44,8 @@ stiff real eigenvalue and adds lightly damped tyre modes, |lambda| up to 13/s wi
 parts to 12.4 rad/s (0.5-8.5 m/s): RK4 at 0.1 s (|lambda dt| 1.3 < 2.8) stays within 0.12 mm of
 DOP853 over 30 s from rest, at working and at transport speed; RKC2, whose stability region hugs
 the real axis, needs 0.05 s (at 0.1 s its linear amplification at 0.5 m/s is 1.047 per step)."""
+STABILITY_MARGIN = 0.9
+"""Share of an integrator's stability interval a step may use (`_check_actuator`)."""
 INTEGRATORS = tuple(MAX_SIM_DT)
 """Valid `EnvParams.integrator` names."""
 
@@ -139,8 +142,7 @@ class EnvParams:
                 raise ValueError(f"'{name}' must be finite, got {value.tolist()}")
             if name in positive and not np.all(value > 0):
                 raise ValueError(f"'{name}' must be > 0, got {value.tolist()}")
-        if not np.all(np.asarray(self.steering_time_constant) >= 0):
-            raise ValueError("'steering_time_constant' must be >= 0")
+        _check_actuator(np.asarray(self.steering_time_constant), self.sim_dt, self.integrator)
         angle = np.asarray(self.jackknife_angle)
         if not np.all((angle > 0) & (angle < np.pi)):
             raise ValueError(f"'jackknife_angle' must lie in (0, pi) rad, got {angle.tolist()}")
@@ -169,6 +171,19 @@ def _check_timing(ctrl_dt: float, sim_dt: float, integrator: str, relaxed: bool)
     ratio = ctrl_dt / sim_dt
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         raise ValueError(f"ctrl_dt / sim_dt must be a positive integer, got {ctrl_dt} / {sim_dt}")
+
+
+def _check_actuator(time_constant: np.ndarray, sim_dt: float, integrator: str) -> None:
+    """The actuator's eigenvalue -1 / tau (`hemp_env.envs.actuator`) must lie in the
+    integrator's real stability interval at sim_dt (with the margin of `STABILITY_MARGIN`)."""
+    if not np.all(time_constant > 0):
+        raise ValueError(f"'steering_time_constant' must be > 0 s (the actuator is a lag "
+                         f"integrated with the physics), got {time_constant.tolist()}")
+    smallest = sim_dt / (STABILITY_MARGIN * REAL_STABILITY[integrator])
+    if np.any(time_constant < smallest - 1e-12):
+        raise ValueError(f"'steering_time_constant' = {np.min(time_constant)} s is below "
+                         f"{smallest:.4g} s, the fastest lag {integrator} resolves at sim_dt = "
+                         f"{sim_dt} s; use a smaller sim_dt")
 
 
 def _convert_env_field(name: str, value: Any) -> Any:

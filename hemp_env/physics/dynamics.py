@@ -47,6 +47,7 @@ __all__ = [
     "N_WITH_TYRES",
     "accelerations",
     "bias_forces",
+    "derivative_and_power",
     "drive_power",
     "forces_and_slip_rates",
     "generalized_forces",
@@ -144,14 +145,27 @@ def state_derivative(p: AggregateParams, state: jax.Array, alpha: jax.Array,
     `constants`: `step_constants(p, conditions, state[:6])`, computed here if not given (pass
     it to share it between the stages of an integration step).
     """
+    if external_forces:
+        return derivative_and_power(p, state, alpha, conditions, constants)[0]
     q, qd, tyre = split_state(state)
     constants = step_constants(p, conditions, q) if constants is None else constants
-    if external_forces:
-        Q, tyre_rate = forces_and_slip_rates(p, q, qd, alpha, conditions, tyre, constants)
-    else:
-        Q, tyre_rate = jnp.zeros_like(q), None if tyre is None else jnp.zeros_like(tyre)
+    parts = [qd, accelerations(p, q, qd, jnp.zeros_like(q), constants.chain)]
+    return jnp.concatenate(parts if tyre is None else parts + [jnp.zeros_like(tyre)])
+
+
+def derivative_and_power(p: AggregateParams, state: jax.Array, alpha: jax.Array,
+                         conditions: FieldConditions, constants: StepConstants | None = None
+                         ) -> tuple[jax.Array, jax.Array]:
+    """(d/dt of the state as `state_derivative`, the `drive_power` (W) (*batch,)) from one
+    evaluation of the applied forces: the right-hand side of the env's traction-work
+    quadrature state."""
+    q, qd, tyre = split_state(state)
+    constants = step_constants(p, conditions, q) if constants is None else constants
+    applied = _applied(p, q, qd, alpha, conditions, constants, tyre)
+    Q = _generalized(constants, q, applied)
     parts = [qd, accelerations(p, q, qd, Q, constants.chain)]
-    return jnp.concatenate(parts if tyre is None else parts + [tyre_rate])
+    rate = jnp.concatenate(parts if tyre is None else parts + [applied.slip_rate])
+    return rate, applied.drive * applied.rear_speed
 
 
 def steady_slip(p: AggregateParams, state: jax.Array, alpha: jax.Array) -> jax.Array:

@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 Derivative = Callable[[jax.Array], jax.Array]
 
@@ -114,25 +115,41 @@ INTEGRATORS: dict[str, Callable[[Derivative, jax.Array, float | jax.Array], jax.
 `EnvParams.integrator`)."""
 
 
-def integrate_substeps(integrator: str, f: Callable[[jax.Array, jax.Array], jax.Array],
-                       state: jax.Array, control: jax.Array, dt: float, n_substeps: int,
-                       control_update: Callable[[jax.Array], jax.Array],
-                       after: Callable[[jax.Array, jax.Array], jax.Array]
-                       ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """`n_substeps` steps of size dt (s) of `state' = f(state, control)` in `lax.scan`.
+REAL_STABILITY = {"rk4": 2.785, "rkc2": 9.85}
+"""Length of each method's stability interval on the negative real axis, |lambda dt| (RK4:
+2.7853; 4-stage RKC2: 9.85, tests/test_integrators.py)."""
 
-    Before each substep the control is updated (`control_update`) and then held over it;
-    `after(state, control)` is evaluated after each substep and summed (e.g. power * dt).
-    Returns the final state, the final control and the sum.
+
+def amplification(integrator: str, z: np.ndarray) -> np.ndarray:
+    """|R(z)|: growth factor per step of `integrator` on y' = lambda y at z = lambda dt
+    (complex array, any shape); the step is stable where it is <= 1. Evaluated on the host by
+    the method's own step on the scalar test equation (numpy, complex)."""
+    z = np.asarray(z, np.complex128)
+    if integrator == "rk4":
+        return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+    c = rkc2_coefficients(4)
+    y_prev = np.ones_like(z)  # y_(j-2), y_(j-1) = y of the stage recursion of `rkc2_step`
+    f0 = z * y_prev
+    y = 1.0 + c["mu_t"][1] * f0
+    for j in range(2, 5):
+        y, y_prev = ((1.0 - c["mu"][j] - c["nu"][j]) + c["mu"][j] * y + c["nu"][j] * y_prev
+                     + c["mu_t"][j] * z * y + c["gamma_t"][j] * f0), y
+    return np.abs(y)
+
+
+def integrate_substeps(integrator: str, f: Derivative, state: jax.Array, dt: float,
+                       n_substeps: int) -> jax.Array:
+    """`n_substeps` steps of size dt (s) of the autonomous `state' = f(state)` in `lax.scan`.
+
+    Everything that varies within the steps belongs in `state` (the env carries its steering
+    actuator and the traction work as states, so all of them converge at the method's order);
+    `f` closes over what is held constant over them.
     """
     stepper = INTEGRATORS[integrator]
+    if n_substeps == 1:
+        return stepper(f, state, dt)
 
-    def substep(carry, _):
-        start, u, total = carry
-        u = control_update(u)
-        new = stepper(lambda x: f(x, u), start, dt)
-        return (new, u, total + after(new, u)), None
+    def substep(x, _):
+        return stepper(f, x, dt), None
 
-    carry = (state, control, jnp.zeros((), state.dtype))
-    (final, control, total), _ = jax.lax.scan(substep, carry, None, length=n_substeps)
-    return final, control, total
+    return jax.lax.scan(substep, state, None, length=n_substeps)[0]
