@@ -338,6 +338,25 @@ def ranged_parameters(base: AggregateParams, spread: jax.Array, range_u: jax.Arr
     return changes
 
 
+def parameter_bounds(base: AggregateParams, d: DisturbanceParams, name: str
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) host arrays of field `name` over every draw of `ranged_parameters` at the
+    widest `range_spread` of `d` (the field of `base` itself where it is not randomised or the
+    spread is 0); concrete params only."""
+    value = np.asarray(getattr(base, name), np.float64)
+    entry = [row for row in _RANGES if row[0] == name]
+    if not entry:
+        return value, value
+    _, _, default, low, high = entry[0]
+    spread = float(np.max(np.asarray(d.range_spread)))
+    ends = []
+    for x in (low, high):
+        delta = spread * (x - default)
+        relative = np.where(default != 0, default, 1.0)
+        ends.append(np.where(default != 0, value * (1.0 + delta / relative), value + delta))
+    return np.minimum(*ends), np.maximum(*ends)
+
+
 def episode_aggregate(base: AggregateParams, d: DisturbanceParams, sample: FieldSample,
                       trailer_load: jax.Array) -> AggregateParams:
     """The aggregate of this episode: parameters drawn from their ranges, then the relative

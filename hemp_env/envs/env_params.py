@@ -16,7 +16,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
-from hemp_env.envs.disturbances import SCENARIOS, DisturbanceParams
+from hemp_env.envs.disturbances import (
+    SCALE_RANGE,
+    SCENARIOS,
+    DisturbanceParams,
+    parameter_bounds,
+)
 from hemp_env.envs.rewards import RewardParams
 from hemp_env.physics.dynamics import tyre_states_needed
 from hemp_env.physics.integrators import REAL_STABILITY
@@ -38,29 +43,50 @@ MAX_SIM_DT = {"rk4": 0.05, "rkc2": 0.1}
 eigenvalue is real, about -52/s at working speed: RK4 needs |lambda dt| < 2.78, the 4-stage
 RKC2 |lambda dt| < 9.85 (benchmarks/convergence.py: RKC2 at 0.1 s stays within 2 mm of DOP853
 over 30 s of working motion)."""
-MAX_SIM_DT_RELAXED = {"rk4": 0.1, "rkc2": 0.05}
-"""The same for relaxed tyres (`AggregateParams.relaxation_length` > 0). The lag removes the
-stiff real eigenvalue and adds lightly damped tyre modes, |lambda| up to 13/s with imaginary
-parts to 12.4 rad/s (0.5-8.5 m/s): RK4 at 0.1 s (|lambda dt| 1.3 < 2.8) stays within 0.12 mm of
-DOP853 over 30 s from rest, at working and at transport speed; RKC2, whose stability region hugs
-the real axis, needs 0.05 s (at 0.1 s its linear amplification at 0.5 m/s is 1.047 per step)."""
+RELAXED_STEP_CONSTANT = {"rk4": 0.71, "rkc2": 0.178}
+"""K (s sqrt(rad m)) of the largest stable step `K / sqrt(max_j C_j / sigma_j)` for relaxed tyres
+(`max_sim_dt`), C_j the cornering coefficient (1/rad) and sigma_j the relaxation length (m) of
+axle j. The lag turns the tyres into lightly damped modes whose frequency is about
+sqrt(g C / sigma) (a side force C N slip building up over sigma of rolling on a load N = m g),
+and a fixed-step method is stable while |lambda dt| stays inside its stability region near the
+imaginary axis. Derived by `python benchmarks/step_stability.py`: the eigenvalues of the
+linearised 15-state model (`hemp_env.analysis.step_stability`) of the default machine, 32
+aggregates drawn from the `hard` parameter ranges at full spread, the ranges' corner with the
+stiffest tyres, and 10 of these with the cornering stiffness x2, x5, x10, each trimmed at 0.5,
+1.54 and 3 m/s (189 spectra); for each, the largest step whose amplification on every
+eigenvalue stays within the exact flow's was bisected, and K is the minimum of
+dt_max sqrt(max C / sigma) over all of them (RK4 0.7116, from a `hard` draw at 0.5 m/s; RKC2
+0.1784, from x10 tyres at 0.5 m/s: RKC2's region hugs the real axis, so its K falls as the tyre
+modes lose damping). The `hard` range reaches C / sigma = 20 (C 6, sigma 0.3): RK4 is stable to
+0.159 s there (one 0.1 s step per control step), RKC2 to 0.040 s; 10x stiffer tyres (C / sigma
+200) need RK4 steps of 0.050 s."""
 STABILITY_MARGIN = 0.9
-"""Share of an integrator's stability interval a step may use (`_check_actuator`)."""
+"""Share of an integrator's real stability interval the actuator lag may use
+(`_check_actuator`)."""
 INTEGRATORS = tuple(MAX_SIM_DT)
 """Valid `EnvParams.integrator` names."""
 
 
-def max_sim_dt(integrator: str, relaxed: bool) -> float:
-    """Largest stable integration step (s) of `integrator` for relaxed or lag-free tyres."""
-    return (MAX_SIM_DT_RELAXED if relaxed else MAX_SIM_DT)[integrator]
+def max_sim_dt(integrator: str, relaxed: bool, stiffness_ratio: float | None = None) -> float:
+    """Largest stable integration step (s) of `integrator` for lag-free tyres (`MAX_SIM_DT`)
+    or relaxed ones with the largest cornering coefficient / relaxation length
+    `stiffness_ratio` (1/(rad m)) of the aggregates an env draws (`RELAXED_STEP_CONSTANT`;
+    None: the default machine's)."""
+    if not relaxed:
+        return MAX_SIM_DT[integrator]
+    if stiffness_ratio is None:
+        stiffness_ratio = tyre_stiffness_ratio(AggregateParams.default(), None)
+    return RELAXED_STEP_CONSTANT[integrator] / math.sqrt(stiffness_ratio)
 
 
-def default_sim_dt(integrator: str, ctrl_dt: float, relaxed: bool) -> float:
+def default_sim_dt(integrator: str, ctrl_dt: float, relaxed: bool,
+                   stiffness_ratio: float | None = None) -> float:
     """Integration step (s) used when none is given: ctrl_dt where stable, else the largest
-    stable divisor-friendly step (`ENV_RK4_DT` for lag-free RK4)."""
+    stable step that divides it (`ENV_RK4_DT` for lag-free RK4)."""
     if integrator == "rk4" and not relaxed:
         return min(ctrl_dt, ENV_RK4_DT)
-    return min(ctrl_dt, max_sim_dt(integrator, relaxed))
+    limit = max_sim_dt(integrator, relaxed, stiffness_ratio)
+    return ctrl_dt / max(1, math.ceil(ctrl_dt / limit - 1e-9))
 
 
 WORKING_SPEED = 1.54
@@ -88,7 +114,9 @@ class EnvParams:
     an integer; include_x1: append the along-row position x1 to the observation; integrator:
     "rk4" (default: classical Runge-Kutta, one step of sim_dt = ctrl_dt = 0.1 s with relaxed
     tyres, 4 substeps of 0.025 s without) or "rkc2" (4-stage Runge-Kutta-Chebyshev: one step of
-    0.1 s for lag-free tyres, 2 of 0.05 s for relaxed ones); see `MAX_SIM_DT`.
+    0.1 s for lag-free tyres, 2 of 0.05 s for the nominal relaxed machine, 3 for the `field` and
+    `hard` ranges); see `MAX_SIM_DT` and `RELAXED_STEP_CONSTANT`. steering_time_constant must
+    be > 0 and resolved by the step (`_check_actuator`).
 
     Build with `make_env_params` or `replace` (both validate); the constructor does not
     validate, since JAX rebuilds the tree through it (call `validate()` after building one by
@@ -131,7 +159,8 @@ class EnvParams:
                                  f"{type(part).__name__}")
             part.validate()
         _check_timing(self.ctrl_dt, self.sim_dt, self.integrator,
-                      tyre_states_needed(self.aggregate))
+                      tyre_states_needed(self.aggregate),
+                      tyre_stiffness_ratio(self.aggregate, self.disturbance))
         steps = np.asarray(self.max_steps)
         if not np.issubdtype(steps.dtype, np.integer) or not np.all(steps >= 1):
             raise ValueError(f"max_steps must be a positive integer, got {steps.tolist()}")
@@ -158,19 +187,41 @@ def _check_integrator(integrator: str) -> None:
                          f"{list(INTEGRATORS)}")
 
 
-def _check_timing(ctrl_dt: float, sim_dt: float, integrator: str, relaxed: bool) -> None:
+def _check_timing(ctrl_dt: float, sim_dt: float, integrator: str, relaxed: bool,
+                  stiffness_ratio: float | None = None) -> None:
     _check_integrator(integrator)
     for name, value in (("ctrl_dt", ctrl_dt), ("sim_dt", sim_dt)):
         if not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a positive Python number of seconds, got {value!r}")
-    limit = max_sim_dt(integrator, relaxed)
+    limit = max_sim_dt(integrator, relaxed, stiffness_ratio)
     if sim_dt > limit + 1e-12:
-        tyres = "relaxed tyres" if relaxed else "tyres without relaxation length"
-        raise ValueError(f"sim_dt = {sim_dt} s is above {limit} s, where {integrator} is "
-                         f"unstable for this model with {tyres}")
+        tyres = (f"relaxed tyres (largest cornering coefficient / relaxation length drawn: "
+                 f"{stiffness_ratio:.3g} 1/(rad m))" if relaxed
+                 else "tyres without relaxation length")
+        raise ValueError(f"sim_dt = {sim_dt} s is above {limit:.4g} s, where {integrator} is "
+                         f"unstable for this model with {tyres}; leave sim_dt out to substep")
     ratio = ctrl_dt / sim_dt
     if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
         raise ValueError(f"ctrl_dt / sim_dt must be a positive integer, got {ctrl_dt} / {sim_dt}")
+
+
+def tyre_stiffness_ratio(p: AggregateParams, d: DisturbanceParams | None) -> float:
+    """Largest cornering coefficient / relaxation length (1/(rad m)) over the relaxed axles of
+    every aggregate the disturbance `d` draws from `p` (the parameter ranges at its spread and
+    the stiffness perturbation at its worst; `d` None: `p` itself). Host numpy; 0 for lag-free
+    tyres."""
+    if d is None:
+        coeff_high = np.asarray(p.cornering_coeff, np.float64)
+        sigma_low = np.asarray(p.relaxation_length, np.float64)
+    else:
+        coeff_high = parameter_bounds(p, d, "cornering_coeff")[1]
+        sigma_low = parameter_bounds(p, d, "relaxation_length")[0]
+        if np.any(np.asarray(d.stiffness_rel_std) > 0):
+            coeff_high = coeff_high * SCALE_RANGE[1]
+    sigma_default = np.asarray(p.relaxation_length, np.float64)
+    relaxed = (sigma_default > 0) & (sigma_low > 0)
+    ratio = np.where(relaxed, coeff_high / np.where(relaxed, sigma_low, 1.0), 0.0)
+    return float(np.max(ratio))
 
 
 def _check_actuator(time_constant: np.ndarray, sim_dt: float, integrator: str) -> None:
@@ -266,10 +317,11 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         if aggregate:
             aggregate_params = aggregate_params.replace(**aggregate)
     relaxed = tyre_states_needed(aggregate_params)
+    ratio = tyre_stiffness_ratio(aggregate_params, dist)
     if sim_dt is None:
-        sim_dt = (default_sim_dt(integrator, ctrl_dt, relaxed)
+        sim_dt = (default_sim_dt(integrator, ctrl_dt, relaxed, ratio)
                   if isinstance(ctrl_dt, (int, float)) else ctrl_dt)
-    _check_timing(ctrl_dt, sim_dt, integrator, relaxed)
+    _check_timing(ctrl_dt, sim_dt, integrator, relaxed, ratio)
     if max_steps is not None and episode_duration is not None:
         raise ValueError("give either episode_duration or max_steps, not both")
     if max_steps is None:
@@ -298,5 +350,5 @@ def stack_env_params(params: list[EnvParams]) -> EnvParams:
 
 
 __all__ = ["CTRL_DT", "ENV_RK4_DT", "EPISODE_DURATION", "WORKING_SPEED", "EnvParams",
-           "default_sim_dt", "max_sim_dt",
+           "default_sim_dt", "max_sim_dt", "tyre_stiffness_ratio",
            "make_env_params", "stack_env_params"]
