@@ -47,7 +47,7 @@ from hemp_env.envs.rewards import reward_terms
 from hemp_env.physics.dynamics import derivative_and_power, step_constants, with_tyre_states
 from hemp_env.physics.integrators import integrate_substeps
 from hemp_env.physics.kinematics import header_point, joint_angles
-from hemp_env.physics.linalg import sum_items
+from hemp_env.physics.linalg import materialised, sum_items
 from hemp_env.physics.params import N_AXLES
 
 TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite")
@@ -111,6 +111,7 @@ def reset_state(key: jax.Array, params: EnvParams) -> tuple[EnvState, jax.Array]
     dtype = jnp.result_type(float)
     uniform, normal = uniform_normal(key, FIELD_UNIFORMS,
                                      FIELD_NORMALS + 6 + N_AXLES + N_SENSOR_NOISE)
+    uniform, normal = materialised(uniform), materialised(normal)  # each draw hashed once
     field = sample_field(uniform, normal[:FIELD_NORMALS], d.row_length)
     z = normal[FIELD_NORMALS:]
     betas = d.init_angle * z[1:5]

@@ -67,14 +67,16 @@ def static_axle_loads(p: AggregateParams, xp: Any = jnp) -> jax.Array:
     return xp.stack([front, rear, harvester, hitch, trailer])
 
 
-def kinematic_slip(v_long: jax.Array, v_lat: jax.Array, v_eps: jax.Array) -> jax.Array:
+def kinematic_slip(v_long: jax.Array, v_lat: jax.Array, v_eps: jax.Array,
+                   rolling: jax.Array | None = None) -> jax.Array:
     """Slip angle of an axle (rad): atan2(v_lat, sqrt(v_long^2 + v_eps^2)).
 
     The smooth regularisation v_eps bounds the tyre's lateral damping (stiffness / v_eps) at
     rest, which keeps start from rest integrable, and changes the slip by under 2 % at working
-    speed.
+    speed. `rolling`: `rolling_speed(v_long, v_eps)` where the caller has it already.
     """
-    return jnp.arctan(v_lat / rolling_speed(v_long, v_eps))  # = atan2, denominator > 0
+    rolling = rolling_speed(v_long, v_eps) if rolling is None else rolling
+    return jnp.arctan(v_lat / rolling)  # = atan2, denominator > 0
 
 
 def rolling_speed(v_long: jax.Array, v_eps: jax.Array) -> jax.Array:
@@ -100,18 +102,20 @@ def lateral_tyre_force(v_long: jax.Array, v_lat: jax.Array, stiffness: jax.Array
 
 
 def slip_relaxation_rate(tyre_slip: jax.Array, slip: jax.Array, v_long: jax.Array,
-                         v_eps: jax.Array, relaxation_length: jax.Array) -> jax.Array:
+                         v_eps: jax.Array, relaxation_length: jax.Array,
+                         rolling: jax.Array | None = None) -> jax.Array:
     """d/dt of the transient slip angles (rad/s) of the axles: first-order lag over rolling.
 
     `sigma d(tyre_slip)/dt = rolling_speed (slip - tyre_slip)`: the side force builds up over
     the relaxation length sigma of rolling distance (Pacejka, Tyre and Vehicle Dynamics, 3rd ed.
     2012, sec. 7.2, the single-contact-point transient model), time constant
     sigma / rolling_speed. Axles with sigma = 0 have no lag (their rate is 0 and their side
-    force uses the kinematic slip, see `transient_slip`).
+    force uses the kinematic slip, see `transient_slip`). `rolling`: as in `kinematic_slip`.
     """
+    rolling = rolling_speed(v_long, v_eps) if rolling is None else rolling
     lagged = relaxation_length > 0
     safe = jnp.where(lagged, relaxation_length, 1.0)
-    return jnp.where(lagged, rolling_speed(v_long, v_eps) * (slip - tyre_slip) / safe, 0.0)
+    return jnp.where(lagged, rolling * (slip - tyre_slip) / safe, 0.0)
 
 
 def transient_slip(tyre_slip: jax.Array | None, slip: jax.Array,
@@ -330,12 +334,13 @@ def applied_forces(p: AggregateParams, q: jax.Array, qd: jax.Array, point_veloci
     shift = align_items(jnp.asarray([-1.0, 1.0, 0.0, 0.0, 0.0], transfer.dtype), c.loads)
     loads = c.loads + shift * transfer[None]
 
-    slip = kinematic_slip(v_long, v_lat, p.speed_eps)
+    rolling = rolling_speed(v_long, p.speed_eps)  # once for the slip and its relaxation
+    slip = kinematic_slip(v_long, v_lat, p.speed_eps, rolling)
     sigma = body_first(p.relaxation_length, q)
     side = side_force(transient_slip(tyre_slip, slip, sigma), c.stiffness * loads, loads,
                       p.lateral_friction) + c.soil
     slip_rate = (jnp.zeros_like(slip) if tyre_slip is None else
-                 slip_relaxation_rate(tyre_slip, slip, v_long, p.speed_eps, sigma))
+                 slip_relaxation_rate(tyre_slip, slip, v_long, p.speed_eps, sigma, rolling))
     front_rolling = rolling_resistance_force(v_long[:2], loads[:2], p.rolling_resistance,
                                              p.speed_eps)
     drive = traction_force(v_long[1], loads[1], p.adhesion, p.drive_no_load_speed,

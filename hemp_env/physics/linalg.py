@@ -40,3 +40,23 @@ def solve_spd(M: jax.Array, b: jax.Array) -> jax.Array:
         x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)),
                            start=jnp.zeros((), M.dtype))) / L[i][i]
     return jnp.stack(x)
+
+
+def materialised(x: jax.Array) -> jax.Array:
+    """`x` (n, *batch) unchanged (exactly, for finite values), computed once for all its uses.
+
+    XLA's CPU backend fuses an elementwise producer into each consumer loop and evaluates it
+    again wherever it is read: a random draw of the env's reset feeds the drawn parameters,
+    which the chain's mass moments read many times, so one reset evaluated its hash and
+    Box-Muller transform about 7 times over (924 transcendentals where 136 suffice, XLA's
+    `cost_analysis`). `lax.optimization_barrier` is expanded before fusion there and does
+    not stop it; a product with the 4 x 4 identity (x padded to a multiple of 4 and multiplied
+    in blocks) is a copy that no fusion passes through. Only for code that runs once in a
+    while (the reset): in a single env's step each such product is a library call of its
+    own, which costs more than the recomputation it saves."""
+    n = x.shape[0]
+    blocks = -(-n // 4)
+    padded = jnp.concatenate([x, jnp.zeros((4 * blocks - n,) + x.shape[1:], x.dtype)])
+    copy = jnp.tensordot(jnp.eye(4, dtype=x.dtype), padded.reshape((4, blocks) + x.shape[1:]),
+                         axes=1)
+    return copy.reshape((4 * blocks,) + x.shape[1:])[:n]
