@@ -47,7 +47,12 @@ from hemp_env.envs.rewards import reward_terms
 from hemp_env.physics.dynamics import derivative_and_power, step_constants, with_tyre_states
 from hemp_env.physics.integrators import integrate_substeps
 from hemp_env.physics.kinematics import header_point, joint_angles
-from hemp_env.physics.linalg import materialised, sum_items
+from hemp_env.physics.linalg import (
+    batched_tracing,
+    copied_once_if_batched,
+    materialised,
+    sum_items,
+)
 from hemp_env.physics.params import N_AXLES
 
 TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite")
@@ -158,6 +163,7 @@ def advance(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParam
     d, base = params.disturbance, params.aggregate
     dtype = state.physics.dtype
     _, noise = uniform_normal(key, 0, N_AXLES + N_SENSOR_NOISE)
+    noise = copied_once_if_batched(noise)
     command = jnp.clip(jnp.reshape(jnp.asarray(action, dtype), ()), -1.0, 1.0)
 
     # stage 1: this step's aggregate and field conditions (inputs held over the control step)
@@ -362,8 +368,9 @@ def _fresh_episodes(done: jax.Array, reset_keys: jax.Array, obs: jax.Array, stat
 
 def _autoreset_step(keys: jax.Array, state: EnvState, action: jax.Array, params: EnvParams,
                     params_batched: bool = False) -> BatchedStep:
-    return batched_autoreset(step_env, reset_env, keys, state, action, params,
-                             0 if params_batched else None)
+    with batched_tracing():
+        return batched_autoreset(step_env, reset_env, keys, state, action, params,
+                                 0 if params_batched else None)
 
 
 def _batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = False

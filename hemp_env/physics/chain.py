@@ -36,6 +36,7 @@ import jax.numpy as jnp
 from hemp_env.physics.kinematics import (
     N_FORCE_POINTS,
     body_first,
+    body_trig,
 )
 from hemp_env.physics.linalg import solve_spd, sum_items
 from hemp_env.physics.params import AggregateParams
@@ -145,7 +146,7 @@ def _aligned(chain: Chain, q: jax.Array) -> Chain:
 
 
 def _trig(q: jax.Array) -> tuple[jax.Array, jax.Array]:
-    return jnp.cos(q[2:6]), jnp.sin(q[2:6])
+    return body_trig(q)
 
 
 def point_velocities(chain: Chain, q: jax.Array, qd: jax.Array) -> jax.Array:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from hemp_env.physics.linalg import copied_once_if_batched
 from hemp_env.physics.params import AggregateParams
 
 # Index of the body each axle belongs to (tractor front, tractor rear, harvester, hitch, trailer).
@@ -42,10 +43,18 @@ def align_items(values: jax.Array, like: jax.Array) -> jax.Array:
     return values.reshape(values.shape[:1] + (1,) * missing + values.shape[1:])
 
 
+def body_trig(q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(cos, sin) of the body angles beta1..beta4, each (4, *batch); in a batched caller
+    evaluated once for all their uses (`linalg.copied_once_if_batched`: the chain's 4 x 4
+    angle matrices read each one 8 times)."""
+    beta = q[2:6]
+    trig = copied_once_if_batched(jnp.concatenate([jnp.cos(beta), jnp.sin(beta)]))
+    return trig[:4], trig[4:]
+
+
 def axes(q: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Forward and left unit vectors of the four bodies: two arrays of shape (4, 2, *batch)."""
-    beta = q[2:6]
-    cos, sin = jnp.cos(beta), jnp.sin(beta)
+    cos, sin = body_trig(q)
     return jnp.stack([cos, sin], axis=1), jnp.stack([-sin, cos], axis=1)
 
 
