@@ -3,19 +3,22 @@
 Prints (medians; the machine may be shared, so every round times each runner once, in turn,
 and the ratios are taken within a round before the median):
 - cold start: `gymnasium.make` + first `reset` + first `step` in a fresh interpreter (JAX
-  import and JIT compile included), target < 5 s;
-- single env through `gymnasium.make`: steps/s and the ratio to Pendulum-v1 (target >= 1);
+  import and JIT compile included), target <= 4 s;
+- single env through `gymnasium.make`: steps/s and the ratio to Pendulum-v1 (target >= 0.40);
 - the batched core (`env.autoreset_step`, jitted, same-step autoreset) at 1, 64, 1024 and 4096
-  envs: env-steps/s, and at 1024 envs the ratio to single CartPole-v1 steps/s (target >= 3);
+  envs: env-steps/s (target at 1024 envs >= 300k), and the ratio to CartPole-v1 steps/s;
 - the same with tyres without relaxation length and one RKC2 step per control period (the
   12-state model: what the relaxed tyres, the default, cost);
 - the `make_vec` vector env and the SB3 adapter at 1024 envs (host transfer and infos included);
 - where the time goes: the physics alone (the default integrator's step of
   `dynamics.state_derivative` per env-step, vmapped, parameters passed as arguments like in the
-  env) at the same batch sizes.
+  env) at the same batch sizes, and XLA's cost analysis (FLOP and transcendentals per env-step)
+  of `core.step` and of the batched `autoreset_step` at 1024 envs against a hand count.
 
     python benchmarks/env_speed.py            # full run (a few minutes, mostly JIT compiles)
     python benchmarks/env_speed.py --quick    # fewer sizes and rounds
+    python benchmarks/env_speed.py --targets  # only the issue's figures: cold start, single env
+                                              # / Pendulum-v1, core at 1024 envs, cost analysis
 """
 
 from __future__ import annotations
@@ -199,6 +202,39 @@ def front_end_runner(kind: str, num_envs: int, calls: int) -> Runner:
     return run, num_envs * calls
 
 
+HAND_COUNT_TRANSCENDENTALS = 4 * (8 + 2 + 5 + 5 + 16 + 4 + 1) + 48 + 40 + 6
+"""Transcendentals one default env-step needs: per right-hand side (4 RK4 stages) sin/cos of 4
+body angles and of the steered heading, 5 slip atans, 5 rolling-speed roots, 16 tanh
+saturations (5 side forces, 5 rolling resistances, traction, 4 turning moments, stalk pull), 4
+Cholesky roots and the actuator's tanh; the field conditions (32 cosines, 16 tanh of the patch
+edges); 20 Box-Muller normals (40); 6 reward exponentials."""
+
+
+def cost_analysis() -> dict[str, tuple[float, float]]:
+    """(FLOP, transcendentals) per env-step from XLA's cost analysis of the compiled `core.step`
+    (one env) and the batched `autoreset_step` at 1024 envs (both `lax.cond` branches of the
+    autoreset are counted, though only one runs)."""
+    import jax
+    import jax.numpy as jnp
+
+    from hemp_env.envs import core
+    from hemp_env.envs.env_params import make_env_params
+
+    def counted(compiled: Any, per: int) -> tuple[float, float]:
+        cost = compiled.cost_analysis()
+        cost = cost[0] if isinstance(cost, list) else cost
+        return cost["flops"] / per, cost.get("transcendentals", 0.0) / per
+
+    params = make_env_params("field")
+    key = jax.random.key(0)
+    _, state = core.reset(key, params)
+    single = jax.jit(core.step_env).lower(key, state, jnp.asarray(0.0), params).compile()
+    kind, batched_params, keys, batched_state = batched_setup(params, 1024)
+    batched = jax.jit(kind.autoreset_step, static_argnames=("params_batched",)).lower(
+        keys, batched_state, jnp.zeros(1024), batched_params, params_batched=True).compile()
+    return {"core.step": counted(single, 1), "autoreset_step, 1024 envs": counted(batched, 1024)}
+
+
 def timed_rounds(runners: dict[str, Runner], rounds: int) -> dict[str, list[float]]:
     """Rates (units/s) of every runner in every round, the runners taking turns."""
     rates: dict[str, list[float]] = {name: [] for name in runners}
@@ -213,9 +249,11 @@ def timed_rounds(runners: dict[str, Runner], rounds: int) -> dict[str, list[floa
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer sizes and rounds")
+    parser.add_argument("--targets", action="store_true",
+                        help="only cold start, single env, core at 1024 envs, cost analysis")
     args = parser.parse_args()
     rounds = 3 if args.quick else 7
-    sizes = (1, 1024) if args.quick else (1, 64, 1024, 4096)
+    sizes = (1024,) if args.targets else (1, 1024) if args.quick else (1, 64, 1024, 4096)
 
     cold = cold_start(1 if args.quick else 3)
     import jax
@@ -225,17 +263,20 @@ def main() -> None:
         "pendulum": gym_runner("Pendulum-v1", 10000),
         "cartpole": gym_runner("CartPole-v1", 10000),
         "single": gym_runner("hemp_env:HempHarvester-v0", 500),
-        "single_lag_free": gym_runner("hemp_env:HempHarvester-v0", 500, **LAG_FREE),
     }
+    if not args.targets:
+        runners["single_lag_free"] = gym_runner("hemp_env:HempHarvester-v0", 500, **LAG_FREE)
     compile_s = {}
     for n in sizes:
         calls = max(3, min(200, 4000 // n))
         runners[f"core{n}"], compile_s[n] = core_runner(n, calls)
         runners[f"physics{n}"] = physics_runner(n, calls)
-    runners["core1024_lag_free"], compile_s["lag_free"] = core_runner(1024, 4, **LAG_FREE)
-    runners["vector"] = front_end_runner("vector", 1024, 4)
-    runners["sb3"] = front_end_runner("sb3", 1024, 4)
+    if not args.targets:
+        runners["core1024_lag_free"], compile_s["lag_free"] = core_runner(1024, 4, **LAG_FREE)
+        runners["vector"] = front_end_runner("vector", 1024, 4)
+        runners["sb3"] = front_end_runner("sb3", 1024, 4)
     rates = timed_rounds(runners, rounds)
+    costs = cost_analysis()
 
     def median(name: str) -> float:
         return statistics.median(rates[name])
@@ -251,16 +292,21 @@ def main() -> None:
     print("| measurement | value | target |")
     print("|---|---|---|")
     print(f"| cold start: make + reset + first step | {statistics.median(cold):.2f} s "
-          f"(runs: {', '.join(f'{t:.2f}' for t in cold)}) | < 5 s |")
+          f"(runs: {', '.join(f'{t:.2f}' for t in cold)}) | <= 4 s |")
     print(f"| Pendulum-v1, gymnasium.make | {median('pendulum'):,.0f} steps/s | |")
     print(f"| CartPole-v1, gymnasium.make | {median('cartpole'):,.0f} steps/s | |")
     print(f"| HempHarvester-v0 single, gymnasium.make | {median('single'):,.0f} steps/s = "
-          f"{ratio('single', 'pendulum'):.3f} x Pendulum-v1 | >= 1 x |")
+          f"{ratio('single', 'pendulum'):.3f} x Pendulum-v1 | >= 0.40 x |")
     for n in sizes:
         extra = (f" = {ratio(f'core{n}', 'cartpole'):.3f} x CartPole-v1" if n == 1024 else "")
         print(f"| batched core, {n} envs | {median(f'core{n}'):,.0f} env-steps/s{extra} "
               f"(compile {compile_s[n]:.1f} s; physics alone {median(f'physics{n}'):,.0f}) | "
-              f"{'>= 3 x' if n == 1024 else ''} |")
+              f"{'>= 300k' if n == 1024 else ''} |")
+    for name, (flops, transcendentals) in costs.items():
+        print(f"| XLA cost analysis, {name} | {flops:,.0f} FLOP, {transcendentals:,.0f} "
+              f"transcendentals per env-step (hand count {HAND_COUNT_TRANSCENDENTALS}) | |")
+    if args.targets:
+        return
     print(f"| batched core, 1024 envs, lag-free tyres, RKC2 | "
           f"{median('core1024_lag_free'):,.0f} env-steps/s = "
           f"{ratio('core1024_lag_free', 'cartpole'):.3f} x CartPole-v1; default / lag-free "
