@@ -10,29 +10,30 @@ step at 1024 envs took 1.8x as long (11.5 against 6.5 ms, measured in one proces
 from __future__ import annotations
 
 import contextlib
+import contextvars
 from collections.abc import Iterator
 
 import jax
 import jax.numpy as jnp
 
-_BATCHED = [False]
+_BATCHED: contextvars.ContextVar[bool] = contextvars.ContextVar("hemp_env_batched",
+                                                                default=False)
 
 
 @contextlib.contextmanager
 def batched_tracing() -> Iterator[None]:
-    """While tracing inside this context, `copied_once_if_batched` copies (a batched caller:
-    there the copy pays for itself, see `materialised`)."""
-    previous = _BATCHED[0]
-    _BATCHED[0] = True
+    """While tracing inside this context (this thread only), `copied_once_if_batched` copies:
+    a batched caller, where the copy pays for itself (see `materialised`)."""
+    token = _BATCHED.set(True)
     try:
         yield
     finally:
-        _BATCHED[0] = previous
+        _BATCHED.reset(token)
 
 
 def copied_once_if_batched(x: jax.Array) -> jax.Array:
     """`materialised(x)` while tracing inside `batched_tracing`, else `x`."""
-    return materialised(x) if _BATCHED[0] else x
+    return materialised(x) if _BATCHED.get() else x
 
 
 def sum_items(x: jax.Array, axis: int = 0) -> jax.Array:
