@@ -81,28 +81,32 @@ def test_trim_agrees_with_the_analysis_package(field):
 
 def _nonlinear_step(params, model, dx, du):
     """LQR state after one control step of the nonlinear equations of motion from the trim plus
-    dx under the command u* + du: the env's actuator update at the start of each of its RK4
-    substeps (`steering_update` without the rate limit), the angle held over the substep."""
+    dx under the command u* + du: the actuator's lag integrated with the physics in the same
+    RK4 stages of each substep, as the env does (its rate limit is not reached by small
+    changes)."""
     x = model.x_trim + dx
-    physics, alpha = jnp.asarray(np.concatenate([[0.0], x[:11]])), float(x[11])
+    state = jnp.asarray(np.concatenate([[0.0], x]))  # physics (12,) then alpha
     target = (model.u_trim + du) * float(params.aggregate.max_steering_angle)
     dt, conditions = params.sim_dt, FieldConditions.nominal()
-    lag = 1.0 - math.exp(-dt / float(params.steering_time_constant))
+    tau = float(params.steering_time_constant)
+
+    def rate(s):
+        physics = _RATE(params.aggregate, s[:12], s[12], conditions)
+        return jnp.concatenate([physics, ((target - s[12]) / tau)[None]])
+
     for _ in range(params.n_substeps):
-        alpha += (target - alpha) * lag
-        a = jnp.asarray(alpha)
-        k1 = _RATE(params.aggregate, physics, a, conditions)
-        k2 = _RATE(params.aggregate, physics + 0.5 * dt * k1, a, conditions)
-        k3 = _RATE(params.aggregate, physics + 0.5 * dt * k2, a, conditions)
-        k4 = _RATE(params.aggregate, physics + dt * k3, a, conditions)
-        physics = physics + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return np.concatenate([np.asarray(physics)[1:], [alpha]])
+        k1 = rate(state)
+        k2 = rate(state + 0.5 * dt * k1)
+        k3 = rate(state + 0.5 * dt * k2)
+        k4 = rate(state + dt * k3)
+        state = state + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return np.asarray(state)[1:]
 
 
 def test_linear_model_predicts_the_nonlinear_step():
     """The LQR's design model is the lag-free tyre model (the 12 states (q, qd) it observes;
     the env's relaxed tyres are a model error the closed loop tolerates, see the tests below).
-    One control step of those nonlinear equations with the env's actuator update, integrated by
+    One control step of those nonlinear equations with the env's actuator, integrated together by
     RK4 in 4 substeps of 0.025 s, from the trim plus a small perturbation matches A dx + B du."""
     params = make_env_params("nominal", integrator="rk4",
                              aggregate={"relaxation_length": (0.0,) * 5})

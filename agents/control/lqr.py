@@ -9,12 +9,13 @@ fixes the speed V); `straight_trim` takes them from `hemp_env.physics.trim.solve
 Linear model. States (`LQR_STATE_NAMES`): x = (y1, beta1..beta4, x1_rate, y1_rate, beta1_rate..
 beta4_rate, alpha), the aggregate's 12 states less the along-row position x1 (the equations do not
 depend on it) plus the steering actuator, a first-order lag `alpha' = (u alpha_max - alpha) / tau`
-of the command u. The physics model of `hemp_env.physics.linearise` at the trim gives the continuous
-`A_c, B_c` (`actuated_model`). The env holds each command for one control step `ctrl_dt` and updates
-the steering angle at the start of each of its `n_substeps` integration substeps (`sim_dt`), holding
-it over the substep; `discretise` follows exactly that (zero-order hold of the physics per substep,
-Van Loan's block exponential) to give the discrete `A, B` at `ctrl_dt`. The actuator's rate limit is
-left out of the linear model (it binds only for changes above 2.5 deg per control step).
+of the command u (the env's saturating law `alpha' = r tanh((u alpha_max - alpha) / (tau r))`,
+linearised). The physics model of `hemp_env.physics.linearise` at the trim gives the continuous
+`A_c, B_c` (`actuated_model`). The env holds each command for one control step `ctrl_dt` and
+integrates the physics and the actuator together in the same RK stages; `discretise` is the exact
+zero-order hold of that one ODE over `ctrl_dt` (Van Loan's block exponential) to give the discrete
+`A, B`. The actuator's rate limit is left out of the linear model (it binds only for changes above
+2.5 deg per control step).
 
 LQR. The cost is the second-order expansion of the env's reward: a reward term
 `w exp(-0.5 (e / s)^2)` is `w - 0.5 w e^2 / s^2 + ...`, so the stage cost weights `e^2` by
@@ -28,7 +29,6 @@ comes from the discrete algebraic Riccati equation (`scipy.linalg.solve_discrete
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, NamedTuple
 
 import jax
@@ -143,31 +143,15 @@ def actuated_model(A: np.ndarray, B: np.ndarray, alpha_max: float, tau: float
     return A_c, B_c
 
 
-def discretise(A_c: np.ndarray, alpha_max: float, tau: float, sim_dt: float, n_substeps: int
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete (A, B) over one control step of `n_substeps` substeps of `sim_dt` s, with the
-    actuator as the env updates it: at the start of each substep the angle moves the fraction
-    `1 - exp(-sim_dt / tau)` of the way to `u alpha_max` and is held over the substep, during
-    which the physics (the first 11 states, input alpha) evolves by its exact zero-order hold
-    (Van Loan's block exponential)."""
-    n = N_LQR - 1
+def discretise(A_c: np.ndarray, B_c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete (A (n, n), B (n, 1)) of `x' = A_c x + B_c u` with u held over `dt` s: the exact
+    zero-order hold, `expm([[A_c, B_c], [0, 0]] dt)` (Van Loan)."""
+    n = A_c.shape[0]
     block = np.zeros((n + 1, n + 1))
-    block[:n, :n] = A_c[:n, :n]
-    block[:n, n] = A_c[:n, n]
-    exponential = scipy.linalg.expm(block * sim_dt)
-    phi, gamma = exponential[:n, :n], exponential[:n, n]
-    lag = 1.0 - math.exp(-sim_dt / tau)
-    sub_A = np.zeros((N_LQR, N_LQR))
-    sub_A[:n, :n] = phi
-    sub_A[:n, n] = gamma * (1.0 - lag)
-    sub_A[n, n] = 1.0 - lag
-    sub_B = np.zeros((N_LQR, 1))
-    sub_B[:n, 0] = gamma * lag * alpha_max
-    sub_B[n, 0] = lag * alpha_max
-    A, B = np.eye(N_LQR), np.zeros((N_LQR, 1))
-    for _ in range(n_substeps):
-        A, B = sub_A @ A, sub_A @ B + sub_B
-    return A, B
+    block[:n, :n] = A_c
+    block[:n, n] = B_c[:, 0]
+    exponential = scipy.linalg.expm(block * dt)
+    return exponential[:n, :n], exponential[:n, n:]
 
 
 def _key(*trees: Any) -> bytes:
@@ -190,10 +174,9 @@ def cached_trim(p: AggregateParams) -> StraightTrim:
 
 def linearise(params: EnvParams) -> LinearModel:
     """Linear model of the nominal aggregate with its steering actuator about straight motion
-    at working speed (`hemp_env.physics.linearise`, discretised at ctrl_dt with
-    the env's actuator update); cached per aggregate, actuator and timing in this process."""
-    key = (_key(params.aggregate, params.steering_time_constant), params.ctrl_dt,
-           params.sim_dt, params.n_substeps)
+    at working speed (`hemp_env.physics.linearise`, discretised exactly at ctrl_dt with
+    the actuator); cached per aggregate, actuator and timing in this process."""
+    key = (_key(params.aggregate, params.steering_time_constant), params.ctrl_dt)
     if key not in _MODELS:
         _MODELS[key] = _linearise(params)
     return _MODELS[key]
@@ -213,8 +196,8 @@ def _linearise(params: EnvParams) -> LinearModel:
         A_full, B_full, header_full = (np.asarray(a, np.float64) for a in linear)
     A_c, B_c = actuated_model(A_full, B_full, alpha_max, tau)
     header_row = np.concatenate([header_full[1:], [0.0]])
-    A, B = discretise(A_c, alpha_max, tau, float(params.sim_dt), params.n_substeps)
     dt = float(params.ctrl_dt)
+    A, B = discretise(A_c, B_c, dt)
     return LinearModel(A=A, B=B, A_c=A_c, B_c=B_c, x_trim=x_trim, u_trim=u_trim,
                        header_row=header_row, trim=trim, dt=dt)
 
