@@ -17,6 +17,7 @@ from agents.common.tasks import ENV_IDS, task_params
 from agents.evaluation.policies import PRETRAINED_DIR, resolve_policies
 from agents.train import parse_args, trainer
 from agents.training.settings import NOT_RECIPE, RECIPES, recipe_args
+from hemp_env import canonical_env_id
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -79,7 +80,8 @@ def _training_settings(args: dict) -> dict:
 def test_recipes_reproduce_the_shipped_settings(name):
     config = runs.read_config(PRETRAINED_DIR / name)
     args = parse_args(["--recipe", name])
-    stored = {**config["args"], "backend": config.get("backend", "sb3")}
+    stored = {**config["args"], "backend": config.get("backend", "sb3"),
+              "env_id": canonical_env_id(config["args"]["env_id"])}  # a former id
     if stored["env_id"] == ENV_IDS[0]:
         stored["row"] = None  # the straight task has no row
     mine = _training_settings(vars(args))

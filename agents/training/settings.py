@@ -156,10 +156,11 @@ class TrainArgs:
 def stored_args(config: dict[str, Any]) -> dict[str, Any]:
     """The `TrainArgs` fields of a run's config.json, in today's form: a run stored before a
     setting existed gets the value it ran with (sb3 backend, no row on the straight task,
-    PPO's periodic evaluation and its full baseline set)."""
+    PPO's periodic evaluation and its full baseline set), a former env id the current one."""
     stored = dict(config["args"])
     stored.setdefault("backend", config.get("backend", "sb3"))
-    if stored.get("env_id") == ENV_IDS[0] and stored.get("row") == "random":
+    stored["env_id"] = canonical_env_id(stored.get("env_id", ENV_IDS[0]))  # a former id
+    if stored["env_id"] == ENV_IDS[0] and stored.get("row") == "random":
         stored["row"] = None  # stored before --row became an error on the straight task
     names = {f.name for f in dataclasses.fields(TrainArgs)}
     return {k: v for k, v in stored.items() if k in names}
