@@ -11,6 +11,12 @@ agents' part was recorded with JAX's default float32 parameters (the LQR design 
 float64), so the env params are built in float32 here too. The reference predates the present
 force laws and defaults: the comparison runs on that parameter set (`LEGACY`: bore torque law,
 no tyre lag, no load transfer, the former masses) and the former env integrator (RKC2).
+
+The discrete model and the gains were recorded with the former actuator (the steering angle
+updated once per integration substep and held over it); the env now integrates the actuator
+with the physics, so the discrete model is the exact zero-order hold of the recorded continuous
+model, and the gains are the Riccati solution on it: those are checked against the recorded
+`A_c, B_c` instead of the recorded `A, B, K`.
 """
 
 from __future__ import annotations
@@ -22,7 +28,14 @@ import jax
 import numpy as np
 import pytest
 
-from agents.control.lqr import LQI_WEIGHT, LQRPolicy, linearise, straight_trim
+from agents.control.lqr import (
+    LQI_WEIGHT,
+    LQRPolicy,
+    design_lqr,
+    discretise,
+    linearise,
+    straight_trim,
+)
 from hemp_env import AggregateParams
 from hemp_env.analysis.cli import main
 from hemp_env.envs.env_params import make_env_params
@@ -80,17 +93,24 @@ def test_trim_linear_model_and_gains_are_unchanged(scenario):
     assert_same({"beta": trim.beta.tolist(), "alpha": trim.alpha, "speed": trim.speed,
                  "y1": trim.y1}, want["trim"], "trim")
     model = linearise(params)
-    for name in ("A", "B", "A_c", "B_c", "header_row"):
+    for name in ("A_c", "B_c", "header_row"):
         assert_same(np.asarray(getattr(model, name)).tolist(), want[name], name)
-    assert_same(LQRPolicy(params).K.tolist(), want["K_lqr"], "K_lqr")
-    assert_same(LQRPolicy(params, integral_weight=LQI_WEIGHT).K.tolist(), want["K_lqi"],
-                "K_lqi")
+    A, B = discretise(np.asarray(want["A_c"]), np.asarray(want["B_c"]), model.dt)
+    assert_same(model.A.tolist(), A.tolist(), "A")
+    assert_same(model.B.tolist(), B.tolist(), "B")
+    recorded = model._replace(A=A, B=B)
+    for weight, name in ((0.0, "K_lqr"), (LQI_WEIGHT, "K_lqi")):
+        policy = LQRPolicy(params, integral_weight=weight)
+        expected = design_lqr(recorded, policy.weights).K
+        assert_same(policy.K.tolist(), expected.reshape(-1).tolist(), name)
 
 
 def test_rk4_env_linear_model_and_gain_are_unchanged():
+    """The RK4 env's model is the same continuous model, held over the control step."""
     params = float32_params("field", integrator="rk4")
-    assert_same(linearise(params).A.tolist(), REFERENCE["field_rk4"]["A"], "A")
-    assert_same(LQRPolicy(params).K.tolist(), REFERENCE["field_rk4"]["K_lqr"], "K_lqr")
+    want = REFERENCE["field"]
+    A, _ = discretise(np.asarray(want["A_c"]), np.asarray(want["B_c"]), params.ctrl_dt)
+    assert_same(linearise(params).A.tolist(), A.tolist(), "A")
 
 
 @pytest.mark.parametrize("case", ["trim", "stability",
