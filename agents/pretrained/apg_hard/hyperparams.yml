@@ -1,4 +1,4 @@
-HempHarvester-v0:
+HempHarvesterStraight-v1:
   n_envs: 32
   n_updates: 300
   learning_rate: 0.001
