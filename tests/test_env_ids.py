@@ -53,11 +53,11 @@ def test_former_ids_name_the_current_tasks():
 def test_run_folders_of_the_former_ids_load():
     """A shipped run folder recorded under a former id passes the identity check on the task's
     current id (and a different task is still refused)."""
-    stored = runs.read_config(PRETRAINED_DIR / "apg_field")["env"]
+    stored = runs.read_config(PRETRAINED_DIR / "ppo_field")["env"]
     assert stored["env_id"] == "HempHarvester-v0"
-    runs.check_identity(stored, task_params(hemp_env.ENV_ID), "apg_field")
+    runs.check_identity(stored, task_params(hemp_env.ENV_ID), "ppo_field")
     try:
-        runs.check_identity(stored, task_params(hemp_env.ROW_ENV_ID, row="arc"), "apg_field")
+        runs.check_identity(stored, task_params(hemp_env.ROW_ENV_ID, row="arc"), "ppo_field")
     except ValueError as err:
         assert hemp_env.ROW_ENV_ID in str(err)
     else:

@@ -197,8 +197,8 @@ def test_batched_autoreset_matches_single_envs():
     ("arc:3", "tighter than the aggregate's minimum turning radius"),
     ("random:40", "takes no radius"),
     ("missing_row.csv", "cannot read row file"),
-    ([[0.0, 0.0]], "at least 2 waypoints"),
-    ([[0.0, 0.0], [0.0, 0.0], [5.0, 0.0]], "are the same point"),
+    ([[0.0, 0.0]], "at least 2 distinct waypoints"),
+    ([[0.0, 0.0], [0.0, 0.0]], "at least 2 distinct waypoints"),  # a repeated fix only
     ([[0.0, 0.0], [np.nan, 1.0]], "not finite"),
     (object(), "row must be a name"),
 ])

@@ -124,7 +124,7 @@ def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
     config["env"]["observation"] = runs.read_config(run_dir)["env"]["observation"]
     config["env"]["env_id"] = "HempHarvesterCurved-v1"
     runs.write_json(changed / runs.CONFIG, config)
-    with pytest.raises(ValueError, match="different env version"):
+    with pytest.raises(ValueError, match="different task"):
         TrainedPolicy.load(changed)
     from hemp_env.envs.env_params import make_env_params
 

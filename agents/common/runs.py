@@ -167,9 +167,10 @@ def read_config(run_dir: str | Path) -> dict[str, Any]:
 def check_identity(stored: dict[str, Any], params: EnvParams, source: str) -> None:
     """`ValueError` if a model trained for `stored` cannot run on an env with `params`."""
     current = env_identity(params)
-    if canonical_env_id(stored.get("env_id", "")) != current["env_id"]:
-        raise ValueError(f"{source} was trained on {stored.get('env_id')!r}, not "
-                         f"{current['env_id']!r}: a different env version")
+    trained_on = canonical_env_id(stored.get("env_id", ""))
+    if trained_on != current["env_id"]:
+        raise ValueError(f"{source} was trained on {trained_on!r}, not "
+                         f"{current['env_id']!r}: a different task")
     if list(stored.get("observation", [])) != current["observation"]:
         raise ValueError(f"{source} expects the observation layout {stored.get('observation')} "
                          f"but the env gives {current['observation']}")

@@ -1,4 +1,4 @@
-HempHarvester-v1:
+HempHarvesterCurved-v1:
   n_envs: 32
   n_updates: 300
   learning_rate: 0.001
