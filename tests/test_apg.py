@@ -61,15 +61,20 @@ def test_zero_network_plays_lqi(short_field):
 @pytest.mark.slow
 def test_gradient_through_the_episode_matches_finite_differences(short_field):
     """The derivative of the header MSE with respect to the output bias (the correction's
-    constant part) through the whole episode equals a central difference."""
+    constant part) through the whole episode equals a central difference (Richardson-
+    extrapolated from steps h and h/2, so its truncation error is O(h^4): the saturating
+    actuator makes the plain difference's O(h^2) error reach 1e-4 relative)."""
     mse, want = _episode_mse(short_field)
-    value_and_grad = jax.jit(jax.value_and_grad(mse))  # one compile for all three points
+    value_and_grad = jax.jit(jax.value_and_grad(mse))  # one compile for all five points
     bias = jnp.zeros(1)
     value, grad = value_and_grad(bias)
     np.testing.assert_allclose(float(value), want, rtol=1e-6)
     grad = float(grad[0])
+    def central(h: float) -> float:
+        return (float(value_and_grad(bias + h)[0]) - float(value_and_grad(bias - h)[0])) / (2 * h)
+
     h = 1e-4
-    central = (float(value_and_grad(bias + h)[0]) - float(value_and_grad(bias - h)[0])) / (2 * h)
+    central = (4.0 * central(h / 2) - central(h)) / 3.0
     assert abs(grad) > 1e-6
     np.testing.assert_allclose(grad, central, rtol=1e-4)
 

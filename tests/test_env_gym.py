@@ -139,23 +139,23 @@ def test_episode_semantics_drift_and_feedback():
     environment.close()
 
 
-@pytest.mark.slow  # compiles the RK4 step (the core tests cover non_finite with the default)
-def test_simulation_blow_up_ends_the_episode_cleanly():
-    """Absurdly stiff tyres make RK4 overflow: the step reports it, obs stay finite.
-
-    (The damped RKC2 default grows more slowly and ends such a run as a jackknife instead.)
-    """
-    environment = gym.make(ENV_ID, scenario="nominal", integrator="rk4",
-                           aggregate={"cornering_coeff": (1e6,) * 5, "lateral_friction": 1e4})
+@pytest.mark.slow  # compiles the RK4 step with many substeps (core tests cover non_finite)
+def test_absurdly_stiff_tyres_are_substepped_or_refused():
+    """Absurdly stiff tyres (1e6 cornering coefficient): an explicit RK4 step of 0.1 s, beyond
+    the derived stable step, is refused with one clear line; left to itself the env substeps
+    below it and the run stays finite (no overflow, no non-finite termination)."""
+    stiff = {"cornering_coeff": (1e6,) * 5, "lateral_friction": 1e4}
+    with pytest.raises(ValueError, match="unstable for this model"):
+        gym.make(ENV_ID, scenario="nominal", integrator="rk4", sim_dt=0.1, aggregate=stiff)
+    environment = gym.make(ENV_ID, scenario="nominal", integrator="rk4", aggregate=stiff)
+    assert environment.unwrapped.params.n_substeps > 100
     environment.reset(seed=0)
     for _ in range(20):
         obs, reward, terminated, truncated, info = environment.step(np.array([0.5], np.float32))
+        assert np.all(np.isfinite(obs)) and obs in environment.observation_space
+        assert info["termination"] != "non_finite"
         if terminated or truncated:
             break
-    assert terminated and not truncated
-    assert info["termination"] == "non_finite"
-    assert np.all(np.isfinite(obs)) and obs in environment.observation_space
-    assert reward == -1.0
     environment.close()
 
 

@@ -32,7 +32,8 @@ def test_row_params_survive_the_run_folder_json():
 def test_jax_training_on_an_arc(tmp_path):
     run = tmp_path / "v1"
     result = TrainRunner().train(
-        "--backend", "jax", "--env-id", "HempHarvesterCurved-v1", "--row", "arc:60",
+        "--backend", "jax", "--algo", "ppo", "--env-id", "HempHarvesterCurved-v1",
+        "--row", "arc:60",
         "--total-timesteps", "4096", "--n-envs", "8", "--eval-freq", "0",
         "--checkpoint-freq", "0", "--final-eval-episodes", "1", "--baselines", "lqi",
         "--no-animate", "--no-progress-bar", "--run-dir", str(run))
