@@ -3,19 +3,22 @@ persistent XLA compilation cache for the session.
 
 The default float32 path is checked separately in a subprocess (test_simulate_inputs.py).
 
-The cache (`COMPILATION_CACHE`, ignored by git) is shared by the parallel workers of
-pytest-xdist and by the `train.py` subprocesses of the training tests (`training_runs.py`):
-a function that two workers, or two runs, compile is compiled once. Its size limit turns on
-JAX's file lock around every read and write, which makes it safe for several processes.
-Executables are keyed by their program and compile options, so a changed function is simply
-compiled anew.
+The cache (`COMPILATION_CACHE`: `$HEMP_ENV_TEST_CACHE`, default `~/.cache/hemp_env/jax`, a
+user cache like pip's, so a second checkout on the same machine shares it) is shared by the
+parallel workers of pytest-xdist and by the `train.py` subprocesses of the training tests
+(`training_runs.py`): a function that two workers, two runs or two sessions compile is compiled
+once. Its size limit turns on JAX's file lock around every read and write, which makes it safe
+for several processes, and evicts the least recently used entries. Executables are keyed by
+their program and compile options, so a changed function is simply compiled anew.
 """
 
+import os
 from pathlib import Path
 
 import jax
 
-COMPILATION_CACHE = Path(__file__).resolve().parents[1] / ".jax_cache"
+COMPILATION_CACHE = Path(os.environ.get("HEMP_ENV_TEST_CACHE",
+                                        Path.home() / ".cache" / "hemp_env" / "jax"))
 COMPILATION_CACHE_MAX_BYTES = 4 * 1024**3
 
 jax.config.update("jax_enable_x64", True)
