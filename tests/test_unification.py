@@ -105,7 +105,7 @@ def test_trim_linear_model_and_gains_are_unchanged(scenario):
         assert_same(policy.K.tolist(), expected.reshape(-1).tolist(), name)
 
 
-def test_rk4_env_linear_model_and_gain_are_unchanged():
+def test_rk4_env_linear_model_is_the_held_continuous_model():
     """The RK4 env's model is the same continuous model, held over the control step."""
     params = float32_params("field", integrator="rk4")
     want = REFERENCE["field"]
