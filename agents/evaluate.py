@@ -72,6 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
     print(results["table"])
+    print("\n" + results["field_table"])
     print(f"\nwrote {args.out}/ (report.md, metrics.json, metrics.csv, plots, GIFs) in "
           f"{results['wall_time_s']:.0f} s")
     return 0

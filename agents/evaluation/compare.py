@@ -6,8 +6,9 @@
 
 Every policy plays the episodes of the same seeds (`agents.common.episodes.HELD_OUT_SEED` +
 0..N-1 by default, never used in training), so all meet the same disturbance realisations.
-Outputs (`agents.evaluation.report`): `report.md` (Markdown table and notes), `metrics.json`
-(metrics, per-episode values, seeds, settings), `metrics.csv` (one row per policy, columns
+Outputs (`agents.evaluation.report`): `report.md` (Markdown tables and notes: the metrics, and
+the header error per section as field reports give it), `metrics.json` (metrics, per-episode
+values, seeds, settings, the section thresholds), `metrics.csv` (one row per policy, columns
 `policy` + `agents.evaluation.metrics.METRIC_COLUMNS`), `lateral_error.png`, `trajectories.png`,
 and `episode_<policy>.gif` for the policies chosen by `animate` (by default the first trained
 model and the calibrated fixed angle). On HempHarvesterCurved-v1 the errors are in the row's frame
@@ -28,7 +29,7 @@ from agents.common.episodes import HELD_OUT_ROW_SEED, HELD_OUT_SEED, check_seeds
 from agents.common.tasks import ENV_IDS, task_params
 from agents.evaluation.metrics import episode_metrics, policy_metrics
 from agents.evaluation.policies import is_trained, resolve_policies
-from agents.evaluation.report import markdown_table, write_outputs
+from agents.evaluation.report import field_table, markdown_table, write_outputs
 from agents.evaluation.rollout import EpisodeBatch, Policy, run_episodes
 from hemp_env.wrappers.vector import core_of
 
@@ -44,7 +45,8 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
     model and the calibrated fixed angle, if present), progress (tqdm bar), notes (lines added
     to the report).
     Returns: {"metrics": {name: metrics}, "episodes": {name: per-episode values}, "batches":
-    {name: EpisodeBatch}, "table": Markdown table, "seeds": [...], "wall_time_s": ...}.
+    {name: EpisodeBatch}, "table": Markdown table, "field_table": the header error per section
+    as field reports give it (Markdown), "seeds": [...], "wall_time_s": ...}.
     """
     if not policies:
         raise ValueError("evaluate needs at least one policy")
@@ -72,6 +74,7 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
         "episodes": {name: episode_metrics(b) for name, b in batches.items()},
         "batches": batches,
         "table": markdown_table(metrics),
+        "field_table": field_table(metrics),
         "seeds": seeds.tolist(),
         "wall_time_s": time.perf_counter() - start,
     }

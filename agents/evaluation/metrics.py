@@ -21,7 +21,13 @@ units, angles in degrees for reporting):
 - `energy_kj_per_m`: traction energy of the driven axle per metre of row travelled, mean over
   episodes (kJ/m);
 - `distance_m`: mean distance travelled along the row (m);
-- `episodes`: episodes evaluated.
+- `episodes`: episodes evaluated;
+- then `agents.evaluation.field_report.FIELD_COLUMNS`, the header error as field reports give
+  it: `header_mean_m` and `header_sd_m` of the signed error (pooled, m), `header_sd_median_m`
+  the median over episodes of the per-episode SD (m), `header_class95_cm` the DLG's 95 % error
+  class (cm, 1 cm bins), and per section (`straight`, `curve`, `slope`) its `share_<section>`
+  of the samples and `header_rms|mean|sd|sd_median_<section>_m`, `header_class95_<section>_cm`
+  (NaN where a section has no samples).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.evaluation.field_report import FIELD_COLUMNS, field_episode_values, field_metrics
 from agents.evaluation.rollout import EpisodeBatch
 
 ACQUISITION_TIME = 10.0
@@ -41,7 +48,7 @@ METRIC_COLUMNS = (
     "tractor_rms_m", "tractor_p95_m", "tractor_max_m",
     "heading_rms_deg", "joint_rms_deg", "yaw_rate_rms_deg_s", "steering_rate_rms_deg_s",
     "terminated", "termination_causes", "mean_return", "energy_kj_per_m", "distance_m",
-    "episodes",
+    "episodes", *FIELD_COLUMNS,
 )
 """Columns of the metrics table, in order (see the module docstring)."""
 
@@ -66,7 +73,9 @@ def _steps(batch: EpisodeBatch) -> np.ndarray:
 
 def episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
     """Per-episode values: seed, length (steps), terminated, cause, header/tractor RMS (m),
-    return, energy per metre (kJ/m), distance (m)."""
+    return, energy per metre (kJ/m), distance (m), then those of
+    `agents.evaluation.field_report.field_episode_values` (header mean, SD, 95 % class; per
+    section samples, header mean, SD, RMS)."""
     steps = _steps(batch)
     out: dict[str, list[Any]] = {k: [] for k in (
         "seed", "length", "terminated", "cause", "header_rms_m", "tractor_rms_m", "return",
@@ -86,6 +95,7 @@ def episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
         out["energy_kj_per_m"].append(energy / 1000.0 / distance if distance > 0
                                       else float("nan"))
         out["distance_m"].append(distance)
+    out.update(field_episode_values(batch.header_error, steps, batch.row_curvature, batch.slope))
     return out
 
 
@@ -113,4 +123,5 @@ def policy_metrics(batch: EpisodeBatch) -> dict[str, Any]:
     metrics["energy_kj_per_m"] = float(np.nanmean(per_episode["energy_kj_per_m"]))
     metrics["distance_m"] = float(np.mean(per_episode["distance_m"]))
     metrics["episodes"] = batch.n_episodes
+    metrics.update(field_metrics(batch.header_error, steps, batch.row_curvature, batch.slope))
     return metrics

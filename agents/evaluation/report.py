@@ -1,5 +1,6 @@
-"""The written evaluation: the Markdown table, the ratios to the calibrated fixed angle, and
-the report folder (report.md, metrics.json, metrics.csv, plots, GIFs)."""
+"""The written evaluation: the Markdown tables (metrics; the header error as field reports give
+it, per section), the ratios to the calibrated fixed angle, and the report folder (report.md,
+metrics.json, metrics.csv, plots, GIFs)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.evaluation import field_report
+from agents.evaluation.field_report import SECTIONS, column
 from agents.evaluation.metrics import METRIC_COLUMNS
 from hemp_env.wrappers.vector import core_of
 
@@ -51,6 +54,51 @@ def markdown_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
                 cells.append(fmt.format(m[key]))
         rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows)
+
+
+_FIELD_CELLS = (("mean", "m", "mean (cm)"), ("sd", "m", "SD (cm)"),
+                ("sd_median", "m", "median episode SD (cm)"), ("rms", "m", "RMS (cm)"),
+                ("class95", "cm", "95 % class (cm)"))
+EMPTY_CELL = "-"
+"""What a statistic of a section without samples reads in the field table."""
+
+
+def field_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
+    """The header error as field reports give it: one row per policy and section (`all`, then
+    `agents.evaluation.field_report.SECTIONS`) with its share of the samples, the signed
+    error's mean, SD, median over episodes of the per-episode SD, RMS (cm) and the 95 % error
+    class (cm); `EMPTY_CELL` where a section has no samples."""
+    titles = ["policy", "section", "samples (%)", *(title for *_, title in _FIELD_CELLS)]
+    rows = ["| " + " | ".join(titles) + " |", "|" + "|".join("---" for _ in titles) + "|"]
+    for name, m in metrics.items():
+        for section in ("all", *SECTIONS):
+            part = None if section == "all" else section
+            share = 1.0 if part is None else m[f"share_{part}"]
+            cells = [name, section, f"{100.0 * share:.1f}"]
+            for statistic, unit, _ in _FIELD_CELLS:
+                value = m[column(statistic, unit, part)]
+                if not np.isfinite(value):
+                    cells.append(EMPTY_CELL)
+                elif unit == "cm":
+                    cells.append(f"{value:.0f}")
+                else:
+                    cells.append(f"{100.0 * value:.2f}")
+            rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def field_notes() -> list[str]:
+    """How the field table's sections and 95 % class are defined (for the report)."""
+    return [
+        "Sections (`agents.evaluation.field_report`): `slope` where the cross-slope at the "
+        f"tractor exceeds {np.degrees(field_report.SLOPE_ANGLE):.0f} deg, else `straight` where "
+        f"the row's curvature at the header is below {field_report.STRAIGHT_CURVATURE} 1/m "
+        "and `curve` where not. SD: population SD of the signed header error (+ left); median "
+        "episode SD over the episodes with at least "
+        f"{field_report.SECTION_MIN_SAMPLES} samples in the section. 95 % class: the smallest "
+        "whole number of cm that at least 95 % of the |header error| samples are within (the "
+        f"DLG steering test's error class in 1 cm bins). `{EMPTY_CELL}`: no samples in the "
+        "section (no curves on straight rows, no slope in `nominal`)."]
 
 
 def comparison_notes(metrics: Mapping[str, Mapping[str, Any]]) -> list[str]:
@@ -95,6 +143,9 @@ def write_outputs(out_dir: Path, results: Mapping[str, Any], params: Any,
         "Columns: see `agents.evaluation.metrics` (header = header lateral error from the crop "
         "strip centre; tractor = y1 of the tractor mass centre; statistics pooled over all control "
         "steps of all episodes).", "",
+        "## Header error as field reports give it", "",
+        field_table(metrics), "",
+        *field_notes(), "",
         *notes,
     ]
     paths["report"].write_text("\n".join(lines).rstrip() + "\n")
@@ -102,7 +153,8 @@ def write_outputs(out_dir: Path, results: Mapping[str, Any], params: Any,
         json.dump({"seeds": results["seeds"], "n_episodes": first.n_episodes,
                    "episode_steps": int(np.asarray(params.max_steps)),
                    "ctrl_dt": params.ctrl_dt, "active_disturbances": scenario_terms,
-                   "columns": list(METRIC_COLUMNS), "metrics": metrics,
+                   "columns": list(METRIC_COLUMNS),
+                   "field_report": field_report.section_definitions(), "metrics": metrics,
                    "episodes": results["episodes"]}, handle, indent=2)
         handle.write("\n")
     with paths["csv"].open("w", newline="") as handle:

@@ -27,6 +27,7 @@ import numpy as np
 
 from agents.common.episodes import check_seeds, episode_key_data, play_step, start_episode
 from hemp_env.envs import core, row_core
+from hemp_env.envs.disturbances import cross_slope
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.observation import header_error
 from hemp_env.envs.row_params import RowEnvParams
@@ -60,8 +61,11 @@ class EpisodeBatch:
     lateral_offset y1; heading beta1; joints (N, T+1, 3); yaw_rates (N, T+1, 4); speed (tractor
     forward speed, m/s); x1; traction_energy (J since reset); centres C1..C4 (N, T+1, 4, 2);
     header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12); row_index
-    (N, T+1) the episode's row in v1's row set (0 on v0). On v1 the errors and heading are in
-    the row's frame and x1 is the header's arc length (m).
+    (N, T+1) the episode's row in v1's row set (0 on v0); slope (N, T+1) the field's cross-slope
+    at the tractor (rad: the one the next step holds, the step `info`'s `slope` one step later);
+    row_curvature (N, T+1) the row's curvature at the header's projection (1/m, + left; 0 on
+    v0, the `info`'s `row_curvature` of v1). On v1 the errors and heading are in the row's
+    frame and x1 is the header's arc length (m).
     """
 
     params: Any
@@ -86,6 +90,8 @@ class EpisodeBatch:
     trailer_axle: np.ndarray
     physics: np.ndarray
     row_index: np.ndarray
+    slope: np.ndarray
+    row_curvature: np.ndarray
 
     @property
     def n_episodes(self) -> int:
@@ -111,13 +117,15 @@ def _record(params: Any, state: Any) -> dict[str, jax.Array]:
         frame = {"header_error": track["header_error"],
                  "lateral_offset": track["lateral_offset"],
                  "heading": track["heading_error"], "x1": track["s_header"],
-                 "row_index": state.row}
-        p = params.env.aggregate
+                 "row_index": state.row, "row_curvature": track["row_curvature"]}
+        p, d, tractor_along = params.env.aggregate, params.env.disturbance, state.s_tractor
     else:
-        env_state, p = state, params.aggregate
+        env_state, p, d = state, params.aggregate, params.disturbance
         q, qd = state.physics[:6], state.physics[6:12]
+        tractor_along = q[0]
         frame = {"header_error": header_error(p, q, p.header_offset), "lateral_offset": q[1],
-                 "heading": q[2], "x1": q[0], "row_index": jnp.zeros((), jnp.int32)}
+                 "heading": q[2], "x1": q[0], "row_index": jnp.zeros((), jnp.int32),
+                 "row_curvature": jnp.zeros((), q.dtype)}
     return {
         "steering_angle": env_state.steering_angle,
         **frame,
@@ -129,6 +137,8 @@ def _record(params: Any, state: Any) -> dict[str, jax.Array]:
         "header": header_point(p, q),
         "trailer_axle": axle_points(p, q)[4],
         "physics": env_state.physics,
+        # the argument `core.advance` gives `field_conditions` on the next step
+        "slope": cross_slope(d, env_state.field, tractor_along),
     }
 
 
