@@ -54,6 +54,11 @@ def test_all_outputs_are_written_with_the_documented_columns(results):
         assert data["episodes"][name]["seed"] == SEEDS
     report = (out / "report.md").read_text()
     assert "| policy | header RMS (m) |" in report and "a note" in report
+    assert "| policy | section | samples (%) |" in report
+    # straight rows: the curve section is empty and says so
+    assert "| stanley | curve | 0.0 | - | - | - | - | - |" in report
+    assert data["field_report"]["slope_angle_deg"] == pytest.approx(2.0)
+    assert "header_class95_cm" in data["episodes"]["stanley"]
     for name in ("lateral_error.png", "trajectories.png"):
         with Image.open(out / name) as image:
             assert image.size[0] > 500 and np.asarray(image.convert("L")).std() > 5
@@ -119,6 +124,55 @@ def test_metrics_of_hand_made_episodes(results):
     assert m["mean_return"] == pytest.approx(35.0, rel=1e-12)
     assert m["terminated"] == 1 and m["termination_causes"] == "corridor:1"
     assert m["episodes"] == 4
+
+
+def test_the_recorded_slope_is_the_one_the_next_step_holds(short, results):
+    """`EpisodeBatch.slope` is the field's cross-slope at the tractor's x1 (what `core.advance`
+    passes to `field_conditions`), and the samples beyond 2 deg form the slope section."""
+    from agents.evaluation.field_report import SLOPE_ANGLE
+    from hemp_env.envs.disturbances import cross_slope
+
+    res, _ = results
+    batch = res["batches"]["stanley"]
+    words = keys_from_seeds(SEEDS, np.random.default_rng(0), None)
+    for i in (0, 3):
+        _, _, reset_key = core.split_keys(jax.random.wrap_key_data(jnp.asarray(words[i])))
+        _, state = core.reset(reset_key, short)
+        for t in (0, 40, 80):
+            expected = cross_slope(short.disturbance, state.field, batch.physics[i, t, 0])
+            assert batch.slope[i, t] == pytest.approx(float(expected), rel=1e-12, abs=1e-15)
+    assert np.all(batch.row_curvature == 0.0)
+    steps = batch.valid & (np.arange(batch.valid.shape[1]) > 0)
+    on_slope = np.abs(batch.slope[steps]) > SLOPE_ANGLE
+    m = res["metrics"]["stanley"]
+    assert m["share_slope"] == pytest.approx(on_slope.mean(), rel=1e-12)
+    assert m["share_straight"] == pytest.approx(1.0 - on_slope.mean(), rel=1e-12)
+    assert m["share_curve"] == 0.0 and math.isnan(m["header_sd_curve_m"])
+
+
+def test_field_statistics_of_a_made_batch(results):
+    """Header errors of +0.1 m on a curve (kappa 0.01 1/m) for t <= 40, -0.02 m on a level
+    straight after, and a 3 deg slope in the last episode after t = 60 (-0.02 m there): the
+    section statistics are those of these values; the per-episode SD of the three full
+    episodes is that of 40 x 0.1 and 40 x -0.02 (0.06 m), of the last (40 + 20 + 20) the same."""
+    res, _ = results
+    batch = res["batches"]["stanley"]
+    t = np.arange(batch.header_error.shape[1])
+    header = np.where(t <= 40, 0.1, -0.02)[None].repeat(4, 0)
+    curvature = np.where(t <= 40, 0.01, 0.0)[None].repeat(4, 0)
+    slope = np.zeros_like(header)
+    slope[3, 61:] = math.radians(3.0)
+    made = dataclasses.replace(batch, header_error=header, row_curvature=curvature, slope=slope)
+    m = policy_metrics(made)
+    assert m["share_curve"] == pytest.approx(0.5) and m["share_slope"] == pytest.approx(20 / 320)
+    assert m["header_mean_curve_m"] == pytest.approx(0.1) and m["header_sd_curve_m"] < 1e-12
+    assert m["header_rms_straight_m"] == pytest.approx(0.02)
+    assert m["header_class95_slope_cm"] == 2.0 and m["header_class95_curve_cm"] == 10.0
+    assert m["header_mean_m"] == pytest.approx(0.04)
+    assert m["header_sd_median_m"] == pytest.approx(0.06)
+    assert m["header_sd_m"] == pytest.approx(0.06)
+    assert m["header_class95_cm"] == 10.0
+    assert m["header_rms_m"] ** 2 == pytest.approx(m["header_mean_m"] ** 2 + 0.06**2)
 
 
 def test_header_rms_is_split_into_acquisition_and_tracking(results, monkeypatch):

@@ -67,6 +67,9 @@ def test_baselines_follow_an_arc_with_the_header_on_the_row():
                          "stanley": Stanley(params, "tractor")}.items():
         batch = run_episodes(policy, params, seeds)
         assert not batch.terminated.any(), name
+        # recorded per sample: the arc's curvature at the header, no slope in `nominal`
+        np.testing.assert_allclose(batch.row_curvature[batch.valid], 1 / 40, rtol=1e-6)
+        assert np.all(batch.slope == 0.0)
         late = batch.valid & (np.arange(batch.valid.shape[1]) > 250)  # the last 15 s
         results[name] = (np.sqrt(np.mean(batch.header_error[late] ** 2)),
                          np.sqrt(np.mean(batch.lateral_offset[late] ** 2)))
