@@ -225,35 +225,66 @@ def read_geojson(path: str | Path, spacing: float = SPACING) -> Row:
 def geojson_points(path: str | Path) -> np.ndarray:
     """The waypoints (K, 2) of a GeoJSON row file in the local metric frame of its first
     point (see `read_geojson`)."""
-    import json
-
-    from pyproj import CRS, Transformer
-
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"cannot read row file {str(path)!r}: {err}") from err
+    data = read_json(path, "row file")
     line = _first_line_string(data)
     if line is None:
         raise ValueError(f"row file {str(path)!r} holds no GeoJSON LineString")
-    try:
-        lonlat = np.asarray(line["coordinates"], dtype=np.float64)[:, :2]
-    except (KeyError, TypeError, ValueError, IndexError) as err:
-        raise ValueError(f"row file {str(path)!r}: LineString coordinates must be "
-                         f"[longitude, latitude] pairs") from err
+    lonlat = lonlat_array(line.get("coordinates"), f"row file {str(path)!r}", "LineString")
     if lonlat.shape[0] < 2:
         raise ValueError(f"a row needs at least 2 waypoints, got {lonlat.shape[0]}")
+    return to_local(lonlat)
+
+
+def read_json(path: Path, what: str) -> Any:
+    """The parsed JSON of `path`; `ValueError` naming `what` if it cannot be read."""
+    import json
+
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot read {what} {str(path)!r}: {err}") from err
+
+
+def lonlat_array(coordinates: Any, where: str, kind: str) -> np.ndarray:
+    """GeoJSON coordinates as (K, 2) WGS84 longitude/latitude in degrees; `ValueError` naming
+    `where` unless they are finite [longitude, latitude] pairs within range."""
+    try:
+        lonlat = np.asarray(coordinates, dtype=np.float64)[:, :2]
+    except (KeyError, TypeError, ValueError, IndexError) as err:
+        raise ValueError(f"{where}: {kind} coordinates must be [longitude, latitude] "
+                         f"pairs") from err
     if not np.all(np.isfinite(lonlat)) or np.any(np.abs(lonlat[:, 0]) > 180) or np.any(
             np.abs(lonlat[:, 1]) > 90):
-        raise ValueError(f"row file {str(path)!r}: coordinates are not finite WGS84 "
-                         f"longitude/latitude in degrees")
-    lon0, lat0 = lonlat[0]
+        raise ValueError(f"{where}: coordinates are not finite WGS84 longitude/latitude in "
+                         f"degrees")
+    return lonlat
+
+
+def _local_transformer(origin: Any, inverse: bool = False) -> Any:
+    from pyproj import CRS, Transformer
+
+    lon0, lat0 = (float(v) for v in origin)
     local = CRS.from_proj4(f"+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k=1 +x_0=0 +y_0=0 "
                            f"+ellps=WGS84 +units=m")
-    x, y = Transformer.from_crs("EPSG:4326", local, always_xy=True).transform(lonlat[:, 0],
-                                                                               lonlat[:, 1])
+    return (Transformer.from_crs(local, "EPSG:4326", always_xy=True) if inverse else
+            Transformer.from_crs("EPSG:4326", local, always_xy=True))
+
+
+def to_local(lonlat: Any, origin: Any = None) -> np.ndarray:
+    """WGS84 longitude/latitude (K, 2) degrees -> (K, 2) metres (x east, y north) in the
+    transverse Mercator frame centred on `origin` (lon, lat; default the first point)."""
+    lonlat = np.asarray(lonlat, dtype=np.float64)
+    x, y = _local_transformer(lonlat[0] if origin is None else origin).transform(
+        lonlat[:, 0], lonlat[:, 1])
     return np.stack([x, y], axis=1)
+
+
+def to_lonlat(xy: Any, origin: Any) -> np.ndarray:
+    """The inverse of `to_local`: local metres (K, 2) -> WGS84 longitude/latitude degrees."""
+    xy = np.asarray(xy, dtype=np.float64)
+    lon, lat = _local_transformer(origin, inverse=True).transform(xy[:, 0], xy[:, 1])
+    return np.stack([lon, lat], axis=1)
 
 
 def _first_line_string(data: Any) -> dict | None:
