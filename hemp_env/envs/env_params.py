@@ -101,6 +101,10 @@ _ENV_DEFAULTS: dict[str, float] = {
     "jackknife_angle": math.radians(40.0),
     "initial_speed": WORKING_SPEED,
 }
+DEFAULT_STEERING_RATE_LIMIT = _ENV_DEFAULTS["steering_rate_limit"]
+"""Default steering rate limit (rad/s) of the actuator."""
+DEFAULT_JACKKNIFE_ANGLE = _ENV_DEFAULTS["jackknife_angle"]
+"""Default largest |joint angle| (rad) before an episode terminates."""
 OBS_SPEED_LIMIT = 10.0
 """Bound (m/s) of the speed and lateral-velocity observations: `initial_speed` must lie below."""
 OBS_OFFSET_LIMIT = 10.0
