@@ -181,8 +181,9 @@ def steady_joints(p: AggregateParams, radius: Any) -> np.ndarray:
     kinematic chain in a steady turn with C1 on a circle of `radius` (N,) m. A body hitched at
     a point P on radius r_P, whose velocity makes the angle gamma with the body ahead's axis,
     with its axle L behind P, runs its axle on sqrt(r_P^2 - L^2) at the angle asin(L / r_P) to
-    P's velocity: its joint angle is asin(L / r_P) - gamma; the next hitch, b behind P, lies
-    b - L behind the axle, at gamma' = atan((b - L) / r_axle). NaN where a radius is too small
+    P's velocity, P's velocity turned out of the turn by gamma from the axis ahead: its joint
+    angle is asin(L / r_P) + gamma; the next hitch, b behind P, lies b - L behind the axle, at
+    gamma' = atan((b - L) / r_axle). NaN where a radius is too small
     for a body (r_P < L)."""
     radius = np.atleast_1d(np.asarray(radius, np.float64))
     a1 = float(np.asarray(p.a)[0])
@@ -197,7 +198,7 @@ def steady_joints(p: AggregateParams, radius: Any) -> np.ndarray:
                              (float(np.asarray(p.trailer_axle)), 0.0)):
             r_hitch = np.hypot(r_axle, behind)
             gamma = np.arctan2(behind, r_axle)
-            out.append(np.arcsin(length / r_hitch) - gamma)
+            out.append(np.arcsin(length / r_hitch) + gamma)
             r_axle = np.sqrt(r_hitch ** 2 - length ** 2)
             behind = back - length
     return np.abs(np.stack(out, axis=1))

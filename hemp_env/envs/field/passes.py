@@ -33,6 +33,11 @@ SLIVER = 0.02
 """Fraction of the working width below which a strip's overlap with the working area is left
 uncut (no pass for a sliver narrower than 2 % of B)."""
 
+EDGE_INSET = 1e-3
+"""The strip's edges are tested 1 mm inside it (m): an edge on the working area's boundary."""
+MERGE_GAP = 1.0
+"""Gaps (m) shorter than this along a pass are closed (numerical, not a notch)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Pass:
@@ -167,10 +172,10 @@ def make_passes(working_area: np.ndarray, first: rows.Row, working_width: float,
         normal = normals(header)
         xy = np.asarray(header.xy)
         spans = []
-        for side in (0.5, 0.0, -0.5):
-            intervals = inside_intervals(working_area, xy + side * w * normal)
+        for side in (0.5 * w - EDGE_INSET, 0.0, EDGE_INSET - 0.5 * w):
+            intervals = _merged(inside_intervals(working_area, xy + side * normal), spacing)
             if len(intervals) > 1:
-                gap = xy[int(round(intervals[0][1]))] + side * w * normal[0]
+                gap = xy[int(round(intervals[0][1]))] + side * normal[0]
                 raise ValueError(f"pass {order} (strip {strip}) leaves the working area and "
                                  f"enters it again after ({gap[0]:.1f}, {gap[1]:.1f}): a "
                                  f"concave notch splits the land; the pattern does not go "
@@ -183,6 +188,17 @@ def make_passes(working_area: np.ndarray, first: rows.Row, working_width: float,
         passes.append(Pass(len(passes), strip, direction, header, tractor, (start, end),
                            _strip_polygon(header, start, end, w, spacing)))
     return passes
+
+
+def _merged(intervals: list[tuple[float, float]], spacing: float) -> list[tuple[float, float]]:
+    """Intervals (fractional sample indices) with gaps shorter than `MERGE_GAP` m closed."""
+    out: list[tuple[float, float]] = []
+    for a, b in intervals:
+        if out and (a - out[-1][1]) * spacing < MERGE_GAP:
+            out[-1] = (out[-1][0], b)
+        else:
+            out.append((a, b))
+    return out
 
 
 def _strip_polygon(header: rows.Row, start: float, end: float, width: float,

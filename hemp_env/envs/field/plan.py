@@ -414,8 +414,8 @@ def require_inside(plan: FieldPlan) -> None:
     for name in chain.BODIES:
         if plan.check.clearance[name] < margin:
             x, y = plan.check.where[name]
-            state = ("leaves the boundary by" if plan.check.clearance[name] < 0 else
-                     "comes within")
             amount = abs(plan.check.clearance[name])
-            raise ValueError(f"the {name} {state} {amount:.2f} m of the boundary at "
-                             f"({x:.1f}, {y:.1f}) (clearance {margin:.2f} m required)")
+            state = (f"leaves the boundary by {amount:.2f} m" if plan.check.clearance[name] < 0
+                     else f"comes within {amount:.2f} m of the boundary")
+            raise ValueError(f"the {name} {state} at ({x:.1f}, {y:.1f}) (clearance "
+                             f"{margin:.2f} m required)")

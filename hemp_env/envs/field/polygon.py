@@ -46,17 +46,17 @@ def as_polygon(points: Any, what: str = "field boundary") -> np.ndarray:
         pts = pts[:-1]  # a closed ring
     if len(pts) < 3:
         raise ValueError(f"{what} needs at least 3 distinct vertices, got {len(pts)}")
-    area = signed_area(pts)
-    if abs(area) < 1e-6:
-        raise ValueError(f"{what} has zero area (its {len(pts)} vertices are collinear)")
-    if area < 0:
-        pts = pts[::-1].copy()
     crossing = first_crossing(pts)
     if crossing is not None:
         i, j, point = crossing
         raise ValueError(f"{what} is self-intersecting: edge {i} {_fmt(pts[i])}-"
                          f"{_fmt(pts[(i + 1) % len(pts)])} crosses edge {j} {_fmt(pts[j])}-"
                          f"{_fmt(pts[(j + 1) % len(pts)])} at {_fmt(point)}")
+    area = signed_area(pts)
+    if abs(area) < 1e-6:
+        raise ValueError(f"{what} has zero area (its {len(pts)} vertices are collinear)")
+    if area < 0:
+        pts = pts[::-1].copy()
     return pts
 
 

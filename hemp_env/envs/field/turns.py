@@ -14,8 +14,9 @@ margin * alpha_max of steering and margin * alpha_dot_max of steering rate at sp
 margin leaves the rest for the controller's corrections). The trailed chain bounds the curvature
 too: in a steady turn of C1's radius R each towed body's joint angle grows as R shrinks
 (`chain.steady_joints`); kappa_max is also kept below the curvature at which the largest reaches
-margin * the jackknife angle (for the default aggregate this decides: the trailer's joint
-reaches 40 deg on a 5.7 m circle, while the steering allows 5.4 m at 80 % of its lock).
+margin * the jackknife angle (for the default aggregate this decides: the harvester's joint
+reaches 32 deg, 80 % of 40, on a 7.0 m circle of C1, while the steering allows 5.4 m at 80 % of
+its lock).
 
 A CC turn (Fraichard and Scheuer, "From Reeds and Shepp's to continuous-curvature paths", IEEE
 T-RO 20(6), 2004) of deflection delta: a clothoid from 0 to kappa_max, an arc, a clothoid back
