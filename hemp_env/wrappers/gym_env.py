@@ -355,7 +355,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         host = np.asarray(packed)
         d = self._step_layout.obs_size
         obs = host[:d].copy()
-        scalars = host[2 * d:2 * d + len(self._step_layout.scalars)].tolist()
+        scalars = host[2 * d:].tolist()
         info = self._extend_info(self._step_layout.info(scalars))
         if self.render_mode is not None:
             self._record(info, float(obs[13]))

@@ -13,6 +13,7 @@ state vector made the single-env step take 120-250 us instead of 25 us; benchmar
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, NamedTuple
 
@@ -112,9 +113,14 @@ class FlatLayout(NamedTuple):
                      for k in range(0, self.size, chunk))
 
 
+REWARD_TERMS = (*TERM_NAMES, "termination")
+"""Names of `info["reward_terms"]`, in packed order."""
+
+
+@functools.cache
 def _scalars(info_keys: tuple[str, ...]) -> tuple[str, ...]:
     return ("reward", "terminated", "truncated", "termination", *info_keys,
-            *(f"reward_{t}" for t in (*TERM_NAMES, "termination")))
+            *(f"reward_{t}" for t in REWARD_TERMS))
 
 
 class StepLayout(NamedTuple):
@@ -138,7 +144,7 @@ class StepLayout(NamedTuple):
         terms = info["reward_terms"]
         scalars = [reward, terminated, truncated, info["termination"],
                    *(info[k] for k in self.info_keys),
-                   *(terms[t] for t in (*TERM_NAMES, "termination"))]
+                   *(terms[t] for t in REWARD_TERMS)]
         scalars = jnp.stack([jnp.asarray(x, jnp.float32) for x in scalars])
         return jnp.concatenate([obs.astype(jnp.float32), final_obs.astype(jnp.float32),
                                 scalars])
@@ -154,15 +160,12 @@ class StepLayout(NamedTuple):
     def info(self, scalars: list[float]) -> dict[str, Any]:
         """Gymnasium info of one env from its packed scalars (a list in `scalars` order):
         Python floats, the termination name and code, and the reward terms."""
-        names = self.scalars
         code = int(scalars[3])
         info: dict[str, Any] = {"termination": TERMINATION_CAUSES[code],
                                 "termination_code": code}
-        for i, key in enumerate(self.info_keys):
-            info[key] = scalars[4 + i]
         start = 4 + len(self.info_keys)
-        info["reward_terms"] = {name[len("reward_"):]: scalars[start + i]
-                                for i, name in enumerate(names[start:])}
+        info.update(zip(self.info_keys, scalars[4:start], strict=True))
+        info["reward_terms"] = dict(zip(REWARD_TERMS, scalars[start:], strict=True))
         return info
 
 
