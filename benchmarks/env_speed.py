@@ -4,7 +4,9 @@ process.
 Prints (medians; the machine may be shared, so every round times each runner once, in turn,
 and the ratios are taken within a round before the median):
 - cold start: `gymnasium.make` + first `reset` + first `step` in a fresh interpreter (JAX
-  import and JIT compile included), target <= 4 s;
+  import and JIT compile included), target <= 4 s; and the same with JAX's persistent
+  compilation cache switched on in an empty folder: the first process (which fills it) and a
+  second one (which reads it);
 - single env through `gymnasium.make`: steps/s and the ratio to Pendulum-v1 (target >= 0.40);
 - the batched core (`env.autoreset_step`, jitted, same-step autoreset) at 1, 64, 1024 and 4096
   envs: env-steps/s (target at 1024 envs >= 300k), and the ratio to CartPole-v1 steps/s;
@@ -29,15 +31,21 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from typing import Any
 
 COLD_START = """
+import sys
 import time
 start = time.perf_counter()
 import gymnasium as gym
+import jax
 import numpy as np
+if len(sys.argv) > 1:  # a persistent compilation cache folder
+    jax.config.update("jax_compilation_cache_dir", sys.argv[1])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 import hemp_env
 env = gym.make("hemp_env:HempHarvesterStraight-v1")
 env.reset(seed=0)
@@ -48,15 +56,23 @@ print(time.perf_counter() - start)
 Runner = tuple[Callable[[], None], int]  # (one timed chunk of work, env-steps in it)
 
 
-def cold_start(repeats: int) -> list[float]:
+def cold_start(repeats: int, cache: str | None = None) -> list[float]:
     """Seconds for make + reset + first step in fresh interpreters (run before JAX is imported
-    here, so nothing is forked from a process that holds JAX threads)."""
+    here, so nothing is forked from a process that holds JAX threads); `cache`: a persistent
+    compilation cache folder for them."""
     times = []
     for _ in range(repeats):
-        result = subprocess.run([sys.executable, "-c", COLD_START], capture_output=True,
-                                text=True, check=True)
+        result = subprocess.run([sys.executable, "-c", COLD_START, *([cache] if cache else [])],
+                                capture_output=True, text=True, check=True)
         times.append(float(result.stdout.strip().splitlines()[-1]))
     return times
+
+
+def cached_cold_start() -> tuple[float, float]:
+    """(first, second) process's cold start with a persistent compilation cache in a new empty
+    folder: the first compiles and writes it, the second reads it."""
+    with tempfile.TemporaryDirectory() as folder:
+        return cold_start(1, folder)[0], cold_start(1, folder)[0]
 
 
 def gym_runner(env_id: str, steps: int, **kwargs) -> Runner:
@@ -257,6 +273,7 @@ def main() -> None:
     sizes = (1024,) if args.targets else (1, 1024) if args.quick else (1, 64, 1024, 4096)
 
     cold = cold_start(1 if args.quick else 3)
+    cached_first, cached_second = cached_cold_start()
     import jax
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -294,6 +311,8 @@ def main() -> None:
     print("|---|---|---|")
     print(f"| cold start: make + reset + first step | {statistics.median(cold):.2f} s "
           f"(runs: {', '.join(f'{t:.2f}' for t in cold)}) | <= 4 s |")
+    print(f"| cold start with a persistent compilation cache (opt-in): first process, second "
+          f"process | {cached_first:.2f} s, {cached_second:.2f} s | |")
     print(f"| Pendulum-v1, gymnasium.make | {median('pendulum'):,.0f} steps/s | |")
     print(f"| CartPole-v1, gymnasium.make | {median('cartpole'):,.0f} steps/s | |")
     print(f"| HempHarvesterStraight-v1 single, gymnasium.make | {median('single'):,.0f} steps/s = "

@@ -23,12 +23,12 @@ with no step since the last reset use the `reset_key` of a split of their own.
 from __future__ import annotations
 
 import dataclasses
-from functools import partial
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from hemp_env._compile import jit
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs.actuator import steering_rate
 from hemp_env.envs.disturbances import (
@@ -378,13 +378,13 @@ def _batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = Fa
     return batched_reset_with(reset_env, keys, params, 0 if params_batched else None)
 
 
-@jax.jit
+@jit
 def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     """Start an episode: (obs (d,) float32, EnvState) from a PRNG key and `EnvParams`."""
     return reset_env(key, params)
 
 
-@jax.jit
+@jit
 def step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
          ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
     """One control step of `ctrl_dt` s.
@@ -398,7 +398,7 @@ def step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
     return step_env(key, state, action, params)
 
 
-@partial(jax.jit, static_argnames=("params_batched",))
+@jit(static_argnames=("params_batched",))
 def autoreset_step(keys: jax.Array, state: EnvState, action: jax.Array, params: EnvParams,
                    params_batched: bool = False) -> BatchedStep:
     """Batched step of N envs with same-step autoreset inside jit.
@@ -411,7 +411,7 @@ def autoreset_step(keys: jax.Array, state: EnvState, action: jax.Array, params: 
     return _autoreset_step(keys, state, action, params, params_batched)
 
 
-@partial(jax.jit, static_argnames=("params_batched",))
+@jit(static_argnames=("params_batched",))
 def batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = False
                   ) -> tuple[jax.Array, jax.Array, EnvState]:
     """Reset N envs: key streams (N,) -> (advanced keys (N,), obs (N, d), batched EnvState)."""

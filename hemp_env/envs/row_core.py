@@ -27,13 +27,13 @@ is truncated at `max_steps` or when the header's projection passes the row's end
 from __future__ import annotations
 
 import math
-from functools import partial
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hemp_env._compile import jit
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import core
 from hemp_env.envs import rows as row_lib
@@ -167,13 +167,13 @@ def observation_size(params: RowEnvParams) -> int:
     return 17 + int(params.env.include_x1) + len(params.preview)
 
 
-@jax.jit
+@jit
 def reset(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState]:
     """Start an episode: (obs float32, RowState) from a PRNG key and `RowEnvParams`."""
     return reset_env(key, params)
 
 
-@jax.jit
+@jit
 def step(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvParams
          ) -> tuple[jax.Array, RowState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
     """One control step of `ctrl_dt` s (as `hemp_env.envs.core.step`; info has
@@ -181,7 +181,7 @@ def step(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvParam
     return step_env(key, state, action, params)
 
 
-@partial(jax.jit, static_argnames=("params_batched",))
+@jit(static_argnames=("params_batched",))
 def autoreset_step(keys: jax.Array, state: RowState, action: jax.Array, params: RowEnvParams,
                    params_batched: bool = False) -> core.BatchedStep:
     """Batched step of N envs with same-step autoreset (as `core.autoreset_step`;
@@ -190,7 +190,7 @@ def autoreset_step(keys: jax.Array, state: RowState, action: jax.Array, params: 
                                   params_axes(params, params_batched))
 
 
-@partial(jax.jit, static_argnames=("params_batched",))
+@jit(static_argnames=("params_batched",))
 def batched_reset(keys: jax.Array, params: RowEnvParams, params_batched: bool = False
                   ) -> tuple[jax.Array, jax.Array, RowState]:
     """Reset N envs: key streams (N,) -> (advanced keys, obs (N, d), batched RowState)."""

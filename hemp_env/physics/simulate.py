@@ -7,13 +7,13 @@ RK4 at 0.01 s is stable even at start from rest, where the tyres' lateral dampin
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hemp_env._compile import jit
 from hemp_env.physics.dynamics import model_state, state_derivative
 from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.integrators import INTEGRATORS
@@ -93,7 +93,7 @@ def simulate(p: AggregateParams, alpha: Any, duration: float, q0: Any = None, qd
                       joint_angles=joint_angles(q), tyre_slip=states[:, 12:])
 
 
-@partial(jax.jit, static_argnames=("external_forces", "integrator"))
+@jit(static_argnames=("external_forces", "integrator"))
 def _integrate(p: AggregateParams, alpha_steps: jax.Array, state0: jax.Array,
                conditions: FieldConditions, dt: jax.Array, external_forces: bool,
                integrator: str) -> jax.Array:

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from gymnasium import spaces
 
+from hemp_env._compile import jit
 from hemp_env._names import check_names
 from hemp_env.envs import core
 from hemp_env.envs.env_params import OPTION_NAMES, EnvParams, make_env_params
@@ -89,7 +90,7 @@ def _wrap(data: jax.Array) -> jax.Array:
     return jax.random.wrap_key_data(data)
 
 
-@partial(jax.jit, static_argnames=("state_layout", "params_layout", "kind"))
+@jit(static_argnames=("state_layout", "params_layout", "kind"))
 def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: tuple[jax.Array, ...],
                 shared: Any, state_layout: FlatLayout, params_layout: FlatLayout,
                 kind: core.CoreFunctions = core.V0
@@ -103,7 +104,7 @@ def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: tuple[jax.
             state_layout.flatten(state), obs)
 
 
-@partial(jax.jit, static_argnames=("state_layout", "params_layout", "kind"))
+@jit(static_argnames=("state_layout", "params_layout", "kind"))
 def _step_flat(keys: jax.Array, state_flat: tuple[jax.Array, ...], action: jax.Array,
                params_flat: tuple[jax.Array, ...], shared: Any,
                state_layout: FlatLayout, params_layout: FlatLayout,

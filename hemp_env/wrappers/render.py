@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from PIL import Image, ImageDraw
 
+from hemp_env._compile import jit
 from hemp_env.physics.kinematics import axle_points, header_point, joints, mass_centres
 from hemp_env.physics.params import AggregateParams
 
@@ -38,7 +39,7 @@ WHEEL = (25, 25, 25)
 TEXT = (20, 20, 20)
 
 
-@jax.jit
+@jit
 def geometry_array(p: AggregateParams, physics: jax.Array, steering_angle: jax.Array
                    ) -> jax.Array:
     """Flat (31,): C1..C4 (4,2), O2..O4 (3,2), 5 axles (5,2), header (2,), beta1..4, alpha."""

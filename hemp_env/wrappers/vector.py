@@ -10,7 +10,6 @@ with seed s + i, given the same actions (also across autoresets).
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -22,6 +21,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from hemp_env._compile import jit
 from hemp_env._names import check_names
 from hemp_env.envs import core, row_core
 from hemp_env.envs.env_params import EnvParams
@@ -38,7 +38,7 @@ from hemp_env.wrappers.packing import StepLayout
 _CAUSES = np.asarray(core.TERMINATION_CAUSES)
 
 
-@partial(jax.jit, static_argnames="info_keys")
+@jit(static_argnames="info_keys")
 def _pack_batch(out: core.BatchedStep, info_keys: tuple[str, ...] = core.INFO_KEYS
                 ) -> jax.Array:
     """(N, k) float32: each env's obs, final obs and info scalars in `StepLayout` order."""
