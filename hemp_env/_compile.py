@@ -58,11 +58,17 @@ def compiler_options() -> dict[str, Any]:
 
 class _Jit:
     """`jax.jit(fun, compiler_options=compiler_options(), **options)`, created at first use
-    (call, `lower`, `trace`, ...; every attribute of the jitted function is forwarded)."""
+    (call, `lower`, `trace`, ...; every attribute of the jitted function is forwarded).
+
+    Called inside another transformation (a caller's `jit`, `vmap`, `grad`, `scan`), where JAX
+    accepts compile options only on the outermost `jit`, it is the plain `jax.jit(fun,
+    **options)`: the caller's compile then applies."""
 
     def __init__(self, fun: Callable[..., Any], options: dict[str, Any]) -> None:
         functools.update_wrapper(self, fun)
-        self._fun, self._options, self._jitted = fun, options, None
+        self._fun, self._options = fun, options
+        self._jitted: Any = None
+        self._nested: Any = None
 
     def _get(self) -> Any:
         if self._jitted is None:
@@ -71,7 +77,14 @@ class _Jit:
         return self._jitted
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return self._get()(*args, **kwargs)
+        try:
+            return self._get()(*args, **kwargs)
+        except ValueError as err:  # JAX refuses compile options on a nested jit
+            if "compiler_options" not in str(err):
+                raise
+        if self._nested is None:
+            self._nested = jax.jit(self._fun, **self._options)
+        return self._nested(*args, **kwargs)
 
     def __getattr__(self, name: str) -> Any:
         if name.startswith("__"):

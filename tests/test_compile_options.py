@@ -42,3 +42,16 @@ def test_the_right_hand_side_agrees_with_xla_defaults():
     assert ours.dtype == jnp.float64
     np.testing.assert_allclose(ours, default, rtol=1e-12, atol=1e-12 * float(jnp.max(
         jnp.abs(default))))
+
+
+def test_a_jit_of_the_package_works_inside_a_callers_transformations():
+    """Compile options are only allowed on the outermost jit: inside a caller's jit, vmap
+    and grad the package's jitted function is the plain one, with the same values."""
+    fn = _compile.jit(lambda x, k: jnp.sin(x) * k, static_argnames="k")
+    x = jnp.linspace(0.0, 1.0, 5)
+    expected = np.sin(np.asarray(x)) * 2.0
+    np.testing.assert_allclose(fn(x, k=2.0), expected, rtol=1e-12)
+    np.testing.assert_allclose(jax.jit(lambda y: fn(y, k=2.0))(x), expected, rtol=1e-12)
+    np.testing.assert_allclose(jax.vmap(lambda y: fn(y, k=2.0))(x), expected, rtol=1e-12)
+    np.testing.assert_allclose(jax.grad(lambda y: fn(y, k=2.0))(0.3), 2.0 * np.cos(0.3),
+                               rtol=1e-12)
