@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from hemp_env._pytree import pytree_dataclass
+from hemp_env.envs import gnss as gnss_lib
 from hemp_env.envs.actuator import steering_rate
 from hemp_env.envs.disturbances import (
     FIELD_NORMALS,
@@ -42,7 +43,13 @@ from hemp_env.envs.disturbances import (
 )
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.noise import uniform_normal
-from hemp_env.envs.observation import N_SENSOR_NOISE, header_error, observation_bounds, observe
+from hemp_env.envs.observation import (
+    N_SENSOR_NOISE,
+    header_error,
+    observation_bounds,
+    observe,
+    position_readings,
+)
 from hemp_env.envs.rewards import reward_terms
 from hemp_env.physics.dynamics import derivative_and_power, step_constants, with_tyre_states
 from hemp_env.physics.integrators import integrate_substeps
@@ -58,7 +65,7 @@ from hemp_env.physics.params import N_AXLES
 TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite")
 """`info["termination"]` codes: index in this tuple (front ends report the name)."""
 INFO_KEYS = ("x1", "time", "traction_energy", "traction_power", "stalk_density", "slope",
-             "trailer_load", "steering_angle", "header_error", "lateral_offset")
+             "trailer_load", "steering_angle", "header_error", "lateral_offset", "fix_quality")
 """Scalar entries of the step `info` besides `termination` and `reward_terms`."""
 
 
@@ -72,7 +79,8 @@ class EnvState:
     front-wheel angle alpha (rad); last_command: previous action in [-1, 1]; step_count: control
     steps taken (int32); soil_z (5,): unit-variance soil-force process; trailer_load: harvested
     mass added to the trailer (kg); traction_energy: work of the driven axle since reset (J);
-    field: the episode's random field draws.
+    field: the episode's random field draws; gnss: the fix-quality process
+    (`hemp_env.envs.gnss.GnssState`).
     """
 
     physics: jax.Array
@@ -83,6 +91,7 @@ class EnvState:
     trailer_load: jax.Array
     traction_energy: jax.Array
     field: FieldSample
+    gnss: gnss_lib.GnssState
 
     def replace(self, **changes: Any) -> EnvState:
         """A new state with `changes` applied (e.g. to set up a test case)."""
@@ -128,16 +137,21 @@ def reset_state(key: jax.Array, params: EnvParams) -> tuple[EnvState, jax.Array]
     # relaxed tyres start in equilibrium with the initial motion of this episode's aggregate
     episode = episode_aggregate(params.aggregate, d, field, zero)
     physics = with_tyre_states(episode, jnp.concatenate([q, qd]), zero)
+    noise = z[6 + N_AXLES:]
+    readings = position_readings(noise, d, q[1], header_error(params.aggregate, q,
+                                                              params.aggregate.header_offset),
+                                 q[0])
     state = EnvState(physics=physics, steering_angle=zero, last_command=zero,
                      step_count=jnp.zeros((), jnp.int32), soil_z=z[6:6 + N_AXLES],
-                     trailer_load=zero, traction_energy=zero, field=field)
-    return state, z[6 + N_AXLES:]
+                     trailer_load=zero, traction_energy=zero, field=field,
+                     gnss=gnss_lib.start(key, readings))
+    return state, noise
 
 
 def reset_env(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     state, noise = reset_state(key, params)
-    obs = observe(noise, params.disturbance, params.aggregate, state.physics,
-                  state.steering_angle, state.last_command, params.include_x1)
+    obs, _ = observe(key, noise, params, state.physics, state.steering_angle,
+                     state.last_command, None)
     return obs, state
 
 
@@ -204,7 +218,7 @@ def next_state(state: EnvState, step: Advance, params: EnvParams, harvested: jax
     return EnvState(physics=step.physics, steering_angle=step.steering_angle,
                     last_command=step.command, step_count=state.step_count + 1,
                     soil_z=step.soil_z, trailer_load=trailer_load,
-                    traction_energy=step.traction_energy, field=state.field)
+                    traction_energy=step.traction_energy, field=state.field, gnss=state.gnss)
 
 
 class Outcome(NamedTuple):
@@ -242,7 +256,8 @@ def outcome(params: EnvParams, state: EnvState, new_state: EnvState, finite: jax
 def step_info(params: EnvParams, state: EnvState, new_state: EnvState, step: Advance,
               result: Outcome, along: jax.Array, header_error: jax.Array,
               lateral_offset: jax.Array) -> dict[str, Any]:
-    """The step `info` of `INFO_KEYS` (`x1` is `along`, the tractor's along-row position)."""
+    """The step `info` of `INFO_KEYS` (`x1` is `along`, the tractor's along-row position;
+    `fix_quality` the GGA code of `new_state.gnss`)."""
     dtype = new_state.physics.dtype
     return {
         "termination": result.cause.astype(jnp.int32),
@@ -256,13 +271,14 @@ def step_info(params: EnvParams, state: EnvState, new_state: EnvState, step: Adv
         "steering_angle": new_state.steering_angle,
         "header_error": header_error,
         "lateral_offset": lateral_offset,
+        "fix_quality": gnss_lib.fix_quality(new_state.gnss),
         "reward_terms": result.terms,
     }
 
 
 def step_env(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
           ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
-    d, base = params.disturbance, params.aggregate
+    base = params.aggregate
     q = state.physics[:6]
     header_x = header_point(base, q)[0]
     step = advance(key, state, action, params, header_x, q[0])
@@ -271,8 +287,9 @@ def step_env(key: jax.Array, state: EnvState, action: jax.Array, params: EnvPara
     new_state = next_state(state, step, params, harvested)
     error = header_error(base, q, base.header_offset)
     result = outcome(params, state, new_state, step.finite, error, q[1], q[2], qd[2:6])
-    obs = observe(step.sensor_noise, d, base, step.physics, step.steering_angle, step.command,
-                  params.include_x1)
+    obs, gnss = observe(key, step.sensor_noise, params, step.physics, step.steering_angle,
+                        step.command, state.gnss)
+    new_state = new_state.replace(gnss=gnss)
     info = step_info(params, state, new_state, step, result, q[0], error, q[1])
     return obs, new_state, result.reward, result.terminated, result.truncated, info
 
@@ -443,7 +460,7 @@ class CoreFunctions(NamedTuple):
 
 
 def _v0_bounds(params: EnvParams) -> Any:
-    return observation_bounds(params.include_x1)
+    return observation_bounds(params.include_x1, params.observe_fix_quality)
 
 
 def _itself(params: Any) -> Any:

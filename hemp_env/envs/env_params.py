@@ -24,6 +24,7 @@ from hemp_env.envs.disturbances import (
     DisturbanceParams,
     parameter_bounds,
 )
+from hemp_env.envs.gnss import GnssParams, make_gnss_params
 from hemp_env.envs.rewards import RewardParams
 from hemp_env.physics.dynamics import tyre_states_needed
 from hemp_env.physics.integrators import REAL_STABILITY
@@ -106,11 +107,12 @@ OBS_SPEED_LIMIT = 10.0
 OBS_OFFSET_LIMIT = 10.0
 """Bound (m) of the y1 and header-error observations: `corridor_half_width` must not exceed it."""
 OPTION_NAMES = ("scenario", "terms", "disturbance", "reward", "aggregate", "episode_duration",
-                "max_steps", "ctrl_dt", "sim_dt", "include_x1", "integrator", *_ENV_DEFAULTS)
+                "max_steps", "ctrl_dt", "sim_dt", "include_x1", "integrator", "gnss_faults",
+                "observe_fix_quality", *_ENV_DEFAULTS)
 """Keywords of `make_env_params`: the environment options of every front end."""
 
 
-@pytree_dataclass(meta=("ctrl_dt", "sim_dt", "include_x1", "integrator"))
+@pytree_dataclass(meta=("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_quality"))
 class EnvParams:
     """Parameters of the environment.
 
@@ -125,7 +127,9 @@ class EnvParams:
     tyres, 4 substeps of 0.025 s without) or "rkc2" (4-stage Runge-Kutta-Chebyshev: one step of
     0.1 s for lag-free tyres, 2 of 0.05 s for the nominal relaxed machine, 3 for the `field` and
     `hard` ranges); see `MAX_SIM_DT` and `RELAXED_STEP_CONSTANT`. steering_time_constant must
-    be > 0 and resolved by the step (`_check_actuator`).
+    be > 0 and resolved by the step (`_check_actuator`). gnss: the GNSS fault process
+    (`hemp_env.envs.gnss.GnssParams`, rates 0: off); observe_fix_quality: append the fix
+    quality code to the observation (static).
 
     Build with `make_env_params` or `replace` (both validate); the constructor does not
     validate, since JAX rebuilds the tree through it (call `validate()` after building one by
@@ -141,10 +145,12 @@ class EnvParams:
     corridor_half_width: Any
     jackknife_angle: Any
     initial_speed: Any
+    gnss: GnssParams
     ctrl_dt: float = CTRL_DT
     sim_dt: float = CTRL_DT
     include_x1: bool = False
     integrator: str = DEFAULT_INTEGRATOR
+    observe_fix_quality: bool = False
 
     @property
     def n_substeps(self) -> int:
@@ -160,8 +166,11 @@ class EnvParams:
         """Raise `ValueError` naming the first invalid field (values, then the timing)."""
         if not isinstance(self.include_x1, bool):
             raise ValueError(f"include_x1 must be a bool, got {self.include_x1!r}")
+        if not isinstance(self.observe_fix_quality, bool):
+            raise ValueError(f"observe_fix_quality must be a bool, got "
+                             f"{self.observe_fix_quality!r}")
         for name, kind in (("aggregate", AggregateParams), ("disturbance", DisturbanceParams),
-                           ("reward", RewardParams)):
+                           ("reward", RewardParams), ("gnss", GnssParams)):
             part = getattr(self, name)
             if not isinstance(part, kind):
                 raise ValueError(f"'{name}' must be a {kind.__name__}, got "
@@ -260,15 +269,15 @@ def _check_actuator(time_constant: np.ndarray, sim_dt: float, integrator: str) -
 
 
 def _convert_env_field(name: str, value: Any) -> Any:
-    if name in ("aggregate", "disturbance", "reward"):
+    if name in ("aggregate", "disturbance", "reward", "gnss"):
         expected = {"aggregate": AggregateParams, "disturbance": DisturbanceParams,
-                    "reward": RewardParams}[name]
+                    "reward": RewardParams, "gnss": GnssParams}[name]
         if not isinstance(value, expected):
             raise ValueError(f"'{name}' must be a {expected.__name__}, got {type(value).__name__}")
         return value
     if name == "max_steps":
         return _steps_array(value)
-    if name in ("ctrl_dt", "sim_dt", "include_x1", "integrator"):
+    if name in ("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_quality"):
         return value
     return float_array(name, value)
 
@@ -294,7 +303,8 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
                     episode_duration: float | None = None, max_steps: int | None = None,
                     ctrl_dt: float = CTRL_DT, sim_dt: float | None = None,
                     include_x1: bool = False, integrator: str = DEFAULT_INTEGRATOR,
-                    **env_fields: Any) -> EnvParams:
+                    gnss_faults: bool | Mapping[str, Any] | GnssParams | None = False,
+                    observe_fix_quality: bool = False, **env_fields: Any) -> EnvParams:
     """Build validated `EnvParams`.
 
     Args:
@@ -310,6 +320,10 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
             `default_sim_dt` (ctrl_dt for rk4 with relaxed tyres).
         include_x1: append x1 to the observation.
         integrator: "rk4" (default) or "rkc2" (see `EnvParams`).
+        gnss_faults: GNSS fix faults over the scenario (`hemp_env.envs.gnss`): False (default)
+            off, True the `GNSS_FAULTS` process, a mapping of `GnssParams` fields changing
+            it, or `GnssParams`.
+        observe_fix_quality: append the fix quality (NMEA GGA code) to the observation.
         env_fields: steering_rate_limit, steering_time_constant, corridor_half_width,
             jackknife_angle, initial_speed (SI units, defaults in `_ENV_DEFAULTS`, ranges in
             `FIELD_RANGES`).
@@ -354,8 +368,15 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
     return validated(EnvParams(
         aggregate=aggregate_params, disturbance=dist, reward=reward_params,
         max_steps=_steps_array(max_steps), **{k: float_array(k, v) for k, v in values.items()},
-        ctrl_dt=float(ctrl_dt), sim_dt=float(sim_dt), include_x1=bool(include_x1),
-        integrator=integrator))
+        gnss=make_gnss_params(gnss_faults), ctrl_dt=float(ctrl_dt), sim_dt=float(sim_dt),
+        include_x1=bool(include_x1), integrator=integrator,
+        observe_fix_quality=_flag("observe_fix_quality", observe_fix_quality)))
+
+
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be a bool, got {value!r}")
+    return bool(value)
 
 
 def episode_steps(ctrl_dt: float, episode_duration: float | None = None,
@@ -389,10 +410,11 @@ def stack_env_params(params: list[EnvParams]) -> EnvParams:
     """Stack several `EnvParams` (same static fields) along a new leading axis for `jax.vmap`."""
     if not params:
         raise ValueError("stack_env_params needs at least one EnvParams")
-    statics = {(p.ctrl_dt, p.sim_dt, p.include_x1, p.integrator) for p in params}
+    statics = {(p.ctrl_dt, p.sim_dt, p.include_x1, p.integrator, p.observe_fix_quality)
+               for p in params}
     if len(statics) > 1:
-        raise ValueError("EnvParams to stack must share ctrl_dt, sim_dt, include_x1 and "
-                         f"integrator, got {sorted(statics)}")
+        raise ValueError("EnvParams to stack must share ctrl_dt, sim_dt, include_x1, "
+                         f"integrator and observe_fix_quality, got {sorted(statics)}")
     return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *params)
 
 

@@ -29,26 +29,32 @@ def _lowbias32(x: jax.Array) -> jax.Array:
     return x ^ (x >> 16)
 
 
-def random_bits(key: jax.Array, n: int) -> jax.Array:
-    """(n,) uint32 random words from a PRNG key: its data words expanded by the hash."""
+def random_bits(key: jax.Array, n: int, offset: int = 0) -> jax.Array:
+    """(n,) uint32 random words from a PRNG key: its data words expanded by the hash of the
+    counters offset .. offset + n - 1 (disjoint counter ranges give independent draws)."""
     words = jax.random.key_data(key).reshape(-1).astype(jnp.uint32)
     seed0 = words[0]
     seed1 = words[1] if words.shape[0] > 1 else _lowbias32(words[0] ^ jnp.uint32(_GOLDEN))
     for i in range(2, words.shape[0]):  # key types with more than 64 bits of data
         seed1 = _lowbias32(seed1 ^ words[i])
-    counter = jnp.arange(n, dtype=jnp.uint32) * jnp.uint32(_GOLDEN)
+    counter = jnp.arange(n, dtype=jnp.uint32)
+    if offset:
+        counter = counter + jnp.uint32(offset)
+    counter = counter * jnp.uint32(_GOLDEN)
     return _lowbias32(_lowbias32(counter ^ seed0) ^ seed1)
 
 
-def uniform_normal(key: jax.Array, n_uniform: int, n_normal: int
+def uniform_normal(key: jax.Array, n_uniform: int, n_normal: int, offset: int = 0
                    ) -> tuple[jax.Array, jax.Array]:
-    """(n_uniform,) uniforms in [0, 1) and (n_normal,) standard normals from one key.
+    """(n_uniform,) uniforms in [0, 1) and (n_normal,) standard normals from one key (from the
+    hash counters at `offset`: a caller drawing from a key that others use takes a range of
+    its own).
 
     Uniforms have 23 random mantissa bits; normals come from the Box-Muller transform of pairs
     of them (|z| < 5.7).
     """
     pairs = (n_normal + 1) // 2
-    bits = random_bits(key, n_uniform + 2 * pairs)
+    bits = random_bits(key, n_uniform + 2 * pairs, offset)
     mantissa = jnp.right_shift(bits, jnp.uint32(9)) | jnp.uint32(0x3F800000)
     unit = jax.lax.bitcast_convert_type(mantissa, jnp.float32) - 1.0
     dtype = jnp.result_type(float)

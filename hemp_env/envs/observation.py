@@ -21,23 +21,27 @@ straight motion), so the header lateral error is `header_y + header_offset`.
 | 15 | `last_command` | previous steering command (action) | - | +-1 |
 | 16 | `header_error` | header lateral error from the crop strip centre (+ = left) | m | +-10 |
 | 17 | `x1` | along-row position of C1 (only with `include_x1=True`) | m | +-1e5 |
+| last | `fix_quality` | NMEA GGA fix quality (only with `observe_fix_quality=True`) | - | 0..9 |
 
 Values are clipped to the bounds (a NaN, which the step never lets through, would read 0).
 With sensor noise on (scenario `field`/`hard`), y1, x1 and the header error carry RTK-GNSS
 position noise, beta1 heading noise, the joint angles hitch-angle sensor noise (beta2..beta4
 are derived from the noisy heading and joint angles, so the layout stays consistent), the
 rates gyro noise, y1_rate and speed velocity noise, the steering angle its sensor noise. The
-previous command is exact.
+previous command is exact. GNSS faults (`gnss_faults`, `hemp_env.envs.gnss`) act on y1, the
+header error and x1 only.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from hemp_env.envs import gnss
 from hemp_env.envs.disturbances import DisturbanceParams
 from hemp_env.physics.kinematics import forward_speed, header_point, joint_angles
 from hemp_env.physics.params import AggregateParams
@@ -49,21 +53,35 @@ OBS_NAMES: tuple[str, ...] = (
 )
 """Observation components in order (x1 is appended with `include_x1=True`)."""
 OBS_INDEX = {name: i for i, name in enumerate((*OBS_NAMES, "x1"))}
+FIX_QUALITY_NAME = "fix_quality"
+"""Name of the fix-quality element (`observe_fix_quality=True`): always the observation's last
+element (index -1), after x1 and, on curved rows, after the curvature preview."""
 _BOUND = {"y1": 10.0, "y1_rate": 10.0, "speed": 10.0, "steering_angle": math.pi / 2,
           "last_command": 1.0, "header_error": 10.0, "x1": 1e5}
 
 
-def observation_bounds(include_x1: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def observation_names(include_x1: bool = False, fix_quality: bool = False) -> tuple[str, ...]:
+    """Names of the observation components in order (`x1`, then `fix_quality`, when on)."""
+    return (*OBS_NAMES, *(("x1",) if include_x1 else ()),
+            *((FIX_QUALITY_NAME,) if fix_quality else ()))
+
+
+def observation_bounds(include_x1: bool = False, fix_quality: bool = False
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) float32 arrays of the observation Box."""
     names = (*OBS_NAMES, "x1") if include_x1 else OBS_NAMES
     high = np.array([_BOUND.get(n, math.pi if "rate" not in n else 10.0) for n in names],
                     dtype=np.float32)
-    return -high, high
+    low = -high
+    if fix_quality:
+        low = np.append(low, np.float32(gnss.FIX_QUALITY_BOUNDS[0]))
+        high = np.append(high, np.float32(gnss.FIX_QUALITY_BOUNDS[1]))
+    return low, high
 
 
-def observation_size(include_x1: bool = False) -> int:
+def observation_size(include_x1: bool = False, fix_quality: bool = False) -> int:
     """Length of the observation vector."""
-    return len(OBS_NAMES) + int(include_x1)
+    return len(OBS_NAMES) + int(include_x1) + int(fix_quality)
 
 
 def header_error(p: AggregateParams, q: jax.Array, header_offset: jax.Array) -> jax.Array:
@@ -75,37 +93,70 @@ N_SENSOR_NOISE = 14
 """Standard normal draws per observation (one per sensor channel)."""
 
 
-def observe(noise: jax.Array, d: DisturbanceParams, p: AggregateParams, physics: jax.Array,
-            steering_angle: jax.Array, last_command: jax.Array, include_x1: bool) -> jax.Array:
-    """Observation vector (17,) or (18,) float32.
+def position_readings(noise: jax.Array, d: DisturbanceParams, lateral_offset: jax.Array,
+                      header_err: jax.Array, along: jax.Array) -> jax.Array:
+    """(3,) the GNSS-derived readings before faults (m): lateral offset, header error and
+    along-row position, each with the white position noise of `d` (noise channels 8-10)."""
+    return jnp.stack([lateral_offset + d.noise_position * noise[8],
+                      header_err + d.noise_position * noise[9],
+                      along + d.noise_position * noise[10]])
 
-    noise: (N_SENSOR_NOISE,) standard normal draws, scaled by the sensor noise stds in `d`;
-    physics: (12,) or (17,) state (q, qd[, tyre slip]); steering_angle (rad); last_command (-).
+
+def fix_position(key: jax.Array, params: Any, gnss_state: gnss.GnssState | None,
+                 readings: jax.Array) -> tuple[gnss.GnssState, jax.Array]:
+    """(GNSS state, position output (3,)) of a step from its `readings` (`position_readings`)
+    and the step `key` (`gnss.advance` with `params.gnss`); `gnss_state` None: the reset's
+    (`key` the reset key, the output the readings)."""
+    if gnss_state is None:
+        return gnss.start(key, readings), readings
+    return gnss.advance(key, gnss_state, params.gnss, params.ctrl_dt, readings)
+
+
+def observe(key: jax.Array, noise: jax.Array, params: Any, physics: jax.Array,
+            steering_angle: jax.Array, last_command: jax.Array,
+            gnss_state: gnss.GnssState | None) -> tuple[jax.Array, gnss.GnssState]:
+    """The straight row's observation (17,), (18,) with `include_x1`, + 1 with
+    `observe_fix_quality`, float32, and the new GNSS state.
+
+    key: the step's (or reset's) key (GNSS draws); noise: (N_SENSOR_NOISE,) standard normal
+    draws, scaled by the sensor noise stds of `params.disturbance`; params: `EnvParams`;
+    physics: (12,) or (17,) state (q, qd[, tyre slip]); steering_angle (rad); last_command (-);
+    gnss_state: the last step's GNSS state, None at reset.
     """
+    p, d = params.aggregate, params.disturbance
     q, qd = physics[:6], physics[6:12]
-    return sensor_readings(noise, d, q[1], q[2], joint_angles(q), qd[1], qd[2:6],
-                           forward_speed(qd, q), steering_angle, last_command,
-                           header_error(p, q, p.header_offset),
-                           q[0] if include_x1 else None)
+    readings = position_readings(noise, d, q[1], header_error(p, q, p.header_offset), q[0])
+    new_gnss, position = fix_position(key, params, gnss_state, readings)
+    obs = sensor_readings(noise, d, position, q[2], joint_angles(q), qd[1], qd[2:6],
+                          forward_speed(qd, q), steering_angle, last_command,
+                          params.include_x1)
+    return with_fix_quality(obs, new_gnss, params.observe_fix_quality), new_gnss
 
 
-def sensor_readings(noise: jax.Array, d: DisturbanceParams, lateral_offset: jax.Array,
+def with_fix_quality(obs: jax.Array, gnss_state: gnss.GnssState, on: bool) -> jax.Array:
+    """`obs` with the fix-quality code appended as its last element when `on`."""
+    if not on:
+        return obs
+    return jnp.append(obs, gnss.fix_quality(gnss_state).astype(jnp.float32))
+
+
+def sensor_readings(noise: jax.Array, d: DisturbanceParams, position: jax.Array,
                     heading: jax.Array, joints: jax.Array, lateral_rate: jax.Array,
                     yaw_rates: jax.Array, speed: jax.Array, steering_angle: jax.Array,
-                    last_command: jax.Array, header_err: jax.Array,
-                    along: jax.Array | None) -> jax.Array:
-    """The `OBS_NAMES` layout (+ `along` as `x1` if given) from true values in a row frame,
-    with the sensor noise of `d` and the bounds applied: lateral offset of C1 (m), tractor
-    heading to the row (rad), joint angles (3,) rad, lateral velocity (m/s), yaw rates (4,)
-    rad/s, forward speed (m/s), steering angle (rad), last command, header error (m)."""
-    # noise channels: heading, 3 hitch angles, 4 gyros, y1, header, x1, lateral velocity,
-    # speed, steering angle
+                    last_command: jax.Array, include_x1: bool) -> jax.Array:
+    """The `OBS_NAMES` layout (+ `x1` with `include_x1`) from values in a row frame, with the
+    sensor noise of `d` and the bounds applied: position (3,) the GNSS position output
+    (lateral offset of C1, header error, along-row position; m, noise and faults applied),
+    tractor heading to the row (rad), joint angles (3,) rad, lateral velocity (m/s), yaw rates
+    (4,) rad/s, forward speed (m/s), steering angle (rad), last command."""
+    # noise channels: heading, 3 hitch angles, 4 gyros, y1, header, x1 (in `position`),
+    # lateral velocity, speed, steering angle
     beta1 = heading + d.noise_heading * noise[0]
     joints = joints + d.noise_joint * noise[1:4]
     betas = jnp.stack([beta1, beta1 - joints[0], beta1 - joints[0] - joints[1],
                        beta1 - joints[0] - joints[1] - joints[2]])
     parts = [
-        lateral_offset + d.noise_position * noise[8],
+        position[0],
         betas,
         joints,
         lateral_rate + d.noise_velocity * noise[11],
@@ -113,11 +164,11 @@ def sensor_readings(noise: jax.Array, d: DisturbanceParams, lateral_offset: jax.
         speed + d.noise_velocity * noise[12],
         steering_angle + d.noise_steering * noise[13],
         last_command,
-        header_err + d.noise_position * noise[9],
+        position[1],
     ]
-    if along is not None:
-        parts.append(along + d.noise_position * noise[10])
+    if include_x1:
+        parts.append(position[2])
     obs = jnp.concatenate([jnp.reshape(x, (-1,)) for x in parts]).astype(jnp.float32)
-    low, high = observation_bounds(along is not None)
+    low, high = observation_bounds(include_x1)
     # last line of defence (the step already falls back to the last finite state): NaN -> 0
     return jnp.clip(jnp.where(jnp.isnan(obs), 0.0, obs), low, high)

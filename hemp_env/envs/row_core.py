@@ -35,11 +35,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from hemp_env._pytree import pytree_dataclass
-from hemp_env.envs import core
+from hemp_env.envs import core, gnss
 from hemp_env.envs import rows as row_lib
 from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.observation import (
+    fix_position,
+    position_readings,
+    sensor_readings,
+    with_fix_quality,
+)
 from hemp_env.envs.observation import observation_bounds as v0_observation_bounds
-from hemp_env.envs.observation import sensor_readings
 from hemp_env.envs.row_params import RowEnvParams, params_axes
 from hemp_env.physics.kinematics import forward_speed, header_point, joint_angles
 
@@ -98,17 +103,27 @@ def measure(params: RowEnvParams, row: jax.Array, q: jax.Array, qd: jax.Array,
     }
 
 
-def _observe(params: RowEnvParams, noise: jax.Array, row: jax.Array, track: dict[str, Any],
-             q: jax.Array, qd: jax.Array, steering_angle: jax.Array,
-             last_command: jax.Array) -> jax.Array:
+def _observe(key: jax.Array, params: RowEnvParams, noise: jax.Array, row: jax.Array,
+             track: dict[str, Any], q: jax.Array, qd: jax.Array, steering_angle: jax.Array,
+             last_command: jax.Array, gnss_state: gnss.GnssState | None
+             ) -> tuple[jax.Array, gnss.GnssState]:
+    """The observation and the new GNSS state (`observation.observe` in the row frame: the
+    GNSS position channels are the row-relative offset, the header error and the header's arc
+    length; the preview starts at the arc length the guidance system knows)."""
     env = params.env
+    d = env.disturbance
+    position = position_readings(noise, d, track["lateral_offset"], track["header_error"],
+                                 track["s_header"])
+    new_gnss, output = fix_position(key, env, gnss_state, position)
     readings = sensor_readings(
-        noise, env.disturbance, track["lateral_offset"], track["heading_error"],
-        joint_angles(q), track["lateral_rate"], qd[2:6], track["speed"], steering_angle,
-        last_command, track["header_error"], track["s_header"] if env.include_x1 else None)
-    ahead = track["s_header"] + jnp.asarray(params.preview, q.dtype)
+        noise, d, output, track["heading_error"], joint_angles(q), track["lateral_rate"],
+        qd[2:6], track["speed"], steering_angle, last_command, env.include_x1)
+    # the fault's shift of the known arc length (0.0 without faults: the true one, exactly)
+    shift = gnss.known_along(new_gnss, output) - position[2]
+    ahead = track["s_header"] + shift + jnp.asarray(params.preview, q.dtype)
     preview = row_lib.curvature_at(params.rows, row, ahead).astype(jnp.float32)
-    return jnp.concatenate([readings, jnp.clip(preview, -PREVIEW_BOUND, PREVIEW_BOUND)])
+    obs = jnp.concatenate([readings, jnp.clip(preview, -PREVIEW_BOUND, PREVIEW_BOUND)])
+    return with_fix_quality(obs, new_gnss, env.observe_fix_quality), new_gnss
 
 
 def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState]:
@@ -131,8 +146,9 @@ def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState
     # the header starts behind the row's start, on the start tangent
     s_header = (header_point(env.aggregate, q) - start) @ jnp.stack([c, s])
     track = measure(params, row, q, physics[6:12], s_header, jnp.zeros_like(s_header))
-    obs = _observe(params, noise, row, track, q, physics[6:12],
-                   state.steering_angle, state.last_command)
+    obs, fix = _observe(key, params, noise, row, track, q, physics[6:12],
+                        state.steering_angle, state.last_command, None)
+    state = state.replace(gnss=fix)
     return obs, RowState(state, row, track["s_header"], track["s_tractor"])
 
 
@@ -149,8 +165,9 @@ def step_env(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvP
                           qd[2:6] - track["yaw_rate"])
     row_end = track["s_header"] >= params.rows.length[state.row]
     truncated = result.truncated | (row_end & ~result.terminated)
-    obs = _observe(params, step.sensor_noise, state.row, track, q, qd, step.steering_angle,
-                   step.command)
+    obs, fix = _observe(key, params, step.sensor_noise, state.row, track, q, qd,
+                        step.steering_angle, step.command, state.env.gnss)
+    new_env = new_env.replace(gnss=fix)
     info = core.step_info(env, state.env, new_env, step, result, q[0], track["header_error"],
                           track["lateral_offset"])
     info.update(heading_error=track["heading_error"], row_s=track["s_header"],
@@ -163,8 +180,10 @@ def step_env(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvP
 
 def observation_size(params: RowEnvParams) -> int:
     """Length of the v1 observation: the v0 layout (17, or 18 with `include_x1`: then the
-    header's arc length) + one curvature per preview distance."""
-    return 17 + int(params.env.include_x1) + len(params.preview)
+    header's arc length) + one curvature per preview distance (+ the fix quality with
+    `observe_fix_quality`)."""
+    return (17 + int(params.env.include_x1) + len(params.preview)
+            + int(params.env.observe_fix_quality))
 
 
 @jax.jit
@@ -198,10 +217,15 @@ def batched_reset(keys: jax.Array, params: RowEnvParams, params_batched: bool = 
 
 
 def observation_bounds(params: RowEnvParams) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) float32 of the v1 observation: v0's bounds, then the preview's."""
+    """(low, high) float32 of the v1 observation: v0's bounds, then the preview's (then the
+    fix quality's)."""
     low, high = v0_observation_bounds(params.env.include_x1)
     bound = np.full(len(params.preview), PREVIEW_BOUND, np.float32)
-    return np.concatenate([low, -bound]), np.concatenate([high, bound])
+    low, high = np.concatenate([low, -bound]), np.concatenate([high, bound])
+    if params.env.observe_fix_quality:
+        low = np.append(low, np.float32(gnss.FIX_QUALITY_BOUNDS[0]))
+        high = np.append(high, np.float32(gnss.FIX_QUALITY_BOUNDS[1]))
+    return low, high
 
 
 def _per_env(params: RowEnvParams) -> EnvParams:
