@@ -34,7 +34,7 @@ import numpy as np
 import hemp_env
 from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import EnvParams, make_env_params
-from hemp_env.envs.observation import OBS_NAMES
+from hemp_env.envs.observation import FIX_QUALITY_NAME, OBS_NAMES
 from hemp_env.envs.row_params import RowEnvParams
 
 CONFIG = "config.json"
@@ -75,11 +75,14 @@ def package_versions() -> dict[str, str]:
 
 def observation_layout(params: EnvParams | RowEnvParams) -> list[str]:
     """Names of the observation components, in order (v1: the row-frame layout, the header's
-    arc length `row_s` with `include_x1`, then the curvature preview)."""
+    arc length `row_s` with `include_x1`, then the curvature preview; last `fix_quality` with
+    `observe_fix_quality`)."""
+    env = params.env if isinstance(params, RowEnvParams) else params
+    flag = [FIX_QUALITY_NAME] if env.observe_fix_quality else []
     if isinstance(params, RowEnvParams):
         names = [*OBS_NAMES, "row_s"] if params.env.include_x1 else list(OBS_NAMES)
-        return names + [f"curvature_{d:g}m" for d in params.preview]
-    return [*OBS_NAMES, "x1"] if params.include_x1 else list(OBS_NAMES)
+        return names + [f"curvature_{d:g}m" for d in params.preview] + flag
+    return ([*OBS_NAMES, "x1"] if params.include_x1 else list(OBS_NAMES)) + flag
 
 
 def env_identity(params: EnvParams | RowEnvParams) -> dict[str, Any]:
@@ -120,6 +123,7 @@ def env_params_to_dict(params: EnvParams | RowEnvParams) -> dict[str, Any]:
         **{name: float(np.asarray(getattr(params, name))) for name in ENV_FIELDS},
         "ctrl_dt": params.ctrl_dt, "sim_dt": params.sim_dt, "include_x1": params.include_x1,
         "integrator": getattr(params, "integrator", "rk4"),
+        "gnss": fields(params.gnss), "observe_fix_quality": params.observe_fix_quality,
     }
 
 
@@ -138,6 +142,9 @@ def env_params_from_dict(values: dict[str, Any]) -> EnvParams | RowEnvParams:
     if missing:
         raise ValueError(f"env params are missing {missing}")
     extra = {"integrator": values["integrator"]} if "integrator" in values else {}
+    # runs stored before the GNSS faults existed had none
+    extra["gnss_faults"] = values.get("gnss", False)
+    extra["observe_fix_quality"] = bool(values.get("observe_fix_quality", False))
     return make_env_params("field", disturbance=values["disturbance"], reward=values["reward"],
                            aggregate=values["aggregate"], max_steps=int(values["max_steps"]),
                            ctrl_dt=float(values["ctrl_dt"]), sim_dt=float(values["sim_dt"]),

@@ -37,6 +37,7 @@ from agents.control.row_reference import (
 from hemp_env.envs import core
 from hemp_env.envs.disturbances import DisturbanceParams
 from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.gnss import GnssParams
 from hemp_env.envs.observation import OBS_INDEX, header_error
 
 DRIFT_WINDOW = 50.0
@@ -83,9 +84,10 @@ class FixedAlpha:
 
 
 def nominal_params(params: EnvParams, duration: float = CALIBRATION_DURATION) -> EnvParams:
-    """`params` with every disturbance switched off (scenario `nominal`) and episodes of
-    `duration` s; aggregate, actuator and timing kept."""
+    """`params` with every disturbance and GNSS fault switched off (scenario `nominal`) and
+    episodes of `duration` s; aggregate, actuator and timing kept."""
     return params.replace(disturbance=DisturbanceParams.preset("nominal"),
+                          gnss=GnssParams.preset(False),
                           max_steps=int(round(duration / params.ctrl_dt)))
 
 
