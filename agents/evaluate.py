@@ -5,6 +5,7 @@ episodes, with a report.
     python -m agents.evaluate apg_field runs/ppo_seed0 lqi fixed:0 --episodes 50
     python -m agents.evaluate --env-id HempHarvesterCurved-v1 --row s_curve   # baselines on a row
     python -m agents.evaluate lqi mypkg.control:MyController --aggregate my_machine.toml
+    python -m agents.evaluate apg_field lqi mpc --gnss-faults      # through GNSS fix faults
     python -m agents.evaluate --help
 
 Policy specs: `agents.evaluation.policies` (a shipped agent's name, a run folder or model file,
@@ -24,6 +25,7 @@ from collections.abc import Sequence
 from agents.common.cli import (
     HelpFormatter,
     add_episodes,
+    add_gnss_faults,
     add_out,
     add_progress,
     add_task,
@@ -50,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "Default: the shipped agents of the env id and "
                              f"{', '.join(BASELINE_SPECS)}")
     add_task(parser)
+    add_gnss_faults(parser)
     parser.add_argument("--row-seed", type=int, default=HELD_OUT_ROW_SEED,
                         help=f"{ENV_IDS[1]}: pool seed of the random rows")
     add_episodes(parser, 50, HELD_OUT_SEED)
@@ -68,7 +71,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         results = evaluate_specs(specs, args.scenario, args.episodes, args.episode_seed,
                                  args.out, args.animate, args.progress, args.env_id,
                                  task_row(args.env_id, args.row), args.row_seed,
-                                 args.aggregate)
+                                 args.aggregate, args.gnss_faults)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
     print(results["table"])

@@ -1,8 +1,8 @@
 """The flag vocabulary every command shares (`docs/cli.md`), and its one error line.
 
-`--env-id`, `--scenario` (choices shown), `--row` (HempHarvesterCurved-v1 only: an error on the
-straight row), `--aggregate FILE`, `--episodes`, `--episode-seed` (the first held-out
-episode; `--seed` is training's seed only), `--out`, `--progress/--no-progress`,
+`--env-id`, `--scenario` (choices shown), `--gnss-faults`, `--row` (HempHarvesterCurved-v1
+only: an error on the straight row), `--aggregate FILE`, `--episodes`, `--episode-seed` (the
+first held-out episode; `--seed` is training's seed only), `--out`, `--progress/--no-progress`,
 `--reward NAME=VALUE`. A command prints `error: ...` and exits 2 on bad input (`fail`).
 """
 
@@ -72,6 +72,13 @@ def task_row(env_id: str, row: str | None) -> str:
                              f"straight row")
         return DEFAULT_ROW
     return DEFAULT_ROW if row is None else row
+
+
+def add_gnss_faults(parser: argparse.ArgumentParser) -> None:
+    """`--gnss-faults`: the GNSS fix faults (`hemp_env.envs.gnss`) over the scenario."""
+    parser.add_argument("--gnss-faults", action="store_true",
+                        help="add GNSS fix faults to the scenario: RTK float periods, outages "
+                             "(fix held or missing) and latency steps (hemp_env.envs.gnss)")
 
 
 def add_episodes(parser: argparse.ArgumentParser, episodes: int, episode_seed: int,

@@ -108,16 +108,20 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
                    seed: int = HELD_OUT_SEED, out_dir: str | Path | None = None,
                    animate: Sequence[str] | None = None, progress: bool = True,
                    env_id: str = ENV_IDS[0], row: str = "random",
-                   row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None
-                   ) -> dict[str, Any]:
+                   row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
+                   gnss_faults: bool = False) -> dict[str, Any]:
     """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
-    row, see `agents.common.tasks.task_params`; `aggregate` a machine's parameter file)."""
+    row, see `agents.common.tasks.task_params`; `aggregate` a machine's parameter file;
+    `gnss_faults` the GNSS fix faults of `hemp_env.envs.gnss` over the scenario)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    params = task_params(env_id, scenario, row, row_seed, aggregate)
+    params = task_params(env_id, scenario, row, row_seed, aggregate, gnss_faults=gnss_faults)
     policies = resolve_policies(specs, params)
     notes = [] if env_id == ENV_IDS[0] else [
         f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row == "random"
                                              else "") + ": errors in the row's frame."]
+    if gnss_faults:
+        notes.append("GNSS fix faults on (`gnss_faults`: RTK float periods, outages, latency "
+                     "steps; docs/environment.md#gnss-faults).")
     return evaluate(policies, params, range(seed, seed + episodes), out_dir, animate,
                     progress, notes)
