@@ -287,3 +287,25 @@ def test_batched_equals_single_with_autoreset(kind_name):
     assert done.sum() >= 6  # episodes ended and restarted with the process reset
     assert np.all(batched["mode"][done] == gnss.FIXED)
     assert len(np.unique(batched["mode"])) == len(gnss.MODES)
+
+
+def test_run_configs_keep_the_faults_and_the_layout_names_the_flag():
+    from agents.common import runs
+    from agents.training.settings import TrainArgs, make_params
+
+    params = make_params(TrainArgs(gnss_faults=True, observe_fix_quality=True))
+    stored = runs.env_params_to_dict(params)
+    again = runs.env_params_from_dict(stored)
+    assert again.observe_fix_quality and again.gnss.active
+    for name in gnss.GNSS_FAULTS:
+        assert float(getattr(again.gnss, name)) == float(getattr(params.gnss, name))
+    layout = runs.observation_layout(again)
+    assert layout[-1] == "fix_quality" and len(layout) == observation_size(False, True)
+    rows = make_row_env_params("arc", "field", observe_fix_quality=True)
+    assert runs.observation_layout(rows)[-1] == "fix_quality"
+    assert len(runs.observation_layout(rows)) == row_core.observation_size(rows)
+    # a run stored before the faults existed loads without them
+    old = {k: v for k, v in stored.items() if k not in ("gnss", "observe_fix_quality")}
+    plain = runs.env_params_from_dict(old)
+    assert not plain.gnss.active and not plain.observe_fix_quality
+    assert runs.observation_layout(plain)[-1] == "header_error"

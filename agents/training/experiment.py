@@ -90,7 +90,8 @@ class Experiment:
         self.args.validate()
         self.seeds = self.seed_list()
         self.run_dir = (Path(self.args.run_dir) if self.args.run_dir else runs.default_run_dir(
-            self.args.algo, self.backend, self.args.scenario, self.seeds))
+            self.args.algo, self.backend,
+            self.args.scenario + ("_gnss" if self.args.gnss_faults else ""), self.seeds))
         self.resuming = bool(self.args.resume)
         self.config: dict[str, Any] = runs.read_config(self.run_dir) if self.resuming else {}
         self.hyperparams: dict[str, Any] = (

@@ -76,6 +76,11 @@ class TrainArgs:
                            choices=tuple(SCENARIOS))
     aggregate: str | None = _field(None, "the machine's parameter file (.toml, .json, .yaml; "
                                    "default: the default machine)", metavar="FILE")
+    gnss_faults: bool = _field(False, "train and evaluate through GNSS fix faults over the "
+                               "scenario: RTK float periods, outages, latency steps "
+                               "(hemp_env.envs.gnss; the run folder's scenario part gets _gnss)")
+    observe_fix_quality: bool = _field(False, "append the fix quality (NMEA GGA code) to the "
+                                       "observation")
     seed: int = _field(0, "training seed: torch, numpy and the training envs (env i gets seed "
                        "+ i); held-out episodes have their own seeds")
     total_timesteps: int | None = _field(None, "env steps to train for (default: n_timesteps "
@@ -198,7 +203,9 @@ def resolve_args(args: TrainArgs) -> TrainArgs:
 def make_params(args: TrainArgs) -> Any:
     """The env params of the run's env id, scenario, row (random rows: the training pool),
     machine, reward overrides and episode length."""
-    options: dict[str, Any] = {"reward": reward_overrides(list(args.reward))}
+    options: dict[str, Any] = {"reward": reward_overrides(list(args.reward)),
+                               "gnss_faults": args.gnss_faults,
+                               "observe_fix_quality": args.observe_fix_quality}
     if args.episode_steps is not None:
         options["max_steps"] = args.episode_steps
     return training_params(args.env_id, args.scenario, task_row(args.env_id, args.row),
