@@ -85,8 +85,9 @@ GNSS_FAULTS: dict[str, float] = {
 }
 """The fault process of `gnss_faults=True` (SI units; `GnssParams` documents each). Estimates
 for a stress test of a field with poor sky view (tree lines, a weak correction link), not a
-typical day (RTK availability there is well above 95 %): about 62 % of the time fixed, 18 %
-float, 6 % outage, 13 % latency, about two faults per 60 s episode. Float accuracy 10 cm-1 m
+typical day (RTK availability there is well above 95 %): in the long run 62 % of the time
+fixed, 18 % float, 6 % outage, 13 % latency (`expected_shares`); a 60 s episode, started fixed,
+has 2.4 faults on average. Float accuracy 10 cm-1 m
 with 10-50 cm jumps and 10-60 s to regain a fix (rtkgpt.com, "Float vs Fix"; NMEA fix types
 of ArcGIS Runtime: float "typically around 20 cm to 1 meter"): levels 20-50 cm, periods 10-60
 s. Outages 1-5 s and the latency step (0.1-0.5 s for 5-20 s, a congested correction or CAN
