@@ -78,3 +78,32 @@ def test_mpc_follows_a_curved_row_with_the_preview():
     assert not batch.terminated.any()
     late = batch.valid & (np.arange(batch.valid.shape[1]) > 170)
     assert np.sqrt(np.mean(batch.header_error[late] ** 2)) < 0.05
+
+
+def test_offset_free_mpc_removes_a_constant_side_force():
+    """A constant cross-slope (3 deg std per episode, here 2 and 6 deg; no noise, no other
+    disturbance): without the integral the plain MPC keeps a steady header error of centimetres,
+    the offset-free MPC (disturbance states in its filter, the target they imply, no integral)
+    holds the header within 1 mm after 20 s."""
+    import math
+
+    from agents.control.mpc import disturbance_inputs, target
+
+    params = make_env_params("nominal", disturbance={"slope_offset_std": math.radians(3.0)},
+                             episode_duration=30.0)
+    settings = {"horizon": 20, "iterations": 10, "integral_weight": 0.0}
+    offset_free = MPCPolicy(params, offset_free=True, **settings)
+    # the disturbance model is observable from the full-state measurement, and the target
+    # puts the linear header error at zero
+    A, B_d = offset_free.model.A, disturbance_inputs(offset_free.model)
+    pair = np.block([[np.eye(12) - A, -B_d], [np.eye(12), np.zeros((12, 6))]])
+    assert np.linalg.matrix_rank(pair) == 18
+    x_s, _ = target(offset_free.model, B_d)
+    np.testing.assert_allclose(offset_free.model.header_row @ x_s, 0.0, atol=1e-12)
+    late = slice(200, None)
+    plain = run_episodes(MPCPolicy(params, **settings), params, [0, 1])
+    steady = np.abs(plain.header_error[:, late]).min(axis=1)
+    assert np.all(steady > 0.01)
+    batch = run_episodes(offset_free, params, [0, 1])
+    assert not batch.terminated.any()
+    assert np.max(np.abs(batch.header_error[:, late])) < 1e-3

@@ -299,6 +299,12 @@ def design_lqr(model: LinearModel, weights: LQRWeights) -> LQRDesign:
                      weights=weights, Q=Q, R=R, S=S)
 
 
+def integral_limit(K: Any, xp: Any = np) -> Any:
+    """The anti-windup clamp (m s) of LQI's integral for the gain K (14,): the integral whose
+    contribution K[-1] x integral is the whole command range 1."""
+    return 1.0 / xp.maximum(xp.abs(K[-1]), 1e-12)
+
+
 def lqr_state(obs: Any, xp: Any = np) -> Any:
     """LQR states (N, 12) from observations (N, d): x1_rate from the forward speed and y1_rate.
     `xp`: the array module (numpy, or jax.numpy inside jit)."""
@@ -321,7 +327,8 @@ class LQRPolicy:
 
     Args: params (EnvParams: aggregate, actuator, reward and ctrl_dt; or HempHarvesterCurved-v1's
     `RowEnvParams`), integral_weight (0: plain LQR; > 0: LQI), weights (override the
-    reward-derived `LQRWeights`).
+    reward-derived `LQRWeights`), gain_factors (13 or 14,): elementwise factors on the
+    designed gain (the gradient-tuned LQI, `agents.control.lqi_tuned`; None: 1).
 
     On a curved row (v1) the controller works about the row's steady turn: the reference
     x*, u* of the straight trim is moved by the kinematic steady turn
@@ -333,7 +340,7 @@ class LQRPolicy:
     """
 
     def __init__(self, params: Any, integral_weight: float = 0.0,
-                 weights: LQRWeights | None = None) -> None:
+                 weights: LQRWeights | None = None, gain_factors: Any = None) -> None:
         from agents.control.row_reference import split_params
 
         params, self.preview = split_params(params)
@@ -341,17 +348,22 @@ class LQRPolicy:
         self.weights = weights or LQRWeights.from_reward(params, integral=integral_weight)
         self.design = design_lqr(linearise(params), self.weights)
         self.K = self.design.K.reshape(-1)
+        if gain_factors is not None:
+            factors = np.asarray(gain_factors, np.float64).reshape(-1)
+            if factors.shape != self.K.shape or not np.all(np.isfinite(factors)):
+                raise ValueError(f"gain_factors must be {self.K.size} finite numbers (one per "
+                                 f"gain), got shape {factors.shape}")
+            self.K = self.K * factors
         self.integral = self.weights.integral > 0
         self.dt = float(params.ctrl_dt)
-        if self.integral and abs(self.K[-1]) > 0:
-            self.integral_limit = 1.0 / abs(self.K[-1])
-        else:
-            self.integral_limit = 0.0
+        self.integral_limit = integral_limit(self.K) if self.integral else 0.0
 
-    def command(self, obs: Any, integral: Any = None, xp: Any = np) -> Any:
+    def command(self, obs: Any, integral: Any = None, xp: Any = np, gain: Any = None) -> Any:
         """The law u = clip(u* - K z, -1, 1) (N,) for observations (N, d) and, for LQI, the
         header-error integrals (N,) (m s). `xp`: the array module (numpy, or jax.numpy inside
-        jit); the gains are float64 numpy, cast to the observations' dtype."""
+        jit); the gains are float64 numpy, cast to the observations' dtype; `gain` (13 or 14,)
+        replaces K (e.g. a traced gain being tuned)."""
+        K = self.K if gain is None else gain
         x_ref, u_ref = self.reference(obs, xp)
         x = lqr_state(obs, xp) - x_ref
         u_prev = obs[:, OBS_INDEX["last_command"]] - u_ref
@@ -359,13 +371,15 @@ class LQRPolicy:
         if self.integral:
             parts.append(xp.reshape(integral, (-1, 1)).astype(x.dtype))
         z = xp.concatenate(parts, axis=1)
-        return xp.clip(u_ref - z @ self.K.astype(z.dtype), -1.0, 1.0)
+        return xp.clip(u_ref - z @ K.astype(z.dtype), -1.0, 1.0)
 
-    def next_integral(self, obs: Any, integral: Any, xp: Any = np) -> Any:
+    def next_integral(self, obs: Any, integral: Any, xp: Any = np, limit: Any = None) -> Any:
         """The integral (N,) after this step's header error, clamped (anti-windup) to the
-        range whose contribution fits in the command range."""
+        range whose contribution fits in the command range (`limit`, m s: that of another
+        gain, `integral_limit`)."""
+        limit = self.integral_limit if limit is None else limit
         error = obs[:, OBS_INDEX["header_error"]].astype(integral.dtype)
-        return xp.clip(integral + self.dt * error, -self.integral_limit, self.integral_limit)
+        return xp.clip(integral + self.dt * error, -limit, limit)
 
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None, deterministic: bool = True

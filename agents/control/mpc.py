@@ -27,8 +27,21 @@ noise std half of it per step; `KalmanFilter`). Assumptions: nominal field condi
 cross-slope, stalk density 1, no soil force: the integral absorbs what they leave), the tyres'
 transient slip at equilibrium, the straight-trim speed, and the aggregate's default parameters.
 
+Offset-free MPC (`offset_free=True`, the `mpc_of` baseline; Muske and Badgwell, J. Process
+Control 12, 2002; Pannocchia and Rawlings, AIChE J. 49, 2003). The filter's model carries six
+constant disturbance states d (`disturbance_inputs`): an unknown generalised acceleration on
+each degree of freedom (x1, y1 and the four headings; m/s^2, rad/s^2), a random walk of std
+`disturbance_std` per step. With full-state measurement the augmented pair is observable
+(rank 12 + 6, test) and, as every steady state of the aggregate under constant field conditions
+(cross-slope, draft, soil forces, wrong masses) is a steady state of the linear model for some d,
+the filter's fixed point has no innovation. The MPC then regulates about the target
+(x_s, u_s)(d_hat) (`target`: x_s = A x_s + B u_s + B_d d_hat with zero linear header error): a
+constant side force leaves no steady header error without the integral (test), so the offset-free
+MPC's cost is LQR's (integral_weight 0) unless asked.
+
     policy = MPCPolicy(params)          # v0 EnvParams or v1 RowEnvParams
     actions, state = policy.predict(obs, state, episode_start)
+    policy = MPCPolicy(params, integral_weight=0.0, offset_free=True)      # `mpc_of`
 """
 
 from __future__ import annotations
@@ -52,32 +65,75 @@ ITERATIONS = 30
 """FISTA iterations per control step."""
 RANGE_PENALTY = 100.0
 """Weight of the squared excess of |u| over 1 (command units) in the MPC cost."""
+MEASUREMENT_FLOOR = 1e-3
+"""Least measurement noise std the filter assumes (m, rad, m/s, rad/s): below every scenario's
+sensor noise, it keeps the filter of a noise-free scenario well conditioned (estimate)."""
+DISTURBANCE_ROWS = ("x1_rate", "y1_rate", "beta1_rate", "beta2_rate", "beta3_rate",
+                    "beta4_rate")
+"""States whose derivative the offset-free MPC's disturbances enter: the six accelerations."""
+DISTURBANCE_STD = 2e-3
+"""Random-walk std per control step of each disturbance acceleration (m/s^2 or rad/s^2);
+estimate, chosen by the offset-free MPC's header RMS on `field` validation episodes."""
 
 
 class MPCState(NamedTuple):
     """Per-env recurrent state: x_hat (N, 12) the filtered deviation from the trim; integral
     (N,) of the header error (m s); plan (N, H) the last command increments (warm start);
-    u_prev (N,) the last command."""
+    u_prev (N,) the last command; d_hat (N, n_d) the disturbance estimate (n_d = 0 unless
+    offset-free)."""
 
     x_hat: np.ndarray
     integral: np.ndarray
     plan: np.ndarray
     u_prev: np.ndarray
+    d_hat: np.ndarray
 
 
 class KalmanFilter(NamedTuple):
-    """Steady-state Kalman filter x+ = A x + B v + G kappa, y = x + noise: gain (12, 12)."""
+    """Steady-state Kalman filter of x+ = A x + B v + G kappa + B_d d, d+ = d (+ process noise),
+    y = x + noise: gain (12 + n_d, 12) on the innovation of (x, d)."""
 
     gain: np.ndarray
 
     @classmethod
     def design(cls, A: np.ndarray, measurement_std: np.ndarray,
-               process_fraction: float = 0.5) -> KalmanFilter:
-        R = np.diag(np.maximum(measurement_std, 1e-6) ** 2)
-        Q = (process_fraction ** 2) * R
-        P = scipy.linalg.solve_discrete_are(A.T, np.eye(A.shape[0]), Q, R)
-        gain = P @ np.linalg.inv(P + R)
+               process_fraction: float = 0.5, B_d: np.ndarray | None = None,
+               disturbance_std: float = DISTURBANCE_STD) -> KalmanFilter:
+        """Process noise std `process_fraction` x the measurement's on x, `disturbance_std`
+        on each disturbance (random walk); B_d (12, n_d) the disturbance inputs (None: none)."""
+        n = A.shape[0]
+        B_d = np.zeros((n, 0)) if B_d is None else B_d
+        n_d = B_d.shape[1]
+        R = np.diag(np.maximum(measurement_std, MEASUREMENT_FLOOR) ** 2)
+        A_e = np.block([[A, B_d], [np.zeros((n_d, n)), np.eye(n_d)]])
+        C_e = np.hstack([np.eye(n), np.zeros((n, n_d))])
+        Q_e = scipy.linalg.block_diag((process_fraction ** 2) * R,
+                                      disturbance_std ** 2 * np.eye(n_d))
+        P = scipy.linalg.solve_discrete_are(A_e.T, C_e.T, Q_e, R)
+        gain = P @ C_e.T @ np.linalg.inv(C_e @ P @ C_e.T + R)
         return cls(gain)
+
+
+def disturbance_inputs(model: Any) -> np.ndarray:
+    """Discrete inputs B_d (12, 6) of unit constant accelerations on `DISTURBANCE_ROWS` held
+    over a control step (the zero-order hold of the continuous model)."""
+    from agents.control.lqr import LQR_STATE_NAMES, discretise
+
+    rows = [LQR_STATE_NAMES.index(name) for name in DISTURBANCE_ROWS]
+    B_c = np.zeros((model.A_c.shape[0], len(rows)))
+    B_c[rows, np.arange(len(rows))] = 1.0
+    return np.hstack([discretise(model.A_c, B_c[:, [k]], model.dt)[1]
+                      for k in range(len(rows))])
+
+
+def target(model: Any, B_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Steady state per unit disturbance: (T_x (12, n_d), T_u (n_d,)) with x_s = T_x d,
+    u_s - u* = T_u d solving x_s = A x_s + B (u_s - u*) + B_d d and header_row x_s = 0."""
+    n = model.A.shape[0]
+    system = np.block([[model.A - np.eye(n), model.B],
+                       [model.header_row[None], np.zeros((1, 1))]])
+    solution = np.linalg.solve(system, np.vstack([-B_d, np.zeros((1, B_d.shape[1]))]))
+    return solution[:n], solution[n]
 
 
 def measurement_std(params: Any) -> np.ndarray:
@@ -115,15 +171,16 @@ class _Problem(NamedTuple):
 
 def _augmented(problem: _Problem, z: jax.Array, v: jax.Array, kappa: jax.Array,
                kappa_header: jax.Array) -> jax.Array:
-    """One step of the augmented deviation z = (x - x*, u_prev - u*, integral) (14,)."""
+    """One step of the augmented deviation z = (x - x*, u_prev - u*[, integral]) (13 or 14,)."""
     return (problem.A_z @ z + problem.B_z[:, 0] * v + problem.G_z * kappa
             + problem.H_z * kappa_header)
 
 
 def _cost(problem: _Problem, increments: jax.Array, z0: jax.Array, kappa: jax.Array,
-          kappa_header: jax.Array) -> jax.Array:
-    """Predicted cost (scalar) of command increments (H,) from z0 (14,); kappa, kappa_header
-    (H,) the row curvature at C1 and at the header's midpoint to C1 along the horizon."""
+          kappa_header: jax.Array, u_shift: jax.Array) -> jax.Array:
+    """Predicted cost (scalar) of command increments (H,) from z0 (13 or 14,); kappa,
+    kappa_header (H,) the row curvature at C1 and at the header's midpoint to C1 along the
+    horizon; u_shift: the command of z's origin less u* (the offset-free target, else 0)."""
     v = z0[12] + jnp.cumsum(increments)  # command deviations u_k - u*
 
     def stage(z, inputs):
@@ -133,7 +190,7 @@ def _cost(problem: _Problem, increments: jax.Array, z0: jax.Array, kappa: jax.Ar
         cost = z @ problem.Q @ z + problem.R[0, 0] * v_k**2 + 2.0 * (z @ problem.S[:, 0]) * v_k
         # Q weighs the header error's linear part; with curvature the error is `header`
         cost = cost + problem.header_weight * (header**2 - linear**2)
-        u = v_k + problem.u_trim
+        u = v_k + problem.u_trim + u_shift
         cost = cost + RANGE_PENALTY * jnp.maximum(jnp.abs(u) - 1.0, 0.0) ** 2
         return _augmented(problem, z, v_k, k_k, kh_k), cost
 
@@ -143,19 +200,19 @@ def _cost(problem: _Problem, increments: jax.Array, z0: jax.Array, kappa: jax.Ar
 
 @partial(jax.jit, static_argnames=("iterations",))
 def _solve(problem: _Problem, z0: jax.Array, plan: jax.Array, kappa: jax.Array,
-           kappa_header: jax.Array, iterations: int) -> jax.Array:
+           kappa_header: jax.Array, u_shift: jax.Array, iterations: int) -> jax.Array:
     """FISTA on the command increments (N, H) with the box |du| <= du_max, per env."""
     grad = jax.grad(_cost, argnums=1)
 
-    def one(z0_i, plan_i, kappa_i, kappa_header_i):
+    def one(z0_i, plan_i, kappa_i, kappa_header_i, u_shift_i):
         # the cost is quadratic with a constant Hessian (but for the range penalty): a Newton
         # step from the warm start gives the unconstrained optimum, clipped to the box ...
         newton = plan_i - problem.hessian_inverse @ grad(problem, plan_i, z0_i, kappa_i,
-                                                          kappa_header_i)
+                                                          kappa_header_i, u_shift_i)
 
         def body(carry, _):
             w, y, t = carry
-            g = grad(problem, y, z0_i, kappa_i, kappa_header_i)
+            g = grad(problem, y, z0_i, kappa_i, kappa_header_i, u_shift_i)
             w_next = jnp.clip(y - problem.hessian_step * g, -problem.du_max, problem.du_max)
             t_next = 0.5 * (1.0 + jnp.sqrt(1.0 + 4.0 * t * t))
             y_next = w_next + (t - 1.0) / t_next * (w_next - w)
@@ -167,7 +224,7 @@ def _solve(problem: _Problem, z0: jax.Array, plan: jax.Array, kappa: jax.Array,
                                     length=iterations)
         return w
 
-    return jax.vmap(one)(z0, plan, kappa, kappa_header)
+    return jax.vmap(one)(z0, plan, kappa, kappa_header, u_shift)
 
 
 class MPCPolicy:
@@ -175,21 +232,27 @@ class MPCPolicy:
     recurrent `state` is an `MPCState`, reset where `episode_start`). See the module docstring.
 
     Args: params (v0 `EnvParams` or v1 `RowEnvParams`), horizon (steps), iterations (FISTA per
-    step), integral_weight (the LQI integral weight).
+    step), integral_weight (the LQI integral weight; 0: LQR's cost, no integral), offset_free
+    (disturbance states in the filter and the target they imply), disturbance_std (their
+    random-walk std per step, m/s^2 or rad/s^2).
     """
 
     def __init__(self, params: Any, horizon: int = HORIZON, iterations: int = ITERATIONS,
-                 integral_weight: float = LQI_WEIGHT) -> None:
+                 integral_weight: float = LQI_WEIGHT, offset_free: bool = False,
+                 disturbance_std: float = DISTURBANCE_STD) -> None:
         if int(horizon) < 1 or int(iterations) < 1:
             raise ValueError(f"horizon and iterations must be >= 1, got {horizon}, {iterations}")
-        if not integral_weight > 0:
-            raise ValueError(f"the MPC's cost is LQI's: integral_weight must be > 0, got "
-                             f"{integral_weight}")
+        if not integral_weight >= 0:
+            raise ValueError(f"integral_weight must be >= 0, got {integral_weight}")
+        if not disturbance_std > 0:
+            raise ValueError(f"disturbance_std must be > 0, got {disturbance_std}")
         self.horizon, self.iterations = int(horizon), int(iterations)
         self.lqi = LQRPolicy(params, integral_weight=integral_weight)
+        self.integral = self.lqi.integral
         self.preview = self.lqi.preview
         env = self.lqi.params
         design, model = self.lqi.design, self.lqi.design.model
+        size = design.A_z.shape[0]
         p = env.aggregate
         self.alpha_max = float(np.asarray(p.max_steering_angle))
         self.header_offset = float(np.asarray(p.header_offset))
@@ -206,10 +269,12 @@ class MPCPolicy:
         ds = float(np.asarray(p.l)[0] - np.asarray(p.a)[0] + np.asarray(p.header_behind))
         header_kappa = -0.5 * ds**2
         du_max = (float(np.asarray(env.steering_rate_limit)) * model.dt / self.alpha_max)
+        H_z = np.zeros(size)
+        if self.integral:
+            H_z[13] = model.dt * header_kappa
         problem = _Problem(
             A_z=jnp.asarray(design.A_z), B_z=jnp.asarray(design.B_z),
-            G_z=jnp.asarray(np.concatenate([G, [0.0, 0.0]])),
-            H_z=jnp.asarray(np.concatenate([np.zeros(13), [model.dt * header_kappa]])),
+            G_z=jnp.asarray(np.concatenate([G, np.zeros(size - 12)])), H_z=jnp.asarray(H_z),
             Q=jnp.asarray(design.Q), R=jnp.asarray(design.R), S=jnp.asarray(design.S),
             P=jnp.asarray(design.P), header_row=jnp.asarray(model.header_row),
             header_kappa=jnp.asarray(header_kappa),
@@ -218,13 +283,18 @@ class MPCPolicy:
             hessian_step=jnp.asarray(0.0), hessian_inverse=jnp.zeros((self.horizon,
                                                                        self.horizon)))
         zero = jnp.zeros(self.horizon)
-        hessian = jax.hessian(_cost, argnums=1)(problem, zero, jnp.zeros(14), zero, zero)
+        hessian = jax.hessian(_cost, argnums=1)(problem, zero, jnp.zeros(size), zero, zero,
+                                                jnp.zeros(()))
         self.hessian = np.asarray(hessian)
         lipschitz = float(np.max(np.linalg.eigvalsh(0.5 * (self.hessian + self.hessian.T))))
         self.problem = problem._replace(hessian_step=jnp.asarray(1.0 / lipschitz),
                                         hessian_inverse=jnp.asarray(np.linalg.inv(hessian)))
         self.model = model
-        self.filter = KalmanFilter.design(model.A, measurement_std(env))
+        self.offset_free = bool(offset_free)
+        self.B_d = disturbance_inputs(model) if self.offset_free else np.zeros((12, 0))
+        self.target_x, self.target_u = target(model, self.B_d)
+        self.filter = KalmanFilter.design(model.A, measurement_std(env), B_d=self.B_d,
+                                          disturbance_std=disturbance_std)
         self.G = G
         self.dt = model.dt
         self.integral_limit = self.lqi.integral_limit
@@ -247,6 +317,7 @@ class MPCPolicy:
         obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))
         n = obs.shape[0]
         model = self.model
+        n_d = self.B_d.shape[1]
         measured = lqr_state(obs) - model.x_trim
         u_prev = obs[:, OBS_INDEX["last_command"]]
         kappa, kappa_mid = self._curvatures(obs, obs[:, OBS_INDEX["speed"]])
@@ -254,19 +325,28 @@ class MPCPolicy:
             np.zeros(n, bool) if episode_start is None else np.asarray(episode_start, bool))
         if state is None:
             state = MPCState(measured.copy(), np.zeros(n), np.zeros((n, self.horizon)),
-                             u_prev.copy())
-        # Kalman filter: predict with the last command and the curvature, correct with obs
+                             u_prev.copy(), np.zeros((n, n_d)))
+        # Kalman filter: predict with the last command, the curvature and the disturbance,
+        # correct (x, d) with the observation
         predicted = (state.x_hat @ model.A.T + (state.u_prev - model.u_trim)[:, None]
-                     * model.B[:, 0][None] + kappa[:, :1] * self.G[None])
-        x_hat = predicted + (measured - predicted) @ self.filter.gain.T
-        x_hat = np.where(fresh[:, None], measured, x_hat)
+                     * model.B[:, 0][None] + kappa[:, :1] * self.G[None]
+                     + state.d_hat @ self.B_d.T)
+        correction = (measured - predicted) @ self.filter.gain.T
+        x_hat = np.where(fresh[:, None], measured, predicted + correction[:, :12])
+        d_hat = np.where(fresh[:, None], 0.0, state.d_hat + correction[:, 12:])
         integral = np.where(fresh, 0.0, state.integral)
         plan = np.where(fresh[:, None], 0.0, state.plan)
-        z0 = np.concatenate([x_hat, (u_prev - model.u_trim)[:, None], integral[:, None]], 1)
+        # regulate about the target that the disturbance estimate implies (0 if none)
+        x_s, u_s = d_hat @ self.target_x.T, d_hat @ self.target_u
+        parts = [x_hat - x_s, (u_prev - model.u_trim - u_s)[:, None]]
+        if self.integral:
+            parts.append(integral[:, None])
+        z0 = np.concatenate(parts, 1)
         increments = np.asarray(_solve(self.problem, jnp.asarray(z0), jnp.asarray(plan),
                                        jnp.asarray(kappa), jnp.asarray(kappa_mid),
-                                       self.iterations))
+                                       jnp.asarray(u_s), self.iterations))
         u = np.clip(u_prev + increments[:, 0], -1.0, 1.0)
-        integral = self.lqi.next_integral(obs, integral)
+        if self.integral:
+            integral = self.lqi.next_integral(obs, integral)
         plan = np.concatenate([increments[:, 1:], np.zeros((n, 1))], axis=1)
-        return u.astype(np.float32)[:, None], MPCState(x_hat, integral, plan, u)
+        return u.astype(np.float32)[:, None], MPCState(x_hat, integral, plan, u, d_hat)

@@ -1,0 +1,70 @@
+"""The gradient-tuned LQI (the `lqi_tuned` baseline): LQI with shipped gain factors.
+
+`python -m agents.tune_lqi` tunes, by gradient through the simulator on training episodes
+(`agents.jaxrl.lqi_tuning`), elementwise factors f (14,) on the gain of the LQI design, and writes
+them with the tuning's config, seeds and scores to `TUNED_GAINS` under one task name each
+(`GAIN_TASKS`). The policy is `LQRPolicy(params, LQI_WEIGHT, gain_factors=f)`: LQI designed for
+the aggregate and actuator of `params` (as every classical baseline is), its gain scaled by the
+factors of the task that `gain_task(params)` names: `curved` on HempHarvesterCurved-v1, else the
+straight task of the preset scenario nearest to the params' disturbances (`field` or `hard`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.control.lqr import LQI_WEIGHT, LQRPolicy
+from hemp_env.envs.disturbances import SCENARIOS
+from hemp_env.envs.row_params import RowEnvParams
+
+TUNED_GAINS = Path(__file__).resolve().parent / "data" / "lqi_tuned.json"
+"""The shipped gain factors: {"tasks": {task: {"gain_factors": [...], ...}}}."""
+GAIN_TASKS = {"straight_field": "field", "straight_hard": "hard", "curved": "field"}
+"""Task name -> the scenario it is tuned on (curved: HempHarvesterCurved-v1, random rows)."""
+
+
+def gain_task(params: Any) -> str:
+    """The task whose factors `params` plays: `curved` for v1, else `straight_<scenario>` of
+    the preset (`field` or `hard`) nearest to the disturbance amplitudes (relative distance
+    over the fields both presets set)."""
+    if isinstance(params, RowEnvParams):
+        return "curved"
+    d = params.disturbance
+    distances = {}
+    for scenario in ("field", "hard"):
+        preset = SCENARIOS[scenario]
+        distances[scenario] = sum(
+            (float(np.asarray(getattr(d, name))) - value) ** 2
+            / max(SCENARIOS["field"][name], SCENARIOS["hard"][name]) ** 2
+            for name, value in preset.items() if max(SCENARIOS["field"][name],
+                                                     SCENARIOS["hard"][name]) > 0)
+    return f"straight_{min(distances, key=distances.get)}"
+
+
+def load_tuned(path: str | Path = TUNED_GAINS) -> dict[str, Any]:
+    """The tuned gains file's tasks ({task: entry}); `ValueError` if missing or malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"no tuned LQI gains at {str(path)!r}: run python -m agents.tune_lqi")
+    tasks = json.loads(path.read_text()).get("tasks")
+    if not isinstance(tasks, dict) or not tasks:
+        raise ValueError(f"{str(path)!r} holds no tuned LQI tasks")
+    return tasks
+
+
+def tuned_lqi(params: Any, path: str | Path = TUNED_GAINS) -> LQRPolicy:
+    """The `lqi_tuned` baseline of `params` (see the module docstring)."""
+    tasks = load_tuned(path)
+    task = gain_task(params)
+    if task not in tasks:
+        raise ValueError(f"{str(path)!r} has no tuned LQI gains for task {task!r}; it has "
+                         f"{sorted(tasks)}")
+    factors = np.asarray(tasks[task]["gain_factors"], np.float64)
+    if not np.all(np.isfinite(factors)) or math.prod(factors.shape) == 0:
+        raise ValueError(f"{str(path)!r}: task {task!r} has no finite gain factors")
+    return LQRPolicy(params, integral_weight=LQI_WEIGHT, gain_factors=factors)
