@@ -8,11 +8,11 @@ episodes, with a report.
     python -m agents.evaluate --help
 
 Policy specs: `agents.evaluation.policies` (a shipped agent's name, a run folder or model file,
-`module:Class`, `NAME=SPEC`, `fixed:DEG`, `calibrated`, `lqr`, `lqi`, `mpc`, `stanley`,
-`stanley_header`, `pure_pursuit`, `pure_pursuit_header`). The evaluation itself and its outputs:
-`agents.evaluation.compare`. On HempHarvesterCurved-v1 (`--env-id HempHarvesterCurved-v1 --row
-ROW`, ROW a built-in name such as `arc`, `arc:-60`, `s_curve`, `clothoid`, `random`, or a
-.csv/.geojson row file) random rows come from the held-out row pool.
+`module:Class`, `NAME=SPEC`, `fixed:DEG`, `calibrated`, `lqr`, `lqi`, `lqi_tuned`, `mpc`,
+`mpc_of`, `stanley`, `stanley_header`, `pure_pursuit`, `pure_pursuit_header`). The evaluation
+itself and its outputs: `agents.evaluation.compare`. On HempHarvesterCurved-v1 (`--env-id
+HempHarvesterCurved-v1 --row ROW`, ROW a built-in name such as `arc`, `arc:-60`, `s_curve`,
+`clothoid`, `random`, or a .csv/.geojson row file) random rows come from the held-out row pool.
 """
 
 from __future__ import annotations
@@ -45,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"policy specs: a shipped agent ({', '.join(SHIPPED_NAMES)}), a "
                              "run folder or model file, module:Class (an importable class "
                              "built with the env params, or an object with SB3's predict), "
-                             "NAME=SPEC to name one, fixed:DEG, calibrated, lqr, lqi, mpc, "
+                             "NAME=SPEC to name one, fixed:DEG, calibrated, lqr, lqi, "
+                             "lqi_tuned (gradient-tuned gains), mpc, mpc_of (offset-free), "
                              "stanley, stanley_header, pure_pursuit, pure_pursuit_header. "
                              "Default: the shipped agents of the env id and "
                              f"{', '.join(BASELINE_SPECS)}")

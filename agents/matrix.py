@@ -44,7 +44,8 @@ TASKS: dict[str, dict[str, Any]] = {
        for f in sorted(AGGREGATES.glob("*.toml"))},
 }
 """Task name -> settings (keywords of `agents.common.tasks.task_params`)."""
-DEFAULT_POLICIES = ("calibrated", "lqr", "lqi", "mpc", "stanley_header", "pure_pursuit_header")
+DEFAULT_POLICIES = ("calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mpc_of", "stanley_header",
+                    "pure_pursuit_header")
 COLUMNS = (("header_rms_m", "header RMS"), ("header_rms_acquisition_m", "0-10 s"),
            ("header_rms_tracking_m", "after 10 s"), ("terminated", "terminated"))
 

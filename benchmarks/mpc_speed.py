@@ -2,7 +2,8 @@
 
 `agents.control.mpc.MPCPolicy.predict` for one env (what a tractor's guidance computer runs every
 `ctrl_dt` = 0.1 s: Kalman filter, the horizon's curvature, the jitted Newton step and FISTA
-iterations) on v0 and on v1 (random rows), against the LQI law's `predict` in the same run;
+iterations) on v0 and on v1 (random rows), the offset-free MPC (`mpc_of`) too, against the LQI
+law's `predict` in the same run;
 medians over 300 calls after a warm-up. Real time needs well under 100 ms per step.
 
     python benchmarks/mpc_speed.py
@@ -41,8 +42,8 @@ def main() -> None:
     print(f"# MPC compute per control step (1 env, {len(os.sched_getaffinity(0))} core, JAX "
           f"{jax.__version__} on {jax.default_backend()}; medians of 300 calls)")
     print()
-    print("| env | MPC (ms) | LQI (ms) | MPC / LQI | real-time budget |")
-    print("|---|---|---|---|---|")
+    print("| env | MPC (ms) | offset-free MPC (ms) | LQI (ms) | MPC / LQI | real-time budget |")
+    print("|---|---|---|---|---|---|")
     for env_id, row in (("HempHarvesterStraight-v1", "random"),
                         ("HempHarvesterCurved-v1", "random")):
         params = task_params(env_id, "field", row)
@@ -51,8 +52,10 @@ def main() -> None:
         obs[0, 13] = 1.54
         obs[0, 17:] = 0.01
         mpc = per_call_ms(MPCPolicy(params), obs)
+        offset_free = per_call_ms(MPCPolicy(params, integral_weight=0.0, offset_free=True), obs)
         lqi = per_call_ms(LQRPolicy(params, integral_weight=1.0), obs)
-        print(f"| {env_id} | {mpc:.2f} | {lqi:.3f} | {mpc / lqi:.0f} | 100 ms |")
+        print(f"| {env_id} | {mpc:.2f} | {offset_free:.2f} | {lqi:.3f} | {mpc / lqi:.0f} | "
+              f"100 ms |")
 
 
 if __name__ == "__main__":

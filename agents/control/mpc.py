@@ -71,9 +71,10 @@ sensor noise, it keeps the filter of a noise-free scenario well conditioned (est
 DISTURBANCE_ROWS = ("x1_rate", "y1_rate", "beta1_rate", "beta2_rate", "beta3_rate",
                     "beta4_rate")
 """States whose derivative the offset-free MPC's disturbances enter: the six accelerations."""
-DISTURBANCE_STD = 2e-3
+DISTURBANCE_STD = 0.03
 """Random-walk std per control step of each disturbance acceleration (m/s^2 or rad/s^2);
-estimate, chosen by the offset-free MPC's header RMS on `field` validation episodes."""
+estimate: of 5e-4 to 0.3, the value that lowered both the header RMS and the steering rate
+against the plain MPC on 16 validation episodes of `field` and of `hard`."""
 
 
 class MPCState(NamedTuple):

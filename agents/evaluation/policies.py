@@ -1,8 +1,9 @@
 """Policies by name: the classical controllers' specs, the shipped agents and trained runs.
 
 A policy spec (`POLICY_SPECS`) is one of: `fixed:DEG` (constant angle in degrees, e.g.
-`fixed:0`), `calibrated`, `lqr`, `lqi`, `mpc`, `stanley`, `stanley_header`, `pure_pursuit`,
-`pure_pursuit_header` (`agents.control`); a shipped agent by name (`apg_field`, `apg_hard`,
+`fixed:0`), `calibrated`, `lqr`, `lqi`, `lqi_tuned` (LQI with gradient-tuned gains), `mpc`,
+`mpc_of` (offset-free MPC), `stanley`, `stanley_header`, `pure_pursuit`, `pure_pursuit_header`
+(`agents.control`); a shipped agent by name (`apg_field`, `apg_hard`,
 `apg_v1_random`, `ppo_field`); a run folder of either training backend or a model file in one
 (SB3 .zip, JAX .npz); `module:Class`, an importable class constructed with the env params or an
 object with SB3's `predict` (`import_policy`); `NAME=SPEC` names it in tables.
@@ -39,10 +40,11 @@ SHIPPED_AGENTS = {
 """Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
 recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`
 and, for v1, on random rows) and the SB3 PPO."""
-BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "mpc", "stanley", "stanley_header",
-                  "pure_pursuit", "pure_pursuit_header")
+BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mpc_of",
+                  "stanley", "stanley_header", "pure_pursuit", "pure_pursuit_header")
 """The baselines of the default comparison."""
-POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "mpc", "stanley", "stanley_header",
+POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mpc_of",
+                "stanley", "stanley_header",
                 "pure_pursuit", "pure_pursuit_header", "SHIPPED_NAME", "RUN_DIR or MODEL.zip/.npz",
                 "module:Class", "NAME=SPEC")
 SHIPPED_NAMES = tuple(folder for agents in SHIPPED_AGENTS.values() for folder in agents.values())
@@ -59,6 +61,7 @@ def shipped_specs(env_id: str) -> list[str]:
 def make_baseline(spec: str, params: Any) -> Policy:
     """A baseline policy from its spec (see `POLICY_SPECS`); `ValueError` for unknown specs."""
     from agents.control import baselines
+    from agents.control.lqi_tuned import tuned_lqi
     from agents.control.lqr import LQI_WEIGHT, LQRPolicy
     from agents.control.mpc import MPCPolicy
     from agents.control.row_reference import split_params
@@ -76,7 +79,9 @@ def make_baseline(spec: str, params: Any) -> Policy:
         "calibrated": lambda: baselines.FixedAlpha.calibrated(env_params),
         "lqr": lambda: LQRPolicy(params),
         "lqi": lambda: LQRPolicy(params, integral_weight=LQI_WEIGHT),
+        "lqi_tuned": lambda: tuned_lqi(params),
         "mpc": lambda: MPCPolicy(params, integral_weight=LQI_WEIGHT),
+        "mpc_of": lambda: MPCPolicy(params, integral_weight=0.0, offset_free=True),
         "stanley": lambda: baselines.Stanley(params, "tractor"),
         "stanley_header": lambda: baselines.Stanley(params, "header"),
         "pure_pursuit": lambda: baselines.PurePursuit(params, "tractor"),
