@@ -17,7 +17,7 @@ from agents.control.baselines import FixedAlpha
 from agents.evaluate import build_parser, main
 from agents.evaluation.compare import evaluate
 from agents.evaluation.metrics import METRIC_COLUMNS, policy_metrics
-from agents.evaluation.policies import make_baseline, resolve_policies
+from agents.evaluation.policies import BASELINE_SPECS, make_baseline, resolve_policies
 from agents.evaluation.report import markdown_table
 from hemp_env.envs import core
 from hemp_env.envs.disturbances import episode_aggregate
@@ -188,6 +188,12 @@ def test_terminations_are_counted_with_their_cause():
 
 def test_policy_specs_and_their_errors(short, tmp_path):
     assert isinstance(make_baseline("fixed:-0.5", short), FixedAlpha)
+    # the strongest classical designs are in the default set: offset-free MPC, tuned LQI
+    assert {"lqi_tuned", "mpc_of"} <= set(BASELINE_SPECS)
+    offset_free = make_baseline("mpc_of", short)
+    assert offset_free.offset_free and not offset_free.integral
+    assert not make_baseline("mpc", short).offset_free
+    assert make_baseline("lqi_tuned", short).integral
     named = resolve_policies(["zero=fixed:0", "fixed:1.5"], short)
     assert list(named) == ["zero", "fixed 1.500 deg"]
     with pytest.raises(ValueError, match="unknown policy 'dqn'"):

@@ -81,7 +81,7 @@ def test_mpc_follows_a_curved_row_with_the_preview():
 
 
 def test_offset_free_mpc_removes_a_constant_side_force():
-    """A constant cross-slope (3 deg std per episode, here 2 and 6 deg; no noise, no other
+    """A constant cross-slope (drawn per episode with std 3 deg; no noise, no other
     disturbance): without the integral the plain MPC keeps a steady header error of centimetres,
     the offset-free MPC (disturbance states in its filter, the target they imply, no integral)
     holds the header within 1 mm after 20 s."""
