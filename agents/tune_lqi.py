@@ -1,7 +1,9 @@
 """Tune LQI's gains by gradient through the simulator and write the `lqi_tuned` baseline's file.
 
-    python -m agents.tune_lqi --task straight_field           # writes the shipped gains file
-    python -m agents.tune_lqi --task curved --updates 20 --out runs/lqi_tuned.json
+    python -m agents.tune_lqi --task straight_field           # the shipped field and curved
+    python -m agents.tune_lqi --task curved                   # entries (into the shipped file)
+    python -m agents.tune_lqi --task straight_hard --n-envs 16 --updates 20 --learning-rate 0.02
+    python -m agents.tune_lqi --task curved --updates 10 --out runs/lqi_tuned.json
 
 Each task (`agents.control.lqi_tuned.GAIN_TASKS`: straight `field`, straight `hard`, curved
 random rows from the training pool) tunes the gain factors of `agents.jaxrl.lqi_tuning` on the
@@ -53,9 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=HelpFormatter)
     parser.add_argument("--task", default="straight_field", choices=sorted(GAIN_TASKS),
                         help="the task to tune")
-    parser.add_argument("--episodes", type=int, default=32,
+    parser.add_argument("--episodes", type=int, default=16,
                         help="training episodes (seeds --seed + i)")
-    parser.add_argument("--validation-episodes", type=int, default=16,
+    parser.add_argument("--validation-episodes", type=int, default=8,
                         help=f"validation episodes (seeds {VALIDATION_SEED} + i)")
     parser.add_argument("--seed", type=int, default=0,
                         help="first training episode seed and the minibatch order's seed")

@@ -16,6 +16,7 @@ COMMANDS = (("hemp-train", "python train.py", "agents.train"),
             ("hemp-oracle", "python -m agents.oracle", "agents.oracle"),
             ("hemp-tune", "python -m agents.tune", "agents.tune"),
             ("hemp-tune-baselines", "python -m agents.tune_baselines", "agents.tune_baselines"),
+            ("hemp-tune-lqi", "python -m agents.tune_lqi", "agents.tune_lqi"),
             ("hemp-export", "python -m agents.export", "agents.export"))
 """(installed command, module command, module with `build_parser`)."""
 HEADER = """# Command line

@@ -20,6 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = {"hemp-train": "agents.train:main", "hemp-evaluate": "agents.evaluate:main",
            "hemp-matrix": "agents.matrix:main", "hemp-export": "agents.export:main",
            "hemp-tune": "agents.tune:main", "hemp-tune-baselines": "agents.tune_baselines:main",
+           "hemp-tune-lqi": "agents.tune_lqi:main",
            "hemp-oracle": "agents.oracle:main", "hemp-analysis": "hemp_env.analysis.cli:main",
            "hemp-paper": "hemp_env.analysis.paper:main"}
 

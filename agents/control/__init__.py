@@ -1,7 +1,8 @@
 """Classical steering controllers, all with SB3's `predict`; no learning code.
 
 `lqr` (straight trim, linear model, LQR/LQI design and the LQI law for numpy and JAX), `mpc`
-(constrained linear MPC with a Kalman filter and the row preview), `baselines` (fixed and
-calibrated angle, Stanley, pure pursuit), `row_reference` (curvature preview and the steady
-turn of curved rows).
+(constrained linear MPC with a Kalman filter and the row preview, and its offset-free form with
+disturbance states), `lqi_tuned` (LQI with the shipped gradient-tuned gain factors, `data/`),
+`baselines` (fixed and calibrated angle, Stanley, pure pursuit), `row_reference` (curvature
+preview and the steady turn of curved rows).
 """

@@ -42,11 +42,11 @@ class LQITuningConfig:
     global-norm clip; steering_weight: weight of the mean squared steering rate ((rad/s)^2)
     against the header MSE (m^2); eval_every: updates between validations."""
 
-    n_envs: int = 16
-    n_updates: int = 40
-    learning_rate: float = 0.03
+    n_envs: int = 8
+    n_updates: int = 30
+    learning_rate: float = 0.05
     max_grad_norm: float = 1.0
-    steering_weight: float = 0.02
+    steering_weight: float = 0.01
     eval_every: int = 5
 
     def validate(self) -> None:
