@@ -22,7 +22,9 @@ the frame stack), and the clipped sum. It is stateful: a second input `lqi_integ
 (m s, 0 at the start of a row) with the output `next_lqi_integral` to feed back at the next
 step, and with a history K a third input `past_observations` (N, K D) (the K previous raw
 observations, most recent first; at the start of a row the first observation repeated) with the
-output `next_past_observations`.
+output `next_past_observations`. A recurrent residual (`agents.jaxrl.recurrent`) has the GRU
+cell unrolled for one step (MatMul, Add, Sigmoid, Tanh, Mul): an input `gru_hidden` (N, H) (0 at
+the start of a row) and the output `next_gru_hidden` to feed back.
 """
 
 from __future__ import annotations
@@ -186,14 +188,20 @@ def _activation(g: _Graph, name: str, x: str, out: str) -> str:
                                        f"{out}_one_plus")], out)
 
 
-def _policy_nodes(g: _Graph, arrays: PolicyArrays, x: str, prefix: str = "") -> str:
-    """Normalisation, MLP, squash and clip of `arrays` applied to `x`; the output's name."""
+def _normalise_nodes(g: _Graph, arrays: PolicyArrays, x: str, prefix: str = "") -> str:
+    """The observation normalisation of `arrays` (none without its mean) applied to `x`."""
     if arrays.mean is not None:
         x = g.node("Sub", [x, g.constant(f"{prefix}obs_mean", arrays.mean)], f"{prefix}centred")
         x = g.node("Div", [x, g.constant(f"{prefix}obs_std", arrays.std)], f"{prefix}scaled")
         x = g.node("Clip", [x, g.constant(f"{prefix}clip_low", -arrays.clip),
                             g.constant(f"{prefix}clip_high", arrays.clip)],
                    f"{prefix}normalised")
+    return x
+
+
+def _policy_nodes(g: _Graph, arrays: PolicyArrays, x: str, prefix: str = "") -> str:
+    """Normalisation, MLP, squash and clip of `arrays` applied to `x`; the output's name."""
+    x = _normalise_nodes(g, arrays, x, prefix)
     for i, (weight, bias) in enumerate(arrays.layers):
         x = g.node("MatMul", [x, g.constant(f"{prefix}w{i}", weight)], f"{prefix}mm{i}")
         x = g.node("Add", [x, g.constant(f"{prefix}b{i}", bias)], f"{prefix}z{i}")
@@ -203,6 +211,45 @@ def _policy_nodes(g: _Graph, arrays: PolicyArrays, x: str, prefix: str = "") -> 
         x = g.node("Tanh", [x], f"{prefix}squashed")
     return g.node("Clip", [x, g.constant(f"{prefix}action_low", -1.0),
                            g.constant(f"{prefix}action_high", 1.0)], f"{prefix}action")
+
+
+def _recurrent_nodes(g: _Graph, network: Any, x: str) -> str:
+    """The recurrent network of a `JaxPolicy` (`agents.jaxrl.recurrent`) on `x`: normalisation,
+    trunk, one GRU step from the input `gru_hidden` (its output `next_gru_hidden`), the head
+    on [features, h'] and the clip; the action's name."""
+    params = network.params
+    arrays = jax_arrays(network)
+    f = _normalise_nodes(g, arrays, x)
+    for i, (weight, bias) in enumerate(arrays.layers):
+        f = g.node("Add", [g.node("MatMul", [f, g.constant(f"w{i}", weight)], f"mm{i}"),
+                           g.constant(f"b{i}", bias)], f"z{i}")
+        f = _activation(g, arrays.activation, f, f"h{i}")
+    gru = {k: np.asarray(v, np.float32) for k, v in params["gru"].items()}
+    size = gru["wh"].shape[0]
+    gx = g.node("Add", [g.node("MatMul", [f, g.constant("gru_wx", gru["wx"])], "gru_xw"),
+                        g.constant("gru_bx", gru["bx"])], "gru_gx")
+    gh = g.node("Add", [g.node("MatMul", ["gru_hidden", g.constant("gru_wh", gru["wh"])],
+                               "gru_hw"), g.constant("gru_bh", gru["bh"])], "gru_gh")
+
+    def gate(source: str, k: int) -> str:
+        return g.node("Slice", [source, g.constant(f"{source}_{k}_start", [k * size], np.int64),
+                                g.constant(f"{source}_{k}_end", [(k + 1) * size], np.int64),
+                                g.constant(f"{source}_{k}_axis", [1], np.int64)],
+                      f"{source}_{k}")
+
+    r = g.node("Sigmoid", [g.node("Add", [gate(gx, 0), gate(gh, 0)], "gru_r_in")], "gru_r")
+    z = g.node("Sigmoid", [g.node("Add", [gate(gx, 1), gate(gh, 1)], "gru_z_in")], "gru_z")
+    n = g.node("Tanh", [g.node("Add", [gate(gx, 2), g.node("Mul", [r, gate(gh, 2)],
+                                                          "gru_r_h")], "gru_n_in")], "gru_n")
+    # h' = (1 - z) n + z h = n + z (h - n)
+    h = g.node("Add", [n, g.node("Mul", [z, g.node("Sub", ["gru_hidden", n], "gru_h_minus_n")],
+                                 "gru_z_step")], "next_gru_hidden")
+    weight, bias = (np.asarray(a, np.float32) for a in params["head"][0])
+    head = g.node("Concat", [f, h], "head_input", axis=1)
+    out = g.node("Add", [g.node("MatMul", [head, g.constant("head_w", weight)], "head_mm"),
+                         g.constant("head_b", bias)], "head_out")
+    return g.node("Clip", [out, g.constant("action_low", -1.0),
+                           g.constant("action_high", 1.0)], "action")
 
 
 def _finish(g: _Graph, inputs: list[tuple[str, int]], outputs: list[tuple[str, int]],
@@ -311,13 +358,14 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
     steady turn from the preview, the network on the observation, LQI's scaled integral and
     command and the frame stack, the clipped sum, and the next integral and frame stack."""
     from agents.control.lqr import LQR_STATE_NAMES, N_LQR
+    from agents.jaxrl.recurrent import input_size
     from hemp_env.envs.observation import OBS_INDEX
 
-    lqi, arrays = policy.lqi, jax_arrays(policy.network)
+    lqi = policy.lqi
     model = lqi.design.model
     K = np.asarray(lqi.K, np.float64)
-    history = policy.history
-    n_obs = (arrays.layers[0][0].shape[0] - 2) // (1 + history)
+    history, hidden = policy.history, policy.hidden_size
+    n_obs = (input_size(policy.network.params) - 2) // (1 + history)
     g = _Graph(n_obs)
 
     def column(name: str) -> str:
@@ -356,7 +404,8 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
                                                        [lqi.integral_limit])], "scaled_integral")
     parts = ["observation", scaled, u_lqi] + (["past_observations"] if history else [])
     inputs = g.node("Concat", parts, "network_input", axis=1)
-    action = _policy_nodes(g, arrays, inputs)
+    action = (_recurrent_nodes(g, policy.network, inputs) if hidden
+              else _policy_nodes(g, jax_arrays(policy.network), inputs))
     command = g.node("Add", [u_lqi, g.node("Mul", [action, g.constant(
         "residual_scale", [policy.scale])], "correction")], "command_raw")
     g.node("Clip", [command, g.constant("command_low", -1.0),
@@ -375,6 +424,9 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
         g.node("Concat", ["observation", older], "next_past_observations", axis=1)
         graph_inputs.append(("past_observations", history * n_obs))
         graph_outputs.append(("next_past_observations", history * n_obs))
+    if hidden:
+        graph_inputs.append(("gru_hidden", hidden))
+        graph_outputs.append(("next_gru_hidden", hidden))
     return _finish(g, graph_inputs, graph_outputs, metadata)
 
 

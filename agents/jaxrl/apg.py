@@ -3,12 +3,32 @@ differentiable JAX simulator, on the evaluation's own objective.
 
 Each update plays `n_envs` whole episodes (fresh seeds from the run's key stream) with the
 deterministic policy, in one jitted scan of the env's `step_env`, and takes the gradient of
-the mean squared header error (m^2, the square of the header RMS that every evaluation
-reports; plus `smooth_weight` x the mean squared steering-angle change) with respect to the network
-weights, through the policy, the actuator, the RK4 integration of the Lagrange equations and
-the tyres (Brax's APG and SHAC work this way). The gradient is exact for the sampled episodes,
-so it has none of the variance of a likelihood-ratio (PPO) estimate, and the objective is the
-header RMS itself, not a reward proxy. Steps after an episode's termination do not count.
+the objective below with respect to the network weights, through the policy, the actuator,
+the RK4 integration of the Lagrange equations and the tyres (Brax's APG and SHAC work this
+way). The gradient is exact for the sampled episodes, so it has none of the variance of a
+likelihood-ratio (PPO) estimate, and the objective is the evaluation's own measures, not a
+reward proxy. Steps after an episode's termination do not count.
+
+The objective per episode is
+
+    J = header MSE + steering_rate_weight x steering-rate MS (+ smooth_weight x change MS)
+
+the header MSE (m^2) the square of the header RMS that every evaluation reports, the
+steering-rate MS ((rad/s)^2) the mean square of the rate of the actual front-wheel angle,
+(alpha_t - alpha_{t-1}) / ctrl_dt, the square of the steering-rate RMS that
+`agents.evaluation.metrics` reports (alpha is 0 at the reset). `steering_rate_weight` is in
+m^2 per (rad/s)^2: 0.01 prices 0.1 rad/s (5.7 deg/s) of RMS steering rate like 1 cm of header
+RMS. The actual angle, not the command: it is what the valve and the operator feel and what
+the evaluation measures, and the actuator's lag and rate limit are inside the gradient (the
+command's own rate would also price command jitter that the actuator filters out).
+`smooth_weight` is the former form of the same term, the per-step change MS (rad^2), kept for
+stored runs: smooth_weight = steering_rate_weight / ctrl_dt^2. The env reward's `smooth` term
+(a kernel of the command change) plays no part here.
+
+With `gru_size` H > 0 the residual network is recurrent (`agents.jaxrl.recurrent`: the MLP
+trunk, a GRU cell of H units, a linear head): its hidden state starts at 0 at each episode's
+reset and is carried through the whole episode, and the gradient flows back through it over all
+the episode's steps (backpropagation through time, untruncated: the episode is one scan).
 
 The policy is a residual on LQI (`agents.jaxrl.residual`): the last layer starts at zero, so
 training starts from LQI, and the network sees LQI's integral and command. The observation
@@ -30,6 +50,7 @@ import optax
 from agents.common.episodes import episode_key_data, play_step, start_episode
 from agents.jaxrl.networks import ACTIVATION_FUNCTIONS, _mlp, action_mean
 from agents.jaxrl.normalization import RunningMoments, normalize_obs
+from agents.jaxrl.recurrent import init_recurrent, is_recurrent, recurrent_action
 from hemp_env.envs import core
 
 
@@ -38,11 +59,13 @@ class APGConfig:
     """n_envs: episodes per gradient step; n_updates: gradient steps; learning_rate: Adam's
     step, decayed linearly to 0 over the run when `lr_schedule` is "linear"; max_grad_norm:
     global-norm clip; layers: hidden sizes; activation: a name of
-    `agents.jaxrl.networks.ACTIVATION_FUNCTIONS`; smooth_weight: weight of the mean squared
-    steering-angle change per step (rad^2) against the header MSE (m^2); clip_obs: normalised
-    observation clip; residual_scale: the correction's authority on top of LQI (command
-    units); history: previous observations the policy also sees (a frame stack,
-    `agents.jaxrl.residual`)."""
+    `agents.jaxrl.networks.ACTIVATION_FUNCTIONS`; steering_rate_weight: weight of the
+    steering-rate MS ((rad/s)^2) against the header MSE (m^2), so in m^2 per (rad/s)^2 (the
+    module docstring); smooth_weight: the same term per step (rad^2, stored runs); clip_obs:
+    normalised observation clip; residual_scale: the correction's authority on top of LQI
+    (command units); history: previous observations the policy also sees (a frame stack,
+    `agents.jaxrl.residual`); gru_size: hidden units of a GRU after the `layers` trunk (0: a
+    plain MLP; `agents.jaxrl.recurrent`)."""
 
     n_envs: int = 32
     n_updates: int = 300
@@ -52,9 +75,11 @@ class APGConfig:
     layers: tuple[int, ...] = (64, 64)
     activation: str = "Tanh"
     smooth_weight: float = 0.0
+    steering_rate_weight: float = 0.0
     clip_obs: float = 10.0
     residual_scale: float = 0.3
     history: int = 0
+    gru_size: int = 0
 
     def validate(self) -> None:
         if self.n_envs < 1 or self.n_updates < 1:
@@ -70,12 +95,15 @@ class APGConfig:
                              f"{sorted(ACTIVATION_FUNCTIONS)}")
         if any(int(n) < 1 for n in self.layers):
             raise ValueError(f"layer sizes must be >= 1, got {self.layers}")
-        if not self.smooth_weight >= 0:
-            raise ValueError(f"smooth_weight must be >= 0, got {self.smooth_weight}")
+        for name in ("smooth_weight", "steering_rate_weight"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 < self.residual_scale <= 2.0:
             raise ValueError(f"residual_scale must lie in (0, 2], got {self.residual_scale}")
         if int(self.history) != self.history or self.history < 0:
             raise ValueError(f"history must be an integer >= 0, got {self.history}")
+        if int(self.gru_size) != self.gru_size or self.gru_size < 0:
+            raise ValueError(f"gru_size must be an integer >= 0, got {self.gru_size}")
 
     def to_dict(self) -> dict[str, Any]:
         values = dataclasses.asdict(self)
@@ -111,44 +139,61 @@ class APGState(NamedTuple):
 
 
 def init_network(key: jax.Array, obs_size: int, config: APGConfig) -> dict[str, Any]:
-    """Orthogonal hidden layers (gain sqrt 2) and a zero output layer: the zero correction."""
+    """Orthogonal hidden layers (gain sqrt 2) and a zero output layer: the zero correction
+    (with `gru_size`, `agents.jaxrl.recurrent.init_recurrent`'s, its head zero)."""
+    if config.gru_size:
+        return init_recurrent(key, obs_size, tuple(config.layers), int(config.gru_size))
     layers = _mlp(key, (obs_size, *config.layers, 1), 1.0, True)
     weight, bias = layers[-1]
     layers[-1] = (jnp.zeros_like(weight), jnp.zeros_like(bias))
     return {"pi": layers, "log_std": jnp.zeros(1, jnp.float32)}
 
 
-def _policy_action(params: Any, moments: RunningMoments, obs: jax.Array, config: APGConfig
-                   ) -> jax.Array:
-    """The deterministic action (1,) in [-1, 1], as `JaxPolicy.predict` computes it."""
+def policy_step(params: Any, moments: RunningMoments, obs: jax.Array, hidden: jax.Array,
+                config: APGConfig) -> tuple[jax.Array, jax.Array]:
+    """(the deterministic action (1,) in [-1, 1], the next hidden state (H,)) as
+    `JaxPolicy.predict` computes them; an MLP's hidden state is empty (0,) and stays so."""
     x = normalize_obs(moments, obs, config.clip_obs)
-    return jnp.clip(action_mean(params, x, config.activation), -1.0, 1.0)
+    if is_recurrent(params):
+        mean, hidden = recurrent_action(params, x, hidden, config.activation)
+    else:
+        mean = action_mean(params, x, config.activation)
+    return jnp.clip(mean, -1.0, 1.0), hidden
 
 
 def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params: Any,
             moments: RunningMoments, key_data: jax.Array, horizon: int
             ) -> dict[str, jax.Array]:
     """One episode from the env key data (2,) (the key protocol of `agents.common.episodes`): the
-    header MSE (m^2) and the mean squared steering-angle change per step (rad^2) over its
-    steps up to termination, the number of those steps and whether it terminated."""
+    header MSE (m^2), the mean squared steering-angle change per step (rad^2) and the
+    steering-rate MS ((rad/s)^2) over its steps up to termination, the number of those steps,
+    whether it terminated and the objective J (the module docstring). A recurrent network's
+    hidden state starts at 0."""
     stream, obs, state = start_episode(kind, env_params, key_data)
+    dt = kind.per_env(env_params).ctrl_dt
 
     def body(carry, _):
-        stream, obs, state, alive, last = carry
-        action = _policy_action(params, moments, obs, config)
+        stream, obs, state, hidden, alive, last = carry
+        action, hidden = policy_step(params, moments, obs, hidden, config)
         stream, obs, state, _, terminated, _, info = play_step(kind, env_params, stream, state,
                                                                action)
         angle = info["steering_angle"]
         weight = alive.astype(angle.dtype)
         out = (weight * info["header_error"] ** 2, weight * (angle - last) ** 2, weight)
-        return (stream, obs, state, alive & ~terminated, angle), out
+        return (stream, obs, state, hidden, alive & ~terminated, angle), out
 
-    carry = (stream, obs, state, jnp.asarray(True), jnp.zeros((), jnp.result_type(float)))
-    (_, _, _, alive, _), (sq_error, sq_change, weight) = jax.lax.scan(
+    hidden = jnp.zeros(int(config.gru_size), jnp.float32)
+    carry = (stream, obs, state, hidden, jnp.asarray(True),
+             jnp.zeros((), jnp.result_type(float)))  # the steering angle is 0 at the reset
+    (_, _, _, _, alive, _), (sq_error, sq_change, weight) = jax.lax.scan(
         jax.checkpoint(body), carry, None, length=horizon)
     steps = jnp.maximum(jnp.sum(weight), 1.0)
-    return {"header_mse": jnp.sum(sq_error) / steps, "change_ms": jnp.sum(sq_change) / steps,
-            "steps": jnp.sum(weight), "terminated": ~alive}
+    header_mse, change_ms = jnp.sum(sq_error) / steps, jnp.sum(sq_change) / steps
+    rate_ms = change_ms / dt ** 2
+    objective = (header_mse + config.steering_rate_weight * rate_ms
+                 + config.smooth_weight * change_ms)
+    return {"header_mse": header_mse, "change_ms": change_ms, "steering_rate_ms": rate_ms,
+            "objective": objective, "steps": jnp.sum(weight), "terminated": ~alive}
 
 
 def make_episodes(kind: core.CoreFunctions, env_params: Any, config: APGConfig,
@@ -216,8 +261,7 @@ class APGTrainer:
     def _loss(self, params: Any, moments: RunningMoments, key_data: jax.Array
               ) -> tuple[jax.Array, dict[str, jax.Array]]:
         out = self.episodes(params, moments, key_data)
-        loss = jnp.mean(out["header_mse"] + self.config.smooth_weight * out["change_ms"])
-        return loss, out
+        return jnp.mean(out["objective"]), out
 
     def _update(self, state: APGState, moments: RunningMoments
                 ) -> tuple[APGState, dict[str, jax.Array]]:
@@ -231,13 +275,22 @@ class APGTrainer:
         updates, opt_state = self.optimizer.update(grad, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
         metrics = {"loss": loss, "header_rms": jnp.sqrt(jnp.mean(out["header_mse"])),
+                   "steering_rate_rms": jnp.sqrt(jnp.mean(out["steering_rate_ms"])),
                    "terminated": jnp.mean(out["terminated"].astype(jnp.float32)),
                    "grad_norm": optax.global_norm(grad), "finite": finite}
         return APGState(params, opt_state, jax.random.key_data(stream),
                         state.update + 1), metrics
 
     def _validate(self, params: Any, moments: RunningMoments) -> dict[str, jax.Array]:
+        """Over the validation episodes' pooled steps: header RMS (m), steering-rate RMS
+        (rad/s), the objective J, terminations."""
         out = self.episodes(params, moments, self.validation_keys)
         weight = jnp.maximum(out["steps"], 1.0)
-        return {"header_rms": jnp.sqrt(jnp.sum(out["header_mse"] * weight) / jnp.sum(weight)),
+
+        def pooled(values: jax.Array) -> jax.Array:
+            return jnp.sum(values * weight) / jnp.sum(weight)
+
+        return {"header_rms": jnp.sqrt(pooled(out["header_mse"])),
+                "steering_rate_rms": jnp.sqrt(pooled(out["steering_rate_ms"])),
+                "objective": pooled(out["objective"]),
                 "terminated": jnp.sum(out["terminated"].astype(jnp.int32))}

@@ -135,32 +135,46 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int =
 
 class ResidualPolicy:
     """A trained residual policy on the plain env (SB3 `predict`; the recurrent state is the
-    LQI integral per env (N,), with `history` K > 0 the pair (integral, past observations
-    (N, K, d)); reset where `episode_start`)."""
+    LQI integral per env (N,); with a frame stack K > 0 or a recurrent network (`network`'s
+    `hidden_size` H > 0) the tuple (integral, [past observations (N, K, d),] [the network's
+    hidden state (N, H)]); all reset where `episode_start`)."""
 
     def __init__(self, network: Any, params: EnvParams | RowEnvParams, scale: float,
                  history: int = 0) -> None:
         self.network, self.scale, self.history = network, float(scale), int(history)
+        self.hidden_size = int(getattr(network, "hidden_size", 0))
         self.lqi = base_lqi(params)
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
         n = obs.shape[0]
-        integral, past = (state, None) if not self.history or state is None else state
+        memory = bool(self.history or self.hidden_size)
+        parts = list(state) if memory and state is not None else [state]
+        integral = parts.pop(0)
+        past = parts.pop(0) if self.history and parts else None
+        hidden = parts.pop(0) if self.hidden_size and parts else None
         integral = np.zeros(n) if integral is None else np.asarray(integral, np.float64).copy()
         repeated = np.repeat(obs[:, None], self.history, axis=1)
         past = repeated if past is None else np.asarray(past, np.float32).copy()
-        if episode_start is not None:
-            start = np.asarray(episode_start, bool)
-            integral[start] = 0.0
-            past[start] = repeated[start]
+        start = (np.zeros(n, bool) if episode_start is None
+                 else np.asarray(episode_start, bool).reshape(n))
+        integral[start] = 0.0
+        past[start] = repeated[start]
         u_lqi, next_integral = self.lqi.predict(obs, integral, None)
         extra = np.stack([integral / self.lqi.integral_limit, u_lqi[:, 0]], axis=1)
         inputs = np.concatenate([obs, extra, past.reshape(n, -1)], axis=1).astype(np.float32)
-        action, _ = self.network.predict(inputs, deterministic=deterministic)
+        if self.hidden_size:
+            action, next_hidden = self.network.predict(inputs, hidden, start,
+                                                       deterministic=deterministic)
+        else:
+            action, _ = self.network.predict(inputs, deterministic=deterministic)
         command = np.clip(u_lqi + self.scale * action, -1.0, 1.0)
-        if not self.history:
+        if not memory:
             return command.astype(np.float32), next_integral
-        next_past = np.concatenate([obs[:, None], past[:, :-1]], axis=1)
-        return command.astype(np.float32), (next_integral, next_past)
+        next_state: list[Any] = [next_integral]
+        if self.history:
+            next_state.append(np.concatenate([obs[:, None], past[:, :-1]], axis=1))
+        if self.hidden_size:
+            next_state.append(next_hidden)
+        return command.astype(np.float32), tuple(next_state)

@@ -4,12 +4,15 @@
 The run folder has the JAX backend's contract (`agents.training.jax_ppo`): config.json (with
 `"algo": "apg"`, `"backend": "jax"`, the resolved `APGConfig` as `apg`, the policy settings as
 `policy`, the residual), env_params.json, hyperparams.yml (from `agents/hyperparams/apg.yml`
-and `--hyperparams`), `model.npz` (final), `best_model.npz` (lowest header RMS on the
+and `--hyperparams`), `model.npz` (final), `best_model.npz` (lowest objective on the
 validation episodes, seeds `agents.common.episodes.VALIDATION_SEED` + i, written only when it
 beats the zero correction, i.e. LQI), progress.csv (one row per update), checkpoints/ of the
 whole training state (every `--checkpoint-freq` env steps, at Ctrl-C and at the end),
-`--resume`, and the final comparison in report/. Env steps are counted as updates x n_envs x
-episode length; `--total-timesteps` sets the number of updates through them.
+`--resume`, and the final comparison in report/. The best model is the one of the lowest
+objective (`agents.jaxrl.apg`: the header MSE plus `--steering-rate-weight` x the
+steering-rate MS) on the validation episodes; with the weight 0, the lowest header RMS. Env
+steps are counted as updates x n_envs x episode length; `--total-timesteps` sets the number of
+updates through them.
 """
 
 from __future__ import annotations
@@ -33,7 +36,9 @@ from hemp_env.wrappers.vector import core_of
 
 PROGRESS = "progress.csv"
 PROGRESS_COLUMNS = ("update", "num_timesteps", "header_rms_m", "terminated_share", "grad_norm",
-                    "finite", "validation_header_rms_m", "validation_terminated", "wall_time_s")
+                    "finite", "validation_header_rms_m", "validation_terminated", "wall_time_s",
+                    "steering_rate_rms_rad_s", "validation_steering_rate_rms_rad_s",
+                    "validation_objective")
 
 
 class APGExperiment(Experiment):
@@ -50,6 +55,8 @@ class APGExperiment(Experiment):
                 self.hyperparams["residual_scale"] = self.args.residual_scale
             if self.args.n_envs:
                 self.hyperparams["n_envs"] = self.args.n_envs
+            if self.args.steering_rate_weight is not None:
+                self.hyperparams["steering_rate_weight"] = self.args.steering_rate_weight
         self.horizon = int(np.asarray(core_of(self.params).per_env(self.params).max_steps))
         values = dict(self.hyperparams)
         if self.args.total_timesteps:
@@ -70,7 +77,7 @@ class APGExperiment(Experiment):
         return {**super().settings(), "n_envs": self.apg.n_envs, "apg": self.apg.to_dict(),
                 "policy": self.apg.policy_settings(), "compile_time_s": 0.0,
                 "residual": {"base": "lqi", "scale": self.apg.residual_scale,
-                             "history": self.apg.history}}
+                             "history": self.apg.history, "gru_size": self.apg.gru_size}}
 
     def train(self) -> str:
         """Compile, train, save; "complete" or "interrupted"."""
@@ -89,16 +96,22 @@ class APGExperiment(Experiment):
             state, moments = trainer.init(key)
             # the zero correction is LQI: a best model must beat it on the validation episodes
             start = jax.device_get(trainer.validate(state.params, moments))
-            best = float(start["header_rms"]) if int(start["terminated"]) == 0 else math.inf
-            self.config["validation_header_rms_lqi_m"] = best
-            print(f"validation header RMS of the zero correction (LQI): {best * 100:.3f} cm",
-                  flush=True)
+            best = float(start["objective"]) if int(start["terminated"]) == 0 else math.inf
+            self.config["validation_header_rms_lqi_m"] = float(start["header_rms"])
+            self.config["validation_steering_rate_rms_lqi_rad_s"] = float(
+                start["steering_rate_rms"])
+            self.config["validation_objective_lqi"] = best
+            print(f"validation of the zero correction (LQI): header RMS "
+                  f"{float(start['header_rms']) * 100:.3f} cm, steering rate RMS "
+                  f"{math.degrees(float(start['steering_rate_rms'])):.2f} deg/s", flush=True)
         else:
             path, steps = self.checkpoint
             template = (*jax.eval_shape(trainer.init, key), np.zeros((), np.float32))
             (state, moments, best), _ = load_tree(path, template)
             state, moments = jax.device_put((state, moments))
             best = float(best)
+            if "validation_objective_lqi" not in self.config:  # stored as the header RMS
+                best = best ** 2
             print(f"resuming {self.run_dir} from {path.name} at {steps} steps", flush=True)
         tick = time.perf_counter()
         state, metrics = trainer.update(state, moments)  # compiles; the first update counts
@@ -107,7 +120,7 @@ class APGExperiment(Experiment):
         status, state, best = self.learn(trainer, state, moments, metrics, best, started)
         save_policy(self.run_dir / runs.JAX_MODEL, state.params, moments)
         self.config.update(compile_time_s=float(self.config.get("compile_time_s", 0.0))
-                           + compile_s, best_validation_header_rms_m=best)
+                           + compile_s, best_validation_objective=best)
         return status
 
     def learn(self, trainer: APGTrainer, state: APGState, moments: RunningMoments,
@@ -132,19 +145,24 @@ class APGExperiment(Experiment):
                     row = [update, steps, float(metrics["header_rms"]),
                            float(metrics["terminated"]), float(metrics["grad_norm"]),
                            bool(metrics["finite"]), "", "",
-                           time.perf_counter() - started]
+                           time.perf_counter() - started, float(metrics["steering_rate_rms"]),
+                           "", ""]
                     last = update >= c.n_updates
                     if last or crossed(steps, self.steps_per_update, args.eval_freq):
                         result = jax.device_get(trainer.validate(state.params, moments))
                         rms, terminated = float(result["header_rms"]), int(
                             result["terminated"])
+                        rate, objective = (float(result["steering_rate_rms"]),
+                                           float(result["objective"]))
                         row[6:8] = [rms, terminated]
-                        if terminated == 0 and rms < best:
-                            best = rms
+                        row[10:12] = [rate, objective]
+                        if terminated == 0 and objective < best:
+                            best = objective
                             save_policy(self.run_dir / runs.JAX_BEST_MODEL, state.params, moments)
                         print(f"update {update}/{c.n_updates} ({steps} steps): validation "
-                              f"header RMS {rms * 100:.3f} cm, terminated {terminated}, "
-                              f"best {best * 100:.3f} cm", flush=True)
+                              f"header RMS {rms * 100:.3f} cm, steering rate RMS "
+                              f"{math.degrees(rate):.2f} deg/s, objective {objective:.4g}, "
+                              f"terminated {terminated}, best {best:.4g}", flush=True)
                     writer.writerow(row)
                     handle.flush()
                     self.config["num_timesteps"] = steps
@@ -180,8 +198,11 @@ class APGExperiment(Experiment):
 
     def report_notes(self) -> list[str]:
         c = self.config
+        memory = (f"a GRU of {self.apg.gru_size} units" if self.apg.gru_size else
+                  f"a frame stack of {self.apg.history}" if self.apg.history else "no memory")
         return [f"APG (backpropagation through the simulator): {self.apg.n_updates} updates "
-                f"of {self.apg.n_envs} episodes, training {c['train_wall_time_s'] / 60:.1f} "
-                f"min (compile {c['compile_time_s']:.0f} s); `_best`: the lowest header RMS "
-                f"on {self.args.eval_episodes} validation episodes (seeds "
-                f"{VALIDATION_SEED}+)."]
+                f"of {self.apg.n_envs} episodes ({memory}, steering-rate weight "
+                f"{self.apg.steering_rate_weight:g} m^2/(rad/s)^2), training "
+                f"{c['train_wall_time_s'] / 60:.1f} min (compile {c['compile_time_s']:.0f} "
+                f"s); `_best`: the lowest objective on {self.args.eval_episodes} validation "
+                f"episodes (seeds {VALIDATION_SEED}+)."]

@@ -65,6 +65,11 @@ class TrainArgs:
     residual_scale: float = _field(0.0, "jax backend: learn a correction on top of LQI with this "
                                    "authority in command units (agents.jaxrl.residual; 0: "
                                    "the policy steers alone)")
+    steering_rate_weight: float | None = _field(
+        None, "apg: weight of the steering-rate mean square ((rad/s)^2, the actual front-wheel "
+        "angle's rate) against the header mean square (m^2) in the objective, in m^2 per "
+        "(rad/s)^2; 0.01 prices 5.7 deg/s of RMS steering rate like 1 cm of header RMS "
+        "(default: steering_rate_weight of the hyperparameter file, 0)")
     mesh: str = _field("auto", "jax backend: device layout SEEDSxENVS, e.g. 2x1 (auto: the "
                        "devices that divide the seed count, on the seed axis)")
     env_id: str = _field(ENV_IDS[0], "env id (also the key looked up in the hyperparameter "
@@ -129,6 +134,10 @@ class TrainArgs:
         if backend == "sb3" and (self.seeds is not None or self.mesh != "auto"
                                  or self.residual_scale != 0):
             raise ValueError("--seeds and --mesh need --backend jax, as does --residual-scale")
+        if self.steering_rate_weight is not None and (
+                self.algo != "apg" or not self.steering_rate_weight >= 0):
+            raise ValueError(f"--steering-rate-weight needs --algo apg and a value >= 0, got "
+                             f"{self.steering_rate_weight} with --algo {self.algo}")
         if not 0.0 <= self.residual_scale <= 2.0:
             raise ValueError(f"--residual-scale must lie in [0, 2], got {self.residual_scale}")
         valid = ALGORITHM_NAMES if backend == "sb3" else JAX_ALGORITHMS
