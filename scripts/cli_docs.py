@@ -14,6 +14,7 @@ COMMANDS = (("hemp-train", "python train.py", "agents.train"),
             ("hemp-evaluate", "python -m agents.evaluate", "agents.evaluate"),
             ("hemp-matrix", "python -m agents.matrix", "agents.matrix"),
             ("hemp-oracle", "python -m agents.oracle", "agents.oracle"),
+            ("hemp-front", "python -m agents.front", "agents.front"),
             ("hemp-tune", "python -m agents.tune", "agents.tune"),
             ("hemp-tune-baselines", "python -m agents.tune_baselines", "agents.tune_baselines"),
             ("hemp-export", "python -m agents.export", "agents.export"))

@@ -1,0 +1,40 @@
+"""The steering front (`agents.front`): the Pareto front and the target of given points."""
+
+from __future__ import annotations
+
+import pytest
+
+from agents.front import main, pareto, summarise
+
+
+def _metrics(header: float, rate: float, terminated: int = 0) -> dict[str, float]:
+    return {"header_rms_m": header, "header_rms_tracking_m": header,
+            "steering_rate_rms_deg_s": rate, "terminated": terminated}
+
+
+def test_pareto_keeps_the_undominated_points_in_header_order():
+    points = {"a": (1.0, 5.0), "b": (2.0, 3.0), "c": (2.5, 3.5), "d": (3.0, 1.0),
+              "e": (1.0, 6.0)}
+    assert pareto(points) == ["a", "b", "d"]
+
+
+def test_target_is_against_the_best_classical_header_and_lqi_rate():
+    """Best classical header 2.0 cm (mpc), LQI's rate 7 deg/s: the target is <= 1.6 cm at
+    <= 7 deg/s; a terminating point neither meets it nor enters the front."""
+    metrics = {"lqi": _metrics(0.021, 7.0), "mpc": _metrics(0.020, 4.0),
+               "fast": _metrics(0.015, 11.0), "meets": _metrics(0.016, 6.5),
+               "smooth": _metrics(0.019, 3.0), "crash": _metrics(0.010, 2.0, terminated=1)}
+    summary = summarise(metrics, ["fast", "meets", "smooth", "crash"], ["lqi", "mpc"], {})
+    assert summary["best_classical"] == "mpc"
+    assert summary["target"] == pytest.approx({"header_rms_m": 0.016,
+                                               "steering_rate_rms_deg_s": 7.0})
+    assert summary["front"] == ["fast", "meets", "smooth"]
+    assert summary["meets_target"] == ["meets"]
+    assert summary["agents"]["fast"]["rate_ratio"] == pytest.approx(11.0 / 7.0)
+    with pytest.raises(ValueError, match="needs the lqi baseline"):
+        summarise(metrics, ["fast"], ["mpc"], {})
+
+
+def test_bad_input_is_one_error_line(tmp_path, capsys):
+    assert main([str(tmp_path / "nowhere"), "--out", str(tmp_path), "--no-progress"]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
