@@ -9,10 +9,9 @@ HempHarvesterStraight-v1: &default
   layers: [64, 64]
   activation: Tanh
   smooth_weight: 0.0    # weight of the mean squared steering-angle change per step (rad^2)
-  steering_rate_weight: 0.0  # weight of the steering-rate MS, m^2 per (rad/s)^2 (--steering-rate-weight)
   clip_obs: 10.0
   residual_scale: 0.3   # the correction's authority on top of LQI (command units)
-  history: 0            # previous observations in the input (a frame stack)
-  gru_size: 0           # GRU hidden units after the trunk (0: a plain MLP)
+  # also (defaults): steering_rate_weight: 0.0 (m^2 per (rad/s)^2, --steering-rate-weight),
+  # history: 0 (a frame stack of K observations), gru_size: 0 (GRU units after the trunk)
 # HempHarvesterCurved-v1 (curved rows; the residual's LQI works about the row's steady turn)
 HempHarvesterCurved-v1: *default

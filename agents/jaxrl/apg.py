@@ -155,7 +155,8 @@ def policy_step(params: Any, moments: RunningMoments, obs: jax.Array, hidden: ja
     `JaxPolicy.predict` computes them; an MLP's hidden state is empty (0,) and stays so."""
     x = normalize_obs(moments, obs, config.clip_obs)
     if is_recurrent(params):
-        mean, hidden = recurrent_action(params, x, hidden, config.activation)
+        mean, new = recurrent_action(params, x, hidden, config.activation)
+        hidden = new.astype(hidden.dtype)
     else:
         mean = action_mean(params, x, config.activation)
     return jnp.clip(mean, -1.0, 1.0), hidden
@@ -182,7 +183,7 @@ def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params
         out = (weight * info["header_error"] ** 2, weight * (angle - last) ** 2, weight)
         return (stream, obs, state, hidden, alive & ~terminated, angle), out
 
-    hidden = jnp.zeros(int(config.gru_size), jnp.float32)
+    hidden = jnp.zeros(int(config.gru_size), jax.tree_util.tree_leaves(params)[0].dtype)
     carry = (stream, obs, state, hidden, jnp.asarray(True),
              jnp.zeros((), jnp.result_type(float)))  # the steering angle is 0 at the reset
     (_, _, _, _, alive, _), (sq_error, sq_change, weight) = jax.lax.scan(

@@ -62,9 +62,10 @@ def init_recurrent(key: jax.Array, input_dim: int, layers: tuple[int, ...], hidd
                           for k in jax.random.split(x_key, 3)], axis=1)
     wh = jnp.concatenate([_layer(k, hidden, hidden, 1.0, True)[0]
                           for k in jax.random.split(h_key, 3)], axis=1)
-    zeros = jnp.zeros(3 * hidden, jnp.float32)
     head = (jnp.zeros((features + hidden, 1), jnp.float32), jnp.zeros(1, jnp.float32))
-    return {"pi": trunk, "gru": {"wx": wx, "wh": wh, "bx": zeros, "bh": zeros},
+    gru = {"wx": wx, "wh": wh, "bx": jnp.zeros(3 * hidden, jnp.float32),
+           "bh": jnp.zeros(3 * hidden, jnp.float32)}  # distinct buffers: the update donates
+    return {"pi": trunk, "gru": gru,
             "head": [head], "log_std": jnp.zeros(1, jnp.float32)}
 
 

@@ -31,6 +31,16 @@ RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "eval
 """Flags that `--resume` takes from the command line; every other setting is the run's own."""
 RECIPES = ("apg_field", "apg_hard", "apg_v1_random", "ppo_field")
 """`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
+CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
+    "apg_field_gru": ("apg_field", 0.0, ("layers=[64]", "gru_size=32")),
+    "apg_hard_gru": ("apg_hard", 0.0, ("layers=[64]", "gru_size=32")),
+    "apg_v1_random_gru": ("apg_v1_random", 0.0, ("layers=[64]", "gru_size=32", "history=0")),
+}
+"""`--recipe NAME` of the candidate agents not shipped yet: name -> (the shipped recipe they
+start from, `--steering-rate-weight` (m^2 per (rad/s)^2), `--hyperparams` overrides added to
+that recipe's). The GRU residuals (`agents.jaxrl.recurrent`: a 64-unit trunk, 32 GRU units)
+on each task, at the steering-rate weight the front on `field` chose (`agents.front`,
+docs/agents.md)."""
 NOT_RECIPE = ("run_dir", "resume", "recipe", "progress_bar", "verbose", "torch_threads")
 """Settings of a stored run that are not part of its recipe (where and how it ran)."""
 DEFAULT_BASELINES = ["fixed:0", "calibrated", "lqi", "mpc", "stanley_header",
@@ -51,8 +61,9 @@ class TrainArgs:
     """Arguments of a training run (each field is a `train.py` flag, `_` written `-`)."""
 
     recipe: str | None = _field(None, "train a shipped agent again: its settings from "
-                                "agents/pretrained/NAME/config.json (flags given as well win)",
-                                choices=RECIPES)
+                                "agents/pretrained/NAME/config.json, or a candidate agent's "
+                                "(agents.training.settings.CANDIDATES) (flags given as well "
+                                "win)", choices=(*RECIPES, *CANDIDATES))
     algo: str = _field("apg", "algorithm: apg (analytic policy gradient through the simulator, "
                        "a residual on LQI: the recommended agent; jax backend), ppo, sac or td3 "
                        "(sb3 backend; ppo also on the jax backend)",
@@ -177,11 +188,18 @@ def stored_args(config: dict[str, Any]) -> dict[str, Any]:
 
 def recipe_args(name: str) -> dict[str, Any]:
     """The settings (`TrainArgs` fields) of the shipped agent `name` (`RECIPES`), with its
-    own hyperparameter file."""
+    own hyperparameter file, or of a candidate (`CANDIDATES`): its base recipe's with its
+    weight and overrides."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
+    if name in CANDIDATES:
+        base, weight, overrides = CANDIDATES[name]
+        settings = recipe_args(base)
+        settings.update(recipe=name, steering_rate_weight=weight,
+                        hyperparams=[*settings.get("hyperparams", []), *overrides])
+        return settings
     if name not in RECIPES:
-        raise unknown_name("recipe", name, RECIPES)
+        raise unknown_name("recipe", name, (*RECIPES, *CANDIDATES))
     folder = PRETRAINED_DIR / name
     settings = {k: v for k, v in stored_args(runs.read_config(folder)).items()
                 if k not in NOT_RECIPE}
