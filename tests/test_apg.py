@@ -33,29 +33,45 @@ def _moments(size: int) -> RunningMoments:
     return RunningMoments(jnp.zeros(size), jnp.ones(size), jnp.asarray(1.0))
 
 
-def _episode_mse(short_field):
-    """(header MSE of episode 7 as a function of the output bias, the LQI baseline's MSE on
-    that episode, recorded by `run_episodes`)."""
-    config = APGConfig(n_envs=1, n_updates=1)
+def _episode_out(short_field):
+    """(episode 7's outputs of `episode` as a function of the output bias, at a steering-rate
+    weight 0.01, and the LQI baseline's episode recorded by `run_episodes`)."""
+    config = APGConfig(n_envs=1, n_updates=1, steering_rate_weight=0.01)
     kind = residual_core(short_field, config.residual_scale)
     size = kind.bounds(short_field)[0].shape[0]
     params = init_network(jax.random.key(0), size, config)
     moments = _moments(size)
     key_data = jnp.asarray(keys_from_seeds([7], np.random.default_rng(0), None)[0])
 
-    def mse(bias: jax.Array) -> jax.Array:
+    def out(bias: jax.Array) -> dict[str, jax.Array]:
         p = {**params, "pi": [*params["pi"][:-1], (params["pi"][-1][0], bias)]}
-        return episode(kind, short_field, config, p, moments, key_data, STEPS)["header_mse"]
+        return episode(kind, short_field, config, p, moments, key_data, STEPS)
 
-    lqi = run_episodes(base_lqi(short_field), short_field, [7])
-    return mse, float(np.mean(lqi.header_error[0, 1:] ** 2))
+    return out, run_episodes(base_lqi(short_field), short_field, [7])
+
+
+def _episode_mse(short_field):
+    """(header MSE of episode 7 as a function of the output bias, the LQI baseline's MSE on
+    that episode)."""
+    out, lqi = _episode_out(short_field)
+    return (lambda bias: out(bias)["header_mse"]), float(np.mean(lqi.header_error[0, 1:] ** 2))
 
 
 def test_zero_network_plays_lqi(short_field):
-    """Episode 7's header MSE under the zero-initialised network equals the `lqi`
-    baseline's on the same episode: training starts at LQI."""
-    mse, want = _episode_mse(short_field)
-    np.testing.assert_allclose(float(jax.jit(mse)(jnp.zeros(1))), want, rtol=1e-6)
+    """Episode 7 under the zero-initialised network is the `lqi` baseline's on the same
+    episode: its header MSE and steering-rate MS (`policy_metrics`' steering-rate RMS,
+    squared) to 1e-6, so training starts at LQI; the objective is header MSE + 0.01 x the
+    steering-rate MS."""
+    from agents.evaluation.metrics import policy_metrics
+
+    out, lqi = _episode_out(short_field)
+    got = jax.jit(out)(jnp.zeros(1))
+    np.testing.assert_allclose(float(got["header_mse"]),
+                               np.mean(lqi.header_error[0, 1:] ** 2), rtol=1e-6)
+    rate = np.radians(policy_metrics(lqi)["steering_rate_rms_deg_s"])
+    np.testing.assert_allclose(float(got["steering_rate_ms"]), rate ** 2, rtol=1e-6)
+    np.testing.assert_allclose(float(got["objective"]), float(got["header_mse"])
+                               + 0.01 * float(got["steering_rate_ms"]), rtol=1e-12)
 
 
 @pytest.mark.slow
@@ -88,6 +104,25 @@ def test_apg_settings_are_checked():
         TrainArgs(algo="apg", backend="sb3").validate()
     with pytest.raises(ValueError, match="for the jax backend"):
         TrainArgs(algo="sac", backend="jax").validate()
+    with pytest.raises(ValueError, match="steering_rate_weight must be >= 0"):
+        APGConfig.from_dict({"steering_rate_weight": -1.0})
+    with pytest.raises(ValueError, match="--steering-rate-weight needs --algo apg"):
+        TrainArgs(algo="ppo", steering_rate_weight=0.01).validate()
+
+
+def test_candidate_recipes_add_their_memory_and_weight_to_the_shipped_recipe():
+    from agents.common.hyperparams import load_hyperparams
+    from agents.train import parse_args
+    from agents.training.settings import CANDIDATES
+
+    for name, (base, weight, _) in CANDIDATES.items():
+        args, shipped = parse_args(["--recipe", name]), parse_args(["--recipe", base])
+        assert args.steering_rate_weight == weight and args.env_id == shipped.env_id
+        values = load_hyperparams("apg", args.env_id, args.hyperparams_file, args.hyperparams)
+        config = APGConfig.from_dict(values)
+        assert config.gru_size == 32 and config.layers == (64,) and config.history == 0
+        assert config.n_updates == APGConfig.from_dict(load_hyperparams(
+            "apg", shipped.env_id, shipped.hyperparams_file, shipped.hyperparams)).n_updates
 
 
 @pytest.mark.slow
