@@ -10,7 +10,9 @@ LQI itself, so training starts from LQI's performance and PPO's exploration acts
 
 With `history` K > 0 the policy also observes the K previous raw observations (most recent
 first; at the reset, the first observation repeated): a frame stack, so a learned part can
-estimate rates and disturbances from the recent past.
+estimate rates and disturbances from the recent past. The other memory is a recurrent network
+(`agents.jaxrl.recurrent`, APG's `gru_size`): the same input, a GRU hidden state carried by the
+policy (`ResidualPolicy`'s state) and by APG's rollout, 0 at each episode's start.
 
 `residual_core(params, scale, history)` is the functional core of this task for the JAX trainer
 (`hemp_env.envs.core.CoreFunctions`, the v0 or v1 core inside); `ResidualPolicy` plays a
