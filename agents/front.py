@@ -113,7 +113,10 @@ def plot(summary: dict[str, Any], path: Path, title: str) -> Path:
 
     fig, ax = plt.subplots(figsize=(7.0, 4.8))
     target = summary["target"]
-    ax.fill_between([0.0, target["steering_rate_rms_deg_s"]], 0.0,
+    headers = [p["header_rms_m"] * 100 for group in ("agents", "classical")
+               for p in summary[group].values()]
+    bottom = 0.95 * min(target["header_rms_m"] * 100, *headers)
+    ax.fill_between([0.0, target["steering_rate_rms_deg_s"]], bottom,
                     target["header_rms_m"] * 100, color="tab:green", alpha=0.12,
                     label=f"target: <= {HEADER_TARGET}x {summary['best_classical']}, "
                           f"rate <= {RATE_REFERENCE}")
@@ -141,6 +144,7 @@ def plot(summary: dict[str, Any], path: Path, title: str) -> Path:
     ax.set_xlabel("steering-rate RMS (deg/s)")
     ax.set_ylabel("header RMS (cm)")
     ax.set_xlim(left=0.0)
+    ax.set_ylim(bottom, 1.03 * max(headers))
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
