@@ -137,22 +137,31 @@ def test_save_load_round_trip(tmp_path):
     np.testing.assert_array_equal(got[1], want[1])
 
 
-def test_onnx_graph_steps_as_the_policy(tmp_path):
+@pytest.mark.parametrize("task", ["apg_field", "apg_v1_random"])
+def test_onnx_graph_steps_as_the_policy(tmp_path, task):
     """Fed its own integral and hidden state, onnxruntime's commands over 40 steps of two envs
-    equal `ResidualPolicy.predict`'s within 1e-5, its hidden state the policy's."""
+    equal `ResidualPolicy.predict`'s within 1e-5, its hidden state the policy's: on the
+    straight task and on curved rows (the preview in the input, two arcs of different
+    curvature; the env params of the shipped agents' runs)."""
     import onnxruntime
 
+    from agents.common import runs
     from agents.deployment import onnx_graph
+    from agents.evaluation.policies import PRETRAINED_DIR
 
-    field = make_env_params("field")
-    network = JaxPolicy(_params(19, (16,), 8), _moments(19), SETTINGS, tmp_path)
-    policy = ResidualPolicy(network, field, 0.3)
+    params = runs.load_env_params(PRETRAINED_DIR / task)
+    size = len(runs.read_config(PRETRAINED_DIR / task)["env"]["observation"])
+    network = JaxPolicy(_params(size + 2, (16,), 8), _moments(size + 2), SETTINGS, tmp_path)
+    policy = ResidualPolicy(network, params, 0.3)
     model = onnx_graph.residual_model(policy, {"source": "test"})
     session = onnxruntime.InferenceSession(model.SerializeToString(),
                                            providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == ["observation", "lqi_integral",
                                                       "gru_hidden"]
-    obs = _observations(40, 2)
+    obs = _observations(40, 2, size)
+    if policy.lqi.preview is not None:
+        preview = slice(policy.lqi.preview.start, size)
+        obs[:, 0, preview], obs[:, 1, preview] = 1 / 40.0, -1 / 15.0
     state, integral, hidden = None, np.zeros((2, 1), np.float32), np.zeros((2, 8), np.float32)
     for t in range(40):
         want, state = policy.predict(obs[t], state, np.array([t == 0, t == 0]))
