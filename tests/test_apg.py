@@ -115,12 +115,13 @@ def test_candidate_recipes_add_their_memory_and_weight_to_the_shipped_recipe():
     from agents.train import parse_args
     from agents.training.settings import CANDIDATES
 
-    for name, (base, weight, _) in CANDIDATES.items():
+    for name, (base, weight, overrides) in CANDIDATES.items():
         args, shipped = parse_args(["--recipe", name]), parse_args(["--recipe", base])
         assert args.steering_rate_weight == weight and args.env_id == shipped.env_id
         values = load_hyperparams("apg", args.env_id, args.hyperparams_file, args.hyperparams)
         config = APGConfig.from_dict(values)
-        assert config.gru_size == 32 and config.layers == (64,) and config.history == 0
+        memory = (config.gru_size, config.history)
+        assert memory == ((32, 0) if "gru_size=32" in overrides else (0, 4))
         assert config.n_updates == APGConfig.from_dict(load_hyperparams(
             "apg", shipped.env_id, shipped.hyperparams_file, shipped.hyperparams)).n_updates
 

@@ -32,15 +32,17 @@ RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "eval
 RECIPES = ("apg_field", "apg_hard", "apg_v1_random", "ppo_field")
 """`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
 CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
-    "apg_field_gru": ("apg_field", 0.0, ("layers=[64]", "gru_size=32")),
-    "apg_hard_gru": ("apg_hard", 0.0, ("layers=[64]", "gru_size=32")),
-    "apg_v1_random_gru": ("apg_v1_random", 0.0, ("layers=[64]", "gru_size=32", "history=0")),
+    "apg_field_gru": ("apg_field", 0.002, ("layers=[64]", "gru_size=32")),
+    "apg_field_stack": ("apg_field", 0.002, ("history=4",)),
+    "apg_hard_gru": ("apg_hard", 0.002, ("layers=[64]", "gru_size=32")),
+    "apg_v1_random_gru": ("apg_v1_random", 0.002, ("layers=[64]", "gru_size=32", "history=0")),
 }
 """`--recipe NAME` of the candidate agents not shipped yet: name -> (the shipped recipe they
 start from, `--steering-rate-weight` (m^2 per (rad/s)^2), `--hyperparams` overrides added to
-that recipe's). The GRU residuals (`agents.jaxrl.recurrent`: a 64-unit trunk, 32 GRU units)
-on each task, at the steering-rate weight the front on `field` chose (`agents.front`,
-docs/agents.md)."""
+that recipe's). The GRU residual (`agents.jaxrl.recurrent`: a 64-unit trunk, 32 GRU units) on
+each task and the 4-observation frame stack on `field`, at the weight 0.002 that the front on
+`field` put at LQI's steering rate (`python -m agents.front`, docs/agents.md; on `hard` and
+curved rows the same weight, not measured there)."""
 NOT_RECIPE = ("run_dir", "resume", "recipe", "progress_bar", "verbose", "torch_threads")
 """Settings of a stored run that are not part of its recipe (where and how it ran)."""
 DEFAULT_BASELINES = ["fixed:0", "calibrated", "lqi", "mpc", "stanley_header",
