@@ -31,6 +31,18 @@ RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "eval
 """Flags that `--resume` takes from the command line; every other setting is the run's own."""
 RECIPES = ("apg_field", "apg_hard", "apg_v1_random", "ppo_field")
 """`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
+CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
+    "apg_field_gru": ("apg_field", 0.002, ("layers=[64]", "gru_size=32")),
+    "apg_field_stack": ("apg_field", 0.002, ("history=4",)),
+    "apg_hard_gru": ("apg_hard", 0.002, ("layers=[64]", "gru_size=32")),
+    "apg_v1_random_gru": ("apg_v1_random", 0.002, ("layers=[64]", "gru_size=32", "history=0")),
+}
+"""`--recipe NAME` of the candidate agents not shipped yet: name -> (the shipped recipe they
+start from, `--steering-rate-weight` (m^2 per (rad/s)^2), `--hyperparams` overrides added to
+that recipe's). The GRU residual (`agents.jaxrl.recurrent`: a 64-unit trunk, 32 GRU units) on
+each task and the 4-observation frame stack on `field`, at the weight 0.002 that the front on
+`field` put at LQI's steering rate (`python -m agents.front`, docs/agents.md; on `hard` and
+curved rows the same weight, not measured there)."""
 NOT_RECIPE = ("run_dir", "resume", "recipe", "progress_bar", "verbose", "torch_threads")
 """Settings of a stored run that are not part of its recipe (where and how it ran)."""
 DEFAULT_BASELINES = ["fixed:0", "calibrated", "lqi", "mpc", "stanley_header",
@@ -51,8 +63,9 @@ class TrainArgs:
     """Arguments of a training run (each field is a `train.py` flag, `_` written `-`)."""
 
     recipe: str | None = _field(None, "train a shipped agent again: its settings from "
-                                "agents/pretrained/NAME/config.json (flags given as well win)",
-                                choices=RECIPES)
+                                "agents/pretrained/NAME/config.json, or a candidate agent's "
+                                "(agents.training.settings.CANDIDATES) (flags given as well "
+                                "win)", choices=(*RECIPES, *CANDIDATES))
     algo: str = _field("apg", "algorithm: apg (analytic policy gradient through the simulator, "
                        "a residual on LQI: the recommended agent; jax backend), ppo, sac or td3 "
                        "(sb3 backend; ppo also on the jax backend)",
@@ -65,6 +78,11 @@ class TrainArgs:
     residual_scale: float = _field(0.0, "jax backend: learn a correction on top of LQI with this "
                                    "authority in command units (agents.jaxrl.residual; 0: "
                                    "the policy steers alone)")
+    steering_rate_weight: float | None = _field(
+        None, "apg: weight of the steering-rate mean square ((rad/s)^2, the actual front-wheel "
+        "angle's rate) against the header mean square (m^2) in the objective, in m^2 per "
+        "(rad/s)^2; 0.01 prices 5.7 deg/s of RMS steering rate like 1 cm of header RMS "
+        "(default: steering_rate_weight of the hyperparameter file, 0)")
     mesh: str = _field("auto", "jax backend: device layout SEEDSxENVS, e.g. 2x1 (auto: the "
                        "devices that divide the seed count, on the seed axis)")
     env_id: str = _field(ENV_IDS[0], "env id (also the key looked up in the hyperparameter "
@@ -134,6 +152,10 @@ class TrainArgs:
         if backend == "sb3" and (self.seeds is not None or self.mesh != "auto"
                                  or self.residual_scale != 0):
             raise ValueError("--seeds and --mesh need --backend jax, as does --residual-scale")
+        if self.steering_rate_weight is not None and (
+                self.algo != "apg" or not self.steering_rate_weight >= 0):
+            raise ValueError(f"--steering-rate-weight needs --algo apg and a value >= 0, got "
+                             f"{self.steering_rate_weight} with --algo {self.algo}")
         if not 0.0 <= self.residual_scale <= 2.0:
             raise ValueError(f"--residual-scale must lie in [0, 2], got {self.residual_scale}")
         valid = ALGORITHM_NAMES if backend == "sb3" else JAX_ALGORITHMS
@@ -173,11 +195,18 @@ def stored_args(config: dict[str, Any]) -> dict[str, Any]:
 
 def recipe_args(name: str) -> dict[str, Any]:
     """The settings (`TrainArgs` fields) of the shipped agent `name` (`RECIPES`), with its
-    own hyperparameter file."""
+    own hyperparameter file, or of a candidate (`CANDIDATES`): its base recipe's with its
+    weight and overrides."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
+    if name in CANDIDATES:
+        base, weight, overrides = CANDIDATES[name]
+        settings = recipe_args(base)
+        settings.update(recipe=name, steering_rate_weight=weight,
+                        hyperparams=[*settings.get("hyperparams", []), *overrides])
+        return settings
     if name not in RECIPES:
-        raise unknown_name("recipe", name, RECIPES)
+        raise unknown_name("recipe", name, (*RECIPES, *CANDIDATES))
     folder = PRETRAINED_DIR / name
     settings = {k: v for k, v in stored_args(runs.read_config(folder)).items()
                 if k not in NOT_RECIPE}
