@@ -2,8 +2,9 @@
 
 Layers, each importing only those below it: `wrappers` (Gymnasium and SB3 front ends) and
 `analysis` (stability and design) <- `envs` (the functional RL environment) <- `physics` (the
-Lagrange model). Importing `hemp_env` registers `HempHarvesterStraight-v1` (the straight row) and
-`HempHarvesterCurved-v1` (curved rows: `hemp_env.envs.row_core`) with Gymnasium.
+Lagrange model). Importing `hemp_env` registers `HempHarvesterStraight-v1` (the straight row),
+`HempHarvesterCurved-v1` (curved rows: `hemp_env.envs.row_core`) and `HempHarvesterField-v1`
+(a whole field: `hemp_env.envs.field_core`) with Gymnasium.
 """
 
 import gymnasium as _gymnasium
@@ -30,6 +31,7 @@ __all__ = [
     "LEGACY_ENV_IDS",
     "canonical_env_id",
     "ROW_ENV_ID",
+    "FIELD_ENV_ID",
     "AggregateParams",
     "EnvParams",
     "FieldConditions",
@@ -50,6 +52,8 @@ task before those revisions was `HempHarvester-v0`."""
 ROW_ENV_ID = "HempHarvesterCurved-v1"
 """The curved-row task (built-in, random or recorded rows), on the same step as `ENV_ID`; before
 that revision it was registered as `HempHarvester-v1`."""
+FIELD_ENV_ID = "HempHarvesterField-v1"
+"""The field task: passes and headland turns of a planned field, on the same step."""
 LEGACY_ENV_IDS = {"HempHarvester-v0": ENV_ID, "HempHarvester-v1": ROW_ENV_ID}
 """Former ids -> the task they name now. Not registered with Gymnasium (two tasks under one name
 made every `gym.make` of the older one warn); run folders and command lines that name them
@@ -63,7 +67,9 @@ def canonical_env_id(env_id: str) -> str:
 
 for _id, _entry, _vector in (
         (ENV_ID, "gym_env:HempHarvesterEnv", "vector:HempHarvesterVectorEnv"),
-        (ROW_ENV_ID, "row_env:HempHarvesterRowEnv", "row_env:HempHarvesterRowVectorEnv")):
+        (ROW_ENV_ID, "row_env:HempHarvesterRowEnv", "row_env:HempHarvesterRowVectorEnv"),
+        (FIELD_ENV_ID, "field_env:HempHarvesterFieldEnv",
+         "field_env:HempHarvesterFieldVectorEnv")):
     if _id not in _gymnasium.registry:
         _gymnasium.register(id=_id, entry_point=f"hemp_env.wrappers.{_entry}",
                             vector_entry_point=f"hemp_env.wrappers.{_vector}")

@@ -55,8 +55,9 @@ from hemp_env.physics.linalg import (
 )
 from hemp_env.physics.params import N_AXLES
 
-TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite")
-"""`info["termination"]` codes: index in this tuple (front ends report the name)."""
+TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite", "boundary")
+"""`info["termination"]` codes: index in this tuple (front ends report the name); `boundary`
+(a body leaving the field boundary) only on HempHarvesterField-v1."""
 INFO_KEYS = ("x1", "time", "traction_energy", "traction_power", "stalk_density", "slope",
              "trailer_load", "steering_angle", "header_error", "lateral_offset")
 """Scalar entries of the step `info` besides `termination` and `reward_terms`."""

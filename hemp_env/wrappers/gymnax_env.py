@@ -17,7 +17,9 @@ Needs gymnax (`pip install "hemp_env[jax]"`).
 
 HempHarvesterCurved-v1 (curved rows) is the same class over `RowEnvParams`:
 `HempHarvesterGymnax.from_row("s_curve", "field")` or `HempHarvesterGymnax(row_env_params)`;
-then `params.env` is the `RowEnvParams` and the core is `hemp_env.envs.row_core`.
+then `params.env` is the `RowEnvParams` and the core is `hemp_env.envs.row_core`; and
+HempHarvesterField-v1 over `FieldEnvParams` (`hemp_env.envs.field_core`; truncated also when
+the header leaves the episode's last pass).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from gymnax.environments import environment, spaces
 
 from hemp_env.envs import core
 from hemp_env.envs.env_params import EnvParams, make_env_params
+from hemp_env.envs.field_params import FieldEnvParams
 from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
 from hemp_env.wrappers.vector import core_of
 
@@ -105,7 +108,11 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
         if not isinstance(params.env, RowEnvParams):
             return truncated
         rows = params.env.rows
-        return truncated | (state.env_state.s_header >= rows.length[state.env_state.row])
+        truncated = truncated | (state.env_state.s_header >= rows.length[state.env_state.row])
+        if isinstance(params.env, FieldEnvParams):  # the header leaving the episode's last pass
+            end = params.env.field.header_end[state.env_state.last_pass]
+            truncated = truncated | (state.env_state.s_header >= end)
+        return truncated
 
     def is_terminated(self, state: GymnaxState, params: GymnaxParams) -> jax.Array:
         raise NotImplementedError("termination is decided inside step_env (the core's "

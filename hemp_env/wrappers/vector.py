@@ -23,8 +23,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from hemp_env._names import check_names
-from hemp_env.envs import core, row_core
+from hemp_env.envs import core, field_core, row_core
 from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.field_params import FieldEnvParams
 from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams, make_row_env_params
 from hemp_env.wrappers.gym_env import (
     LENGTH_OPTIONS,
@@ -64,7 +65,10 @@ def keys_from_seeds(seeds: list[int | None], fallback: np.random.Generator,
 
 
 def core_of(params: Any) -> core.CoreFunctions:
-    """The functional core whose params these are: v1 for `RowEnvParams`, else v0."""
+    """The functional core whose params these are: the field env's for `FieldEnvParams`, v1
+    for `RowEnvParams`, else v0."""
+    if isinstance(params, FieldEnvParams):
+        return field_core.FIELD
     return row_core.V1 if isinstance(params, RowEnvParams) else core.V0
 
 

@@ -1,0 +1,334 @@
+"""Pure functional core of HempHarvesterField-v1: passes and headland turns of a planned field.
+
+    obs, state = reset(key, params)                 # params: FieldEnvParams
+    obs, state, reward, terminated, truncated, info = step(key, state, action, params)
+
+The field's route (`field_params`: the plan's C1 path shifted to the header's line) is one long
+row of the curved-row core, whose stages this core reuses (`row_core.measure`, its observation,
+`core.advance`, `core.next_state`); what the field adds is the phase of the header's position
+on the route:
+
+- pass (header down) while the header's arc length lies in a pass's work span
+  [`header_start`, `header_end`], headland (header lifted) elsewhere;
+- header and speed per phase (`phase_aggregate`): the stalk draft and the trailer's filling are
+  off in the headland (`lift_header`), the drive's no-load speed scaled to the headland speed;
+- observation: the curved-row observation (row frame, curvature preview) + the phase flag
+  (0 pass, 1 headland) + the distance (m, along the route) to the next phase change;
+- reward: the curved-row reward on passes; in the headland the header term measures C1 on the
+  turn path instead of the lifted header (same weight and scale), the other terms unchanged;
+- termination: the curved row's corridor on passes; in the headland the corridor on C1's
+  offset only; jackknife, non-finite as before; `boundary` when any body's outline
+  (`field_geometry`) leaves the field boundary;
+- truncation: `max_steps`, or the header leaving the episode's last pass;
+- coverage per pass against the plan (`coverage_step`), the distance of each body outside the
+  working area (headland excursion) and the smallest clearance to the boundary in `info`.
+
+An episode starts with C1 at the entry of its first pass (`entry_start`, straight motion along
+the route, the scenario's perturbations as in the curved-row core); the first pass is drawn
+from the reset key (`PASS_DRAW`) unless `FieldTables.start_pass` fixes it. The stalk density
+and slope fields are functions of the distance along the route from that start (as they are
+of the arc length on a curved row).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from hemp_env._pytree import pytree_dataclass
+from hemp_env.envs import core, row_core
+from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.field.chain import BODIES
+from hemp_env.envs.field_geometry import outline_points, signed_distance
+from hemp_env.envs.field_params import FieldEnvParams, field_params_axes
+from hemp_env.envs.rewards import reward_terms
+from hemp_env.physics.kinematics import header_point, joint_angles
+from hemp_env.physics.params import AggregateParams
+
+PASS_DRAW = 0x70617373
+"""`fold_in` tag of the reset key that draws the episode's first pass."""
+BOUNDARY_CAUSE = core.TERMINATION_CAUSES.index("boundary")
+"""`info["termination"]` code of a body leaving the field boundary."""
+DISTANCE_BOUND = 100.0
+"""Bound (m) of the observed distance to the next phase change."""
+FIELD_INFO_KEYS = (*row_core.ROW_INFO_KEYS, "pass_index", "phase", "phase_distance",
+                   "pass_covered", "pass_missed", "pass_overlap", "pass_length",
+                   "boundary_clearance", *(f"excursion_{b}" for b in BODIES))
+"""Scalar step info of the field env: the curved row's, then the pass index (the pass the
+header is on or last left), phase (0 pass, 1 headland), distance to the next phase change (m),
+the current pass's covered, missed and double-cut (overlap with the previously cut side) area
+(m^2, `coverage_step`), its planned work length (m), the smallest distance of any body to the
+boundary (m, + inside), and each body's distance outside the working area (m, 0 inside)."""
+
+
+@pytree_dataclass()
+class FieldState(row_core.RowState):
+    """`RowState` (env, row, s_header, s_tractor) plus start_pass, last_pass (int32: the
+    episode's first and last pass), s_start (route arc length of C1's start, m: the origin of
+    the field conditions), cover_pass (int32: the pass the coverage sums belong to), covered,
+    missed, overlap (m^2 of that pass)."""
+
+    start_pass: jax.Array
+    last_pass: jax.Array
+    s_start: jax.Array
+    cover_pass: jax.Array
+    covered: jax.Array
+    missed: jax.Array
+    overlap: jax.Array
+
+
+def phase_at(params: FieldEnvParams, s: jax.Array, first: jax.Array
+             ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(pass index (int32: the last pass whose work starts at or before s, `first` before
+    that pass), header down (bool), distance (m) to the next phase change) at route arc
+    length s."""
+    f = params.field
+    count = f.header_start.shape[0]
+    index = jnp.clip(jnp.searchsorted(f.header_start, s, side="right") - 1, first, count - 1)
+    down = (s >= f.header_start[index]) & (s < f.header_end[index])
+    following = jnp.where(index + 1 < count, f.header_start[jnp.minimum(index + 1, count - 1)],
+                          jnp.inf)
+    nxt = jnp.where(s < f.header_start[index], f.header_start[index],
+                    jnp.where(down, f.header_end[index], following))
+    return index.astype(jnp.int32), down, nxt - s
+
+
+def speed_ratio(params: FieldEnvParams, s: jax.Array) -> jax.Array:
+    """Speed target over the pass speed at route arc length s of the header: 1 on passes,
+    `headland_speed_ratio` in the headland, ramped linearly over `speed_ramp` m after the
+    header lifts and before it drops."""
+    f = params.field
+    r = f.headland_speed_ratio
+    if r == 1.0:
+        return jnp.ones_like(s)
+    to_start = f.header_start - s       # > 0 before each pass
+    from_end = s - f.header_end         # > 0 after each pass
+    inside = (to_start <= 0) & (from_end < 0)
+    distance = jnp.min(jnp.where(inside, 0.0, jnp.where(to_start > 0, to_start,
+                                                        jnp.where(from_end >= 0, from_end,
+                                                                  jnp.inf))))
+    w = jnp.clip(distance / max(f.speed_ramp, 1e-9), 0.0, 1.0)
+    return 1.0 + (r - 1.0) * w
+
+
+def phase_aggregate(params: FieldEnvParams, down: jax.Array, ratio: jax.Array
+                    ) -> AggregateParams:
+    """The aggregate of a step: stalk draft off where the header is lifted (`lift_header`),
+    the drive's no-load speed times `ratio`."""
+    p = params.env.aggregate
+    changes: dict[str, Any] = {}
+    if params.field.lift_header:
+        cut = down.astype(jnp.asarray(p.stalk_p0).dtype)
+        changes.update(stalk_p0=p.stalk_p0 * cut, stalk_p1=p.stalk_p1 * cut)
+    if params.field.headland_speed_ratio != 1.0:
+        changes["drive_no_load_speed"] = p.drive_no_load_speed * ratio
+    return dataclasses.replace(p, **changes) if changes else p
+
+
+def coverage_step(width: jax.Array, cut: jax.Array, header_error: jax.Array
+                  ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(covered, missed, double-cut) area (m^2) of `cut` m of header travel along a pass with
+    the header `header_error` m left of the strip's centre, against the plan: the strip is B =
+    `width` wide, the strip on its left (the previous pass's, or the headland) is cut, the
+    one on its right is cut later on its own line. Covered B - |e|; missed |e| (a gap on the
+    left for e < 0, the strip's right edge left for e > 0); double cut max(e, 0) on the cut
+    side; each times `cut`."""
+    e = jnp.clip(header_error, -width, width)
+    return cut * (width - jnp.abs(e)), cut * jnp.abs(e), cut * jnp.maximum(e, 0.0)
+
+
+def body_measures(params: FieldEnvParams, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(smallest signed distance of any body's outline to the boundary (m, + inside),
+    each body's distance outside the working area (5,) m, 0 inside)."""
+    f = params.field
+    points = outline_points(params.env.aggregate, q, f.footprint)
+    flat = points.reshape(-1, 2)
+    clearance = jnp.min(signed_distance(f.boundary, flat))
+    outside = -signed_distance(f.working_area, flat).reshape(points.shape[:2])
+    return clearance, jnp.maximum(jnp.max(outside, axis=1), 0.0)
+
+
+def header_lag_of(p: AggregateParams) -> jax.Array:
+    """Distance (m) along the axes from C1 back to the header in straight motion."""
+    return p.l[0] - p.a[0] + p.header_behind
+
+
+def _extras(params: FieldEnvParams, s_header: jax.Array, first: jax.Array
+            ) -> tuple[jax.Array, ...]:
+    index, down, distance = phase_at(params, s_header, first)
+    flag = jnp.where(down, 0.0, 1.0)
+    return index, down, distance, flag
+
+
+def _observation(base: jax.Array, flag: jax.Array, distance: jax.Array) -> jax.Array:
+    extra = jnp.stack([flag, jnp.clip(distance, 0.0, DISTANCE_BOUND)]).astype(jnp.float32)
+    return jnp.concatenate([base, extra])
+
+
+def reset_env(key: jax.Array, params: FieldEnvParams) -> tuple[jax.Array, FieldState]:
+    env, f = params.env, params.field
+    count = f.header_start.shape[0]
+    span = count if f.passes == 0 else f.passes
+    if f.start_pass >= 0:
+        first = jnp.asarray(f.start_pass, jnp.int32)
+    else:
+        first = jax.random.randint(jax.random.fold_in(key, PASS_DRAW), (), 0,
+                                   count - span + 1, jnp.int32)
+    last = first + span - 1
+    state, noise = core.reset_state(key, env)
+    q, qd = state.physics[:6], state.physics[6:12]
+    rows = params.rows
+    s0 = f.entry_start[first]
+    spacing = rows.s[1] - rows.s[0]
+    k = jnp.clip(jnp.floor(s0 / spacing).astype(jnp.int32), 0, rows.s.shape[0] - 2)
+    w = s0 / spacing - k
+    start = (1 - w) * rows.xy[0, k] + w * rows.xy[0, k + 1]
+    theta = (1 - w) * rows.heading[0, k] + w * rows.heading[0, k + 1]
+    c, s = jnp.cos(theta), jnp.sin(theta)
+    lateral = q[1] + env.aggregate.header_offset
+    position = start + lateral * jnp.stack([-s, c])
+    q = jnp.concatenate([position, q[2:] + theta])
+    # the start's speed is the speed profile's there (the header lag behind C1 on the entry)
+    ratio = speed_ratio(params, s0 - header_lag_of(env.aggregate))
+    velocity = ratio * jnp.stack([c * qd[0] - s * qd[1], s * qd[0] + c * qd[1]])
+    physics = state.physics.at[:6].set(q).at[6:8].set(velocity)
+    state = state.replace(physics=physics)
+    s_header = s0 + (header_point(env.aggregate, q) - start) @ jnp.stack([c, s])
+    row = jnp.zeros((), jnp.int32)
+    track = row_core.measure(params, row, q, physics[6:12], s_header, s0)
+    obs = row_core._observe(params, noise, row, track, q, physics[6:12],
+                            state.steering_angle, state.last_command)
+    _, _, distance, flag = _extras(params, track["s_header"], first)
+    zero = jnp.zeros_like(s0)
+    return _observation(obs, flag, distance), FieldState(
+        state, row, track["s_header"], track["s_tractor"], first, last, s0, first, zero, zero,
+        zero)
+
+
+def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: FieldEnvParams
+             ) -> tuple[jax.Array, FieldState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+    env, f = params.env, params.field
+    _, down_before, _ = phase_at(params, state.s_header, state.start_pass)
+    aggregate = phase_aggregate(params, down_before, speed_ratio(params, state.s_header))
+    step_params = (env if aggregate is env.aggregate
+                   else dataclasses.replace(env, aggregate=aggregate))
+    step = core.advance(key, state.env, action, step_params, state.s_header - state.s_start,
+                        state.s_tractor - state.s_start)
+    q, qd = step.physics[:6], step.physics[6:12]
+    track = row_core.measure(params, state.row, q, qd, state.s_header, state.s_tractor)
+    index, down, distance, flag = _extras(params, track["s_header"], state.start_pass)
+    start, end = f.header_start[index], f.header_end[index]
+    cut = jnp.maximum(jnp.minimum(track["s_header"], end) - jnp.maximum(state.s_header, start),
+                      0.0)
+    if not f.lift_header:
+        cut_fill = jnp.maximum(track["s_header"] - state.s_header, 0.0)
+    else:
+        cut_fill = cut
+    new_env = core.next_state(state.env, step, env, cut_fill)
+    # termination and reward (core.outcome with the phase's errors, and the boundary)
+    header_error, lateral = track["header_error"], track["lateral_offset"]
+    joints = joint_angles(q)
+    exceeded = jnp.abs(joints) > env.jackknife_angle
+    jackknife = exceeded[0] | exceeded[1] | exceeded[2]
+    corridor = (jnp.abs(lateral) > env.corridor_half_width) | (
+        down & (jnp.abs(header_error) > env.corridor_half_width))
+    clearance, excursion = body_measures(params, q)
+    boundary = clearance < 0.0
+    non_finite = ~step.finite
+    terminated = non_finite | jackknife | boundary | corridor
+    cause = jnp.where(non_finite, 3, jnp.where(jackknife, 2, jnp.where(
+        boundary, BOUNDARY_CAUSE, jnp.where(corridor, 1, 0))))
+    path_error = jnp.where(down, header_error, lateral)
+    reward, terms = reward_terms(env.reward, path_error, lateral, track["heading_error"],
+                                 joints, qd[2:6] - track["yaw_rate"],
+                                 new_env.last_command - state.env.last_command, terminated)
+    ended = track["s_header"] >= f.header_end[state.last_pass]
+    truncated = ((new_env.step_count >= env.max_steps) | ended) & ~terminated
+    result = core.Outcome(terminated, cause, truncated, reward, terms)
+    # coverage of the current pass
+    fresh = index != state.cover_pass
+    width = env.aggregate.working_width
+    add_covered, add_missed, add_overlap = coverage_step(width, cut, header_error)
+    covered = jnp.where(fresh, 0.0, state.covered) + add_covered
+    missed = jnp.where(fresh, 0.0, state.missed) + add_missed
+    overlap = jnp.where(fresh, 0.0, state.overlap) + add_overlap
+    obs = row_core._observe(params, step.sensor_noise, state.row, track, q, qd,
+                            step.steering_angle, step.command)
+    info = core.step_info(env, state.env, new_env, step, result, q[0], header_error, lateral)
+    info.update(heading_error=track["heading_error"], row_s=track["s_header"],
+                row_curvature=track["row_curvature"], header_x=track["header"][0],
+                header_y=track["header"][1], tractor_x=q[0], tractor_y=q[1],
+                row_index=state.row, pass_index=index, phase=flag, phase_distance=distance,
+                pass_covered=covered, pass_missed=missed, pass_overlap=overlap,
+                pass_length=end - start, boundary_clearance=clearance,
+                **{f"excursion_{b}": excursion[i] for i, b in enumerate(BODIES)})
+    new_state = FieldState(new_env, state.row, track["s_header"], track["s_tractor"],
+                           state.start_pass, state.last_pass, state.s_start, index, covered,
+                           missed, overlap)
+    return _observation(obs, flag, distance), new_state, reward, terminated, truncated, info
+
+
+def observation_size(params: FieldEnvParams) -> int:
+    """Length of the field observation: the curved row's + phase flag + phase distance."""
+    return row_core.observation_size(params) + 2
+
+
+@jax.jit
+def reset(key: jax.Array, params: FieldEnvParams) -> tuple[jax.Array, FieldState]:
+    """Start an episode: (obs float32, FieldState) from a PRNG key and `FieldEnvParams`."""
+    return reset_env(key, params)
+
+
+@jax.jit
+def step(key: jax.Array, state: FieldState, action: jax.Array, params: FieldEnvParams
+         ) -> tuple[jax.Array, FieldState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+    """One control step of `ctrl_dt` s (as `hemp_env.envs.core.step`; info has
+    `FIELD_INFO_KEYS`)."""
+    return step_env(key, state, action, params)
+
+
+@partial(jax.jit, static_argnames=("params_batched",))
+def autoreset_step(keys: jax.Array, state: FieldState, action: jax.Array,
+                   params: FieldEnvParams, params_batched: bool = False) -> core.BatchedStep:
+    """Batched step of N envs with same-step autoreset (as `core.autoreset_step`)."""
+    return core.batched_autoreset(step_env, reset_env, keys, state, action, params,
+                                  field_params_axes(params, params_batched))
+
+
+@partial(jax.jit, static_argnames=("params_batched",))
+def batched_reset(keys: jax.Array, params: FieldEnvParams, params_batched: bool = False
+                  ) -> tuple[jax.Array, jax.Array, FieldState]:
+    """Reset N envs: key streams (N,) -> (advanced keys, obs (N, d), batched FieldState)."""
+    return core.batched_reset_with(reset_env, keys, params,
+                                   field_params_axes(params, params_batched))
+
+
+def observation_bounds(params: FieldEnvParams) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32: the curved row's, then the phase flag's [0, 1] and the phase
+    distance's [0, DISTANCE_BOUND]."""
+    low, high = row_core.observation_bounds(params)
+    return (np.concatenate([low, np.zeros(2, np.float32)]),
+            np.concatenate([high, np.array([1.0, DISTANCE_BOUND], np.float32)]))
+
+
+def _per_env(params: FieldEnvParams) -> EnvParams:
+    return params.env
+
+
+def _shared(params: FieldEnvParams) -> FieldEnvParams:
+    return params.replace(env=None)
+
+
+def _assemble(per_env: EnvParams, shared: FieldEnvParams) -> FieldEnvParams:
+    return shared.replace(env=per_env)
+
+
+FIELD = core.CoreFunctions("HempHarvesterField-v1", reset_env, step_env, autoreset_step,
+                           batched_reset, FIELD_INFO_KEYS, observation_bounds, _per_env, _shared,
+                           _assemble, field_params_axes)
+"""HempHarvesterField-v1's functions for the front ends."""
