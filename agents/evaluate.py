@@ -4,6 +4,7 @@ episodes, with a report.
     python -m agents.evaluate                                  # shipped agents vs all baselines
     python -m agents.evaluate apg_field runs/ppo_seed0 lqi fixed:0 --episodes 50
     python -m agents.evaluate --env-id HempHarvesterCurved-v1 --row s_curve   # baselines on a row
+    python -m agents.evaluate lqi mpc --env-id HempHarvesterField-v1 --field trapezoid --episodes 5
     python -m agents.evaluate lqi mypkg.control:MyController --aggregate my_machine.toml
     python -m agents.evaluate --help
 
@@ -12,7 +13,9 @@ Policy specs: `agents.evaluation.policies` (a shipped agent's name, a run folder
 `stanley_header`, `pure_pursuit`, `pure_pursuit_header`). The evaluation itself and its outputs:
 `agents.evaluation.compare`. On HempHarvesterCurved-v1 (`--env-id HempHarvesterCurved-v1 --row
 ROW`, ROW a built-in name such as `arc`, `arc:-60`, `s_curve`, `clothoid`, `random`, or a
-.csv/.geojson row file) random rows come from the held-out row pool.
+.csv/.geojson row file) random rows come from the held-out row pool. On HempHarvesterField-v1
+(`--field FIELD`, a shipped field or a boundary file; `--passes N` per episode, 0 the whole
+field) the report adds the field's metrics (`agents.evaluation.field_metrics`).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from agents.common.cli import (
     task_row,
 )
 from agents.common.episodes import HELD_OUT_ROW_SEED, HELD_OUT_SEED
-from agents.common.tasks import ENV_IDS
+from agents.common.tasks import ENV_IDS, FIELD_ENV_ID
 from agents.evaluation.compare import evaluate_specs
 from agents.evaluation.policies import BASELINE_SPECS, SHIPPED_NAMES, shipped_specs
 
@@ -49,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "stanley, stanley_header, pure_pursuit, pure_pursuit_header. "
                              "Default: the shipped agents of the env id and "
                              f"{', '.join(BASELINE_SPECS)}")
-    add_task(parser)
+    add_task(parser, field=True)
     parser.add_argument("--row-seed", type=int, default=HELD_OUT_ROW_SEED,
                         help=f"{ENV_IDS[1]}: pool seed of the random rows")
     add_episodes(parser, 50, HELD_OUT_SEED)
@@ -65,10 +68,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     specs = list(args.policies) or shipped_specs(args.env_id) + list(BASELINE_SPECS)
     try:
+        if args.field is not None and args.env_id != FIELD_ENV_ID:
+            raise ValueError(f"--field {args.field} needs --env-id {FIELD_ENV_ID}")
         results = evaluate_specs(specs, args.scenario, args.episodes, args.episode_seed,
                                  args.out, args.animate, args.progress, args.env_id,
                                  task_row(args.env_id, args.row), args.row_seed,
-                                 args.aggregate)
+                                 args.aggregate, args.field, args.passes or None)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
     print(results["table"])

@@ -3,11 +3,13 @@
     python -m agents.matrix                                    # shipped agents + baselines
     python -m agents.matrix runs/my_run lqi mpc --episodes 20 --out runs/matrix
     python -m agents.matrix apg_field lqi --aggregate my_machine.toml   # your machine as well
+    python -m agents.matrix lqi mpc --field trapezoid --tasks      # only the field task
 
 Tasks (`TASKS`): HempHarvesterStraight-v1 `field` and `hard`, HempHarvesterCurved-v1 `arc`,
 `s_curve` and `random` (`field`; random rows from the held-out pool), and the generalisation
 aggregates of `agents/aggregates/` on v0 `field` (a 5.7 t trailer, a 0.6 m longer drawbar, 30 %
-softer tyres: parameter files no agent trains on; `--aggregate FILE` adds one more). Each task runs
+softer tyres: parameter files no agent trains on; `--aggregate FILE` adds one more; `--field F`
+adds HempHarvesterField-v1 on the field F, two passes per episode). Each task runs
 `agents.evaluate` on the same held-out episodes (seeds `--episode-seed` + i, default 1000000 + i)
 for every policy that fits it (a v0 model does not take v1's observation: such a cell reads `n/a`)
 and keeps its full report in `OUT/<task>/`. `OUT/matrix.md` and `OUT/matrix.json` hold header RMS
@@ -27,7 +29,7 @@ from typing import Any
 
 from agents.common.cli import HelpFormatter, add_episodes, add_out, add_progress, fail
 from agents.common.episodes import HELD_OUT_SEED
-from agents.common.tasks import ENV_IDS, task_params
+from agents.common.tasks import ENV_IDS, FIELD_ENV_ID, task_params
 from agents.evaluation.compare import evaluate
 from agents.evaluation.policies import resolve_policies, shipped_specs
 
@@ -64,6 +66,12 @@ def aggregate_task(path: str) -> dict[str, dict[str, Any]]:
         raise FileNotFoundError(f"aggregate file {path!r} does not exist")
     return {f"straight_field_{Path(path).stem}": {"env_id": ENV_IDS[0], "scenario": "field",
                                             "aggregate": str(path)}}
+
+
+def field_task(field: str) -> dict[str, dict[str, Any]]:
+    """The field task of a shipped field or boundary file: {name: settings}."""
+    name = Path(field).stem if Path(field).suffix else field
+    return {f"field_{name}": {"env_id": FIELD_ENV_ID, "scenario": "field", "field": field}}
 
 
 def run_matrix(specs: Sequence[str], tasks: Sequence[str], episodes: int, out: Path,
@@ -128,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--aggregate", default=None, metavar="FILE",
                         help="one more task: this machine's parameter file on "
                              f"{ENV_IDS[0]} field")
+    parser.add_argument("--field", default=None, metavar="FIELD",
+                        help=f"one more task: {FIELD_ENV_ID} on this shipped field or "
+                             "boundary file (.geojson/.csv)")
     add_episodes(parser, 50, HELD_OUT_SEED)
     add_out(parser, "runs/matrix", "output folder")
     add_progress(parser)
@@ -142,6 +153,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                     *DEFAULT_POLICIES]
     try:
         extra = aggregate_task(args.aggregate) if args.aggregate else {}
+        if args.field:
+            extra.update(field_task(args.field))
         run_matrix(specs, [*args.tasks, *extra], args.episodes, Path(args.out),
                    args.progress, args.episode_seed, extra)
     except (ValueError, FileNotFoundError) as err:

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from agents.common.tasks import ENV_IDS
+from agents.common.tasks import DEFAULT_FIELD, ENV_IDS, EVAL_ENV_IDS, FIELD_ENV_ID
 from hemp_env import canonical_env_id
 from hemp_env._names import check_names
 from hemp_env.envs.disturbances import SCENARIOS
@@ -43,12 +43,23 @@ def fail(message: Any) -> int:
 
 
 def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool = True,
-             aggregate: bool = True) -> None:
-    """`--env-id`, `--scenario`, `--row` and `--aggregate` of the task to play."""
+             aggregate: bool = True, field: bool = False) -> None:
+    """`--env-id`, `--scenario`, `--row` and `--aggregate` of the task to play; with `field`
+    also the field task's id, `--field` and `--passes`."""
     if env_id:
-        parser.add_argument("--env-id", default=ENV_IDS[0], choices=ENV_IDS, type=canonical_env_id,
-                            help=f"{ENV_IDS[0]} (straight row) or {ENV_IDS[1]} (curved rows) "
-                                 f"(default: %(default)s)")
+        ids = EVAL_ENV_IDS if field else ENV_IDS
+        parser.add_argument("--env-id", default=ENV_IDS[0], choices=ids, type=canonical_env_id,
+                            help=f"{ENV_IDS[0]} (straight row) or {ENV_IDS[1]} (curved rows)"
+                                 + (f" or {FIELD_ENV_ID} (a whole field)" if field else "")
+                                 + " (default: %(default)s)")
+    if field:
+        parser.add_argument("--field", default=None, metavar="FIELD",
+                            help=f"{FIELD_ENV_ID} only: a shipped field (rectangle, trapezoid, "
+                                 f"concave_edge) or a .geojson/.csv boundary file (default: "
+                                 f"{DEFAULT_FIELD})")
+        parser.add_argument("--passes", type=int, default=2,
+                            help=f"{FIELD_ENV_ID} only: passes per episode, from a drawn pass; "
+                                 f"0: the whole field (default: %(default)s)")
     parser.add_argument("--scenario", default="field", choices=list(SCENARIOS),
                         help="disturbance scenario (default: %(default)s)")
     if row:
@@ -66,10 +77,10 @@ def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool 
 def task_row(env_id: str, row: str | None) -> str:
     """The row of the task: `row` (`DEFAULT_ROW` when None) on v1; `ValueError` for a row given
     on the straight task."""
-    if env_id == ENV_IDS[0]:
+    if env_id in (ENV_IDS[0], FIELD_ENV_ID):
         if row is not None:
-            raise ValueError(f"--row {row} needs --env-id {ENV_IDS[1]}: {ENV_IDS[0]} is the "
-                             f"straight row")
+            raise ValueError(f"--row {row} needs --env-id {ENV_IDS[1]}: {env_id} is "
+                             + ("the straight row" if env_id == ENV_IDS[0] else "a field"))
         return DEFAULT_ROW
     return DEFAULT_ROW if row is None else row
 

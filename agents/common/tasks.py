@@ -1,9 +1,10 @@
 """The env params of a task: env id, scenario, row and aggregate, for training and evaluation.
 
-`task_params(env_id, scenario, row=..., row_seed=..., aggregate=..., **options)` gives v0's
-`EnvParams` or v1's `RowEnvParams`; training, the evaluation, the matrix and the foresight
-reference all build their params here. `held_out(params)` moves random rows of training params
-to the held-out row pool of the final evaluation.
+`task_params(env_id, scenario, row=..., row_seed=..., aggregate=..., field=..., passes=...,
+**options)` gives v0's `EnvParams`, v1's `RowEnvParams` or the field env's `FieldEnvParams`;
+training, the evaluation, the matrix and the foresight reference all build their params here
+(the field env is evaluated, not trained on yet). `held_out(params)` moves random rows of
+training params to the held-out row pool of the final evaluation.
 """
 
 from __future__ import annotations
@@ -14,27 +15,42 @@ import hemp_env
 from agents.common.episodes import HELD_OUT_ROW_SEED, TRAINING_ROW_SEED
 from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.field_params import DEFAULT_PASSES, make_field_env_params
 from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
 from hemp_env.physics.params import AggregateParams
 
 ENV_IDS = (hemp_env.ENV_ID, hemp_env.ROW_ENV_ID)
 """The env ids agents train and play on: the straight row, curved rows."""
+FIELD_ENV_ID = hemp_env.FIELD_ENV_ID
+"""The field task (evaluated: `agents.evaluate --env-id HempHarvesterField-v1 --field F`)."""
+EVAL_ENV_IDS = (*ENV_IDS, FIELD_ENV_ID)
+"""The env ids the evaluation and the matrix play on."""
+DEFAULT_FIELD = "rectangle"
+"""The field of HempHarvesterField-v1 when none is given."""
 
 
 def task_params(env_id: str = ENV_IDS[0], scenario: str = "field", row: str = "random",
                 row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
+                field: str | None = None, passes: int | None = DEFAULT_PASSES,
                 **options: Any) -> Any:
-    """v0's `EnvParams` of the scenario (with `make_env_params` `options`), or v1's
-    `RowEnvParams` of them on `row` (random rows from the pool `row_seed`); `aggregate` a
-    parameter file (.toml/.json) of the machine. `ValueError` for an unknown env id."""
+    """v0's `EnvParams` of the scenario (with `make_env_params` `options`), v1's
+    `RowEnvParams` of them on `row` (random rows from the pool `row_seed`), or the field env's
+    `FieldEnvParams` on `field` (a shipped name or file; `passes` per episode, None: the whole
+    field); `aggregate` a parameter file (.toml/.json) of the machine. `ValueError` for an
+    unknown env id or a field given for another task."""
     env_id = canonical_env_id(env_id)
-    if env_id not in ENV_IDS:
-        raise ValueError(f"unknown env id {env_id!r}; valid ids: {list(ENV_IDS)}")
+    if env_id not in EVAL_ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}; valid ids: {list(EVAL_ENV_IDS)}")
+    if field is not None and env_id != FIELD_ENV_ID:
+        raise ValueError(f"a field ({field}) needs --env-id {FIELD_ENV_ID}")
     if aggregate is not None:
         options["aggregate"] = AggregateParams.load(aggregate)
     params = make_env_params(scenario, **options)
     if env_id == ENV_IDS[0]:
         return params
+    if env_id == FIELD_ENV_ID:
+        return make_field_env_params(DEFAULT_FIELD if field is None else field,
+                                     env_params=params, passes=passes)
     return make_row_env_params(row, env_params=params, row_seed=row_seed)
 
 

@@ -25,11 +25,13 @@ from typing import Any
 import numpy as np
 
 from agents.common.episodes import HELD_OUT_ROW_SEED, HELD_OUT_SEED, check_seeds
-from agents.common.tasks import ENV_IDS, task_params
+from agents.common.tasks import DEFAULT_FIELD, ENV_IDS, FIELD_ENV_ID, task_params
+from agents.evaluation.field_metrics import field_policy_metrics, field_table
 from agents.evaluation.metrics import episode_metrics, policy_metrics
 from agents.evaluation.policies import is_trained, resolve_policies
 from agents.evaluation.report import markdown_table, write_outputs
 from agents.evaluation.rollout import EpisodeBatch, Policy, run_episodes
+from hemp_env.envs.field_params import FieldEnvParams
 from hemp_env.wrappers.vector import core_of
 
 
@@ -67,6 +69,11 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
         if bar is not None:
             bar.close()
     metrics = {name: policy_metrics(b) for name, b in batches.items()}
+    if isinstance(params, FieldEnvParams):
+        for name, b in batches.items():
+            metrics[name].update(field_policy_metrics(b))
+        notes = [*notes, "Field metrics (`agents.evaluation.field_metrics`):", "",
+                 field_table(metrics), ""]
     results: dict[str, Any] = {
         "metrics": metrics,
         "episodes": {name: episode_metrics(b) for name, b in batches.items()},
@@ -108,16 +115,24 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
                    seed: int = HELD_OUT_SEED, out_dir: str | Path | None = None,
                    animate: Sequence[str] | None = None, progress: bool = True,
                    env_id: str = ENV_IDS[0], row: str = "random",
-                   row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None
-                   ) -> dict[str, Any]:
+                   row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
+                   field: str | None = None, passes: int | None = 2) -> dict[str, Any]:
     """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
-    row, see `agents.common.tasks.task_params`; `aggregate` a machine's parameter file)."""
+    row, on the field task: of `field` with `passes` per episode, see
+    `agents.common.tasks.task_params`; `aggregate` a machine's parameter file)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    params = task_params(env_id, scenario, row, row_seed, aggregate)
+    params = task_params(env_id, scenario, row, row_seed, aggregate,
+                         **({"field": field, "passes": passes} if env_id == FIELD_ENV_ID
+                            else {}))
     policies = resolve_policies(specs, params)
-    notes = [] if env_id == ENV_IDS[0] else [
-        f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row == "random"
-                                             else "") + ": errors in the row's frame."]
+    if env_id == FIELD_ENV_ID:
+        notes = [f"{env_id} on field `{field or DEFAULT_FIELD}`, "
+                 f"{passes or 'all'} passes per episode from a drawn pass: errors in the "
+                 f"route's frame."]
+    else:
+        notes = [] if env_id == ENV_IDS[0] else [
+            f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row == "random"
+                                          else "") + ": errors in the row's frame."]
     return evaluate(policies, params, range(seed, seed + episodes), out_dir, animate,
                     progress, notes)

@@ -35,6 +35,7 @@ PRETRAINED = PRETRAINED_DIR / "ppo_field"
 SHIPPED_AGENTS = {
     hemp_env.ENV_ID: {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field"},
     hemp_env.ROW_ENV_ID: {"apg_v1": "apg_v1_random"},
+    hemp_env.FIELD_ENV_ID: {},
 }
 """Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
 recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`

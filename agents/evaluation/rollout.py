@@ -26,8 +26,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from agents.common.episodes import check_seeds, episode_key_data, play_step, start_episode
-from hemp_env.envs import core, row_core
+from hemp_env.envs import core, field_core, row_core
 from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.field_params import FieldEnvParams
 from hemp_env.envs.observation import header_error
 from hemp_env.envs.row_params import RowEnvParams
 from hemp_env.physics.kinematics import (
@@ -61,7 +62,9 @@ class EpisodeBatch:
     forward speed, m/s); x1; traction_energy (J since reset); centres C1..C4 (N, T+1, 4, 2);
     header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12); row_index
     (N, T+1) the episode's row in v1's row set (0 on v0). On v1 the errors and heading are in
-    the row's frame and x1 is the header's arc length (m).
+    the row's frame and x1 is the header's arc length (m). extra: the field env's records
+    (`hemp_env.envs.field_core.field_record`: pass index, phase, coverage sums, clearance,
+    excursions), each (N, T+1); empty on the row tasks.
     """
 
     params: Any
@@ -86,6 +89,7 @@ class EpisodeBatch:
     trailer_axle: np.ndarray
     physics: np.ndarray
     row_index: np.ndarray
+    extra: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     @property
     def n_episodes(self) -> int:
@@ -104,6 +108,7 @@ class EpisodeBatch:
 
 def _record(params: Any, state: Any) -> dict[str, jax.Array]:
     """What is recorded of one env state (true values, no sensor noise)."""
+    extra = field_core.field_record(params, state) if isinstance(params, FieldEnvParams) else {}
     if isinstance(params, RowEnvParams):
         env_state = state.env
         q, qd = env_state.physics[:6], env_state.physics[6:12]
@@ -129,6 +134,7 @@ def _record(params: Any, state: Any) -> dict[str, jax.Array]:
         "header": header_point(p, q),
         "trailer_axle": axle_points(p, q)[4],
         "physics": env_state.physics,
+        **{f"extra_{k}": v for k, v in extra.items()},
     }
 
 
@@ -221,7 +227,9 @@ def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
     steps = len(rewards)
     valid = np.arange(steps)[None, :] <= length[:, None]
     stacked = {k: np.stack(v, axis=1).astype(np.float64) for k, v in records.items()}
-    return EpisodeBatch(params=params, seeds=seeds, length=length, terminated=terminated,
+    extra = {k[len("extra_"):]: stacked.pop(k) for k in list(stacked) if k.startswith("extra_")}
+    return EpisodeBatch(extra=extra, params=params, seeds=seeds, length=length,
+                        terminated=terminated,
                         cause=np.asarray(core.TERMINATION_CAUSES)[cause], valid=valid,
                         reward=np.stack(rewards, axis=1), command=np.stack(commands, axis=1),
                         **stacked)

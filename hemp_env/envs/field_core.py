@@ -273,6 +273,18 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
     return _observation(obs, flag, distance), new_state, reward, terminated, truncated, info
 
 
+def field_record(params: FieldEnvParams, state: FieldState) -> dict[str, jax.Array]:
+    """What the evaluation records of a field state (true values): pass_index, phase (0 pass,
+    1 headland), covered, missed, overlap (m^2 of the pass `cover_pass`), cover_pass,
+    clearance (m, + inside the boundary) and excursion (5,) m of each body outside the working
+    area."""
+    index, down, _ = phase_at(params, state.s_header, state.start_pass)
+    clearance, excursion = body_measures(params, state.env.physics[:6])
+    return {"pass_index": index, "phase": jnp.where(down, 0.0, 1.0),
+            "cover_pass": state.cover_pass, "covered": state.covered, "missed": state.missed,
+            "overlap": state.overlap, "clearance": clearance, "excursion": excursion}
+
+
 def observation_size(params: FieldEnvParams) -> int:
     """Length of the field observation: the curved row's + phase flag + phase distance."""
     return row_core.observation_size(params) + 2

@@ -1,0 +1,152 @@
+"""The field task's metrics (HempHarvesterField-v1 episodes of `agents.evaluation.rollout`).
+
+Per pass the header worked (from its drop at the working edge to its lift):
+
+- missed and double-cut area (m^2, and % of the pass's planned strip B x length): the env's
+  per-pass sums against the plan (`hemp_env.envs.field_core.coverage_step`: the strip on the
+  left is taken as cut, the one on the right as cut later on its own line);
+- row-entry settling distance (m): from the header's drop to the first point from which the
+  header stays within `SETTLE_TOLERANCE` (5 cm) of the pass line for `SETTLE_HOLD` m (the
+  pass length where it never does; such passes are counted as `unsettled_passes`).
+
+Per turn (between two passes of an episode): the turn time (s, header lifted to header down).
+Per episode: the headland width used (the farthest any body reaches outside the working area,
+m), the smallest clearance of any body to the boundary (m), and whether it completed (not
+terminated, its last pass worked to the end). Terminations and their causes are the common
+metrics' (`terminated`, `termination_causes`: corridor, jackknife, non_finite, boundary).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.evaluation.rollout import EpisodeBatch
+
+SETTLE_TOLERANCE = 0.05
+"""Header error (m) within which the header counts as on the pass line."""
+SETTLE_HOLD = 5.0
+"""Distance (m) the header must stay within `SETTLE_TOLERANCE` to count as settled."""
+FIELD_COLUMNS = (
+    ("passes_worked", "passes", "{}"),
+    ("missed_m2_per_pass", "missed (m^2/pass)", "{:.2f}"),
+    ("missed_pct", "missed (%)", "{:.2f}"),
+    ("double_cut_m2_per_pass", "double cut (m^2/pass)", "{:.2f}"),
+    ("double_cut_pct", "double cut (%)", "{:.2f}"),
+    ("settling_m", "settling (m)", "{:.1f}"),
+    ("settling_p95_m", "settling p95 (m)", "{:.1f}"),
+    ("unsettled_passes", "unsettled", "{}"),
+    ("turn_time_s", "turn time (s)", "{:.1f}"),
+    ("headland_used_m", "headland used (m)", "{:.1f}"),
+    ("clearance_min_m", "min clearance (m)", "{:.2f}"),
+    ("completed", "completed", "{}"),
+)
+"""(key, title, format) of the field metrics' table."""
+
+
+def settling_distance(s: np.ndarray, error: np.ndarray, start: float) -> float:
+    """Distance (m) from `start` to the first sample of a pass (arc lengths s (n,), header
+    errors (n,)) from which |error| <= SETTLE_TOLERANCE for SETTLE_HOLD m; NaN if none."""
+    ok = np.abs(error) <= SETTLE_TOLERANCE
+    bad = np.flatnonzero(~ok)
+    for j in np.flatnonzero(ok):
+        later_bad = bad[bad > j]
+        if s[-1] - s[j] < SETTLE_HOLD:
+            return float("nan")
+        if later_bad.size == 0 or s[later_bad[0]] - s[j] >= SETTLE_HOLD:
+            return max(float(s[j] - start), 0.0)
+    return float("nan")
+
+
+def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
+    """Per episode: lists of the passes' values (pass index, missed, double cut (m^2 and %),
+    settling (m)), the turn times (s), headland used (m), min clearance (m), completed."""
+    f = batch.params.field
+    start, end = np.asarray(f.header_start), np.asarray(f.header_end)
+    width = float(np.asarray(batch.env_params.aggregate.working_width))
+    dt = float(batch.env_params.ctrl_dt)
+    x = batch.extra
+    out: dict[str, list[Any]] = {k: [] for k in (
+        "passes", "missed_m2", "missed_pct", "double_cut_m2", "double_cut_pct", "settling_m",
+        "turn_time_s", "headland_used_m", "clearance_min_m", "completed")}
+    for i in range(batch.n_episodes):
+        n = int(batch.length[i])
+        phase, index = x["phase"][i, :n + 1], x["pass_index"][i, :n + 1].astype(int)
+        passes, values, spans = [], {k: [] for k in ("m", "mp", "d", "dp", "s")}, []
+        for k in sorted(set(index[phase == 0.0].tolist())):
+            on = np.flatnonzero((index == k) & (phase == 0.0))
+            t0, t1 = int(on[0]), int(on[-1])
+            if t1 >= n:  # the episode ended on this pass: not worked to its end
+                continue
+            area = width * float(end[k] - start[k])
+            missed, double = float(x["missed"][i, t1 + 1]), float(x["overlap"][i, t1 + 1])
+            settle = settling_distance(batch.x1[i, t0:t1 + 1], batch.header_error[i, t0:t1 + 1],
+                                       float(start[k]))
+            passes.append(k)
+            spans.append((t0, t1))
+            values["m"].append(missed)
+            values["mp"].append(100.0 * missed / area)
+            values["d"].append(double)
+            values["dp"].append(100.0 * double / area)
+            values["s"].append(settle)
+        out["passes"].append(passes)
+        out["missed_m2"].append(values["m"])
+        out["missed_pct"].append(values["mp"])
+        out["double_cut_m2"].append(values["d"])
+        out["double_cut_pct"].append(values["dp"])
+        out["settling_m"].append(values["s"])
+        out["turn_time_s"].append([(b[0] - a[1]) * dt for a, b in zip(spans[:-1], spans[1:],
+                                                                        strict=True)])
+        out["headland_used_m"].append(float(np.max(x["excursion"][i, :n + 1])))
+        out["clearance_min_m"].append(float(np.min(x["clearance"][i, :n + 1])))
+        last = index[0] + f.passes - 1 if f.passes else f.pass_count - 1
+        out["completed"].append(bool(not batch.terminated[i] and passes
+                                     and passes[-1] == last))
+    return out
+
+
+def _flat(lists: list[list[float]]) -> np.ndarray:
+    return np.asarray([v for values in lists for v in values], np.float64)
+
+
+def field_policy_metrics(batch: EpisodeBatch) -> dict[str, Any]:
+    """The `FIELD_COLUMNS` of one policy's field episodes (means over the passes worked;
+    settling counts an unsettled pass as its length)."""
+    per = field_episode_metrics(batch)
+    f = batch.params.field
+    lengths = np.asarray(f.header_end) - np.asarray(f.header_start)
+    settle = _flat(per["settling_m"])
+    worked = np.asarray([k for ks in per["passes"] for k in ks], np.int64)
+    unsettled = np.isnan(settle)
+    settle = np.where(unsettled, lengths[worked] if worked.size else settle, settle)
+    turns = _flat(per["turn_time_s"])
+
+    def mean(values: np.ndarray) -> float:
+        return float(np.mean(values)) if values.size else float("nan")
+
+    return {
+        "passes_worked": int(worked.size),
+        "missed_m2_per_pass": mean(_flat(per["missed_m2"])),
+        "missed_pct": mean(_flat(per["missed_pct"])),
+        "double_cut_m2_per_pass": mean(_flat(per["double_cut_m2"])),
+        "double_cut_pct": mean(_flat(per["double_cut_pct"])),
+        "settling_m": mean(settle),
+        "settling_p95_m": float(np.percentile(settle, 95)) if settle.size else float("nan"),
+        "unsettled_passes": int(np.sum(unsettled)),
+        "turn_time_s": mean(turns),
+        "headland_used_m": float(np.max(per["headland_used_m"])),
+        "clearance_min_m": float(np.min(per["clearance_min_m"])),
+        "completed": int(np.sum(per["completed"])),
+        "field_episodes": per,
+    }
+
+
+def field_table(metrics: dict[str, dict[str, Any]]) -> str:
+    """The field metrics of every policy as a Markdown table."""
+    rows = ["| policy | " + " | ".join(title for _, title, _ in FIELD_COLUMNS) + " |",
+            "|---|" + "---|" * len(FIELD_COLUMNS)]
+    for name, m in metrics.items():
+        rows.append(f"| {name} | " + " | ".join(fmt.format(m[key])
+                                               for key, _, fmt in FIELD_COLUMNS) + " |")
+    return "\n".join(rows)
