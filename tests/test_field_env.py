@@ -268,3 +268,17 @@ def test_bad_inputs_are_refused_with_one_line(options, message):
     assert "\n" not in str(err.value)
     with pytest.raises(ValueError, match="unknown option"):
         gym.make(ID, field=FIELD, headland_width=HEADLAND, header_lift=False)
+
+
+def test_settling_distance_hand_case():
+    """The header drops at s = 10 m with 30 cm error decaying linearly to 0 at s = 16 m: it is
+    within 5 cm from s = 15 m on (2.5 cm error at 15.5 m), held for 5 m: 5 m from the drop
+    (the first sample at or after 15 m within 5 cm); a pass that never holds 5 m gives NaN."""
+    from agents.evaluation.field_metrics import settling_distance
+
+    s = np.arange(10.0, 40.0, 0.5)
+    error = np.clip(0.3 * (16.0 - s) / 6.0, 0.0, None)
+    assert settling_distance(s, error, 10.0) == 5.0
+    wobbly = np.where((s > 18) & (s < 18.6), 0.08, error)  # out again at 18.5 m
+    assert settling_distance(s, wobbly, 10.0) == 9.0
+    assert np.isnan(settling_distance(s, np.full_like(s, 0.2), 10.0))
