@@ -50,7 +50,9 @@ def task_params(env_id: str = ENV_IDS[0], scenario: str = "field", row: str = "r
         return params
     if env_id == FIELD_ENV_ID:
         return make_field_env_params(DEFAULT_FIELD if field is None else field,
-                                     env_params=params, passes=passes)
+                                     env_params=params, passes=passes,
+                                     auto_length=not any(k in options for k in (
+                                         "episode_duration", "max_steps")))
     return make_row_env_params(row, env_params=params, row_seed=row_seed)
 
 

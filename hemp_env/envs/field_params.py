@@ -192,12 +192,13 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "field", *,
                           footprint: Footprint | None = None,
                           env_params: EnvParams | None = None,
                           preview: tuple[float, ...] = PREVIEW_DISTANCES,
-                          **options: Any) -> FieldEnvParams:
+                          auto_length: bool | None = None, **options: Any) -> FieldEnvParams:
     """Validated `FieldEnvParams` (module docstring): `env_params` or `make_env_params(scenario,
     **options)`; the field planned with `headland_width` (m, None: the plan's default) for the
     env's aggregate, steering rate limit and jackknife angle. Without an episode length among
     the options the episode lasts `EPISODE_MARGIN` times the longest episode's route at the
-    headland speed. `ValueError` (one line) for a bad field or option."""
+    headland speed (`auto_length`: True sets it also for given `env_params`, False never).
+    `ValueError` (one line) for a bad field or option."""
     env = make_env_params(scenario, **options) if env_params is None else env_params
     f = as_field(field)
     total_passes = None
@@ -236,7 +237,7 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "field", *,
         -1 if start_pass is None and passes is not None else int(start_pass or 0), f.name)
     length_given = env_params is not None or any(k in options for k in (
         "episode_duration", "max_steps"))
-    if not length_given:
+    if auto_length if auto_length is not None else not length_given:
         firsts = range(total_passes - count + 1)
         longest = max(end[i + count - 1] - entry[i] for i in firsts)
         speed = float(np.asarray(env.initial_speed)) * min(1.0, float(headland_speed_ratio))
