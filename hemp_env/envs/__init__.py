@@ -7,7 +7,9 @@
 
 `reset`/`step`/`autoreset_step`/`batched_reset` are jitted; `reset_env`/`step_env` are the same
 functions unjitted, to compose inside a caller's own `jit`/`vmap`/`scan`. Modules: `env_params`
-(EnvParams), `disturbances`, `noise`, `rewards`, `observation`, `actuator`, `core`.
+(EnvParams), `disturbances`, `noise`, `rewards`, `observation`, `actuator`, `core`; curved rows:
+`rows`, `row_params`, `row_core`; a whole field: `field` (geometry and planning),
+`field_params`, `field_geometry`, `field_core` (HempHarvesterField-v1).
 """
 
 from hemp_env.envs.core import (
