@@ -19,7 +19,7 @@ from hemp_env.envs import rows as row_lib
 from hemp_env.envs.field.chain import Footprint, outlines
 from hemp_env.envs.field.plan import default_entry_length, header_lag
 from hemp_env.envs.field.polygon import signed_distance as host_signed_distance
-from hemp_env.envs.field_geometry import outline_points, signed_distance
+from hemp_env.envs.field_geometry import outline_points, polygon_edges, signed_distance
 from hemp_env.envs.field_params import make_field_env_params, with_field
 from hemp_env.envs.observation import OBS_INDEX
 from hemp_env.envs.row_params import make_row_env_params
@@ -182,8 +182,8 @@ def test_outlines_and_distances_inside_jit_match_the_host():
     np.testing.assert_allclose(np.asarray(points), outlines(p, q[None], f)[0], atol=1e-12)
     polygon = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 6.0], [4.0, 3.0], [0.0, 6.0]])
     points = rng.uniform(-2, 12, (200, 2))
-    np.testing.assert_allclose(np.asarray(jax.jit(signed_distance)(jnp.asarray(polygon),
-                                                                   jnp.asarray(points))),
+    edges = jnp.asarray(polygon_edges(polygon))
+    np.testing.assert_allclose(np.asarray(jax.jit(signed_distance)(edges, jnp.asarray(points))),
                                host_signed_distance(polygon, points), atol=1e-12)
 
 

@@ -148,8 +148,8 @@ def body_measures(params: FieldEnvParams, q: jax.Array) -> tuple[jax.Array, jax.
     f = params.field
     points = outline_points(params.env.aggregate, q, f.footprint)
     flat = points.reshape(-1, 2)
-    clearance = jnp.min(signed_distance(f.boundary, flat))
-    outside = -signed_distance(f.working_area, flat).reshape(points.shape[:2])
+    clearance = jnp.min(signed_distance(f.boundary_edges, flat))
+    outside = -signed_distance(f.working_edges, flat).reshape(points.shape[:2])
     return clearance, jnp.maximum(jnp.max(outside, axis=1), 0.0)
 
 

@@ -2,13 +2,15 @@
 `field.chain.outlines` and `field.polygon.signed_distance`).
 
     points = outline_points(p, q, footprint)            # (5, 8, 2): `chain.BODIES` order
-    d = signed_distance(polygon, points.reshape(-1, 2))  # (40,) m, + inside
+    d = signed_distance(edges, points.reshape(-1, 2))    # (40,) m, + inside; edges =
+                                                         # polygon_edges(polygon) (M, 7)
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from hemp_env.envs.field.chain import Footprint
 from hemp_env.physics.kinematics import axle_points, header_point, joints
@@ -46,19 +48,28 @@ def outline_points(p: AggregateParams, q: jax.Array, f: Footprint) -> jax.Array:
     ])
 
 
-def signed_distance(polygon: jax.Array, points: jax.Array) -> jax.Array:
-    """Distance (m) of each point (N, 2) to the polygon's (M, 2) boundary, + inside (even-odd
-    rule): (N,)."""
-    a = polygon
-    b = jnp.roll(polygon, -1, axis=0)
+def polygon_edges(polygon: np.ndarray) -> np.ndarray:
+    """The edge table (M, 7) of a polygon (M, 2) for `signed_distance`: start x, y, edge
+    vector x, y, 1 / squared length, end y, dx/dy (0 for a horizontal edge). Host numpy."""
+    a = np.asarray(polygon, np.float64)
+    b = np.roll(a, -1, axis=0)
     seg = b - a
-    rel = points[:, None, :] - a[None]
-    t = jnp.clip(jnp.sum(rel * seg[None], -1) / jnp.sum(seg * seg, -1)[None], 0.0, 1.0)
-    gap = rel - t[..., None] * seg[None]
-    nearest = jnp.sqrt(jnp.min(jnp.sum(gap * gap, -1), axis=1))
-    py = points[:, None, 1]
-    straddle = (a[None, :, 1] > py) != (b[None, :, 1] > py)
-    dy = jnp.where(straddle, seg[None, :, 1], 1.0)
-    x_cross = a[None, :, 0] + (py - a[None, :, 1]) * seg[None, :, 0] / dy
-    crossings = jnp.sum(straddle & (points[:, None, 0] < x_cross), axis=1)
-    return jnp.where(crossings % 2 == 1, nearest, -nearest)
+    dxdy = np.divide(seg[:, 0], seg[:, 1], out=np.zeros(len(a)), where=seg[:, 1] != 0)
+    return np.stack([a[:, 0], a[:, 1], seg[:, 0], seg[:, 1], 1.0 / np.sum(seg * seg, 1),
+                     b[:, 1], dxdy], axis=1)
+
+
+def signed_distance(edges: jax.Array, points: jax.Array) -> jax.Array:
+    """Distance (m) of each point (N, 2) to the boundary of the polygon of `edges` (M, 7,
+    `polygon_edges`), + inside (even-odd rule): (N,)."""
+    ax, ay, sx, sy, inv, by, dxdy = (edges[:, i] for i in range(7))
+    rx = points[:, :1] - ax
+    ry = points[:, 1:] - ay
+    t = jnp.clip((rx * sx + ry * sy) * inv, 0.0, 1.0)
+    gx, gy = rx - t * sx, ry - t * sy
+    nearest = jnp.sqrt(jnp.min(gx * gx + gy * gy, axis=1))
+    py = points[:, 1:]
+    straddle = (ay > py) != (by > py)
+    crossing = straddle & (points[:, :1] < ax + ry * dxdy)
+    inside = jnp.sum(crossing.astype(jnp.int32), axis=1) % 2 == 1
+    return jnp.where(inside, nearest, -nearest)

@@ -41,6 +41,7 @@ from hemp_env.envs.field import Field, FieldPlan, PlanOptions, field_from_points
 from hemp_env.envs.field.boundary import SHIPPED_FIELDS, read_field
 from hemp_env.envs.field.chain import Footprint
 from hemp_env.envs.field.plan import header_lag
+from hemp_env.envs.field_geometry import polygon_edges
 from hemp_env.envs.row_params import PREVIEW_DISTANCES, PROJECTION_WINDOW, RowEnvParams
 
 HEADLAND_SPEED_RATIO = 0.75
@@ -59,18 +60,21 @@ DEFAULT_PASSES = 2
                         "passes", "start_pass", "name"))
 class FieldTables:
     """The planned field inside jit (shared by every env): boundary (M, 2) and working_area
-    (W, 2) polygons (m, counter-clockwise); header_start, header_end, entry_start (P,) route arc
-    lengths per pass (module docstring); footprint (`chain.Footprint`, the bodies' outlines);
-    lift_header (bool: the header is lifted in the headland); headland_speed_ratio (-);
-    speed_ramp (m); passes (passes per episode, 0 = the whole field); start_pass (the first
-    pass of every episode, -1 = drawn per episode); name (the field's label). All static but
-    the arrays."""
+    (W, 2) polygons (m, counter-clockwise) and their edge tables boundary_edges (M, 7),
+    working_edges (W, 7) (`field_geometry.polygon_edges`); header_start, header_end,
+    entry_start (P,) route arc lengths per pass (module docstring); footprint
+    (`chain.Footprint`, the bodies' outlines); lift_header (bool: the header is lifted in
+    the headland); headland_speed_ratio (-); speed_ramp (m); passes (passes per episode,
+    0 = the whole field); start_pass (the first pass of every episode, -1 = drawn per
+    episode); name (the field's label). All static but the arrays."""
 
     boundary: Any
     working_area: Any
     header_start: Any
     header_end: Any
     entry_start: Any
+    boundary_edges: Any = None
+    working_edges: Any = None
     footprint: Footprint = Footprint()
     lift_header: bool = True
     headland_speed_ratio: float = HEADLAND_SPEED_RATIO
@@ -232,7 +236,8 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "field", *,
     start, end, entry = pass_tables(plan, s_of, header_lag(p))
     tables = FieldTables(
         np.asarray(f.boundary), np.asarray(plan.working_area), start, end, entry,
-        plan_options.footprint, bool(lift_header), float(headland_speed_ratio),
+        polygon_edges(f.boundary), polygon_edges(plan.working_area), plan_options.footprint,
+        bool(lift_header), float(headland_speed_ratio),
         float(speed_ramp), 0 if passes is None else count,
         -1 if start_pass is None and passes is not None else int(start_pass or 0), f.name)
     length_given = env_params is not None or any(k in options for k in (
