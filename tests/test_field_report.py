@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from agents.evaluation import field_report as fr
-from agents.evaluation.report import EMPTY_CELL, field_table
+from agents.evaluation.report import EMPTY_CELL, section_table
 
 
 def test_the_95_percent_class_of_hand_made_samples():
@@ -115,7 +115,7 @@ def test_empty_sections_read_nan_and_a_dash():
         assert m[fr.column(statistic, unit, "straight")] == m[fr.column(statistic, unit)]
         for section in ("curve", "slope"):
             assert math.isnan(m[fr.column(statistic, unit, section)])
-    rows = field_table({"lqi": m}).splitlines()
+    rows = section_table({"lqi": m}).splitlines()
     assert rows[0].startswith("| policy | section | samples (%) | mean (cm) |")
     cells = {r.split(" | ")[1]: r.strip("| ").split(" | ") for r in rows[2:]}
     assert list(cells) == ["all", "straight", "curve", "slope"]

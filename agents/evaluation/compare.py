@@ -26,11 +26,13 @@ from typing import Any
 import numpy as np
 
 from agents.common.episodes import HELD_OUT_ROW_SEED, HELD_OUT_SEED, check_seeds
-from agents.common.tasks import ENV_IDS, task_params
+from agents.common.tasks import DEFAULT_FIELD, ENV_IDS, FIELD_ENV_ID, task_params
+from agents.evaluation.field_metrics import field_policy_metrics, field_task_table
 from agents.evaluation.metrics import episode_metrics, policy_metrics
 from agents.evaluation.policies import is_trained, resolve_policies
-from agents.evaluation.report import field_table, markdown_table, write_outputs
+from agents.evaluation.report import markdown_table, section_table, write_outputs
 from agents.evaluation.rollout import EpisodeBatch, Policy, run_episodes
+from hemp_env.envs.field_params import FieldEnvParams
 from hemp_env.wrappers.vector import core_of
 
 
@@ -45,7 +47,7 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
     model and the calibrated fixed angle, if present), progress (tqdm bar), notes (lines added
     to the report).
     Returns: {"metrics": {name: metrics}, "episodes": {name: per-episode values}, "batches":
-    {name: EpisodeBatch}, "table": Markdown table, "field_table": the header error per section
+    {name: EpisodeBatch}, "table": Markdown table, "section_table": the header error per section
     as field reports give it (Markdown), "seeds": [...], "wall_time_s": ...}.
     """
     if not policies:
@@ -69,12 +71,17 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
         if bar is not None:
             bar.close()
     metrics = {name: policy_metrics(b) for name, b in batches.items()}
+    if isinstance(params, FieldEnvParams):
+        for name, b in batches.items():
+            metrics[name].update(field_policy_metrics(b))
+        notes = [*notes, "Field metrics (`agents.evaluation.field_metrics`):", "",
+                 field_task_table(metrics), ""]
     results: dict[str, Any] = {
         "metrics": metrics,
         "episodes": {name: episode_metrics(b) for name, b in batches.items()},
         "batches": batches,
         "table": markdown_table(metrics),
-        "field_table": field_table(metrics),
+        "section_table": section_table(metrics),
         "seeds": seeds.tolist(),
         "wall_time_s": time.perf_counter() - start,
     }
@@ -112,17 +119,26 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
                    animate: Sequence[str] | None = None, progress: bool = True,
                    env_id: str = ENV_IDS[0], row: str = "random",
                    row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
-                   gnss_faults: bool = False) -> dict[str, Any]:
+                   gnss_faults: bool = False, field: str | None = None,
+                   passes: int | None = 2) -> dict[str, Any]:
     """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
-    row, see `agents.common.tasks.task_params`; `aggregate` a machine's parameter file;
-    `gnss_faults` the GNSS fix faults of `hemp_env.envs.gnss` over the scenario)."""
+    row, on the field task: of `field` with `passes` per episode, see
+    `agents.common.tasks.task_params`; `aggregate` a machine's parameter file; `gnss_faults`
+    the GNSS fix faults of `hemp_env.envs.gnss` over the scenario)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    params = task_params(env_id, scenario, row, row_seed, aggregate, gnss_faults=gnss_faults)
+    params = task_params(env_id, scenario, row, row_seed, aggregate, gnss_faults=gnss_faults,
+                         **({"field": field, "passes": passes} if env_id == FIELD_ENV_ID
+                            else {}))
     policies = resolve_policies(specs, params)
-    notes = [] if env_id == ENV_IDS[0] else [
-        f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row == "random"
-                                             else "") + ": errors in the row's frame."]
+    if env_id == FIELD_ENV_ID:
+        notes = [f"{env_id} on field `{field or DEFAULT_FIELD}`, "
+                 f"{passes or 'all'} passes per episode from a drawn pass: errors in the "
+                 f"route's frame."]
+    else:
+        notes = [] if env_id == ENV_IDS[0] else [
+            f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row == "random"
+                                          else "") + ": errors in the row's frame."]
     if gnss_faults:
         notes.append("GNSS fix faults on (`gnss_faults`: RTK float periods, outages, latency "
                      "steps; docs/environment.md#gnss-faults).")

@@ -63,7 +63,7 @@ EMPTY_CELL = "-"
 """What a statistic of a section without samples reads in the field table."""
 
 
-def field_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
+def section_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
     """The header error as field reports give it: one row per policy and section (`all`, then
     `agents.evaluation.field_report.SECTIONS`) with its share of the samples, the signed
     error's mean, SD, median over episodes of the per-episode SD, RMS (cm) and the 95 % error
@@ -144,7 +144,7 @@ def write_outputs(out_dir: Path, results: Mapping[str, Any], params: Any,
         "strip centre; tractor = y1 of the tractor mass centre; statistics pooled over all control "
         "steps of all episodes).", "",
         "## Header error as field reports give it", "",
-        field_table(metrics), "",
+        section_table(metrics), "",
         *field_notes(), "",
         *notes,
     ]

@@ -26,9 +26,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from agents.common.episodes import check_seeds, episode_key_data, play_step, start_episode
-from hemp_env.envs import core, row_core
+from hemp_env.envs import core, field_core, row_core
 from hemp_env.envs.disturbances import cross_slope
 from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.field_params import FieldEnvParams
 from hemp_env.envs.observation import header_error
 from hemp_env.envs.row_params import RowEnvParams
 from hemp_env.physics.kinematics import (
@@ -65,7 +66,9 @@ class EpisodeBatch:
     at the tractor (rad: the one the next step holds, the step `info`'s `slope` one step later);
     row_curvature (N, T+1) the row's curvature at the header's projection (1/m, + left; 0 on
     v0, the `info`'s `row_curvature` of v1). On v1 the errors and heading are in the row's
-    frame and x1 is the header's arc length (m).
+    frame and x1 is the header's arc length (m). extra: the field env's records
+    (`hemp_env.envs.field_core.field_record`: pass index, phase, coverage sums, clearance,
+    excursions), each (N, T+1); empty on the row tasks.
     """
 
     params: Any
@@ -92,6 +95,7 @@ class EpisodeBatch:
     row_index: np.ndarray
     slope: np.ndarray
     row_curvature: np.ndarray
+    extra: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
     @property
     def n_episodes(self) -> int:
@@ -110,6 +114,7 @@ class EpisodeBatch:
 
 def _record(params: Any, state: Any) -> dict[str, jax.Array]:
     """What is recorded of one env state (true values, no sensor noise)."""
+    extra = field_core.field_record(params, state) if isinstance(params, FieldEnvParams) else {}
     if isinstance(params, RowEnvParams):
         env_state = state.env
         q, qd = env_state.physics[:6], env_state.physics[6:12]
@@ -139,6 +144,7 @@ def _record(params: Any, state: Any) -> dict[str, jax.Array]:
         "physics": env_state.physics,
         # the argument `core.advance` gives `field_conditions` on the next step
         "slope": cross_slope(d, env_state.field, tractor_along),
+        **{f"extra_{k}": v for k, v in extra.items()},
     }
 
 
@@ -231,7 +237,9 @@ def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
     steps = len(rewards)
     valid = np.arange(steps)[None, :] <= length[:, None]
     stacked = {k: np.stack(v, axis=1).astype(np.float64) for k, v in records.items()}
-    return EpisodeBatch(params=params, seeds=seeds, length=length, terminated=terminated,
+    extra = {k[len("extra_"):]: stacked.pop(k) for k in list(stacked) if k.startswith("extra_")}
+    return EpisodeBatch(extra=extra, params=params, seeds=seeds, length=length,
+                        terminated=terminated,
                         cause=np.asarray(core.TERMINATION_CAUSES)[cause], valid=valid,
                         reward=np.stack(rewards, axis=1), command=np.stack(commands, axis=1),
                         **stacked)
