@@ -1,11 +1,10 @@
 """Autodiff sensitivities against finite differences; ranked tables; design-variable input.
 
-The default run checks `metrics_jacobian` (second derivatives of the dynamics, about 20 s of
-compile time on two cores, shared with the optimiser test in the same session) along three
-design variables: every stability metric and the trim, whose implicit-function derivatives
-it contains. The slow run, `pytest -m slow`, checks it along all of CHECKED, the separately
-compiled `trim_jacobian` of the CLI's `trim` command (another 10 s of compile time) and the
-ranked tables.
+`metrics_jacobian` (second derivatives of the dynamics, about 20 s of compile time on two
+cores) is checked by the slow run, `pytest -m slow`: along three design variables (every
+stability metric and the trim, whose implicit-function derivatives it contains), along all of
+CHECKED, the separately compiled `trim_jacobian` of the CLI's `trim` command (another 10 s of
+compile time) and the ranked tables. The default run checks the design-variable input.
 """
 
 import numpy as np
@@ -85,6 +84,9 @@ def test_trim_derivatives_match_finite_differences(base):
 FAST = ("trailer_axle", "harvester_axle", "speed")  # the top-ranked variables of the README
 
 
+# slow: second derivatives' compile; the default run checks gradients through the step
+# (test_gradients.py)
+@pytest.mark.slow
 def test_metric_gradients_match_finite_differences_along_three_variables(base, at_default):
     """The autodiff sensitivities of every stability metric (decay rate and distance, snaking
     damping and frequency, settling distances) and of the trim (implicit function theorem)

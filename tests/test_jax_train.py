@@ -84,6 +84,8 @@ def test_two_seed_run_folder(two_seed_run):
     assert not np.allclose(a, b)
 
 
+# slow: a second train.py process; the default run checks the run folder and its policies
+@pytest.mark.slow
 def test_resume_continues_and_evaluate_plays_jax_runs(two_seed_run, tmp_path):
     import shutil
 

@@ -48,6 +48,8 @@ def test_tuning_rollout_is_the_evaluated_lqi(field, tuner):
                                                rel=1e-6)
 
 
+# slow: an optimisation run; the default run checks the tuning's rollout is the evaluated LQI
+@pytest.mark.slow
 def test_tuning_lowers_the_objective_on_training_and_validation(tuner):
     result = tuner.run(seed=0)
     for split in ("training", "validation"):
