@@ -22,10 +22,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_each_task_has_its_own_name_and_no_id_warns():
-    """Only the current ids are registered, under different names; making each with warnings
-    as errors (Gymnasium's "out of date" deprecation included) raises nothing."""
+    """Only the current ids are registered, under different names; making each row task with
+    warnings as errors (Gymnasium's "out of date" deprecation included) raises nothing (the
+    field task's make plans a field: tests/test_field_env.py)."""
     registered = sorted(k for k in gym.registry if "Hemp" in k)
-    assert registered == sorted([hemp_env.ENV_ID, hemp_env.ROW_ENV_ID])
+    assert registered == sorted([hemp_env.ENV_ID, hemp_env.ROW_ENV_ID, hemp_env.FIELD_ENV_ID])
     names = {gym.envs.registration.parse_env_id(k)[1] for k in registered}
     assert len(names) == len(registered)
     code = ("import gymnasium as gym, hemp_env\n"
