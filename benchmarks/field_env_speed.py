@@ -20,7 +20,8 @@ import os
 import statistics
 from typing import Any
 
-from env_speed import Runner, batched_runner, batched_setup, timed_rounds
+from env_speed import Runner, batched_runner, timed_rounds
+from row_env_speed import params_scan_runner
 
 
 def params_of(kind: str, field: str) -> Any:
@@ -31,36 +32,6 @@ def params_of(kind: str, field: str) -> Any:
     if kind == "curved":
         return make_row_env_params("random", "field")
     return make_field_env_params(field, "field", passes=2)
-
-
-def scan_runner(params: Any, num_envs: int, calls: int) -> Runner:
-    """`calls` batched steps inside one jitted `lax.scan` (rewards summed)."""
-    import jax
-
-    from hemp_env.envs import core
-
-    kind, params, keys, state = batched_setup(params, num_envs)
-    axes = kind.params_axes(params, True)
-    actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-0.3, maxval=0.3)
-
-    @jax.jit
-    def steps(keys, state):
-        def one(carry, _):
-            out = core.batched_autoreset(kind.step_env, kind.reset_env, *carry, actions,
-                                         params, axes)
-            return (out.keys, out.state), out.reward.sum()
-
-        carry, rewards = jax.lax.scan(one, (keys, state), None, length=calls)
-        return carry, rewards.sum()
-
-    box = [steps(keys, state)]
-    jax.block_until_ready(box[0])
-
-    def run() -> None:
-        box[0] = steps(*box[0][0])
-        jax.block_until_ready(box[0])
-
-    return run, num_envs * calls
 
 
 def main() -> None:
@@ -79,7 +50,7 @@ def main() -> None:
         calls = max(4, min(200, 8000 // n))
         for k, p in params.items():
             runners[f"{k}_{n}"], compile_s[f"{k}_{n}"] = batched_runner(p, n, calls, 0.3)
-            runners[f"scan_{k}_{n}"] = scan_runner(p, n, calls)
+            runners[f"scan_{k}_{n}"] = params_scan_runner(p, n, calls)
     rates = timed_rounds(runners, rounds)
 
     def median(name: str) -> float:

@@ -35,11 +35,16 @@ def row_params(row: str | None) -> Any:
 def scan_runner(num_envs: int, calls: int, row: str | None) -> Runner:
     """`calls` batched steps inside one jitted `lax.scan` (as JAX-native trainers run the env:
     no dispatch or output buffers per step; rewards summed), v0 or v1 on `row`."""
+    return params_scan_runner(row_params(row), num_envs, calls)
+
+
+def params_scan_runner(params: Any, num_envs: int, calls: int) -> Runner:
+    """`calls` batched steps of the env of `params` inside one jitted `lax.scan`."""
     import jax
 
     from hemp_env.envs import core
 
-    kind, params, keys, state = batched_setup(row_params(row), num_envs)
+    kind, params, keys, state = batched_setup(params, num_envs)
     axes = kind.params_axes(params, True)
     actions = jax.random.uniform(jax.random.key(1), (num_envs,), minval=-0.3, maxval=0.3)
 
