@@ -42,7 +42,6 @@ import numpy as np
 
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import core, row_core
-from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.field.chain import BODIES
 from hemp_env.envs.field_geometry import outline_points, signed_distance
 from hemp_env.envs.field_params import FieldEnvParams, field_params_axes
@@ -330,19 +329,8 @@ def observation_bounds(params: FieldEnvParams) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate([high, np.array([1.0, DISTANCE_BOUND], np.float32)]))
 
 
-def _per_env(params: FieldEnvParams) -> EnvParams:
-    return params.env
-
-
-def _shared(params: FieldEnvParams) -> FieldEnvParams:
-    return params.replace(env=None)
-
-
-def _assemble(per_env: EnvParams, shared: FieldEnvParams) -> FieldEnvParams:
-    return shared.replace(env=per_env)
-
-
+# the per-env / shared split of the curved row's params (FieldEnvParams is a RowEnvParams)
 FIELD = core.CoreFunctions("HempHarvesterField-v1", reset_env, step_env, autoreset_step,
-                           batched_reset, FIELD_INFO_KEYS, observation_bounds, _per_env, _shared,
-                           _assemble, field_params_axes)
+                           batched_reset, FIELD_INFO_KEYS, observation_bounds, row_core._per_env,
+                           row_core._shared, row_core._assemble, field_params_axes)
 """HempHarvesterField-v1's functions for the front ends."""

@@ -134,15 +134,17 @@ def random_row(seed: int | tuple[int, ...], length: float = 200.0,
     return from_curvature(kappa * scale, spacing)
 
 
-def drop_repeated(points: Any, tolerance: float = REPEAT_TOLERANCE) -> tuple[np.ndarray, int]:
+def drop_repeated(points: Any, tolerance: float = REPEAT_TOLERANCE, what: str = "row waypoints",
+                  item: str = "row waypoint") -> tuple[np.ndarray, int]:
     """Waypoints (K, 2) without those within `tolerance` m of the previous kept one, and how
-    many were dropped. `ValueError` for a wrong shape or non-finite values (with the index)."""
+    many were dropped. `ValueError` for a wrong shape or non-finite values (with the index),
+    naming the points `what` and one of them `item`."""
     pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
-        raise ValueError(f"row waypoints must be an array of shape (K, 2), got {pts.shape}")
+        raise ValueError(f"{what} must be an array of shape (K, 2) metres, got {pts.shape}")
     bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
     if bad.size:
-        raise ValueError(f"row waypoint {bad[0]} is not finite: {pts[bad[0]].tolist()}")
+        raise ValueError(f"{item} {bad[0]} is not finite: {pts[bad[0]].tolist()}")
     keep = [0] if len(pts) else []
     for k in range(1, len(pts)):
         if np.linalg.norm(pts[k] - pts[keep[-1]]) >= tolerance:

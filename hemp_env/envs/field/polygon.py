@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from hemp_env.envs.rows import drop_repeated
+
 DUPLICATE_TOLERANCE = 1e-3
 """Distance (m) below which a vertex repeats the previous one and is dropped."""
 ARC_STEP = np.radians(5.0)
@@ -31,17 +33,7 @@ def as_polygon(points: Any, what: str = "field boundary") -> np.ndarray:
     """The validated counter-clockwise polygon (M, 2) of `points` (K, 2) metres, either winding,
     closed or not. `ValueError` (one line naming `what` and where) for a wrong shape, a non-finite
     vertex, fewer than 3 distinct vertices, zero area or crossing edges."""
-    pts = np.asarray(points, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise ValueError(f"{what} must be an array of shape (K, 2) metres, got {pts.shape}")
-    bad = np.flatnonzero(~np.all(np.isfinite(pts), axis=1))
-    if bad.size:
-        raise ValueError(f"{what} vertex {bad[0]} is not finite: {pts[bad[0]].tolist()}")
-    keep = [0] if len(pts) else []
-    for k in range(1, len(pts)):
-        if np.linalg.norm(pts[k] - pts[keep[-1]]) >= DUPLICATE_TOLERANCE:
-            keep.append(k)
-    pts = pts[keep]
+    pts, _ = drop_repeated(points, DUPLICATE_TOLERANCE, what, f"{what} vertex")
     if len(pts) > 1 and np.linalg.norm(pts[-1] - pts[0]) < DUPLICATE_TOLERANCE:
         pts = pts[:-1]  # a closed ring
     if len(pts) < 3:
