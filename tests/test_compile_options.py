@@ -38,7 +38,10 @@ def test_the_right_hand_side_agrees_with_xla_defaults():
         return state_derivative(p, x, jnp.asarray(0.1), conditions)
 
     ours = _compile.jit(rhs)(state)
-    default = jax.jit(rhs).lower(state).compile(compiler_options={})(state)
+    # XLA's default emitters asked for by name: the test session's XLA_FLAGS (tests/conftest.py)
+    # turn them off for every other compile
+    default = jax.jit(rhs).lower(state).compile(
+        compiler_options={"xla_cpu_use_fusion_emitters": True})(state)
     assert ours.dtype == jnp.float64
     np.testing.assert_allclose(ours, default, rtol=1e-12, atol=1e-12 * float(jnp.max(
         jnp.abs(default))))
