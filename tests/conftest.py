@@ -18,12 +18,14 @@ from pathlib import Path
 # XLA's older CPU loop emitters compile this project's many small fusions 1.4-2.5x faster at
 # the same speed and results to rounding (hemp_env/_compile.py); the package applies them to
 # the env's functions, the tests to every function they compile, train.py subprocesses included.
-_DEFAULT_EMITTERS = os.environ.get("HEMP_ENV_FUSION_EMITTERS", "0").strip().lower()
-if _DEFAULT_EMITTERS not in ("1", "true", "yes", "on", "y", "t"):
+# (importing the package creates no JAX backend, so XLA_FLAGS set here still apply)
+import jax  # noqa: E402
+
+from hemp_env._compile import fusion_emitters_wanted  # noqa: E402
+
+if not fusion_emitters_wanted():
     os.environ["XLA_FLAGS"] = " ".join(
         [os.environ.get("XLA_FLAGS", ""), "--xla_cpu_use_fusion_emitters=false"]).strip()
-
-import jax  # noqa: E402
 
 COMPILATION_CACHE = Path(os.environ.get("HEMP_ENV_TEST_CACHE",
                                         Path.home() / ".cache" / "hemp_env" / "jax"))
