@@ -75,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="updates between validations")
     parser.add_argument("--episode-duration", type=float, default=None,
                         help="episode length (s; default the env's)")
-    parser.add_argument("--out", default=str(TUNED_GAINS),
+    parser.add_argument("--out", default=None,
                         help="gains file to write the task's entry into (default: the "
                              "shipped file)")
     add_progress(parser)
@@ -95,7 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           args.seed, args.episode_duration, args.progress)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
-    out = Path(args.out)
+    out = Path(args.out) if args.out is not None else TUNED_GAINS
     data = json.loads(out.read_text()) if out.is_file() else {}
     data.setdefault("tasks", {})[args.task] = entry
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -27,7 +27,9 @@ COMMANDS = [module for _, _, module in cli_docs.COMMANDS]
 
 
 def test_docs_cli_is_up_to_date():
-    assert (ROOT / "docs" / "cli.md").read_text() == cli_docs.render(), (
+    rendered = cli_docs.render()
+    assert str(ROOT) not in rendered, "a flag's default names this checkout's path"
+    assert (ROOT / "docs" / "cli.md").read_text() == rendered, (
         "run python scripts/cli_docs.py")
 
 
