@@ -127,7 +127,10 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
     the GNSS fix faults of `hemp_env.envs.gnss` over the scenario)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    # under faults the receiver's fix quality is observed: the classical controllers ride
+    # through on dead reckoning (agents.control.fix_aware), agents without it get it dropped
     params = task_params(env_id, scenario, row, row_seed, aggregate, gnss_faults=gnss_faults,
+                         observe_fix_quality=gnss_faults,
                          **({"field": field, "passes": passes} if env_id == FIELD_ENV_ID
                             else {}))
     policies = resolve_policies(specs, params)

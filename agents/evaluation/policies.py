@@ -26,8 +26,15 @@ import numpy as np
 
 import hemp_env
 from agents.common import runs
+from agents.control.fix_aware import (
+    FixAwarePolicy,
+    WithoutFixQuality,
+    observes_fix_quality,
+    without_fix_quality,
+)
 from agents.evaluation.rollout import Policy
 from hemp_env._names import suggestion
+from hemp_env.envs.observation import FIX_QUALITY_NAME
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 """The shipped run folders."""
@@ -140,6 +147,8 @@ def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
             policies[label] = load_trained_policy(path, params)
         else:
             policy = make_baseline(target, params)
+            if observes_fix_quality(params) and not target.startswith(("fixed:", "calibrated")):
+                policy = FixAwarePolicy(policy, params)
             if target == "calibrated":
                 label = name or f"calibrated {math.degrees(policy.alpha):.3f} deg"
             else:
@@ -165,6 +174,9 @@ def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
     folders (`ValueError` listing them)."""
     path = trained_path(path)
     config = runs.read_config(runs.run_folder_of(path))
+    layout = config.get("env", {}).get("observation", [])
+    if params is not None and observes_fix_quality(params) and FIX_QUALITY_NAME not in layout:
+        return WithoutFixQuality(load_trained_policy(path, without_fix_quality(params)), params)
     if config.get("backend", "sb3") != "jax":
         from agents.sb3.policy import TrainedPolicy
 
@@ -184,4 +196,6 @@ def is_trained(policy: Policy) -> bool:
     from agents.jaxrl.residual import ResidualPolicy
     from agents.sb3.policy import TrainedPolicy
 
+    if isinstance(policy, WithoutFixQuality):
+        return is_trained(policy.policy)
     return isinstance(policy, TrainedPolicy | JaxPolicy | ResidualPolicy)

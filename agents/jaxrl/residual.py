@@ -14,6 +14,11 @@ estimate rates and disturbances from the recent past. The other memory is a recu
 (`agents.jaxrl.recurrent`, APG's `gru_size`): the same input, a GRU hidden state carried by the
 policy (`ResidualPolicy`'s state) and by APG's rollout, 0 at each episode's start.
 
+With the fix quality observed (`observe_fix_quality=True`, the GNSS-fault task) the LQI law and
+the policy see the observation with its position channels dead-reckoned while the fix is not
+RTK fixed (`agents.control.fix_aware`, the `lqi` baseline's fix-aware form), the estimate
+carried in the state.
+
 `residual_core(params, scale, history)` is the functional core of this task for the JAX trainer
 (`hemp_env.envs.core.CoreFunctions`, the v0 or v1 core inside); `ResidualPolicy` plays a
 trained residual policy with SB3's `predict` (numpy LQI, the JAX policy network), so
@@ -30,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from agents.control.fix_aware import DeadReckoning, DeadReckoningState, observes_fix_quality
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import core
@@ -44,14 +50,16 @@ EXTRA_OBSERVATIONS = ("lqi_integral", "lqi_command")
 
 @pytree_dataclass()
 class ResidualState:
-    """env: the v0 `EnvState` or v1 `RowState`; obs: the env's last raw observation (d,)
-    float32; integral: the LQI's header-error integral (m s); past: the K previous raw
-    observations (K, d), most recent first (K = 0: none)."""
+    """env: the v0 `EnvState` or v1 `RowState`; obs: the env's last observation (d,) float32
+    (position channels dead-reckoned when fix-aware); integral: the LQI's header-error integral
+    (m s); past: the K previous observations (K, d), most recent first (K = 0: none);
+    reckoning: the `DeadReckoningState` of one env (batch axis 1) when fix-aware, else None."""
 
     env: Any
     obs: jax.Array
     integral: jax.Array
     past: jax.Array
+    reckoning: Any = None
 
 
 def base_lqi(params: EnvParams | RowEnvParams) -> LQRPolicy:
@@ -99,12 +107,25 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int =
     law = LQILaw(params)
     inner = core_of(params)
     low, high = inner.bounds(params)
+    reckon = DeadReckoning.of(params) if observes_fix_quality(params) else None
+
+    def estimated(raw: jax.Array, reckoning: DeadReckoningState | None
+                  ) -> tuple[jax.Array, DeadReckoningState | None]:
+        """The observation the law and the policy see, and the new dead-reckoning state."""
+        if reckon is None:
+            return raw, None
+        if reckoning is None:
+            reckoning = reckon.initial(raw[None], jnp)
+        obs, reckoning = reckon.update(raw[None], reckoning, jnp)
+        return obs[0], reckoning
 
     def reset_env(key: jax.Array, p: Any) -> tuple[jax.Array, ResidualState]:
-        obs, state = inner.reset_env(key, p)
+        raw, state = inner.reset_env(key, p)
+        obs, reckoning = estimated(raw, None)
         integral = jnp.zeros((), jnp.result_type(float))
         past = jnp.repeat(obs[None], history, axis=0)
-        return law.augment(obs, integral, past), ResidualState(state, obs, integral, past)
+        return (law.augment(obs, integral, past),
+                ResidualState(state, obs, integral, past, reckoning))
 
     def step_env(key: jax.Array, state: ResidualState, action: jax.Array, p: Any
                  ) -> tuple[jax.Array, ResidualState, Any, Any, Any, dict[str, Any]]:
@@ -112,11 +133,13 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int =
                               -1.0, 1.0)
         command = jnp.clip(law.command(state.obs, state.integral) + scale * correction,
                            -1.0, 1.0)
-        obs, env, reward, terminated, truncated, info = inner.step_env(key, state.env,
+        raw, env, reward, terminated, truncated, info = inner.step_env(key, state.env,
                                                                        command, p)
+        obs, reckoning = estimated(raw, state.reckoning)
         integral = law.next_integral(state.obs, state.integral)
         past = jnp.concatenate([state.obs[None], state.past[:-1]])[:history]
-        return (law.augment(obs, integral, past), ResidualState(env, obs, integral, past),
+        return (law.augment(obs, integral, past),
+                ResidualState(env, obs, integral, past, reckoning),
                 reward, terminated, truncated, info)
 
     def autoreset_step(keys, state, action, p, params_batched=False):
@@ -137,30 +160,36 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int =
 
 class ResidualPolicy:
     """A trained residual policy on the plain env (SB3 `predict`; the recurrent state is the
-    LQI integral per env (N,); with a frame stack K > 0 or a recurrent network (`network`'s
-    `hidden_size` H > 0) the tuple (integral, [past observations (N, K, d),] [the network's
-    hidden state (N, H)]); all reset where `episode_start`)."""
+    LQI integral per env (N,); with a frame stack K > 0, a recurrent network (`network`'s
+    `hidden_size` H > 0) or the fix quality observed the tuple ([the `DeadReckoningState`,]
+    integral, [past observations (N, K, d),] [the network's hidden state (N, H)]); all reset
+    where `episode_start`)."""
 
     def __init__(self, network: Any, params: EnvParams | RowEnvParams, scale: float,
                  history: int = 0) -> None:
         self.network, self.scale, self.history = network, float(scale), int(history)
         self.hidden_size = int(getattr(network, "hidden_size", 0))
         self.lqi = base_lqi(params)
+        self.reckon = DeadReckoning.of(params) if observes_fix_quality(params) else None
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
         n = obs.shape[0]
-        memory = bool(self.history or self.hidden_size)
+        start = (np.zeros(n, bool) if episode_start is None
+                 else np.asarray(episode_start, bool).reshape(n))
+        memory = bool(self.history or self.hidden_size or self.reckon)
         parts = list(state) if memory and state is not None else [state]
-        integral = parts.pop(0)
+        if self.reckon is not None:
+            reckoning = self.reckon.restarted(obs, parts.pop(0) if parts else None, start)
+            obs, reckoning = self.reckon.update(obs, reckoning)
+            obs = obs.astype(np.float32)
+        integral = parts.pop(0) if parts else None
         past = parts.pop(0) if self.history and parts else None
         hidden = parts.pop(0) if self.hidden_size and parts else None
         integral = np.zeros(n) if integral is None else np.asarray(integral, np.float64).copy()
         repeated = np.repeat(obs[:, None], self.history, axis=1)
         past = repeated if past is None else np.asarray(past, np.float32).copy()
-        start = (np.zeros(n, bool) if episode_start is None
-                 else np.asarray(episode_start, bool).reshape(n))
         integral[start] = 0.0
         past[start] = repeated[start]
         u_lqi, next_integral = self.lqi.predict(obs, integral, None)
@@ -174,7 +203,8 @@ class ResidualPolicy:
         command = np.clip(u_lqi + self.scale * action, -1.0, 1.0)
         if not memory:
             return command.astype(np.float32), next_integral
-        next_state: list[Any] = [next_integral]
+        next_state: list[Any] = [reckoning] if self.reckon is not None else []
+        next_state.append(next_integral)
         if self.history:
             next_state.append(np.concatenate([obs[:, None], past[:, :-1]], axis=1))
         if self.hidden_size:

@@ -1,0 +1,190 @@
+"""Riding through GNSS fix faults: the position channels dead-reckoned from the last RTK fix.
+
+A guidance terminal knows the fix quality its receiver reports (NMEA GGA: 4 RTK fixed, 5 float,
+0 no fix; the observation's `fix_quality` element with `observe_fix_quality=True`). While the
+fix is not RTK fixed it should not steer on the position: float solutions wander by decimetres
+and an outage holds a stale fix or none. `DeadReckoning` keeps an estimate of the two position
+channels the controllers use, the tractor's offset `y1` and the header error, from the sensors
+the faults leave alone (`hemp_env.envs.gnss`: velocity, headings, hitch angles):
+
+- offset: y1_hat += dt (y1_rate_prev + y1_rate) / 2 (the observed lateral velocity, trapezoid);
+- header error: e_hat += h_y dy1 + h_beta . d(beta1..beta4), with h the header row of the
+  linearised model (`agents.control.lqr`: header error = header_row @ (x - x*)), so the
+  header's move from the headings' change is the model's;
+- then, on an RTK fixed reading, the estimate is pulled to the reading by `gain`: 1 (the reading
+  itself) once `RECOVERY_STEPS` fixed readings have passed since the last fault, `RECOVERY_GAIN`
+  before that (the float error decays over `float_recovery_time` after the fix returns); on any
+  other reading the gain is 0 (dead reckoning only).
+
+Without faults every reading is fixed and the filtered observation is the observation itself
+(test), so a wrapped controller is the controller. A latency step is reported as fixed and is
+not seen. Assumptions: the curvature term of the header error on curved rows (the row's bend
+under the header while the fix is lost) and `x1` / `row_s` are not dead-reckoned; velocity noise
+integrates to a random walk (0.05 m after 60 s at 0.02 m/s per 0.1 s step).
+
+    policy = FixAwarePolicy(LQRPolicy(params, integral_weight=LQI_WEIGHT), params)
+    actions, state = policy.predict(obs, state, episode_start)     # obs with fix_quality
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from agents.control.lqr import lqr_state
+from hemp_env.envs.gnss import FIX_QUALITY, FIXED
+from hemp_env.envs.observation import OBS_INDEX
+
+RTK_FIXED = FIX_QUALITY[FIXED]
+"""The fix quality (NMEA GGA code 4) whose position the estimate takes."""
+RECOVERY_STEPS = 10
+"""Fixed readings after a fault before the reading is taken as it is (1 s at ctrl_dt 0.1 s:
+twice the default float recovery time constant of 0.5 s; estimate)."""
+RECOVERY_GAIN = 0.3
+"""Share of the innovation taken per fixed reading during the recovery (estimate: the float
+error's residue after the recovery is ~1 cm at a 0.3 m level)."""
+CHANNELS = ("y1", "header_error")
+"""The observation's position channels the estimate replaces."""
+
+
+class DeadReckoningState(NamedTuple):
+    """Per env: position (N, 2) the estimated (y1, header error) (m); previous (N, d) the last
+    observation; since_fault (N,) fixed readings since the last fault (capped at
+    `RECOVERY_STEPS`)."""
+
+    position: Any
+    previous: Any
+    since_fault: Any
+
+
+def observes_fix_quality(params: Any) -> bool:
+    """Whether the observation of env `params` carries the fix-quality element."""
+    from hemp_env.envs.row_params import RowEnvParams
+
+    env = params.env if isinstance(params, RowEnvParams) else params
+    return bool(getattr(env, "observe_fix_quality", False))
+
+
+def fix_quality_index(params: Any) -> int:
+    """Index of the fix-quality element in the observation of `params` (the last element; on the
+    field task before the phase flag and the phase distance); `ValueError` if not observed."""
+    from hemp_env.envs.field_params import FieldEnvParams
+
+    if not observes_fix_quality(params):
+        raise ValueError("the fix-aware controllers need the fix quality in the observation "
+                         "(observe_fix_quality=True)")
+    return -3 if isinstance(params, FieldEnvParams) else -1
+
+
+class DeadReckoning:
+    """The position estimate of the module docstring for observations (N, d) of one env layout.
+
+    Args: header_row (12,) the linear header row of `agents.control.lqr`'s model; dt (s) the
+    control step; flag (int) the fix-quality element's index."""
+
+    def __init__(self, header_row: np.ndarray, dt: float, flag: int = -1) -> None:
+        self.header_row = np.asarray(header_row, np.float64).reshape(12)
+        self.dt, self.flag = float(dt), int(flag)
+
+    @classmethod
+    def of(cls, params: Any) -> DeadReckoning:
+        """The estimate for the aggregate, control step and layout of env `params`."""
+        from agents.control.lqr import linearise
+        from agents.control.row_reference import split_params
+
+        env, _ = split_params(params)
+        return cls(linearise(env).header_row, env.ctrl_dt, fix_quality_index(params))
+
+    def initial(self, obs: Any, xp: Any = np) -> DeadReckoningState:
+        """The state at an episode's start (an episode starts RTK fixed): the readings."""
+        position = xp.stack([obs[:, OBS_INDEX[c]] for c in CHANNELS], axis=1)
+        since = xp.full(obs.shape[:1], RECOVERY_STEPS, xp.int32)
+        return DeadReckoningState(position.astype(xp.result_type(float)), obs, since)
+
+    def restarted(self, obs: np.ndarray, state: DeadReckoningState | None,
+                  start: np.ndarray | None) -> DeadReckoningState:
+        """`state` with the envs where `start` (N,) begun afresh from `obs` (N, d) (`initial`);
+        all of them when `state` is None."""
+        fresh = self.initial(obs)
+        if state is None:
+            return fresh
+        n = obs.shape[0]
+        start = np.zeros(n, bool) if start is None else np.asarray(start, bool).reshape(n)
+        return DeadReckoningState(*(np.where(start.reshape((n,) + (1,) * (f.ndim - 1)), f, r)
+                                    for f, r in zip(fresh, state, strict=True)))
+
+    def update(self, obs: Any, state: DeadReckoningState, xp: Any = np
+               ) -> tuple[Any, DeadReckoningState]:
+        """(the observation (N, d) with the position channels estimated, the new state) for this
+        step's observation (N, d). `xp`: numpy, or jax.numpy inside jit."""
+        x_prev, x_now = lqr_state(state.previous, xp), lqr_state(obs, xp)
+        h = xp.asarray(self.header_row, x_now.dtype)
+        dy = 0.5 * self.dt * (x_prev[:, 6] + x_now[:, 6])
+        y_pred = state.position[:, 0] + dy
+        e_pred = (state.position[:, 1] + h[0] * dy
+                  + (x_now[:, 1:5] - x_prev[:, 1:5]) @ h[1:5])
+        fixed = obs[:, self.flag] == RTK_FIXED
+        settled = state.since_fault >= RECOVERY_STEPS
+        gain = xp.where(fixed, xp.where(settled, 1.0, RECOVERY_GAIN), 0.0).astype(x_now.dtype)
+        y = y_pred + gain * (obs[:, OBS_INDEX["y1"]] - y_pred)
+        e = e_pred + gain * (obs[:, OBS_INDEX["header_error"]] - e_pred)
+        since = xp.where(fixed, xp.minimum(state.since_fault + 1, RECOVERY_STEPS), 0)
+        estimated = self.replace_channels(obs, y, e, xp)
+        return estimated, DeadReckoningState(xp.stack([y, e], axis=1), obs,
+                                             since.astype(xp.int32))
+
+    @staticmethod
+    def replace_channels(obs: Any, y: Any, e: Any, xp: Any = np) -> Any:
+        """`obs` (N, d) with y1 and the header error set to y, e (N,)."""
+        i, j = OBS_INDEX["y1"], OBS_INDEX["header_error"]
+        if xp is np:
+            out = np.array(obs, copy=True)
+            out[:, i], out[:, j] = y, e
+            return out
+        return obs.at[:, i].set(y.astype(obs.dtype)).at[:, j].set(e.astype(obs.dtype))
+
+
+class FixAwarePolicy:
+    """A controller steering on the dead-reckoned position while the fix is not RTK fixed (SB3
+    `predict`; the recurrent state is (`DeadReckoningState`, the controller's state), reset where
+    `episode_start`). The controller sees the observation with its position channels estimated.
+    """
+
+    def __init__(self, policy: Any, params: Any) -> None:
+        self.policy = policy
+        self.estimate = DeadReckoning.of(params)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))
+        reckoning, inner = (None, None) if state is None else state
+        reckoning = self.estimate.restarted(obs, reckoning, episode_start)
+        estimated, reckoning = self.estimate.update(obs, reckoning)
+        action, inner = self.policy.predict(estimated.astype(np.float32), inner, episode_start,
+                                            deterministic)
+        return action, (reckoning, inner)
+
+
+class WithoutFixQuality:
+    """A policy trained without the fix-quality element, played on an env that observes it: the
+    element is dropped from its observations (SB3 `predict`; `policy` the wrapped one)."""
+
+    def __init__(self, policy: Any, params: Any) -> None:
+        self.policy = policy
+        self.flag = fix_quality_index(params)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
+        return self.policy.predict(np.delete(obs, obs.shape[1] + self.flag, axis=1), state,
+                                   episode_start, deterministic)
+
+
+def without_fix_quality(params: Any) -> Any:
+    """`params` with the fix-quality element no longer observed."""
+    from hemp_env.envs.row_params import RowEnvParams
+
+    if isinstance(params, RowEnvParams):
+        return params.replace(env=params.env.replace(observe_fix_quality=False))
+    return params.replace(observe_fix_quality=False)
