@@ -13,9 +13,10 @@ import pytest
 
 from agents.control.fix_aware import (
     FixAwarePolicy,
+    WithFixQuality,
     WithoutFixQuality,
     fix_quality_index,
-    without_fix_quality,
+    observing_fix_quality,
 )
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from agents.evaluation.policies import is_trained, resolve_policies
@@ -111,7 +112,8 @@ def test_evaluation_gives_the_flag_to_whom_uses_it():
     """Observed fix quality: classical controllers play fix-aware, the fixed angle as it is; a
     shipped agent trained without the flag gets it dropped (and stays a trained agent)."""
     params = _params(True)
-    assert fix_quality_index(params) == -1 and not without_fix_quality(params).observe_fix_quality
+    assert fix_quality_index(params) == -1
+    assert not observing_fix_quality(params, False).observe_fix_quality
     policies = resolve_policies(["lqi", "fixed:0", "apg_field"], params)
     assert isinstance(policies["lqi"], FixAwarePolicy)
     assert not isinstance(policies["fixed 0.000 deg"], FixAwarePolicy)
@@ -123,6 +125,17 @@ def test_evaluation_gives_the_flag_to_whom_uses_it():
     assert action.shape == (2, 1) and np.all(np.isfinite(action))
     with pytest.raises(ValueError, match="observe_fix_quality"):
         fix_quality_index(_params(True).replace(observe_fix_quality=False))
+
+
+def test_an_agent_trained_with_the_flag_reads_rtk_fixed_on_an_env_without_it():
+    class Echo:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return obs, state
+
+    obs = np.arange(6, dtype=np.float32).reshape(2, 3)
+    last, field = WithFixQuality(Echo()), WithFixQuality(Echo(), flag=-3)
+    np.testing.assert_array_equal(last.predict(obs)[0], [[0, 1, 2, 4], [3, 4, 5, 4]])
+    np.testing.assert_array_equal(field.predict(obs)[0], [[0, 4, 1, 2], [3, 4, 4, 5]])
 
 
 @pytest.mark.slow

@@ -181,10 +181,26 @@ class WithoutFixQuality:
                                    episode_start, deterministic)
 
 
-def without_fix_quality(params: Any) -> Any:
-    """`params` with the fix-quality element no longer observed."""
+class WithFixQuality:
+    """A policy trained with the fix-quality element, played on an env that does not report it:
+    the element is inserted as RTK fixed (`RTK_FIXED`; an env without faults has a fixed fix
+    throughout) where the policy's layout has it (`flag`, the index in that layout)."""
+
+    def __init__(self, policy: Any, flag: int = -1) -> None:
+        self.policy, self.flag = policy, int(flag)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
+        at = obs.shape[1] + 1 + self.flag
+        return self.policy.predict(np.insert(obs, at, np.float32(RTK_FIXED), axis=1), state,
+                                   episode_start, deterministic)
+
+
+def observing_fix_quality(params: Any, on: bool = True) -> Any:
+    """`params` with the fix-quality element observed (`on`) or not."""
     from hemp_env.envs.row_params import RowEnvParams
 
     if isinstance(params, RowEnvParams):
-        return params.replace(env=params.env.replace(observe_fix_quality=False))
-    return params.replace(observe_fix_quality=False)
+        return params.replace(env=params.env.replace(observe_fix_quality=bool(on)))
+    return params.replace(observe_fix_quality=bool(on))

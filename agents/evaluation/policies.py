@@ -28,9 +28,11 @@ import hemp_env
 from agents.common import runs
 from agents.control.fix_aware import (
     FixAwarePolicy,
+    WithFixQuality,
     WithoutFixQuality,
+    fix_quality_index,
     observes_fix_quality,
-    without_fix_quality,
+    observing_fix_quality,
 )
 from agents.evaluation.rollout import Policy
 from hemp_env._names import suggestion
@@ -175,8 +177,12 @@ def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
     path = trained_path(path)
     config = runs.read_config(runs.run_folder_of(path))
     layout = config.get("env", {}).get("observation", [])
-    if params is not None and observes_fix_quality(params) and FIX_QUALITY_NAME not in layout:
-        return WithoutFixQuality(load_trained_policy(path, without_fix_quality(params)), params)
+    if params is not None and observes_fix_quality(params) != (FIX_QUALITY_NAME in layout):
+        if observes_fix_quality(params):
+            return WithoutFixQuality(load_trained_policy(
+                path, observing_fix_quality(params, False)), params)
+        flag = observing_fix_quality(params)
+        return WithFixQuality(load_trained_policy(path, flag), fix_quality_index(flag))
     if config.get("backend", "sb3") != "jax":
         from agents.sb3.policy import TrainedPolicy
 
@@ -196,6 +202,6 @@ def is_trained(policy: Policy) -> bool:
     from agents.jaxrl.residual import ResidualPolicy
     from agents.sb3.policy import TrainedPolicy
 
-    if isinstance(policy, WithoutFixQuality):
+    if isinstance(policy, WithoutFixQuality | WithFixQuality):
         return is_trained(policy.policy)
     return isinstance(policy, TrainedPolicy | JaxPolicy | ResidualPolicy)
