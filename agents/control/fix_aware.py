@@ -168,11 +168,11 @@ class FixAwarePolicy:
 
 class WithoutFixQuality:
     """A policy trained without the fix-quality element, played on an env that observes it: the
-    element is dropped from its observations (SB3 `predict`; `policy` the wrapped one)."""
+    element (`flag`: its index in the env's observation) is dropped from its observations (SB3
+    `predict`; `policy` the wrapped one)."""
 
-    def __init__(self, policy: Any, params: Any) -> None:
-        self.policy = policy
-        self.flag = fix_quality_index(params)
+    def __init__(self, policy: Any, flag: int = -1) -> None:
+        self.policy, self.flag = policy, int(flag)
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:

@@ -35,7 +35,9 @@ from agents.control.fix_aware import (
     observing_fix_quality,
 )
 from agents.evaluation.rollout import Policy
+from hemp_env import canonical_env_id
 from hemp_env._names import suggestion
+from hemp_env.envs.field_params import FieldEnvParams
 from hemp_env.envs.observation import FIX_QUALITY_NAME
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
@@ -45,11 +47,12 @@ PRETRAINED = PRETRAINED_DIR / "ppo_field"
 SHIPPED_AGENTS = {
     hemp_env.ENV_ID: {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field"},
     hemp_env.ROW_ENV_ID: {"apg_v1": "apg_v1_random"},
-    hemp_env.FIELD_ENV_ID: {},
+    hemp_env.FIELD_ENV_ID: {"apg_v1": "apg_v1_random"},
 }
 """Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
 recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`
-and, for v1, on random rows) and the SB3 PPO."""
+and, for v1, on random rows, which also follows the field task's route, `RouteFollower`) and
+the SB3 PPO."""
 BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mpc_of",
                   "stanley", "stanley_header", "pure_pursuit", "pure_pursuit_header")
 """The baselines of the default comparison."""
@@ -57,7 +60,8 @@ POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mp
                 "stanley", "stanley_header",
                 "pure_pursuit", "pure_pursuit_header", "SHIPPED_NAME", "RUN_DIR or MODEL.zip/.npz",
                 "module:Class", "NAME=SPEC")
-SHIPPED_NAMES = tuple(folder for agents in SHIPPED_AGENTS.values() for folder in agents.values())
+SHIPPED_NAMES = tuple(dict.fromkeys(folder for agents in SHIPPED_AGENTS.values()
+                                    for folder in agents.values()))
 """The shipped agents as policy specs: their folder names."""
 IMPORT_SPEC = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 """`module:Class` (a spec that is neither `fixed:DEG` nor a file)."""
@@ -169,20 +173,27 @@ def trained_path(path: str | Path) -> Path:
     return Path(path)
 
 
-def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
+def load_trained_policy(path: str | Path, params: Any = None, on_route: bool = False
+                        ) -> Policy:
     """A trained policy of either backend from a run folder, a model file in one or a shipped
     agent's name (`trained_path`): `TrainedPolicy` for SB3 runs (.zip models), `JaxPolicy` (or
     its `ResidualPolicy`) for JAX runs (.npz); a JAX run of several seeds needs one of its seed
-    folders (`ValueError` listing them)."""
+    folders (`ValueError` listing them). A curved-row agent on the field task plays as a
+    `RouteFollower` (`on_route`: inside one); an agent trained with(out) the fix-quality
+    element on an env without (with) it gets it added as RTK fixed (dropped)."""
     path = trained_path(path)
     config = runs.read_config(runs.run_folder_of(path))
     layout = config.get("env", {}).get("observation", [])
+    if not on_route and isinstance(params, FieldEnvParams) and canonical_env_id(
+            config.get("env_id", "")) == hemp_env.ROW_ENV_ID:
+        return RouteFollower(load_trained_policy(path, params, on_route=True))
     if params is not None and observes_fix_quality(params) != (FIX_QUALITY_NAME in layout):
-        if observes_fix_quality(params):
-            return WithoutFixQuality(load_trained_policy(
-                path, observing_fix_quality(params, False)), params)
-        flag = observing_fix_quality(params)
-        return WithFixQuality(load_trained_policy(path, flag), fix_quality_index(flag))
+        changed = observing_fix_quality(params, not observes_fix_quality(params))
+        flag = -1 if on_route else fix_quality_index(params if observes_fix_quality(params)
+                                                     else changed)
+        inner = load_trained_policy(path, changed, on_route)
+        return (WithoutFixQuality(inner, flag) if observes_fix_quality(params)
+                else WithFixQuality(inner, flag))
     if config.get("backend", "sb3") != "jax":
         from agents.sb3.policy import TrainedPolicy
 
@@ -196,12 +207,26 @@ def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
     return JaxPolicy.load(path, params)
 
 
+class RouteFollower:
+    """A curved-row agent on the field task: it follows the field's route (passes and turns,
+    the same row-frame observation and preview) without the two elements the field task adds,
+    the phase flag and the distance to the next phase change (SB3 `predict`)."""
+
+    def __init__(self, policy: Policy) -> None:
+        self.policy = policy
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
+        return self.policy.predict(obs[:, :-2], state, episode_start, deterministic)
+
+
 def is_trained(policy: Policy) -> bool:
     """Whether `policy` is a trained agent of either backend (not a classical controller)."""
     from agents.jaxrl.policy import JaxPolicy
     from agents.jaxrl.residual import ResidualPolicy
     from agents.sb3.policy import TrainedPolicy
 
-    if isinstance(policy, WithoutFixQuality | WithFixQuality):
+    if isinstance(policy, WithoutFixQuality | WithFixQuality | RouteFollower):
         return is_trained(policy.policy)
     return isinstance(policy, TrainedPolicy | JaxPolicy | ResidualPolicy)
