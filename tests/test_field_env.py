@@ -282,3 +282,22 @@ def test_settling_distance_hand_case():
     wobbly = np.where((s > 18) & (s < 18.6), 0.08, error)  # out again at 18.5 m
     assert settling_distance(s, wobbly, 10.0) == 9.0
     assert np.isnan(settling_distance(s, np.full_like(s, 0.2), 10.0))
+
+
+def test_a_curved_row_agent_follows_the_route(params):
+    """The shipped curved-row agent plays the field task as a `RouteFollower` (the field's two
+    phase elements dropped): a trained agent, 80 steps on the first pass without a termination
+    and within 10 cm of the pass line."""
+    from agents.evaluation.policies import RouteFollower, is_trained, resolve_policies
+
+    agent = resolve_policies(["apg_v1_random"], params)["apg_v1_random"]
+    assert isinstance(agent, RouteFollower) and is_trained(agent)
+    obs, state = field_core.reset(jax.random.key(3), params)
+    policy_state, stream = None, jax.random.key(4)
+    for t in range(80):
+        action, policy_state = agent.predict(np.asarray(obs)[None], policy_state,
+                                             np.array([t == 0]))
+        stream, k = jax.random.split(stream)
+        obs, state, _, terminated, truncated, info = field_core.step(
+            k, state, float(action[0, 0]), params)
+        assert not bool(terminated) and abs(float(info["header_error"])) < 0.10
