@@ -16,6 +16,9 @@ from agents.sb3.policy import TrainedPolicy
 from hemp_env.envs.env_params import make_env_params
 
 SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
+DENSE_FAULTS = {"float_rate": 1 / 40, "outage_rate": 1 / 10}
+"""GNSS faults 3x as frequent as the default process (a 30 s episode has ~3 outages and
+~0.7 float periods; the first 30 s of these seeds have few under the default rates)."""
 
 
 @pytest.fixture(scope="module")
@@ -45,13 +48,16 @@ def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):
     assert np.all(np.abs(agent.header_error[agent.valid]) < 0.15)
 
 
+@pytest.mark.parametrize("faults", [False, True], ids=["nominal", "gnss_faults"])
 @pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_v1_random"])
-def test_shipped_apg_agents_beat_lqi_on_their_task(name):
+def test_shipped_apg_agents_beat_lqi_on_their_task(name, faults):
     """The recommended agents (APG residuals on LQI) play as `ResidualPolicy` and keep their
     lead over LQI on the first 30 s of four held-out episodes of the task they trained on
-    (v1: random rows of the held-out pool; at most 0.95x LQI's header RMS, no termination);
-    the 50-episode figures are in the README."""
+    (v1: random rows of the held-out pool; at most 0.95x LQI's header RMS, no termination), and
+    through GNSS faults against the fix-aware LQI (`agents.control.fix_aware`, the fix quality
+    observed); the 50-episode figures are in the README."""
     from agents.common.episodes import HELD_OUT_ROW_SEED
+    from agents.control.fix_aware import FixAwarePolicy
     from agents.control.lqr import LQRPolicy
     from agents.evaluation.policies import PRETRAINED_DIR, load_trained_policy
     from agents.jaxrl.residual import ResidualPolicy
@@ -60,15 +66,21 @@ def test_shipped_apg_agents_beat_lqi_on_their_task(name):
     folder = PRETRAINED_DIR / name
     config = read_config(folder)
     assert config["algo"] == "apg" and config["status"] == "complete"
-    params = make_env_params(config["scenario"], max_steps=300)
+    flag = "fix_quality" in config["env"]["observation"]
+    params = make_env_params(config["scenario"], max_steps=300,
+                             gnss_faults=DENSE_FAULTS if faults else False,
+                             observe_fix_quality=flag)
     if config["env_id"] == "HempHarvesterCurved-v1":
         params = make_row_env_params("random", env_params=params, row_seed=HELD_OUT_ROW_SEED)
     policy = load_trained_policy(folder, params)
     assert isinstance(policy, ResidualPolicy)
+    lqi = LQRPolicy(params, integral_weight=1.0)
+    if faults:
+        lqi = FixAwarePolicy(lqi, params)
     agent = policy_metrics(run_episodes(policy, params, SEEDS))
-    lqi = policy_metrics(run_episodes(LQRPolicy(params, integral_weight=1.0), params, SEEDS))
+    reference = policy_metrics(run_episodes(lqi, params, SEEDS))
     assert agent["terminated"] == 0
-    assert agent["header_rms_m"] < 0.95 * lqi["header_rms_m"]
+    assert agent["header_rms_m"] < 0.95 * reference["header_rms_m"]
 
 
 def test_the_default_evaluation_plays_every_shipped_agent():
