@@ -94,17 +94,24 @@ def test_recipes_reproduce_the_shipped_settings(name):
     assert parse_args(["--recipe", name, "--seed", "5"]).seed == 5  # flags given win
 
 
-def test_the_default_run_is_the_recommended_agent():
-    """`python train.py` trains APG on LQI on `field` with apg_field's settings, compared with
-    the fixed angle, LQI and MPC."""
-    args = parse_args([])
+def test_the_main_command_trains_the_recommended_agent():
+    """The README's main command, `python train.py --recipe apg_field`, trains APG on the
+    fix-aware LQI through GNSS faults on `field` with apg_field's settings, compared with the
+    fixed angle, LQI and the strongest classical designs; a plain `python train.py` is the
+    same learner and objective without the faults."""
+    args = parse_args(["--recipe", "apg_field"])
     config = runs.read_config(PRETRAINED_DIR / "apg_field")
     for key in ("algo", "env_id", "scenario", "seed", "eval_freq", "eval_episodes",
-                "total_timesteps", "residual_scale", "final_eval_episodes"):
+                "total_timesteps", "residual_scale", "final_eval_episodes", "gnss_faults",
+                "observe_fix_quality", "steering_rate_weight", "baselines"):
         assert getattr(args, key) == config["args"][key], key
+    assert args.gnss_faults and args.observe_fix_quality
     assert trainer(args).__name__ == "APGExperiment" and args.backend == "jax"
-    assert load_hyperparams(args.algo, args.env_id) == config["hyperparams"]
-    assert {"fixed:0", "lqi", "mpc"} <= set(args.baselines)
+    assert {"fixed:0", "lqi", "lqi_tuned", "mpc_of"} <= set(args.baselines)
+    plain = parse_args([])
+    assert load_hyperparams(plain.algo, plain.env_id) == config["hyperparams"]
+    assert (plain.algo, plain.scenario, plain.gnss_faults) == ("apg", "field", False)
+    assert plain.baselines == config["args"]["baselines"]
     sb3 = parse_args(["--algo", "ppo"])
     assert trainer(sb3).__name__ == "SB3Experiment" and sb3.backend == "sb3"
 

@@ -20,6 +20,7 @@ from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.networks import init_params
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.policy import JaxPolicy
+from hemp_env.envs.observation import OBS_INDEX
 
 
 def _observations(mean: np.ndarray, std: np.ndarray, n: int = 1000) -> np.ndarray:
@@ -77,29 +78,40 @@ def test_command_line(tmp_path, capsys):
 
 
 def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
-    """The recommended v0 agent (APG residual on LQI) exports with its LQI inside: fed its
-    own `next_lqi_integral`, onnxruntime's commands over 80 steps of observations around the
-    training distribution (two envs) equal `ResidualPolicy.predict`'s within 1e-5 and its
-    integral the policy's; a curved-row residual is refused."""
+    """The recommended v0 agent (APG residual on the fix-aware LQI) exports with its LQI and its
+    dead reckoning inside: fed its own `next_lqi_integral` and `next_dead_reckoning`,
+    onnxruntime's commands over 80 steps of observations around the training distribution (two
+    envs, the fix quality switching between RTK fixed, float and lost) equal
+    `ResidualPolicy.predict`'s within 1e-5 and its integral the policy's."""
+    from agents.control.fix_aware import RECOVERY_STEPS
     from agents.evaluation.policies import PRETRAINED_DIR
 
     folder = PRETRAINED_DIR / "apg_field"
     out = onnx_graph.export(folder, tmp_path / "apg.onnx")
     policy = load_trained_policy(folder)
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
-    assert [i.name for i in session.get_inputs()] == ["observation", "lqi_integral"]
+    assert [i.name for i in session.get_inputs()] == ["observation", "lqi_integral",
+                                                      "dead_reckoning"]
     moments = policy.network.obs_moments
     rng = np.random.default_rng(1)
-    obs = (np.asarray(moments.mean[:17]) + 0.5 * np.sqrt(np.asarray(moments.var[:17]))
-           * rng.standard_normal((80, 2, 17))).astype(np.float32)
+    obs = (np.asarray(moments.mean[:18]) + 0.5 * np.sqrt(np.asarray(moments.var[:18]))
+           * rng.standard_normal((80, 2, 18))).astype(np.float32)
+    quality = np.repeat(rng.choice([4.0, 4.0, 5.0, 0.0], size=(16, 2)), 5, axis=0)
+    quality[0] = 4.0
+    obs[:, :, -1] = quality
+    i = OBS_INDEX
+    reckoning = np.concatenate([obs[0][:, [i["y1"], i["header_error"]]],
+                                np.full((2, 1), RECOVERY_STEPS, np.float32), obs[0]], axis=1)
     state, integral = None, np.zeros((2, 1), np.float32)
     for t in range(80):
         want, state = policy.predict(obs[t], state, np.array([t == 0, t == 0]))
-        got, integral = session.run(["steering_command", "next_lqi_integral"],
-                                    {"observation": obs[t], "lqi_integral": integral})
+        got, integral, reckoning = session.run(
+            ["steering_command", "next_lqi_integral", "next_dead_reckoning"],
+            {"observation": obs[t], "lqi_integral": integral, "dead_reckoning": reckoning})
         np.testing.assert_allclose(got, want, atol=1e-5)
-        np.testing.assert_allclose(integral[:, 0], state, atol=1e-6)
-    assert np.ptp(state) > 0  # the integral moved
+        np.testing.assert_allclose(integral[:, 0], state[1], atol=1e-6)
+        np.testing.assert_allclose(reckoning[:, :2], state[0].position, atol=1e-6)
+    assert np.ptp(state[1]) > 0  # the integral moved
 
 
 def test_shipped_curved_row_agent_exports_with_its_reference_and_frame_stack(tmp_path):

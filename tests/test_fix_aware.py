@@ -109,15 +109,20 @@ def test_dead_reckoning_follows_the_truth_and_keeps_the_header_on_the_row(lqi):
 
 
 def test_evaluation_gives_the_flag_to_whom_uses_it():
-    """Observed fix quality: classical controllers play fix-aware, the fixed angle as it is; a
-    shipped agent trained without the flag gets it dropped (and stays a trained agent)."""
+    """Observed fix quality: classical controllers play fix-aware, the fixed angle as it is; the
+    shipped APG agent (trained with the flag) plays as it is, the shipped PPO (trained without
+    it) gets it dropped (and stays a trained agent)."""
+    from agents.jaxrl.residual import ResidualPolicy
+
     params = _params(True)
     assert fix_quality_index(params) == -1
     assert not observing_fix_quality(params, False).observe_fix_quality
-    policies = resolve_policies(["lqi", "fixed:0", "apg_field"], params)
+    policies = resolve_policies(["lqi", "fixed:0", "apg_field", "ppo_field"], params)
     assert isinstance(policies["lqi"], FixAwarePolicy)
     assert not isinstance(policies["fixed 0.000 deg"], FixAwarePolicy)
-    agent = policies["apg_field"]
+    assert isinstance(policies["apg_field"], ResidualPolicy)
+    assert policies["apg_field"].reckon is not None
+    agent = policies["ppo_field"]
     assert isinstance(agent, WithoutFixQuality) and is_trained(agent)
     obs = np.zeros((2, 18), np.float32)
     obs[:, OBS_INDEX["speed"]], obs[:, -1] = 1.54, 5.0

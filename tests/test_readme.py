@@ -25,7 +25,7 @@ def test_readme_is_short_and_gives_two_commands():
     two = README.split("## Two commands", 1)[1].split("\n## ", 1)[0]
     lines = [line for line in re.findall(r"```bash\n(.*?)```", two, flags=re.S)[0].splitlines()
              if line and not line.startswith("#")]
-    assert lines == ["bash scripts/setup.sh && .venv/bin/python train.py",
+    assert lines == ["bash scripts/setup.sh && .venv/bin/python train.py --recipe apg_field",
                      "bash scripts/setup.sh && .venv/bin/python -m pytest"]
     assert "python -m pytest" in (ROOT / ".ci" / "run").read_text()
 

@@ -146,11 +146,15 @@ def test_onnx_graph_steps_as_the_policy(tmp_path, task):
     import onnxruntime
 
     from agents.common import runs
+    from agents.control.fix_aware import observing_fix_quality
     from agents.deployment import onnx_graph
     from agents.evaluation.policies import PRETRAINED_DIR
 
-    params = runs.load_env_params(PRETRAINED_DIR / task)
-    size = len(runs.read_config(PRETRAINED_DIR / task)["env"]["observation"])
+    # the shipped runs' env params without the fix quality (the GRU here, the dead reckoning's
+    # graph in tests/test_export.py)
+    params = observing_fix_quality(runs.load_env_params(PRETRAINED_DIR / task), False)
+    size = len([name for name in runs.read_config(PRETRAINED_DIR / task)["env"]["observation"]
+                if name != "fix_quality"])
     network = JaxPolicy(_params(size + 2, (16,), 8), _moments(size + 2), SETTINGS, tmp_path)
     policy = ResidualPolicy(network, params, 0.3)
     model = onnx_graph.residual_model(policy, {"source": "test"})

@@ -24,7 +24,12 @@ step, and with a history K a third input `past_observations` (N, K D) (the K pre
 observations, most recent first; at the start of a row the first observation repeated) with the
 output `next_past_observations`. A recurrent residual (`agents.jaxrl.recurrent`) has the GRU
 cell unrolled for one step (MatMul, Add, Sigmoid, Tanh, Mul): an input `gru_hidden` (N, H) (0 at
-the start of a row) and the output `next_gru_hidden` to feed back.
+the start of a row) and the output `next_gru_hidden` to feed back. A fix-aware residual (trained
+with the fix quality observed, `agents.control.fix_aware`) has the dead reckoning inside: an input
+`dead_reckoning` (N, 3 + D) = [y1, header error, fixed readings since the last fault, the last
+observation] (at the start of a row: the first observation's y1 and header error, 10, and that
+observation) with the output `next_dead_reckoning`; the LQI law and the network see the
+observation with its position channels estimated.
 """
 
 from __future__ import annotations
@@ -367,10 +372,11 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
     history, hidden = policy.history, policy.hidden_size
     n_obs = (input_size(policy.network.params) - 2) // (1 + history)
     g = _Graph(n_obs)
+    seen = "observation" if policy.reckon is None else _reckoning_nodes(g, policy.reckon, n_obs)
 
     def column(name: str) -> str:
-        return g.node("Gather", ["observation", g.constant(f"i_{name}", [OBS_INDEX[name]],
-                                                           np.int64)], name, axis=1)
+        return g.node("Gather", [seen, g.constant(f"i_{name}", [OBS_INDEX[name]],
+                                                  np.int64)], name, axis=1)
 
     # the LQR state x (N, 12): observed columns, x1_rate = (speed - y1_rate sin beta1) / cos beta1
     beta1, y1_rate, speed = column("beta1"), column("y1_rate"), column("speed")
@@ -384,7 +390,7 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
             select[OBS_INDEX[observed.get(name, name)], j] = 1.0
     unit = np.zeros((1, N_LQR))
     unit[0, LQR_STATE_NAMES.index("x1_rate")] = 1.0
-    x = g.node("Add", [g.node("MatMul", ["observation", g.constant("select", select)],
+    x = g.node("Add", [g.node("MatMul", [seen, g.constant("select", select)],
                               "observed_states"),
                        g.node("MatMul", [x1_rate, g.constant("x1_rate_unit", unit)],
                               "x1_rate_state")], "lqr_state")
@@ -402,7 +408,7 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
                             g.constant("u_high", 1.0)], "u_lqi")
     scaled = g.node("Div", ["lqi_integral", g.constant("integral_limit",
                                                        [lqi.integral_limit])], "scaled_integral")
-    parts = ["observation", scaled, u_lqi] + (["past_observations"] if history else [])
+    parts = [seen, scaled, u_lqi] + (["past_observations"] if history else [])
     inputs = g.node("Concat", parts, "network_input", axis=1)
     action = (_recurrent_nodes(g, policy.network, inputs) if hidden
               else _policy_nodes(g, jax_arrays(policy.network), inputs))
@@ -421,13 +427,81 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
         older = g.node("Slice", ["past_observations", g.constant("keep_start", [0], np.int64),
                                  g.constant("keep_end", [(history - 1) * n_obs], np.int64),
                                  g.constant("keep_axis", [1], np.int64)], "older_observations")
-        g.node("Concat", ["observation", older], "next_past_observations", axis=1)
+        g.node("Concat", [seen, older], "next_past_observations", axis=1)
         graph_inputs.append(("past_observations", history * n_obs))
         graph_outputs.append(("next_past_observations", history * n_obs))
     if hidden:
         graph_inputs.append(("gru_hidden", hidden))
         graph_outputs.append(("next_gru_hidden", hidden))
+    if policy.reckon is not None:
+        graph_inputs.append(("dead_reckoning", 3 + n_obs))
+        graph_outputs.append(("next_dead_reckoning", 3 + n_obs))
     return _finish(g, graph_inputs, graph_outputs, metadata)
+
+
+def _reckoning_nodes(g: _Graph, reckon: Any, n_obs: int) -> str:
+    """The nodes of `agents.control.fix_aware.DeadReckoning.update`: from the input
+    `dead_reckoning` (N, 3 + D) = [y1 estimate, header-error estimate, fixed readings since the
+    last fault, the last observation (D)] and the observation, the observation with its
+    position channels estimated (returned) and the output `next_dead_reckoning`."""
+    from agents.control.fix_aware import RECOVERY_GAIN, RECOVERY_STEPS, RTK_FIXED
+    from hemp_env.envs.observation import OBS_INDEX
+
+    def part(source: str, start: int, stop: int, name: str) -> str:
+        return g.node("Slice", [source, g.constant(f"{name}_start", [start], np.int64),
+                                g.constant(f"{name}_stop", [stop], np.int64),
+                                g.constant(f"{name}_axis", [1], np.int64)], name)
+
+    def pick(source: str, index: int, name: str) -> str:
+        return part(source, index, index + 1, name)
+
+    state = "dead_reckoning"
+    previous = part(state, 3, 3 + n_obs, "dr_previous")
+    y_hat, e_hat, since = (pick(state, 0, "dr_y1"), pick(state, 1, "dr_header"),
+                           pick(state, 2, "dr_since"))
+    rate = OBS_INDEX["y1_rate"]
+    dy = g.node("Mul", [g.node("Add", [pick(previous, rate, "dr_rate_prev"),
+                                       pick("observation", rate, "dr_rate_now")], "dr_rates"),
+                        g.constant("dr_half_dt", [0.5 * reckon.dt])], "dr_dy")
+    headings = slice(OBS_INDEX["beta1"], OBS_INDEX["beta4"] + 1)
+    turn = g.node("Sub", [part("observation", headings.start, headings.stop, "dr_beta_now"),
+                          part(previous, headings.start, headings.stop, "dr_beta_prev")],
+                  "dr_dbeta")
+    h = reckon.header_row
+    y_pred = g.node("Add", [y_hat, dy], "dr_y_pred")
+    e_pred = g.node("Add", [g.node("Add", [e_hat, g.node("Mul", [dy, g.constant(
+        "dr_h_y", [h[0]])], "dr_e_from_y")], "dr_e_part"), g.node("MatMul", [turn, g.constant(
+            "dr_h_beta", h[1:5, None])], "dr_e_from_beta")], "dr_e_pred")
+    flag = pick("observation", n_obs + reckon.flag if reckon.flag < 0 else reckon.flag,
+                "dr_flag")
+    fixed = g.node("Cast", [g.node("Equal", [flag, g.constant("dr_rtk", [float(RTK_FIXED)])],
+                                   "dr_is_fixed")], "dr_fixed", to=1)
+    settled = g.node("Cast", [g.node("GreaterOrEqual", [since, g.constant(
+        "dr_recovery", [float(RECOVERY_STEPS)])], "dr_is_settled")], "dr_settled", to=1)
+    # gain = fixed (settled + (1 - settled) RECOVERY_GAIN)
+    gain = g.node("Mul", [fixed, g.node("Add", [g.constant("dr_gain_low", [RECOVERY_GAIN]),
+                                               g.node("Mul", [settled, g.constant(
+                                                   "dr_gain_step", [1.0 - RECOVERY_GAIN])],
+                                                   "dr_gain_part")], "dr_gain_settled")],
+                  "dr_gain")
+    estimates = []
+    for name, pred in (("y1", y_pred), ("header_error", e_pred)):
+        reading = pick("observation", OBS_INDEX[name], f"dr_read_{name}")
+        estimates.append(g.node("Add", [pred, g.node("Mul", [gain, g.node(
+            "Sub", [reading, pred], f"dr_innovation_{name}")], f"dr_pull_{name}")],
+            f"dr_estimate_{name}"))
+        unit = np.zeros((1, n_obs))
+        unit[0, OBS_INDEX[name]] = 1.0
+        shift = g.node("MatMul", [g.node("Sub", [estimates[-1], reading], f"dr_shift_{name}"),
+                                  g.constant(f"dr_unit_{name}", unit)], f"dr_column_{name}")
+        estimates.append(shift)
+    seen = g.node("Add", [g.node("Add", ["observation", estimates[1]], "dr_seen_y1"),
+                          estimates[3]], "estimated_observation")
+    count = g.node("Min", [g.node("Add", [since, g.constant("dr_one", [1.0])], "dr_count"),
+                           g.constant("dr_cap", [float(RECOVERY_STEPS)])], "dr_capped")
+    g.node("Concat", [estimates[0], estimates[2], g.node("Mul", [fixed, count], "dr_since_next"),
+                      "observation"], "next_dead_reckoning", axis=1)
+    return seen
 
 
 def onnx_model(arrays: PolicyArrays, metadata: dict[str, str]) -> Any:

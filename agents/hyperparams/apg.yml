@@ -11,7 +11,8 @@ HempHarvesterStraight-v1: &default
   smooth_weight: 0.0    # weight of the mean squared steering-angle change per step (rad^2)
   clip_obs: 10.0
   residual_scale: 0.3   # the correction's authority on top of LQI (command units)
-  # also (defaults): steering_rate_weight: 0.0 (m^2 per (rad/s)^2, --steering-rate-weight),
-  # history: 0 (a frame stack of K observations), gru_size: 0 (GRU units after the trunk)
+  steering_rate_weight: 0.002  # m^2 per (rad/s)^2 of steering-rate mean square in the objective
+  # also (defaults): history: 0 (a frame stack of K observations), gru_size: 0 (GRU units
+  # after the trunk)
 # HempHarvesterCurved-v1 (curved rows; the residual's LQI works about the row's steady turn)
 HempHarvesterCurved-v1: *default

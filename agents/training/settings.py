@@ -45,10 +45,11 @@ each task and the 4-observation frame stack on `field`, at the weight 0.002 that
 curved rows the same weight, not measured there)."""
 NOT_RECIPE = ("run_dir", "resume", "recipe", "progress_bar", "verbose", "torch_threads")
 """Settings of a stored run that are not part of its recipe (where and how it ran)."""
-DEFAULT_BASELINES = ["fixed:0", "calibrated", "lqi", "mpc", "stanley_header",
+DEFAULT_BASELINES = ["fixed:0", "calibrated", "lqi", "lqi_tuned", "mpc_of", "stanley_header",
                      "pure_pursuit_header"]
-"""Baselines of the final comparison: the fixed angle, LQI, MPC and the header-targeting
-geometric controllers."""
+"""Baselines of the final comparison: the fixed angle, LQI, the strongest classical designs
+(the gradient-tuned LQI, the offset-free MPC) and the header-targeting geometric
+controllers."""
 
 
 def _field(default: Any, help: str, **kwargs: Any) -> Any:  # noqa: A002
