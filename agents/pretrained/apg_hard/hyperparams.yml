@@ -11,3 +11,4 @@ HempHarvesterStraight-v1:
   smooth_weight: 0.0
   clip_obs: 10.0
   residual_scale: 0.3
+  steering_rate_weight: 0.002
