@@ -14,5 +14,8 @@ HempHarvesterStraight-v1: &default
   steering_rate_weight: 0.002  # m^2 per (rad/s)^2 of steering-rate mean square in the objective
   # also (defaults): history: 0 (a frame stack of K observations), gru_size: 0 (GRU units
   # after the trunk)
-# HempHarvesterCurved-v1 (curved rows; the residual's LQI works about the row's steady turn)
-HempHarvesterCurved-v1: *default
+# HempHarvesterCurved-v1 (curved rows; the residual's LQI works about the row's steady turn;
+# the steering-rate weight that keeps the shipped agent's steering at LQI's or below)
+HempHarvesterCurved-v1:
+  <<: *default
+  steering_rate_weight: 0.005
