@@ -12,3 +12,4 @@ HempHarvesterCurved-v1:
   clip_obs: 10.0
   residual_scale: 0.3
   history: 4
+  steering_rate_weight: 0.005
