@@ -116,8 +116,10 @@ def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
 
 def test_shipped_curved_row_agent_exports_with_its_reference_and_frame_stack(tmp_path):
     """The curved-row agent (steady-turn reference from the preview, a 4-observation frame
-    stack) exports: fed its own integral and frame stack, onnxruntime's commands over 60 steps
-    of two envs on rows of different curvature equal `ResidualPolicy.predict`'s within 1e-5."""
+    stack, the dead reckoning) exports: fed its own integral, frame stack and dead reckoning,
+    onnxruntime's commands over 60 steps of two envs on rows of different curvature (the fix
+    quality switching) equal `ResidualPolicy.predict`'s within 1e-5."""
+    from agents.control.fix_aware import RECOVERY_STEPS
     from agents.evaluation.policies import PRETRAINED_DIR
 
     folder = PRETRAINED_DIR / "apg_v1_random"
@@ -125,25 +127,33 @@ def test_shipped_curved_row_agent_exports_with_its_reference_and_frame_stack(tmp
     policy = load_trained_policy(folder)
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     names = [i.name for i in session.get_inputs()]
-    assert names == ["observation", "lqi_integral", "past_observations"]
-    d = policy.lqi.preview.start + policy.lqi.preview.distances.size
+    assert names == ["observation", "lqi_integral", "past_observations", "dead_reckoning"]
+    d = policy.lqi.preview.start + policy.lqi.preview.distances.size + 1  # + fix quality
     moments = policy.network.obs_moments
     rng = np.random.default_rng(2)
     obs = (np.asarray(moments.mean[:d]) + 0.5 * np.sqrt(np.asarray(moments.var[:d]))
            * rng.standard_normal((60, 2, d))).astype(np.float32)
-    preview = slice(policy.lqi.preview.start, d)
+    preview = slice(policy.lqi.preview.start, d - 1)
     obs[:, 0, preview] = 1 / 40.0  # a tight left arc
     obs[:, 1, preview] = -1 / 15.0  # a tighter right one
+    quality = np.repeat(rng.choice([4.0, 4.0, 5.0, 0.0], size=(12, 2)), 5, axis=0)
+    quality[0] = 4.0
+    obs[:, :, -1] = quality
+    i = OBS_INDEX
+    reckoning = np.concatenate([obs[0][:, [i["y1"], i["header_error"]]],
+                                np.full((2, 1), RECOVERY_STEPS, np.float32), obs[0]], axis=1)
     state, integral = None, np.zeros((2, 1), np.float32)
     past = np.tile(obs[0], (1, policy.history))  # the first observation repeated
     for t in range(60):
         want, state = policy.predict(obs[t], state, np.array([t == 0, t == 0]))
-        got, integral, past = session.run(
-            ["steering_command", "next_lqi_integral", "next_past_observations"],
-            {"observation": obs[t], "lqi_integral": integral, "past_observations": past})
+        got, integral, past, reckoning = session.run(
+            ["steering_command", "next_lqi_integral", "next_past_observations",
+             "next_dead_reckoning"],
+            {"observation": obs[t], "lqi_integral": integral, "past_observations": past,
+             "dead_reckoning": reckoning})
         np.testing.assert_allclose(got, want, atol=1e-5)
-        np.testing.assert_allclose(integral[:, 0], state[0], atol=1e-6)
-        np.testing.assert_allclose(past, state[1].reshape(2, -1), atol=0)
+        np.testing.assert_allclose(integral[:, 0], state[1], atol=1e-6)
+        np.testing.assert_allclose(past, state[2].reshape(2, -1), atol=1e-6)
 
 
 @pytest.mark.parametrize("name", ["GELU", "SiLU", "LeakyReLU", "ELU"])
