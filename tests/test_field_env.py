@@ -301,3 +301,9 @@ def test_a_curved_row_agent_follows_the_route(params):
         obs, state, _, terminated, truncated, info = field_core.step(
             k, state, float(action[0, 0]), params)
         assert not bool(terminated) and abs(float(info["header_error"])) < 0.10
+    # the agent's dead reckoning reads the fix quality where its layout has it: all RTK fixed
+    from agents.control.fix_aware import RECOVERY_STEPS, DeadReckoningState
+
+    reckoning = policy_state[0]
+    assert isinstance(reckoning, DeadReckoningState)
+    assert np.all(reckoning.since_fault == RECOVERY_STEPS)

@@ -173,25 +173,23 @@ def trained_path(path: str | Path) -> Path:
     return Path(path)
 
 
-def load_trained_policy(path: str | Path, params: Any = None, on_route: bool = False
-                        ) -> Policy:
+def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
     """A trained policy of either backend from a run folder, a model file in one or a shipped
     agent's name (`trained_path`): `TrainedPolicy` for SB3 runs (.zip models), `JaxPolicy` (or
     its `ResidualPolicy`) for JAX runs (.npz); a JAX run of several seeds needs one of its seed
     folders (`ValueError` listing them). A curved-row agent on the field task plays as a
-    `RouteFollower` (`on_route`: inside one); an agent trained with(out) the fix-quality
+    `RouteFollower` on the route's params; an agent trained with(out) the fix-quality
     element on an env without (with) it gets it added as RTK fixed (dropped)."""
     path = trained_path(path)
     config = runs.read_config(runs.run_folder_of(path))
     layout = config.get("env", {}).get("observation", [])
-    if not on_route and isinstance(params, FieldEnvParams) and canonical_env_id(
+    if isinstance(params, FieldEnvParams) and canonical_env_id(
             config.get("env_id", "")) == hemp_env.ROW_ENV_ID:
-        return RouteFollower(load_trained_policy(path, params, on_route=True))
+        return RouteFollower(load_trained_policy(path, params.route_params()))
     if params is not None and observes_fix_quality(params) != (FIX_QUALITY_NAME in layout):
         changed = observing_fix_quality(params, not observes_fix_quality(params))
-        flag = -1 if on_route else fix_quality_index(params if observes_fix_quality(params)
-                                                     else changed)
-        inner = load_trained_policy(path, changed, on_route)
+        flag = fix_quality_index(params if observes_fix_quality(params) else changed)
+        inner = load_trained_policy(path, changed)
         return (WithoutFixQuality(inner, flag) if observes_fix_quality(params)
                 else WithFixQuality(inner, flag))
     if config.get("backend", "sb3") != "jax":

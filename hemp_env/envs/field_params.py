@@ -95,6 +95,14 @@ class FieldEnvParams(RowEnvParams):
 
     field: FieldTables | None = None
 
+    def route_params(self) -> RowEnvParams:
+        """The curved-row params of the route alone (the field tables left out): what a
+        curved-row controller or agent sees of the field task."""
+        import dataclasses
+
+        return RowEnvParams(**{f.name: getattr(self, f.name)
+                               for f in dataclasses.fields(RowEnvParams)})
+
 
 def field_params_axes(params: FieldEnvParams, batched: bool) -> FieldEnvParams | None:
     """vmap `in_axes` prefix: per-env `env` (batched) or all shared; route and field shared."""
