@@ -77,13 +77,27 @@ def test_command_line(tmp_path, capsys):
         onnx_graph._torch_layers([object()])
 
 
+def _switching_fix(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Set the last column of `obs` (T, N, D) to a fix quality switching every 5 steps between
+    RTK fixed, float and lost (fixed at the start); the dead reckoning's state at the start of
+    a row (N, 3 + D)."""
+    from agents.control.fix_aware import RECOVERY_STEPS
+
+    steps, n = obs.shape[:2]
+    quality = np.repeat(rng.choice([4.0, 4.0, 5.0, 0.0], size=(-(-steps // 5), n)), 5, axis=0)
+    quality[0] = 4.0
+    obs[:, :, -1] = quality[:steps]
+    i = OBS_INDEX
+    return np.concatenate([obs[0][:, [i["y1"], i["header_error"]]],
+                           np.full((n, 1), RECOVERY_STEPS, np.float32), obs[0]], axis=1)
+
+
 def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
     """The recommended v0 agent (APG residual on the fix-aware LQI) exports with its LQI and its
     dead reckoning inside: fed its own `next_lqi_integral` and `next_dead_reckoning`,
     onnxruntime's commands over 80 steps of observations around the training distribution (two
     envs, the fix quality switching between RTK fixed, float and lost) equal
     `ResidualPolicy.predict`'s within 1e-5 and its integral the policy's."""
-    from agents.control.fix_aware import RECOVERY_STEPS
     from agents.evaluation.policies import PRETRAINED_DIR
 
     folder = PRETRAINED_DIR / "apg_field"
@@ -96,12 +110,7 @@ def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
     rng = np.random.default_rng(1)
     obs = (np.asarray(moments.mean[:18]) + 0.5 * np.sqrt(np.asarray(moments.var[:18]))
            * rng.standard_normal((80, 2, 18))).astype(np.float32)
-    quality = np.repeat(rng.choice([4.0, 4.0, 5.0, 0.0], size=(16, 2)), 5, axis=0)
-    quality[0] = 4.0
-    obs[:, :, -1] = quality
-    i = OBS_INDEX
-    reckoning = np.concatenate([obs[0][:, [i["y1"], i["header_error"]]],
-                                np.full((2, 1), RECOVERY_STEPS, np.float32), obs[0]], axis=1)
+    reckoning = _switching_fix(obs, rng)
     state, integral = None, np.zeros((2, 1), np.float32)
     for t in range(80):
         want, state = policy.predict(obs[t], state, np.array([t == 0, t == 0]))
@@ -119,7 +128,6 @@ def test_shipped_curved_row_agent_exports_with_its_reference_and_frame_stack(tmp
     stack, the dead reckoning) exports: fed its own integral, frame stack and dead reckoning,
     onnxruntime's commands over 60 steps of two envs on rows of different curvature (the fix
     quality switching) equal `ResidualPolicy.predict`'s within 1e-5."""
-    from agents.control.fix_aware import RECOVERY_STEPS
     from agents.evaluation.policies import PRETRAINED_DIR
 
     folder = PRETRAINED_DIR / "apg_v1_random"
@@ -136,12 +144,7 @@ def test_shipped_curved_row_agent_exports_with_its_reference_and_frame_stack(tmp
     preview = slice(policy.lqi.preview.start, d - 1)
     obs[:, 0, preview] = 1 / 40.0  # a tight left arc
     obs[:, 1, preview] = -1 / 15.0  # a tighter right one
-    quality = np.repeat(rng.choice([4.0, 4.0, 5.0, 0.0], size=(12, 2)), 5, axis=0)
-    quality[0] = 4.0
-    obs[:, :, -1] = quality
-    i = OBS_INDEX
-    reckoning = np.concatenate([obs[0][:, [i["y1"], i["header_error"]]],
-                                np.full((2, 1), RECOVERY_STEPS, np.float32), obs[0]], axis=1)
+    reckoning = _switching_fix(obs, rng)
     state, integral = None, np.zeros((2, 1), np.float32)
     past = np.tile(obs[0], (1, policy.history))  # the first observation repeated
     for t in range(60):
