@@ -60,10 +60,9 @@ class DeadReckoningState(NamedTuple):
 
 def observes_fix_quality(params: Any) -> bool:
     """Whether the observation of env `params` carries the fix-quality element."""
-    from hemp_env.envs.row_params import RowEnvParams
+    from agents.control.row_reference import split_params
 
-    env = params.env if isinstance(params, RowEnvParams) else params
-    return bool(getattr(env, "observe_fix_quality", False))
+    return bool(getattr(split_params(params)[0], "observe_fix_quality", False))
 
 
 def fix_quality_index(params: Any) -> int:
