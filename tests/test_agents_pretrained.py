@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from agents.common.episodes import HELD_OUT_SEED
-from agents.common.runs import read_config
+from agents.common.runs import portable_path, read_config
 from agents.control.baselines import FixedAlpha
 from agents.evaluation.metrics import policy_metrics
 from agents.evaluation.policies import PRETRAINED
@@ -36,6 +36,18 @@ def test_shipped_run_folder_is_complete():
     assert config["algo"] == "ppo" and config["status"] == "complete"
     for name in ("model.zip", "vecnormalize.pkl", "env_params.json", "hyperparams.yml"):
         assert (PRETRAINED / name).is_file(), name
+
+
+def test_shipped_configs_name_no_folder_outside_the_project():
+    """A run records a shipped file's path relative to the project (`runs.portable_path`), so
+    no shipped config names the folder it was trained in."""
+    for config in sorted(PRETRAINED.parent.glob("*/config.json")):
+        for value in read_config(config.parent)["args"].values():
+            assert not (isinstance(value, str) and value.startswith("/")), (config, value)
+    inside = PRETRAINED.parent / "apg_field" / "hyperparams.yml"
+    assert portable_path(inside) == "agents/pretrained/apg_field/hyperparams.yml"
+    assert portable_path("/elsewhere/h.yml") == "/elsewhere/h.yml"
+    assert portable_path(None) is None
 
 
 def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):

@@ -54,6 +54,21 @@ PACKAGES = ("hemp_env", "jax", "jaxlib", "numpy", "scipy", "gymnasium", "stable_
             "torch", "tensorboard")
 
 
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+"""The checkout's top folder: paths inside it are recorded relative to it (`portable_path`)."""
+
+
+def portable_path(path: str | Path | None) -> str | None:
+    """`path` as a run records it: relative to `PROJECT_ROOT` when it lies inside it (a shipped
+    hyperparameter file), so that a config names no machine's folders; else as given."""
+    if path is None:
+        return None
+    try:
+        return Path(path).resolve().relative_to(PROJECT_ROOT).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def default_run_dir(algo: str, backend: str, scenario: str, seeds: list[int]) -> Path:
     """`runs/ALGO_SCENARIO_seedS` (SB3) or `runs/ALGO_jax_SCENARIO_seedS`, with
     `seedsFIRST-LAST` for several seeds trained together."""
