@@ -45,6 +45,35 @@ def test_random_row_is_reproducible_and_bounded():
     rows.check_followable(a, AggregateParams())
 
 
+def test_mixed_pool_holds_straights_arcs_and_random_rows():
+    """`row="mixed"`: a quarter straight, a quarter arcs within `MIXED_ARC_CURVATURE` (either
+    sign), the rest the random pool's rows; reproducible from its seed, and its held-out pool
+    is the same kind of pool from the held-out seed."""
+    from agents.common.episodes import HELD_OUT_ROW_SEED
+    from agents.common.tasks import held_out
+    from hemp_env.envs.row_params import MIXED_ARC_CURVATURE, make_row_env_params, mixed_rows
+
+    pool = mixed_rows(3, 12)
+    low, high = MIXED_ARC_CURVATURE
+    signs = set()
+    for i, row in enumerate(pool):
+        if i % 4 == 0:
+            assert np.all(row.curvature == 0)
+        elif i % 4 == 1:
+            kappa = np.unique(row.curvature)
+            assert kappa.size == 1 and low <= abs(kappa[0]) <= high
+            signs.add(np.sign(kappa[0]))
+        else:
+            np.testing.assert_array_equal(row.xy, rows.random_row((3, i), length=150.0).xy)
+    assert signs == {-1.0, 1.0}
+    np.testing.assert_array_equal(mixed_rows(3, 12)[1].xy, pool[1].xy)
+    params = make_row_env_params("mixed", "nominal", row_seed=3, pool_size=12)
+    assert params.source == ("mixed", 3, 12)
+    assert held_out(params).source == ("mixed", HELD_OUT_ROW_SEED, 12)
+    with pytest.raises(ValueError, match="takes no radius"):
+        make_row_env_params("mixed:40", "nominal")
+
+
 def test_waypoints_of_a_circle_give_its_curvature_and_length():
     angles = np.linspace(0.0, np.pi / 2, 12)
     points = 30.0 * np.stack([np.sin(angles), 1.0 - np.cos(angles)], axis=1)

@@ -65,8 +65,9 @@ def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool 
     if row:
         parser.add_argument("--row", default=None,
                             help=f"{ENV_IDS[1]} only: straight, arc[:R], s_curve[:R], "
-                                 f"clothoid[:R], random, a shipped row (field_row_3, "
-                                 f"field_row_7) or a .csv/.geojson file (default: "
+                                 f"clothoid[:R], random, mixed (random rows with straights "
+                                 f"and arcs), a shipped row (field_row_3, field_row_7) or a "
+                                 f".csv/.geojson file (default: "
                                  f"{DEFAULT_ROW})")
     if aggregate:
         parser.add_argument("--aggregate", default=None, metavar="FILE",

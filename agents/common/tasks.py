@@ -3,8 +3,8 @@
 `task_params(env_id, scenario, row=..., row_seed=..., aggregate=..., field=..., passes=...,
 **options)` gives v0's `EnvParams`, v1's `RowEnvParams` or the field env's `FieldEnvParams`;
 training, the evaluation, the matrix and the foresight reference all build their params here
-(the field env is evaluated, not trained on yet). `held_out(params)` moves random rows of
-training params to the held-out row pool of the final evaluation.
+(the field env is evaluated, not trained on yet). `held_out(params)` moves a row pool
+(random, mixed) of training params to the held-out row pool of the final evaluation.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from agents.common.episodes import HELD_OUT_ROW_SEED, TRAINING_ROW_SEED
 from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.envs.field_params import DEFAULT_PASSES, make_field_env_params
-from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
+from hemp_env.envs.row_params import POOLS, RowEnvParams, make_row_env_params
 from hemp_env.physics.params import AggregateParams
 
 ENV_IDS = (hemp_env.ENV_ID, hemp_env.ROW_ENV_ID)
@@ -62,9 +62,10 @@ def training_params(env_id: str, scenario: str, row: str, **options: Any) -> Any
 
 
 def held_out(params: Any) -> Any:
-    """The params of final evaluations: random rows from the held-out pool on v1, else
-    `params` itself."""
-    if isinstance(params, RowEnvParams) and params.source and params.source[0] == "random":
-        return make_row_env_params("random", env_params=params.env, row_seed=HELD_OUT_ROW_SEED,
+    """The params of final evaluations: a row pool's (random, mixed) held-out rows on v1,
+    else `params` itself."""
+    if isinstance(params, RowEnvParams) and params.source and params.source[0] in POOLS:
+        return make_row_env_params(params.source[0], env_params=params.env,
+                                   row_seed=HELD_OUT_ROW_SEED,
                                    pool_size=params.source[2], preview=params.preview)
     return params

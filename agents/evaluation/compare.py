@@ -33,6 +33,7 @@ from agents.evaluation.policies import is_trained, resolve_policies
 from agents.evaluation.report import markdown_table, section_table, write_outputs
 from agents.evaluation.rollout import EpisodeBatch, Policy, run_episodes
 from hemp_env.envs.field_params import FieldEnvParams
+from hemp_env.envs.row_params import POOLS
 from hemp_env.wrappers.vector import core_of
 
 
@@ -140,7 +141,7 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
                  f"route's frame."]
     else:
         notes = [] if env_id == ENV_IDS[0] else [
-            f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row == "random"
+            f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row in POOLS
                                           else "") + ": errors in the row's frame."]
     if gnss_faults:
         notes.append("GNSS fix faults on (`gnss_faults`: RTK float periods, outages, latency "

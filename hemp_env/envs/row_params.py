@@ -2,14 +2,16 @@
 
     params = make_row_env_params(row="random", scenario="field")   # or "arc:60", a file, ...
 
-`row` names a built-in (`straight`, `arc`, `s_curve`, `clothoid`, `random`; the curved ones
-take a radius in metres after a colon, e.g. `arc:-60` for a right-hand arc of 60 m, default
-`DEFAULT_RADIUS`), a shipped example row (`field_row_3`, `field_row_7`: `rows.SHIPPED_ROWS`),
-a CSV or GeoJSON file of waypoints (repeated consecutive fixes dropped and counted in
-`RowEnvParams.dropped_fixes`), an (K, 2) array of waypoints in metres,
-or a `hemp_env.envs.rows.Row`. `random` is a pool of `pool_size` random rows drawn from
+`row` names a built-in (`straight`, `arc`, `s_curve`, `clothoid`, `random`, `mixed`; the
+curved ones take a radius in metres after a colon, e.g. `arc:-60` for a right-hand arc of 60 m,
+default `DEFAULT_RADIUS`), a shipped example row (`field_row_3`, `field_row_7`:
+`rows.SHIPPED_ROWS`), a CSV or GeoJSON file of waypoints (repeated consecutive fixes dropped
+and counted in `RowEnvParams.dropped_fixes`), an (K, 2) array of waypoints in metres, or a
+`hemp_env.envs.rows.Row`. `random` is a pool of `pool_size` random rows drawn from
 `row_seed`; every episode takes one of them, chosen by its reset key (`row_seed` 0 for
 training; evaluations use other seeds, so held-out episodes run on rows never trained on).
+`mixed` is the same pool with a quarter of it straight and a quarter arcs (`mixed_rows`: the
+shapes of a field's passes, for training).
 Every row is checked against the aggregate's minimum turning radius.
 
 A pytree: the rows are a shared table (`RowSet`, never stacked per env); only `env` is
@@ -29,8 +31,10 @@ from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import rows as row_lib
 from hemp_env.envs.env_params import EnvParams, make_env_params
 
-ROW_NAMES = ("straight", "arc", "s_curve", "clothoid", "random")
+ROW_NAMES = ("straight", "arc", "s_curve", "clothoid", "random", "mixed")
 """Built-in row names of `make_rows`."""
+POOLS = ("random", "mixed")
+"""Row names that are pools of many rows, drawn from `row_seed` (training and held-out pools)."""
 DEFAULT_RADIUS = 40.0
 """Radius (m) of the built-in curved rows (`arc`, `s_curve`, `clothoid`) unless given."""
 ROW_LENGTH = 150.0
@@ -39,7 +43,10 @@ S_CURVE_LENGTH = 90.0
 """Length (m) of the built-in `s_curve`: 10 m straight, then both bends within one 60 s
 episode at working speed."""
 POOL_SIZE = 256
-"""Random rows in the pool of `row="random"`."""
+"""Random rows in the pool of `row="random"` (and of `"mixed"`)."""
+MIXED_ARC_CURVATURE = (1.0 / 200.0, 1.0 / 40.0)
+"""Range (1/m) of the arcs' curvature magnitude in the `mixed` pool (uniform, either sign):
+the random rows' bound down to a gentle field bend."""
 PREVIEW_DISTANCES = (0.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0)
 """Look-ahead distances (m along the row, ahead of the header's projection) of the curvature
 preview in the v1 observation."""
@@ -107,11 +114,13 @@ def make_rows(row: Any = "random", row_seed: int = 0, pool_size: int = POOL_SIZE
             raise ValueError(f"unknown row {row!r}{suggestion(name, valid)}; valid rows: "
                              f"{valid} (curved ones with ':RADIUS'), a .csv or .geojson file, "
                              f"or (K, 2) waypoints")
-        if name == "random":
+        if name in ("random", "mixed"):
             if value:
-                raise ValueError("row 'random' takes no radius; set row_seed and pool_size")
+                raise ValueError(f"row {name!r} takes no radius; set row_seed and pool_size")
             if isinstance(pool_size, bool) or int(pool_size) != pool_size or pool_size < 1:
                 raise ValueError(f"pool_size must be a positive integer, got {pool_size!r}")
+            if name == "mixed":
+                return mixed_rows(int(row_seed), int(pool_size), length), "mixed", 0
             return [row_lib.random_row((int(row_seed), i), length=length)
                     for i in range(int(pool_size))], "random", 0
         if name == "straight":
@@ -129,6 +138,25 @@ def make_rows(row: Any = "random", row_seed: int = 0, pool_size: int = POOL_SIZE
         raise ValueError(f"row must be a name, a file, (K, 2) waypoints or a Row, got "
                          f"{type(row).__name__}") from err
     return [row_lib.from_waypoints(points)], "waypoints", row_lib.drop_repeated(points)[1]
+
+
+def mixed_rows(row_seed: int, pool_size: int = POOL_SIZE, length: float = ROW_LENGTH
+               ) -> list[row_lib.Row]:
+    """The `mixed` pool: row i is straight when i % 4 == 0, an arc when i % 4 == 1 (curvature
+    magnitude uniform in `MIXED_ARC_CURVATURE`, either sign, drawn from (row_seed, i)), else
+    the `random` pool's row i. Whole passes are straight and headland-free fields bend gently:
+    a pool of only sums of sinusoids never holds a straight line for long."""
+    rows = []
+    for i in range(pool_size):
+        if i % 4 == 0:
+            rows.append(row_lib.straight(length))
+        elif i % 4 == 1:
+            rng = np.random.default_rng((row_seed, i))
+            curvature = rng.uniform(*MIXED_ARC_CURVATURE) * rng.choice((-1.0, 1.0))
+            rows.append(row_lib.arc(1.0 / curvature, length=length))
+        else:
+            rows.append(row_lib.random_row((row_seed, i), length=length))
+    return rows
 
 
 def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_seed: int = 0,
