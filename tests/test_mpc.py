@@ -80,6 +80,24 @@ def test_mpc_follows_a_curved_row_with_the_preview():
     assert np.sqrt(np.mean(batch.header_error[late] ** 2)) < 0.05
 
 
+def test_offset_free_mpc_holds_an_arc_at_the_speed_driven():
+    """Nominal arc of 40 m: the offset-free MPC regulates about the steady turn of the row's
+    curvature at the speed driven, with the header error's model mismatch as an output
+    disturbance, so its steady header error is under 1 mm, at the design's speed and on a
+    machine that drives at 60 % of it (designed on the default one)."""
+    design = make_row_env_params("arc:40", "nominal", episode_duration=50.0)
+    slow = make_row_env_params("arc:40", "nominal", episode_duration=50.0,
+                               aggregate={"drive_no_load_speed": 0.6 * 1.65},
+                               initial_speed=0.6 * 1.54)
+    policy = MPCPolicy(design, horizon=20, iterations=10, integral_weight=0.0,
+                       offset_free=True)
+    for params in (design, slow):
+        batch = run_episodes(policy, params, [0])
+        assert not batch.terminated.any()
+        late = slice(400, None)
+        assert np.max(np.abs(batch.header_error[0, late])) < 1e-3, params.env.initial_speed
+
+
 def test_offset_free_mpc_removes_a_constant_side_force():
     """A constant cross-slope (drawn per episode with std 3 deg; no noise, no other
     disturbance): without the integral the plain MPC keeps a steady header error of centimetres,

@@ -37,7 +37,15 @@ each degree of freedom (x1, y1 and the four headings; m/s^2, rad/s^2), a random 
 the filter's fixed point has no innovation. The MPC then regulates about the target
 (x_s, u_s)(d_hat) (`target`: x_s = A x_s + B u_s + B_d d_hat with zero linear header error): a
 constant side force leaves no steady header error without the integral (test), so the offset-free
-MPC's cost is LQR's (integral_weight 0) unless asked.
+MPC's cost is LQR's (integral_weight 0) unless asked. On a curved row the target is also the
+steady turn of the curvature here (the preview's first sample, at C1 and at the header), at the
+speed driven (the curvature input scales with v and v^2, `curvature_inputs`; the filter
+predicts with it too), and the preview's curvature enters the horizon relative to it. The
+observed header error less the model's (the header's geometry on a turn, the nonlinear steady
+state) is an output disturbance, filtered (`HEADER_BIAS_GAIN`) and held at zero by the target:
+on a 40 m arc, at the design's speed and at 60 % of it, the steady header error is under 1 mm
+(test; before, a row's steady turn left 5 mm at the design speed and centimetres on slow
+episodes).
 
     policy = MPCPolicy(params)          # v0 EnvParams or v1 RowEnvParams
     actions, state = policy.predict(obs, state, episode_start)
@@ -75,19 +83,25 @@ DISTURBANCE_STD = 0.03
 """Random-walk std per control step of each disturbance acceleration (m/s^2 or rad/s^2);
 estimate: of 5e-4 to 0.3, the value that lowered both the header RMS and the steering rate
 against the plain MPC on 16 validation episodes of `field` and of `hard`."""
+HEADER_BIAS_GAIN = 0.02
+"""Share per control step by which the offset-free MPC's header-error bias moves to the
+observed header error less the model's (a first-order filter of 5 s at ctrl_dt 0.1 s; on
+`field`'s 2 cm GNSS noise it leaves about 2 mm of noise; estimate)."""
 
 
 class MPCState(NamedTuple):
     """Per-env recurrent state: x_hat (N, 12) the filtered deviation from the trim; integral
     (N,) of the header error (m s); plan (N, H) the last command increments (warm start);
     u_prev (N,) the last command; d_hat (N, n_d) the disturbance estimate (n_d = 0 unless
-    offset-free)."""
+    offset-free); header_bias (N,) the offset-free MPC's estimate of the observed header error
+    less the linear model's (m)."""
 
     x_hat: np.ndarray
     integral: np.ndarray
     plan: np.ndarray
     u_prev: np.ndarray
     d_hat: np.ndarray
+    header_bias: np.ndarray
 
 
 class KalmanFilter(NamedTuple):
@@ -115,6 +129,19 @@ class KalmanFilter(NamedTuple):
         return cls(gain)
 
 
+def curvature_inputs(model: Any) -> np.ndarray:
+    """Discrete inputs (12, 2) of the row's curvature held over a control step, per unit
+    v kappa (each heading turns at -v kappa relative to the row) and per unit v^2 kappa (the
+    velocity across the row changes at -v^2 kappa): at speed v, G = inputs @ (v, v^2)."""
+    columns = []
+    for rows, value in (((1, 2, 3, 4), -1.0), ((6,), -1.0)):
+        block = np.zeros((13, 13))
+        block[:12, :12] = model.A_c
+        block[list(rows), 12] = value
+        columns.append(scipy.linalg.expm(block * model.dt)[:12, 12])
+    return np.stack(columns, axis=1)
+
+
 def disturbance_inputs(model: Any) -> np.ndarray:
     """Discrete inputs B_d (12, 6) of unit constant accelerations on `DISTURBANCE_ROWS` held
     over a control step (the zero-order hold of the continuous model)."""
@@ -127,13 +154,17 @@ def disturbance_inputs(model: Any) -> np.ndarray:
                       for k in range(len(rows))])
 
 
-def target(model: Any, B_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Steady state per unit disturbance: (T_x (12, n_d), T_u (n_d,)) with x_s = T_x d,
-    u_s - u* = T_u d solving x_s = A x_s + B (u_s - u*) + B_d d and header_row x_s = 0."""
+def target(model: Any, B_d: np.ndarray, header_shift: np.ndarray | None = None
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Steady state per unit input: (T_x (12, m), T_u (m,)) with x_s = T_x w,
+    u_s - u* = T_u w solving x_s = A x_s + B (u_s - u*) + B_d w and
+    header_row x_s + header_shift w = 0 (B_d (12, m); header_shift (m,), default 0: the
+    inputs that move the header error itself, as the row's curvature does)."""
     n = model.A.shape[0]
+    shift = np.zeros(B_d.shape[1]) if header_shift is None else np.asarray(header_shift)
     system = np.block([[model.A - np.eye(n), model.B],
                        [model.header_row[None], np.zeros((1, 1))]])
-    solution = np.linalg.solve(system, np.vstack([-B_d, np.zeros((1, B_d.shape[1]))]))
+    solution = np.linalg.solve(system, np.vstack([-B_d, -shift[None]]))
     return solution[:n], solution[n]
 
 
@@ -259,13 +290,8 @@ class MPCPolicy:
         self.header_offset = float(np.asarray(p.header_offset))
         speed = float(model.trim.speed)
         # curvature input: headings turn at -v kappa, the cross-row velocity at -v^2 kappa
-        g_c = np.zeros(12)
-        g_c[1:5] = -speed
-        g_c[6] = -speed**2
-        block = np.zeros((13, 13))
-        block[:12, :12] = model.A_c
-        block[:12, 12] = g_c
-        G = scipy.linalg.expm(block * model.dt)[:12, 12]
+        self.G_speed = curvature_inputs(model)
+        G = self.G_speed @ np.array([speed, speed**2])
         # the row behind C1, where the header is, lies kappa ds^2 / 2 left of C1's tangent
         ds = float(np.asarray(p.l)[0] - np.asarray(p.a)[0] + np.asarray(p.header_behind))
         header_kappa = -0.5 * ds**2
@@ -294,6 +320,13 @@ class MPCPolicy:
         self.offset_free = bool(offset_free)
         self.B_d = disturbance_inputs(model) if self.offset_free else np.zeros((12, 0))
         self.target_x, self.target_u = target(model, self.B_d)
+        # the steady turn of the row's curvature at C1 (input G) and at the header (its
+        # kappa ds^2 / 2 shift of the header error): the offset-free target includes it
+        # and the output disturbance of the header error (a shift of 1 per unit); per unit
+        # v kappa and v^2 kappa, so that the turn is the one at the speed driven
+        self.turn_x, self.turn_u = target(model, np.hstack([self.G_speed, np.zeros((12, 2))]),
+                                          np.array([0.0, 0.0, header_kappa, 1.0]))
+        self.header_kappa = header_kappa
         self.filter = KalmanFilter.design(model.A, measurement_std(env), B_d=self.B_d,
                                           disturbance_std=disturbance_std)
         self.G = G
@@ -326,19 +359,37 @@ class MPCPolicy:
             np.zeros(n, bool) if episode_start is None else np.asarray(episode_start, bool))
         if state is None:
             state = MPCState(measured.copy(), np.zeros(n), np.zeros((n, self.horizon)),
-                             u_prev.copy(), np.zeros((n, n_d)))
+                             u_prev.copy(), np.zeros((n, n_d)), np.zeros(n))
         # Kalman filter: predict with the last command, the curvature and the disturbance,
         # correct (x, d) with the observation
+        speed = obs[:, OBS_INDEX["speed"]]
+        # the offset-free filter turns at the speed driven, the plain one at the trim's
+        turning = (kappa[:, :1] * (np.stack([speed, speed**2], 1) @ self.G_speed.T)
+                   if self.offset_free else kappa[:, :1] * self.G[None])
         predicted = (state.x_hat @ model.A.T + (state.u_prev - model.u_trim)[:, None]
-                     * model.B[:, 0][None] + kappa[:, :1] * self.G[None]
-                     + state.d_hat @ self.B_d.T)
+                     * model.B[:, 0][None] + turning + state.d_hat @ self.B_d.T)
         correction = (measured - predicted) @ self.filter.gain.T
         x_hat = np.where(fresh[:, None], measured, predicted + correction[:, :12])
         d_hat = np.where(fresh[:, None], 0.0, state.d_hat + correction[:, 12:])
         integral = np.where(fresh, 0.0, state.integral)
         plan = np.where(fresh[:, None], 0.0, state.plan)
-        # regulate about the target that the disturbance estimate implies (0 if none)
+        # regulate about the target that the disturbance estimate implies (0 if none); the
+        # offset-free one about the steady turn of the row's curvature here too, with the
+        # preview's curvature relative to it
         x_s, u_s = d_hat @ self.target_x.T, d_hat @ self.target_u
+        header_bias = state.header_bias
+        if self.offset_free:
+            here = np.stack([kappa[:, 0], kappa_mid[:, 0]], axis=1)
+            turn = np.stack([speed * here[:, 0], speed**2 * here[:, 0]], axis=1)
+            # what the model misses of the observed header error (the header's geometry on
+            # a turn, the nonlinear steady state) is an output disturbance, held at zero too
+            modelled = x_hat @ model.header_row + self.header_kappa * here[:, 1]
+            error = obs[:, OBS_INDEX["header_error"]]
+            header_bias = np.where(fresh, 0.0, header_bias + HEADER_BIAS_GAIN * (
+                error - modelled - header_bias))
+            steady = np.concatenate([turn, here[:, 1:], header_bias[:, None]], axis=1)
+            x_s, u_s = x_s + steady @ self.turn_x.T, u_s + steady @ self.turn_u
+            kappa, kappa_mid = kappa - here[:, :1], kappa_mid - here[:, 1:]
         parts = [x_hat - x_s, (u_prev - model.u_trim - u_s)[:, None]]
         if self.integral:
             parts.append(integral[:, None])
@@ -350,4 +401,5 @@ class MPCPolicy:
         if self.integral:
             integral = self.lqi.next_integral(obs, integral)
         plan = np.concatenate([increments[:, 1:], np.zeros((n, 1))], axis=1)
-        return u.astype(np.float32)[:, None], MPCState(x_hat, integral, plan, u, d_hat)
+        return u.astype(np.float32)[:, None], MPCState(x_hat, integral, plan, u, d_hat,
+                                                        header_bias)
