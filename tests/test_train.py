@@ -150,6 +150,7 @@ def test_existing_run_folder_is_not_overwritten(tiny_run, capsys):
     (["--hyperparams", "learning_rat=1e-3"], "unknown hyperparameter(s) ['learning_rat']"),
     (["--hyperparams", "learning_rate"], "must be KEY=VALUE"),
     (["--n-envs", "0"], "--n-envs must be >= 1"),
+    (["--initial-perturbation", "1.5"], "--initial-perturbation must lie in [0, 1]"),
     (["--hyperparams", "policy_kwargs=dict(activation_fn=os.system)"],
      "unknown activation_fn 'os.system'"),
     (["--hyperparams", "policy_kwargs=dict(net_arch=__import__('os'))"],
@@ -170,6 +171,21 @@ def test_help_explains_every_flag():
                             env=_env(), capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.startswith("usage: python train.py") and "--resume" in result.stdout
+
+
+def test_initial_perturbation_scales_the_training_start_only():
+    """--initial-perturbation scales the scenario's initial offset, heading and speed stds of
+    the training params; the other disturbances stay the scenario's."""
+    from agents.training.settings import make_params
+    from hemp_env.envs.disturbances import SCENARIOS
+
+    field = SCENARIOS["field"]
+    params = make_params(parse_args(["--initial-perturbation", "0.25"]))
+    d, default = params.disturbance, make_params(parse_args([])).disturbance
+    for name in ("init_lateral", "init_angle", "init_speed"):
+        assert float(getattr(d, name)) == pytest.approx(0.25 * field[name])
+        assert float(getattr(default, name)) == pytest.approx(field[name])
+    assert float(d.noise_position) == float(default.noise_position) == field["noise_position"]
 
 
 def test_parse_args():

@@ -148,7 +148,9 @@ class Experiment:
                 "env": runs.env_identity(self.params), "scenario": args.scenario,
                 "seed": self.seeds[0], "seeds": self.seeds,
                 "total_timesteps": self.total_timesteps, "hyperparams": self.hyperparams,
-                "args": dataclasses.asdict(args), "versions": runs.package_versions(),
+                "args": {**dataclasses.asdict(args),
+                         "hyperparams_file": runs.portable_path(args.hyperparams_file)},
+                "versions": runs.package_versions(),
                 "num_timesteps": 0, "status": "started", "train_wall_time_s": 0.0}
 
     @property
@@ -200,7 +202,9 @@ class Experiment:
         from agents.evaluation.policies import resolve_policies
 
         args = self.args
-        params = held_out(self.params)
+        # held-out rows, and the scenario's own initial perturbation
+        params = held_out(self.params if args.initial_perturbation == 1.0 else make_params(
+            dataclasses.replace(args, initial_perturbation=1.0)))
         policies = {**self.trained_policies(), **resolve_policies(args.baselines, params)}
         started = time.perf_counter()
         results = evaluate(policies, params,

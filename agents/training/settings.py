@@ -20,7 +20,7 @@ from agents.common.tasks import ENV_IDS, training_params
 from agents.sb3.algorithms import ALGORITHM_NAMES
 from hemp_env import canonical_env_id
 from hemp_env._names import suggestion, unknown_name
-from hemp_env.envs.disturbances import SCENARIOS
+from hemp_env.envs.disturbances import SCENARIOS, TERMS
 
 BACKENDS = ("sb3", "jax")
 JAX_ALGORITHMS = ("ppo", "apg")
@@ -89,7 +89,7 @@ class TrainArgs:
     env_id: str = _field(ENV_IDS[0], "env id (also the key looked up in the hyperparameter "
                          "file)", choices=ENV_IDS)
     row: str | None = _field(None, f"{ENV_IDS[1]} only: the row to train on (a built-in name "
-                             "such as random, arc:60, s_curve, a shipped row or a "
+                             "such as random, mixed, arc:60, s_curve, a shipped row or a "
                              ".csv/.geojson file; default: random)")
     scenario: str = _field("field", "env scenario for training and evaluation",
                            choices=tuple(SCENARIOS))
@@ -117,6 +117,11 @@ class TrainArgs:
                                nargs="*", metavar="NAME=VALUE")
     episode_steps: int | None = _field(None, "episode length in control steps (default 600 = "
                                        "60 s)")
+    initial_perturbation: float = _field(1.0, "scale of the scenario's initial perturbation "
+                                         "(lateral offset, headings, speed stds) in training; "
+                                         "below 1 the episodes start nearer the settled "
+                                         "motion a field pass starts in; evaluations keep "
+                                         "the scenario's")
     run_dir: str | None = _field(None, "run folder (default: runs/ALGO_SCENARIO_seedSEED)",
                                  flag="--out", aliases=("--run-dir",))
     resume: str | None = _field(None, "continue the run in this folder from its latest "
@@ -179,6 +184,9 @@ class TrainArgs:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 0")
         if self.eval_episodes < 1 or self.torch_threads < 1:
             raise ValueError("--eval-episodes and --torch-threads must be >= 1")
+        if not 0.0 <= self.initial_perturbation <= 1.0:
+            raise ValueError(f"--initial-perturbation must lie in [0, 1], got "
+                             f"{self.initial_perturbation}")
 
 
 def stored_args(config: dict[str, Any]) -> dict[str, Any]:
@@ -232,11 +240,15 @@ def resolve_args(args: TrainArgs) -> TrainArgs:
 
 def make_params(args: TrainArgs) -> Any:
     """The env params of the run's env id, scenario, row (random rows: the training pool),
-    machine, reward overrides and episode length."""
+    machine, reward overrides, episode length and initial perturbation."""
     options: dict[str, Any] = {"reward": reward_overrides(list(args.reward)),
                                "gnss_faults": args.gnss_faults,
                                "observe_fix_quality": args.observe_fix_quality}
     if args.episode_steps is not None:
         options["max_steps"] = args.episode_steps
+    if args.initial_perturbation != 1.0:
+        preset = SCENARIOS[args.scenario]
+        options["disturbance"] = {name: args.initial_perturbation * preset[name]
+                                  for name in TERMS["initial_perturbation"]}
     return training_params(args.env_id, args.scenario, task_row(args.env_id, args.row),
                            aggregate=args.aggregate, **options)
