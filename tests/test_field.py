@@ -200,3 +200,49 @@ def test_geojson_round_trip_and_shipped_fields(tmp_path):
     (tmp_path / "holes.geojson").write_text(json.dumps(holes))
     with pytest.raises(ValueError, match="1 hole"):
         read_field(tmp_path / "holes.geojson")
+
+
+def test_random_fields_are_reproducible_and_shaped_as_the_shipped_ones():
+    """`random:SEED`: a skewed rectangle within the documented sizes, half of them with a bent
+    (reflex) south edge; the same seed gives the same field; bad seeds are refused."""
+    from hemp_env.envs.field.boundary import (
+        RANDOM_FIELD_BEND,
+        RANDOM_FIELD_LENGTH,
+        RANDOM_FIELD_SKEW,
+        RANDOM_FIELD_WIDTH,
+        random_field,
+    )
+    from hemp_env.envs.field_params import as_field
+
+    sizes = []
+    for seed in range(12):
+        field = read_field(f"random:{seed}")
+        assert field.name == f"random:{seed}"
+        np.testing.assert_array_equal(field.boundary, random_field(seed).boundary)
+        np.testing.assert_array_equal(as_field(f"random:{seed}").boundary, field.boundary)
+        assert signed_area(field.boundary) > 0  # stored counter-clockwise
+        sizes.append(len(field.boundary))
+        span = np.ptp(field.boundary, axis=0)
+        assert RANDOM_FIELD_WIDTH[0] - 2 * RANDOM_FIELD_SKEW <= span[0] <= (
+            RANDOM_FIELD_WIDTH[1] + 2 * RANDOM_FIELD_SKEW)
+        assert RANDOM_FIELD_LENGTH[0] - 2 * RANDOM_FIELD_SKEW <= span[1] <= (
+            RANDOM_FIELD_LENGTH[1] + 2 * RANDOM_FIELD_SKEW)
+    assert set(sizes) == {4, 5}
+    bent = next(read_field(f"random:{s}") for s in range(12) if sizes[s] == 5)
+    south = bent.boundary[np.argsort(bent.boundary[:, 1])[:3]]
+    assert 0 < np.ptp(south[:, 1]) <= RANDOM_FIELD_BEND + 2 * RANDOM_FIELD_SKEW
+    assert not np.allclose(read_field("random:1").boundary, read_field("random:2").boundary)
+    for bad in ("random:-1", "random:x", "random:"):
+        with pytest.raises(ValueError, match="integer seed"):
+            read_field(bad)
+    with pytest.raises(ValueError, match="integer >= 0"):
+        random_field(-2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_random_fields_plan_inside_their_boundary(seed):
+    """Random fields plan with the default machine and options, every body inside."""
+    plan = plan_field(read_field(f"random:{seed}"))
+    require_inside(plan)
+    assert len(plan.passes) > 10

@@ -55,8 +55,8 @@ def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool 
     if field:
         parser.add_argument("--field", default=None, metavar="FIELD",
                             help=f"{FIELD_ENV_ID} only: a shipped field (rectangle, trapezoid, "
-                                 f"concave_edge) or a .geojson/.csv boundary file (default: "
-                                 f"{DEFAULT_FIELD})")
+                                 f"concave_edge), random:SEED (a random field) or a "
+                                 f".geojson/.csv boundary file (default: {DEFAULT_FIELD})")
         parser.add_argument("--passes", type=int, default=2,
                             help=f"{FIELD_ENV_ID} only: passes per episode, from a drawn pass; "
                                  f"0: the whole field (default: %(default)s)")

@@ -38,7 +38,7 @@ from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs import rows as row_lib
 from hemp_env.envs.env_params import EnvParams, make_env_params
 from hemp_env.envs.field import Field, FieldPlan, PlanOptions, field_from_points, plan_field
-from hemp_env.envs.field.boundary import SHIPPED_FIELDS, read_field
+from hemp_env.envs.field.boundary import RANDOM_PREFIX, SHIPPED_FIELDS, read_field
 from hemp_env.envs.field.chain import Footprint
 from hemp_env.envs.field.plan import header_lag
 from hemp_env.envs.field_geometry import polygon_edges
@@ -125,12 +125,15 @@ def _digest(*items: Any) -> str:
 
 
 def as_field(field: Any) -> Field:
-    """The `Field` of a shipped name, a .geojson/.json/.csv file, (K, 2) vertices (m) or a
-    `Field`; `ValueError` naming the valid shipped names for an unknown name."""
+    """The `Field` of a shipped name, `random:SEED` (`boundary.random_field`), a
+    .geojson/.json/.csv file, (K, 2) vertices (m) or a `Field`; `ValueError` naming the
+    valid shipped names for an unknown name."""
     if isinstance(field, Field):
         return field
     if isinstance(field, (str, Path)):
         text = str(field)
+        if text.startswith(RANDOM_PREFIX):
+            return read_field(text)
         if text in SHIPPED_FIELDS or Path(text).suffix.lower() in (".geojson", ".json", ".csv"):
             if text not in SHIPPED_FIELDS and not Path(text).is_file():
                 raise ValueError(f"field file {text!r} does not exist")
@@ -138,8 +141,8 @@ def as_field(field: Any) -> Field:
         from hemp_env._names import suggestion
 
         raise ValueError(f"unknown field {text!r}{suggestion(text, list(SHIPPED_FIELDS))}; "
-                         f"valid: {list(SHIPPED_FIELDS)}, a .geojson/.csv file or (K, 2) "
-                         f"boundary vertices in metres")
+                         f"valid: {list(SHIPPED_FIELDS)}, {RANDOM_PREFIX}SEED, a .geojson/.csv "
+                         f"file or (K, 2) boundary vertices in metres")
     try:
         points = np.asarray(field, dtype=np.float64)
     except (TypeError, ValueError) as err:

@@ -49,10 +49,53 @@ def field_from_points(points: Any, name: str = "field",
     return Field(as_polygon(points, f"field boundary of {name!r}"), origin, name)
 
 
+RANDOM_FIELD_WIDTH = (90.0, 130.0)
+"""Range (m) of a random field's width across its passes (uniform)."""
+RANDOM_FIELD_LENGTH = (140.0, 200.0)
+"""Range (m) of a random field's length along its passes (uniform)."""
+RANDOM_FIELD_SKEW = 10.0
+"""Largest shift (m) of each corner of a random field along and across (uniform either way):
+slanted ends and unequal sides, as the shipped trapezoid has."""
+RANDOM_FIELD_BEND = 8.0
+"""Largest inward bend (m) of a random field's south edge at a point along it (half of the
+fields, uniform): one reflex vertex, as the shipped concave_edge has."""
+RANDOM_PREFIX = "random:"
+"""`read_field("random:SEED")`: the random field of `random_field(SEED)`."""
+
+
+def random_field(seed: int) -> Field:
+    """A random field from `seed` (an integer >= 0), a local polygon: a rectangle of a width
+    and length drawn from `RANDOM_FIELD_WIDTH` and `RANDOM_FIELD_LENGTH`, each corner shifted by
+    up to `RANDOM_FIELD_SKEW` either way, and on half of the seeds the south edge bent up to
+    `RANDOM_FIELD_BEND` inwards at a point drawn along it. The shapes of the shipped examples,
+    drawn anew: fields for held-out evaluation. Named `random:SEED`."""
+    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+        raise ValueError(f"a random field's seed must be an integer >= 0, got {seed!r}")
+    rng = np.random.default_rng((7219, int(seed)))
+    width, length = rng.uniform(*RANDOM_FIELD_WIDTH), rng.uniform(*RANDOM_FIELD_LENGTH)
+    corners = np.array([(0.0, 0.0), (width, 0.0), (width, length), (0.0, length)])
+    corners = corners + rng.uniform(-RANDOM_FIELD_SKEW, RANDOM_FIELD_SKEW, size=(4, 2))
+    points = [corners[0]]
+    if rng.uniform() < 0.5:
+        share = rng.uniform(0.3, 0.7)
+        bend = corners[0] + share * (corners[1] - corners[0])
+        edge = corners[1] - corners[0]
+        inward = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # left of the edge
+        points.append(bend + rng.uniform(0.0, RANDOM_FIELD_BEND) * inward)
+    points.extend(corners[1:])
+    return field_from_points(np.array(points), f"{RANDOM_PREFIX}{int(seed)}")
+
+
 def read_field(source: str | Path) -> Field:
-    """The field of a shipped name (`SHIPPED_FIELDS`), a .csv file of x, y vertices in metres or
-    a .geojson/.json file holding a Polygon (a geometry, a Feature or the first Polygon of a
-    FeatureCollection; holes are refused)."""
+    """The field of a shipped name (`SHIPPED_FIELDS`), of `random:SEED` (`random_field`), a
+    .csv file of x, y vertices in metres or a .geojson/.json file holding a Polygon (a
+    geometry, a Feature or the first Polygon of a FeatureCollection; holes are refused)."""
+    if isinstance(source, str) and source.startswith(RANDOM_PREFIX):
+        seed = source[len(RANDOM_PREFIX):]
+        if not seed.isdigit():
+            raise ValueError(f"field {source!r}: {RANDOM_PREFIX} takes an integer seed >= 0, "
+                             f"e.g. {RANDOM_PREFIX}3")
+        return random_field(int(seed))
     if str(source) in SHIPPED_FIELDS:
         source = SHIPPED_FIELDS[str(source)]
     path = Path(source)
