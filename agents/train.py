@@ -2,7 +2,7 @@
 the baselines.
 
     python train.py                       # the recommended agent: APG residual on LQI, 'field'
-    python train.py --recipe apg_v1_random   # the settings of a shipped agent (RECIPES)
+    python train.py --recipe apg_v1_mixed   # the settings of a shipped agent (RECIPES)
     python train.py --algo ppo            # SB3 PPO with agents/hyperparams/ppo.yml
     python train.py --algo sac --seed 1 --hyperparams learning_rate=1e-4 batch_size=512
     python train.py --resume runs/apg_field_seed0 --total-timesteps 4000000

@@ -17,9 +17,9 @@ from hemp_env.envs.env_params import make_env_params
 
 SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
 LEAD = {"apg_field": {False: 0.97, True: 0.90}, "apg_hard": {False: 1.0, True: 1.0},
-        "apg_v1_random": {False: 0.98, True: 0.91}}
+        "apg_v1_mixed": {False: 0.99, True: 0.90}}
 """Largest header RMS of the shipped agents against LQI's (nominal, through faults) on these
-four 30 s episodes, just above today's (0.956 / 0.880, 0.991 / 0.982, 0.970 / 0.896: the
+four 30 s episodes, just above today's (0.956 / 0.880, 0.991 / 0.982, 0.980 / 0.887: the
 steering-priced agents gain less in the first seconds than the earlier ones did)."""
 DENSE_FAULTS = {"float_rate": 1 / 40, "outage_rate": 1 / 10}
 """GNSS faults 3x as frequent as the default process (a 30 s episode has ~3 outages and
@@ -66,7 +66,7 @@ def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):
 
 
 @pytest.mark.parametrize("faults", [False, True], ids=["nominal", "gnss_faults"])
-@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_v1_random"])
+@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_v1_mixed"])
 def test_shipped_apg_agents_beat_lqi_on_their_task(name, faults):
     """The recommended agents (APG residuals on LQI) play as `ResidualPolicy` and keep their
     lead over LQI on the first 30 s of four held-out episodes of the task they trained on
@@ -111,3 +111,10 @@ def test_the_default_evaluation_plays_every_shipped_agent():
         assert specs and any(s.startswith("apg") for s in specs)
         policies = resolve_policies(specs, task_params(env_id))
         assert list(policies) == [s.split("=", 1)[0] for s in specs]
+    # a former folder name plays today's agent
+    from agents.evaluation.policies import FORMER_NAMES, PRETRAINED_DIR, trained_path
+
+    for former, folder in FORMER_NAMES.items():
+        assert not (PRETRAINED_DIR / former).exists()
+        assert trained_path(former) == PRETRAINED_DIR / folder
+        assert list(resolve_policies([former], task_params(ENV_IDS[1]))) == [former]

@@ -110,6 +110,39 @@ def test_apg_settings_are_checked():
         TrainArgs(algo="ppo", steering_rate_weight=0.01).validate()
 
 
+@pytest.mark.slow
+def test_a_fault_share_plays_part_of_the_batch_without_faults():
+    """With `clean_params` the batch's first round(share x n_envs) episodes play through the
+    GNSS faults and the rest on the fault-free env: the loss is the mean of the two episode
+    sets' objectives, each as `episode` plays it; the share is checked."""
+    from agents.jaxrl.apg import APGTrainer, make_episodes
+
+    dense = {"float_rate": 1 / 4, "outage_rate": 1 / 2}
+    faulty = make_env_params("field", max_steps=STEPS, gnss_faults=dense,
+                             observe_fix_quality=True)
+    clean = make_env_params("field", max_steps=STEPS, observe_fix_quality=True)
+    config = APGConfig(n_envs=4, n_updates=1)
+    kind = residual_core(faulty, config.residual_scale)
+    size = kind.bounds(faulty)[0].shape[0]
+    trainer = APGTrainer(config, kind, faulty, size, STEPS, [0], clean, fault_share=0.5)
+    assert trainer.faulty == 2
+    params, moments = init_network(jax.random.key(0), size, config), _moments(size)
+    from agents.common.episodes import episode_key_data
+
+    keys = episode_key_data([3, 4, 5, 6])
+    loss, out = jax.jit(trainer._loss)(params, moments, keys)
+    one = jax.jit(make_episodes(kind, faulty, config, STEPS))(params, moments, keys)
+    other = jax.jit(make_episodes(kind, clean, config, STEPS))(params, moments, keys)
+    expected = np.concatenate([one["objective"][:2], other["objective"][2:]])
+    np.testing.assert_allclose(out["objective"], expected, rtol=1e-6)
+    np.testing.assert_allclose(float(loss), expected.mean(), rtol=1e-6)
+    assert not np.allclose(one["objective"][2:], other["objective"][2:])  # the faults matter
+    with pytest.raises(ValueError, match="fault_share"):
+        APGTrainer(config, kind, faulty, size, STEPS, [0], clean, fault_share=0.0)
+    with pytest.raises(ValueError, match="--gnss-fault-share"):
+        TrainArgs(gnss_fault_share=0.5).validate()
+
+
 def test_candidate_recipes_add_their_memory_and_weight_to_the_shipped_recipe():
     from agents.common.hyperparams import load_hyperparams
     from agents.train import parse_args

@@ -130,7 +130,7 @@ def test_shipped_curved_row_agent_exports_with_its_reference_and_frame_stack(tmp
     quality switching) equal `ResidualPolicy.predict`'s within 1e-5."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
-    folder = PRETRAINED_DIR / "apg_v1_random"
+    folder = PRETRAINED_DIR / "apg_v1_mixed"
     out = onnx_graph.export(folder, tmp_path / "v1.onnx")
     policy = load_trained_policy(folder)
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])

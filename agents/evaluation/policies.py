@@ -4,7 +4,7 @@ A policy spec (`POLICY_SPECS`) is one of: `fixed:DEG` (constant angle in degrees
 `fixed:0`), `calibrated`, `lqr`, `lqi`, `lqi_tuned` (LQI with gradient-tuned gains), `mpc`,
 `mpc_of` (offset-free MPC), `stanley`, `stanley_header`, `pure_pursuit`, `pure_pursuit_header`
 (`agents.control`); a shipped agent by name (`apg_field`, `apg_hard`,
-`apg_v1_random`, `ppo_field`); a run folder of either training backend or a model file in one
+`apg_v1_mixed`, `ppo_field`); a run folder of either training backend or a model file in one
 (SB3 .zip, JAX .npz); `module:Class`, an importable class constructed with the env params or an
 object with SB3's `predict` (`import_policy`); `NAME=SPEC` names it in tables.
 `SHIPPED_AGENTS` lists the trained agents that ship in `agents/pretrained/`.
@@ -46,8 +46,8 @@ PRETRAINED = PRETRAINED_DIR / "ppo_field"
 """The shipped PPO run folder."""
 SHIPPED_AGENTS = {
     hemp_env.ENV_ID: {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field"},
-    hemp_env.ROW_ENV_ID: {"apg_v1": "apg_v1_random"},
-    hemp_env.FIELD_ENV_ID: {"apg_v1": "apg_v1_random"},
+    hemp_env.ROW_ENV_ID: {"apg_v1": "apg_v1_mixed"},
+    hemp_env.FIELD_ENV_ID: {"apg_v1": "apg_v1_mixed"},
 }
 """Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
 recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`
@@ -63,6 +63,10 @@ POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mp
 SHIPPED_NAMES = tuple(dict.fromkeys(folder for agents in SHIPPED_AGENTS.values()
                                     for folder in agents.values()))
 """The shipped agents as policy specs: their folder names."""
+FORMER_NAMES = {"apg_v1_random": "apg_v1_mixed"}
+"""Former folder names of shipped agents -> today's folder (the curved-row agent, trained on
+random rows until it was re-shipped trained on the mixed rows): scripts naming them still run,
+on today's agent."""
 IMPORT_SPEC = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 """`module:Class` (a spec that is neither `fixed:DEG` nor a file)."""
 
@@ -141,7 +145,7 @@ def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
             target = spec
         looks_like_path = ("/" in target or target.endswith((".zip", ".npz"))
                            or Path(target).exists())
-        if target in SHIPPED_NAMES and not Path(target).exists():
+        if (target in SHIPPED_NAMES or target in FORMER_NAMES) and not Path(target).exists():
             policies[name or target] = load_trained_policy(target, params)
         elif IMPORT_SPEC.match(target) and not target.startswith("fixed:"):
             policies[name or target] = import_policy(target, params)
@@ -166,10 +170,12 @@ def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
 
 
 def trained_path(path: str | Path) -> Path:
-    """The run folder or model file `path` names: a shipped agent's name (`SHIPPED_NAMES`, when
-    no such file is here) is its folder under `PRETRAINED_DIR`."""
-    if str(path) in SHIPPED_NAMES and not Path(path).exists():
-        return PRETRAINED_DIR / str(path)
+    """The run folder or model file `path` names: a shipped agent's name (`SHIPPED_NAMES`, or a
+    former one, `FORMER_NAMES`, when no such file is here) is its folder under
+    `PRETRAINED_DIR`."""
+    name = FORMER_NAMES.get(str(path), str(path))
+    if name in SHIPPED_NAMES and not Path(path).exists():
+        return PRETRAINED_DIR / name
     return Path(path)
 
 

@@ -233,12 +233,22 @@ class APGTrainer:
 
     Args: config, kind (the residual core of `agents.jaxrl.residual.residual_core`), env_params
     (v0 `EnvParams`), obs_size, horizon (control steps per episode), validation_seeds (episode
-    seeds of the validation that picks the best model).
+    seeds of the validation that picks the best model); clean_params, fault_share: with
+    clean_params (the same env without GNSS faults, same observation layout) the first
+    round(fault_share x n_envs) episodes of each batch (at least 1) play on env_params and the
+    rest on clean_params; the validation plays on env_params.
     """
 
     def __init__(self, config: APGConfig, kind: core.CoreFunctions, env_params: Any,
-                 obs_size: int, horizon: int, validation_seeds: Sequence[int]) -> None:
+                 obs_size: int, horizon: int, validation_seeds: Sequence[int],
+                 clean_params: Any = None, fault_share: float = 1.0) -> None:
         config.validate()
+        if not 0.0 < fault_share <= 1.0:
+            raise ValueError(f"fault_share must lie in (0, 1], got {fault_share}")
+        self.faulty = (config.n_envs if clean_params is None
+                       else max(1, round(fault_share * config.n_envs)))
+        self.clean_episodes = (make_episodes(kind, clean_params, config, horizon)
+                               if self.faulty < config.n_envs else None)
         self.config, self.kind, self.env_params = config, kind, env_params
         self.obs_size, self.horizon = obs_size, horizon
         schedule: Any = (optax.linear_schedule(config.learning_rate, 0.0, config.n_updates)
@@ -261,7 +271,10 @@ class APGTrainer:
 
     def _loss(self, params: Any, moments: RunningMoments, key_data: jax.Array
               ) -> tuple[jax.Array, dict[str, jax.Array]]:
-        out = self.episodes(params, moments, key_data)
+        out = self.episodes(params, moments, key_data[:self.faulty])
+        if self.clean_episodes is not None:
+            clean = self.clean_episodes(params, moments, key_data[self.faulty:])
+            out = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), out, clean)
         return jnp.mean(out["objective"]), out
 
     def _update(self, state: APGState, moments: RunningMoments

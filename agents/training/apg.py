@@ -18,6 +18,7 @@ updates through them.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -32,6 +33,7 @@ from agents.jaxrl.checkpoint import checkpoint_path, latest_state, load_tree, sa
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.policy import save_policy
 from agents.training.experiment import Experiment, StopRequest, crossed
+from agents.training.settings import make_params
 from hemp_env.wrappers.vector import core_of
 
 PROGRESS = "progress.csv"
@@ -89,7 +91,11 @@ class APGExperiment(Experiment):
         kind = residual_core(self.params, self.apg.residual_scale, self.apg.history)
         obs_size = kind.bounds(self.params)[0].shape[0]
         validation = range(VALIDATION_SEED, VALIDATION_SEED + self.args.eval_episodes)
-        trainer = APGTrainer(self.apg, kind, self.params, obs_size, self.horizon, validation)
+        clean = None
+        if self.args.gnss_fault_share < 1.0:  # the same env and observation without faults
+            clean = make_params(dataclasses.replace(self.args, gnss_faults=False))
+        trainer = APGTrainer(self.apg, kind, self.params, obs_size, self.horizon, validation,
+                             clean, self.args.gnss_fault_share)
         key = jax.random.PRNGKey(self.args.seed)
         if self.checkpoint is None:
             self.write_settings()

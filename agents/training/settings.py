@@ -29,13 +29,13 @@ through the simulator (`agents.jaxrl.apg`)."""
 RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "evaluate_best",
                     "animate", "progress_bar", "verbose", "torch_threads", "mesh")
 """Flags that `--resume` takes from the command line; every other setting is the run's own."""
-RECIPES = ("apg_field", "apg_hard", "apg_v1_random", "ppo_field")
+RECIPES = ("apg_field", "apg_hard", "apg_v1_mixed", "ppo_field")
 """`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
 CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
     "apg_field_gru": ("apg_field", 0.002, ("layers=[64]", "gru_size=32")),
     "apg_field_stack": ("apg_field", 0.002, ("history=4",)),
     "apg_hard_gru": ("apg_hard", 0.002, ("layers=[64]", "gru_size=32")),
-    "apg_v1_random_gru": ("apg_v1_random", 0.002, ("layers=[64]", "gru_size=32", "history=0")),
+    "apg_v1_mixed_gru": ("apg_v1_mixed", 0.002, ("layers=[64]", "gru_size=32", "history=0")),
 }
 """`--recipe NAME` of the candidate agents not shipped yet: name -> (the shipped recipe they
 start from, `--steering-rate-weight` (m^2 per (rad/s)^2), `--hyperparams` overrides added to
@@ -100,6 +100,10 @@ class TrainArgs:
                                "(hemp_env.envs.gnss; the run folder's scenario part gets _gnss)")
     observe_fix_quality: bool = _field(False, "append the fix quality (NMEA GGA code) to the "
                                        "observation")
+    gnss_fault_share: float = _field(1.0, "--algo apg with --gnss-faults: share of each "
+                                     "batch's training episodes played with the faults (the "
+                                     "rest without, the fix quality still observed); the "
+                                     "validation and the final comparison keep the faults")
     seed: int = _field(0, "training seed: torch, numpy and the training envs (env i gets seed "
                        "+ i); held-out episodes have their own seeds")
     total_timesteps: int | None = _field(None, "env steps to train for (default: n_timesteps "
@@ -184,6 +188,10 @@ class TrainArgs:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 0")
         if self.eval_episodes < 1 or self.torch_threads < 1:
             raise ValueError("--eval-episodes and --torch-threads must be >= 1")
+        if not 0.0 < self.gnss_fault_share <= 1.0 or (self.gnss_fault_share != 1.0 and not (
+                self.gnss_faults and self.algo == "apg")):
+            raise ValueError(f"--gnss-fault-share must lie in (0, 1] and needs --gnss-faults and "
+                             f"--algo apg below 1, got {self.gnss_fault_share}")
         if not 0.0 <= self.initial_perturbation <= 1.0:
             raise ValueError(f"--initial-perturbation must lie in [0, 1], got "
                              f"{self.initial_perturbation}")
