@@ -98,6 +98,21 @@ def test_offset_free_mpc_holds_an_arc_at_the_speed_driven():
         assert np.max(np.abs(batch.header_error[0, late])) < 1e-3, params.env.initial_speed
 
 
+def test_offset_free_header_bias_learns_from_rtk_fixed_readings_only():
+    """With the fix quality observed, the offset-free MPC's output disturbance moves on an
+    RTK-fixed reading (4) and holds while the fix is float (5) or invalid (0)."""
+    params = make_env_params("field", observe_fix_quality=True)
+    policy = MPCPolicy(params, horizon=5, iterations=2, integral_weight=0.0, offset_free=True)
+    obs = _observations(3, size=18)
+    obs[:, 17] = 4.0
+    _, state = policy.predict(obs)
+    obs[:, 16] += 0.05  # a header error the model does not explain
+    obs[:, 17] = [4.0, 5.0, 0.0]
+    _, after = policy.predict(obs, state, np.zeros(3, bool))
+    moved = after.header_bias - state.header_bias
+    assert abs(moved[0]) > 1e-4 and moved[1] == 0.0 and moved[2] == 0.0
+
+
 def test_offset_free_mpc_removes_a_constant_side_force():
     """A constant cross-slope (drawn per episode with std 3 deg; no noise, no other
     disturbance): without the integral the plain MPC keeps a steady header error of centimetres,

@@ -42,7 +42,8 @@ steady turn of the curvature here (the preview's first sample, at C1 and at the 
 speed driven (the curvature input scales with v and v^2, `curvature_inputs`; the filter
 predicts with it too), and the preview's curvature enters the horizon relative to it. The
 observed header error less the model's (the header's geometry on a turn, the nonlinear steady
-state) is an output disturbance, filtered (`HEADER_BIAS_GAIN`) and held at zero by the target:
+state) is an output disturbance, filtered (`HEADER_BIAS_GAIN`; from RTK-fixed readings only
+where the fix quality is observed) and held at zero by the target:
 on a 40 m arc, at the design's speed and at 60 % of it, the steady header error is under 1 mm
 (test; before, a row's steady turn left 5 mm at the design speed and centimetres on slow
 episodes).
@@ -63,8 +64,10 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
+from agents.control.fix_aware import fix_quality_index, observes_fix_quality
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy, lqr_state
 from agents.control.row_reference import line_curvature
+from hemp_env.envs.gnss import FIX_QUALITY, FIXED
 from hemp_env.envs.observation import OBS_INDEX
 
 HORIZON = 30
@@ -327,6 +330,8 @@ class MPCPolicy:
         self.turn_x, self.turn_u = target(model, np.hstack([self.G_speed, np.zeros((12, 2))]),
                                           np.array([0.0, 0.0, header_kappa, 1.0]))
         self.header_kappa = header_kappa
+        # the output disturbance learns only from RTK-fixed readings, where the fix is observed
+        self.fix_flag = fix_quality_index(params) if observes_fix_quality(params) else None
         self.filter = KalmanFilter.design(model.A, measurement_std(env), B_d=self.B_d,
                                           disturbance_std=disturbance_std)
         self.G = G
@@ -385,8 +390,10 @@ class MPCPolicy:
             # a turn, the nonlinear steady state) is an output disturbance, held at zero too
             modelled = x_hat @ model.header_row + self.header_kappa * here[:, 1]
             error = obs[:, OBS_INDEX["header_error"]]
-            header_bias = np.where(fresh, 0.0, header_bias + HEADER_BIAS_GAIN * (
-                error - modelled - header_bias))
+            trusted = (np.ones(n, bool) if self.fix_flag is None
+                       else obs[:, self.fix_flag] == FIX_QUALITY[FIXED])
+            header_bias = np.where(fresh, 0.0, np.where(trusted, header_bias + HEADER_BIAS_GAIN * (
+                error - modelled - header_bias), header_bias))
             steady = np.concatenate([turn, here[:, 1:], header_bias[:, None]], axis=1)
             x_s, u_s = x_s + steady @ self.turn_x.T, u_s + steady @ self.turn_u
             kappa, kappa_mid = kappa - here[:, :1], kappa_mid - here[:, 1:]
