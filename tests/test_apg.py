@@ -4,6 +4,7 @@ saves, resumes and evaluates an APG run, and the foresight reference beats LQI."
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import jax
@@ -104,6 +105,8 @@ def test_apg_settings_are_checked():
         TrainArgs(algo="apg", backend="sb3").validate()
     with pytest.raises(ValueError, match="for the jax backend"):
         TrainArgs(algo="sac", backend="jax").validate()
+    with pytest.raises(ValueError, match="batch_loss must be one of"):
+        APGConfig.from_dict({"batch_loss": "median"})
     with pytest.raises(ValueError, match="steering_rate_weight must be >= 0"):
         APGConfig.from_dict({"steering_rate_weight": -1.0})
     with pytest.raises(ValueError, match="--steering-rate-weight needs --algo apg"):
@@ -137,6 +140,11 @@ def test_a_fault_share_plays_part_of_the_batch_without_faults():
     np.testing.assert_allclose(out["objective"], expected, rtol=1e-6)
     np.testing.assert_allclose(float(loss), expected.mean(), rtol=1e-6)
     assert not np.allclose(one["objective"][2:], other["objective"][2:])  # the faults matter
+    # the "log" batch loss: the mean of the episodes' log J
+    logged = APGTrainer(dataclasses.replace(config, batch_loss="log"), kind, faulty, size,
+                        STEPS, [0], clean, fault_share=0.5)
+    np.testing.assert_allclose(float(jax.jit(logged._loss)(params, moments, keys)[0]),
+                               np.mean(np.log(expected)), rtol=1e-6)
     with pytest.raises(ValueError, match="fault_share"):
         APGTrainer(config, kind, faulty, size, STEPS, [0], clean, fault_share=0.0)
     with pytest.raises(ValueError, match="--gnss-fault-share"):

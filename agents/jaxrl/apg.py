@@ -23,7 +23,10 @@ the evaluation measures, and the actuator's lag and rate limit are inside the gr
 command's own rate would also price command jitter that the actuator filters out).
 `smooth_weight` is the former form of the same term, the per-step change MS (rad^2), kept for
 stored runs: smooth_weight = steering_rate_weight / ctrl_dt^2. The env reward's `smooth` term
-(a kernel of the command change) plays no part here.
+(a kernel of the command change) plays no part here. A batch's loss is the mean of its
+episodes' J (`batch_loss` "mean", the evaluations' pooled measure) or of log J ("log": each
+episode's gradient divided by its own J, so that episodes of every difficulty, e.g. with and
+without GNSS faults, count alike).
 
 With `gru_size` H > 0 the residual network is recurrent (`agents.jaxrl.recurrent`: the MLP
 trunk, a GRU cell of H units, a linear head): its hidden state starts at 0 at each episode's
@@ -53,6 +56,9 @@ from agents.jaxrl.normalization import RunningMoments, normalize_obs
 from agents.jaxrl.recurrent import init_recurrent, is_recurrent, recurrent_action
 from hemp_env.envs import core
 
+BATCH_LOSSES = ("mean", "log")
+"""How a batch's episode objectives J make its loss (`APGConfig.batch_loss`)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class APGConfig:
@@ -65,7 +71,8 @@ class APGConfig:
     normalised observation clip; residual_scale: the correction's authority on top of LQI
     (command units); history: previous observations the policy also sees (a frame stack,
     `agents.jaxrl.residual`); gru_size: hidden units of a GRU after the `layers` trunk (0: a
-    plain MLP; `agents.jaxrl.recurrent`)."""
+    plain MLP; `agents.jaxrl.recurrent`); batch_loss: "mean" of the episodes' objectives or of
+    their "log" (the module docstring)."""
 
     n_envs: int = 32
     n_updates: int = 300
@@ -80,6 +87,7 @@ class APGConfig:
     residual_scale: float = 0.3
     history: int = 0
     gru_size: int = 0
+    batch_loss: str = "mean"
 
     def validate(self) -> None:
         if self.n_envs < 1 or self.n_updates < 1:
@@ -102,6 +110,9 @@ class APGConfig:
             raise ValueError(f"residual_scale must lie in (0, 2], got {self.residual_scale}")
         if int(self.history) != self.history or self.history < 0:
             raise ValueError(f"history must be an integer >= 0, got {self.history}")
+        if self.batch_loss not in BATCH_LOSSES:
+            raise ValueError(f"batch_loss must be one of {BATCH_LOSSES}, got "
+                             f"{self.batch_loss!r}")
         if int(self.gru_size) != self.gru_size or self.gru_size < 0:
             raise ValueError(f"gru_size must be an integer >= 0, got {self.gru_size}")
 
@@ -275,7 +286,10 @@ class APGTrainer:
         if self.clean_episodes is not None:
             clean = self.clean_episodes(params, moments, key_data[self.faulty:])
             out = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), out, clean)
-        return jnp.mean(out["objective"]), out
+        objective = out["objective"]
+        if self.config.batch_loss == "log":
+            objective = jnp.log(jnp.maximum(objective, 1e-12))
+        return jnp.mean(objective), out
 
     def _update(self, state: APGState, moments: RunningMoments
                 ) -> tuple[APGState, dict[str, jax.Array]]:

@@ -12,3 +12,4 @@ HempHarvesterStraight-v1:
   clip_obs: 10.0
   residual_scale: 0.3
   steering_rate_weight: 0.002
+  batch_loss: log
