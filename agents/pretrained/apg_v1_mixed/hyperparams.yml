@@ -13,3 +13,4 @@ HempHarvesterCurved-v1:
   residual_scale: 0.3
   history: 4
   steering_rate_weight: 0.005
+  batch_loss: log
