@@ -18,6 +18,19 @@ BEST_VECNORMALIZE = "best_vecnormalize.pkl"
 """VecNormalize statistics of the best model of the periodic evaluation."""
 
 
+class StopOnRequest(BaseCallback):
+    """Ends `learn` at the next env step once `request.requested` is set (Ctrl-C through
+    `agents.training.experiment.StopRequest`): the signal handler only sets a flag, so no code
+    inside `learn` can swallow the request as it could a KeyboardInterrupt."""
+
+    def __init__(self, request: Any) -> None:
+        super().__init__()
+        self.request = request
+
+    def _on_step(self) -> bool:
+        return not self.request.requested
+
+
 class SaveNormalizer(BaseCallback):
     """Saves the model's VecNormalize statistics to `path` (run as `callback_on_new_best`)."""
 

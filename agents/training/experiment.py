@@ -54,9 +54,10 @@ def crossed(steps: int, step_size: int, every: int) -> bool:
 
 
 class StopRequest:
-    """Ctrl-C as a request honoured between updates: the update donates the state's buffers,
-    so interrupting it would leave no state to checkpoint. A second Ctrl-C interrupts at
-    once (the newest checkpoint on disk stays)."""
+    """Ctrl-C as a request honoured between updates (JAX: the update donates the state's
+    buffers, so interrupting it would leave no state to checkpoint; SB3: at the next env step,
+    `agents.sb3.callbacks.StopOnRequest`). A second Ctrl-C interrupts at once (the newest
+    checkpoint on disk stays)."""
 
     def __init__(self) -> None:
         self.requested = False

@@ -23,7 +23,7 @@ from agents.sb3.checkpoints import (
     save_checkpoint,
     save_final,
 )
-from agents.training.experiment import Experiment, peak_memory_mb
+from agents.training.experiment import Experiment, StopRequest, peak_memory_mb
 from hemp_env.envs.env_params import EnvParams
 
 
@@ -126,8 +126,10 @@ class SB3Experiment(Experiment):
     def train(self) -> str:
         """Train to `total_timesteps` ("complete", the final model saved) or until Ctrl-C,
         which saves a checkpoint ("interrupted")."""
+        from stable_baselines3.common.callbacks import CallbackList
         from stable_baselines3.common.utils import set_random_seed
 
+        from agents.sb3.callbacks import StopOnRequest
         from agents.sb3.policy import limit_threads
 
         limit_threads(self.args.torch_threads)
@@ -138,12 +140,18 @@ class SB3Experiment(Experiment):
         self.config["args"]["total_timesteps"] = self.total_timesteps
         remaining = max(self.total_timesteps - model.num_timesteps, 0)
         status = "complete"
+        stop = StopRequest()  # Ctrl-C ends learn at the next step, a second one at once
         try:
             if remaining > 0:
-                model.learn(remaining, callback=self.callbacks(),
+                model.learn(remaining, callback=CallbackList([self.callbacks(),
+                                                              StopOnRequest(stop)]),
                             progress_bar=self.args.progress_bar,
                             reset_num_timesteps=not self.resuming, tb_log_name=self.args.algo)
         except KeyboardInterrupt:
+            status = "interrupted"
+        finally:
+            stop.release()
+        if stop.requested or status == "interrupted":
             status = "interrupted"
             self.interrupted(model.num_timesteps, save_checkpoint(model, self.run_dir))
         if status == "complete":
