@@ -145,7 +145,7 @@ def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
             target = spec
         looks_like_path = ("/" in target or target.endswith((".zip", ".npz"))
                            or Path(target).exists())
-        if (target in SHIPPED_NAMES or target in FORMER_NAMES) and not Path(target).exists():
+        if trained_path(target) != Path(target):  # a shipped agent's (or former) name
             policies[name or target] = load_trained_policy(target, params)
         elif IMPORT_SPEC.match(target) and not target.startswith("fixed:"):
             policies[name or target] = import_policy(target, params)
