@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 
 from agents.evaluation.rollout import run_episodes
-from agents.jaxrl.apg import APGConfig, episode, init_network
+from agents.jaxrl.apg import APGConfig, episode, init_network, squared_error
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.residual import base_lqi, residual_core
+from agents.training.experiment import run_task_tag
 from agents.training.settings import TrainArgs
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.wrappers.vector import keys_from_seeds
@@ -94,6 +95,61 @@ def test_gradient_through_the_episode_matches_finite_differences(short_field):
     central = (4.0 * central(h / 2) - central(h)) / 3.0
     assert abs(grad) > 1e-6
     np.testing.assert_allclose(grad, central, rtol=1e-4)
+
+
+def test_the_field_objective_takes_the_header_on_passes_and_c1_on_turns():
+    """On the field task (its info has the phase) a step's squared error is the header's on a
+    pass and headland_weight x C1's squared offset in the headland; elsewhere the header's."""
+    info = {"header_error": jnp.asarray([0.02, 0.5]), "lateral_offset": jnp.asarray([0.1, 0.3]),
+            "phase": jnp.asarray([0.0, 1.0])}
+    np.testing.assert_allclose(squared_error(info, 0.01), [0.02 ** 2, 0.01 * 0.3 ** 2])
+    row = {k: v for k, v in info.items() if k != "phase"}
+    np.testing.assert_allclose(squared_error(row, 0.01), [0.02 ** 2, 0.5 ** 2])
+    with pytest.raises(ValueError, match="headland_weight must be >= 0"):
+        APGConfig.from_dict({"headland_weight": -0.1})
+
+
+def test_the_field_task_trains_with_apg_only():
+    field = "HempHarvesterField-v1"
+    with pytest.raises(ValueError, match="trains with --algo apg"):
+        TrainArgs(algo="ppo", backend="jax", env_id=field).validate()
+    with pytest.raises(ValueError, match="--field rectangle needs --env-id"):
+        TrainArgs(field="rectangle").validate()
+    with pytest.raises(ValueError, match="--passes must be >= 1"):
+        TrainArgs(env_id=field, passes=0).validate()
+    tag = run_task_tag(TrainArgs(env_id=field, field="random:7", gnss_faults=True))
+    assert tag == "field_gnss_random7"
+    assert run_task_tag(TrainArgs(env_id=field, field="my/north.geojson")) == "field_north"
+    assert run_task_tag(TrainArgs()) == "field"
+
+
+@pytest.mark.slow
+def test_a_field_episode_counts_until_its_last_pass_ends():
+    """On the small field (one pass of 46 m) an episode's objective stops where the env
+    truncates it, at the end of its last pass, though the scan runs on: the zero network's
+    steps and path-error MSE are the `lqi` baseline's recorded episode (header error on the
+    pass, C1's offset weighted in the headland)."""
+    from hemp_env.envs.field_params import make_field_env_params
+
+    field = [(0.0, 0.0), (60.0, 0.0), (60.0, 100.0), (0.0, 100.0)]
+    params = make_field_env_params(field, "field", passes=1, start_pass=0,
+                                   headland_width=27.0, max_steps=600)
+    config = APGConfig(n_envs=1, n_updates=1, headland_weight=0.01)
+    kind = residual_core(params, config.residual_scale)
+    size = kind.bounds(params)[0].shape[0]
+    network = init_network(jax.random.key(0), size, config)
+    key_data = jnp.asarray(keys_from_seeds([5], np.random.default_rng(0), None)[0])
+    got = jax.jit(lambda k: episode(kind, params, config, network, _moments(size), k, 600))(
+        key_data)
+    lqi = run_episodes(base_lqi(params), params, [5])
+    steps = int(lqi.length[0])
+    assert not lqi.terminated[0] and steps < 600 and float(got["steps"]) == steps
+    assert not bool(got["terminated"])
+    phase = lqi.extra["phase"][0, 1:steps + 1]
+    sq = np.where(phase > 0.5, 0.01 * lqi.lateral_offset[0, 1:steps + 1] ** 2,
+                  lqi.header_error[0, 1:steps + 1] ** 2)
+    assert 0 < np.mean(phase) < 1  # the entry in the headland, then the pass
+    np.testing.assert_allclose(float(got["header_mse"]), np.mean(sq), rtol=1e-5)
 
 
 def test_apg_settings_are_checked():

@@ -49,3 +49,35 @@ def test_jax_training_on_an_arc(tmp_path):
     assert policy.predict(np.zeros((3, 24), np.float32))[0].shape == (3, 1)
     with pytest.raises(ValueError, match="HempHarvesterCurved-v1"):
         load_trained_policy(run, task_params("HempHarvesterStraight-v1"))
+
+
+@pytest.mark.slow
+def test_apg_training_on_a_field(tmp_path):
+    """`train.py --env-id HempHarvesterField-v1 --field FILE`: the run stores the field and
+    the passes, its env params come back with the same plan, the final comparison reports the
+    field metrics, and the agent plays the field task (and no other)."""
+    field = tmp_path / "small.csv"
+    field.write_text("x,y\n0,0\n60,0\n60,100\n0,100\n")
+    run = tmp_path / "field"
+    result = TrainRunner().train(
+        "--algo", "apg", "--env-id", "HempHarvesterField-v1", "--field", str(field),
+        "--passes", "1", "--episode-steps", "300", "--hyperparams", "n_envs=2", "n_updates=1",
+        "--eval-episodes", "1", "--final-eval-episodes", "1", "--baselines", "lqi",
+        "--no-animate", "--no-progress-bar", "--run-dir", str(run))
+    assert result.returncode == 0, result.stderr[-2000:]
+    config = runs.read_config(run)
+    assert config["env"]["env_id"] == "HempHarvesterField-v1"
+    assert config["env"]["observation"][-2:] == ["phase", "phase_distance"]
+    assert config["args"]["field"] == str(field) and config["args"]["passes"] == 1
+    params = runs.load_env_params(run)
+    trained = task_params("HempHarvesterField-v1", "field", field=str(field), passes=1,
+                          max_steps=300)
+    np.testing.assert_array_equal(np.asarray(params.field.header_start),
+                                  np.asarray(trained.field.header_start))
+    assert params.field.passes == 1 and int(params.env.max_steps) == 300
+    assert "missed" in (run / "report" / "report.md").read_text()
+    policy = load_trained_policy(run, trained)
+    obs = np.zeros((3, len(config["env"]["observation"])), np.float32)
+    assert policy.predict(obs)[0].shape == (3, 1)
+    with pytest.raises(ValueError, match="HempHarvesterField-v1"):
+        load_trained_policy(run, task_params("HempHarvesterCurved-v1", "field", "s_curve"))

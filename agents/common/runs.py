@@ -34,9 +34,13 @@ import numpy as np
 import hemp_env
 from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import EnvParams, make_env_params
+from hemp_env.envs.field_params import FieldEnvParams
 from hemp_env.envs.observation import FIX_QUALITY_NAME, OBS_NAMES
 from hemp_env.envs.row_params import RowEnvParams
 
+FIELD_OBSERVATIONS = ("phase", "phase_distance")
+"""What the field task's observation adds after the curved row's (`hemp_env.envs.field_core`):
+the phase (0 pass, 1 headland) and the distance to the next phase change (m)."""
 CONFIG = "config.json"
 ENV_PARAMS = "env_params.json"
 HYPERPARAMS = "hyperparams.yml"
@@ -96,13 +100,15 @@ def observation_layout(params: EnvParams | RowEnvParams) -> list[str]:
     flag = [FIX_QUALITY_NAME] if env.observe_fix_quality else []
     if isinstance(params, RowEnvParams):
         names = [*OBS_NAMES, "row_s"] if params.env.include_x1 else list(OBS_NAMES)
-        return names + [f"curvature_{d:g}m" for d in params.preview] + flag
+        names += [f"curvature_{d:g}m" for d in params.preview] + flag
+        return names + list(FIELD_OBSERVATIONS) if isinstance(params, FieldEnvParams) else names
     return ([*OBS_NAMES, "x1"] if params.include_x1 else list(OBS_NAMES)) + flag
 
 
 def env_identity(params: EnvParams | RowEnvParams) -> dict[str, Any]:
     """What a trained model is tied to: env id, package version and observation layout."""
-    env_id = hemp_env.ROW_ENV_ID if isinstance(params, RowEnvParams) else hemp_env.ENV_ID
+    env_id = (hemp_env.FIELD_ENV_ID if isinstance(params, FieldEnvParams)
+              else hemp_env.ROW_ENV_ID if isinstance(params, RowEnvParams) else hemp_env.ENV_ID)
     return {"env_id": env_id, "hemp_env_version": hemp_env.__version__,
             "observation": observation_layout(params)}
 
@@ -116,9 +122,22 @@ def _plain(value: Any) -> Any:
 
 def env_params_to_dict(params: EnvParams | RowEnvParams) -> dict[str, Any]:
     """Every field of concrete, unbatched `EnvParams` as plain JSON-able values (SI units);
-    v1's `RowEnvParams` add `row` (the row, pool seed and pool size that rebuild the rows)."""
+    v1's `RowEnvParams` add `row` (the row, pool seed and pool size that rebuild the rows), the
+    field task's `FieldEnvParams` `field` (the field's name or file and the episode options
+    that rebuild it with the plan's default headland)."""
     import dataclasses
 
+    if isinstance(params, FieldEnvParams):
+        if not params.source:
+            raise ValueError("a field given as an array or a Field cannot be stored in a run "
+                             "folder: pass a field name, random:SEED or a boundary file")
+        f = params.field
+        return {**env_params_to_dict(params.env),
+                "field": {"field": params.source[0], "passes": f.passes or None,
+                          "start_pass": None if f.start_pass < 0 else f.start_pass,
+                          "headland_speed_ratio": f.headland_speed_ratio,
+                          "speed_ramp": f.speed_ramp, "lift_header": f.lift_header,
+                          "preview": list(params.preview)}}
     if isinstance(params, RowEnvParams):
         if not params.source:
             raise ValueError("rows given as arrays cannot be stored in a run folder: pass a "
@@ -144,6 +163,13 @@ def env_params_to_dict(params: EnvParams | RowEnvParams) -> dict[str, Any]:
 
 def env_params_from_dict(values: dict[str, Any]) -> EnvParams | RowEnvParams:
     """Inverse of `env_params_to_dict` (a `ValueError` names missing or invalid entries)."""
+    if "field" in values:
+        from hemp_env.envs.field_params import make_field_env_params
+
+        field = dict(values["field"])
+        env = env_params_from_dict({k: v for k, v in values.items() if k != "field"})
+        return make_field_env_params(field.pop("field"), env_params=env, auto_length=False,
+                                     **{**field, "preview": tuple(field["preview"])})
     if "row" in values:
         from hemp_env.envs.row_params import make_row_env_params
 

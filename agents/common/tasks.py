@@ -3,7 +3,7 @@
 `task_params(env_id, scenario, row=..., row_seed=..., aggregate=..., field=..., passes=...,
 **options)` gives v0's `EnvParams`, v1's `RowEnvParams` or the field env's `FieldEnvParams`;
 training, the evaluation, the matrix and the foresight reference all build their params here
-(the field env is evaluated, not trained on yet). `held_out(params)` moves a row pool
+(the field env trains APG only). `held_out(params)` moves a row pool
 (random, mixed) of training params to the held-out row pool of the final evaluation.
 """
 
@@ -25,6 +25,8 @@ FIELD_ENV_ID = hemp_env.FIELD_ENV_ID
 """The field task (evaluated: `agents.evaluate --env-id HempHarvesterField-v1 --field F`)."""
 EVAL_ENV_IDS = (*ENV_IDS, FIELD_ENV_ID)
 """The env ids the evaluation and the matrix play on."""
+TRAINING_ENV_IDS = EVAL_ENV_IDS
+"""The env ids `train.py` takes: the field task with `--algo apg` only."""
 DEFAULT_FIELD = "rectangle"
 """The field of HempHarvesterField-v1 when none is given."""
 

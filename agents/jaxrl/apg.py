@@ -7,13 +7,16 @@ the objective below with respect to the network weights, through the policy, the
 the RK4 integration of the Lagrange equations and the tyres (Brax's APG and SHAC work this
 way). The gradient is exact for the sampled episodes, so it has none of the variance of a
 likelihood-ratio (PPO) estimate, and the objective is the evaluation's own measures, not a
-reward proxy. Steps after an episode's termination do not count.
+reward proxy. Steps after an episode's termination or truncation (the field task's end of its
+last pass) do not count.
 
 The objective per episode is
 
     J = header MSE + steering_rate_weight x steering-rate MS (+ smooth_weight x change MS)
 
-the header MSE (m^2) the square of the header RMS that every evaluation reports, the
+the header MSE (m^2) the square of the header RMS that every evaluation reports (on the field
+task the MSE of the path error its reward measures: the header's on the passes, C1's offset
+from the turn path in the headland, where the header is lifted, times `headland_weight`), the
 steering-rate MS ((rad/s)^2) the mean square of the rate of the actual front-wheel angle,
 (alpha_t - alpha_{t-1}) / ctrl_dt, the square of the steering-rate RMS that
 `agents.evaluation.metrics` reports (alpha is 0 at the reset). `steering_rate_weight` is in
@@ -72,7 +75,9 @@ class APGConfig:
     (command units); history: previous observations the policy also sees (a frame stack,
     `agents.jaxrl.residual`); gru_size: hidden units of a GRU after the `layers` trunk (0: a
     plain MLP; `agents.jaxrl.recurrent`); batch_loss: "mean" of the episodes' objectives or of
-    their "log" (the module docstring)."""
+    their "log" (the module docstring); headland_weight: the field task's weight of C1's
+    squared offset from the turn path against the header's squared error on the passes (the
+    module docstring; no part on the other tasks)."""
 
     n_envs: int = 32
     n_updates: int = 300
@@ -88,6 +93,7 @@ class APGConfig:
     history: int = 0
     gru_size: int = 0
     batch_loss: str = "mean"
+    headland_weight: float = 1.0
 
     def validate(self) -> None:
         if self.n_envs < 1 or self.n_updates < 1:
@@ -103,7 +109,7 @@ class APGConfig:
                              f"{sorted(ACTIVATION_FUNCTIONS)}")
         if any(int(n) < 1 for n in self.layers):
             raise ValueError(f"layer sizes must be >= 1, got {self.layers}")
-        for name in ("smooth_weight", "steering_rate_weight"):
+        for name in ("smooth_weight", "steering_rate_weight", "headland_weight"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 < self.residual_scale <= 2.0:
@@ -177,27 +183,30 @@ def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params
             moments: RunningMoments, key_data: jax.Array, horizon: int
             ) -> dict[str, jax.Array]:
     """One episode from the env key data (2,) (the key protocol of `agents.common.episodes`): the
-    header MSE (m^2), the mean squared steering-angle change per step (rad^2) and the
-    steering-rate MS ((rad/s)^2) over its steps up to termination, the number of those steps,
-    whether it terminated and the objective J (the module docstring). A recurrent network's
-    hidden state starts at 0."""
+    header MSE (m^2; on the field task the weighted path error's, `squared_error`), the mean
+    squared steering-angle change per step (rad^2) and the steering-rate MS ((rad/s)^2) over
+    its steps up to termination or truncation, the number of those steps, whether it
+    terminated and the objective J (the module docstring). A recurrent network's hidden state
+    starts at 0."""
     stream, obs, state = start_episode(kind, env_params, key_data)
     dt = kind.per_env(env_params).ctrl_dt
 
     def body(carry, _):
-        stream, obs, state, hidden, alive, last = carry
+        stream, obs, state, hidden, running, failed, last = carry
         action, hidden = policy_step(params, moments, obs, hidden, config)
-        stream, obs, state, _, terminated, _, info = play_step(kind, env_params, stream, state,
-                                                               action)
+        stream, obs, state, _, terminated, truncated, info = play_step(
+            kind, env_params, stream, state, action)
         angle = info["steering_angle"]
-        weight = alive.astype(angle.dtype)
-        out = (weight * info["header_error"] ** 2, weight * (angle - last) ** 2, weight)
-        return (stream, obs, state, hidden, alive & ~terminated, angle), out
+        weight = running.astype(angle.dtype)
+        out = (weight * squared_error(info, config.headland_weight),
+               weight * (angle - last) ** 2, weight)
+        return (stream, obs, state, hidden, running & ~terminated & ~truncated,
+                failed | (running & terminated), angle), out
 
     hidden = jnp.zeros(int(config.gru_size), jax.tree_util.tree_leaves(params)[0].dtype)
-    carry = (stream, obs, state, hidden, jnp.asarray(True),
+    carry = (stream, obs, state, hidden, jnp.asarray(True), jnp.asarray(False),
              jnp.zeros((), jnp.result_type(float)))  # the steering angle is 0 at the reset
-    (_, _, _, _, alive, _), (sq_error, sq_change, weight) = jax.lax.scan(
+    (*_, failed, _), (sq_error, sq_change, weight) = jax.lax.scan(
         jax.checkpoint(body), carry, None, length=horizon)
     steps = jnp.maximum(jnp.sum(weight), 1.0)
     header_mse, change_ms = jnp.sum(sq_error) / steps, jnp.sum(sq_change) / steps
@@ -205,7 +214,17 @@ def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params
     objective = (header_mse + config.steering_rate_weight * rate_ms
                  + config.smooth_weight * change_ms)
     return {"header_mse": header_mse, "change_ms": change_ms, "steering_rate_ms": rate_ms,
-            "objective": objective, "steps": jnp.sum(weight), "terminated": ~alive}
+            "objective": objective, "steps": jnp.sum(weight), "terminated": failed}
+
+
+def squared_error(info: dict[str, jax.Array], headland_weight: float) -> jax.Array:
+    """The squared tracking error of a step (m^2): the header's; on the field task (its info
+    has the phase) the header's on passes, `headland_weight` x C1's squared offset from the
+    turn path in the headland (phase 1)."""
+    header = info["header_error"] ** 2
+    if "phase" not in info:
+        return header
+    return jnp.where(info["phase"] > 0.5, headland_weight * info["lateral_offset"] ** 2, header)
 
 
 def make_episodes(kind: core.CoreFunctions, env_params: Any, config: APGConfig,

@@ -23,6 +23,7 @@ seeds in one program) and `agents.training.apg` (analytic policy gradient).
 from __future__ import annotations
 
 import dataclasses
+import re
 import resource
 import signal
 import threading
@@ -35,7 +36,7 @@ import yaml
 from agents.common import runs
 from agents.common.episodes import HELD_OUT_SEED
 from agents.common.hyperparams import load_hyperparams
-from agents.common.tasks import held_out
+from agents.common.tasks import DEFAULT_FIELD, FIELD_ENV_ID, held_out
 from agents.training.settings import TrainArgs, make_params, resolve_args
 
 FINAL_EVAL_METRICS = ("header_rms_m", "tractor_rms_m", "terminated", "mean_return")
@@ -45,6 +46,16 @@ FINAL_EVAL_METRICS = ("header_rms_m", "tractor_rms_m", "terminated", "mean_retur
 def peak_memory_mb() -> float:
     """Peak resident memory of this process (MB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run_task_tag(args: TrainArgs) -> str:
+    """The task part of a default run folder's name: the scenario, `_gnss` through GNSS faults
+    and, on the field task, the field (`rectangle`, `random7`, a boundary file's stem)."""
+    tag = args.scenario + ("_gnss" if args.gnss_faults else "")
+    if args.env_id == FIELD_ENV_ID:
+        field = args.field or DEFAULT_FIELD
+        tag += "_" + re.sub(r"[^A-Za-z0-9_]", "", Path(field).stem if "." in field else field)
+    return tag
 
 
 def crossed(steps: int, step_size: int, every: int) -> bool:
@@ -91,8 +102,7 @@ class Experiment:
         self.args.validate()
         self.seeds = self.seed_list()
         self.run_dir = (Path(self.args.run_dir) if self.args.run_dir else runs.default_run_dir(
-            self.args.algo, self.backend,
-            self.args.scenario + ("_gnss" if self.args.gnss_faults else ""), self.seeds))
+            self.args.algo, self.backend, run_task_tag(self.args), self.seeds))
         self.resuming = bool(self.args.resume)
         self.config: dict[str, Any] = runs.read_config(self.run_dir) if self.resuming else {}
         self.hyperparams: dict[str, Any] = (
@@ -203,9 +213,11 @@ class Experiment:
         from agents.evaluation.policies import resolve_policies
 
         args = self.args
-        # held-out rows, and the scenario's own initial perturbation
-        params = held_out(self.params if args.initial_perturbation == 1.0 else make_params(
-            dataclasses.replace(args, initial_perturbation=1.0)))
+        # held-out rows, the scenario's own initial perturbation, a field's whole episodes
+        evaluated = dataclasses.replace(
+            args, initial_perturbation=1.0,
+            episode_steps=None if args.env_id == FIELD_ENV_ID else args.episode_steps)
+        params = held_out(self.params if evaluated == args else make_params(evaluated))
         policies = {**self.trained_policies(), **resolve_policies(args.baselines, params)}
         started = time.perf_counter()
         results = evaluate(policies, params,

@@ -16,7 +16,7 @@ from typing import Any
 
 from agents.common import runs
 from agents.common.cli import reward_overrides, task_row
-from agents.common.tasks import ENV_IDS, training_params
+from agents.common.tasks import ENV_IDS, FIELD_ENV_ID, TRAINING_ENV_IDS, training_params
 from agents.sb3.algorithms import ALGORITHM_NAMES
 from hemp_env import canonical_env_id
 from hemp_env._names import suggestion, unknown_name
@@ -87,7 +87,13 @@ class TrainArgs:
     mesh: str = _field("auto", "jax backend: device layout SEEDSxENVS, e.g. 2x1 (auto: the "
                        "devices that divide the seed count, on the seed axis)")
     env_id: str = _field(ENV_IDS[0], "env id (also the key looked up in the hyperparameter "
-                         "file)", choices=ENV_IDS)
+                         f"file; {FIELD_ENV_ID}: a whole field, --algo apg)",
+                         choices=TRAINING_ENV_IDS)
+    field: str | None = _field(None, f"{FIELD_ENV_ID} only: the field to train on (a shipped "
+                               "field, random:SEED or a boundary file; default: rectangle)",
+                               metavar="FIELD")
+    passes: int = _field(2, f"{FIELD_ENV_ID} only: passes per episode (and the turns "
+                         "between), from a pass drawn per episode")
     row: str | None = _field(None, f"{ENV_IDS[1]} only: the row to train on (a built-in name "
                              "such as random, mixed, arc:60, s_curve, a shipped row or a "
                              ".csv/.geojson file; default: random)")
@@ -173,8 +179,14 @@ class TrainArgs:
             raise ValueError(f"unknown algorithm {self.algo!r}{suggestion(self.algo, valid)} "
                              f"for the {backend} backend; valid: {list(valid)}")
         self.env_id = canonical_env_id(self.env_id)
-        if self.env_id not in ENV_IDS:
-            raise unknown_name("env id", self.env_id, ENV_IDS)
+        if self.env_id not in TRAINING_ENV_IDS:
+            raise unknown_name("env id", self.env_id, TRAINING_ENV_IDS)
+        if self.env_id == FIELD_ENV_ID and self.algo != "apg":
+            raise ValueError(f"{FIELD_ENV_ID} trains with --algo apg, got --algo {self.algo}")
+        if self.field is not None and self.env_id != FIELD_ENV_ID:
+            raise ValueError(f"--field {self.field} needs --env-id {FIELD_ENV_ID}")
+        if self.passes < 1:
+            raise ValueError(f"--passes must be >= 1, got {self.passes}")
         if self.scenario not in SCENARIOS:
             raise unknown_name("scenario", self.scenario, list(SCENARIOS))
         task_row(self.env_id, self.row)
@@ -247,8 +259,8 @@ def resolve_args(args: TrainArgs) -> TrainArgs:
 
 
 def make_params(args: TrainArgs) -> Any:
-    """The env params of the run's env id, scenario, row (random rows: the training pool),
-    machine, reward overrides, episode length and initial perturbation."""
+    """The env params of the run's env id, scenario, row (random rows: the training pool) or
+    field and passes, machine, reward overrides, episode length and initial perturbation."""
     options: dict[str, Any] = {"reward": reward_overrides(list(args.reward)),
                                "gnss_faults": args.gnss_faults,
                                "observe_fix_quality": args.observe_fix_quality}
@@ -258,5 +270,7 @@ def make_params(args: TrainArgs) -> Any:
         preset = SCENARIOS[args.scenario]
         options["disturbance"] = {name: args.initial_perturbation * preset[name]
                                   for name in TERMS["initial_perturbation"]}
+    if args.env_id == FIELD_ENV_ID:
+        options.update(field=args.field, passes=args.passes)
     return training_params(args.env_id, args.scenario, task_row(args.env_id, args.row),
                            aggregate=args.aggregate, **options)
