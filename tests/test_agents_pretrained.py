@@ -118,3 +118,25 @@ def test_the_default_evaluation_plays_every_shipped_agent():
         assert not (PRETRAINED_DIR / former).exists()
         assert trained_path(former) == PRETRAINED_DIR / folder
         assert list(resolve_policies([former], task_params(ENV_IDS[1]))) == [former]
+
+
+@pytest.mark.slow
+def test_the_shipped_field_agent_cuts_closer_than_lqi_on_an_unseen_field():
+    """`apg_whole_field` (trained on the field task of random:100) on a field it never saw,
+    60 m x 100 m with omega turns, four held-out episodes of two passes: every episode
+    completes inside the boundary, and it misses and double-cuts less area than LQI and
+    enters the next pass in a shorter distance (today 0.24 / 0.13 against LQI's 0.34 / 0.17
+    m^2 per pass)."""
+    from agents.evaluation.field_metrics import field_policy_metrics
+    from agents.evaluation.policies import resolve_policies
+    from hemp_env.envs.field_params import make_field_env_params
+
+    params = make_field_env_params([(0.0, 0.0), (60.0, 0.0), (60.0, 100.0), (0.0, 100.0)],
+                                   "field", passes=2, headland_width=27.0)
+    policies = resolve_policies(["apg_whole_field", "lqi"], params)
+    agent, lqi = (field_policy_metrics(run_episodes(policies[name], params, SEEDS))
+                  for name in ("apg_whole_field", "lqi"))
+    assert agent["completed"] == lqi["completed"] == len(SEEDS)
+    assert agent["missed_m2_per_pass"] < 0.95 * lqi["missed_m2_per_pass"]
+    assert agent["double_cut_m2_per_pass"] < 0.95 * lqi["double_cut_m2_per_pass"]
+    assert agent["settling_m"] <= lqi["settling_m"]

@@ -99,10 +99,15 @@ def test_gradient_through_the_episode_matches_finite_differences(short_field):
 
 def test_the_field_objective_takes_the_header_on_passes_and_c1_on_turns():
     """On the field task (its info has the phase) a step's squared error is the header's on a
-    pass and headland_weight x C1's squared offset in the headland; elsewhere the header's."""
+    pass (times 1 + double_cut_weight left of the line) and headland_weight x C1's squared
+    offset in the headland; elsewhere the header's."""
     info = {"header_error": jnp.asarray([0.02, 0.5]), "lateral_offset": jnp.asarray([0.1, 0.3]),
             "phase": jnp.asarray([0.0, 1.0])}
     np.testing.assert_allclose(squared_error(info, 0.01), [0.02 ** 2, 0.01 * 0.3 ** 2])
+    # left of the pass line (e > 0) the double-cut weight adds; right of it, nothing
+    np.testing.assert_allclose(squared_error(info, 0.01, 1.0), [2 * 0.02 ** 2, 0.01 * 0.3 ** 2])
+    right = {**info, "header_error": -info["header_error"]}
+    np.testing.assert_allclose(squared_error(right, 0.01, 1.0), [0.02 ** 2, 0.01 * 0.3 ** 2])
     row = {k: v for k, v in info.items() if k != "phase"}
     np.testing.assert_allclose(squared_error(row, 0.01), [0.02 ** 2, 0.5 ** 2])
     with pytest.raises(ValueError, match="headland_weight must be >= 0"):

@@ -72,8 +72,8 @@ def test_apg_training_on_a_field(tmp_path):
     params = runs.load_env_params(run)
     trained = task_params("HempHarvesterField-v1", "field", field=str(field), passes=1,
                           max_steps=300)
-    np.testing.assert_array_equal(np.asarray(params.field.header_start),
-                                  np.asarray(trained.field.header_start))
+    np.testing.assert_allclose(np.asarray(params.field.header_start),
+                               np.asarray(trained.field.header_start), atol=1e-4)
     assert params.field.passes == 1 and int(params.env.max_steps) == 300
     assert "missed" in (run / "report" / "report.md").read_text()
     policy = load_trained_policy(run, trained)

@@ -3,9 +3,9 @@
 A policy spec (`POLICY_SPECS`) is one of: `fixed:DEG` (constant angle in degrees, e.g.
 `fixed:0`), `calibrated`, `lqr`, `lqi`, `lqi_tuned` (LQI with gradient-tuned gains), `mpc`,
 `mpc_of` (offset-free MPC), `stanley`, `stanley_header`, `pure_pursuit`, `pure_pursuit_header`
-(`agents.control`); a shipped agent by name (`apg_field`, `apg_hard`,
-`apg_v1_mixed`, `ppo_field`); a run folder of either training backend or a model file in one
-(SB3 .zip, JAX .npz); `module:Class`, an importable class constructed with the env params or an
+(`agents.control`); a shipped agent by name (`apg_field`, `apg_hard`, `apg_v1_mixed`,
+`apg_whole_field`, `ppo_field`); a run folder of either training backend or a model file in
+one (SB3 .zip, JAX .npz); `module:Class`, an importable class constructed with the env params or an
 object with SB3's `predict` (`import_policy`); `NAME=SPEC` names it in tables.
 `SHIPPED_AGENTS` lists the trained agents that ship in `agents/pretrained/`.
 `load_trained_policy` loads a run of either backend (`agents.sb3.policy.TrainedPolicy`,
@@ -47,12 +47,12 @@ PRETRAINED = PRETRAINED_DIR / "ppo_field"
 SHIPPED_AGENTS = {
     hemp_env.ENV_ID: {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field"},
     hemp_env.ROW_ENV_ID: {"apg_v1": "apg_v1_mixed"},
-    hemp_env.FIELD_ENV_ID: {"apg_v1": "apg_v1_mixed"},
+    hemp_env.FIELD_ENV_ID: {"apg_whole_field": "apg_whole_field", "apg_v1": "apg_v1_mixed"},
 }
 """Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
-recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`
-and, for v1, on random rows, which also follows the field task's route, `RouteFollower`) and
-the SB3 PPO."""
+recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`,
+for v1 on random rows, which also follows the field task's route, `RouteFollower`, and on the
+field task itself) and the SB3 PPO."""
 BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mpc_of",
                   "stanley", "stanley_header", "pure_pursuit", "pure_pursuit_header")
 """The baselines of the default comparison."""

@@ -20,12 +20,14 @@ HempHarvesterCurved-v1:
   <<: *default
   steering_rate_weight: 0.005
 # HempHarvesterField-v1 (a whole field: passes and headland turns, 2 passes a ~2000-step
-# episode; the objective is the header's error on the passes and, weighted by headland_weight,
-# C1's offset from the turn path: about 15 cm RMS under LQI against the passes' 1 cm)
+# episode; the objective is the header's error on the passes, counted twice left of the pass
+# line where it is also double cut, and, weighted by headland_weight, C1's offset from the
+# turn path: about 15 cm RMS under LQI against the passes' 1 cm)
 HempHarvesterField-v1:
   <<: *default
   n_envs: 16
-  n_updates: 120
+  n_updates: 150        # 150 x 16 x 2000 = 4.8 M env steps
+  double_cut_weight: 1.0
   steering_rate_weight: 0.005
   history: 4
   batch_loss: log

@@ -15,8 +15,10 @@ The objective per episode is
     J = header MSE + steering_rate_weight x steering-rate MS (+ smooth_weight x change MS)
 
 the header MSE (m^2) the square of the header RMS that every evaluation reports (on the field
-task the MSE of the path error its reward measures: the header's on the passes, C1's offset
-from the turn path in the headland, where the header is lifted, times `headland_weight`), the
+task the MSE of the path error its reward measures: the header's on the passes, times
+1 + `double_cut_weight` where it lies left of the pass line, into the strip cut before, and
+C1's offset from the turn path in the headland, where the header is lifted, times
+`headland_weight`), the
 steering-rate MS ((rad/s)^2) the mean square of the rate of the actual front-wheel angle,
 (alpha_t - alpha_{t-1}) / ctrl_dt, the square of the steering-rate RMS that
 `agents.evaluation.metrics` reports (alpha is 0 at the reset). `steering_rate_weight` is in
@@ -77,7 +79,10 @@ class APGConfig:
     plain MLP; `agents.jaxrl.recurrent`); batch_loss: "mean" of the episodes' objectives or of
     their "log" (the module docstring); headland_weight: the field task's weight of C1's
     squared offset from the turn path against the header's squared error on the passes (the
-    module docstring; no part on the other tasks)."""
+    module docstring; no part on the other tasks); double_cut_weight: the field task's extra
+    weight of the header's squared error on a pass where it lies left of the pass line (there
+    the field metrics count it twice, as missed and as double-cut area, `field_core.
+    coverage_step`; 1 prices the squares as those areas are summed)."""
 
     n_envs: int = 32
     n_updates: int = 300
@@ -94,6 +99,7 @@ class APGConfig:
     gru_size: int = 0
     batch_loss: str = "mean"
     headland_weight: float = 1.0
+    double_cut_weight: float = 0.0
 
     def validate(self) -> None:
         if self.n_envs < 1 or self.n_updates < 1:
@@ -109,7 +115,8 @@ class APGConfig:
                              f"{sorted(ACTIVATION_FUNCTIONS)}")
         if any(int(n) < 1 for n in self.layers):
             raise ValueError(f"layer sizes must be >= 1, got {self.layers}")
-        for name in ("smooth_weight", "steering_rate_weight", "headland_weight"):
+        for name in ("smooth_weight", "steering_rate_weight", "headland_weight",
+                     "double_cut_weight"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 < self.residual_scale <= 2.0:
@@ -198,7 +205,7 @@ def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params
             kind, env_params, stream, state, action)
         angle = info["steering_angle"]
         weight = running.astype(angle.dtype)
-        out = (weight * squared_error(info, config.headland_weight),
+        out = (weight * squared_error(info, config.headland_weight, config.double_cut_weight),
                weight * (angle - last) ** 2, weight)
         return (stream, obs, state, hidden, running & ~terminated & ~truncated,
                 failed | (running & terminated), angle), out
@@ -217,13 +224,16 @@ def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params
             "objective": objective, "steps": jnp.sum(weight), "terminated": failed}
 
 
-def squared_error(info: dict[str, jax.Array], headland_weight: float) -> jax.Array:
+def squared_error(info: dict[str, jax.Array], headland_weight: float,
+                  double_cut_weight: float = 0.0) -> jax.Array:
     """The squared tracking error of a step (m^2): the header's; on the field task (its info
-    has the phase) the header's on passes, `headland_weight` x C1's squared offset from the
-    turn path in the headland (phase 1)."""
-    header = info["header_error"] ** 2
+    has the phase) the header's on passes, times 1 + `double_cut_weight` where it is > 0 (left
+    of the pass line, into the cut strip), and `headland_weight` x C1's squared offset from
+    the turn path in the headland (phase 1)."""
+    error = info["header_error"]
     if "phase" not in info:
-        return header
+        return error ** 2
+    header = (1.0 + double_cut_weight * (error > 0).astype(error.dtype)) * error ** 2
     return jnp.where(info["phase"] > 0.5, headland_weight * info["lateral_offset"] ** 2, header)
 
 

@@ -29,7 +29,7 @@ through the simulator (`agents.jaxrl.apg`)."""
 RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "evaluate_best",
                     "animate", "progress_bar", "verbose", "torch_threads", "mesh")
 """Flags that `--resume` takes from the command line; every other setting is the run's own."""
-RECIPES = ("apg_field", "apg_hard", "apg_v1_mixed", "ppo_field")
+RECIPES = ("apg_field", "apg_hard", "apg_v1_mixed", "apg_whole_field", "ppo_field")
 """`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
 CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
     "apg_field_gru": ("apg_field", 0.002, ("layers=[64]", "gru_size=32")),
