@@ -21,6 +21,7 @@ from agents.sb3.algorithms import ALGORITHM_NAMES
 from hemp_env import canonical_env_id
 from hemp_env._names import suggestion, unknown_name
 from hemp_env.envs.disturbances import SCENARIOS, TERMS
+from hemp_env.envs.field_params import DEFAULT_PASSES
 
 BACKENDS = ("sb3", "jax")
 JAX_ALGORITHMS = ("ppo", "apg")
@@ -92,8 +93,8 @@ class TrainArgs:
     field: str | None = _field(None, f"{FIELD_ENV_ID} only: the field to train on (a shipped "
                                "field, random:SEED or a boundary file; default: rectangle)",
                                metavar="FIELD")
-    passes: int = _field(2, f"{FIELD_ENV_ID} only: passes per episode (and the turns "
-                         "between), from a pass drawn per episode")
+    passes: int = _field(DEFAULT_PASSES, f"{FIELD_ENV_ID} only: passes per episode (and the "
+                         "turns between), from a pass drawn per episode")
     row: str | None = _field(None, f"{ENV_IDS[1]} only: the row to train on (a built-in name "
                              "such as random, mixed, arc:60, s_curve, a shipped row or a "
                              ".csv/.geojson file; default: random)")
