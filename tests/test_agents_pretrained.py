@@ -130,9 +130,9 @@ def test_the_shipped_field_agent_cuts_closer_than_lqi_on_an_unseen_field():
     from agents.evaluation.field_metrics import field_policy_metrics
     from agents.evaluation.policies import resolve_policies
     from hemp_env.envs.field_params import make_field_env_params
+    from tests.test_field_env import FIELD, HEADLAND
 
-    params = make_field_env_params([(0.0, 0.0), (60.0, 0.0), (60.0, 100.0), (0.0, 100.0)],
-                                   "field", passes=2, headland_width=27.0)
+    params = make_field_env_params(FIELD, "field", passes=2, headland_width=HEADLAND)
     policies = resolve_policies(["apg_whole_field", "lqi"], params)
     agent, lqi = (field_policy_metrics(run_episodes(policies[name], params, SEEDS))
                   for name in ("apg_whole_field", "lqi"))

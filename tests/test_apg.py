@@ -20,6 +20,7 @@ from agents.training.experiment import run_task_tag
 from agents.training.settings import TrainArgs
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.wrappers.vector import keys_from_seeds
+from tests.test_field_env import FIELD, HEADLAND
 from tests.training_runs import TrainRunner
 
 STEPS = 40
@@ -136,9 +137,8 @@ def test_a_field_episode_counts_until_its_last_pass_ends():
     pass, C1's offset weighted in the headland)."""
     from hemp_env.envs.field_params import make_field_env_params
 
-    field = [(0.0, 0.0), (60.0, 0.0), (60.0, 100.0), (0.0, 100.0)]
-    params = make_field_env_params(field, "field", passes=1, start_pass=0,
-                                   headland_width=27.0, max_steps=600)
+    params = make_field_env_params(FIELD, "field", passes=1, start_pass=0,
+                                   headland_width=HEADLAND, max_steps=600)
     config = APGConfig(n_envs=1, n_updates=1, headland_weight=0.01)
     kind = residual_core(params, config.residual_scale)
     size = kind.bounds(params)[0].shape[0]

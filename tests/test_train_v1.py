@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from test_field_env import FIELD
 from training_runs import TrainRunner
 
 from agents.common import runs
@@ -57,7 +58,7 @@ def test_apg_training_on_a_field(tmp_path):
     the passes, its env params come back with the same plan, the final comparison reports the
     field metrics, and the agent plays the field task (and no other)."""
     field = tmp_path / "small.csv"
-    field.write_text("x,y\n0,0\n60,0\n60,100\n0,100\n")
+    field.write_text("x,y\n" + "".join(f"{x:g},{y:g}\n" for x, y in FIELD))
     run = tmp_path / "field"
     result = TrainRunner().train(
         "--algo", "apg", "--env-id", "HempHarvesterField-v1", "--field", str(field),
