@@ -2,15 +2,23 @@
 
     python -m agents.oracle --scenario field --episodes 50
     python -m agents.oracle --env-id HempHarvesterCurved-v1 --row random --episodes 50
+    python -m agents.oracle --scenario field --episodes 50 --duration 10
 
 For each episode the command sequence is optimised with the whole future known
 (`agents.evaluation.foresight`); the result estimates the best any controller could do.
+
+`--duration S` optimises only the first S seconds of the same episodes (the same start and
+disturbances). Every controller's squared header error over those seconds is at least that
+optimum's, and the rest of the episode adds nothing negative, so any controller's header RMS
+over the whole episode of T s is at least the optimum's RMS x sqrt(S / T): printed as the
+bound, and stored as `whole_episode_bound_m`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -28,6 +36,7 @@ from agents.common.tasks import task_params
 from agents.evaluation.foresight import ITERATIONS, SMOOTH_WEIGHT, foresight
 from agents.evaluation.metrics import policy_metrics
 from agents.evaluation.rollout import EpisodeBatch
+from hemp_env.wrappers.vector import core_of
 
 
 def _summary(batch: EpisodeBatch) -> dict[str, float]:
@@ -46,6 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"optimiser iterations (default: {ITERATIONS})")
     parser.add_argument("--smooth-weight", type=float, default=SMOOTH_WEIGHT,
                         help=f"weight of the steering-rate term (default: {SMOOTH_WEIGHT})")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="optimise only the first S seconds of each episode and print the "
+                             "bound it sets on the whole episode's header RMS (default: the "
+                             "whole episode)")
     add_out(parser, None, "write foresight.json into this folder (default: none)")
     add_progress(parser)
     return parser
@@ -58,6 +71,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError("--episodes and --iterations must be >= 1")
         row = task_row(args.env_id, args.row)
         params = task_params(args.env_id, args.scenario, row, aggregate=args.aggregate)
+        full_duration = core_of(params).per_env(params).episode_duration
+        if args.duration is not None:
+            if not 0 < args.duration <= full_duration:
+                raise ValueError(f"--duration must lie in (0, {full_duration:g}] s (the "
+                                 f"task's episode), got {args.duration:g}")
+            params = task_params(args.env_id, args.scenario, row, aggregate=args.aggregate,
+                                 episode_duration=args.duration)
         seeds = list(range(args.episode_seed, args.episode_seed + args.episodes))
 
         def report(i: int, rms: float) -> None:
@@ -72,12 +92,20 @@ def main(argv: Sequence[str] | None = None) -> int:
            "aggregate": args.aggregate,
            "seeds": [seeds[0], seeds[-1]], "iterations": args.iterations,
            "seconds": result.seconds, "lqi": _summary(warm), "foresight": _summary(best)}
+    if args.duration is not None:
+        scale = math.sqrt(args.duration / full_duration)
+        out.update(duration_s=args.duration, episode_duration_s=full_duration,
+                   whole_episode_bound_m=out["foresight"]["header_rms_m"] * scale)
     for name in ("lqi", "foresight"):
         s = out[name]
         print(f"{name:10s} header RMS {s['header_rms_m'] * 100:.2f} cm (first 10 s "
               f"{s['header_rms_acquisition_m'] * 100:.2f}, after "
               f"{s['header_rms_tracking_m'] * 100:.2f}), steering rate "
               f"{s['steering_rate_rms_deg_s']:.1f} deg/s, terminated {s['terminated']}")
+    if args.duration is not None:
+        print(f"bound: any controller's header RMS over the {full_duration:g} s episodes >= "
+              f"{out['whole_episode_bound_m'] * 100:.3f} cm (the first {args.duration:g} s "
+              f"alone)")
     if args.out is not None:
         Path(args.out).mkdir(parents=True, exist_ok=True)
         (Path(args.out) / "foresight.json").write_text(json.dumps(out, indent=2))

@@ -264,3 +264,24 @@ def test_foresight_reference_improves_on_lqi_and_replays_exactly(short_field):
     np.testing.assert_allclose(rms, result.history[-1], rtol=1e-6)
     assert rms < policy_metrics(warm)["header_rms_m"]
     assert not best.terminated.any()
+
+
+@pytest.mark.slow
+def test_the_foresight_of_the_first_second_bounds_lqi_over_the_whole_episode(tmp_path):
+    """`agents.oracle --duration 1`: the bound is the 1 s optimum's RMS x sqrt(1 / 60), and LQI's
+    header RMS over the whole 60 s episodes of the same seeds is no lower."""
+    from agents.common.tasks import task_params
+    from agents.control.lqr import LQI_WEIGHT, LQRPolicy
+    from agents.evaluation.metrics import policy_metrics
+    from agents.oracle import main
+
+    assert main(["--episodes", "2", "--episode-seed", "3", "--iterations", "5", "--duration",
+                 "1", "--no-progress", "--out", str(tmp_path)]) == 0
+    out = json.loads((tmp_path / "foresight.json").read_text())
+    assert out["duration_s"] == 1.0 and out["episode_duration_s"] == 60.0
+    first_second = out["foresight"]["header_rms_m"]
+    assert first_second <= out["lqi"]["header_rms_m"]
+    np.testing.assert_allclose(out["whole_episode_bound_m"], first_second / np.sqrt(60.0))
+    params = task_params()
+    lqi = run_episodes(LQRPolicy(params, integral_weight=LQI_WEIGHT), params, [3, 4])
+    assert policy_metrics(lqi)["header_rms_m"] >= out["whole_episode_bound_m"]

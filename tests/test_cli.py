@@ -67,6 +67,16 @@ def test_row_on_the_straight_task_is_an_error(module, argv, capsys, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("duration", ["0", "61"])
+def test_oracle_duration_outside_the_episode_is_an_error(duration, capsys, tmp_path):
+    from agents.oracle import main
+
+    assert main(["--duration", duration, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("error: --duration must lie in (0, 60] s")
+    assert not (tmp_path / "o").exists()
+
+
 def test_old_seed_flag_of_evaluate_is_the_episode_seed(capsys):
     from agents.evaluate import build_parser
 
