@@ -12,7 +12,7 @@ HempHarvesterField-v1:
   clip_obs: 10.0
   residual_scale: 0.3
   steering_rate_weight: 0.005
+  double_cut_weight: 1
   history: 4
   batch_loss: log
   headland_weight: 0.001
-  double_cut_weight: 1
