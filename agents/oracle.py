@@ -39,11 +39,17 @@ from agents.evaluation.rollout import EpisodeBatch
 from hemp_env.wrappers.vector import core_of
 
 
-def _summary(batch: EpisodeBatch) -> dict[str, float]:
+def _summary(batch: EpisodeBatch) -> dict[str, float | None]:
+    """The header and steering figures of `batch`; None for a section without samples (after
+    10 s when the episodes end by then)."""
     m = policy_metrics(batch)
-    return {k: m[k] for k in ("header_rms_m", "header_rms_acquisition_m",
-                              "header_rms_tracking_m", "steering_rate_rms_deg_s",
-                              "terminated")}
+    return {k: None if isinstance(m[k], float) and math.isnan(m[k]) else m[k]
+            for k in ("header_rms_m", "header_rms_acquisition_m", "header_rms_tracking_m",
+                      "steering_rate_rms_deg_s", "terminated")}
+
+
+def _cm(value: float | None) -> str:
+    return "n/a" if value is None else f"{value * 100:.2f}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -98,9 +104,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    whole_episode_bound_m=out["foresight"]["header_rms_m"] * scale)
     for name in ("lqi", "foresight"):
         s = out[name]
-        print(f"{name:10s} header RMS {s['header_rms_m'] * 100:.2f} cm (first 10 s "
-              f"{s['header_rms_acquisition_m'] * 100:.2f}, after "
-              f"{s['header_rms_tracking_m'] * 100:.2f}), steering rate "
+        print(f"{name:10s} header RMS {_cm(s['header_rms_m'])} cm (first 10 s "
+              f"{_cm(s['header_rms_acquisition_m'])}, after "
+              f"{_cm(s['header_rms_tracking_m'])}), steering rate "
               f"{s['steering_rate_rms_deg_s']:.1f} deg/s, terminated {s['terminated']}")
     if args.duration is not None:
         print(f"bound: any controller's header RMS over the {full_duration:g} s episodes >= "

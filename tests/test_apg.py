@@ -279,6 +279,7 @@ def test_the_foresight_of_the_first_second_bounds_lqi_over_the_whole_episode(tmp
                  "1", "--no-progress", "--out", str(tmp_path)]) == 0
     out = json.loads((tmp_path / "foresight.json").read_text())
     assert out["duration_s"] == 1.0 and out["episode_duration_s"] == 60.0
+    assert out["foresight"]["header_rms_tracking_m"] is None  # no step after 10 s
     first_second = out["foresight"]["header_rms_m"]
     assert first_second <= out["lqi"]["header_rms_m"]
     np.testing.assert_allclose(out["whole_episode_bound_m"], first_second / np.sqrt(60.0))
