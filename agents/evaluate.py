@@ -7,6 +7,7 @@ episodes, with a report.
     python -m agents.evaluate lqi mpc --env-id HempHarvesterField-v1 --field trapezoid --episodes 5
     python -m agents.evaluate lqi mypkg.control:MyController --aggregate my_machine.toml
     python -m agents.evaluate apg_field lqi mpc --gnss-faults      # through GNSS fix faults
+    python -m agents.evaluate apg_field lqi mpc_of --terms-off sensor_noise   # perfect sensors
     python -m agents.evaluate --help
 
 Policy specs: `agents.evaluation.policies` (a shipped agent's name, a run folder or model file,
@@ -40,6 +41,7 @@ from agents.common.episodes import HELD_OUT_ROW_SEED, HELD_OUT_SEED
 from agents.common.tasks import ENV_IDS, FIELD_ENV_ID
 from agents.evaluation.compare import evaluate_specs
 from agents.evaluation.policies import BASELINE_SPECS, SHIPPED_NAMES, shipped_specs
+from hemp_env.envs.disturbances import TERMS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -60,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_gnss_faults(parser)
     parser.add_argument("--row-seed", type=int, default=HELD_OUT_ROW_SEED,
                         help=f"{ENV_IDS[1]}: pool seed of the random rows")
+    parser.add_argument("--terms-off", nargs="+", default=[], metavar="TERM",
+                        help="switch these disturbance terms of the scenario off, to see where "
+                             f"an error comes from: {', '.join(TERMS)} (default: none)")
     add_episodes(parser, 50, HELD_OUT_SEED)
     add_out(parser, "runs/evaluation", "output folder")
     parser.add_argument("--animate", nargs="*", default=None,
@@ -79,7 +84,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  args.out, args.animate, args.progress, args.env_id,
                                  task_row(args.env_id, args.row), args.row_seed,
                                  args.aggregate, args.gnss_faults, args.field,
-                                 args.passes or None)
+                                 args.passes or None, args.terms_off)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
     print(results["table"])

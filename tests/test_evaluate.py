@@ -265,4 +265,25 @@ def test_policy_specs_and_their_errors(short, tmp_path):
 def test_command_line_reports_bad_input(capsys, tmp_path):
     assert main(["dqn", "--out", str(tmp_path)]) == 2
     assert "unknown policy 'dqn'" in capsys.readouterr().err
+    assert main(["lqi", "--terms-off", "sensor_nois", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "'sensor_nois'" in err and "sensor_noise" in err
     assert "--episodes" in build_parser().format_help()
+
+
+def test_terms_off_switch_off_only_those_terms(monkeypatch):
+    """`evaluate_specs(terms_off=...)` plays the scenario with those terms at zero and the
+    others as they are."""
+    from agents.evaluation import compare
+    from hemp_env.envs.disturbances import TERMS
+
+    seen = {}
+    monkeypatch.setattr(compare, "evaluate", lambda policies, params, *a, **k: seen.update(
+        params=params))
+    compare.evaluate_specs(["lqi"], episodes=1, terms_off=["sensor_noise", "slope"])
+    off, full = seen["params"].disturbance, make_env_params("field").disturbance
+    for term, names in TERMS.items():
+        for name in names:
+            expected = 0.0 if term in ("sensor_noise", "slope") else np.asarray(
+                getattr(full, name))
+            np.testing.assert_array_equal(np.asarray(getattr(off, name)), expected, name)

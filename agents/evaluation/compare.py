@@ -121,17 +121,21 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
                    env_id: str = ENV_IDS[0], row: str = "random",
                    row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
                    gnss_faults: bool = False, field: str | None = None,
-                   passes: int | None = 2) -> dict[str, Any]:
+                   passes: int | None = 2, terms_off: Sequence[str] = ()) -> dict[str, Any]:
     """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
     row, on the field task: of `field` with `passes` per episode, see
     `agents.common.tasks.task_params`; `aggregate` a machine's parameter file; `gnss_faults`
-    the GNSS fix faults of `hemp_env.envs.gnss` over the scenario)."""
+    the GNSS fix faults of `hemp_env.envs.gnss` over the scenario; `terms_off` disturbance
+    terms of the scenario switched off, names of `hemp_env.envs.disturbances.TERMS`: the same
+    seeds draw the same values of the terms left on)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    terms = {name: False for name in terms_off}
     # under faults the receiver's fix quality is observed: the classical controllers ride
     # through on dead reckoning (agents.control.fix_aware), agents without it get it dropped
     params = task_params(env_id, scenario, row, row_seed, aggregate, gnss_faults=gnss_faults,
                          observe_fix_quality=gnss_faults,
+                         **({"terms": terms} if terms else {}),
                          **({"field": field, "passes": passes} if env_id == FIELD_ENV_ID
                             else {}))
     policies = resolve_policies(specs, params)
