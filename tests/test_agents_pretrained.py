@@ -122,11 +122,11 @@ def test_the_default_evaluation_plays_every_shipped_agent():
 
 @pytest.mark.slow
 def test_the_shipped_field_agent_cuts_closer_than_lqi_on_an_unseen_field():
-    """`apg_whole_field` (trained on the field task of random:100) on a field it never saw,
-    60 m x 100 m with omega turns, four held-out episodes of two passes: every episode
-    completes inside the boundary, and it misses and double-cuts less area than LQI and
-    enters the next pass in a shorter distance (today 0.24 / 0.13 against LQI's 0.34 / 0.17
-    m^2 per pass)."""
+    """`apg_whole_field` (trained on the field task of random:100, half its episodes through
+    GNSS faults) on a field it never saw, 60 m x 100 m with omega turns, four held-out episodes
+    of two passes: every episode completes inside the boundary, and it misses and double-cuts
+    less area than LQI and enters the next pass in a shorter distance (today 0.22 / 0.11
+    against LQI's 0.34 / 0.17 m^2 per pass)."""
     from agents.evaluation.field_metrics import field_policy_metrics
     from agents.evaluation.policies import resolve_policies
     from hemp_env.envs.field_params import make_field_env_params
