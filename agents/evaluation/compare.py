@@ -130,12 +130,11 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
     seeds draw the same values of the terms left on)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    terms = {name: False for name in terms_off}
     # under faults the receiver's fix quality is observed: the classical controllers ride
     # through on dead reckoning (agents.control.fix_aware), agents without it get it dropped
     params = task_params(env_id, scenario, row, row_seed, aggregate, gnss_faults=gnss_faults,
                          observe_fix_quality=gnss_faults,
-                         **({"terms": terms} if terms else {}),
+                         terms={name: False for name in terms_off},
                          **({"field": field, "passes": passes} if env_id == FIELD_ENV_ID
                             else {}))
     policies = resolve_policies(specs, params)
