@@ -6,6 +6,7 @@ the O(n) shuffle's statistics, the hyperparameter file reading and the file form
 from __future__ import annotations
 
 import math
+import re
 
 import jax
 import jax.numpy as jnp
@@ -226,3 +227,19 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path):
     with pytest.raises(ValueError, match="holds 3 arrays"):
         load_tree(path, {"a": jnp.zeros(1)})
     assert latest_state(tmp_path / "none") is None
+
+
+def test_several_seeds_initialise_without_batched_lapack_calls():
+    """The multi-seed init lowers its QR factorisations (the orthogonal initialisation) one
+    matrix at a time: jaxlib 0.10's batched CPU LAPACK kernels wait on XLA's own thread pool
+    from inside it, and two of them at once deadlocked `train.py --seeds 3-4` on 2 CPUs."""
+    from agents.jaxrl.ppo import PPOTrainer
+    from hemp_env.envs.env_params import make_env_params
+
+    config = PPOConfig.from_hyperparams({"n_envs": 2, "n_steps": 8, "batch_size": 16})
+    trainer = PPOTrainer(config, make_env_params(), n_seeds=2)
+    keys = jax.random.split(jax.random.key(0), 2)
+    text = jax.jit(trainer.init).lower(jax.random.key_data(keys)).as_text()
+    calls = re.findall(r'custom_call @(lapack_\w+)\(.*?num_batch_dims = "(\d+)"', text)
+    assert any("geqrf" in name for name, _ in calls), "no QR factorisation found"
+    assert all(batch_dims == "0" for _, batch_dims in calls), calls

@@ -17,19 +17,11 @@ from conftest import COMPILATION_CACHE, COMPILATION_CACHE_MAX_BYTES
 ROOT = Path(__file__).resolve().parents[1]
 
 
-EIGEN_FLAG = "--xla_cpu_multi_thread_eigen=false"
-"""XLA's CPU runtime can wedge its Eigen thread pool: a `train.py` subprocess of this suite once
-waited forever in its first jitted call (JAX 0.10.2, 2 CPUs, every thread parked, the two
-`tf_XLAEigen` workers idle). The training tests' runs are small, so they run without that pool."""
-
-
 class TrainRunner:
-    """`python train.py ...` in float32 with the session's compilation cache, without XLA's
-    Eigen thread pool (`EIGEN_FLAG`)."""
+    """`python train.py ...` in float32 with the session's compilation cache."""
 
     def env(self, **extra: str) -> dict[str, str]:
-        flags = " ".join([os.environ.get("XLA_FLAGS", ""), EIGEN_FLAG]).strip()
-        return {**os.environ, "JAX_ENABLE_X64": "0", "XLA_FLAGS": flags,
+        return {**os.environ, "JAX_ENABLE_X64": "0",
                 "JAX_COMPILATION_CACHE_DIR": str(COMPILATION_CACHE),
                 "JAX_COMPILATION_CACHE_MAX_SIZE": str(COMPILATION_CACHE_MAX_BYTES),
                 "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0", **extra}

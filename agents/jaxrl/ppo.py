@@ -172,8 +172,14 @@ class PPOTrainer:
 
     # ---------------------------------------------------------------- state
     def init(self, keys: jax.Array) -> TrainState:
-        """Fresh runs from PRNG keys (S, 2): networks, optimizer, envs and normalisers."""
-        return jax.vmap(self._init_one)(keys)
+        """Fresh runs from PRNG keys (S, 2): networks, optimizer, envs and normalisers.
+
+        One seed after another (`lax.map`), not vmapped: vmapped, the orthogonal
+        initialisation's QR factorisations become batched LAPACK calls, and jaxlib 0.10's
+        CPU kernel for those shares a batch out over XLA's intra-op thread pool and waits for
+        it from inside that pool; two such calls running at once (the policy's and the
+        value's layers) can take every worker of a 2-thread pool and wait forever."""
+        return jax.lax.map(self._init_one, keys)
 
     def _init_one(self, key: jax.Array) -> TrainState:
         c = self.config
