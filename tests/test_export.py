@@ -77,16 +77,16 @@ def test_command_line(tmp_path, capsys):
         onnx_graph._torch_layers([object()])
 
 
-def _switching_fix(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Set the last column of `obs` (T, N, D) to a fix quality switching every 5 steps between
-    RTK fixed, float and lost (fixed at the start); the dead reckoning's state at the start of
-    a row (N, 3 + D)."""
+def _switching_fix(obs: np.ndarray, rng: np.random.Generator, column: int = -1) -> np.ndarray:
+    """Set `column` of `obs` (T, N, D) (the fix quality: the last, on the field task the third
+    from last) to a fix quality switching every 5 steps between RTK fixed, float and lost
+    (fixed at the start); the dead reckoning's state at the start of a row (N, 3 + D)."""
     from agents.control.fix_aware import RECOVERY_STEPS
 
     steps, n = obs.shape[:2]
     quality = np.repeat(rng.choice([4.0, 4.0, 5.0, 0.0], size=(-(-steps // 5), n)), 5, axis=0)
     quality[0] = 4.0
-    obs[:, :, -1] = quality[:steps]
+    obs[:, :, column] = quality[:steps]
     i = OBS_INDEX
     return np.concatenate([obs[0][:, [i["y1"], i["header_error"]]],
                            np.full((n, 1), RECOVERY_STEPS, np.float32), obs[0]], axis=1)
@@ -123,40 +123,48 @@ def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
     assert np.ptp(state[1]) > 0  # the integral moved
 
 
-def test_shipped_curved_row_agent_exports_with_its_reference_and_frame_stack(tmp_path):
-    """The curved-row agent (steady-turn reference from the preview, a 4-observation frame
-    stack, the dead reckoning) exports: fed its own integral, frame stack and dead reckoning,
-    onnxruntime's commands over 60 steps of two envs on rows of different curvature (the fix
-    quality switching) equal `ResidualPolicy.predict`'s within 1e-5."""
+@pytest.mark.parametrize("name", ["apg_v1_mixed", "apg_whole_field"])
+def test_shipped_row_agents_export_with_their_reference_memory_and_dead_reckoning(tmp_path,
+                                                                                 name):
+    """The curved-row agent (a GRU) and the field agent (a 4-observation frame stack), each
+    with the steady-turn reference from the preview and the dead reckoning, export: fed its
+    own integral, memory and dead reckoning, onnxruntime's commands over 60 steps of two envs
+    on rows of different curvature (the fix quality switching) equal
+    `ResidualPolicy.predict`'s within 1e-5, and the memory the policy's."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
-    folder = PRETRAINED_DIR / "apg_v1_mixed"
-    out = onnx_graph.export(folder, tmp_path / "v1.onnx")
+    folder = PRETRAINED_DIR / name
+    out = onnx_graph.export(folder, tmp_path / f"{name}.onnx")
     policy = load_trained_policy(folder)
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    memory = "gru_hidden" if policy.hidden_size else "past_observations"
+    assert bool(policy.hidden_size) != bool(policy.history)
     names = [i.name for i in session.get_inputs()]
-    assert names == ["observation", "lqi_integral", "past_observations", "dead_reckoning"]
-    d = policy.lqi.preview.start + policy.lqi.preview.distances.size + 1  # + fix quality
+    assert names == ["observation", "lqi_integral", memory, "dead_reckoning"]
+    d = session.get_inputs()[0].shape[1]
     moments = policy.network.obs_moments
     rng = np.random.default_rng(2)
     obs = (np.asarray(moments.mean[:d]) + 0.5 * np.sqrt(np.asarray(moments.var[:d]))
            * rng.standard_normal((60, 2, d))).astype(np.float32)
-    preview = slice(policy.lqi.preview.start, d - 1)
+    start = policy.lqi.preview.start
+    preview = slice(start, start + policy.lqi.preview.distances.size)
     obs[:, 0, preview] = 1 / 40.0  # a tight left arc
     obs[:, 1, preview] = -1 / 15.0  # a tighter right one
-    reckoning = _switching_fix(obs, rng)
+    reckoning = _switching_fix(obs, rng, column=preview.stop)
     state, integral = None, np.zeros((2, 1), np.float32)
-    past = np.tile(obs[0], (1, policy.history))  # the first observation repeated
+    if policy.hidden_size:
+        kept = np.zeros((2, policy.hidden_size), np.float32)
+    else:
+        kept = np.tile(obs[0], (1, policy.history))  # the first observation repeated
     for t in range(60):
         want, state = policy.predict(obs[t], state, np.array([t == 0, t == 0]))
-        got, integral, past, reckoning = session.run(
-            ["steering_command", "next_lqi_integral", "next_past_observations",
-             "next_dead_reckoning"],
-            {"observation": obs[t], "lqi_integral": integral, "past_observations": past,
+        got, integral, kept, reckoning = session.run(
+            ["steering_command", "next_lqi_integral", f"next_{memory}", "next_dead_reckoning"],
+            {"observation": obs[t], "lqi_integral": integral, memory: kept,
              "dead_reckoning": reckoning})
         np.testing.assert_allclose(got, want, atol=1e-5)
         np.testing.assert_allclose(integral[:, 0], state[1], atol=1e-6)
-        np.testing.assert_allclose(past, state[2].reshape(2, -1), atol=1e-6)
+        np.testing.assert_allclose(kept, state[2].reshape(2, -1), atol=1e-6)
 
 
 @pytest.mark.parametrize("name", ["GELU", "SiLU", "LeakyReLU", "ELU"])
