@@ -16,12 +16,12 @@ from agents.sb3.policy import TrainedPolicy
 from hemp_env.envs.env_params import make_env_params
 
 SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
-LEAD = {"apg_field": {False: 0.97, True: 0.90}, "apg_hard": {False: 0.95, True: 0.90},
+LEAD = {"apg_field": {False: 0.95, True: 0.84}, "apg_hard": {False: 0.95, True: 0.90},
         "apg_v1_mixed": {False: 0.95, True: 0.84}}
 """Largest header RMS of the shipped agents against LQI's (nominal, through faults) on these
-four 30 s episodes, just above today's (0.956 / 0.880, 0.933 / 0.884, 0.936 / 0.819 for the GRU
-curved-row agent: the steering-priced agents gain less in the first seconds than the earlier
-ones did)."""
+four 30 s episodes, just above today's (the GRU agents 0.938 / 0.824 and 0.936 / 0.819,
+`apg_hard` 0.933 / 0.884: the steering-priced agents gain less in the first seconds than the
+earlier ones did)."""
 DENSE_FAULTS = {"float_rate": 1 / 40, "outage_rate": 1 / 10}
 """GNSS faults 3x as frequent as the default process (a 30 s episode has ~3 outages and
 ~0.7 float periods; the first 30 s of these seeds have few under the default rates)."""

@@ -93,14 +93,15 @@ def _switching_fix(obs: np.ndarray, rng: np.random.Generator, column: int = -1) 
 
 
 def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
-    """The recommended v0 agent (APG residual on the fix-aware LQI) exports with its LQI and its
-    dead reckoning inside: fed its own `next_lqi_integral` and `next_dead_reckoning`,
-    onnxruntime's commands over 80 steps of observations around the training distribution (two
-    envs, the fix quality switching between RTK fixed, float and lost) equal
-    `ResidualPolicy.predict`'s within 1e-5 and its integral the policy's."""
+    """The shipped v0 agent without memory of its own (`apg_hard`: APG residual on the
+    fix-aware LQI, an MLP) exports with its LQI and its dead reckoning inside: fed its own
+    `next_lqi_integral` and `next_dead_reckoning`, onnxruntime's commands over 80 steps of
+    observations around the training distribution (two envs, the fix quality switching
+    between RTK fixed, float and lost) equal `ResidualPolicy.predict`'s within 1e-5 and its
+    integral the policy's."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
-    folder = PRETRAINED_DIR / "apg_field"
+    folder = PRETRAINED_DIR / "apg_hard"
     out = onnx_graph.export(folder, tmp_path / "apg.onnx")
     policy = load_trained_policy(folder)
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
@@ -123,14 +124,13 @@ def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
     assert np.ptp(state[1]) > 0  # the integral moved
 
 
-@pytest.mark.parametrize("name", ["apg_v1_mixed", "apg_whole_field"])
-def test_shipped_row_agents_export_with_their_reference_memory_and_dead_reckoning(tmp_path,
-                                                                                 name):
-    """The curved-row agent (a GRU) and the field agent (a 4-observation frame stack), each
-    with the steady-turn reference from the preview and the dead reckoning, export: fed its
-    own integral, memory and dead reckoning, onnxruntime's commands over 60 steps of two envs
-    on rows of different curvature (the fix quality switching) equal
-    `ResidualPolicy.predict`'s within 1e-5, and the memory the policy's."""
+@pytest.mark.parametrize("name", ["apg_field", "apg_v1_mixed", "apg_whole_field"])
+def test_shipped_agents_with_memory_export_with_it_and_the_dead_reckoning(tmp_path, name):
+    """The straight-row and the curved-row agents (GRUs) and the field agent (a 4-observation
+    frame stack), with the dead reckoning and, on rows and fields, the steady-turn reference
+    from the preview, export: fed its own integral, memory and dead reckoning, onnxruntime's
+    commands over 60 steps of two envs (on rows of different curvature; the fix quality
+    switching) equal `ResidualPolicy.predict`'s within 1e-5, and the memory the policy's."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
     folder = PRETRAINED_DIR / name
@@ -146,11 +146,14 @@ def test_shipped_row_agents_export_with_their_reference_memory_and_dead_reckonin
     rng = np.random.default_rng(2)
     obs = (np.asarray(moments.mean[:d]) + 0.5 * np.sqrt(np.asarray(moments.var[:d]))
            * rng.standard_normal((60, 2, d))).astype(np.float32)
-    start = policy.lqi.preview.start
-    preview = slice(start, start + policy.lqi.preview.distances.size)
-    obs[:, 0, preview] = 1 / 40.0  # a tight left arc
-    obs[:, 1, preview] = -1 / 15.0  # a tighter right one
-    reckoning = _switching_fix(obs, rng, column=preview.stop)
+    column = -1
+    if policy.lqi.preview is not None:
+        start = policy.lqi.preview.start
+        preview = slice(start, start + policy.lqi.preview.distances.size)
+        obs[:, 0, preview] = 1 / 40.0  # a tight left arc
+        obs[:, 1, preview] = -1 / 15.0  # a tighter right one
+        column = preview.stop
+    reckoning = _switching_fix(obs, rng, column=column)
     state, integral = None, np.zeros((2, 1), np.float32)
     if policy.hidden_size:
         kept = np.zeros((2, policy.hidden_size), np.float32)
