@@ -6,19 +6,19 @@ HempHarvesterStraight-v1: &default
   learning_rate: 1.0e-3 # Adam, decayed linearly to 0
   lr_schedule: linear
   max_grad_norm: 1.0
-  layers: [64, 64]
+  layers: [64]          # the trunk before the GRU
   activation: Tanh
   smooth_weight: 0.0    # weight of the mean squared steering-angle change per step (rad^2)
   clip_obs: 10.0
   residual_scale: 0.3   # the correction's authority on top of LQI (command units)
   steering_rate_weight: 0.002  # m^2 per (rad/s)^2 of steering-rate mean square in the objective
-  # also (defaults): history: 0 (a frame stack of K observations), gru_size: 0 (GRU units
-  # after the trunk)
+  gru_size: 32          # GRU units after the trunk (0: an MLP); also history: 0 (a frame
+                        # stack of K observations)
 # HempHarvesterCurved-v1 (curved rows; the residual's LQI works about the row's steady turn;
-# the steering-rate weight that keeps the shipped agent's steering at LQI's or below)
+# the mean log of the episodes' objectives as the batch loss, as the shipped agent)
 HempHarvesterCurved-v1:
   <<: *default
-  steering_rate_weight: 0.005
+  batch_loss: log
 # HempHarvesterField-v1 (a whole field: passes and headland turns, 2 passes a ~2000-step
 # episode; the objective is the header's error on the passes, counted twice left of the pass
 # line where it is also double cut, and, weighted by headland_weight, C1's offset from the
@@ -29,6 +29,8 @@ HempHarvesterField-v1:
   n_updates: 150        # 150 x 16 x 2000 = 4.8 M env steps
   double_cut_weight: 1.0
   steering_rate_weight: 0.005
+  layers: [64, 64]      # an MLP with a frame stack (the GRU was not shipped here)
+  gru_size: 0
   history: 4
   batch_loss: log
   headland_weight: 0.001
