@@ -239,7 +239,8 @@ def test_apg_run_trains_saves_resumes_and_is_evaluated(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     config = json.loads((run / "config.json").read_text())
     assert config["algo"] == "apg" and config["status"] == "complete"
-    assert config["residual"] == {"base": "lqi", "scale": 0.3, "history": 0, "gru_size": 0}
+    # the default learner (agents/hyperparams/apg.yml): the GRU residual of the shipped agent
+    assert config["residual"] == {"base": "lqi", "scale": 0.3, "history": 0, "gru_size": 32}
     assert config["num_timesteps"] == 2 * 2 * 30 and "apg_residual" in config["final_eval"]
     assert (run / "model.npz").is_file() and list((run / "checkpoints").glob("state_*"))
     resumed = runner.train("--resume", str(run), "--total-timesteps", "240")
