@@ -14,6 +14,7 @@ import onnxruntime
 import pytest
 
 from agents import export
+from agents.common import runs
 from agents.deployment import onnx_graph
 from agents.evaluation.policies import PRETRAINED, load_trained_policy
 from agents.jaxrl.config import PPOConfig
@@ -146,13 +147,12 @@ def test_shipped_agents_with_memory_export_with_it_and_the_dead_reckoning(tmp_pa
     rng = np.random.default_rng(2)
     obs = (np.asarray(moments.mean[:d]) + 0.5 * np.sqrt(np.asarray(moments.var[:d]))
            * rng.standard_normal((60, 2, d))).astype(np.float32)
-    column = -1
     if policy.lqi.preview is not None:
         start = policy.lqi.preview.start
         preview = slice(start, start + policy.lqi.preview.distances.size)
         obs[:, 0, preview] = 1 / 40.0  # a tight left arc
         obs[:, 1, preview] = -1 / 15.0  # a tighter right one
-        column = preview.stop
+    column = runs.read_config(folder)["env"]["observation"].index("fix_quality")
     reckoning = _switching_fix(obs, rng, column=column)
     state, integral = None, np.zeros((2, 1), np.float32)
     if policy.hidden_size:
