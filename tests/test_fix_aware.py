@@ -1,6 +1,8 @@
 """Riding through GNSS faults (`agents.control.fix_aware`): without faults a fix-aware controller
 is the controller; through outages and float periods the dead-reckoned position follows the
-truth where the readings do not, and the closed loop keeps the header on the row; the JAX
+truth where the readings do not (on curved rows with the row's bend under the header), the
+return from a float does not take the float's residue, and the closed loop keeps the header on
+the row; the JAX
 residual core's fix-aware LQI is the numpy one; the evaluation gives the flag to those that use
 it and drops it for agents trained without it."""
 
@@ -12,11 +14,14 @@ import numpy as np
 import pytest
 
 from agents.control.fix_aware import (
+    RECOVERY_STEPS,
+    DeadReckoning,
     FixAwarePolicy,
     WithFixQuality,
     WithoutFixQuality,
     fix_quality_index,
     observing_fix_quality,
+    recovery_gains,
 )
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from agents.evaluation.policies import is_trained, resolve_policies
@@ -106,6 +111,95 @@ def test_dead_reckoning_follows_the_truth_and_keeps_the_header_on_the_row(lqi):
     rms = {name: np.sqrt(np.mean(run["truth"] ** 2)) for name, run in (("aware", aware),
                                                                        ("plain", plain))}
     assert rms["aware"] < 0.5 * rms["plain"], rms
+
+
+def _steps_since_float(quality: np.ndarray) -> np.ndarray:
+    """Control steps (T, N) since the last float reading of fix qualities (T, N) (large where
+    none came before)."""
+    since = np.full(quality.shape, 10**6)
+    last = np.full(quality.shape[1], -(10**6))
+    for t, q in enumerate(quality):
+        last = np.where(q == gnss.FIX_QUALITY[gnss.FLOAT], t, last)
+        since[t] = t - last
+    return since
+
+
+def test_the_return_from_a_float_does_not_take_its_decaying_error(lqi):
+    """Short float periods (3-6 s, levels 0.2-0.5 m): the fixed readings in the 1.5 s after one
+    still carry its decaying error; there the estimate stays nearer the truth than half the
+    readings' error (measured: 5.0 against 13.3 cm; a fixed share of 0.3 per step for 1 s, the
+    former recovery, took 10.1)."""
+    faults = {"float_rate": 0.15, "float_duration_min": 3.0, "float_duration_max": 6.0,
+              "outage_rate": 0.0, "latency_rate": 0.0}
+    params = _params(faults)
+    aware = _closed_loop(FixAwarePolicy(LQRPolicy(params, integral_weight=LQI_WEIGHT), params),
+                         params, steps=200)
+    quality = aware["quality"][:-1]
+    truth, estimate = aware["truth"][:-1], aware["estimate"][1:]
+    reading = aware["obs"][1:, :, OBS_INDEX["header_error"]]
+    recovering = (quality == gnss.FIX_QUALITY[gnss.FIXED]) & (
+        _steps_since_float(quality) < RECOVERY_STEPS)
+    errors = {name: np.sqrt(np.mean((value - truth)[recovering] ** 2))
+              for name, value in (("estimate", estimate), ("reading", reading))}
+    assert recovering.sum() > 60 and errors["estimate"] < 0.5 * errors["reading"], errors
+
+
+def test_recovery_gains_rise_with_the_float_residues_decay_to_the_reading_itself():
+    gains = recovery_gains(0.1)
+    assert gains.shape == (RECOVERY_STEPS + 1,)
+    assert gains[0] < 0.05 and 0.4 < gains[9] < 0.6 and gains[-1] == 1.0
+    assert np.all(np.diff(gains) > 0)
+
+
+def test_the_rows_bend_under_the_header_is_the_integral_of_the_preview():
+    """`bend_weights` on a preview of curvature c0 + c1 a (a m ahead of the header) gives
+    int_0^D u (c0 + c1 u) du = c0 D^2 / 2 + c1 D^3 / 3 (Simpson's rule is exact there)."""
+    from agents.control.row_reference import RowPreview
+    from hemp_env.envs.row_params import make_row_env_params
+
+    preview = RowPreview.of(make_row_env_params("arc", env_params=_params(False)))
+    c0, c1, d = 0.02, -0.003, preview.c1_ahead
+    bend = (c0 + c1 * preview.distances) @ preview.bend_weights()
+    np.testing.assert_allclose(bend, c0 * d**2 / 2 + c1 * d**3 / 3, rtol=1e-12)
+
+
+def test_on_a_curved_row_the_estimate_follows_the_rows_bend_through_a_float():
+    """An S-curve of 40 m radii through float periods of 20-40 s: where the fix is floating the
+    dead-reckoned header error of the fix-aware LQI stays within 7 cm RMS of the truth, and the
+    same estimate without the bend term drifts much further (measured: 4.9 against 11.3 cm)."""
+    from agents.evaluation.rollout import run_episodes
+    from hemp_env.envs.row_params import make_row_env_params
+
+    faults = {"float_rate": 0.1, "float_duration_min": 20.0, "float_duration_max": 40.0,
+              "outage_rate": 0.0, "latency_rate": 0.0}
+    params = make_row_env_params("s_curve:40", env_params=make_env_params(
+        "field", gnss_faults=faults, observe_fix_quality=True, max_steps=400))
+    policy = FixAwarePolicy(LQRPolicy(params, integral_weight=LQI_WEIGHT), params)
+
+    class Recorder:
+        def __init__(self):
+            self.obs = []
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            self.obs.append(np.array(obs))
+            return policy.predict(obs, state, episode_start, deterministic)
+
+    recorder = Recorder()
+    batch = run_episodes(recorder, params, range(4))
+    obs = np.stack(recorder.obs)  # (T, N, d)
+    truth = batch.header_error[:, :obs.shape[0]].T
+    floating = obs[..., -1] == gnss.FIX_QUALITY[gnss.FLOAT]
+    assert floating.mean() > 0.4
+    bent = DeadReckoning.of(params)
+    straight = DeadReckoning(bent.header_row, bent.dt, bent.flag)
+    errors = {}
+    for name, reckon in (("bent", bent), ("straight", straight)):
+        state, estimate = reckon.initial(obs[0]), []
+        for step in obs:
+            seen, state = reckon.update(step, state)
+            estimate.append(seen[:, OBS_INDEX["header_error"]])
+        errors[name] = np.sqrt(np.mean((np.stack(estimate) - truth)[floating] ** 2))
+    assert errors["bent"] < 0.07 and errors["bent"] < 0.6 * errors["straight"], errors
 
 
 def test_evaluation_gives_the_flag_to_whom_uses_it():

@@ -10,17 +10,26 @@ the faults leave alone (`hemp_env.envs.gnss`: velocity, headings, hitch angles):
 - offset: y1_hat += dt (y1_rate_prev + y1_rate) / 2 (the observed lateral velocity, trapezoid);
 - header error: e_hat += h_y dy1 + h_beta . d(beta1..beta4), with h the header row of the
   linearised model (`agents.control.lqr`: header error = header_row @ (x - x*)), so the
-  header's move from the headings' change is the model's;
-- then, on an RTK fixed reading, the estimate is pulled to the reading by `gain`: 1 (the reading
-  itself) once `RECOVERY_STEPS` fixed readings have passed since the last fault, `RECOVERY_GAIN`
-  before that (the float error decays over `float_recovery_time` after the fix returns); on any
-  other reading the gain is 0 (dead reckoning only).
+  header's move from the headings' change is the model's; on curved rows (v1, the curvature
+  preview observed) less the change of the row's bend between the header and C1 (the row at
+  the header lies int u kappa du left of C1's tangent, `RowPreview.bend_weights`: kappa D^2 / 2
+  at a constant curvature: 0.11 m on a 50 m radius with C1 3.3 m ahead), read from the preview;
+- then, on an RTK fixed reading, the estimate is pulled to the reading by a gain
+  (`recovery_gains`). After a float period a receiver reports RTK fixed while its float error
+  still decays (first order, `RECOVERY_TIME`), so k steps after the last float reading the
+  reading's error std is about sigma_k^2 = RECOVERY_LEVEL^2 exp(-2 (k + 1) dt / RECOVERY_TIME)
+  + the fixed noise^2, and the gain is the Kalman gain P / (P + sigma_k^2) of an estimate of
+  std `RECKONING_STD`: 0.01 on the first fixed reading, 0.5 after 1 s; from `RECOVERY_STEPS`
+  on (a residue of 5 %) the reading itself (gain 1). An outage leaves no residue: its steps
+  count towards the recovery, and a fix after an outage alone is taken as it is. On any reading
+  that is not RTK fixed the gain is 0 (dead reckoning only).
 
 Without faults every reading is fixed and the filtered observation is the observation itself
 (test), so a wrapped controller is the controller. A latency step is reported as fixed and is
-not seen. Assumptions: the curvature term of the header error on curved rows (the row's bend
-under the header while the fix is lost) and `x1` / `row_s` are not dead-reckoned; velocity noise
-integrates to a random walk (0.05 m after 60 s at 0.02 m/s per 0.1 s step).
+not seen. Assumptions: `x1` / `row_s` are not dead-reckoned; in an outage the preview holds the
+last known arc position (`hemp_env.envs.gnss`), so the bend's change over the outage enters at
+its end, while in a float period the preview follows the float fix; velocity noise integrates to
+a random walk (0.05 m after 60 s at 0.02 m/s per 0.1 s step).
 
     policy = FixAwarePolicy(LQRPolicy(params, integral_weight=LQI_WEIGHT), params)
     actions, state = policy.predict(obs, state, episode_start)     # obs with fix_quality
@@ -33,24 +42,46 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from agents.control.lqr import lqr_state
-from hemp_env.envs.gnss import FIX_QUALITY, FIXED
+from hemp_env.envs.gnss import FIX_QUALITY, FIXED, FLOAT
 from hemp_env.envs.observation import OBS_INDEX
 
 RTK_FIXED = FIX_QUALITY[FIXED]
 """The fix quality (NMEA GGA code 4) whose position the estimate takes."""
-RECOVERY_STEPS = 10
-"""Fixed readings after a fault before the reading is taken as it is (1 s at ctrl_dt 0.1 s:
-twice the default float recovery time constant of 0.5 s; estimate)."""
-RECOVERY_GAIN = 0.3
-"""Share of the innovation taken per fixed reading during the recovery (estimate: the float
-error's residue after the recovery is ~1 cm at a 0.3 m level)."""
+RTK_FLOAT = FIX_QUALITY[FLOAT]
+"""The fix quality (NMEA GGA code 5) after which the reading's float error still decays."""
+RECOVERY_STEPS = 15
+"""Control steps after the last float reading from which an RTK fixed reading is taken as it is
+(1.5 s at ctrl_dt 0.1 s: three recovery time constants, a residue of 5 %, 1.7 cm at
+`RECOVERY_LEVEL`)."""
+RECOVERY_TIME = 0.5
+"""Time constant (s) of the float error's decay after the fix returns (estimate: the env's
+default `float_recovery_time`; a receiver's smoothing of its RTK solution)."""
+RECOVERY_LEVEL = 0.35
+"""Float error std (m) assumed at the fix's return (estimate: the middle of the env's float
+levels 0.2-0.5 m)."""
+RECKONING_STD = 0.05
+"""Std (m) of the dead-reckoned position after a float period (estimate: 2-7 cm measured after
+20-50 s of float on curved rows)."""
+FIXED_STD = 0.02
+"""Std (m) of an RTK fixed reading (the `field` scenario's `noise_position`)."""
 CHANNELS = ("y1", "header_error")
 """The observation's position channels the estimate replaces."""
 
 
+def recovery_gains(dt: float, steps: int = RECOVERY_STEPS) -> np.ndarray:
+    """Gains (steps + 1,) of an RTK fixed reading k = 0..steps control steps (of dt s) after the
+    last float reading (module docstring): P / (P + sigma_k^2) below `steps`, 1 from it on."""
+    k = np.arange(steps + 1, dtype=np.float64)
+    residue = RECOVERY_LEVEL * np.exp(-(k + 1.0) * dt / RECOVERY_TIME)
+    variance = RECKONING_STD**2
+    gains = variance / (variance + FIXED_STD**2 + residue**2)
+    gains[steps] = 1.0
+    return gains
+
+
 class DeadReckoningState(NamedTuple):
     """Per env: position (N, 2) the estimated (y1, header error) (m); previous (N, d) the last
-    observation; since_fault (N,) fixed readings since the last fault (capped at
+    observation; since_fault (N,) control steps since the last float reading (capped at
     `RECOVERY_STEPS`)."""
 
     position: Any
@@ -80,11 +111,17 @@ class DeadReckoning:
     """The position estimate of the module docstring for observations (N, d) of one env layout.
 
     Args: header_row (12,) the linear header row of `agents.control.lqr`'s model; dt (s) the
-    control step; flag (int) the fix-quality element's index."""
+    control step; flag (int) the fix-quality element's index; bend (n,) the weights of the
+    curvature preview's entries in the row's bend at the header (`RowPreview.bend_weights`; None
+    on straight rows and fields) and preview_start their first index in the observation."""
 
-    def __init__(self, header_row: np.ndarray, dt: float, flag: int = -1) -> None:
+    def __init__(self, header_row: np.ndarray, dt: float, flag: int = -1,
+                 bend: np.ndarray | None = None, preview_start: int = 0) -> None:
         self.header_row = np.asarray(header_row, np.float64).reshape(12)
         self.dt, self.flag = float(dt), int(flag)
+        self.bend = None if bend is None else np.asarray(bend, np.float64).reshape(-1)
+        self.preview_start = int(preview_start)
+        self.gains = recovery_gains(self.dt)
 
     @classmethod
     def of(cls, params: Any) -> DeadReckoning:
@@ -92,8 +129,16 @@ class DeadReckoning:
         from agents.control.lqr import linearise
         from agents.control.row_reference import split_params
 
-        env, _ = split_params(params)
-        return cls(linearise(env).header_row, env.ctrl_dt, fix_quality_index(params))
+        env, preview = split_params(params)
+        return cls(linearise(env).header_row, env.ctrl_dt, fix_quality_index(params),
+                   None if preview is None else preview.bend_weights(),
+                   0 if preview is None else preview.start)
+
+    @property
+    def preview_slice(self) -> slice:
+        """The observation's curvature-preview entries (empty without a bend)."""
+        n = 0 if self.bend is None else self.bend.size
+        return slice(self.preview_start, self.preview_start + n)
 
     def initial(self, obs: Any, xp: Any = np) -> DeadReckoningState:
         """The state at an episode's start (an episode starts RTK fixed): the readings."""
@@ -123,12 +168,18 @@ class DeadReckoning:
         y_pred = state.position[:, 0] + dy
         e_pred = (state.position[:, 1] + h[0] * dy
                   + (x_now[:, 1:5] - x_prev[:, 1:5]) @ h[1:5])
-        fixed = obs[:, self.flag] == RTK_FIXED
-        settled = state.since_fault >= RECOVERY_STEPS
-        gain = xp.where(fixed, xp.where(settled, 1.0, RECOVERY_GAIN), 0.0).astype(x_now.dtype)
+        if self.bend is not None:
+            ahead = self.preview_slice
+            e_pred = e_pred - ((obs[:, ahead] - state.previous[:, ahead])
+                               @ xp.asarray(self.bend, x_now.dtype))
+        quality = obs[:, self.flag]
+        fixed = quality == RTK_FIXED
+        since = xp.minimum(state.since_fault, RECOVERY_STEPS)
+        gains = xp.asarray(self.gains, x_now.dtype)
+        gain = xp.where(fixed, gains[since], 0.0).astype(x_now.dtype)
         y = y_pred + gain * (obs[:, OBS_INDEX["y1"]] - y_pred)
         e = e_pred + gain * (obs[:, OBS_INDEX["header_error"]] - e_pred)
-        since = xp.where(fixed, xp.minimum(state.since_fault + 1, RECOVERY_STEPS), 0)
+        since = xp.where(quality == RTK_FLOAT, 0, xp.minimum(since + 1, RECOVERY_STEPS))
         estimated = self.replace_channels(obs, y, e, xp)
         return estimated, DeadReckoningState(xp.stack([y, e], axis=1), obs,
                                              since.astype(xp.int32))

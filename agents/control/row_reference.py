@@ -65,6 +65,20 @@ class RowPreview:
         value = (1.0 - w) * table[rows, k] + w * table[rows, k + 1]
         return value if ahead.ndim == 2 else value[:, 0]
 
+    def bend_weights(self) -> np.ndarray:
+        """Weights w (n,) of the preview entries such that `obs[:, start:start + n] @ w` is how
+        far (m, + left) the row at the header lies left of the tangent at C1's projection.
+
+        In the tangent frame at C1 the row's offset a distance D = `c1_ahead` behind is
+        int_0^D u kappa(u) du, u measured ahead of the header (kappa(D - u) weighted by the
+        lever arm back to C1); Simpson's rule gives D^2 / 6 (2 kappa(D / 2) + kappa(D)), the
+        kappa D^2 / 2 of a constant curvature. The header error is the straight-row linear
+        model's less this bend (the MPC's `header_kappa` term, there at kappa(D / 2))."""
+        n, d = self.distances.size, self.c1_ahead
+        unit = np.zeros((n, self.start + n))
+        unit[:, self.start:] = np.eye(n)
+        return d**2 / 6.0 * (2.0 * self.curvature(unit, 0.5 * d) + self.curvature(unit, d))
+
 
 def line_curvature(curvature: Any, header_offset: float, xp: Any = np) -> Any:
     """Curvature (1/m) of the tractor's line, the row shifted left by `header_offset` m."""

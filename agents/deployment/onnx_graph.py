@@ -26,10 +26,11 @@ output `next_past_observations`. A recurrent residual (`agents.jaxrl.recurrent`)
 cell unrolled for one step (MatMul, Add, Sigmoid, Tanh, Mul): an input `gru_hidden` (N, H) (0 at
 the start of a row) and the output `next_gru_hidden` to feed back. A fix-aware residual (trained
 with the fix quality observed, `agents.control.fix_aware`) has the dead reckoning inside: an input
-`dead_reckoning` (N, 3 + D) = [y1, header error, fixed readings since the last fault, the last
-observation] (at the start of a row: the first observation's y1 and header error, 10, and that
-observation) with the output `next_dead_reckoning`; the LQI law and the network see the
-observation with its position channels estimated.
+`dead_reckoning` (N, 3 + D) = [y1, header error, control steps since the last float reading, the
+last observation] (at the start of a row: the first observation's y1 and header error,
+`RECOVERY_STEPS` 15, and that observation) with the output `next_dead_reckoning` (on curved rows
+with the row's bend from the preview); the LQI law and the network see the observation with its
+position channels estimated.
 """
 
 from __future__ import annotations
@@ -441,10 +442,10 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
 
 def _reckoning_nodes(g: _Graph, reckon: Any, n_obs: int) -> str:
     """The nodes of `agents.control.fix_aware.DeadReckoning.update`: from the input
-    `dead_reckoning` (N, 3 + D) = [y1 estimate, header-error estimate, fixed readings since the
-    last fault, the last observation (D)] and the observation, the observation with its
+    `dead_reckoning` (N, 3 + D) = [y1 estimate, header-error estimate, control steps since the
+    last float reading, the last observation (D)] and the observation, the observation with its
     position channels estimated (returned) and the output `next_dead_reckoning`."""
-    from agents.control.fix_aware import RECOVERY_GAIN, RECOVERY_STEPS, RTK_FIXED
+    from agents.control.fix_aware import RECOVERY_STEPS, RTK_FIXED, RTK_FLOAT
     from hemp_env.envs.observation import OBS_INDEX
 
     def part(source: str, start: int, stop: int, name: str) -> str:
@@ -472,18 +473,21 @@ def _reckoning_nodes(g: _Graph, reckon: Any, n_obs: int) -> str:
     e_pred = g.node("Add", [g.node("Add", [e_hat, g.node("Mul", [dy, g.constant(
         "dr_h_y", [h[0]])], "dr_e_from_y")], "dr_e_part"), g.node("MatMul", [turn, g.constant(
             "dr_h_beta", h[1:5, None])], "dr_e_from_beta")], "dr_e_pred")
+    if reckon.bend is not None:
+        ahead = reckon.preview_slice
+        bend = g.node("MatMul", [g.node("Sub", [
+            part("observation", ahead.start, ahead.stop, "dr_preview_now"),
+            part(previous, ahead.start, ahead.stop, "dr_preview_prev")], "dr_dpreview"),
+            g.constant("dr_bend", reckon.bend[:, None])], "dr_dbend")
+        e_pred = g.node("Sub", [e_pred, bend], "dr_e_pred_bent")
     flag = pick("observation", n_obs + reckon.flag if reckon.flag < 0 else reckon.flag,
                 "dr_flag")
     fixed = g.node("Cast", [g.node("Equal", [flag, g.constant("dr_rtk", [float(RTK_FIXED)])],
                                    "dr_is_fixed")], "dr_fixed", to=1)
-    settled = g.node("Cast", [g.node("GreaterOrEqual", [since, g.constant(
-        "dr_recovery", [float(RECOVERY_STEPS)])], "dr_is_settled")], "dr_settled", to=1)
-    # gain = fixed (settled + (1 - settled) RECOVERY_GAIN)
-    gain = g.node("Mul", [fixed, g.node("Add", [g.constant("dr_gain_low", [RECOVERY_GAIN]),
-                                               g.node("Mul", [settled, g.constant(
-                                                   "dr_gain_step", [1.0 - RECOVERY_GAIN])],
-                                                   "dr_gain_part")], "dr_gain_settled")],
-                  "dr_gain")
+    # gain = fixed * recovery_gains[since] (since: control steps since the last float reading)
+    index = g.node("Cast", [since], "dr_since_index", to=7)
+    gain = g.node("Mul", [fixed, g.node("Gather", [g.constant("dr_gains", reckon.gains),
+                                                   index], "dr_gain_table")], "dr_gain")
     estimates = []
     for name, pred in (("y1", y_pred), ("header_error", e_pred)):
         reading = pick("observation", OBS_INDEX[name], f"dr_read_{name}")
@@ -499,7 +503,12 @@ def _reckoning_nodes(g: _Graph, reckon: Any, n_obs: int) -> str:
                           estimates[3]], "estimated_observation")
     count = g.node("Min", [g.node("Add", [since, g.constant("dr_one", [1.0])], "dr_count"),
                            g.constant("dr_cap", [float(RECOVERY_STEPS)])], "dr_capped")
-    g.node("Concat", [estimates[0], estimates[2], g.node("Mul", [fixed, count], "dr_since_next"),
+    # a float reading restarts the count; fixed and outage readings advance it
+    not_float = g.node("Cast", [g.node("Not", [g.node("Equal", [flag, g.constant(
+        "dr_rtk_float", [float(RTK_FLOAT)])], "dr_is_float")], "dr_is_not_float")],
+        "dr_not_float", to=1)
+    g.node("Concat", [estimates[0], estimates[2], g.node("Mul", [not_float, count],
+                                                         "dr_since_next"),
                       "observation"], "next_dead_reckoning", axis=1)
     return seen
 
