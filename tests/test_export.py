@@ -130,7 +130,7 @@ def test_shipped_agents_with_memory_export_with_it_and_the_dead_reckoning(tmp_pa
     """The straight-row and the curved-row agents (GRUs) and the field agent (a 4-observation
     frame stack), with the dead reckoning and, on rows and fields, the steady-turn reference
     from the preview, export: fed its own integral, memory and dead reckoning, onnxruntime's
-    commands over 60 steps of two envs (on rows of different curvature; the fix quality
+    commands over 60 steps of two envs (on rows of different, changing curvature; the fix quality
     switching) equal `ResidualPolicy.predict`'s within 1e-5, and the memory the policy's."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
@@ -150,8 +150,10 @@ def test_shipped_agents_with_memory_export_with_it_and_the_dead_reckoning(tmp_pa
     if policy.lqi.preview is not None:
         start = policy.lqi.preview.start
         preview = slice(start, start + policy.lqi.preview.distances.size)
-        obs[:, 0, preview] = 1 / 40.0  # a tight left arc
-        obs[:, 1, preview] = -1 / 15.0  # a tighter right one
+        # a tight left arc tightening and a tighter right one opening: the bend moves
+        tightening = np.linspace(0.5, 1.0, 60, dtype=np.float32)[:, None]
+        obs[:, 0, preview] = tightening / 40.0
+        obs[:, 1, preview] = -tightening[::-1] / 15.0
     column = runs.read_config(folder)["env"]["observation"].index("fix_quality")
     reckoning = _switching_fix(obs, rng, column=column)
     state, integral = None, np.zeros((2, 1), np.float32)
