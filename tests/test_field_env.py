@@ -306,4 +306,4 @@ def test_a_curved_row_agent_follows_the_route(params):
 
     reckoning = policy_state[0]
     assert isinstance(reckoning, DeadReckoningState)
-    assert np.all(reckoning.since_fault == RECOVERY_STEPS)
+    assert np.all(reckoning.since_float == RECOVERY_STEPS)

@@ -19,7 +19,7 @@ the faults leave alone (`hemp_env.envs.gnss`: velocity, headings, hitch angles):
   still decays (first order, `RECOVERY_TIME`), so k steps after the last float reading the
   reading's error std is about sigma_k^2 = RECOVERY_LEVEL^2 exp(-2 (k + 1) dt / RECOVERY_TIME)
   + the fixed noise^2, and the gain is the Kalman gain P / (P + sigma_k^2) of an estimate of
-  std `RECKONING_STD`: 0.01 on the first fixed reading, 0.5 after 1 s; from `RECOVERY_STEPS`
+  std `RECKONING_STD`: 0.03 on the first fixed reading, 0.5 after 1 s; from `RECOVERY_STEPS`
   on (a residue of 5 %) the reading itself (gain 1). An outage leaves no residue: its steps
   count towards the recovery, and a fix after an outage alone is taken as it is. On any reading
   that is not RTK fixed the gain is 0 (dead reckoning only).
@@ -81,12 +81,12 @@ def recovery_gains(dt: float, steps: int = RECOVERY_STEPS) -> np.ndarray:
 
 class DeadReckoningState(NamedTuple):
     """Per env: position (N, 2) the estimated (y1, header error) (m); previous (N, d) the last
-    observation; since_fault (N,) control steps since the last float reading (capped at
+    observation; since_float (N,) control steps since the last float reading (capped at
     `RECOVERY_STEPS`)."""
 
     position: Any
     previous: Any
-    since_fault: Any
+    since_float: Any
 
 
 def observes_fix_quality(params: Any) -> bool:
@@ -174,7 +174,7 @@ class DeadReckoning:
                                @ xp.asarray(self.bend, x_now.dtype))
         quality = obs[:, self.flag]
         fixed = quality == RTK_FIXED
-        since = xp.minimum(state.since_fault, RECOVERY_STEPS)
+        since = xp.minimum(state.since_float, RECOVERY_STEPS)
         gains = xp.asarray(self.gains, x_now.dtype)
         gain = xp.where(fixed, gains[since], 0.0).astype(x_now.dtype)
         y = y_pred + gain * (obs[:, OBS_INDEX["y1"]] - y_pred)

@@ -485,7 +485,8 @@ def _reckoning_nodes(g: _Graph, reckon: Any, n_obs: int) -> str:
     fixed = g.node("Cast", [g.node("Equal", [flag, g.constant("dr_rtk", [float(RTK_FIXED)])],
                                    "dr_is_fixed")], "dr_fixed", to=1)
     # gain = fixed * recovery_gains[since] (since: control steps since the last float reading)
-    index = g.node("Cast", [since], "dr_since_index", to=7)
+    index = g.node("Cast", [g.node("Min", [since, g.constant("dr_since_cap", [float(
+        RECOVERY_STEPS)])], "dr_since_capped")], "dr_since_index", to=7)
     gain = g.node("Mul", [fixed, g.node("Gather", [g.constant("dr_gains", reckon.gains),
                                                    index], "dr_gain_table")], "dr_gain")
     estimates = []
