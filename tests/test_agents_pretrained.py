@@ -16,13 +16,14 @@ from agents.sb3.policy import TrainedPolicy
 from hemp_env.envs.env_params import make_env_params
 
 SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
-LEAD = {"apg_field": {False: 0.95, True: 0.84}, "apg_hard": {False: 0.95, True: 0.90},
+LEAD = {"apg_field": {False: 0.95, True: 0.84}, "apg_hard": {False: 0.93, True: 0.86},
         "apg_v1_mixed": {False: 0.95, True: 0.86}}
 """Largest header RMS of the shipped agents against LQI's (nominal, through faults) on these
 four 30 s episodes, just above today's (the GRU agents 0.926 / 0.820 and 0.924 / 0.840,
-`apg_hard` 0.933 / 0.884: the steering-priced agents gain less in the first seconds than the
-earlier ones did; through faults on curved rows the fix-aware LQI has the row's bend in its
-estimate since the agents were re-trained, and the agent's lead over it is smaller)."""
+`apg_hard`, a GRU too since this round, 0.906 / 0.827: the steering-priced agents gain less
+in the first seconds than the earlier ones did; through faults on curved rows the fix-aware
+LQI has the row's bend in its estimate since the agents were re-trained, and the agent's lead
+over it is smaller)."""
 DENSE_FAULTS = {"float_rate": 1 / 40, "outage_rate": 1 / 10}
 """GNSS faults 3x as frequent as the default process (a 30 s episode has ~3 outages and
 ~0.7 float periods; the first 30 s of these seeds have few under the default rates)."""

@@ -93,18 +93,33 @@ def _switching_fix(obs: np.ndarray, rng: np.random.Generator, column: int = -1) 
                            np.full((n, 1), RECOVERY_STEPS, np.float32), obs[0]], axis=1)
 
 
-def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
-    """The shipped v0 agent without memory of its own (`apg_hard`: APG residual on the
-    fix-aware LQI, an MLP) exports with its LQI and its dead reckoning inside: fed its own
-    `next_lqi_integral` and `next_dead_reckoning`, onnxruntime's commands over 80 steps of
-    observations around the training distribution (two envs, the fix quality switching
-    between RTK fixed, float and lost) equal `ResidualPolicy.predict`'s within 1e-5 and its
-    integral the policy's."""
-    from agents.evaluation.policies import PRETRAINED_DIR
+def test_a_memoryless_apg_residual_exports_as_a_stateful_controller(tmp_path):
+    """An APG residual without memory of its own (a 64x64 MLP, its output layer made non-zero,
+    on the fix-aware LQI of the shipped `apg_hard`'s run: every shipped agent has memory)
+    exports with its LQI and its dead reckoning inside: fed its own `next_lqi_integral` and
+    `next_dead_reckoning`, onnxruntime's commands over 80 steps of observations around the
+    training distribution (two envs, the fix quality switching between RTK fixed, float and
+    lost) equal `ResidualPolicy.predict`'s within 1e-5 and its integral the policy's."""
+    import shutil
 
-    folder = PRETRAINED_DIR / "apg_hard"
+    from agents.evaluation.policies import PRETRAINED_DIR
+    from agents.jaxrl.apg import APGConfig, init_network
+    from agents.jaxrl.policy import load_policy_arrays, save_policy
+
+    shipped = PRETRAINED_DIR / "apg_hard"
+    folder = tmp_path / "mlp_run"
+    folder.mkdir()
+    for name in ("config.json", "env_params.json"):
+        shutil.copy(shipped / name, folder / name)
+    _, moments = load_policy_arrays(shipped / "model.npz")
+    network = init_network(jax.random.key(4), 18 + 2,
+                           APGConfig(layers=(64, 64), gru_size=0))
+    weight, bias = network["pi"][-1]
+    network["pi"][-1] = (0.05 * jax.random.normal(jax.random.key(5), weight.shape), bias + 0.02)
+    save_policy(folder / "model.npz", network, moments)
     out = onnx_graph.export(folder, tmp_path / "apg.onnx")
     policy = load_trained_policy(folder)
+    assert policy.hidden_size == 0 and policy.history == 0
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == ["observation", "lqi_integral",
                                                       "dead_reckoning"]
@@ -125,13 +140,14 @@ def test_shipped_apg_agent_exports_as_a_stateful_controller(tmp_path):
     assert np.ptp(state[1]) > 0  # the integral moved
 
 
-@pytest.mark.parametrize("name", ["apg_field", "apg_v1_mixed", "apg_whole_field"])
+@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_v1_mixed", "apg_whole_field"])
 def test_shipped_agents_with_memory_export_with_it_and_the_dead_reckoning(tmp_path, name):
-    """The straight-row and the curved-row agents (GRUs) and the field agent (a 4-observation
-    frame stack), with the dead reckoning and, on rows and fields, the steady-turn reference
-    from the preview, export: fed its own integral, memory and dead reckoning, onnxruntime's
-    commands over 60 steps of two envs (on rows of different, changing curvature; the fix quality
-    switching) equal `ResidualPolicy.predict`'s within 1e-5, and the memory the policy's."""
+    """The straight-row agents of `field` and `hard` and the curved-row agent (GRUs) and the
+    field agent (a 4-observation frame stack), with the dead reckoning and, on rows and fields,
+    the steady-turn reference from the preview, export: fed its own integral, memory and dead
+    reckoning, onnxruntime's commands over 60 steps of two envs (on rows of different,
+    changing curvature; the fix quality switching) equal `ResidualPolicy.predict`'s within
+    1e-5, and the memory the policy's."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
     folder = PRETRAINED_DIR / name

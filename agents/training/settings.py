@@ -34,15 +34,14 @@ RECIPES = ("apg_field", "apg_hard", "apg_v1_mixed", "apg_whole_field", "ppo_fiel
 """`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
 CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
     "apg_field_stack": ("apg_field", 0.002, ("layers=[64,64]", "gru_size=0", "history=4")),
-    "apg_hard_gru": ("apg_hard", 0.002, ("layers=[64]", "gru_size=32")),
 }
 """`--recipe NAME` of the candidate agents not shipped yet: name -> (the shipped recipe they
 start from, `--steering-rate-weight` (m^2 per (rad/s)^2), `--hyperparams` overrides added to
-that recipe's). The GRU residual (`agents.jaxrl.recurrent`: a 64-unit trunk, 32 GRU units) on
-`hard` and the 4-observation frame stack (on the former 64x64 MLP) on `field`, at the weight
-0.002 that the front on `field` put at LQI's steering rate (`python -m agents.front`,
-docs/agents.md; on `hard` the same weight, not measured there). The agents of `field` and of
-curved rows with that GRU and weight are shipped (`apg_field`, `apg_v1_mixed`)."""
+that recipe's). The 4-observation frame stack (on the former 64x64 MLP) on `field`, at the
+weight 0.002 that the front on `field` put at LQI's steering rate (`python -m agents.front`,
+docs/agents.md). The agents of `field`, `hard` and curved rows with the GRU residual
+(`agents.jaxrl.recurrent`: a 64-unit trunk, 32 GRU units) and that weight are shipped
+(`apg_field`, `apg_hard`, `apg_v1_mixed`)."""
 NOT_RECIPE = ("run_dir", "resume", "recipe", "progress_bar", "verbose", "torch_threads")
 """Settings of a stored run that are not part of its recipe (where and how it ran)."""
 DEFAULT_BASELINES = ["fixed:0", "calibrated", "lqi", "lqi_tuned", "mpc_of", "stanley_header",

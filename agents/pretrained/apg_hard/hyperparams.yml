@@ -6,10 +6,10 @@ HempHarvesterStraight-v1:
   max_grad_norm: 1.0
   layers:
   - 64
-  - 64
   activation: Tanh
   smooth_weight: 0.0
   clip_obs: 10.0
   residual_scale: 0.3
   steering_rate_weight: 0.002
   batch_loss: log
+  gru_size: 32
