@@ -112,7 +112,8 @@ def test_a_memoryless_apg_residual_exports_as_a_stateful_controller(tmp_path):
     for name in ("config.json", "env_params.json"):
         shutil.copy(shipped / name, folder / name)
     _, moments = load_policy_arrays(shipped / "model.npz")
-    network = init_network(jax.random.key(4), 18 + 2,
+    n_obs = len(runs.read_config(shipped)["env"]["observation"])
+    network = init_network(jax.random.key(4), n_obs + 2,  # + LQI's integral and command
                            APGConfig(layers=(64, 64), gru_size=0))
     weight, bias = network["pi"][-1]
     network["pi"][-1] = (0.05 * jax.random.normal(jax.random.key(5), weight.shape), bias + 0.02)
@@ -125,8 +126,8 @@ def test_a_memoryless_apg_residual_exports_as_a_stateful_controller(tmp_path):
                                                       "dead_reckoning"]
     moments = policy.network.obs_moments
     rng = np.random.default_rng(1)
-    obs = (np.asarray(moments.mean[:18]) + 0.5 * np.sqrt(np.asarray(moments.var[:18]))
-           * rng.standard_normal((80, 2, 18))).astype(np.float32)
+    obs = (np.asarray(moments.mean[:n_obs]) + 0.5 * np.sqrt(np.asarray(moments.var[:n_obs]))
+           * rng.standard_normal((80, 2, n_obs))).astype(np.float32)
     reckoning = _switching_fix(obs, rng)
     state, integral = None, np.zeros((2, 1), np.float32)
     for t in range(80):

@@ -60,8 +60,8 @@ RECOVERY_LEVEL = 0.35
 """Float error std (m) assumed at the fix's return (estimate: the middle of the env's float
 levels 0.2-0.5 m)."""
 RECKONING_STD = 0.05
-"""Std (m) of the dead-reckoned position after a float period (estimate: 2-7 cm measured after
-20-50 s of float on curved rows)."""
+"""Std (m) of the dead-reckoned position after a float period (estimate: 4.9 cm RMS measured
+through 20-40 s floats on a 40 m S-curve, `tests/test_fix_aware.py`)."""
 FIXED_STD = 0.02
 """Std (m) of an RTK fixed reading (the `field` scenario's `noise_position`)."""
 CHANNELS = ("y1", "header_error")
