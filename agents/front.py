@@ -1,13 +1,16 @@
 """`python -m agents.front`: the (header RMS, steering-rate RMS) front of trained agents beside
 the classical controllers, and whether a point meets the steering target.
 
-    python -m agents.front runs/apg_mlp4_w0.003 runs/apg_gru32_w0.003 --baselines lqi mpc \\
-        --episodes 32 --out docs/img/steering_front
+    python -m agents.front runs/apg_gru_w0 apg_field runs/apg_gru_w0.01 --episodes 32 \\
+        --out docs/img/steering_front
+    python -m agents.front apg_field --gnss-faults          # through GNSS fix faults
 
 Every agent (a run folder, a model file in one or a shipped agent; `NAME=SPEC` names it) and
 baseline (a spec of `agents.evaluation.policies`) plays the same episodes, by default the
 validation episodes (`agents.common.episodes.VALIDATION_SEED` + i: no held-out seed is spent on
-choosing a weight). A trained APG run is labelled by its memory (MLP, frame stack K, GRU H)
+choosing a weight); with `--gnss-faults` they ride through the GNSS fix faults of
+`hemp_env.envs.gnss` (the fix quality observed, the classical controllers on dead reckoning,
+as in `agents.evaluate`). A trained APG run is labelled by its memory (MLP, frame stack K, GRU H)
 and its steering-rate weight (m^2 per (rad/s)^2, `agents.jaxrl.apg`). The target
 (`HEADER_TARGET`): a header RMS at most 0.8x the best classical controller's at a
 steering-rate RMS no higher than LQI's. Writes `front.json` (every point, the Pareto front of
@@ -26,6 +29,7 @@ from agents.common import runs
 from agents.common.cli import (
     HelpFormatter,
     add_episodes,
+    add_gnss_faults,
     add_out,
     add_progress,
     add_task,
@@ -41,7 +45,9 @@ HEADER_TARGET = 0.8
 """The target header RMS as a fraction of the best classical controller's."""
 RATE_REFERENCE = "lqi"
 """The baseline whose steering-rate RMS is the target's ceiling."""
-DEFAULT_BASELINES = ("lqi", "mpc")
+DEFAULT_BASELINES = ("lqi", "lqi_tuned", "mpc", "mpc_of")
+"""LQI, the MPC and the strongest classical designs (the gradient-tuned LQI, the offset-free
+MPC)."""
 
 
 def agent_label(path: str | Path) -> tuple[str, dict[str, Any]]:
@@ -155,6 +161,13 @@ def plot(summary: dict[str, Any], path: Path, title: str) -> Path:
     return path
 
 
+def front_params(args: argparse.Namespace, row: str) -> Any:
+    """The task's params of the parsed flags; with `--gnss-faults` the fix faults on and the fix
+    quality observed (as `agents.evaluation.compare.evaluate_specs` sets them)."""
+    return task_params(args.env_id, args.scenario, row, aggregate=args.aggregate,
+                       gnss_faults=args.gnss_faults, observe_fix_quality=args.gnss_faults)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m agents.front", description=__doc__,
                                      formatter_class=HelpFormatter)
@@ -164,6 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="classical policy specs (lqi is needed: its steering rate is the "
                              "ceiling) (default: %(default)s)")
     add_task(parser)
+    add_gnss_faults(parser)
     add_episodes(parser, 32, VALIDATION_SEED, seed_alias=False)
     add_out(parser, "runs/front", "folder for front.json and front.png")
     add_progress(parser)
@@ -176,7 +190,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.episodes < 1:
             raise ValueError("--episodes must be >= 1")
         row = task_row(args.env_id, args.row)
-        params = task_params(args.env_id, args.scenario, row, aggregate=args.aggregate)
+        params = front_params(args, row)
         policies: dict[str, Any] = {}
         info: dict[str, dict[str, Any]] = {}
         for spec in args.agents:
@@ -196,12 +210,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as error:
         return fail(error)
     summary.update(env_id=args.env_id, scenario=args.scenario, row=row,
-                   seeds=[seeds[0], seeds[-1]])
+                   gnss_faults=args.gnss_faults, seeds=[seeds[0], seeds[-1]])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "front.json").write_text(json.dumps(summary, indent=2))
-    plot(summary, out / "front.png", f"{args.scenario}, {args.episodes} episodes from seed "
-         f"{args.episode_seed}")
+    faults = ", GNSS faults" if args.gnss_faults else ""
+    plot(summary, out / "front.png", f"{args.scenario}{faults}, {args.episodes} episodes from "
+         f"seed {args.episode_seed}")
     best = summary["classical"][summary["best_classical"]]["header_rms_m"]
     for name, p in {**summary["classical"], **summary["agents"]}.items():
         mark = " (front)" if name in summary["front"] else ""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from agents.front import main, pareto, summarise
+from agents.front import build_parser, front_params, main, pareto, summarise
 
 
 def _metrics(header: float, rate: float, terminated: int = 0) -> dict[str, float]:
@@ -38,3 +38,14 @@ def test_target_is_against_the_best_classical_header_and_lqi_rate():
 def test_bad_input_is_one_error_line(tmp_path, capsys):
     assert main([str(tmp_path / "nowhere"), "--out", str(tmp_path), "--no-progress"]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+@pytest.mark.parametrize("faults", [False, True])
+def test_gnss_faults_flag_sets_the_fault_process_and_the_fix_quality(faults):
+    """`--gnss-faults` turns the fault process on and the fix quality into the observation, as
+    `agents.evaluate` does; without it neither."""
+    args = build_parser().parse_args(["apg_field", *(["--gnss-faults"] if faults else [])])
+    params = front_params(args, "random")
+    assert params.observe_fix_quality is faults
+    assert (float(params.gnss.float_rate) > 0) is faults
+    assert (float(params.gnss.outage_rate) > 0) is faults
