@@ -39,7 +39,7 @@ from agents.common.cli import (
 from agents.common.episodes import VALIDATION_SEED
 from agents.common.tasks import task_params
 from agents.evaluation.compare import evaluate
-from agents.evaluation.policies import load_trained_policy, make_baseline, trained_path
+from agents.evaluation.policies import evaluated_baseline, load_trained_policy, trained_path
 
 HEADER_TARGET = 0.8
 """The target header RMS as a fraction of the best classical controller's."""
@@ -203,7 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             policies[name], info[name] = load_trained_policy(path, params), {
                 **details, "source": str(path)}
         for spec in args.baselines:
-            policies[spec] = make_baseline(spec, params)
+            policies[spec] = evaluated_baseline(spec, params)
         seeds = range(args.episode_seed, args.episode_seed + args.episodes)
         results = evaluate(policies, params, seeds, progress=args.progress)
         summary = summarise(results["metrics"], list(info), list(args.baselines), info)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from agents.control.fix_aware import FixAwarePolicy
+from agents.evaluation.policies import evaluated_baseline
 from agents.front import build_parser, front_params, main, pareto, summarise
 
 
@@ -49,3 +51,13 @@ def test_gnss_faults_flag_sets_the_fault_process_and_the_fix_quality(faults):
     assert params.observe_fix_quality is faults
     assert (float(params.gnss.float_rate) > 0) is faults
     assert (float(params.gnss.outage_rate) > 0) is faults
+
+
+def test_baselines_ride_through_faults_on_dead_reckoning_as_in_the_evaluation():
+    """Under `--gnss-faults` the front's steering baselines are the fix-aware ones that
+    `agents.evaluate` plays; the fixed angle is not wrapped."""
+    faults = front_params(build_parser().parse_args(["apg_field", "--gnss-faults"]), "random")
+    clean = front_params(build_parser().parse_args(["apg_field"]), "random")
+    assert isinstance(evaluated_baseline("lqi", faults), FixAwarePolicy)
+    assert not isinstance(evaluated_baseline("fixed:0", faults), FixAwarePolicy)
+    assert not isinstance(evaluated_baseline("lqi", clean), FixAwarePolicy)

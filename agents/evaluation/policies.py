@@ -136,6 +136,16 @@ def baseline_label(spec: str) -> str:
     return spec
 
 
+def evaluated_baseline(spec: str, params: Any) -> Policy:
+    """The baseline of `spec` as every evaluation plays it: where `params` observe the fix
+    quality, the steering controllers (all but `fixed:` and `calibrated`) ride through the
+    faults on dead reckoning (`FixAwarePolicy`)."""
+    policy = make_baseline(spec, params)
+    if observes_fix_quality(params) and not spec.startswith(("fixed:", "calibrated")):
+        policy = FixAwarePolicy(policy, params)
+    return policy
+
+
 def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
     """Policies by table name from specs; trained models are checked against `params`."""
     policies: dict[str, Policy] = {}
@@ -156,9 +166,7 @@ def resolve_policies(specs: Sequence[str], params: Any) -> dict[str, Policy]:
             label = name or (path.name if path.is_dir() else f"{path.parent.name}/{path.stem}")
             policies[label] = load_trained_policy(path, params)
         else:
-            policy = make_baseline(target, params)
-            if observes_fix_quality(params) and not target.startswith(("fixed:", "calibrated")):
-                policy = FixAwarePolicy(policy, params)
+            policy = evaluated_baseline(target, params)
             if target == "calibrated":
                 label = name or f"calibrated {math.degrees(policy.alpha):.3f} deg"
             else:
