@@ -2,7 +2,7 @@
 the classical controllers, and whether a point meets the steering target.
 
     python -m agents.front runs/apg_gru_w0 apg_field runs/apg_gru_w0.01 --episodes 32 \\
-        --out docs/img/steering_front
+        --out docs/img/steering_front/field
     python -m agents.front apg_field --gnss-faults          # through GNSS fix faults
 
 Every agent (a run folder, a model file in one or a shipped agent; `NAME=SPEC` names it) and
@@ -11,7 +11,8 @@ validation episodes (`agents.common.episodes.VALIDATION_SEED` + i: no held-out s
 choosing a weight); with `--gnss-faults` they ride through the GNSS fix faults of
 `hemp_env.envs.gnss` (the fix quality observed, the classical controllers on dead reckoning,
 as in `agents.evaluate`). A trained APG run is labelled by its memory (MLP, frame stack K, GRU H)
-and its steering-rate weight (m^2 per (rad/s)^2, `agents.jaxrl.apg`). The target
+and its steering-rate weight (m^2 per (rad/s)^2, `agents.jaxrl.apg`); a `NAME=` agent keeps
+its name beside the weight in the plot. The target
 (`HEADER_TARGET`): a header RMS at most 0.8x the best classical controller's at a
 steering-rate RMS no higher than LQI's. Writes `front.json` (every point, the Pareto front of
 the agents, the target and which agents meet it) and `front.png` into `--out`.
@@ -37,7 +38,7 @@ from agents.common.cli import (
     task_row,
 )
 from agents.common.episodes import VALIDATION_SEED
-from agents.common.tasks import task_params
+from agents.common.tasks import ENV_IDS, task_params
 from agents.evaluation.compare import evaluate
 from agents.evaluation.policies import evaluated_baseline, load_trained_policy, trained_path
 
@@ -136,9 +137,11 @@ def plot(summary: dict[str, Any], path: Path, title: str) -> Path:
         ys = [summary["agents"][n]["header_rms_m"] * 100 for _, n in members]
         ax.plot(xs, ys, "o-", label=memory)
         for (weight, name), x, y in zip(members, xs, ys, strict=True):
-            ax.annotate(f"w={weight:g}" if "steering_rate_weight" in summary["agents"][name]
-                        else name, (x, y), textcoords="offset points", xytext=(4, 4),
-                        fontsize=8)
+            point = summary["agents"][name]
+            text = f"w={weight:g}" if "steering_rate_weight" in point else name
+            if point.get("named") and "steering_rate_weight" in point:
+                text = f"{name}, {text}"
+            ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8)
     front = summary["front"]
     ax.plot([summary["agents"][n]["steering_rate_rms_deg_s"] for n in front],
             [summary["agents"][n]["header_rms_m"] * 100 for n in front], "k--", lw=0.8,
@@ -201,7 +204,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if name in policies:
                 raise ValueError(f"two agents are named {name!r}: name them NAME=SPEC")
             policies[name], info[name] = load_trained_policy(path, params), {
-                **details, "source": str(path)}
+                **details, "source": str(path), "named": bool(sep)}
         for spec in args.baselines:
             policies[spec] = evaluated_baseline(spec, params)
         seeds = range(args.episode_seed, args.episode_seed + args.episodes)
@@ -214,9 +217,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "front.json").write_text(json.dumps(summary, indent=2))
+    task = args.env_id + (f", {row} rows" if args.env_id != ENV_IDS[0] else "")
     faults = ", GNSS faults" if args.gnss_faults else ""
-    plot(summary, out / "front.png", f"{args.scenario}{faults}, {args.episodes} episodes from "
-         f"seed {args.episode_seed}")
+    plot(summary, out / "front.png", f"{task}, {args.scenario}{faults}: {args.episodes} "
+         f"episodes from seed {args.episode_seed}")
     best = summary["classical"][summary["best_classical"]]["header_rms_m"]
     for name, p in {**summary["classical"], **summary["agents"]}.items():
         mark = " (front)" if name in summary["front"] else ""
