@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.common.cli import HelpFormatter, add_progress, fail
+from agents.common.cli import HelpFormatter, add_gnss_faults, add_progress, fail
 from agents.common.episodes import VALIDATION_SEED
 from agents.common.tasks import ENV_IDS, training_params
 from agents.control.lqi_tuned import GAIN_TASKS, TUNED_GAINS
@@ -31,13 +31,16 @@ from agents.jaxrl.lqi_tuning import LQITuner, LQITuningConfig
 
 
 def tune_task(task: str, config: LQITuningConfig, episodes: int, validation: int,
-              seed: int = 0, episode_duration: float | None = None, progress: bool = True
-              ) -> dict[str, Any]:
-    """Tune the task's gain factors; its entry of the gains file."""
+              seed: int = 0, episode_duration: float | None = None, progress: bool = True,
+              gnss_faults: bool = False) -> dict[str, Any]:
+    """Tune the task's gain factors (`gnss_faults`: on episodes through the GNSS fix faults,
+    the law on dead reckoning); its entry of the gains file."""
     if task not in GAIN_TASKS:
         raise ValueError(f"unknown task {task!r}; valid: {sorted(GAIN_TASKS)}")
     env_id = ENV_IDS[1] if task == "curved" else ENV_IDS[0]
-    options = {} if episode_duration is None else {"episode_duration": episode_duration}
+    options: dict[str, Any] = {"gnss_faults": gnss_faults, "observe_fix_quality": gnss_faults}
+    if episode_duration is not None:
+        options["episode_duration"] = episode_duration
     params = training_params(env_id, GAIN_TASKS[task], "random", **options)
     training = list(range(seed, seed + episodes))
     validation_seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + validation))
@@ -45,7 +48,8 @@ def tune_task(task: str, config: LQITuningConfig, episodes: int, validation: int
     result = tuner.run(seed, print if progress else None)
     return {"env_id": env_id, "scenario": GAIN_TASKS[task],
             "row": "random (training pool)" if task == "curved" else None,
-            "episode_duration_s": episode_duration, "training_seeds": training,
+            "episode_duration_s": episode_duration, "gnss_faults": gnss_faults,
+            "training_seeds": training,
             "validation_seeds": validation_seeds, "config": vars(config), **result}
 
 
@@ -78,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", default=None,
                         help="gains file to write the task's entry into (default: the "
                              "shipped file)")
+    add_gnss_faults(parser)
     add_progress(parser)
     return parser
 
@@ -92,7 +97,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  steering_weight=args.steering_weight,
                                  eval_every=args.eval_every)
         entry = tune_task(args.task, config, args.episodes, args.validation_episodes,
-                          args.seed, args.episode_duration, args.progress)
+                          args.seed, args.episode_duration, args.progress,
+                          args.gnss_faults)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
     out = Path(args.out) if args.out is not None else TUNED_GAINS

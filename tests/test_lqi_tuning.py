@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from agents.common.episodes import VALIDATION_SEED
+from agents.control.fix_aware import FixAwarePolicy
 from agents.control.lqi_tuned import GAIN_TASKS, TUNED_GAINS, gain_task, load_tuned, tuned_lqi
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from agents.evaluation.rollout import run_episodes
@@ -46,6 +47,25 @@ def test_tuning_rollout_is_the_evaluated_lqi(field, tuner):
     assert scores["header_rms"] == pytest.approx(np.sqrt(header_ms), rel=1e-6)
     assert scores["rate_rms"] == pytest.approx(np.sqrt(np.mean(np.mean(rate**2, axis=1))),
                                                rel=1e-6)
+
+
+def test_tuning_rollout_through_faults_is_the_fix_aware_lqi():
+    """Through frequent GNSS faults (a float or an outage within the 4 s of each episode) the
+    tuning's rollout steers on dead reckoning: its scores are those of the fix-aware `lqi`
+    baseline (`FixAwarePolicy`) in the evaluation's rollout, and differ from the law's on the
+    raw readings."""
+    faults = make_env_params("field", gnss_faults={"float_rate": 1.0, "outage_rate": 1.0},
+                             observe_fix_quality=True)
+    config = LQITuningConfig(n_envs=4, n_updates=1, eval_every=1)
+    tuner = LQITuner(faults, config, range(4), range(VALIDATION_SEED, VALIDATION_SEED + 1),
+                     horizon=HORIZON)
+    scores = tuner.scores(np.zeros(14))["training"]
+    law = LQRPolicy(faults, integral_weight=LQI_WEIGHT)
+    steps = slice(1, HORIZON + 1)
+    for policy, equal in ((FixAwarePolicy(law, faults), True), (law, False)):
+        batch = run_episodes(policy, faults, range(4))
+        header_rms = np.sqrt(np.mean(batch.header_error[:, steps] ** 2))
+        assert bool(scores["header_rms"] == pytest.approx(header_rms, rel=1e-6)) is equal
 
 
 # slow: an optimisation run; the default run checks the tuning's rollout is the evaluated LQI

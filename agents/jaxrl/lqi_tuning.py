@@ -11,6 +11,8 @@ count. Its gradient with respect to log f (the factors keep their sign) flows th
 the actuator, the RK4 integration of the physics and the tyres, as APG's does
 (`agents.jaxrl.apg`), and Adam minimises it on a fixed pool of training episodes (minibatches of
 `n_envs` per update). The factors with the lowest objective on the validation episodes are kept.
+Where the env observes the fix quality (tuned through GNSS faults), the law steers on the
+dead-reckoned observation, as the fix-aware `lqi_tuned` baseline does.
 
     tuner = LQITuner(params, LQITuningConfig(), training_seeds, validation_seeds)
     result = tuner.run()          # {"gain_factors": [...], "history": [...], ...}
@@ -30,6 +32,7 @@ import numpy as np
 import optax
 
 from agents.common.episodes import episode_key_data, play_step, start_episode
+from agents.control.fix_aware import DeadReckoning, observes_fix_quality
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy, integral_limit
 from hemp_env.envs.observation import OBS_INDEX
 from hemp_env.wrappers.vector import core_of
@@ -60,18 +63,23 @@ class LQITuningConfig:
 
 
 def lqi_episode(law: LQRPolicy, kind: Any, env_params: Any, gain: jax.Array,
-                key_data: jax.Array, horizon: int) -> dict[str, jax.Array]:
+                key_data: jax.Array, horizon: int, reckon: DeadReckoning | None = None
+                ) -> dict[str, jax.Array]:
     """One episode of the LQI law with gain (14,) from the env key data (2,): header MSE
     (m^2), mean squared steering rate ((rad/s)^2), the steps counted and whether it
-    terminated."""
+    terminated. With `reckon` (the env observes the fix quality) the law steers on the
+    dead-reckoned observation, as the fix-aware baseline does (`agents.control.fix_aware`)."""
     stream, obs, state = start_episode(kind, env_params, key_data)
     dtype = jnp.result_type(float)
     limit = integral_limit(gain, jnp)
     dt = law.dt
+    reckoning = None if reckon is None else reckon.initial(obs.astype(dtype)[None], jnp)
 
     def body(carry, _):
-        stream, obs, state, integral, alive, last, first = carry
+        stream, obs, state, integral, alive, last, first, reckoning = carry
         obs64 = obs.astype(dtype)[None]
+        if reckon is not None:
+            obs64, reckoning = reckon.update(obs64, reckoning, jnp)
         command = law.command(obs64, integral[None], jnp, gain=gain)[0]
         integral = law.next_integral(obs64, integral[None], jnp, limit=limit)[0]
         stream, obs, state, _, terminated, _, info = play_step(
@@ -82,12 +90,12 @@ def lqi_episode(law: LQRPolicy, kind: Any, env_params: Any, gain: jax.Array,
         out = (weight * info["header_error"].astype(dtype) ** 2,
                rate_weight * ((angle - last) / dt) ** 2, weight, rate_weight)
         return (stream, obs, state, integral, alive & ~terminated, angle,
-                jnp.asarray(False)), out
+                jnp.asarray(False), reckoning), out
 
     angle0 = obs[OBS_INDEX["steering_angle"]].astype(dtype)
     carry = (stream, obs, state, jnp.zeros((), dtype), jnp.asarray(True), angle0,
-             jnp.asarray(True))
-    (*_, alive, _, _), (sq_error, sq_rate, weight, rate_weight) = jax.lax.scan(
+             jnp.asarray(True), reckoning)
+    (*_, alive, _, _, _), (sq_error, sq_rate, weight, rate_weight) = jax.lax.scan(
         jax.checkpoint(body), carry, None, length=horizon)
     return {"header_mse": jnp.sum(sq_error) / jnp.maximum(jnp.sum(weight), 1.0),
             "rate_ms": jnp.sum(sq_rate) / jnp.maximum(jnp.sum(rate_weight), 1.0),
@@ -109,6 +117,7 @@ class LQITuner:
         self.kind = core_of(params)
         self.horizon = int(horizon or np.asarray(self.kind.per_env(params).max_steps))
         self.law = LQRPolicy(params, integral_weight=LQI_WEIGHT)
+        self.reckon = DeadReckoning.of(params) if observes_fix_quality(params) else None
         self.K = jnp.asarray(self.law.K)
         self.training_keys = episode_key_data([int(s) for s in training_seeds])
         self.validation_keys = episode_key_data([int(s) for s in validation_seeds])
@@ -123,7 +132,7 @@ class LQITuner:
     def _episodes(self, log_factors: jax.Array, key_data: jax.Array) -> dict[str, jax.Array]:
         gain = self.K * jnp.exp(log_factors)
         return jax.vmap(lambda k: lqi_episode(self.law, self.kind, self.params, gain, k,
-                                              self.horizon))(key_data)
+                                              self.horizon, self.reckon))(key_data)
 
     def _objective(self, log_factors: jax.Array, key_data: jax.Array
                    ) -> tuple[jax.Array, dict[str, jax.Array]]:
