@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--terms-off", nargs="+", default=[], metavar="TERM",
                         help="switch these disturbance terms of the scenario off, to see where "
                              f"an error comes from: {', '.join(TERMS)} (default: none)")
+    parser.add_argument("--start-scale", type=float, default=1.0,
+                        help="scale of the scenario's initial perturbation (the start offsets' "
+                             "std; 2 or 3 probe how far from the row a controller recovers)")
     add_episodes(parser, 50, HELD_OUT_SEED)
     add_out(parser, "runs/evaluation", "output folder")
     parser.add_argument("--animate", nargs="*", default=None,
@@ -84,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  args.out, args.animate, args.progress, args.env_id,
                                  task_row(args.env_id, args.row), args.row_seed,
                                  args.aggregate, args.gnss_faults, args.field,
-                                 args.passes or None, args.terms_off)
+                                 args.passes or None, args.terms_off, args.start_scale)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
     print(results["table"])

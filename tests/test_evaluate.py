@@ -287,3 +287,25 @@ def test_terms_off_switch_off_only_those_terms(monkeypatch):
             expected = 0.0 if term in ("sensor_noise", "slope") else np.asarray(
                 getattr(full, name))
             np.testing.assert_array_equal(np.asarray(getattr(off, name)), expected, name)
+
+
+def test_start_scale_scales_only_the_initial_perturbation(monkeypatch, capsys, tmp_path):
+    """`evaluate_specs(start_scale=2)` plays the scenario with twice its start offsets' std and
+    every other amplitude as it is; a negative scale is one error line."""
+    from agents.evaluation import compare
+    from hemp_env.envs.disturbances import TERMS
+
+    seen = {}
+    monkeypatch.setattr(compare, "evaluate", lambda policies, params, *a, **k: seen.update(
+        params=params, notes=a[-1]))
+    compare.evaluate_specs(["lqi"], episodes=1, start_scale=2.0)
+    scaled, full = seen["params"].disturbance, make_env_params("field").disturbance
+    for term, names in TERMS.items():
+        for name in names:
+            factor = 2.0 if term == "initial_perturbation" else 1.0
+            np.testing.assert_allclose(np.asarray(getattr(scaled, name)),
+                                       factor * np.asarray(getattr(full, name)), err_msg=name)
+    assert any("scaled by 2" in note for note in seen["notes"])
+    assert main(["lqi", "--start-scale", "-1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "scale must be finite and >= 0" in err

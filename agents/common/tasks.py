@@ -14,6 +14,7 @@ from typing import Any
 import hemp_env
 from agents.common.episodes import HELD_OUT_ROW_SEED, TRAINING_ROW_SEED
 from hemp_env import canonical_env_id
+from hemp_env.envs.disturbances import SCENARIOS, TERMS
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.envs.field_params import DEFAULT_PASSES, make_field_env_params
 from hemp_env.envs.row_params import POOLS, RowEnvParams, make_row_env_params
@@ -29,6 +30,16 @@ TRAINING_ENV_IDS = EVAL_ENV_IDS
 """The env ids `train.py` takes: the field task with `--algo apg` only."""
 DEFAULT_FIELD = "rectangle"
 """The field of HempHarvesterField-v1 when none is given."""
+
+
+def start_perturbation(scenario: str, scale: float) -> dict[str, float]:
+    """The `disturbance` overrides that scale the scenario's initial perturbation (the std of
+    y1 (m), the body angles (rad) and the speed (m/s) at reset, `TERMS["initial_perturbation"]`)
+    by `scale` >= 0; `ValueError` otherwise."""
+    if not (scale >= 0.0 and scale < float("inf")):
+        raise ValueError(f"the initial perturbation's scale must be finite and >= 0, got {scale}")
+    preset = SCENARIOS[scenario]
+    return {name: scale * preset[name] for name in TERMS["initial_perturbation"]}
 
 
 def task_params(env_id: str = ENV_IDS[0], scenario: str = "field", row: str = "random",

@@ -26,7 +26,13 @@ from typing import Any
 import numpy as np
 
 from agents.common.episodes import HELD_OUT_ROW_SEED, HELD_OUT_SEED, check_seeds
-from agents.common.tasks import DEFAULT_FIELD, ENV_IDS, FIELD_ENV_ID, task_params
+from agents.common.tasks import (
+    DEFAULT_FIELD,
+    ENV_IDS,
+    FIELD_ENV_ID,
+    start_perturbation,
+    task_params,
+)
 from agents.evaluation.field_metrics import field_policy_metrics, field_task_table
 from agents.evaluation.metrics import episode_metrics, policy_metrics
 from agents.evaluation.policies import is_trained, resolve_policies
@@ -121,20 +127,25 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
                    env_id: str = ENV_IDS[0], row: str = "random",
                    row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
                    gnss_faults: bool = False, field: str | None = None,
-                   passes: int | None = 2, terms_off: Sequence[str] = ()) -> dict[str, Any]:
+                   passes: int | None = 2, terms_off: Sequence[str] = (),
+                   start_scale: float = 1.0) -> dict[str, Any]:
     """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
     row, on the field task: of `field` with `passes` per episode, see
     `agents.common.tasks.task_params`; `aggregate` a machine's parameter file; `gnss_faults`
     the GNSS fix faults of `hemp_env.envs.gnss` over the scenario; `terms_off` disturbance
     terms of the scenario switched off, names of `hemp_env.envs.disturbances.TERMS`: the same
-    seeds draw the same values of the terms left on)."""
+    seeds draw the same values of the terms left on); `start_scale` scales the scenario's
+    initial perturbation (2: twice the std of the start offsets, to probe how far from the row
+    a controller still recovers)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    start = {} if start_scale == 1.0 else {"disturbance": start_perturbation(scenario,
+                                                                             start_scale)}
     # under faults the receiver's fix quality is observed: the classical controllers ride
     # through on dead reckoning (agents.control.fix_aware), agents without it get it dropped
     params = task_params(env_id, scenario, row, row_seed, aggregate, gnss_faults=gnss_faults,
                          observe_fix_quality=gnss_faults,
-                         terms={name: False for name in terms_off},
+                         terms={name: False for name in terms_off}, **start,
                          **({"field": field, "passes": passes} if env_id == FIELD_ENV_ID
                             else {}))
     policies = resolve_policies(specs, params)
@@ -146,6 +157,8 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
         notes = [] if env_id == ENV_IDS[0] else [
             f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row in POOLS
                                           else "") + ": errors in the row's frame."]
+    if start_scale != 1.0:
+        notes.append(f"The scenario's initial perturbation scaled by {start_scale:g}.")
     if gnss_faults:
         notes.append("GNSS fix faults on (`gnss_faults`: RTK float periods, outages, latency "
                      "steps; docs/environment.md#gnss-faults).")

@@ -16,11 +16,17 @@ from typing import Any
 
 from agents.common import runs
 from agents.common.cli import reward_overrides, task_row
-from agents.common.tasks import ENV_IDS, FIELD_ENV_ID, TRAINING_ENV_IDS, training_params
+from agents.common.tasks import (
+    ENV_IDS,
+    FIELD_ENV_ID,
+    TRAINING_ENV_IDS,
+    start_perturbation,
+    training_params,
+)
 from agents.sb3.algorithms import ALGORITHM_NAMES
 from hemp_env import canonical_env_id
 from hemp_env._names import suggestion, unknown_name
-from hemp_env.envs.disturbances import SCENARIOS, TERMS
+from hemp_env.envs.disturbances import SCENARIOS
 from hemp_env.envs.field_params import DEFAULT_PASSES
 
 BACKENDS = ("sb3", "jax")
@@ -266,9 +272,7 @@ def make_params(args: TrainArgs) -> Any:
     if args.episode_steps is not None:
         options["max_steps"] = args.episode_steps
     if args.initial_perturbation != 1.0:
-        preset = SCENARIOS[args.scenario]
-        options["disturbance"] = {name: args.initial_perturbation * preset[name]
-                                  for name in TERMS["initial_perturbation"]}
+        options["disturbance"] = start_perturbation(args.scenario, args.initial_perturbation)
     if args.env_id == FIELD_ENV_ID:
         options.update(field=args.field, passes=args.passes)
     return training_params(args.env_id, args.scenario, task_row(args.env_id, args.row),
