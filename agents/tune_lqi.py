@@ -1,17 +1,20 @@
 """Tune LQI's gains by gradient through the simulator and write the `lqi_tuned` baseline's file.
 
-    python -m agents.tune_lqi --task straight_field           # the shipped field and curved
-    python -m agents.tune_lqi --task curved                   # entries (into the shipped file)
-    python -m agents.tune_lqi --task straight_hard --n-envs 16 --updates 20 --learning-rate 0.02
-    python -m agents.tune_lqi --task curved --updates 10 --out runs/lqi_tuned.json
+    python -m agents.tune_lqi --task straight_field --gnss-faults   # the shipped entries
+    python -m agents.tune_lqi --task curved --gnss-faults           # (into the shipped file)
+    python -m agents.tune_lqi --task straight_hard --n-envs 16 --updates 20 --learning-rate 0.02 \
+        --gnss-faults
+    python -m agents.tune_lqi --task curved --updates 10 --out runs/lqi_tuned.json   # no faults
 
 Each task (`agents.control.lqi_tuned.GAIN_TASKS`: straight `field`, straight `hard`, curved
 random rows from the training pool) tunes the gain factors of `agents.jaxrl.lqi_tuning` on the
 training episodes of seeds `--seed` + i (i < `--episodes`) and keeps the factors with the lowest
 objective on the validation episodes `agents.common.episodes.VALIDATION_SEED` + i; no held-out
-episode is played. The task's entry of `--out` (other tasks' entries are kept) holds the factors,
-the config, the seeds, LQI's and the tuned objective, header RMS and steering-rate RMS on both
-sets, and the wall time.
+episode is played; with `--gnss-faults` every episode has the GNSS fault process and the law
+steers on dead reckoning, as the fix-aware baseline plays (the shipped factors are tuned so).
+The task's entry of `--out` (other tasks' entries are kept) holds the factors, the config,
+whether faults were on, the seeds, LQI's and the tuned objective, header RMS and steering-rate
+RMS on both sets, and the wall time.
 """
 
 from __future__ import annotations
