@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 
 from agents.control.fix_aware import FixAwarePolicy
-from agents.evaluation.policies import evaluated_baseline
 from agents.front import build_parser, front_params, main, pareto, summarise
 
 
@@ -53,11 +52,23 @@ def test_gnss_faults_flag_sets_the_fault_process_and_the_fix_quality(faults):
     assert (float(params.gnss.outage_rate) > 0) is faults
 
 
-def test_baselines_ride_through_faults_on_dead_reckoning_as_in_the_evaluation():
+def test_baselines_ride_through_faults_on_dead_reckoning_as_in_the_evaluation(
+        monkeypatch, tmp_path):
     """Under `--gnss-faults` the front's steering baselines are the fix-aware ones that
-    `agents.evaluate` plays; the fixed angle is not wrapped."""
-    faults = front_params(build_parser().parse_args(["apg_field", "--gnss-faults"]), "random")
-    clean = front_params(build_parser().parse_args(["apg_field"]), "random")
-    assert isinstance(evaluated_baseline("lqi", faults), FixAwarePolicy)
-    assert not isinstance(evaluated_baseline("fixed:0", faults), FixAwarePolicy)
-    assert not isinstance(evaluated_baseline("lqi", clean), FixAwarePolicy)
+    `agents.evaluate` plays; the fixed angle is not wrapped (the policies `main` plays)."""
+    import agents.front as front
+
+    played = {}
+
+    def fake_evaluate(policies, params, seeds, progress=True):
+        played.update(policies)
+        return {"metrics": {name: _metrics(0.02, 5.0) for name in policies}}
+
+    monkeypatch.setattr(front, "evaluate", fake_evaluate)
+    for faults in (True, False):
+        played.clear()
+        assert main(["apg_field", "--baselines", "lqi", "fixed:0", "--episodes", "1",
+                     "--out", str(tmp_path), "--no-progress",
+                     *(["--gnss-faults"] if faults else [])]) == 0
+        assert isinstance(played["lqi"], FixAwarePolicy) is faults
+        assert not isinstance(played["fixed:0"], FixAwarePolicy)
