@@ -3,8 +3,8 @@ episodes, with a report.
 
     python -m agents.evaluate                                  # shipped agents vs all baselines
     python -m agents.evaluate apg_field runs/ppo_seed0 lqi fixed:0 --episodes 50
-    python -m agents.evaluate --env-id HempHarvesterCurved-v1 --row s_curve   # baselines on a row
-    python -m agents.evaluate lqi mpc --env-id HempHarvesterField-v1 --field trapezoid --episodes 5
+    python -m agents.evaluate --env-id HempHarvesterCurved-v2 --row s_curve   # baselines on a row
+    python -m agents.evaluate lqi mpc --env-id HempHarvesterField-v2 --field trapezoid --episodes 5
     python -m agents.evaluate lqi mypkg.control:MyController --aggregate my_machine.toml
     python -m agents.evaluate apg_field lqi mpc --gnss-faults      # through GNSS fix faults
     python -m agents.evaluate apg_field lqi mpc_of --terms-off sensor_noise   # perfect sensors
@@ -13,10 +13,10 @@ episodes, with a report.
 Policy specs: `agents.evaluation.policies` (a shipped agent's name, a run folder or model file,
 `module:Class`, `NAME=SPEC`, `fixed:DEG`, `calibrated`, `lqr`, `lqi`, `lqi_tuned`, `mpc`,
 `mpc_of`, `stanley`, `stanley_header`, `pure_pursuit`, `pure_pursuit_header`). The evaluation
-itself and its outputs: `agents.evaluation.compare`. On HempHarvesterCurved-v1 (`--env-id
-HempHarvesterCurved-v1 --row ROW`, ROW a built-in name such as `arc`, `arc:-60`, `s_curve`,
+itself and its outputs: `agents.evaluation.compare`. On HempHarvesterCurved-v2 (`--env-id
+HempHarvesterCurved-v2 --row ROW`, ROW a built-in name such as `arc`, `arc:-60`, `s_curve`,
 `clothoid`, `random`, or a .csv/.geojson row file) random rows come from the held-out row pool.
-On HempHarvesterField-v1 (`--field FIELD`, a shipped field or a boundary file; `--passes N` per
+On HempHarvesterField-v2 (`--field FIELD`, a shipped field or a boundary file; `--passes N` per
 episode, 0 the whole field) the report adds the field's metrics
 (`agents.evaluation.field_metrics`).
 """

@@ -5,11 +5,11 @@
     python -m agents.matrix apg_field lqi --aggregate my_machine.toml   # your machine as well
     python -m agents.matrix lqi mpc --field trapezoid --tasks      # only the field task
 
-Tasks (`TASKS`): HempHarvesterStraight-v1 `field` and `hard`, HempHarvesterCurved-v1 `arc`,
+Tasks (`TASKS`): HempHarvesterStraight-v2 `field` and `hard`, HempHarvesterCurved-v2 `arc`,
 `s_curve` and `random` (`field`; random rows from the held-out pool), and the generalisation
 aggregates of `agents/aggregates/` on v0 `field` (a 5.7 t trailer, a 0.6 m longer drawbar, 30 %
 softer tyres: parameter files no agent trains on; `--aggregate FILE` adds one more; `--field F`
-adds HempHarvesterField-v1 on the field F, two passes per episode). Each task runs
+adds HempHarvesterField-v2 on the field F, two passes per episode). Each task runs
 `agents.evaluate` on the same held-out episodes (seeds `--episode-seed` + i, default 1000000 + i)
 for every policy that fits it (a v0 model does not take v1's observation: such a cell reads `n/a`)
 and keeps its full report in `OUT/<task>/`. `OUT/matrix.md` and `OUT/matrix.json` hold header RMS

@@ -1,4 +1,4 @@
-"""Speed of HempHarvesterStraight-v1 against Gymnasium's Pendulum-v1 and CartPole-v1, in one
+"""Speed of HempHarvesterStraight-v2 against Gymnasium's Pendulum-v1 and CartPole-v1, in one
 process.
 
 Prints (medians; the machine may be shared, so every round times each runner once, in turn,
@@ -47,7 +47,7 @@ if len(sys.argv) > 1:  # a persistent compilation cache folder
     jax.config.update("jax_compilation_cache_dir", sys.argv[1])
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 import hemp_env
-env = gym.make("hemp_env:HempHarvesterStraight-v1")
+env = gym.make("hemp_env:HempHarvesterStraight-v2")
 env.reset(seed=0)
 env.step(np.zeros(1, np.float32))
 print(time.perf_counter() - start)
@@ -190,7 +190,7 @@ def front_end_runner(kind: str, num_envs: int, calls: int) -> Runner:
     import numpy as np
 
     if kind == "vector":
-        venv = gym.make_vec("hemp_env:HempHarvesterStraight-v1", num_envs=num_envs,
+        venv = gym.make_vec("hemp_env:HempHarvesterStraight-v2", num_envs=num_envs,
                             vectorization_mode="vector_entry_point")
         venv.reset(seed=0)
 
@@ -280,7 +280,7 @@ def main() -> None:
     runners: dict[str, Runner] = {
         "pendulum": gym_runner("Pendulum-v1", 10000),
         "cartpole": gym_runner("CartPole-v1", 10000),
-        "single": gym_runner("hemp_env:HempHarvesterStraight-v1", 500),
+        "single": gym_runner("hemp_env:HempHarvesterStraight-v2", 500),
     }
     if not args.targets:
         runners["single_lag_free"] = gym_runner("hemp_env:HempHarvester-v0", 500, **LAG_FREE)
@@ -302,7 +302,7 @@ def main() -> None:
     def ratio(name: str, base: str) -> float:
         return statistics.median(a / b for a, b in zip(rates[name], rates[base], strict=True))
 
-    print(f"# HempHarvesterStraight-v1 speed ({os.cpu_count()} CPUs, JAX {jax.__version__} on "
+    print(f"# HempHarvesterStraight-v2 speed ({os.cpu_count()} CPUs, JAX {jax.__version__} on "
           f"{jax.default_backend()}, load average {load:.1f} at start, "
           f"{os.getloadavg()[0]:.1f} at the end; medians of {rounds} rounds; default "
           "integrator unless stated)")
@@ -315,7 +315,7 @@ def main() -> None:
           f"process | {cached_first:.2f} s, {cached_second:.2f} s | |")
     print(f"| Pendulum-v1, gymnasium.make | {median('pendulum'):,.0f} steps/s | |")
     print(f"| CartPole-v1, gymnasium.make | {median('cartpole'):,.0f} steps/s | |")
-    print(f"| HempHarvesterStraight-v1 single, gymnasium.make | {median('single'):,.0f} steps/s = "
+    print(f"| HempHarvesterStraight-v2 single, gymnasium.make | {median('single'):,.0f} steps/s = "
           f"{ratio('single', 'pendulum'):.3f} x Pendulum-v1 | >= 0.40 x |")
     for n in sizes:
         extra = (f" = {ratio(f'core{n}', 'cartpole'):.3f} x CartPole-v1" if n == 1024 else "")
@@ -332,7 +332,7 @@ def main() -> None:
           f"{ratio('core1024_lag_free', 'cartpole'):.3f} x CartPole-v1; default / lag-free "
           f"{ratio('core1024', 'core1024_lag_free'):.3f} (compile {compile_s['lag_free']:.1f} s)"
           " | |")
-    print(f"| HempHarvesterStraight-v1 single, lag-free tyres, RKC2 | "
+    print(f"| HempHarvesterStraight-v2 single, lag-free tyres, RKC2 | "
           f"{median('single_lag_free'):,.0f} "
           f"steps/s = {ratio('single_lag_free', 'pendulum'):.3f} x Pendulum-v1 | |")
     print(f"| make_vec vector env, 1024 envs | {median('vector'):,.0f} env-steps/s | |")

@@ -1,4 +1,4 @@
-"""Cost of the field: HempHarvesterField-v1's batched step against HempHarvesterCurved-v1's, in
+"""Cost of the field: HempHarvesterField-v2's batched step against HempHarvesterCurved-v2's, in
 one process.
 
 The field step is the curved-row step (two projections, preview, row-frame errors) plus the
@@ -59,7 +59,7 @@ def main() -> None:
     def time_ratio(name: str, base: str) -> float:
         return statistics.median(b / a for a, b in zip(rates[name], rates[base], strict=True))
 
-    print(f"# HempHarvesterField-v1 ({args.field}) batched step against HempHarvesterCurved-v1 "
+    print(f"# HempHarvesterField-v2 ({args.field}) batched step against HempHarvesterCurved-v2 "
           f"({os.cpu_count()} CPUs, JAX {jax.__version__} on {jax.default_backend()}, load "
           f"average {os.getloadavg()[0]:.1f} at the end; medians of {rounds} rounds)")
     print()

@@ -44,8 +44,8 @@ def main() -> None:
     print()
     print("| env | MPC (ms) | offset-free MPC (ms) | LQI (ms) | MPC / LQI | real-time budget |")
     print("|---|---|---|---|---|---|")
-    for env_id, row in (("HempHarvesterStraight-v1", "random"),
-                        ("HempHarvesterCurved-v1", "random")):
+    for env_id, row in (("HempHarvesterStraight-v2", "random"),
+                        ("HempHarvesterCurved-v2", "random")):
         params = task_params(env_id, "field", row)
         size = 17 if env_id.endswith("v0") else 24
         obs = np.zeros((1, size))

@@ -1,4 +1,4 @@
-"""Cost of the curved row: HempHarvesterCurved-v1's batched step against v0's, in one process.
+"""Cost of the curved row: HempHarvesterCurved-v2's batched step against v0's, in one process.
 
 The v1 step is v0's physics plus two Frenet projections (header and C1, a local search of
 `PROJECTION_WINDOW` samples either side of the last arc length), the curvature preview and the
@@ -118,7 +118,7 @@ def main() -> None:
     def time_ratio(name: str, base: str) -> float:
         return statistics.median(b / a for a, b in zip(rates[name], rates[base], strict=True))
 
-    print(f"# HempHarvesterCurved-v1 batched step against v0 ({os.cpu_count()} CPUs, JAX "
+    print(f"# HempHarvesterCurved-v2 batched step against v0 ({os.cpu_count()} CPUs, JAX "
           f"{jax.__version__} on {jax.default_backend()}, load average "
           f"{os.getloadavg()[0]:.1f} at the end; medians of {rounds} rounds)")
     print()

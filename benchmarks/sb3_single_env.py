@@ -1,4 +1,4 @@
-"""SB3 PPO on one HempHarvesterStraight-v1 env built the standard way, against Pendulum-v1, in
+"""SB3 PPO on one HempHarvesterStraight-v2 env built the standard way, against Pendulum-v1, in
 one process.
 
 `stable_baselines3.common.env_util.make_vec_env(ENV, n_envs=1)` (as rl-zoo builds envs: it
@@ -19,7 +19,7 @@ import argparse
 import statistics
 import time
 
-ENV_ID = "hemp_env:HempHarvesterStraight-v1"
+ENV_ID = "hemp_env:HempHarvesterStraight-v2"
 TARGET_RATIO = 0.8
 
 
@@ -115,7 +115,7 @@ def main() -> None:
     ratio = statistics.median(ratios)
     print(f"\nSB3 PPO, one env from make_vec_env, {rounds} rounds of {steps} steps "
           f"(torch threads {args.torch_threads}):")
-    print(f"  HempHarvesterStraight-v1  {statistics.median(hemp_rates):8.0f} steps/s (median)")
+    print(f"  HempHarvesterStraight-v2  {statistics.median(hemp_rates):8.0f} steps/s (median)")
     print(f"  Pendulum-v1       {statistics.median(pendulum_rates):8.0f} steps/s (median)")
     print(f"  ratio hemp / Pendulum {ratio:.3f} (median of per-round ratios; target >= "
           f"{TARGET_RATIO}: {'met' if ratio >= TARGET_RATIO else 'missed'})")

@@ -25,7 +25,7 @@ HEADER = """# Command line
 Every command of the project, its installed name (`pip install -e .` puts them on PATH) and
 every flag, written from the parsers by `python scripts/cli_docs.py` (a test checks that this
 file is up to date). Shared vocabulary (`agents.common.cli`): `--env-id`, `--scenario`, `--row`
-(HempHarvesterCurved-v1 only: an error with the straight row), `--aggregate FILE` (a machine's
+(HempHarvesterCurved-v2 only: an error with the straight row), `--aggregate FILE` (a machine's
 parameter file), `--episodes`, `--episode-seed` (the first held-out episode; `--seed` is the
 training seed of `train` and `tune`; evaluate, matrix, oracle and tune-baselines still accept
 `--seed` for the first episode, with a deprecation line), `--out` (train also accepts its old

@@ -1,4 +1,4 @@
-"""A GIF of HempHarvesterField-v1 under LQI: three passes and the two headland turns between them
+"""A GIF of HempHarvesterField-v2 under LQI: three passes and the two headland turns between them
 on a 60 m x 100 m field (docs/img/field_episode.gif).
 
     python scripts/field_gif.py [OUTPUT] [--scenario nominal]
@@ -27,7 +27,7 @@ def main() -> None:
     parser.add_argument("--stride", type=int, default=20, help="control steps per frame")
     parser.add_argument("--size", type=int, default=320, help="frame size (pixels)")
     args = parser.parse_args()
-    env = gym.make("hemp_env:HempHarvesterField-v1", field=FIELD, headland_width=27.0,
+    env = gym.make("hemp_env:HempHarvesterField-v2", field=FIELD, headland_width=27.0,
                    passes=3, start_pass=0, scenario=args.scenario, render_mode="rgb_array")
     policy = LQRPolicy(env.unwrapped.params, integral_weight=LQI_WEIGHT)
     obs, _ = env.reset(seed=1)

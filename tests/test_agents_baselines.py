@@ -66,7 +66,7 @@ def test_fixed_alpha_is_constant_and_checked():
 def test_rollout_replays_the_gymnasium_episode_of_a_seed(field):
     policy = baselines.FixedAlpha(math.radians(2.0))
     batch = run_episodes(policy, field, SEEDS)
-    env = gym.make("hemp_env:HempHarvesterStraight-v1", env_params=field)
+    env = gym.make("hemp_env:HempHarvesterStraight-v2", env_params=field)
     env.reset(seed=SEEDS[0])
     command = np.array([2.0 / 30.0], np.float32)
     for t in range(1, 40):

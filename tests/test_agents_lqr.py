@@ -20,7 +20,7 @@ from agents.control.lqr import (
 )
 from agents.evaluation.rollout import run_episodes
 from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.rewards import reward_terms
+from hemp_env.envs.rewards import RewardParams, reward_terms
 from hemp_env.physics.dynamics import state_derivative
 from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.statics import static_axle_loads
@@ -137,9 +137,11 @@ def test_weights_are_the_curvature_of_the_reward(field):
     """The LQR stage cost is the quadratic expansion of the reward's loss at perfect tracking:
     each weight (as `design_lqr` spreads them: the joint weight over three angles, the rate
     weight over four yaw rates) equals minus the second derivative of the env reward along
-    that error, here by central differences of `reward_terms` (step 1e-3 of each scale)."""
+    that error, here by central differences of `reward_terms` (step 1e-3 of each scale). The
+    design takes the default kernel reward's weights on the task reward's `-v2` params too."""
     weights = LQRWeights.from_reward(field)
-    rp = field.reward
+    assert weights == LQRWeights.from_reward(field.replace(reward=RewardParams.default()))
+    rp = RewardParams.default()
     reward = jax.jit(reward_terms)
 
     def curvature(slot: int, scale: float) -> float:

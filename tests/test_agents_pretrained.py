@@ -13,6 +13,7 @@ from agents.evaluation.metrics import policy_metrics
 from agents.evaluation.policies import PRETRAINED
 from agents.evaluation.rollout import run_episodes
 from agents.sb3.policy import TrainedPolicy
+from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import make_env_params
 
 SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
@@ -79,8 +80,8 @@ def test_shipped_apg_agents_beat_lqi_on_their_task(name, faults):
     from agents.common.episodes import HELD_OUT_ROW_SEED
     from agents.control.fix_aware import FixAwarePolicy
     from agents.control.lqr import LQRPolicy
+    from agents.control.residual import ResidualPolicy
     from agents.evaluation.policies import PRETRAINED_DIR, load_trained_policy
-    from agents.jaxrl.residual import ResidualPolicy
     from hemp_env.envs.row_params import make_row_env_params
 
     folder = PRETRAINED_DIR / name
@@ -90,7 +91,7 @@ def test_shipped_apg_agents_beat_lqi_on_their_task(name, faults):
     params = make_env_params(config["scenario"], max_steps=300,
                              gnss_faults=DENSE_FAULTS if faults else False,
                              observe_fix_quality=flag)
-    if config["env_id"] == "HempHarvesterCurved-v1":
+    if canonical_env_id(config["env_id"]) == "HempHarvesterCurved-v2":
         params = make_row_env_params("random", env_params=params, row_seed=HELD_OUT_ROW_SEED)
     policy = load_trained_policy(folder, params)
     assert isinstance(policy, ResidualPolicy)

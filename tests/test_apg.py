@@ -12,10 +12,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from agents.control.residual import base_lqi, residual_core
 from agents.evaluation.rollout import run_episodes
 from agents.jaxrl.apg import APGConfig, episode, init_network, squared_error
 from agents.jaxrl.normalization import RunningMoments
-from agents.jaxrl.residual import base_lqi, residual_core
 from agents.training.experiment import run_task_tag
 from agents.training.settings import TrainArgs
 from hemp_env.envs.env_params import make_env_params
@@ -116,7 +116,7 @@ def test_the_field_objective_takes_the_header_on_passes_and_c1_on_turns():
 
 
 def test_the_field_task_trains_with_apg_only():
-    field = "HempHarvesterField-v1"
+    field = "HempHarvesterField-v2"
     with pytest.raises(ValueError, match="trains with --algo apg"):
         TrainArgs(algo="ppo", backend="jax", env_id=field).validate()
     with pytest.raises(ValueError, match="--field rectangle needs --env-id"):

@@ -111,10 +111,13 @@ def test_the_main_command_trains_the_recommended_agent():
     same learner and objective without the faults."""
     args = parse_args(["--recipe", "apg_field"])
     config = runs.read_config(PRETRAINED_DIR / "apg_field")
-    for key in ("algo", "env_id", "scenario", "seed", "eval_freq", "eval_episodes",
+    for key in ("algo", "scenario", "seed", "eval_freq", "eval_episodes",
                 "total_timesteps", "residual_scale", "final_eval_episodes", "gnss_faults",
                 "observe_fix_quality", "steering_rate_weight", "baselines"):
         assert getattr(args, key) == config["args"][key], key
+    # the recipe trains on the task's current version (its reward), whatever id it shipped on
+    assert args.env_id == canonical_env_id(config["args"]["env_id"])
+    assert args.reward_form == "task"
     assert args.gnss_faults and args.observe_fix_quality
     assert trainer(args).__name__ == "APGExperiment" and args.backend == "jax"
     assert {"fixed:0", "lqi", "lqi_tuned", "mpc_of"} <= set(args.baselines)

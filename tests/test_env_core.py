@@ -25,7 +25,7 @@ from hemp_env.envs.disturbances import (
 from hemp_env.envs.env_params import EnvParams, make_env_params, stack_env_params
 from hemp_env.envs.noise import uniform_normal
 from hemp_env.envs.observation import OBS_INDEX, observation_bounds, observation_size
-from hemp_env.envs.rewards import TERM_NAMES, RewardParams, reward_terms
+from hemp_env.envs.rewards import TASK_TERM_NAMES, TERM_NAMES, RewardParams, reward_terms
 from hemp_env.physics.dynamics import drive_power, steady_slip
 from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.integrators import rk4_step
@@ -83,7 +83,7 @@ def test_step_outputs(field, first_step):
     assert reward.shape == () and terminated.dtype == jnp.bool_ and truncated.dtype == jnp.bool_
     assert not bool(terminated) and not bool(truncated)
     assert set(env.INFO_KEYS) <= set(info) and "termination" in info
-    assert set(info["reward_terms"]) == {*TERM_NAMES, "termination"}
+    assert set(info["reward_terms"]) == {*TASK_TERM_NAMES, "termination"}  # the task reward
     assert 0.0 <= float(reward) <= 1.0
     assert int(state.step_count) == 1
     assert math.isclose(float(info["time"]), field.ctrl_dt, rel_tol=1e-6)
@@ -460,9 +460,12 @@ def test_scenario_and_parameter_errors():
     with pytest.raises(ValueError, match="soil_force_std"):
         make_env_params("field", disturbance={"soil_force_std": -1.0})
     with pytest.raises(ValueError, match="header_weight"):
-        make_env_params("field", reward={"header_weight": -0.1})
+        make_env_params("field", reward={"header_weight": -0.1}, reward_form="kernels")
     with pytest.raises(ValueError, match="all be zero"):
-        make_env_params("field", reward={f"{t}_weight": 0.0 for t in TERM_NAMES})
+        make_env_params("field", reward={f"{t}_weight": 0.0 for t in TERM_NAMES},
+                        reward_form="kernels")
+    with pytest.raises(ValueError, match="steering_rate_weight"):
+        make_env_params("field", reward={"steering_rate_weight": -0.1})
     with pytest.raises(ValueError, match="'m'"):
         make_env_params("field", aggregate={"m": (3700.0, -1.0, 350.0, 3000.0)})
     with pytest.raises(ValueError, match="jackknife_angle"):

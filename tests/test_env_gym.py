@@ -16,7 +16,7 @@ import hemp_env
 from hemp_env.wrappers.gym_env import HempHarvesterEnv
 from hemp_env.wrappers.vector import HempHarvesterVectorEnv
 
-ENV_ID = "hemp_env:HempHarvesterStraight-v1"
+ENV_ID = "hemp_env:HempHarvesterStraight-v2"
 N_ENVS = 4
 SHORT = 4  # episode length (steps) for the autoreset tests
 
@@ -225,7 +225,7 @@ import gymnasium as gym, jax, numpy as np
 from gymnasium.utils.env_checker import check_env
 import hemp_env
 assert not jax.config.jax_enable_x64
-env = gym.make("hemp_env:HempHarvesterStraight-v1")
+env = gym.make("hemp_env:HempHarvesterStraight-v2")
 check_env(env.unwrapped)
 obs, _ = env.reset(seed=0)
 for _ in range(5):

@@ -22,13 +22,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_each_task_has_its_own_name_and_no_id_warns():
-    """Only the current ids are registered, under different names; making each row task with
-    warnings as errors (Gymnasium's "out of date" deprecation included) raises nothing (the
-    field task's make plans a field: tests/test_field_env.py)."""
+    """The current ids and their former versions (`FORMER_VERSIONS`) are registered, one name
+    per task; making each current row task with warnings as errors (Gymnasium's "out of date"
+    deprecation included) raises nothing (the field task's make plans a field:
+    tests/test_field_env.py)."""
     registered = sorted(k for k in gym.registry if "Hemp" in k)
-    assert registered == sorted([hemp_env.ENV_ID, hemp_env.ROW_ENV_ID, hemp_env.FIELD_ENV_ID])
+    assert registered == sorted([*hemp_env.CURRENT_ENV_IDS, *hemp_env.FORMER_VERSIONS])
     names = {gym.envs.registration.parse_env_id(k)[1] for k in registered}
-    assert len(names) == len(registered)
+    assert len(names) == len(hemp_env.CURRENT_ENV_IDS)
+    for former, current in hemp_env.FORMER_VERSIONS.items():
+        assert gym.envs.registration.parse_env_id(former)[1] == (
+            gym.envs.registration.parse_env_id(current)[1])
     code = ("import gymnasium as gym, hemp_env\n"
             "for i in (hemp_env.ENV_ID, hemp_env.ROW_ENV_ID):\n"
             "    gym.make(i).reset(seed=0)\n"

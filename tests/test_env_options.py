@@ -47,7 +47,7 @@ def test_one_episode_length(options, steps):
 def test_default_length_and_long_episodes():
     env = gym.make(hemp_env.ENV_ID)
     assert env.spec.max_episode_steps == 600 == env.unwrapped.max_steps
-    assert env.spec.kwargs == {"scenario": "field", "max_steps": 600}
+    assert env.spec.kwargs == {"scenario": "field", "reward_form": "task", "max_steps": 600}
     long = gym.make(hemp_env.ENV_ID, episode_duration=100)
     assert long.spec.max_episode_steps == 1000 == long.unwrapped.max_steps
     assert gym.make(hemp_env.ENV_ID, max_episode_steps=1000).unwrapped.max_steps == 1000
@@ -108,7 +108,8 @@ def test_aggregate_from_a_file(tmp_path):
     (hemp_env.ENV_ID, {"scenario": "feild"}, "'field'"),
     (hemp_env.ENV_ID, {"integrator": "rk5"}, "'rk4'"),
     (hemp_env.ENV_ID, {"terms": {"slop": False}}, "'slope'"),
-    (hemp_env.ENV_ID, {"reward": {"header_wieght": 0.5}}, "'header_weight'"),
+    (hemp_env.ENV_ID, {"reward": {"header_scael": 0.5}}, "'header_scale'"),
+    ("HempHarvesterStraight-v1", {"reward": {"header_wieght": 0.5}}, "'header_weight'"),
     (hemp_env.ROW_ENV_ID, {"rwo": "arc"}, "'row'"),
     (hemp_env.ROW_ENV_ID, {"row": "s_curv"}, "'s_curve'"),
 ])

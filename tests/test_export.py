@@ -45,7 +45,7 @@ def test_shipped_ppo_exports_with_its_normalisation(tmp_path):
     assert got.shape == (1000, 1)
     np.testing.assert_allclose(got, want, atol=1e-5)
     meta = {p.key: p.value for p in onnx.load(str(out)).metadata_props}
-    assert meta["env_id"] == "HempHarvesterStraight-v1" and "header_error" in meta["observation"]
+    assert meta["env_id"] == "HempHarvesterStraight-v2" and "header_error" in meta["observation"]
 
 
 @pytest.mark.parametrize("activation", ["Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU"])

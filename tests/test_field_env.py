@@ -1,4 +1,4 @@
-"""HempHarvesterField-v1 (hemp_env.envs.field_core) on a small field: the front ends equal the
+"""HempHarvesterField-v2 (hemp_env.envs.field_core) on a small field: the front ends equal the
 core, a straight pass equals the curved-row env on the same row, the header is lifted in the
 headland, the coverage accounting on hand cases, the boundary termination, the geometry inside
 jit against the host's, and the bad inputs."""
@@ -29,7 +29,7 @@ from hemp_env.physics.params import AggregateParams
 FIELD = [(0.0, 0.0), (60.0, 0.0), (60.0, 100.0), (0.0, 100.0)]
 """60 m x 100 m with a 27 m headland: four passes of 46 m, three omega turns."""
 HEADLAND = 27.0
-ID = "hemp_env:HempHarvesterField-v1"
+ID = "hemp_env:HempHarvesterField-v2"
 
 
 def feedback(obs: np.ndarray) -> float:
@@ -138,8 +138,11 @@ def test_phase_lookup_and_speed_profile(params):
 def test_straight_pass_equals_the_curved_env(params):
     """With the header never lifted and one speed, the field env on pass 0 is the curved-row
     env on the same route cut before the turn: same observations (the curved env's 24), state
-    and rewards where the header is on the pass."""
+    and rewards where the header is on the pass (the task reward's double-cut weight off: the
+    curved row has no strip cut before beside it)."""
     flat = with_field(params, lift_header=False, headland_speed_ratio=1.0)
+    flat = flat.replace(env=flat.env.replace(
+        reward=flat.env.reward.replace(double_cut_weight=0.0)))
     route = params.rows.row(0)
     k = 800
     curved = make_row_env_params(row_lib.Row(*(np.asarray(x)[:k] for x in route)),

@@ -22,7 +22,7 @@ def env():
 def test_default_params_and_spaces(env):
     params = env.default_params
     assert isinstance(params, GymnaxParams) and params.max_steps_in_episode == 600
-    assert env.num_actions == 1 and env.name == "HempHarvesterStraight-v1"
+    assert env.num_actions == 1 and env.name == "HempHarvesterStraight-v2"
     assert env.action_space(params).shape == (1,)
     obs, _ = env.reset(jax.random.PRNGKey(0), params)
     space = env.observation_space(params)

@@ -25,23 +25,23 @@ nn, optim = torch.nn, torch.optim
 def test_shipped_files_are_package_resources():
     for algo in ALGORITHM_NAMES:
         assert (HYPERPARAMS_DIR / f"{algo}.yml").is_file()
-        params = load_hyperparams(algo, "HempHarvesterStraight-v1")
+        params = load_hyperparams(algo, "HempHarvesterStraight-v2")
         kwargs = algorithm_kwargs(algo, params)
         assert "n_timesteps" in params and not set(SPECIAL_KEYS) & set(kwargs)
         assert algorithm_class(algo).__name__ == algo.upper()
-    assert algorithm_kwargs("ppo", load_hyperparams("ppo", "HempHarvesterStraight-v1"))[
+    assert algorithm_kwargs("ppo", load_hyperparams("ppo", "HempHarvesterStraight-v2"))[
         "policy_kwargs"]["activation_fn"] is nn.Tanh
     assert "action_noise" in algorithm_kwargs("td3", load_hyperparams(
-        "td3", "HempHarvesterStraight-v1"))
+        "td3", "HempHarvesterStraight-v2"))
 
 
 def test_file_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="not found"):
-        load_hyperparams("ppo", "HempHarvesterStraight-v1", tmp_path / "missing.yml")
+        load_hyperparams("ppo", "HempHarvesterStraight-v2", tmp_path / "missing.yml")
     bad = tmp_path / "bad.yml"
     bad.write_text("a: [1,\n")
     with pytest.raises(ValueError, match="is not valid YAML"):
-        load_hyperparams("ppo", "HempHarvesterStraight-v1", bad)
+        load_hyperparams("ppo", "HempHarvesterStraight-v2", bad)
     with pytest.raises(ValueError, match=r"no entry for env id 'CartPole-v1' \(entries: \["):
         load_hyperparams("ppo", "CartPole-v1")
     with pytest.raises(ValueError, match="unknown algorithm 'dqn'"):
@@ -68,7 +68,7 @@ def test_overrides_with_dotted_keys(tmp_path):
 
 
 def test_override_with_an_rl_zoo_string():
-    params = load_hyperparams("ppo", "HempHarvesterStraight-v1", overrides=[
+    params = load_hyperparams("ppo", "HempHarvesterStraight-v2", overrides=[
         "policy_kwargs=dict(net_arch=dict(pi=[32], vf=[16]), activation_fn=nn.ReLU)"])
     kwargs = algorithm_kwargs("ppo", params)["policy_kwargs"]
     assert kwargs == {"net_arch": {"pi": [32], "vf": [16]}, "activation_fn": nn.ReLU}

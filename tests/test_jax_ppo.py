@@ -155,7 +155,7 @@ def test_permutation_statistics():
 
 
 def test_config_from_the_shipped_file():
-    hp = load_hyperparams("ppo", "HempHarvesterStraight-v1")
+    hp = load_hyperparams("ppo", "HempHarvesterStraight-v2")
     c = PPOConfig.from_hyperparams(hp)
     assert (c.total_timesteps, c.n_envs, c.n_steps, c.batch_size, c.n_epochs) == (
         1_500_000, 32, 256, 1024, 10)

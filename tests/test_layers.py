@@ -60,13 +60,13 @@ def test_agents_upward_imports_and_circles_break_the_contracts(tmp_path):
     are both reported."""
     copy_project(tmp_path)
     mpc = tmp_path / "agents" / "control" / "mpc.py"
-    mpc.write_text(mpc.read_text() + "\nfrom agents.jaxrl import residual  # noqa\n")
+    mpc.write_text(mpc.read_text() + "\nfrom agents.jaxrl import apg  # noqa\n")
     episodes = tmp_path / "agents" / "common" / "episodes.py"
     episodes.write_text(episodes.read_text() + "\nfrom agents.common import tasks  # noqa\n")
     result = run_linter(tmp_path)
     assert result.returncode == 1
     assert "control imports no learning code BROKEN" in result.stdout
-    assert "agents.control.mpc -> agents.jaxrl.residual" in result.stdout
+    assert "agents.control.mpc -> agents.jaxrl.apg" in result.stdout
     assert "no import circle anywhere: siblings at every depth import one way BROKEN" in (
         result.stdout)
     assert "No cycles are allowed in agents.common" in result.stdout

@@ -94,7 +94,7 @@ assert Path(hemp_env.__file__).is_relative_to(root), hemp_env.__file__
 from agents.common.hyperparams import load_hyperparams
 from agents.evaluation.policies import PRETRAINED
 from agents.common.runs import read_config
-print(load_hyperparams("ppo", "HempHarvesterStraight-v1")["n_envs"])
+print(load_hyperparams("ppo", "HempHarvesterStraight-v2")["n_envs"])
 assert Path(PRETRAINED).is_relative_to(root) and (PRETRAINED / "model.zip").is_file()
 print(read_config(PRETRAINED)["algo"])
 """)

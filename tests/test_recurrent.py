@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from agents.control.residual import ResidualPolicy
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.policy import JaxPolicy, load_policy_arrays, save_policy
 from agents.jaxrl.recurrent import (
@@ -21,7 +22,6 @@ from agents.jaxrl.recurrent import (
     is_recurrent,
     recurrent_action,
 )
-from agents.jaxrl.residual import ResidualPolicy
 from hemp_env.envs.env_params import make_env_params
 
 SETTINGS = {"activation": "Tanh", "norm_obs": True, "clip_obs": 10.0}
@@ -184,9 +184,9 @@ def test_apg_gru_episode_starts_at_lqi_and_its_gradient_matches_finite_differenc
     derivative of the header MSE along a random direction over all the network's arrays
     (backpropagation through the GRU and the simulator over the episode) equals a
     Richardson-extrapolated central difference."""
+    from agents.control.residual import base_lqi, residual_core
     from agents.evaluation.rollout import run_episodes
     from agents.jaxrl.apg import APGConfig, episode, init_network
-    from agents.jaxrl.residual import base_lqi, residual_core
     from hemp_env.wrappers.vector import keys_from_seeds
 
     steps = 40

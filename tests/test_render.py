@@ -13,7 +13,7 @@ import pytest  # noqa: E402
 import hemp_env  # noqa: E402, F401
 from hemp_env.wrappers.render import Renderer, geometry  # noqa: E402
 
-ENV_ID = "hemp_env:HempHarvesterStraight-v1"
+ENV_ID = "hemp_env:HempHarvesterStraight-v2"
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Residual steering on LQI (`agents.jaxrl.residual`): the JAX law equals the `lqi` baseline,
+"""Residual steering on LQI (`agents.control.residual`): the JAX law equals the `lqi` baseline,
 a zero correction is LQI, and the policy wrapper keeps LQI's integral."""
 
 from __future__ import annotations
@@ -8,7 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from agents.jaxrl.residual import LQILaw, ResidualPolicy, base_lqi, residual_core
+import hemp_env
+from agents.control.residual import LQILaw, ResidualPolicy, base_lqi, residual_core
 from agents.training.settings import TrainArgs
 from hemp_env.envs import core
 from hemp_env.envs.env_params import make_env_params
@@ -63,9 +64,8 @@ def test_zero_correction_is_lqi_in_the_core_and_the_wrapper(field):
     np.testing.assert_allclose(float(state.integral), integral[0], atol=1e-6)
 
 
-def test_residual_needs_the_jax_backend_and_a_valid_scale(field):
-    with pytest.raises(ValueError, match="as does --residual-scale"):
-        TrainArgs(algo="ppo", residual_scale=0.3).validate()
+def test_residual_needs_a_valid_scale(field):
+    TrainArgs(algo="ppo", residual_scale=0.3).validate()  # SB3 learns residuals too
     with pytest.raises(ValueError, match="residual-scale"):
         TrainArgs(backend="jax", residual_scale=3.0).validate()
     with pytest.raises(ValueError, match="residual scale"):
@@ -74,7 +74,7 @@ def test_residual_needs_the_jax_backend_and_a_valid_scale(field):
 
 
 def test_zero_correction_is_lqi_on_a_curved_row():
-    """On HempHarvesterCurved-v1 the residual core's JAX LQI (about the row's steady turn, from the
+    """On HempHarvesterCurved-v2 the residual core's JAX LQI (about the row's steady turn, from the
     preview) applies the numpy `lqi` baseline's commands, step for step on a 40 m arc."""
     from hemp_env.envs.row_params import make_row_env_params
 
@@ -135,3 +135,35 @@ def test_history_frame_stack_is_the_same_in_the_core_and_the_wrapper(field):
         np.testing.assert_allclose(float(state.env.last_command), lqi_command[0, 0], atol=1e-5)
     with pytest.raises(ValueError, match="history"):
         residual_core(field, 0.3, history=-1)
+
+
+@pytest.mark.parametrize("faults", [False, True])
+def test_the_gymnasium_wrapper_plays_the_cores_episodes(faults):
+    """`LQIResidual` on one `gym.make` env (numpy LQI, dead reckoning through GNSS faults) and
+    the jitted residual core in SB3's batched VecEnv give the same observations and rewards
+    for the same seed and corrections; a zero correction applies LQI's command."""
+    import gymnasium as gym
+
+    from agents.control.residual import LQIResidual, jitted_core
+    from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
+
+    options = {"gnss_faults": True, "observe_fix_quality": True} if faults else {}
+    env = LQIResidual(gym.make(hemp_env.ENV_ID, max_steps=120, **options), 0.3)
+    params = env.unwrapped.params
+    venv = HempHarvesterSB3VecEnv(num_envs=1, env_params=params, seed=5,
+                                  kind=jitted_core(residual_core(params, 0.3)))
+    assert env.observation_space == venv.observation_space
+    mine, _ = env.reset(seed=5)
+    theirs = venv.reset()
+    rng = np.random.default_rng(0)
+    for t in range(120):
+        np.testing.assert_allclose(mine, theirs[0], atol=2e-5)
+        action = rng.uniform(-1.0, 1.0, 1).astype(np.float32) * (t % 2)
+        mine, reward, terminated, truncated, info = env.step(action)
+        theirs, rewards, dones, _ = venv.step(action[None])
+        assert reward == pytest.approx(float(rewards[0]), abs=1e-5)
+        if t % 2 == 0:
+            assert info["command"] == pytest.approx(info["lqi_command"])
+        assert not terminated and truncated == (t == 119) == bool(dones[0])
+    with pytest.raises(ValueError, match="residual scale"):
+        LQIResidual(gym.make(hemp_env.ENV_ID), 0.0)

@@ -1,5 +1,5 @@
-"""Classical controllers on curved rows (HempHarvesterCurved-v1): the kinematic steady turn they use
-as feed-forward, their tracking on an arc, and `agents.evaluate --env-id HempHarvesterCurved-v1`."""
+"""Classical controllers on curved rows (HempHarvesterCurved-v2): the kinematic steady turn they use
+as feed-forward, their tracking on an arc, and `agents.evaluate --env-id HempHarvesterCurved-v2`."""
 
 from __future__ import annotations
 
@@ -97,7 +97,7 @@ def test_v0_observations_give_the_straight_row_laws():
 
 def test_evaluate_cli_on_a_row(tmp_path):
     out = tmp_path / "eval"
-    code = evaluate.main(["lqi", "stanley_header", "--env-id", "HempHarvesterCurved-v1", "--row",
+    code = evaluate.main(["lqi", "stanley_header", "--env-id", "HempHarvesterCurved-v2", "--row",
                           "s_curve", "--episodes", "1", "--out", str(out), "--no-progress",
                           "--animate", "lqi"])
     assert code == 0
@@ -106,10 +106,10 @@ def test_evaluate_cli_on_a_row(tmp_path):
     assert metrics["lqi"]["terminated"] == 0
     assert "row `s_curve`" in (out / "report.md").read_text()
     assert (out / "episode_lqi.gif").stat().st_size > 1000
-    assert evaluate.main(["lqi", "--env-id", "HempHarvesterCurved-v1", "--row", "spiral",
+    assert evaluate.main(["lqi", "--env-id", "HempHarvesterCurved-v2", "--row", "spiral",
                           "--episodes", "1", "--out", str(out), "--no-progress"]) == 2
 
 
 def test_a_v0_model_is_refused_on_v1():
-    with pytest.raises(ValueError, match="HempHarvesterStraight-v1.*not 'HempHarvesterCurved-v1'"):
-        resolve_policies([str(PRETRAINED)], task_params("HempHarvesterCurved-v1"))
+    with pytest.raises(ValueError, match="HempHarvesterStraight-v2.*not 'HempHarvesterCurved-v2'"):
+        resolve_policies([str(PRETRAINED)], task_params("HempHarvesterCurved-v2"))

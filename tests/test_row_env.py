@@ -1,4 +1,4 @@
-"""HempHarvesterCurved-v1's functional core (`hemp_env.envs.row_core`): parity with v0 on the
+"""HempHarvesterCurved-v2's functional core (`hemp_env.envs.row_core`): parity with v0 on the
 straight row, the off-tracking of the trailed header on an arc against the kinematic chain (computed
 here from the geometry), the start on the row, the end at the row's end, the random row pool
 and the batched autoreset."""

@@ -1,4 +1,4 @@
-"""HempHarvesterCurved-v1 through its front ends: `gymnasium.make`, `make_vec`, the SB3 adapter, the
+"""HempHarvesterCurved-v2 through its front ends: `gymnasium.make`, `make_vec`, the SB3 adapter, the
 gymnax env and the curved-row rendering, all against the functional core."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ ACTIONS = np.clip(0.4 * np.sin(np.arange(40) / 4.0), -1, 1).astype(np.float32)
 
 
 def test_make_gives_the_row_env_with_its_spaces_and_info():
-    env = gym.make("hemp_env:HempHarvesterCurved-v1", row="arc:50")
+    env = gym.make("hemp_env:HempHarvesterCurved-v2", row="arc:50")
     check_env(env.unwrapped, skip_render_check=True)
     obs, info = env.reset(seed=3)
     assert obs.shape == (17 + len(PREVIEW_DISTANCES),) == env.observation_space.shape
@@ -35,12 +35,12 @@ def test_make_gives_the_row_env_with_its_spaces_and_info():
     assert abs(info["row_curvature"] - 1 / 50) < 1e-6
     assert env.spec.max_episode_steps == 600
     with pytest.raises(ValueError, match="unknown row"):
-        gym.make("hemp_env:HempHarvesterCurved-v1", row="spiral")
+        gym.make("hemp_env:HempHarvesterCurved-v2", row="spiral")
 
 
 def test_single_env_equals_the_core():
     """The single env's reset(seed) and steps are the core's with the Gymnasium key protocol."""
-    env = gym.make("hemp_env:HempHarvesterCurved-v1", row="random", pool_size=16).unwrapped
+    env = gym.make("hemp_env:HempHarvesterCurved-v2", row="random", pool_size=16).unwrapped
     params = env.params
     obs, _ = env.reset(seed=11)
     rng, _ = gym.utils.seeding.np_random(11)
@@ -57,10 +57,10 @@ def test_single_env_equals_the_core():
 
 
 def test_vector_env_env_i_is_the_single_env_with_seed_s_plus_i():
-    venv = gym.make_vec("hemp_env:HempHarvesterCurved-v1", num_envs=3, row="random", pool_size=16,
+    venv = gym.make_vec("hemp_env:HempHarvesterCurved-v2", num_envs=3, row="random", pool_size=16,
                         vectorization_mode="vector_entry_point")
     obs, _ = venv.reset(seed=20)
-    singles = [gym.make("hemp_env:HempHarvesterCurved-v1", row="random", pool_size=16)
+    singles = [gym.make("hemp_env:HempHarvesterCurved-v2", row="random", pool_size=16)
                for _ in range(3)]
     single_obs = [e.reset(seed=20 + i)[0] for i, e in enumerate(singles)]
     np.testing.assert_allclose(obs, np.stack(single_obs), atol=1e-6)
@@ -72,7 +72,7 @@ def test_vector_env_env_i_is_the_single_env_with_seed_s_plus_i():
             np.testing.assert_allclose(infos["header_xy"][i], info["header_xy"], atol=1e-4)
             assert infos["row_index"][i] == info["row_index"]
     with pytest.raises(ValueError, match="does not render"):
-        gym.make_vec("hemp_env:HempHarvesterCurved-v1", num_envs=2, render_mode="rgb_array",
+        gym.make_vec("hemp_env:HempHarvesterCurved-v2", num_envs=2, render_mode="rgb_array",
                      vectorization_mode="vector_entry_point")
 
 
@@ -96,7 +96,7 @@ def test_sb3_adapter_runs_v1_and_ends_episodes_at_the_row_end():
 def test_gymnax_v1_matches_the_core():
     env = HempHarvesterGymnax.from_row("s_curve", "field")
     params = env.default_params
-    assert env.name == "HempHarvesterCurved-v1"
+    assert env.name == "HempHarvesterCurved-v2"
     assert env.observation_space(params).shape == (24,)
     obs, state = jax.jit(env.reset_env)(jax.random.key(1), params)
     core_obs, core_state = row_core.reset(jax.random.key(1), params.env)
@@ -111,7 +111,7 @@ def test_gymnax_v1_matches_the_core():
 def test_render_draws_the_curved_strip_and_follows_the_aggregate():
     """On a left arc the frame shows crop (dark green) and the view moves with the aggregate:
     after 20 s the tractor is still in the frame (its red body)."""
-    env = gym.make("hemp_env:HempHarvesterCurved-v1", row="arc:30", scenario="nominal",
+    env = gym.make("hemp_env:HempHarvesterCurved-v2", row="arc:30", scenario="nominal",
                    render_mode="rgb_array")
     env.reset(seed=0)
     first = env.render()
@@ -139,7 +139,7 @@ def test_rows_from_files_through_make(tmp_path):
     geojson.write_text(json.dumps({"type": "Feature", "geometry": {
         "type": "LineString", "coordinates": lonlat}}))
     for path in (csv, geojson):
-        env = gym.make("hemp_env:HempHarvesterCurved-v1", row=str(path), scenario="nominal")
+        env = gym.make("hemp_env:HempHarvesterCurved-v2", row=str(path), scenario="nominal")
         obs, _ = env.reset(seed=0)
         assert 0.002 < obs[-1] < 0.006 and obs[17] > 0.0
         assert env.unwrapped.params.rows.length[0] > 119.0

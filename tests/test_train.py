@@ -52,7 +52,7 @@ def test_tiny_run_writes_a_complete_run_folder(tiny_run):
     assert {"jax", "torch", "stable_baselines3", "hemp_env"} <= set(config["versions"])
     assert config["peak_memory_mb"] > 0 and config["train_wall_time_s"] > 0
     stored = yaml.safe_load((run_dir / runs.HYPERPARAMS).read_text())
-    assert stored["HempHarvesterStraight-v1"]["batch_size"] == 128
+    assert stored["HempHarvesterStraight-v2"]["batch_size"] == 128
     params = runs.load_env_params(run_dir)
     assert int(params.max_steps) == 60
     report = run_dir / runs.REPORT
@@ -122,7 +122,7 @@ def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
     with pytest.raises(ValueError, match="observation layout"):
         TrainedPolicy.load(changed)
     config["env"]["observation"] = runs.read_config(run_dir)["env"]["observation"]
-    config["env"]["env_id"] = "HempHarvesterCurved-v1"
+    config["env"]["env_id"] = "HempHarvesterCurved-v2"
     runs.write_json(changed / runs.CONFIG, config)
     with pytest.raises(ValueError, match="different task"):
         TrainedPolicy.load(changed)

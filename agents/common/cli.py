@@ -1,6 +1,6 @@
 """The flag vocabulary every command shares (`docs/cli.md`), and its one error line.
 
-`--env-id`, `--scenario` (choices shown), `--gnss-faults`, `--row` (HempHarvesterCurved-v1
+`--env-id`, `--scenario` (choices shown), `--gnss-faults`, `--row` (HempHarvesterCurved-v2
 only: an error on the straight row), `--aggregate FILE`, `--episodes`, `--episode-seed` (the
 first held-out episode; `--seed` is training's seed only), `--out`, `--progress/--no-progress`,
 `--reward NAME=VALUE`. A command prints `error: ...` and exits 2 on bad input (`fail`).
@@ -18,10 +18,10 @@ from agents.common.tasks import DEFAULT_FIELD, ENV_IDS, EVAL_ENV_IDS, FIELD_ENV_
 from hemp_env import canonical_env_id
 from hemp_env._names import check_names
 from hemp_env.envs.disturbances import SCENARIOS
-from hemp_env.envs.rewards import RewardParams
+from hemp_env.envs.rewards import REWARD_FORMS
 
 DEFAULT_ROW = "random"
-"""The row of HempHarvesterCurved-v1 when `--row` is not given."""
+"""The row of HempHarvesterCurved-v2 when `--row` is not given."""
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -142,7 +142,8 @@ def add_reward(parser: argparse.ArgumentParser) -> None:
     """`--reward NAME=VALUE ...`: env reward overrides."""
     parser.add_argument("--reward", nargs="*", default=[], metavar="NAME=VALUE",
                         help="env reward overrides (fields of hemp_env.envs.rewards."
-                             "RewardParams), e.g. header_scale=0.03 (default: none)")
+                             "TaskRewardParams, or RewardParams with the kernel reward), e.g. "
+                             "header_scale=0.05 (default: none)")
 
 
 def reward_overrides(texts: Sequence[str]) -> dict[str, float] | None:
@@ -157,5 +158,6 @@ def reward_overrides(texts: Sequence[str]) -> dict[str, float] | None:
             sep = ""
         if not sep or not name:
             raise ValueError(f"reward override {text!r} must be NAME=NUMBER")
-    check_names("reward field", values, [f.name for f in dataclasses.fields(RewardParams)])
+    check_names("reward field", values, sorted({f.name for form in REWARD_FORMS.values()
+                                                for f in dataclasses.fields(form)}))
     return values or None

@@ -36,6 +36,7 @@ from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import EnvParams, make_env_params
 from hemp_env.envs.field_params import FieldEnvParams
 from hemp_env.envs.observation import FIX_QUALITY_NAME, OBS_NAMES
+from hemp_env.envs.rewards import form_of
 from hemp_env.envs.row_params import RowEnvParams
 
 FIELD_OBSERVATIONS = ("phase", "phase_distance")
@@ -106,9 +107,13 @@ def observation_layout(params: EnvParams | RowEnvParams) -> list[str]:
 
 
 def env_identity(params: EnvParams | RowEnvParams) -> dict[str, Any]:
-    """What a trained model is tied to: env id, package version and observation layout."""
+    """What a trained model is tied to: env id (the version of the task whose reward the params
+    have), package version and observation layout."""
     env_id = (hemp_env.FIELD_ENV_ID if isinstance(params, FieldEnvParams)
               else hemp_env.ROW_ENV_ID if isinstance(params, RowEnvParams) else hemp_env.ENV_ID)
+    env = params.env if isinstance(params, RowEnvParams) else params
+    if form_of(env.reward) == "kernels":
+        env_id = {v: k for k, v in hemp_env.FORMER_VERSIONS.items()}[env_id]
     return {"env_id": env_id, "hemp_env_version": hemp_env.__version__,
             "observation": observation_layout(params)}
 
@@ -152,7 +157,7 @@ def env_params_to_dict(params: EnvParams | RowEnvParams) -> dict[str, Any]:
     return {
         "aggregate": params.aggregate.to_dict(),
         "disturbance": fields(params.disturbance),
-        "reward": fields(params.reward),
+        "reward": fields(params.reward), "reward_form": form_of(params.reward),
         "max_steps": int(np.asarray(params.max_steps)),
         **{name: float(np.asarray(getattr(params, name))) for name in ENV_FIELDS},
         "ctrl_dt": params.ctrl_dt, "sim_dt": params.sim_dt, "include_x1": params.include_x1,
@@ -186,6 +191,8 @@ def env_params_from_dict(values: dict[str, Any]) -> EnvParams | RowEnvParams:
     # runs stored before the GNSS faults existed had none
     extra["gnss_faults"] = values.get("gnss", False)
     extra["observe_fix_quality"] = bool(values.get("observe_fix_quality", False))
+    # runs stored before the task reward had the kernel reward and no reward_form
+    extra["reward_form"] = values.get("reward_form", "kernels")
     return make_env_params("field", disturbance=values["disturbance"], reward=values["reward"],
                            aggregate=values["aggregate"], max_steps=int(values["max_steps"]),
                            ctrl_dt=float(values["ctrl_dt"]), sim_dt=float(values["sim_dt"]),
@@ -216,9 +223,9 @@ def check_identity(stored: dict[str, Any], params: EnvParams, source: str) -> No
     """`ValueError` if a model trained for `stored` cannot run on an env with `params`."""
     current = env_identity(params)
     trained_on = canonical_env_id(stored.get("env_id", ""))
-    if trained_on != current["env_id"]:
+    if trained_on != canonical_env_id(current["env_id"]):
         raise ValueError(f"{source} was trained on {trained_on!r}, not "
-                         f"{current['env_id']!r}: a different task")
+                         f"{canonical_env_id(current['env_id'])!r}: a different task")
     if list(stored.get("observation", [])) != current["observation"]:
         raise ValueError(f"{source} expects the observation layout {stored.get('observation')} "
                          f"but the env gives {current['observation']}")

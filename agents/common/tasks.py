@@ -23,13 +23,13 @@ from hemp_env.physics.params import AggregateParams
 ENV_IDS = (hemp_env.ENV_ID, hemp_env.ROW_ENV_ID)
 """The env ids agents train and play on: the straight row, curved rows."""
 FIELD_ENV_ID = hemp_env.FIELD_ENV_ID
-"""The field task (evaluated: `agents.evaluate --env-id HempHarvesterField-v1 --field F`)."""
+"""The field task (evaluated: `agents.evaluate --env-id HempHarvesterField-v2 --field F`)."""
 EVAL_ENV_IDS = (*ENV_IDS, FIELD_ENV_ID)
 """The env ids the evaluation and the matrix play on."""
 TRAINING_ENV_IDS = EVAL_ENV_IDS
 """The env ids `train.py` takes: the field task with `--algo apg` only."""
 DEFAULT_FIELD = "rectangle"
-"""The field of HempHarvesterField-v1 when none is given."""
+"""The field of HempHarvesterField-v2 when none is given."""
 
 
 def start_perturbation(scenario: str, scale: float) -> dict[str, float]:

@@ -296,7 +296,7 @@ class Stanley:
     v_soft 0.5 m/s keeps the law smooth at low speed; the integral is off by default
     (k_integral in rad/(m s), clamped at integral_limit rad).
 
-    On a curved row (HempHarvesterCurved-v1 params; the observation is in the row's frame) the law
+    On a curved row (HempHarvesterCurved-v2 params; the observation is in the row's frame) the law
     adds the curvature feed-forward of `agents.control.row_reference.steady_turn` at the front
     axle's curvature (read from the preview): the kinematic steering angle of the turn, and the
     tractor heading of the turn as the heading reference.
@@ -351,7 +351,7 @@ class PurePursuit:
     lookahead_time 0.75 s, lookahead_min 3.0 m on the tractor (L_d = 3.0 m at working speed);
     2.0 s, 3.0 m on the header (L_d = 3.1 m); integral off.
 
-    On a curved row (HempHarvesterCurved-v1) the goal point lies on the curved line: it is moved
+    On a curved row (HempHarvesterCurved-v2) the goal point lies on the curved line: it is moved
     left by kappa L_d^2 / 2 with kappa the line's mean curvature over the look-ahead (from the
     preview), the pivot's offset is measured from the curve, and the travel direction is taken
     to the tangent at the pivot.

@@ -5,7 +5,7 @@
 them with the tuning's config, seeds and scores to `TUNED_GAINS` under one task name each
 (`GAIN_TASKS`). The policy is `LQRPolicy(params, LQI_WEIGHT, gain_factors=f)`: LQI designed for
 the aggregate and actuator of `params` (as every classical baseline is), its gain scaled by the
-factors of the task that `gain_task(params)` names: `curved` on HempHarvesterCurved-v1, else the
+factors of the task that `gain_task(params)` names: `curved` on HempHarvesterCurved-v2, else the
 straight task of the preset scenario nearest to the params' disturbances (`field` or `hard`).
 """
 
@@ -25,7 +25,7 @@ from hemp_env.envs.row_params import RowEnvParams
 TUNED_GAINS = Path(__file__).resolve().parent / "data" / "lqi_tuned.json"
 """The shipped gain factors: {"tasks": {task: {"gain_factors": [...], ...}}}."""
 GAIN_TASKS = {"straight_field": "field", "straight_hard": "hard", "curved": "field"}
-"""Task name -> the scenario it is tuned on (curved: HempHarvesterCurved-v1, random rows)."""
+"""Task name -> the scenario it is tuned on (curved: HempHarvesterCurved-v2, random rows)."""
 
 
 def gain_task(params: Any) -> str:

@@ -38,6 +38,7 @@ import scipy.linalg
 
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.observation import OBS_INDEX, header_error
+from hemp_env.envs.rewards import RewardParams
 from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.linearise import linearise_dynamics
 from hemp_env.physics.params import AggregateParams
@@ -220,7 +221,10 @@ class LQRWeights:
 
     @classmethod
     def from_reward(cls, params: EnvParams, integral: float = 0.0) -> LQRWeights:
-        r = params.reward
+        """The weights of the kernel reward of `params` (`RewardParams`); for the task reward
+        (`TaskRewardParams`) those of the default kernel reward, so that the classical designs
+        are the same on every version of a task."""
+        r = params.reward if isinstance(params.reward, RewardParams) else RewardParams.default()
         names = ("header", "lateral", "heading", "joint", "rate", "smooth")
         total = sum(float(np.asarray(getattr(r, f"{n}_weight"))) for n in names)
         values = {n: float(np.asarray(getattr(r, f"{n}_weight"))) / total
@@ -325,7 +329,7 @@ class LQRPolicy:
     is the policy's recurrent `state` (reset where `episode_start`), clamped by anti-windup to
     the range whose contribution fits in the command range.
 
-    Args: params (EnvParams: aggregate, actuator, reward and ctrl_dt; or HempHarvesterCurved-v1's
+    Args: params (EnvParams: aggregate, actuator, reward and ctrl_dt; or HempHarvesterCurved-v2's
     `RowEnvParams`), integral_weight (0: plain LQR; > 0: LQI), weights (override the
     reward-derived `LQRWeights`), gain_factors (13 or 14,): elementwise factors on the
     designed gain (the gradient-tuned LQI, `agents.control.lqi_tuned`; None: 1).

@@ -4,7 +4,7 @@ own JAX physics, with the steering limits as constraints and, on curved rows, th
 Model. The 12 states of `agents.control.lqr` (y1, beta1..beta4, x1 and y1 rates, yaw rates,
 steering angle alpha with the actuator's first-order lag), discretised at `ctrl_dt` about the
 straight trim as the env steps them (`agents.control.lqr.linearise`), augmented like LQI with the
-previous command and the integral of the header error. On a curved row (HempHarvesterCurved-v1) the
+previous command and the integral of the header error. On a curved row (HempHarvesterCurved-v2) the
 states are the observation's row-frame quantities, and the row's curvature kappa enters as a known
 input: in the Frenet frame each heading to the row turns at -v kappa (v the trim speed), the
 velocity across the row at -v^2 kappa, and the row 3.3 m behind C1, where the header is, lies kappa

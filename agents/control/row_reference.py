@@ -1,4 +1,4 @@
-"""What the classical controllers need to follow a curved row (HempHarvesterCurved-v1): the row's
+"""What the classical controllers need to follow a curved row (HempHarvesterCurved-v2): the row's
 curvature where the tractor is, from the observation's preview, and the steady turn of the
 aggregate on a curvature (the feed-forward).
 

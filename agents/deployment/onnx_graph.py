@@ -534,8 +534,8 @@ def export(path: str | Path, out: str | Path) -> Path:
     shipped agent's name); the metadata name the current env id."""
     import onnx
 
+    from agents.control.residual import ResidualPolicy
     from agents.jaxrl.policy import JaxPolicy
-    from agents.jaxrl.residual import ResidualPolicy
 
     path = trained_path(path)
     if not path.exists():

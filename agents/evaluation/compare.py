@@ -11,7 +11,7 @@ the header error per section as field reports give it), `metrics.json` (metrics,
 values, seeds, settings, the section thresholds), `metrics.csv` (one row per policy, columns
 `policy` + `agents.evaluation.metrics.METRIC_COLUMNS`), `lateral_error.png`, `trajectories.png`,
 and `episode_<policy>.gif` for the policies chosen by `animate` (by default the first trained
-model and the calibrated fixed angle). On HempHarvesterCurved-v1 the errors are in the row's frame
+model and the calibrated fixed angle). On HempHarvesterCurved-v2 the errors are in the row's frame
 and distances are the header's arc length; `random` rows come from the held-out row pool.
 """
 

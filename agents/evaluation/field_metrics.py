@@ -1,4 +1,4 @@
-"""The field task's metrics (HempHarvesterField-v1 episodes of `agents.evaluation.rollout`).
+"""The field task's metrics (HempHarvesterField-v2 episodes of `agents.evaluation.rollout`).
 
 Per pass the header worked (from its drop at the working edge to its lift):
 

@@ -209,7 +209,14 @@ def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
     if config.get("backend", "sb3") != "jax":
         from agents.sb3.policy import TrainedPolicy
 
-        return TrainedPolicy.load(path, params)
+        model = TrainedPolicy.load(path, params)
+        if not config.get("residual"):
+            return model
+        from agents.control.residual import ResidualPolicy
+
+        env_params = params if params is not None else runs.load_env_params(
+            runs.run_folder_of(path))
+        return ResidualPolicy(model, env_params, config["residual"]["scale"])
     from agents.jaxrl.policy import JaxPolicy
 
     if path.is_dir() and not (path / runs.JAX_MODEL).is_file() and len(config.get("seeds", [])) > 1:
@@ -235,8 +242,8 @@ class RouteFollower:
 
 def is_trained(policy: Policy) -> bool:
     """Whether `policy` is a trained agent of either backend (not a classical controller)."""
+    from agents.control.residual import ResidualPolicy
     from agents.jaxrl.policy import JaxPolicy
-    from agents.jaxrl.residual import ResidualPolicy
     from agents.sb3.policy import TrainedPolicy
 
     if isinstance(policy, WithoutFixQuality | WithFixQuality | RouteFollower):

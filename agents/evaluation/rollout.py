@@ -1,9 +1,9 @@
-"""Batched episode rollouts of any policy on HempHarvesterStraight-v1 or -v1, with the true states
+"""Batched episode rollouts of any policy on HempHarvesterStraight-v2 or -v1, with the true states
 recorded.
 
 `run_episodes(policy, params, seeds)` runs one episode per seed, all in one jitted, vmapped call of
 the environment core per control step, and returns an `EpisodeBatch` of numpy arrays. Episode `i`
-is exactly the episode a single `gymnasium.make("hemp_env:HempHarvesterStraight-v1")` env plays
+is exactly the episode a single `gymnasium.make("hemp_env:HempHarvesterStraight-v2")` env plays
 after `reset(seed=seeds[i])` under the same actions (the key protocol of `agents.common.episodes`),
 so every policy evaluated with the same seeds meets the same disturbance realisations. With v1's
 `RowEnvParams` the episodes are v1's (`hemp_env.envs.row_core`): errors are recorded in the row's

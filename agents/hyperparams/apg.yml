@@ -1,6 +1,6 @@
 # APG hyperparameters per env id (agents.jaxrl.apg.APGConfig fields). Override any entry:
 #   python train.py --backend jax --algo apg --hyperparams learning_rate=3e-4 n_updates=500
-HempHarvesterStraight-v1: &default
+HempHarvesterStraight-v2: &default
   n_envs: 32            # episodes per gradient step
   n_updates: 300        # gradient steps (300 x 32 x 600 = 5.76 M env steps)
   learning_rate: 1.0e-3 # Adam, decayed linearly to 0
@@ -14,16 +14,16 @@ HempHarvesterStraight-v1: &default
   steering_rate_weight: 0.002  # m^2 per (rad/s)^2 of steering-rate mean square in the objective
   gru_size: 32          # GRU units after the trunk (0: an MLP); also history: 0 (a frame
                         # stack of K observations)
-# HempHarvesterCurved-v1 (curved rows; the residual's LQI works about the row's steady turn;
+# HempHarvesterCurved-v2 (curved rows; the residual's LQI works about the row's steady turn;
 # the mean log of the episodes' objectives as the batch loss, as the shipped agent)
-HempHarvesterCurved-v1:
+HempHarvesterCurved-v2:
   <<: *default
   batch_loss: log
-# HempHarvesterField-v1 (a whole field: passes and headland turns, 2 passes a ~2000-step
+# HempHarvesterField-v2 (a whole field: passes and headland turns, 2 passes a ~2000-step
 # episode; the objective is the header's error on the passes, counted twice left of the pass
 # line where it is also double cut, and, weighted by headland_weight, C1's offset from the
 # turn path: about 15 cm RMS under LQI against the passes' 1 cm)
-HempHarvesterField-v1:
+HempHarvesterField-v2:
   <<: *default
   n_envs: 16
   n_updates: 150        # 150 x 16 x 2000 = 4.8 M env steps

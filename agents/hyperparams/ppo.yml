@@ -1,6 +1,6 @@
 # PPO hyperparameters per env id (rl-zoo style). Override any entry from the command line:
 #   python train.py --hyperparams learning_rate=1e-4 policy_kwargs.net_arch=[128,128]
-HempHarvesterStraight-v1: &default
+HempHarvesterStraight-v2: &default
   n_timesteps: !!float 1.5e6
   n_envs: 32
   policy: MlpPolicy
@@ -19,5 +19,5 @@ HempHarvesterStraight-v1: &default
     net_arch: {pi: [64, 64], vf: [64, 64]}
     activation_fn: tanh
     log_std_init: -1.0
-# HempHarvesterCurved-v1 (curved rows): the same settings
-HempHarvesterCurved-v1: *default
+# HempHarvesterCurved-v2 (curved rows): the same settings
+HempHarvesterCurved-v2: *default

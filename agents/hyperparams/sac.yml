@@ -1,5 +1,5 @@
 # SAC hyperparameters per env id (rl-zoo style); see ppo.yml for overrides.
-HempHarvesterStraight-v1:
+HempHarvesterStraight-v2:
   n_timesteps: !!float 3e5
   n_envs: 8
   policy: MlpPolicy

@@ -24,7 +24,8 @@ from agents.common.hyperparams import (
 )
 
 ALGORITHM_NAMES = ("ppo", "sac", "td3")
-SPECIAL_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "noise_type", "noise_std")
+SPECIAL_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "noise_type", "noise_std",
+                "residual_scale")
 """Hyperparameter-file keys that are not arguments of the algorithm's constructor."""
 SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 """Keys whose value may be a `lin_X` schedule."""
@@ -112,3 +113,26 @@ def torch_class(key: str, value: Any) -> type:
         if getattr(module, value.__name__) is value:
             return value
     return getattr(importlib.import_module(module_name), class_name(key, value))
+
+
+OFF_POLICY_LEARNING_STARTS = 100
+"""SB3's default `learning_starts` of SAC and TD3 (env steps before the first update)."""
+
+
+def check_updates(algo: str, total_timesteps: int, kwargs: dict[str, Any]) -> None:
+    """`ValueError` (one line) when a run of `total_timesteps` env steps would make no gradient
+    step: SAC and TD3 update only after `learning_starts` steps."""
+    if algo in ("sac", "td3"):
+        starts = int(kwargs.get("learning_starts", OFF_POLICY_LEARNING_STARTS))
+        if total_timesteps <= starts:
+            raise ValueError(f"{algo} with {total_timesteps} env steps makes no update: its "
+                             f"learning_starts is {starts}; give --total-timesteps above it "
+                             f"or --hyperparams learning_starts=N with N < {total_timesteps}")
+
+
+def rollout_steps(algo: str, total_timesteps: int, n_envs: int, kwargs: dict[str, Any]) -> int:
+    """The env steps SB3 will take for `total_timesteps`: PPO collects whole rollouts of
+    `n_steps` x `n_envs` steps, so it rounds up to their multiple; SAC and TD3 step all envs
+    at once, so they round up to a multiple of `n_envs`."""
+    chunk = n_envs * (int(kwargs.get("n_steps", 2048)) if algo == "ppo" else 1)
+    return -(-int(total_timesteps) // chunk) * chunk

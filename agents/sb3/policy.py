@@ -75,7 +75,8 @@ class TrainedPolicy:
             params = runs.load_env_params(run_dir)
         runs.check_identity(config.get("env", {}), params, f"model {str(model_path)!r}")
         model = algorithm_class(algo).load(str(model_path), device=device)
-        expected = (len(runs.observation_layout(params)),)
+        residual = 2 if config.get("residual") else 0  # the LQI integral and command
+        expected = (len(runs.observation_layout(params)) + residual,)
         if tuple(model.observation_space.shape) != expected:
             raise ValueError(f"model {str(model_path)!r} takes observations of shape "
                              f"{model.observation_space.shape}, the env gives {expected}")

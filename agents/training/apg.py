@@ -85,7 +85,7 @@ class APGExperiment(Experiment):
         """Compile, train, save; "complete" or "interrupted"."""
         import jax
 
-        from agents.jaxrl.residual import residual_core
+        from agents.control.residual import residual_core
 
         started = time.perf_counter()
         kind = residual_core(self.params, self.apg.residual_scale, self.apg.history)

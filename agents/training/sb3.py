@@ -15,7 +15,13 @@ from typing import Any
 
 from agents.common import runs
 from agents.common.episodes import VALIDATION_SEED
-from agents.sb3.algorithms import algorithm_class, algorithm_kwargs, normalize_kwargs
+from agents.sb3.algorithms import (
+    algorithm_class,
+    algorithm_kwargs,
+    check_updates,
+    normalize_kwargs,
+    rollout_steps,
+)
 from agents.sb3.checkpoints import (
     latest_checkpoint,
     normalizer_path,
@@ -28,16 +34,23 @@ from hemp_env.envs.env_params import EnvParams
 
 
 def make_vec_env(params: EnvParams, n_envs: int, seed: int, normalize: dict[str, Any] | None,
-                 training: bool = True) -> Any:
+                 training: bool = True, residual_scale: float = 0.0) -> Any:
     """The batched SB3 VecEnv of `n_envs` envs (env i seeded `seed` + i), monitored, and
     normalised with the VecNormalize keywords `normalize` unless None (statistics frozen and
-    rewards raw when not `training`)."""
+    rewards raw when not `training`); with `residual_scale` > 0 the residual-on-LQI task of
+    that authority (`agents.control.residual`)."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
 
+    kind = None
+    if residual_scale > 0:
+        from agents.control.residual import jitted_core, residual_core
+
+        kind = jitted_core(residual_core(params, residual_scale))
     venv: Any = VecMonitor(HempHarvesterSB3VecEnv(num_envs=n_envs, env_params=params,
-                                                  max_episode_steps=None, seed=seed))
+                                                  max_episode_steps=None, seed=seed,
+                                                  kind=kind))
     if normalize is not None:
         venv = VecNormalize(venv, training=training, **normalize)
         if not training:
@@ -52,7 +65,22 @@ class SB3Experiment(Experiment):
 
     def setup(self) -> None:
         self.n_envs = int(self.args.n_envs or self.hyperparams.get("n_envs", 16))
+        if self.args.residual_scale:
+            self.hyperparams["residual_scale"] = self.args.residual_scale
+        self.residual_scale = float(self.hyperparams.get("residual_scale", 0.0))
+        if not 0.0 <= self.residual_scale <= 2.0:
+            raise ValueError(f"residual_scale must lie in [0, 2] command units, got "
+                             f"{self.residual_scale}")
         self.algo_kwargs = algorithm_kwargs(self.args.algo, self.hyperparams)
+        check_updates(self.args.algo, self.total_timesteps, self.algo_kwargs)
+        steps = rollout_steps(self.args.algo, self.total_timesteps, self.n_envs,
+                              self.algo_kwargs)
+        if steps != self.total_timesteps:
+            print(f"{self.args.algo} takes {steps} env steps for --total-timesteps "
+                  f"{self.total_timesteps}: whole rollouts of "
+                  + (f"n_steps {self.algo_kwargs.get('n_steps', 2048)} x " if
+                     self.args.algo == "ppo" else "")
+                  + f"{self.n_envs} envs", flush=True)
         self.normalize = normalize_kwargs(self.hyperparams,
                                           float(self.algo_kwargs.get("gamma", 0.99)))
 
@@ -63,17 +91,20 @@ class SB3Experiment(Experiment):
         hyperparams = {**self.hyperparams, "n_timesteps": self.total_timesteps,
                        "n_envs": self.n_envs}
         return {**super().settings(), "n_envs": self.n_envs, "hyperparams": hyperparams,
-                "normalize": self.normalize is not None}
+                "normalize": self.normalize is not None,
+                "residual": ({"base": "lqi", "scale": self.residual_scale}
+                             if self.residual_scale else None)}
 
     # -------------------------------------------------------------- envs and model
     def train_env(self) -> Any:
         """The training VecEnv: `n_envs` envs seeded `seed` + i."""
-        return make_vec_env(self.params, self.n_envs, self.args.seed, self.normalize)
+        return make_vec_env(self.params, self.n_envs, self.args.seed, self.normalize,
+                            residual_scale=self.residual_scale)
 
     def eval_env(self) -> Any:
         """The periodic-evaluation VecEnv: one env per episode, seeded `VALIDATION_SEED` + i."""
         return make_vec_env(self.params, self.args.eval_episodes, VALIDATION_SEED,
-                            self.normalize, training=False)
+                            self.normalize, training=False, residual_scale=self.residual_scale)
 
     def create_model(self, venv: Any) -> Any:
         """A new model on `venv`; writes the run folder's settings files."""

@@ -24,10 +24,11 @@ from agents.common.tasks import (
     training_params,
 )
 from agents.sb3.algorithms import ALGORITHM_NAMES
-from hemp_env import canonical_env_id
+from hemp_env import canonical_env_id, reward_form_of
 from hemp_env._names import suggestion, unknown_name
 from hemp_env.envs.disturbances import SCENARIOS
 from hemp_env.envs.field_params import DEFAULT_PASSES
+from hemp_env.envs.rewards import REWARD_FORMS
 
 BACKENDS = ("sb3", "jax")
 JAX_ALGORITHMS = ("ppo", "apg")
@@ -81,9 +82,10 @@ class TrainArgs:
                                  "sb3 for ppo, sac, td3)", choices=BACKENDS)
     seeds: str | None = _field(None, "jax backend: several seeds trained together in one "
                                "vmapped program, e.g. 0-7 or 0,3,5 (default: --seed)")
-    residual_scale: float = _field(0.0, "jax backend: learn a correction on top of LQI with this "
-                                   "authority in command units (agents.jaxrl.residual; 0: "
-                                   "the policy steers alone)")
+    residual_scale: float = _field(0.0, "learn a correction on top of LQI with this "
+                                   "authority in command units (agents.control.residual; 0: "
+                                   "the residual_scale of the hyperparameter file, or the "
+                                   "policy steers alone)")
     steering_rate_weight: float | None = _field(
         None, "apg: weight of the steering-rate mean square ((rad/s)^2, the actual front-wheel "
         "angle's rate) against the header mean square (m^2) in the objective, in m^2 per "
@@ -128,8 +130,12 @@ class TrainArgs:
                                     "nested entries), e.g. learning_rate=1e-4 "
                                     "policy_kwargs.net_arch=[128,128]", nargs="*")
     reward: list[str] = _field([], "env reward overrides (fields of "
-                               "hemp_env.envs.rewards.RewardParams), e.g. header_scale=0.03",
+                               "hemp_env.envs.rewards.TaskRewardParams, or RewardParams with "
+                               "--reward-form kernels), e.g. header_scale=0.05",
                                nargs="*", metavar="NAME=VALUE")
+    reward_form: str = _field("task", "env reward: task (the -v2 ids: the header's error and "
+                              "the steering rate, hemp_env.envs.rewards) or kernels (the "
+                              "former -v1 ids' six kernels)", choices=tuple(REWARD_FORMS))
     episode_steps: int | None = _field(None, "episode length in control steps (default 600 = "
                                        "60 s)")
     initial_perturbation: float = _field(1.0, "scale of the scenario's initial perturbation "
@@ -170,9 +176,8 @@ class TrainArgs:
         backend = self.resolved_backend
         if backend not in BACKENDS:
             raise unknown_name("backend", backend, BACKENDS)
-        if backend == "sb3" and (self.seeds is not None or self.mesh != "auto"
-                                 or self.residual_scale != 0):
-            raise ValueError("--seeds and --mesh need --backend jax, as does --residual-scale")
+        if backend == "sb3" and (self.seeds is not None or self.mesh != "auto"):
+            raise ValueError("--seeds and --mesh need --backend jax")
         if self.steering_rate_weight is not None and (
                 self.algo != "apg" or not self.steering_rate_weight >= 0):
             raise ValueError(f"--steering-rate-weight needs --algo apg and a value >= 0, got "
@@ -220,6 +225,8 @@ def stored_args(config: dict[str, Any]) -> dict[str, Any]:
     PPO's periodic evaluation and its full baseline set), a former env id the current one."""
     stored = dict(config["args"])
     stored.setdefault("backend", config.get("backend", "sb3"))
+    # a run stored before the task reward trained on its id's kernel reward
+    stored.setdefault("reward_form", reward_form_of(stored.get("env_id", ENV_IDS[0])))
     stored["env_id"] = canonical_env_id(stored.get("env_id", ENV_IDS[0]))  # a former id
     if stored["env_id"] == ENV_IDS[0] and stored.get("row") == "random":
         stored["row"] = None  # stored before --row became an error on the straight task
@@ -244,6 +251,7 @@ def recipe_args(name: str) -> dict[str, Any]:
     folder = PRETRAINED_DIR / name
     settings = {k: v for k, v in stored_args(runs.read_config(folder)).items()
                 if k not in NOT_RECIPE}
+    settings["reward_form"] = "task"  # a recipe trains on the task's current version
     settings["hyperparams_file"] = str(folder / runs.HYPERPARAMS)
     return settings
 
@@ -267,6 +275,7 @@ def make_params(args: TrainArgs) -> Any:
     """The env params of the run's env id, scenario, row (random rows: the training pool) or
     field and passes, machine, reward overrides, episode length and initial perturbation."""
     options: dict[str, Any] = {"reward": reward_overrides(list(args.reward)),
+                               "reward_form": args.reward_form,
                                "gnss_faults": args.gnss_faults,
                                "observe_fix_quality": args.observe_fix_quality}
     if args.episode_steps is not None:

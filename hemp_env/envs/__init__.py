@@ -1,4 +1,4 @@
-"""The functional RL environment of HempHarvesterStraight-v1 (gymnax style, pure JAX).
+"""The functional RL environment of HempHarvesterStraight-v2 (gymnax style, pure JAX).
 
     from hemp_env import envs
     params = envs.make_env_params("field")
@@ -9,7 +9,7 @@
 functions unjitted, to compose inside a caller's own `jit`/`vmap`/`scan`. Modules: `env_params`
 (EnvParams), `disturbances`, `noise`, `rewards`, `observation`, `actuator`, `core`; curved rows:
 `rows`, `row_params`, `row_core`; a whole field: `field` (geometry and planning),
-`field_params`, `field_geometry`, `field_core` (HempHarvesterField-v1).
+`field_params`, `field_geometry`, `field_core` (HempHarvesterField-v2).
 """
 
 from hemp_env.envs.core import (

@@ -1,4 +1,4 @@
-"""Pure functional core of HempHarvesterStraight-v1 (gymnax style): `reset` and `step`.
+"""Pure functional core of HempHarvesterStraight-v2 (gymnax style): `reset` and `step`.
 
     obs, state = reset(key, params)
     obs, state, reward, terminated, truncated, info = step(key, state, action, params)
@@ -50,7 +50,7 @@ from hemp_env.envs.observation import (
     observe,
     position_readings,
 )
-from hemp_env.envs.rewards import reward_terms
+from hemp_env.envs.rewards import step_reward
 from hemp_env.physics.dynamics import derivative_and_power, step_constants, with_tyre_states
 from hemp_env.physics.integrators import integrate_substeps
 from hemp_env.physics.kinematics import header_point, joint_angles
@@ -64,7 +64,7 @@ from hemp_env.physics.params import N_AXLES
 
 TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite", "boundary")
 """`info["termination"]` codes: index in this tuple (front ends report the name); `boundary`
-(a body leaving the field boundary) only on HempHarvesterField-v1."""
+(a body leaving the field boundary) only on HempHarvesterField-v2."""
 INFO_KEYS = ("x1", "time", "traction_energy", "traction_power", "stalk_density", "slope",
              "trailer_load", "steering_angle", "header_error", "lateral_offset", "fix_quality")
 """Scalar entries of the step `info` besides `termination` and `reward_terms`."""
@@ -248,10 +248,17 @@ def outcome(params: EnvParams, state: EnvState, new_state: EnvState, finite: jax
     terminated = non_finite | jackknife | corridor
     cause = jnp.where(non_finite, 3, jnp.where(jackknife, 2, jnp.where(corridor, 1, 0)))
     truncated = (new_state.step_count >= params.max_steps) & ~terminated
-    reward, terms = reward_terms(params.reward, header_error, lateral_offset, heading_error,
-                                 joints, yaw_rate_errors,
-                                 new_state.last_command - state.last_command, terminated)
+    reward, terms = step_reward(params.reward, header_error, lateral_offset, heading_error,
+                                joints, yaw_rate_errors,
+                                new_state.last_command - state.last_command,
+                                steering_rate_over(params, state, new_state),
+                                params.jackknife_angle, params.corridor_half_width, terminated)
     return Outcome(terminated, cause, truncated, reward, terms)
+
+
+def steering_rate_over(params: EnvParams, state: EnvState, new_state: EnvState) -> jax.Array:
+    """The actual front-wheel angle's mean rate over the step (rad/s)."""
+    return (new_state.steering_angle - state.steering_angle) / params.ctrl_dt
 
 
 def step_info(params: EnvParams, state: EnvState, new_state: EnvState, step: Advance,
@@ -480,6 +487,6 @@ def _v0_axes(params: EnvParams, batched: bool) -> int | None:
     return 0 if batched else None
 
 
-V0 = CoreFunctions("HempHarvesterStraight-v1", reset_env, step_env, autoreset_step, batched_reset,
+V0 = CoreFunctions("HempHarvesterStraight-v2", reset_env, step_env, autoreset_step, batched_reset,
                    INFO_KEYS, _v0_bounds, _itself, _nothing, _v0_assemble, _v0_axes)
-"""HempHarvesterStraight-v1's functions for the front ends."""
+"""HempHarvesterStraight-v2's functions for the front ends."""

@@ -25,7 +25,7 @@ from hemp_env.envs.disturbances import (
     parameter_bounds,
 )
 from hemp_env.envs.gnss import GnssParams, make_gnss_params
-from hemp_env.envs.rewards import RewardParams
+from hemp_env.envs.rewards import REWARD_FORMS, RewardParams, TaskRewardParams
 from hemp_env.physics.dynamics import tyre_states_needed
 from hemp_env.physics.integrators import REAL_STABILITY
 from hemp_env.physics.params import AggregateParams
@@ -110,7 +110,8 @@ OBS_SPEED_LIMIT = 10.0
 """Bound (m/s) of the speed and lateral-velocity observations: `initial_speed` must lie below."""
 OBS_OFFSET_LIMIT = 10.0
 """Bound (m) of the y1 and header-error observations: `corridor_half_width` must not exceed it."""
-OPTION_NAMES = ("scenario", "terms", "disturbance", "reward", "aggregate", "episode_duration",
+OPTION_NAMES = ("scenario", "terms", "disturbance", "reward", "reward_form", "aggregate",
+                "episode_duration",
                 "max_steps", "ctrl_dt", "sim_dt", "include_x1", "integrator", "gnss_faults",
                 "observe_fix_quality", *_ENV_DEFAULTS)
 """Keywords of `make_env_params`: the environment options of every front end."""
@@ -121,8 +122,9 @@ class EnvParams:
     """Parameters of the environment.
 
     aggregate: physical parameters (`AggregateParams`); disturbance: amplitudes of the scenario's
-    disturbance terms; reward: weights and scales; max_steps: episode length in control steps
-    (int); steering_rate_limit (rad/s) and steering_time_constant (s): steering actuator;
+    disturbance terms; reward: the reward's parameters (`TaskRewardParams`, the task reward
+    of the `-v2` ids, or the kernel reward's `RewardParams` of the `-v1` ids); max_steps:
+    episode length in control steps (int); steering_rate_limit (rad/s) and steering_time_constant (s): steering actuator;
     corridor_half_width (m): largest |y1| and |header error| before termination;
     jackknife_angle (rad): largest |joint angle| before termination; initial_speed (m/s): forward
     speed at reset; ctrl_dt (s): control period; sim_dt (s): integration step, ctrl_dt / sim_dt
@@ -142,7 +144,7 @@ class EnvParams:
 
     aggregate: AggregateParams
     disturbance: DisturbanceParams
-    reward: RewardParams
+    reward: TaskRewardParams | RewardParams
     max_steps: Any
     steering_rate_limit: Any
     steering_time_constant: Any
@@ -174,11 +176,12 @@ class EnvParams:
             raise ValueError(f"observe_fix_quality must be a bool, got "
                              f"{self.observe_fix_quality!r}")
         for name, kind in (("aggregate", AggregateParams), ("disturbance", DisturbanceParams),
-                           ("reward", RewardParams), ("gnss", GnssParams)):
+                           ("reward", (TaskRewardParams, RewardParams)), ("gnss", GnssParams)):
             part = getattr(self, name)
             if not isinstance(part, kind):
-                raise ValueError(f"'{name}' must be a {kind.__name__}, got "
-                                 f"{type(part).__name__}")
+                kinds = kind if isinstance(kind, tuple) else (kind,)
+                expected = " or ".join(k.__name__ for k in kinds)
+                raise ValueError(f"'{name}' must be a {expected}, got {type(part).__name__}")
             part.validate()
         _check_timing(self.ctrl_dt, self.sim_dt, self.integrator,
                       tyre_states_needed(self.aggregate),
@@ -274,10 +277,11 @@ def _check_actuator(time_constant: np.ndarray, sim_dt: float, integrator: str) -
 
 def _convert_env_field(name: str, value: Any) -> Any:
     if name in ("aggregate", "disturbance", "reward", "gnss"):
-        expected = {"aggregate": AggregateParams, "disturbance": DisturbanceParams,
-                    "reward": RewardParams, "gnss": GnssParams}[name]
+        expected = {"aggregate": (AggregateParams,), "disturbance": (DisturbanceParams,),
+                    "reward": (TaskRewardParams, RewardParams), "gnss": (GnssParams,)}[name]
         if not isinstance(value, expected):
-            raise ValueError(f"'{name}' must be a {expected.__name__}, got {type(value).__name__}")
+            raise ValueError(f"'{name}' must be a {' or '.join(k.__name__ for k in expected)}, "
+                             f"got {type(value).__name__}")
         return value
     if name == "max_steps":
         return _steps_array(value)
@@ -302,7 +306,8 @@ def _steps_array(value: Any) -> jax.Array:
 
 def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None = None,
                     disturbance: Mapping[str, Any] | None = None,
-                    reward: Mapping[str, Any] | RewardParams | None = None,
+                    reward: Mapping[str, Any] | TaskRewardParams | RewardParams | None = None,
+                    reward_form: str = "task",
                     aggregate: Mapping[str, Any] | AggregateParams | None = None,
                     episode_duration: float | None = None, max_steps: int | None = None,
                     ctrl_dt: float = CTRL_DT, sim_dt: float | None = None,
@@ -315,7 +320,11 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         scenario: `nominal`, `field` (default) or `hard` (see `hemp_env.envs.disturbances`).
         terms: switch disturbance terms on/off, e.g. `{"slope": False}` (names in `TERMS`).
         disturbance: overrides of single `DisturbanceParams` fields.
-        reward: `RewardParams` or overrides of its fields.
+        reward: the reward's params (`TaskRewardParams` or `RewardParams`) or overrides of
+            the fields of the `reward_form`'s defaults.
+        reward_form: "task" (default: `TaskRewardParams`, the `-v2` ids' task reward) or
+            "kernels" (`RewardParams`, the `-v1` ids' kernel reward); see
+            `hemp_env.envs.rewards`. Ignored when `reward` is a params object.
         aggregate: `AggregateParams`, overrides of its fields (default parameter set) or a
             parameter file (`AggregateParams.load`: .toml, .json, .yaml).
         episode_duration: episode length (s), default 60; or give `max_steps` directly (both
@@ -344,10 +353,12 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         dist = dist.with_terms(terms, scenario)
     if disturbance:
         dist = dist.replace(**disturbance)
-    if isinstance(reward, RewardParams):
+    if isinstance(reward, (TaskRewardParams, RewardParams)):
         reward_params = reward
     else:
-        reward_params = RewardParams.default()
+        if reward_form not in REWARD_FORMS:
+            raise unknown_name("reward form", reward_form, list(REWARD_FORMS))
+        reward_params = REWARD_FORMS[reward_form].default()
         if reward:
             reward_params = reward_params.replace(**reward)
     if isinstance(aggregate, (str, Path)):

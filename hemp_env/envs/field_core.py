@@ -1,4 +1,4 @@
-"""Pure functional core of HempHarvesterField-v1: passes and headland turns of a planned field.
+"""Pure functional core of HempHarvesterField-v2: passes and headland turns of a planned field.
 
     obs, state = reset(key, params)                 # params: FieldEnvParams
     obs, state, reward, terminated, truncated, info = step(key, state, action, params)
@@ -14,8 +14,10 @@ on the route:
   off in the headland (`lift_header`), the drive's no-load speed scaled to the headland speed;
 - observation: the curved-row observation (row frame, curvature preview) + the phase flag
   (0 pass, 1 headland) + the distance (m, along the route) to the next phase change;
-- reward: the curved-row reward on passes; in the headland the header term measures C1 on the
-  turn path instead of the lifted header (same weight and scale), the other terms unchanged;
+- reward (`hemp_env.envs.rewards.step_reward`): the task reward's path error is the header's
+  on passes, counted with `double_cut_weight` left of the pass line, and C1's offset from the
+  turn path in the headland, weighted by `headland_weight`; the kernel reward's header term
+  measures C1 on the turn path in the headland (same weight and scale);
 - termination: the curved row's corridor on passes; in the headland the corridor on C1's
   offset only; jackknife, non-finite as before; `boundary` when any body's outline
   (`field_geometry`) leaves the field boundary;
@@ -45,7 +47,7 @@ from hemp_env.envs import core, row_core
 from hemp_env.envs.field.chain import BODIES
 from hemp_env.envs.field_geometry import outline_points, signed_distance
 from hemp_env.envs.field_params import FieldEnvParams, field_params_axes
-from hemp_env.envs.rewards import reward_terms
+from hemp_env.envs.rewards import step_reward
 from hemp_env.physics.kinematics import header_point, joint_angles
 from hemp_env.physics.params import AggregateParams
 
@@ -243,10 +245,12 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
     terminated = non_finite | jackknife | boundary | corridor
     cause = jnp.where(non_finite, 3, jnp.where(jackknife, 2, jnp.where(
         boundary, BOUNDARY_CAUSE, jnp.where(corridor, 1, 0))))
-    path_error = jnp.where(down, header_error, lateral)
-    reward, terms = reward_terms(env.reward, path_error, lateral, track["heading_error"],
-                                 joints, qd[2:6] - track["yaw_rate"],
-                                 new_env.last_command - state.env.last_command, terminated)
+    reward, terms = step_reward(env.reward, header_error, lateral, track["heading_error"],
+                                joints, qd[2:6] - track["yaw_rate"],
+                                new_env.last_command - state.env.last_command,
+                                core.steering_rate_over(env, state.env, new_env),
+                                env.jackknife_angle, env.corridor_half_width, terminated,
+                                headland=~down)
     ended = track["s_header"] >= f.header_end[state.last_pass]
     truncated = ((new_env.step_count >= env.max_steps) | ended) & ~terminated
     result = core.Outcome(terminated, cause, truncated, reward, terms)
@@ -330,7 +334,7 @@ def observation_bounds(params: FieldEnvParams) -> tuple[np.ndarray, np.ndarray]:
 
 
 # the per-env / shared split of the curved row's params (FieldEnvParams is a RowEnvParams)
-FIELD = core.CoreFunctions("HempHarvesterField-v1", reset_env, step_env, autoreset_step,
+FIELD = core.CoreFunctions("HempHarvesterField-v2", reset_env, step_env, autoreset_step,
                            batched_reset, FIELD_INFO_KEYS, observation_bounds, row_core._per_env,
                            row_core._shared, row_core._assemble, field_params_axes)
-"""HempHarvesterField-v1's functions for the front ends."""
+"""HempHarvesterField-v2's functions for the front ends."""

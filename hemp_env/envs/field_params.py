@@ -1,4 +1,4 @@
-"""`FieldEnvParams` of HempHarvesterField-v1: the curved-row params on a planned field's route.
+"""`FieldEnvParams` of HempHarvesterField-v2: the curved-row params on a planned field's route.
 
     params = make_field_env_params("trapezoid", passes=2, scenario="field")
 

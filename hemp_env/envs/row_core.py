@@ -1,4 +1,4 @@
-"""Pure functional core of HempHarvesterCurved-v1: the v0 physics steered along a curved crop row.
+"""Pure functional core of HempHarvesterCurved-v2: the v0 physics steered along a curved crop row.
 
     obs, state = reset(key, params)                 # params: RowEnvParams
     obs, state, reward, terminated, truncated, info = step(key, state, action, params)
@@ -240,7 +240,7 @@ def _assemble(per_env: EnvParams, shared: RowEnvParams) -> RowEnvParams:
     return shared.replace(env=per_env)
 
 
-V1 = core.CoreFunctions("HempHarvesterCurved-v1", reset_env, step_env, autoreset_step,
+V1 = core.CoreFunctions("HempHarvesterCurved-v2", reset_env, step_env, autoreset_step,
                         batched_reset, ROW_INFO_KEYS, observation_bounds, _per_env, _shared,
                         _assemble, params_axes)
-"""HempHarvesterCurved-v1's functions for the front ends."""
+"""HempHarvesterCurved-v2's functions for the front ends."""

@@ -1,4 +1,4 @@
-"""`RowEnvParams` of HempHarvesterCurved-v1: the v0 `EnvParams` plus the rows to follow.
+"""`RowEnvParams` of HempHarvesterCurved-v2: the v0 `EnvParams` plus the rows to follow.
 
     params = make_row_env_params(row="random", scenario="field")   # or "arc:60", a file, ...
 

@@ -1,7 +1,7 @@
-"""Gymnasium front ends of HempHarvesterField-v1 (a whole field) over `hemp_env.envs.field_core`.
+"""Gymnasium front ends of HempHarvesterField-v2 (a whole field) over `hemp_env.envs.field_core`.
 
-    env = gymnasium.make("hemp_env:HempHarvesterField-v1", field="trapezoid", passes=2)
-    venv = gymnasium.make_vec("hemp_env:HempHarvesterField-v1", num_envs=16, field="rectangle",
+    env = gymnasium.make("hemp_env:HempHarvesterField-v2", field="trapezoid", passes=2)
+    venv = gymnasium.make_vec("hemp_env:HempHarvesterField-v2", num_envs=16, field="rectangle",
                               vectorization_mode="vector_entry_point")
 """
 
@@ -31,7 +31,7 @@ from hemp_env.wrappers.vector import HempHarvesterVectorEnv
 
 FIELD_OPTIONS = ("field", "passes", "start_pass", "headland_width", "headland_speed_ratio",
                  "speed_ramp", "lift_header", *OPTIONS)
-"""The `gymnasium.make` options of HempHarvesterField-v1."""
+"""The `gymnasium.make` options of HempHarvesterField-v2."""
 
 
 def field_env_params(field: Any, scenario: str, env_params: Any, max_episode_steps: int | None,
@@ -40,7 +40,7 @@ def field_env_params(field: Any, scenario: str, env_params: Any, max_episode_ste
     `make_field_env_params(field, scenario, env_params=..., **options)`; then gymnasium's
     `max_episode_steps` (which must agree with an episode length the options set)."""
     if isinstance(env_params, FieldEnvParams):
-        given = sorted(options)
+        given = sorted(k for k in options if k != "reward_form")
         if given or field is not None:
             raise ValueError(f"pass either a FieldEnvParams or the field options "
                              f"{['field', *given] if field is not None else given}, not both")
@@ -58,7 +58,7 @@ def field_env_params(field: Any, scenario: str, env_params: Any, max_episode_ste
 
 class HempHarvesterFieldEnv(HempHarvesterRowEnv):
     """Harvest a field with the trailed hemp harvesting aggregate: passes and headland turns
-    (id `HempHarvesterField-v1`).
+    (id `HempHarvesterField-v2`).
 
     Physics, action, actuator, scenarios and reward weights are the curved-row env's
     (`hemp_env.wrappers.row_env.HempHarvesterRowEnv`) on the field's route
@@ -90,7 +90,7 @@ class HempHarvesterFieldEnv(HempHarvesterRowEnv):
     header, hitch, trailer); the reset's info has start_pass.
 
     ## Arguments
-    `gymnasium.make("hemp_env:HempHarvesterField-v1", field="rectangle", scenario="field",
+    `gymnasium.make("hemp_env:HempHarvesterField-v2", field="rectangle", scenario="field",
     passes=2, start_pass=None, headland_width=None, headland_speed_ratio=0.75, speed_ramp=5,
     lift_header=True, render_mode=None, env_params=None, **options)`: `field` a shipped name
     (`rectangle`, `trapezoid`, `concave_edge`), a .geojson/.csv file, (K, 2) boundary vertices
@@ -212,7 +212,7 @@ class HempHarvesterFieldEnv(HempHarvesterRowEnv):
 
 
 class HempHarvesterFieldVectorEnv(HempHarvesterVectorEnv):
-    """N HempHarvesterField-v1 envs in one jitted call per step (same-step autoreset; as
+    """N HempHarvesterField-v2 envs in one jitted call per step (same-step autoreset; as
     `HempHarvesterVectorEnv`, with the field env's observation and infos). Every env plays the
     one planned field; each episode draws its first pass."""
 

@@ -1,4 +1,4 @@
-"""Plan view of HempHarvesterField-v1 (Pillow): the whole field, the uncut and cut crop, the
+"""Plan view of HempHarvesterField-v2 (Pillow): the whole field, the uncut and cut crop, the
 passes so far and the aggregate.
 
 The frame shows the field inside its boundary (headland in field colour, the working area's

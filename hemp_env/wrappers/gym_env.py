@@ -1,4 +1,4 @@
-"""Gymnasium front end `HempHarvesterEnv` (id `HempHarvesterStraight-v1`) over the jitted core."""
+"""Gymnasium front end `HempHarvesterEnv` (id `HempHarvesterStraight-v2`) over the jitted core."""
 
 from __future__ import annotations
 
@@ -20,12 +20,13 @@ from hemp_env._compile import jit
 from hemp_env._names import check_names
 from hemp_env.envs import core
 from hemp_env.envs.env_params import OPTION_NAMES, EnvParams, make_env_params
+from hemp_env.envs.rewards import term_names
 from hemp_env.wrappers.packing import FlatLayout, StepLayout
 from hemp_env.wrappers.render import HumanWindow, Renderer, geometry
 
 RENDER_MODES = ("human", "rgb_array")
 OPTIONS = ("render_mode", "env_params", *OPTION_NAMES)
-"""The `gymnasium.make` options of HempHarvesterStraight-v1 (docs/environment.md has the table)."""
+"""The `gymnasium.make` options of HempHarvesterStraight-v2 (docs/environment.md has the table)."""
 LENGTH_OPTIONS = ("episode_duration", "max_steps", "env_params")
 """Options that set the episode length; `max_episode_steps` must agree with them."""
 
@@ -36,12 +37,14 @@ def key_from_rng(rng: np.random.Generator) -> np.ndarray:
 
 
 def make_params(scenario: str, env_params: EnvParams | None, **kwargs: Any) -> EnvParams:
-    """`env_params` if given (then no other option may be set), else `make_env_params`."""
+    """`env_params` if given (then no other option may be set; the reward form its id
+    registers is the params' own), else `make_env_params`."""
     if env_params is None:
         return make_env_params(scenario, **kwargs)
     if not isinstance(env_params, EnvParams):
         raise ValueError(f"env_params must be an EnvParams, got {type(env_params).__name__}")
-    given = sorted(k for k, v in kwargs.items() if v is not None and v is not False)
+    given = sorted(k for k, v in kwargs.items()
+                   if v is not None and v is not False and k != "reward_form")
     if scenario != "field":
         given.insert(0, "scenario")
     if given:
@@ -114,8 +117,8 @@ def _step_flat(keys: jax.Array, state_flat: tuple[jax.Array, ...], action: jax.A
     stream, step_key, reset_key = core.split_keys(_wrap(keys[:2]))
     obs, state, reward, terminated, truncated, info = kind.step_env(
         step_key, state_layout.unflatten(state_flat), action, params)
-    packed = StepLayout(obs.shape[-1], kind.info_keys).pack(obs, obs, reward, terminated,
-                                                            truncated, info)
+    layout = StepLayout(obs.shape[-1], kind.info_keys, term_names(kind.per_env(params).reward))
+    packed = layout.pack(obs, obs, reward, terminated, truncated, info)
     keys = jnp.concatenate([jax.random.key_data(stream), jax.random.key_data(reset_key)])
     return keys, state_layout.flatten(state), packed
 
@@ -218,7 +221,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     steering_angle (rad), header_error (m), lateral_offset (m), reward_terms (dict).
 
     ## Arguments
-    `gymnasium.make("hemp_env:HempHarvesterStraight-v1", scenario="field", render_mode=None,
+    `gymnasium.make("hemp_env:HempHarvesterStraight-v2", scenario="field", render_mode=None,
     terms=None, disturbance=None, reward=None, aggregate=None, include_x1=False,
     env_params=None, **env_fields)`: see `hemp_env.envs.env_params.make_env_params` and the
     table in docs/environment.md; `env_params` replaces all of them. Unknown names raise
@@ -291,7 +294,8 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         self._shared = kind.shared(params)
         _, state_shape = jax.eval_shape(kind.reset_env, jax.random.key(0), params)
         self._state_layout = FlatLayout.of(state_shape)
-        self._step_layout = StepLayout(low.shape[0], kind.info_keys)
+        self._step_layout = StepLayout(low.shape[0], kind.info_keys,
+                                       term_names(env_params.reward))
         self._compiled_step = compile_step_in_background(self._state_layout, self._params_layout,
                                                          self._shared, kind)
         self._step_fn: Any = None

@@ -1,4 +1,4 @@
-"""HempHarvesterStraight-v1 as a gymnax 1.x environment, for PureJaxRL-style trainers.
+"""HempHarvesterStraight-v2 as a gymnax 1.x environment, for PureJaxRL-style trainers.
 
     from hemp_env.wrappers.gymnax_env import HempHarvesterGymnax
     env = HempHarvesterGymnax()                    # or HempHarvesterGymnax.from_scenario("hard")
@@ -15,10 +15,10 @@ only (corridor, jackknife, non-finite). `info` carries the core's entries plus g
 `terminated`, `truncated` and `final_observation`. Rewards are float32, as the observations.
 Needs gymnax (`pip install "hemp_env[jax]"`).
 
-HempHarvesterCurved-v1 (curved rows) is the same class over `RowEnvParams`:
+HempHarvesterCurved-v2 (curved rows) is the same class over `RowEnvParams`:
 `HempHarvesterGymnax.from_row("s_curve", "field")` or `HempHarvesterGymnax(row_env_params)`;
 then `params.env` is the `RowEnvParams` and the core is `hemp_env.envs.row_core`; and
-HempHarvesterField-v1 over `FieldEnvParams` (`hemp_env.envs.field_core`; truncated also when
+HempHarvesterField-v2 over `FieldEnvParams` (`hemp_env.envs.field_core`; truncated also when
 the header leaves the episode's last pass).
 """
 
@@ -74,7 +74,7 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
     @classmethod
     def from_row(cls, row: Any = "random", scenario: str = "field", **options: Any
                  ) -> HempHarvesterGymnax:
-        """HempHarvesterCurved-v1 on `row` (as `make_row_env_params(row, scenario, **options)`)."""
+        """HempHarvesterCurved-v2 on `row` (as `make_row_env_params(row, scenario, **options)`)."""
         return cls(make_row_env_params(row, scenario, **options))
 
     @property

@@ -114,25 +114,28 @@ class FlatLayout(NamedTuple):
 
 
 REWARD_TERMS = (*TERM_NAMES, "termination")
-"""Names of `info["reward_terms"]`, in packed order."""
+"""Names of the kernel reward's `info["reward_terms"]`, in packed order."""
 
 
 @functools.cache
-def _scalars(info_keys: tuple[str, ...]) -> tuple[str, ...]:
+def _scalars(info_keys: tuple[str, ...], reward_terms: tuple[str, ...]) -> tuple[str, ...]:
     return ("reward", "terminated", "truncated", "termination", *info_keys,
-            *(f"reward_{t}" for t in REWARD_TERMS))
+            *(f"reward_{t}" for t in reward_terms))
 
 
 class StepLayout(NamedTuple):
-    """Slices of the packed per-step float32 array (last axis) for an observation of size d
-    and the info scalars `info_keys` (v0's `INFO_KEYS` unless given)."""
+    """Slices of the packed per-step float32 array (last axis) for an observation of size d,
+    the info scalars `info_keys` (the straight row's `INFO_KEYS` unless given) and the reward's
+    terms `reward_terms` (`hemp_env.envs.rewards.term_names` of the env's reward; the kernel
+    reward's unless given)."""
 
     obs_size: int
     info_keys: tuple[str, ...] = INFO_KEYS
+    reward_terms: tuple[str, ...] = REWARD_TERMS
 
     @property
     def scalars(self) -> tuple[str, ...]:
-        return _scalars(self.info_keys)
+        return _scalars(self.info_keys, self.reward_terms)
 
     @property
     def size(self) -> int:
@@ -144,7 +147,7 @@ class StepLayout(NamedTuple):
         terms = info["reward_terms"]
         scalars = [reward, terminated, truncated, info["termination"],
                    *(info[k] for k in self.info_keys),
-                   *(terms[t] for t in REWARD_TERMS)]
+                   *(terms[t] for t in self.reward_terms)]
         scalars = jnp.stack([jnp.asarray(x, jnp.float32) for x in scalars])
         return jnp.concatenate([obs.astype(jnp.float32), final_obs.astype(jnp.float32),
                                 scalars])
@@ -165,7 +168,7 @@ class StepLayout(NamedTuple):
                                 "termination_code": code}
         start = 4 + len(self.info_keys)
         info.update(zip(self.info_keys, scalars[4:start], strict=True))
-        info["reward_terms"] = dict(zip(REWARD_TERMS, scalars[start:], strict=True))
+        info["reward_terms"] = dict(zip(self.reward_terms, scalars[start:], strict=True))
         return info
 
 

@@ -190,7 +190,7 @@ class Renderer:
 
 
 class RowRenderer(Renderer):
-    """`Renderer` for HempHarvesterCurved-v1: the view follows the aggregate along a curved row
+    """`Renderer` for HempHarvesterCurved-v2: the view follows the aggregate along a curved row
     (world frame, x right, y up) and draws the row's crop strip (B wide, centred on the row),
     the harvested swath, the tractor's line (the row shifted left by the header offset, dashed
     white), the row (dashed yellow) and arc-length marks every 5 m.
@@ -265,7 +265,7 @@ class RowRenderer(Renderer):
 class HumanWindow:
     """A matplotlib window showing frames at `fps` (draws off-screen on non-GUI backends)."""
 
-    def __init__(self, fps: float, title: str = "HempHarvesterStraight-v1") -> None:
+    def __init__(self, fps: float, title: str = "HempHarvesterStraight-v2") -> None:
         import matplotlib.pyplot as plt
 
         self._plt = plt

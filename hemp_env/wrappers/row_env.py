@@ -1,7 +1,7 @@
-"""Gymnasium front ends of HempHarvesterCurved-v1 (curved crop rows) over `hemp_env.envs.row_core`.
+"""Gymnasium front ends of HempHarvesterCurved-v2 (curved crop rows) over `hemp_env.envs.row_core`.
 
-    env = gymnasium.make("hemp_env:HempHarvesterCurved-v1", row="s_curve", scenario="field")
-    venv = gymnasium.make_vec("hemp_env:HempHarvesterCurved-v1", num_envs=16, row="random",
+    env = gymnasium.make("hemp_env:HempHarvesterCurved-v2", row="s_curve", scenario="field")
+    venv = gymnasium.make_vec("hemp_env:HempHarvesterCurved-v2", num_envs=16, row="random",
                               vectorization_mode="vector_entry_point")
 """
 
@@ -20,7 +20,7 @@ from hemp_env.wrappers.render import RowRenderer
 from hemp_env.wrappers.vector import HempHarvesterVectorEnv, batched_env_params
 
 ROW_OPTIONS = ("row", "row_seed", "pool_size", *OPTIONS)
-"""The `gymnasium.make` options of HempHarvesterCurved-v1."""
+"""The `gymnasium.make` options of HempHarvesterCurved-v2."""
 
 
 def _with_points(info: dict[str, Any]) -> dict[str, Any]:
@@ -33,7 +33,7 @@ def _with_points(info: dict[str, Any]) -> dict[str, Any]:
 
 class HempHarvesterRowEnv(HempHarvesterEnv):
     """Steer the trailed hemp harvesting aggregate along a curved crop row (id
-    `HempHarvesterCurved-v1`).
+    `HempHarvesterCurved-v2`).
 
     Physics, action, actuator, scenarios and reward weights are v0's
     (`hemp_env.wrappers.gym_env.HempHarvesterEnv`); the task is taken in the row's frame
@@ -65,7 +65,7 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
     dropped_fixes (repeated consecutive fixes dropped from a row file or waypoints).
 
     ## Arguments
-    `gymnasium.make("hemp_env:HempHarvesterCurved-v1", row="random", scenario="field",
+    `gymnasium.make("hemp_env:HempHarvesterCurved-v2", row="random", scenario="field",
     render_mode=None, row_seed=0, pool_size=256, env_params=None, **options)`: `row` is a
     built-in name (`straight`, `arc`, `s_curve`, `clothoid` with `:RADIUS` in m, `random`), a
     shipped example row (`field_row_3`, `field_row_7`), a .csv/.geojson file, (K, 2) waypoints
@@ -130,7 +130,7 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
 
 
 class HempHarvesterRowVectorEnv(HempHarvesterVectorEnv):
-    """N HempHarvesterCurved-v1 envs in one jitted call per step (same-step autoreset; as
+    """N HempHarvesterCurved-v2 envs in one jitted call per step (same-step autoreset; as
     `HempHarvesterVectorEnv`, with v1's observation and infos, plus header_xy and tractor_xy
     (N, 2) arrays). Every env draws its rows from the one shared row set."""
 

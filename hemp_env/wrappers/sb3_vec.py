@@ -30,11 +30,12 @@ _DONE_INFO_KEYS = ("x1", "time", "traction_energy")
 
 
 class HempHarvesterSB3VecEnv(VecEnv):
-    """N HempHarvesterStraight-v1 envs as an SB3 `VecEnv` (same options as the Gymnasium env, plus
+    """N HempHarvesterStraight-v2 envs as an SB3 `VecEnv` (same options as the Gymnasium env, plus
     `max_episode_steps`, default the options' episode length; `params_batched=True` takes
-    stacked `env_params`).
+    stacked `env_params`; `kind` another functional core over these params, e.g.
+    `agents.control.residual.residual_core`'s, as in `BatchedCore`).
     With `row` (a v1 row: name, file, waypoints; `row_seed`, `pool_size` for `random`) or
-    v1 `RowEnvParams` as `env_params`, N HempHarvesterCurved-v1 envs."""
+    v1 `RowEnvParams` as `env_params`, N HempHarvesterCurved-v2 envs."""
 
     def __init__(self, num_envs: int = 8, scenario: str = "field", *,
                  max_episode_steps: int | None = None, terms: dict[str, bool] | None = None,
@@ -42,7 +43,8 @@ class HempHarvesterSB3VecEnv(VecEnv):
                  aggregate: Any = None, include_x1: bool = False,
                  env_params: EnvParams | RowEnvParams | None = None,
                  params_batched: bool = False, seed: int | None = None, row: Any = None,
-                 row_seed: int = 0, pool_size: int = POOL_SIZE, **env_fields: Any) -> None:
+                 row_seed: int = 0, pool_size: int = POOL_SIZE,
+                 kind: core.CoreFunctions | None = None, **env_fields: Any) -> None:
         import gymnasium as gym
 
         check_names("option", env_fields, (*ROW_OPTIONS, "num_envs", "max_episode_steps",
@@ -54,7 +56,7 @@ class HempHarvesterSB3VecEnv(VecEnv):
                                     **env_fields)
         self.params = params
         self.render_mode = None
-        self._core = BatchedCore(params, num_envs, params_batched)
+        self._core = BatchedCore(params, num_envs, params_batched, kind)
         self._actions: np.ndarray | None = None
         self._rng = np.random.default_rng(seed)
         self.last_info: dict[str, Any] = {}

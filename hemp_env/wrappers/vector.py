@@ -2,7 +2,7 @@
 
 `BatchedCore` holds N env states on the device and the N per-env key streams, and advances all
 of them with one jitted call per step (`env.autoreset_step`: same-step autoreset inside jit).
-`HempHarvesterVectorEnv` (reachable through `gymnasium.make_vec("hemp_env:HempHarvesterStraight-v1",
+`HempHarvesterVectorEnv` (reachable through `gymnasium.make_vec("hemp_env:HempHarvesterStraight-v2",
 num_envs=N, vectorization_mode="vector_entry_point")`) and the SB3 adapter in `sb3_vec` both
 drive it. Env i reset with seed s + i behaves exactly like a single `HempHarvesterEnv` reset
 with seed s + i, given the same actions (also across autoresets).
@@ -26,6 +26,7 @@ from hemp_env._names import check_names
 from hemp_env.envs import core, field_core, row_core
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.field_params import FieldEnvParams
+from hemp_env.envs.rewards import term_names
 from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams, make_row_env_params
 from hemp_env.wrappers.gym_env import (
     LENGTH_OPTIONS,
@@ -34,16 +35,16 @@ from hemp_env.wrappers.gym_env import (
     make_params,
     with_episode_steps,
 )
-from hemp_env.wrappers.packing import StepLayout
+from hemp_env.wrappers.packing import REWARD_TERMS, StepLayout
 
 _CAUSES = np.asarray(core.TERMINATION_CAUSES)
 
 
-@jit(static_argnames="info_keys")
-def _pack_batch(out: core.BatchedStep, info_keys: tuple[str, ...] = core.INFO_KEYS
-                ) -> jax.Array:
+@jit(static_argnames=("info_keys", "reward_terms"))
+def _pack_batch(out: core.BatchedStep, info_keys: tuple[str, ...] = core.INFO_KEYS,
+                reward_terms: tuple[str, ...] = REWARD_TERMS) -> jax.Array:
     """(N, k) float32: each env's obs, final obs and info scalars in `StepLayout` order."""
-    layout = StepLayout(out.obs.shape[-1], info_keys)
+    layout = StepLayout(out.obs.shape[-1], info_keys, reward_terms)
     return jax.vmap(layout.pack)(out.obs, out.final_obs, out.reward, out.terminated,
                                  out.truncated, out.info)
 
@@ -76,16 +77,19 @@ class BatchedCore:
     """N environments advanced together by the jitted batched core.
 
     Args: params (shared `EnvParams` of v0 or `RowEnvParams` of v1, whose `EnvParams` may be
-    stacked along a leading axis of size N with `params_batched=True`), num_envs. Shared
+    stacked along a leading axis of size N with `params_batched=True`), num_envs, kind: the
+    functional core to drive (default `core_of(params)`; another task built on it, e.g. a
+    residual on a controller, with jitted `autoreset_step` and `batched_reset`). Shared
     params are broadcast to N copies (v1's rows stay one shared table), so that every front
     end runs the one compiled `autoreset_step(..., params_batched=True)` of its core.
     """
 
-    def __init__(self, params: Any, num_envs: int, params_batched: bool = False) -> None:
+    def __init__(self, params: Any, num_envs: int, params_batched: bool = False,
+                 kind: core.CoreFunctions | None = None) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
                 num_envs < 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        self.kind = kind = core_of(params)
+        self.kind = kind = core_of(params) if kind is None else kind
         per_env = kind.per_env(params)
         if params_batched:
             leaves = jax.tree_util.tree_leaves(per_env)
@@ -98,7 +102,8 @@ class BatchedCore:
         self._batched_params = kind.assemble(per_env if params_batched else jax.tree_util.tree_map(
             lambda x: jnp.broadcast_to(x, (self.num_envs, *jnp.shape(x))), per_env),
             kind.shared(params))
-        self.layout = StepLayout(kind.bounds(params)[0].shape[0], kind.info_keys)
+        self.layout = StepLayout(kind.bounds(params)[0].shape[0], kind.info_keys,
+                                 term_names(per_env.reward))
         self._keys: jax.Array | None = None
         self._state: core.EnvState | None = None
 
@@ -119,7 +124,8 @@ class BatchedCore:
         out = self.kind.autoreset_step(self._keys, self._state, action, self._batched_params,
                                        params_batched=True)
         self._keys, self._state = out.keys, out.state
-        return self.layout.unpack(np.asarray(_pack_batch(out, self.kind.info_keys)))
+        return self.layout.unpack(np.asarray(_pack_batch(out, self.kind.info_keys,
+                                                         self.layout.reward_terms)))
 
     @property
     def state(self) -> Any:
@@ -133,7 +139,7 @@ def batched_env_params(scenario: str, env_params: Any, num_envs: int, params_bat
     """Params of a batched front end: `make_params` plus the episode-length override (one
     value per env when `params_batched`; it must agree with `episode_duration`, `max_steps`
     or `env_params` where those are given); with a `row` (or v1 `RowEnvParams` given as
-    `env_params`) the `RowEnvParams` of HempHarvesterCurved-v1."""
+    `env_params`) the `RowEnvParams` of HempHarvesterCurved-v2."""
     rows = None
     length_given = env_params is not None or any(k in options for k in LENGTH_OPTIONS)
     if isinstance(env_params, RowEnvParams):
@@ -160,7 +166,7 @@ def normalise_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[
 
 
 class HempHarvesterVectorEnv(VectorEnv):
-    """N HempHarvesterStraight-v1 envs in one jitted call per step (same-step autoreset).
+    """N HempHarvesterStraight-v2 envs in one jitted call per step (same-step autoreset).
 
     Spaces, reward and episode end as in `hemp_env.wrappers.gym_env.HempHarvesterEnv`. `step`
     returns the first observation of the new episode for envs that just finished; their last

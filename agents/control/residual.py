@@ -2,9 +2,9 @@
 
 The command applied to the env is `u = clip(u_lqi + scale * a, -1, 1)`: u_lqi the LQI law of
 `agents.control.lqr` (the `lqi` baseline: LQR with the header-error integral, its integral kept
-with the same anti-windup clamp; designed with the default reward whatever reward the policy trains
-on), a in [-1, 1] the policy's action, `scale` (command units) the authority of the correction. The
-policy observes the env's observation plus the LQI integral (divided by its clamp, so in [-1, 1])
+with the same anti-windup clamp; designed with the default kernel weights whatever reward the
+policy trains on), a in [-1, 1] the policy's action, `scale` (command units) the authority of
+the correction. The policy observes the env's observation plus the LQI integral (divided by its clamp, so in [-1, 1])
 and u_lqi: it has the integral's memory and knows what LQI will do. A policy whose action is 0 is
 LQI itself, so training starts from LQI's performance and PPO's exploration acts around it.
 
@@ -19,18 +19,28 @@ the policy see the observation with its position channels dead-reckoned while th
 RTK fixed (`agents.control.fix_aware`, the `lqi` baseline's fix-aware form), the estimate
 carried in the state.
 
-`residual_core(params, scale, history)` is the functional core of this task for the JAX trainer
-(`hemp_env.envs.core.CoreFunctions`, the v0 or v1 core inside); `ResidualPolicy` plays a
-trained residual policy with SB3's `predict` (numpy LQI, the JAX policy network), so
-`agents.evaluate` evaluates it on the plain env. On curved rows (v1 `RowEnvParams`) the LQI
-works about the row's steady turn from the observation's preview, in JAX as in numpy
-(`LQRPolicy.reference`).
+Three front ends of the one law, for any learner:
+
+- `residual_core(params, scale, history)`: the functional core of this task
+  (`hemp_env.envs.core.CoreFunctions`, the straight, curved-row or field core inside), for the
+  JAX trainers and, jitted (`jitted_core`), for SB3's batched VecEnv
+  (`hemp_env.wrappers.sb3_vec.HempHarvesterSB3VecEnv(kind=...)`, `train.py --algo ppo|sac|td3
+  --residual-scale S`);
+- `LQIResidual(env, scale)`: a Gymnasium wrapper of one env (numpy LQI), for any learner that
+  takes a `gymnasium.Env` (SB3's `make_vec_env(..., wrapper_class=LQIResidual)` included); its
+  episodes equal the core's for the same seeds and actions;
+- `ResidualPolicy`: a trained residual (any network with SB3's `predict`: the JAX policy, an
+  SB3 model) played on the plain env, so that `agents.evaluate` evaluates it as any policy.
+
+On curved rows (`RowEnvParams`) the LQI works about the row's steady turn from the
+observation's preview, in JAX as in numpy (`LQRPolicy.reference`).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -98,7 +108,7 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int =
                   ) -> core.CoreFunctions:
     """The residual task's functional core (see the module docstring)."""
     if not isinstance(params, (EnvParams, RowEnvParams)):
-        raise ValueError("residual steering needs HempHarvesterStraight-v1 EnvParams or -v1 "
+        raise ValueError("residual steering needs HempHarvesterStraight-v2 EnvParams or -v1 "
                          "RowEnvParams")
     if not (0.0 < scale <= 2.0):
         raise ValueError(f"residual scale must lie in (0, 2] command units, got {scale}")
@@ -210,3 +220,73 @@ class ResidualPolicy:
         if self.hidden_size:
             next_state.append(next_hidden)
         return command.astype(np.float32), tuple(next_state)
+
+
+def jitted_core(kind: core.CoreFunctions) -> core.CoreFunctions:
+    """`kind` with its batched `autoreset_step` and `batched_reset` jitted (`params_batched`
+    static), for the batched front ends (`hemp_env.wrappers.vector.BatchedCore`)."""
+    return kind._replace(
+        autoreset_step=jax.jit(kind.autoreset_step, static_argnames="params_batched"),
+        batched_reset=jax.jit(kind.batched_reset, static_argnames="params_batched"))
+
+
+class LQIResidual(gym.Wrapper):
+    """One env as the residual-on-LQI task (module docstring), for any Gymnasium learner.
+
+    The action a in [-1, 1] is the correction (clipped); the env gets clip(u_lqi + scale a,
+    -1, 1). The observation is the env's (dead-reckoned through GNSS faults when it observes
+    the fix quality) followed by the LQI integral / its clamp and u_lqi, (d + 2,) float32 in
+    the bounds of `residual_core`'s. `info` adds `lqi_command` and `command`, the command the
+    env got. Args: env (a hemp_env env, `gymnasium.make(...)` or its wrappers), scale (command
+    units, in (0, 2]).
+    """
+
+    def __init__(self, env: gym.Env, scale: float = 0.3) -> None:
+        super().__init__(env)
+        if not (0.0 < scale <= 2.0):
+            raise ValueError(f"residual scale must lie in (0, 2] command units, got {scale}")
+        params = env.unwrapped.params
+        if not isinstance(params, (EnvParams, RowEnvParams)):
+            raise ValueError(f"LQIResidual wraps a hemp_env env, got {type(env.unwrapped)}")
+        self.scale = float(scale)
+        self.lqi = base_lqi(params)
+        self.reckon = DeadReckoning.of(params) if observes_fix_quality(params) else None
+        low, high = residual_core(params, self.scale).bounds(params)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        self._obs = np.zeros((1, low.shape[0] - 2))
+        self._integral = np.zeros(1)
+        self._reckoning: Any = None
+
+    def _estimated(self, raw: np.ndarray) -> np.ndarray:
+        obs = np.asarray(raw, np.float32)[None]
+        if self.reckon is None:
+            return obs
+        if self._reckoning is None:
+            self._reckoning = self.reckon.initial(obs)
+        obs, self._reckoning = self.reckon.update(obs, self._reckoning)
+        return np.asarray(obs, np.float32)
+
+    def _augmented(self) -> np.ndarray:
+        command = self.lqi.command(self._obs.astype(np.float64), self._integral)
+        extra = np.array([self._integral[0] / self.lqi.integral_limit, command[0]])
+        return np.concatenate([self._obs[0], extra]).astype(np.float32)
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        raw, info = self.env.reset(**kwargs)
+        self._reckoning = None
+        self._integral = np.zeros(1)
+        self._obs = self._estimated(raw)
+        return self._augmented(), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        correction = float(np.clip(np.reshape(np.asarray(action, np.float64), -1)[0], -1, 1))
+        obs = self._obs.astype(np.float64)
+        u_lqi = float(self.lqi.command(obs, self._integral)[0])
+        command = float(np.clip(u_lqi + self.scale * correction, -1.0, 1.0))
+        raw, reward, terminated, truncated, info = self.env.step(
+            np.array([command], np.float32))
+        self._integral = self.lqi.next_integral(obs, self._integral)
+        self._obs = self._estimated(raw)
+        info = {**info, "lqi_command": u_lqi, "command": command}
+        return self._augmented(), reward, terminated, truncated, info
