@@ -124,7 +124,8 @@ class EnvParams:
     aggregate: physical parameters (`AggregateParams`); disturbance: amplitudes of the scenario's
     disturbance terms; reward: the reward's parameters (`TaskRewardParams`, the task reward
     of the `-v2` ids, or the kernel reward's `RewardParams` of the `-v1` ids); max_steps:
-    episode length in control steps (int); steering_rate_limit (rad/s) and steering_time_constant (s): steering actuator;
+    episode length in control steps (int); steering_rate_limit (rad/s) and
+    steering_time_constant (s): steering actuator;
     corridor_half_width (m): largest |y1| and |header error| before termination;
     jackknife_angle (rad): largest |joint angle| before termination; initial_speed (m/s): forward
     speed at reset; ctrl_dt (s): control period; sim_dt (s): integration step, ctrl_dt / sim_dt
