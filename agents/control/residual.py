@@ -6,7 +6,8 @@ with the same anti-windup clamp; designed with the default kernel weights whatev
 policy trains on), a in [-1, 1] the policy's action, `scale` (command units) the authority of
 the correction. The policy observes the env's observation plus the LQI integral (divided by
 its clamp, so in [-1, 1]) and u_lqi: it has the integral's memory and knows what LQI will
-do. A policy whose action is 0 is LQI itself, so training starts from LQI's performance and PPO's exploration acts around it.
+do. A policy whose action is 0 is LQI itself, so training starts from LQI's performance and
+PPO's exploration acts around it.
 
 With `history` K > 0 the policy also observes the K previous raw observations (most recent
 first; at the reset, the first observation repeated): a frame stack, so a learned part can
