@@ -35,7 +35,7 @@ import hemp_env
 from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import EnvParams, make_env_params
 from hemp_env.envs.field_params import FieldEnvParams
-from hemp_env.envs.observation import FIX_QUALITY_NAME, OBS_NAMES
+from hemp_env.envs.observation import FIX_QUALITY_NAME, HEADER_INTEGRAL_NAME, OBS_NAMES
 from hemp_env.envs.rewards import form_of
 from hemp_env.envs.row_params import RowEnvParams
 
@@ -98,7 +98,8 @@ def observation_layout(params: EnvParams | RowEnvParams) -> list[str]:
     arc length `row_s` with `include_x1`, then the curvature preview; last `fix_quality` with
     `observe_fix_quality`)."""
     env = params.env if isinstance(params, RowEnvParams) else params
-    flag = [FIX_QUALITY_NAME] if env.observe_fix_quality else []
+    flag = ([HEADER_INTEGRAL_NAME] if getattr(env, "observe_header_integral", False) else []) + (
+        [FIX_QUALITY_NAME] if env.observe_fix_quality else [])
     if isinstance(params, RowEnvParams):
         names = [*OBS_NAMES, "row_s"] if params.env.include_x1 else list(OBS_NAMES)
         names += [f"curvature_{d:g}m" for d in params.preview] + flag
@@ -163,6 +164,7 @@ def env_params_to_dict(params: EnvParams | RowEnvParams) -> dict[str, Any]:
         "ctrl_dt": params.ctrl_dt, "sim_dt": params.sim_dt, "include_x1": params.include_x1,
         "integrator": getattr(params, "integrator", "rk4"),
         "gnss": fields(params.gnss), "observe_fix_quality": params.observe_fix_quality,
+        "observe_header_integral": params.observe_header_integral,
     }
 
 
@@ -191,6 +193,7 @@ def env_params_from_dict(values: dict[str, Any]) -> EnvParams | RowEnvParams:
     # runs stored before the GNSS faults existed had none
     extra["gnss_faults"] = values.get("gnss", False)
     extra["observe_fix_quality"] = bool(values.get("observe_fix_quality", False))
+    extra["observe_header_integral"] = bool(values.get("observe_header_integral", False))
     # runs stored before the task reward had the kernel reward and no reward_form
     extra["reward_form"] = values.get("reward_form", "kernels")
     return make_env_params("field", disturbance=values["disturbance"], reward=values["reward"],

@@ -194,6 +194,14 @@ def _activation(g: _Graph, name: str, x: str, out: str) -> str:
                                        f"{out}_one_plus")], out)
 
 
+def network_arrays(network: Any) -> PolicyArrays:
+    """`PolicyArrays` of a memory-less network of either backend (`JaxPolicy`, or an SB3
+    `TrainedPolicy`)."""
+    from agents.jaxrl.policy import JaxPolicy
+
+    return jax_arrays(network) if isinstance(network, JaxPolicy) else sb3_arrays(network)
+
+
 def _normalise_nodes(g: _Graph, arrays: PolicyArrays, x: str, prefix: str = "") -> str:
     """The observation normalisation of `arrays` (none without its mean) applied to `x`."""
     if arrays.mean is not None:
@@ -371,7 +379,10 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
     model = lqi.design.model
     K = np.asarray(lqi.K, np.float64)
     history, hidden = policy.history, policy.hidden_size
-    n_obs = (input_size(policy.network.params) - 2) // (1 + history)
+    arrays = None if hidden else network_arrays(policy.network)
+    inputs_size = (input_size(policy.network.params) if arrays is None
+                   else arrays.layers[0][0].shape[0])
+    n_obs = (inputs_size - 2) // (1 + history)
     g = _Graph(n_obs)
     seen = "observation" if policy.reckon is None else _reckoning_nodes(g, policy.reckon, n_obs)
 
@@ -411,8 +422,8 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
                                                        [lqi.integral_limit])], "scaled_integral")
     parts = [seen, scaled, u_lqi] + (["past_observations"] if history else [])
     inputs = g.node("Concat", parts, "network_input", axis=1)
-    action = (_recurrent_nodes(g, policy.network, inputs) if hidden
-              else _policy_nodes(g, jax_arrays(policy.network), inputs))
+    action = (_recurrent_nodes(g, policy.network, inputs) if arrays is None
+              else _policy_nodes(g, arrays, inputs))
     command = g.node("Add", [u_lqi, g.node("Mul", [action, g.constant(
         "residual_scale", [policy.scale])], "correction")], "command_raw")
     g.node("Clip", [command, g.constant("command_low", -1.0),
@@ -535,7 +546,6 @@ def export(path: str | Path, out: str | Path) -> Path:
     import onnx
 
     from agents.control.residual import ResidualPolicy
-    from agents.jaxrl.policy import JaxPolicy
 
     path = trained_path(path)
     if not path.exists():
@@ -553,8 +563,7 @@ def export(path: str | Path, out: str | Path) -> Path:
         metadata["residual"] = json.dumps(config.get("residual"))
         model = residual_model(policy, metadata)
     else:
-        model = onnx_model(jax_arrays(policy) if isinstance(policy, JaxPolicy)
-                           else sb3_arrays(policy), metadata)
+        model = onnx_model(network_arrays(policy), metadata)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     onnx.save(model, str(out))

@@ -38,7 +38,13 @@ from agents.evaluation.rollout import Policy
 from hemp_env import canonical_env_id
 from hemp_env._names import suggestion
 from hemp_env.envs.field_params import FieldEnvParams
-from hemp_env.envs.observation import FIX_QUALITY_NAME
+from hemp_env.envs.observation import (
+    FIX_QUALITY_NAME,
+    HEADER_INTEGRAL_BOUND,
+    HEADER_INTEGRAL_NAME,
+    OBS_INDEX,
+)
+from hemp_env.envs.row_params import RowEnvParams
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 """The shipped run folders."""
@@ -206,6 +212,12 @@ def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
         inner = load_trained_policy(path, changed)
         return (WithoutFixQuality(inner, flag) if observes_fix_quality(params)
                 else WithFixQuality(inner, flag))
+    if params is not None and (HEADER_INTEGRAL_NAME in layout) != observes_integral(params):
+        if not observes_integral(params):
+            return WithHeaderIntegral(load_trained_policy(path, observing_integral(params)),
+                                      params)
+        raise ValueError(f"{str(path)!r} was trained without the header-error integral in its "
+                         f"observation; play it on an env without observe_header_integral")
     if config.get("backend", "sb3") != "jax":
         from agents.sb3.policy import TrainedPolicy
 
@@ -224,6 +236,49 @@ def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
         raise ValueError(f"{str(path)!r} is a JAX run of {len(seeds)} seeds: give one of "
                          f"{seeds}")
     return JaxPolicy.load(path, params)
+
+
+def observes_integral(params: Any) -> bool:
+    """Whether env `params` observe the header-error integral."""
+    env = params.env if isinstance(params, RowEnvParams) else params
+    return bool(env.observe_header_integral)
+
+
+def observing_integral(params: Any) -> Any:
+    """`params` with the header-error integral observed."""
+    if isinstance(params, RowEnvParams):
+        return params.replace(env=params.env.replace(observe_header_integral=True))
+    return params.replace(observe_header_integral=True)
+
+
+class WithHeaderIntegral:
+    """A policy trained with the header-error integral in its observation, played on an env
+    without it: the integral is computed from the observations as the env does
+    (`hemp_env.envs.observation.with_extras`: ctrl_dt x the observed header errors since the
+    episode's start, clamped) and inserted where the policy's layout has it, before the fix
+    quality (and the field task's phase elements). SB3 `predict`; the state is (integral (N,),
+    the inner policy's state)."""
+
+    def __init__(self, policy: Policy, params: Any) -> None:
+        env = params.env if isinstance(params, RowEnvParams) else params
+        self.policy, self.dt = policy, float(env.ctrl_dt)
+        self.after = int(env.observe_fix_quality) + (2 if isinstance(params, FieldEnvParams)
+                                                     else 0)
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float32))
+        n = obs.shape[0]
+        integral, inner = (np.zeros(n), None) if state is None else state
+        integral = np.asarray(integral, np.float64).copy()
+        if episode_start is not None:
+            integral[np.asarray(episode_start, bool).reshape(n)] = 0.0
+        error = obs[:, OBS_INDEX["header_error"]].astype(np.float64)
+        integral = np.clip(integral + self.dt * error, -HEADER_INTEGRAL_BOUND,
+                           HEADER_INTEGRAL_BOUND)
+        inputs = np.insert(obs, obs.shape[1] - self.after, integral.astype(np.float32), axis=1)
+        action, inner = self.policy.predict(inputs, inner, episode_start, deterministic)
+        return action, (integral, inner)
 
 
 class RouteFollower:
@@ -246,6 +301,6 @@ def is_trained(policy: Policy) -> bool:
     from agents.jaxrl.policy import JaxPolicy
     from agents.sb3.policy import TrainedPolicy
 
-    if isinstance(policy, WithoutFixQuality | WithFixQuality | RouteFollower):
+    if isinstance(policy, WithoutFixQuality | WithFixQuality | RouteFollower | WithHeaderIntegral):
         return is_trained(policy.policy)
     return isinstance(policy, TrainedPolicy | JaxPolicy | ResidualPolicy)

@@ -113,6 +113,9 @@ class TrainArgs:
                                "(hemp_env.envs.gnss; the run folder's scenario part gets _gnss)")
     observe_fix_quality: bool = _field(False, "append the fix quality (NMEA GGA code) to the "
                                        "observation")
+    observe_header_integral: bool = _field(False, "append the integral of the observed header "
+                                           "error (m s) to the observation: what a memory-less "
+                                           "learner needs to reject a constant disturbance")
     gnss_fault_share: float = _field(1.0, "--algo apg with --gnss-faults: share of each "
                                      "batch's training episodes played with the faults (the "
                                      "rest without, the fix quality still observed); the "
@@ -277,7 +280,8 @@ def make_params(args: TrainArgs) -> Any:
     options: dict[str, Any] = {"reward": reward_overrides(list(args.reward)),
                                "reward_form": args.reward_form,
                                "gnss_faults": args.gnss_faults,
-                               "observe_fix_quality": args.observe_fix_quality}
+                               "observe_fix_quality": args.observe_fix_quality,
+                               "observe_header_integral": args.observe_header_integral}
     if args.episode_steps is not None:
         options["max_steps"] = args.episode_steps
     if args.initial_perturbation != 1.0:

@@ -81,7 +81,9 @@ class EnvState:
     steps taken (int32); soil_z (5,): unit-variance soil-force process; trailer_load: harvested
     mass added to the trailer (kg); traction_energy: work of the driven axle since reset (J);
     field: the episode's random field draws; gnss: the fix-quality process
-    (`hemp_env.envs.gnss.GnssState`).
+    (`hemp_env.envs.gnss.GnssState`); header_integral: the observed header error's integral
+    (m s, `hemp_env.envs.observation.with_extras`; in the observation with
+    `observe_header_integral`).
     """
 
     physics: jax.Array
@@ -93,6 +95,7 @@ class EnvState:
     traction_energy: jax.Array
     field: FieldSample
     gnss: gnss_lib.GnssState
+    header_integral: jax.Array
 
     def replace(self, **changes: Any) -> EnvState:
         """A new state with `changes` applied (e.g. to set up a test case)."""
@@ -145,15 +148,15 @@ def reset_state(key: jax.Array, params: EnvParams) -> tuple[EnvState, jax.Array]
     state = EnvState(physics=physics, steering_angle=zero, last_command=zero,
                      step_count=jnp.zeros((), jnp.int32), soil_z=z[6:6 + N_AXLES],
                      trailer_load=zero, traction_energy=zero, field=field,
-                     gnss=gnss_lib.start(key, readings))
+                     gnss=gnss_lib.start(key, readings), header_integral=zero)
     return state, noise
 
 
 def reset_env(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
     state, noise = reset_state(key, params)
-    obs, _ = observe(key, noise, params, state.physics, state.steering_angle,
-                     state.last_command, None)
-    return obs, state
+    obs, _, integral = observe(key, noise, params, state.physics, state.steering_angle,
+                               state.last_command, None)
+    return obs, state.replace(header_integral=integral)
 
 
 class Advance(NamedTuple):
@@ -219,7 +222,8 @@ def next_state(state: EnvState, step: Advance, params: EnvParams, harvested: jax
     return EnvState(physics=step.physics, steering_angle=step.steering_angle,
                     last_command=step.command, step_count=state.step_count + 1,
                     soil_z=step.soil_z, trailer_load=trailer_load,
-                    traction_energy=step.traction_energy, field=state.field, gnss=state.gnss)
+                    traction_energy=step.traction_energy, field=state.field, gnss=state.gnss,
+                    header_integral=state.header_integral)
 
 
 class Outcome(NamedTuple):
@@ -295,9 +299,10 @@ def step_env(key: jax.Array, state: EnvState, action: jax.Array, params: EnvPara
     new_state = next_state(state, step, params, harvested)
     error = header_error(base, q, base.header_offset)
     result = outcome(params, state, new_state, step.finite, error, q[1], q[2], qd[2:6])
-    obs, gnss = observe(key, step.sensor_noise, params, step.physics, step.steering_angle,
-                        step.command, state.gnss)
-    new_state = new_state.replace(gnss=gnss)
+    obs, gnss, integral = observe(key, step.sensor_noise, params, step.physics,
+                                  step.steering_angle, step.command, state.gnss,
+                                  state.header_integral)
+    new_state = new_state.replace(gnss=gnss, header_integral=integral)
     info = step_info(params, state, new_state, step, result, q[0], error, q[1])
     return obs, new_state, result.reward, result.terminated, result.truncated, info
 
@@ -468,7 +473,8 @@ class CoreFunctions(NamedTuple):
 
 
 def _v0_bounds(params: EnvParams) -> Any:
-    return observation_bounds(params.include_x1, params.observe_fix_quality)
+    return observation_bounds(params.include_x1, params.observe_fix_quality,
+                              params.observe_header_integral)
 
 
 def _itself(params: Any) -> Any:

@@ -113,11 +113,12 @@ OBS_OFFSET_LIMIT = 10.0
 OPTION_NAMES = ("scenario", "terms", "disturbance", "reward", "reward_form", "aggregate",
                 "episode_duration",
                 "max_steps", "ctrl_dt", "sim_dt", "include_x1", "integrator", "gnss_faults",
-                "observe_fix_quality", *_ENV_DEFAULTS)
+                "observe_fix_quality", "observe_header_integral", *_ENV_DEFAULTS)
 """Keywords of `make_env_params`: the environment options of every front end."""
 
 
-@pytree_dataclass(meta=("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_quality"))
+@pytree_dataclass(meta=("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_quality",
+                        "observe_header_integral"))
 class EnvParams:
     """Parameters of the environment.
 
@@ -136,7 +137,8 @@ class EnvParams:
     `hard` ranges); see `MAX_SIM_DT` and `RELAXED_STEP_CONSTANT`. steering_time_constant must
     be > 0 and resolved by the step (`_check_actuator`). gnss: the GNSS fault process
     (`hemp_env.envs.gnss.GnssParams`, rates 0: off); observe_fix_quality: append the fix
-    quality code to the observation (static).
+    quality code to the observation (static); observe_header_integral: append the integral of
+    the observed header error (static; `hemp_env.envs.observation`).
 
     Build with `make_env_params` or `replace` (both validate); the constructor does not
     validate, since JAX rebuilds the tree through it (call `validate()` after building one by
@@ -158,6 +160,7 @@ class EnvParams:
     include_x1: bool = False
     integrator: str = DEFAULT_INTEGRATOR
     observe_fix_quality: bool = False
+    observe_header_integral: bool = False
 
     @property
     def n_substeps(self) -> int:
@@ -173,9 +176,9 @@ class EnvParams:
         """Raise `ValueError` naming the first invalid field (values, then the timing)."""
         if not isinstance(self.include_x1, bool):
             raise ValueError(f"include_x1 must be a bool, got {self.include_x1!r}")
-        if not isinstance(self.observe_fix_quality, bool):
-            raise ValueError(f"observe_fix_quality must be a bool, got "
-                             f"{self.observe_fix_quality!r}")
+        for name in ("observe_fix_quality", "observe_header_integral"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
         for name, kind in (("aggregate", AggregateParams), ("disturbance", DisturbanceParams),
                            ("reward", (TaskRewardParams, RewardParams)), ("gnss", GnssParams)):
             part = getattr(self, name)
@@ -286,7 +289,8 @@ def _convert_env_field(name: str, value: Any) -> Any:
         return value
     if name == "max_steps":
         return _steps_array(value)
-    if name in ("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_quality"):
+    if name in ("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_quality",
+                "observe_header_integral"):
         return value
     return float_array(name, value)
 
@@ -314,7 +318,8 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
                     ctrl_dt: float = CTRL_DT, sim_dt: float | None = None,
                     include_x1: bool = False, integrator: str = DEFAULT_INTEGRATOR,
                     gnss_faults: bool | Mapping[str, Any] | GnssParams | None = False,
-                    observe_fix_quality: bool = False, **env_fields: Any) -> EnvParams:
+                    observe_fix_quality: bool = False, observe_header_integral: bool = False,
+                    **env_fields: Any) -> EnvParams:
     """Build validated `EnvParams`.
 
     Args:
@@ -338,6 +343,9 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
             off, True the `GNSS_FAULTS` process, a mapping of `GnssParams` fields changing
             it, or `GnssParams`.
         observe_fix_quality: append the fix quality (NMEA GGA code) to the observation.
+        observe_header_integral: append the integral of the observed header error (m s,
+            clamped; before the fix quality), what a memory-less policy needs to reject a
+            constant disturbance as LQI does.
         env_fields: steering_rate_limit, steering_time_constant, corridor_half_width,
             jackknife_angle, initial_speed (SI units, defaults in `_ENV_DEFAULTS`, ranges in
             `FIELD_RANGES`).
@@ -386,7 +394,8 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         max_steps=_steps_array(max_steps), **{k: float_array(k, v) for k, v in values.items()},
         gnss=make_gnss_params(gnss_faults), ctrl_dt=float(ctrl_dt), sim_dt=float(sim_dt),
         include_x1=bool(include_x1), integrator=integrator,
-        observe_fix_quality=_flag("observe_fix_quality", observe_fix_quality)))
+        observe_fix_quality=_flag("observe_fix_quality", observe_fix_quality),
+        observe_header_integral=_flag("observe_header_integral", observe_header_integral)))
 
 
 def _flag(name: str, value: Any) -> bool:
@@ -426,11 +435,12 @@ def stack_env_params(params: list[EnvParams]) -> EnvParams:
     """Stack several `EnvParams` (same static fields) along a new leading axis for `jax.vmap`."""
     if not params:
         raise ValueError("stack_env_params needs at least one EnvParams")
-    statics = {(p.ctrl_dt, p.sim_dt, p.include_x1, p.integrator, p.observe_fix_quality)
-               for p in params}
+    statics = {(p.ctrl_dt, p.sim_dt, p.include_x1, p.integrator, p.observe_fix_quality,
+                p.observe_header_integral) for p in params}
     if len(statics) > 1:
         raise ValueError("EnvParams to stack must share ctrl_dt, sim_dt, include_x1, "
-                         f"integrator and observe_fix_quality, got {sorted(statics)}")
+                         "integrator, observe_fix_quality and observe_header_integral, got "
+                         f"{sorted(statics)}")
     return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *params)
 
 

@@ -202,9 +202,9 @@ def reset_env(key: jax.Array, params: FieldEnvParams) -> tuple[jax.Array, FieldS
     s_header = s0 + (header_point(env.aggregate, q) - start) @ jnp.stack([c, s])
     row = jnp.zeros((), jnp.int32)
     track = row_core.measure(params, row, q, physics[6:12], s_header, s0)
-    obs, fix = row_core._observe(key, params, noise, row, track, q, physics[6:12],
-                                 state.steering_angle, state.last_command, None)
-    state = state.replace(gnss=fix)
+    obs, fix, integral = row_core._observe(key, params, noise, row, track, q, physics[6:12],
+                                           state.steering_angle, state.last_command, None)
+    state = state.replace(gnss=fix, header_integral=integral)
     _, _, distance, flag = _extras(params, track["s_header"], first)
     zero = jnp.zeros_like(s0)
     return _observation(obs, flag, distance), FieldState(
@@ -261,9 +261,10 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
     covered = jnp.where(fresh, 0.0, state.covered) + add_covered
     missed = jnp.where(fresh, 0.0, state.missed) + add_missed
     overlap = jnp.where(fresh, 0.0, state.overlap) + add_overlap
-    obs, fix = row_core._observe(key, params, step.sensor_noise, state.row, track, q, qd,
-                                 step.steering_angle, step.command, state.env.gnss)
-    new_env = new_env.replace(gnss=fix)
+    obs, fix, integral = row_core._observe(key, params, step.sensor_noise, state.row, track,
+                                           q, qd, step.steering_angle, step.command,
+                                           state.env.gnss, state.env.header_integral)
+    new_env = new_env.replace(gnss=fix, header_integral=integral)
     info = core.step_info(env, state.env, new_env, step, result, q[0], header_error, lateral)
     info.update(heading_error=track["heading_error"], row_s=track["s_header"],
                 row_curvature=track["row_curvature"], header_x=track["header"][0],

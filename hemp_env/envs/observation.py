@@ -21,6 +21,7 @@ straight motion), so the header lateral error is `header_y + header_offset`.
 | 15 | `last_command` | previous steering command (action) | - | +-1 |
 | 16 | `header_error` | header lateral error from the crop strip centre (+ = left) | m | +-10 |
 | 17 | `x1` | along-row position of C1 (only with `include_x1=True`) | m | +-1e5 |
+| next | `header_error_integral` | header error integral (`observe_header_integral`) | m s | +-5 |
 | last | `fix_quality` | NMEA GGA fix quality (only with `observe_fix_quality=True`) | - | 0..9 |
 
 Values are clipped to the bounds (a NaN, which the step never lets through, would read 0).
@@ -30,6 +31,12 @@ are derived from the noisy heading and joint angles, so the layout stays consist
 rates gyro noise, y1_rate and speed velocity noise, the steering angle its sensor noise. The
 previous command is exact. GNSS faults (`gnss_faults`, `hemp_env.envs.gnss`) act on y1, the
 header error and x1 only.
+
+The header-error integral is what a memory-less policy needs to reject a constant disturbance
+(a cross-slope, the offset header's draft) as LQI does: ctrl_dt x the sum of the observed header
+errors since the reset (this step's included), clamped to +-`HEADER_INTEGRAL_BOUND` (anti-windup,
+about LQI's own clamp). On curved rows it follows the curvature preview, on every task it comes
+before the fix quality.
 """
 
 from __future__ import annotations
@@ -53,6 +60,11 @@ OBS_NAMES: tuple[str, ...] = (
 )
 """Observation components in order (x1 is appended with `include_x1=True`)."""
 OBS_INDEX = {name: i for i, name in enumerate((*OBS_NAMES, "x1"))}
+HEADER_INTEGRAL_NAME = "header_error_integral"
+"""Name of the header-error integral element (`observe_header_integral=True`)."""
+HEADER_INTEGRAL_BOUND = 5.0
+"""Clamp (m s) of the observed header-error integral: about the anti-windup limit of the `lqi`
+baseline's integral (5.1 m s for the default machine), so it saturates where LQI's does."""
 FIX_QUALITY_NAME = "fix_quality"
 """Name of the fix-quality element (`observe_fix_quality=True`): always the observation's last
 element (index -1), after x1 and, on curved rows, after the curvature preview."""
@@ -60,28 +72,40 @@ _BOUND = {"y1": 10.0, "y1_rate": 10.0, "speed": 10.0, "steering_angle": math.pi 
           "last_command": 1.0, "header_error": 10.0, "x1": 1e5}
 
 
-def observation_names(include_x1: bool = False, fix_quality: bool = False) -> tuple[str, ...]:
-    """Names of the observation components in order (`x1`, then `fix_quality`, when on)."""
+def observation_names(include_x1: bool = False, fix_quality: bool = False,
+                      header_integral: bool = False) -> tuple[str, ...]:
+    """Names of the observation components in order (`x1`, the header-error integral, then
+    `fix_quality`, when on)."""
     return (*OBS_NAMES, *(("x1",) if include_x1 else ()),
+            *((HEADER_INTEGRAL_NAME,) if header_integral else ()),
             *((FIX_QUALITY_NAME,) if fix_quality else ()))
 
 
-def observation_bounds(include_x1: bool = False, fix_quality: bool = False
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def extra_bounds(fix_quality: bool, header_integral: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) float32 of the elements after a task's own observation: the header-error
+    integral, then the fix quality, each when on."""
+    low = [-HEADER_INTEGRAL_BOUND] if header_integral else []
+    high = [HEADER_INTEGRAL_BOUND] if header_integral else []
+    if fix_quality:
+        low.append(gnss.FIX_QUALITY_BOUNDS[0])
+        high.append(gnss.FIX_QUALITY_BOUNDS[1])
+    return np.asarray(low, np.float32), np.asarray(high, np.float32)
+
+
+def observation_bounds(include_x1: bool = False, fix_quality: bool = False,
+                       header_integral: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) float32 arrays of the observation Box."""
     names = (*OBS_NAMES, "x1") if include_x1 else OBS_NAMES
     high = np.array([_BOUND.get(n, math.pi if "rate" not in n else 10.0) for n in names],
                     dtype=np.float32)
-    low = -high
-    if fix_quality:
-        low = np.append(low, np.float32(gnss.FIX_QUALITY_BOUNDS[0]))
-        high = np.append(high, np.float32(gnss.FIX_QUALITY_BOUNDS[1]))
-    return low, high
+    low_extra, high_extra = extra_bounds(fix_quality, header_integral)
+    return np.concatenate([-high, low_extra]), np.concatenate([high, high_extra])
 
 
-def observation_size(include_x1: bool = False, fix_quality: bool = False) -> int:
+def observation_size(include_x1: bool = False, fix_quality: bool = False,
+                     header_integral: bool = False) -> int:
     """Length of the observation vector."""
-    return len(OBS_NAMES) + int(include_x1) + int(fix_quality)
+    return len(OBS_NAMES) + int(include_x1) + int(header_integral) + int(fix_quality)
 
 
 def header_error(p: AggregateParams, q: jax.Array, header_offset: jax.Array) -> jax.Array:
@@ -114,14 +138,17 @@ def fix_position(key: jax.Array, params: Any, gnss_state: gnss.GnssState | None,
 
 def observe(key: jax.Array, noise: jax.Array, params: Any, physics: jax.Array,
             steering_angle: jax.Array, last_command: jax.Array,
-            gnss_state: gnss.GnssState | None) -> tuple[jax.Array, gnss.GnssState]:
+            gnss_state: gnss.GnssState | None, integral: jax.Array | None = None
+            ) -> tuple[jax.Array, gnss.GnssState, jax.Array]:
     """The straight row's observation (17,), (18,) with `include_x1`, + 1 with
-    `observe_fix_quality`, float32, and the new GNSS state.
+    `observe_header_integral`, + 1 with `observe_fix_quality`, float32, the new GNSS state and
+    the new header-error integral (m s).
 
     key: the step's (or reset's) key (GNSS draws); noise: (N_SENSOR_NOISE,) standard normal
     draws, scaled by the sensor noise stds of `params.disturbance`; params: `EnvParams`;
     physics: (12,) or (17,) state (q, qd[, tyre slip]); steering_angle (rad); last_command (-);
-    gnss_state: the last step's GNSS state, None at reset.
+    gnss_state: the last step's GNSS state, None at reset; integral: the last step's
+    header-error integral (m s), None at reset.
     """
     p, d = params.aggregate, params.disturbance
     q, qd = physics[:6], physics[6:12]
@@ -130,14 +157,24 @@ def observe(key: jax.Array, noise: jax.Array, params: Any, physics: jax.Array,
     obs = sensor_readings(noise, d, position, q[2], joint_angles(q), qd[1], qd[2:6],
                           forward_speed(qd, q), steering_angle, last_command,
                           params.include_x1)
-    return with_fix_quality(obs, new_gnss, params.observe_fix_quality), new_gnss
+    return with_extras(obs, params, new_gnss, integral)
 
 
-def with_fix_quality(obs: jax.Array, gnss_state: gnss.GnssState, on: bool) -> jax.Array:
-    """`obs` with the fix-quality code appended as its last element when `on`."""
-    if not on:
-        return obs
-    return jnp.append(obs, gnss.fix_quality(gnss_state).astype(jnp.float32))
+def with_extras(obs: jax.Array, params: Any, gnss_state: gnss.GnssState,
+                integral: jax.Array | None) -> tuple[jax.Array, gnss.GnssState, jax.Array]:
+    """(`obs` with the header-error integral and the fix quality appended where `params` (the
+    `EnvParams`) observe them, the GNSS state, the new integral): the integral adds ctrl_dt x
+    this observation's header error to `integral` (0 at the reset: None), clamped to
+    +-`HEADER_INTEGRAL_BOUND`."""
+    error = obs[OBS_INDEX["header_error"]]
+    last = jnp.zeros((), error.dtype) if integral is None else integral.astype(error.dtype)
+    new_integral = jnp.clip(last + params.ctrl_dt * error, -HEADER_INTEGRAL_BOUND,
+                            HEADER_INTEGRAL_BOUND)
+    if params.observe_header_integral:
+        obs = jnp.append(obs, new_integral.astype(jnp.float32))
+    if params.observe_fix_quality:
+        obs = jnp.append(obs, gnss.fix_quality(gnss_state).astype(jnp.float32))
+    return obs, gnss_state, new_integral
 
 
 def sensor_readings(noise: jax.Array, d: DisturbanceParams, position: jax.Array,

@@ -39,10 +39,11 @@ from hemp_env.envs import core, gnss
 from hemp_env.envs import rows as row_lib
 from hemp_env.envs.env_params import EnvParams
 from hemp_env.envs.observation import (
+    extra_bounds,
     fix_position,
     position_readings,
     sensor_readings,
-    with_fix_quality,
+    with_extras,
 )
 from hemp_env.envs.observation import observation_bounds as v0_observation_bounds
 from hemp_env.envs.row_params import RowEnvParams, params_axes
@@ -105,11 +106,13 @@ def measure(params: RowEnvParams, row: jax.Array, q: jax.Array, qd: jax.Array,
 
 def _observe(key: jax.Array, params: RowEnvParams, noise: jax.Array, row: jax.Array,
              track: dict[str, Any], q: jax.Array, qd: jax.Array, steering_angle: jax.Array,
-             last_command: jax.Array, gnss_state: gnss.GnssState | None
-             ) -> tuple[jax.Array, gnss.GnssState]:
-    """The observation and the new GNSS state (`observation.observe` in the row frame: the
-    GNSS position channels are the row-relative offset, the header error and the header's arc
-    length; the preview starts at the arc length the guidance system knows)."""
+             last_command: jax.Array, gnss_state: gnss.GnssState | None,
+             integral: jax.Array | None = None
+             ) -> tuple[jax.Array, gnss.GnssState, jax.Array]:
+    """The observation, the new GNSS state and header-error integral (`observation.observe` in
+    the row frame: the GNSS position channels are the row-relative offset, the header error
+    and the header's arc length; the preview starts at the arc length the guidance system
+    knows; the integral and the fix quality follow the preview)."""
     env = params.env
     d = env.disturbance
     position = position_readings(noise, d, track["lateral_offset"], track["header_error"],
@@ -123,7 +126,7 @@ def _observe(key: jax.Array, params: RowEnvParams, noise: jax.Array, row: jax.Ar
     ahead = track["s_header"] + shift + jnp.asarray(params.preview, q.dtype)
     preview = row_lib.curvature_at(params.rows, row, ahead).astype(jnp.float32)
     obs = jnp.concatenate([readings, jnp.clip(preview, -PREVIEW_BOUND, PREVIEW_BOUND)])
-    return with_fix_quality(obs, new_gnss, env.observe_fix_quality), new_gnss
+    return with_extras(obs, env, new_gnss, integral)
 
 
 def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState]:
@@ -146,9 +149,9 @@ def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState
     # the header starts behind the row's start, on the start tangent
     s_header = (header_point(env.aggregate, q) - start) @ jnp.stack([c, s])
     track = measure(params, row, q, physics[6:12], s_header, jnp.zeros_like(s_header))
-    obs, fix = _observe(key, params, noise, row, track, q, physics[6:12],
-                        state.steering_angle, state.last_command, None)
-    state = state.replace(gnss=fix)
+    obs, fix, integral = _observe(key, params, noise, row, track, q, physics[6:12],
+                                  state.steering_angle, state.last_command, None)
+    state = state.replace(gnss=fix, header_integral=integral)
     return obs, RowState(state, row, track["s_header"], track["s_tractor"])
 
 
@@ -165,9 +168,10 @@ def step_env(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvP
                           qd[2:6] - track["yaw_rate"])
     row_end = track["s_header"] >= params.rows.length[state.row]
     truncated = result.truncated | (row_end & ~result.terminated)
-    obs, fix = _observe(key, params, step.sensor_noise, state.row, track, q, qd,
-                        step.steering_angle, step.command, state.env.gnss)
-    new_env = new_env.replace(gnss=fix)
+    obs, fix, integral = _observe(key, params, step.sensor_noise, state.row, track, q, qd,
+                                  step.steering_angle, step.command, state.env.gnss,
+                                  state.env.header_integral)
+    new_env = new_env.replace(gnss=fix, header_integral=integral)
     info = core.step_info(env, state.env, new_env, step, result, q[0], track["header_error"],
                           track["lateral_offset"])
     info.update(heading_error=track["heading_error"], row_s=track["s_header"],
@@ -183,7 +187,7 @@ def observation_size(params: RowEnvParams) -> int:
     header's arc length) + one curvature per preview distance (+ the fix quality with
     `observe_fix_quality`)."""
     return (17 + int(params.env.include_x1) + len(params.preview)
-            + int(params.env.observe_fix_quality))
+            + int(params.env.observe_header_integral) + int(params.env.observe_fix_quality))
 
 
 @jit
@@ -221,11 +225,10 @@ def observation_bounds(params: RowEnvParams) -> tuple[np.ndarray, np.ndarray]:
     fix quality's)."""
     low, high = v0_observation_bounds(params.env.include_x1)
     bound = np.full(len(params.preview), PREVIEW_BOUND, np.float32)
-    low, high = np.concatenate([low, -bound]), np.concatenate([high, bound])
-    if params.env.observe_fix_quality:
-        low = np.append(low, np.float32(gnss.FIX_QUALITY_BOUNDS[0]))
-        high = np.append(high, np.float32(gnss.FIX_QUALITY_BOUNDS[1]))
-    return low, high
+    low_extra, high_extra = extra_bounds(params.env.observe_fix_quality,
+                                         params.env.observe_header_integral)
+    return (np.concatenate([low, -bound, low_extra]).astype(np.float32),
+            np.concatenate([high, bound, high_extra]).astype(np.float32))
 
 
 def _per_env(params: RowEnvParams) -> EnvParams:
