@@ -49,7 +49,8 @@ TASKS: dict[str, dict[str, Any]] = {
 DEFAULT_POLICIES = ("calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mpc_of", "stanley_header",
                     "pure_pursuit_header")
 COLUMNS = (("header_rms_m", "header RMS"), ("header_rms_acquisition_m", "0-10 s"),
-           ("header_rms_tracking_m", "after 10 s"), ("terminated", "terminated"))
+           ("header_rms_tracking_m", "after 10 s"), ("terminated", "terminated"),
+           ("mean_return", "return"), ("steering_rate_rms_deg_s", "steering rate"))
 
 
 def check_specs(specs: Sequence[str]) -> None:
@@ -118,12 +119,36 @@ def write_matrix(results: dict[str, dict[str, Any]], out: Path,
                          f"{m['header_rms_m']:.4f} / {m['header_rms_acquisition_m']:.4f} / "
                          f"{m['header_rms_tracking_m']:.4f} ({m['terminated']})")
         lines.append(f"| {policy} | " + " | ".join(cells) + " |")
+    lines += ["", "Mean return under the task's reward / steering-rate RMS (deg/s), same "
+              "episodes; the last row: the header RMS of the policy with the highest return "
+              "over the lowest header RMS of the task (1 where the return ranks as the header "
+              "error does).", "",
+              "| policy | " + " | ".join(results) + " |", "|---|" + "---|" * len(results)]
+    for policy in policies:
+        cells = []
+        for metrics in results.values():
+            m = metrics.get(policy)
+            cells.append("n/a" if m is None else
+                         f"{m['mean_return']:.1f} / {m['steering_rate_rms_deg_s']:.1f}")
+        lines.append(f"| {policy} | " + " | ".join(cells) + " |")
+    leaders = [return_leader(metrics) for metrics in results.values()]
+    lines.append("| highest return: its header RMS / the lowest | " + " | ".join(
+        f"{name} {ratio:.3f}x" for name, ratio in leaders) + " |")
     out.mkdir(parents=True, exist_ok=True)
     (out / "matrix.md").write_text("\n".join(lines) + "\n")
     summary = {task: {p: {key: m[key] for key, _ in COLUMNS} for p, m in metrics.items()}
                for task, metrics in results.items()}
     (out / "matrix.json").write_text(json.dumps({"tasks": tasks or TASKS, "metrics": summary},
                                                 indent=2) + "\n")
+
+
+def return_leader(metrics: dict[str, Any]) -> tuple[str, float]:
+    """(the policy with the highest mean return, its header RMS / the lowest header RMS) among
+    the policies evaluated on a task (those that fit it)."""
+    played = {p: m for p, m in metrics.items() if m is not None}
+    leader = max(played, key=lambda p: played[p]["mean_return"])
+    lowest = min(m["header_rms_m"] for m in played.values())
+    return leader, played[leader]["header_rms_m"] / lowest
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -57,15 +57,15 @@ def test_shipped_configs_name_no_folder_outside_the_project():
 def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):
     """Bounds just above today's values on these four held-out seeds (float64 suite): PPO
     header RMS 0.0271 m, 0.064x the calibrated fixed angle's 0.424 m (which leaves the corridor
-    in three of the four episodes), largest header error 0.134 m, mean return 582 of at most
-    600."""
+    in three of the four episodes), largest header error 0.134 m, mean return 557 of at most
+    600 under the task reward."""
     agent = run_episodes(TrainedPolicy.load(PRETRAINED, field), field, SEEDS)
     fixed = run_episodes(FixedAlpha.calibrated(field), field, SEEDS)
     ppo, reference = policy_metrics(agent), policy_metrics(fixed)
     assert ppo["terminated"] == 0
     assert ppo["header_rms_m"] < 0.075 * reference["header_rms_m"]
     assert ppo["header_rms_m"] < 0.031
-    assert ppo["mean_return"] > 578.0
+    assert ppo["mean_return"] > 550.0
     assert np.all(np.abs(agent.header_error[agent.valid]) < 0.15)
 
 

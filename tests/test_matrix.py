@@ -21,12 +21,18 @@ def test_tasks_cover_both_envs_and_the_generalisation_aggregates():
 
 
 def test_the_report_marks_policies_that_do_not_fit(tmp_path):
+    """Header RMS per task, then the return and steering rate, and the header RMS of the
+    return's leader over the lowest (here the leader by return is 1.1x the lowest)."""
     m = {"header_rms_m": 0.02, "header_rms_acquisition_m": 0.04,
-         "header_rms_tracking_m": 0.01, "terminated": 0}
-    matrix.write_matrix({"straight_field": {"ppo": m, "lqi": m}, "curved_arc": {"lqi": m}},
-                        tmp_path)
+         "header_rms_tracking_m": 0.01, "terminated": 0, "mean_return": 570.0,
+         "steering_rate_rms_deg_s": 7.0}
+    better = {**m, "header_rms_m": 0.022, "mean_return": 575.0}
+    matrix.write_matrix({"straight_field": {"ppo": better, "lqi": m},
+                         "curved_arc": {"lqi": m}}, tmp_path)
     table = (tmp_path / "matrix.md").read_text().splitlines()
-    assert table[-2] == "| ppo | 0.0200 / 0.0400 / 0.0100 (0) | n/a |"
+    assert "| ppo | 0.0220 / 0.0400 / 0.0100 (0) | n/a |" in table
+    assert "| ppo | 575.0 / 7.0 | n/a |" in table
+    assert table[-1] == "| highest return: its header RMS / the lowest | ppo 1.100x | lqi 1.000x |"
     assert json.loads((tmp_path / "matrix.json").read_text())["metrics"]["curved_arc"] == {"lqi": m}
 
 

@@ -28,3 +28,20 @@ def test_ppo_rounds_up_to_whole_rollouts():
     assert rollout_steps("ppo", 8192, 32, kwargs) == 8192
     assert rollout_steps("ppo", 8193, 32, kwargs) == 16384
     assert rollout_steps("sac", 1001, 8, {}) == 1008
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+def test_a_residual_model_starts_with_a_zero_correction(algo):
+    """`zero_last_layer` makes the deterministic action 0 everywhere (an SB3 residual starts as
+    LQI); the critics are untouched."""
+    import gymnasium as gym
+    import numpy as np
+
+    from agents.sb3.algorithms import algorithm_class, zero_last_layer
+
+    env = gym.make("Pendulum-v1")
+    model = algorithm_class(algo)("MlpPolicy", env, seed=0, device="cpu")
+    zero_last_layer(model)
+    obs = np.stack([env.observation_space.sample() for _ in range(16)])
+    action, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(action, 0.0)

@@ -105,11 +105,10 @@ def sb3_arrays(policy: Any) -> PolicyArrays:
             net.features_extractor).__name__ != "FlattenExtractor":
         raise ValueError(f"cannot export the {type(net.features_extractor).__name__} features")
     if hasattr(net, "mlp_extractor"):  # on-policy actor-critic: action_net(policy_net(obs))
-        if getattr(net, "use_sde", False):
-            raise ValueError("cannot export a gSDE policy")
+        # with gSDE the deterministic action is the same mean (tanh of it when squashed)
         hidden, activation, _ = _torch_layers(net.mlp_extractor.policy_net)
         head, _, _ = _torch_layers([net.action_net])
-        layers, squash = hidden + head, False
+        layers, squash = hidden + head, bool(getattr(net, "squash_output", False))
     elif hasattr(net, "actor") and hasattr(net.actor, "latent_pi"):  # SAC: tanh(mu(latent))
         hidden, activation, _ = _torch_layers(net.actor.latent_pi)
         head, _, _ = _torch_layers([net.actor.mu])

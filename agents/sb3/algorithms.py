@@ -136,3 +136,25 @@ def rollout_steps(algo: str, total_timesteps: int, n_envs: int, kwargs: dict[str
     at once, so they round up to a multiple of `n_envs`."""
     chunk = n_envs * (int(kwargs.get("n_steps", 2048)) if algo == "ppo" else 1)
     return -(-int(total_timesteps) // chunk) * chunk
+
+
+def zero_last_layer(model: Any) -> None:
+    """Start an SB3 model's deterministic action at 0 (a residual then starts as its base
+    controller): the weights and bias of the layer that gives the action's mean are zeroed,
+    PPO's `action_net`, SAC's `actor.mu`, TD3's last Linear of `actor.mu` (and of its target);
+    the critics keep their initialisation."""
+    import torch
+
+    policy = model.policy
+    if hasattr(policy, "action_net"):
+        layers = [policy.action_net]
+    elif hasattr(policy.actor, "latent_pi"):
+        layers = [policy.actor.mu, policy.actor_target.mu] if hasattr(
+            policy, "actor_target") else [policy.actor.mu]
+    else:
+        layers = [[m for m in actor.mu if isinstance(m, torch.nn.Linear)][-1]
+                  for actor in (policy.actor, policy.actor_target)]
+    with torch.no_grad():
+        for layer in layers:
+            layer.weight.zero_()
+            layer.bias.zero_()

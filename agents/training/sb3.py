@@ -21,6 +21,7 @@ from agents.sb3.algorithms import (
     check_updates,
     normalize_kwargs,
     rollout_steps,
+    zero_last_layer,
 )
 from agents.sb3.checkpoints import (
     latest_checkpoint,
@@ -113,6 +114,8 @@ class SB3Experiment(Experiment):
             self.hyperparams.get("policy", "MlpPolicy"), venv, seed=self.args.seed,
             device=self.args.device, verbose=self.args.verbose,
             tensorboard_log=str(self.run_dir / "tb"), **self.algo_kwargs)
+        if self.residual_scale:
+            zero_last_layer(model)  # the residual starts as LQI, as APG's does
         self.write_settings()
         return model
 
