@@ -1,6 +1,6 @@
 """ONNX export (`agents.export`, `agents.deployment.onnx_graph`): onnxruntime's actions equal
-the policy's own on 1000 observations, for the shipped SB3 PPO and for JAX policies of every
-hidden activation."""
+the policy's own, for the shipped SB3 PPO residual and for JAX policies of every hidden
+activation."""
 
 from __future__ import annotations
 
@@ -35,15 +35,31 @@ def _onnx_actions(path: Path, obs: np.ndarray) -> np.ndarray:
     return session.run(["steering_command"], {"observation": obs})[0]
 
 
-def test_shipped_ppo_exports_with_its_normalisation(tmp_path):
+def test_the_shipped_sb3_residual_exports_with_its_lqi(tmp_path):
+    """The shipped SB3 PPO (a residual on LQI) exports as one stateful graph: the LQI law,
+    SB3's network with its VecNormalize statistics and the clipped sum; fed its own
+    `next_lqi_integral`, onnxruntime's commands over 80 steps of observations around the
+    training distribution equal `ResidualPolicy.predict`'s within 1e-5."""
+    from agents.control.residual import ResidualPolicy
+    from agents.sb3.policy import TrainedPolicy
+
     out = onnx_graph.export(PRETRAINED, tmp_path / "ppo.onnx")
     policy = load_trained_policy(PRETRAINED)
-    rms = policy.normalizer.obs_rms
-    obs = _observations(rms.mean, np.sqrt(rms.var))
-    want, _ = policy.predict(obs)
-    got = _onnx_actions(out, obs)
-    assert got.shape == (1000, 1)
-    np.testing.assert_allclose(got, want, atol=1e-5)
+    assert isinstance(policy, ResidualPolicy) and isinstance(policy.network, TrainedPolicy)
+    session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["observation", "lqi_integral"]
+    rms = policy.network.normalizer.obs_rms
+    n_obs = rms.mean.size - 2  # the network also sees LQI's integral and command
+    rng = np.random.default_rng(2)
+    obs = (rms.mean[:n_obs] + 0.5 * np.sqrt(rms.var[:n_obs])
+           * rng.standard_normal((80, 2, n_obs))).astype(np.float32)
+    state, integral = None, np.zeros((2, 1), np.float32)
+    for t in range(80):
+        want, state = policy.predict(obs[t], state, np.array([t == 0, t == 0]))
+        got, integral = session.run(["steering_command", "next_lqi_integral"],
+                                    {"observation": obs[t], "lqi_integral": integral})
+        np.testing.assert_allclose(got, want, atol=1e-5)
+        np.testing.assert_allclose(integral[:, 0], state, atol=1e-6)
     meta = {p.key: p.value for p in onnx.load(str(out)).metadata_props}
     assert meta["env_id"] == "HempHarvesterStraight-v2" and "header_error" in meta["observation"]
 
