@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import pytest
 
 import hemp_env
 from agents.common import runs
@@ -58,12 +59,12 @@ def test_former_ids_name_the_current_tasks():
 def test_run_folders_of_the_former_ids_load():
     """A shipped run folder recorded under a former id passes the identity check on the task's
     current id (and a different task is still refused)."""
-    stored = runs.read_config(PRETRAINED_DIR / "ppo_field")["env"]
-    assert stored["env_id"] == "HempHarvester-v0"
-    runs.check_identity(stored, task_params(hemp_env.ENV_ID), "ppo_field")
-    try:
-        runs.check_identity(stored, task_params(hemp_env.ROW_ENV_ID, row="arc"), "ppo_field")
-    except ValueError as err:
-        assert hemp_env.ROW_ENV_ID in str(err)
-    else:
-        raise AssertionError("a straight-row agent passed the curved-row identity check")
+    shipped = runs.read_config(PRETRAINED_DIR / "apg_field")["env"]
+    assert shipped["env_id"] == "HempHarvesterStraight-v1"
+    for former in ("HempHarvesterStraight-v1", "HempHarvester-v0"):
+        stored = {**shipped, "env_id": former,  # as trained without the fix quality
+                  "observation": [n for n in shipped["observation"] if n != "fix_quality"]}
+        runs.check_identity(stored, task_params(hemp_env.ENV_ID), "apg_field")
+        with pytest.raises(ValueError, match=hemp_env.ROW_ENV_ID):
+            runs.check_identity(stored, task_params(hemp_env.ROW_ENV_ID, row="arc"),
+                                "apg_field")
