@@ -1,4 +1,4 @@
-"""The shipped PPO policy still beats the calibrated fixed steering angle (guards against
+"""The shipped PPO residual still beats the calibrated fixed steering angle and LQI (guards against
 physics or env changes breaking it silently)."""
 
 from __future__ import annotations
@@ -10,9 +10,8 @@ from agents.common.episodes import HELD_OUT_SEED
 from agents.common.runs import portable_path, read_config
 from agents.control.baselines import FixedAlpha
 from agents.evaluation.metrics import policy_metrics
-from agents.evaluation.policies import PRETRAINED
+from agents.evaluation.policies import PRETRAINED, load_trained_policy, make_baseline
 from agents.evaluation.rollout import run_episodes
-from agents.sb3.policy import TrainedPolicy
 from hemp_env import canonical_env_id
 from hemp_env.envs.env_params import make_env_params
 
@@ -25,6 +24,9 @@ four 30 s episodes, just above today's (the GRU agents 0.926 / 0.820 and 0.924 /
 in the first seconds than the earlier ones did; through faults on curved rows the fix-aware
 LQI has the row's bend in its estimate since the agents were re-trained, and the agent's lead
 over it is smaller)."""
+HEADER_RMS_M, LQI_RATIO = 0.0185, 0.98
+"""Bounds on the shipped PPO residual's header RMS on these four episodes (today 0.0180 m,
+0.959x LQI's 0.0187; return 581.2 against LQI's 578.7, steering rate 5.7 against 7.1 deg/s)."""
 DENSE_FAULTS = {"float_rate": 1 / 40, "outage_rate": 1 / 10}
 """GNSS faults 3x as frequent as the default process (a 30 s episode has ~3 outages and
 ~0.7 float periods; the first 30 s of these seeds have few under the default rates)."""
@@ -54,18 +56,24 @@ def test_shipped_configs_name_no_folder_outside_the_project():
     assert portable_path(None) is None
 
 
-def test_shipped_ppo_beats_the_calibrated_fixed_angle(field):
-    """Bounds just above today's values on these four held-out seeds (float64 suite): PPO
-    header RMS 0.0271 m, 0.064x the calibrated fixed angle's 0.424 m (which leaves the corridor
-    in three of the four episodes), largest header error 0.134 m, mean return 557 of at most
-    600 under the task reward."""
-    agent = run_episodes(TrainedPolicy.load(PRETRAINED, field), field, SEEDS)
+def test_shipped_ppo_beats_the_calibrated_fixed_angle_and_its_lqi(field):
+    """The shipped SB3 PPO, a residual on LQI, on four held-out seeds (float64 suite): no
+    termination where the calibrated fixed angle leaves the corridor in three of the four,
+    header RMS under `HEADER_RMS_M` and `LQI_RATIO` x LQI's, mean return above LQI's under
+    the task reward."""
+    from agents.control.residual import ResidualPolicy
+
+    policy = load_trained_policy(PRETRAINED, field)
+    assert isinstance(policy, ResidualPolicy)
+    agent = run_episodes(policy, field, SEEDS)
     fixed = run_episodes(FixedAlpha.calibrated(field), field, SEEDS)
-    ppo, reference = policy_metrics(agent), policy_metrics(fixed)
+    lqi = run_episodes(make_baseline("lqi", field), field, SEEDS)
+    ppo, reference, base = policy_metrics(agent), policy_metrics(fixed), policy_metrics(lqi)
     assert ppo["terminated"] == 0
     assert ppo["header_rms_m"] < 0.075 * reference["header_rms_m"]
-    assert ppo["header_rms_m"] < 0.031
-    assert ppo["mean_return"] > 550.0
+    assert ppo["header_rms_m"] < HEADER_RMS_M
+    assert ppo["header_rms_m"] < LQI_RATIO * base["header_rms_m"], (ppo, base)
+    assert ppo["mean_return"] > base["mean_return"], (ppo, base)
     assert np.all(np.abs(agent.header_error[agent.valid]) < 0.15)
 
 

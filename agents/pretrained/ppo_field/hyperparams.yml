@@ -1,16 +1,16 @@
-HempHarvester-v0:
-  n_timesteps: 1500000
+HempHarvesterStraight-v2:
+  n_timesteps: 1500000.0
   n_envs: 32
   policy: MlpPolicy
   normalize:
     norm_obs: true
-    norm_reward: true
-  n_steps: 256
+    norm_reward: false
+  n_steps: 512
   batch_size: 1024
   n_epochs: 10
-  gamma: 0.99
+  gamma: 0.98
   gae_lambda: 0.95
-  learning_rate: lin_3e-4
+  learning_rate: lin_2e-4
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
@@ -24,4 +24,7 @@ HempHarvester-v0:
       - 64
       - 64
     activation_fn: tanh
-    log_std_init: -1.0
+    log_std_init: -2.5
+  use_sde: true
+  sde_sample_freq: 16
+  residual_scale: 0.1
