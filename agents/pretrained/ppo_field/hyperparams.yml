@@ -1,5 +1,5 @@
 HempHarvesterStraight-v2:
-  n_timesteps: 1500000.0
+  n_timesteps: 2000000
   n_envs: 32
   policy: MlpPolicy
   normalize:
