@@ -60,7 +60,7 @@ def test_checkers_give_zero_warnings(env):
             obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     assert isinstance(reward, float) and isinstance(terminated, bool)
     assert obs.dtype == np.float32 and obs in env.observation_space
-    assert info["termination"] == "none" and set(info["reward_terms"]) >= {"header", "smooth"}
+    assert info["termination"] == "none" and set(info["reward_terms"]) >= {"header", "steering"}
 
 
 def test_seeding_reproducible(env):
