@@ -56,6 +56,7 @@ the header's tracking may need to give up. Errors:
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -64,6 +65,27 @@ import numpy as np
 
 from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
 from hemp_env.physics.linalg import sum_items
+
+
+def _positive(v: np.ndarray) -> np.ndarray:
+    return v > 0
+
+
+def _non_negative(v: np.ndarray) -> np.ndarray:
+    return v >= 0
+
+
+def check_fields(params: Any, rules: dict[str, tuple[Callable[[np.ndarray], Any], str]]) -> None:
+    """`ValueError` naming the first field of the reward `params` that is not finite or breaks
+    its rule in `rules` (name -> (predicate on the value, the rule in words))."""
+    for f in dataclasses.fields(params):
+        value = np.asarray(getattr(params, f.name))
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"reward '{f.name}' must be finite, got {value.tolist()}")
+        ok, text = rules.get(f.name, (None, ""))
+        if ok is not None and not np.all(ok(value)):
+            raise ValueError(f"reward '{f.name}' must be {text}, got {value.tolist()}")
+
 
 TERM_NAMES = ("header", "lateral", "heading", "joint", "rate", "smooth")
 """Kernel terms of the reward, in `info["reward_terms"]` order (then `termination`)."""
@@ -98,14 +120,9 @@ class RewardParams:
 
     def validate(self) -> None:
         """Raise `ValueError` naming the offending field."""
-        for f in dataclasses.fields(self):
-            value = np.asarray(getattr(self, f.name))
-            if not np.all(np.isfinite(value)):
-                raise ValueError(f"reward '{f.name}' must be finite, got {value.tolist()}")
-            if f.name.endswith("_weight") and not np.all(value >= 0):
-                raise ValueError(f"reward '{f.name}' must be >= 0, got {value.tolist()}")
-            if f.name.endswith("_scale") and not np.all(value > 0):
-                raise ValueError(f"reward '{f.name}' must be > 0, got {value.tolist()}")
+        names = [f.name for f in dataclasses.fields(self)]
+        check_fields(self, {**{n: (_non_negative, ">= 0") for n in names if n.endswith("_weight")},
+                            **{n: (_positive, "> 0") for n in names if n.endswith("_scale")}})
         if not np.all(sum(np.asarray(getattr(self, f"{t}_weight")) for t in TERM_NAMES) > 0):
             raise ValueError("reward weights must not all be zero")
         if not np.all((np.asarray(self.termination_reward) >= -1)
@@ -184,21 +201,14 @@ class TaskRewardParams:
 
     def validate(self) -> None:
         """Raise `ValueError` naming the offending field."""
-        for f in dataclasses.fields(self):
-            value = np.asarray(getattr(self, f.name))
-            if not np.all(np.isfinite(value)):
-                raise ValueError(f"reward '{f.name}' must be finite, got {value.tolist()}")
-        checks = {"header_scale": (lambda v: v > 0, "> 0 m"),
-                  "steering_rate_weight": (lambda v: v >= 0, ">= 0"),
-                  "double_cut_weight": (lambda v: v >= 0, ">= 0"),
-                  "headland_weight": (lambda v: v >= 0, ">= 0"),
-                  "constraint_margin": (lambda v: (v >= 0) & (v < 1), "in [0, 1)"),
-                  "constraint_weight": (lambda v: v >= 0, ">= 0"),
-                  "termination_reward": (lambda v: (v >= -1) & (v <= 0), "in [-1, 0]")}
-        for name, (ok, text) in checks.items():
-            value = np.asarray(getattr(self, name))
-            if not np.all(ok(value)):
-                raise ValueError(f"reward '{name}' must be {text}, got {value.tolist()}")
+        check_fields(self, {
+            "header_scale": (_positive, "> 0 m"),
+            "steering_rate_weight": (_non_negative, ">= 0"),
+            "double_cut_weight": (_non_negative, ">= 0"),
+            "headland_weight": (_non_negative, ">= 0"),
+            "constraint_margin": (lambda v: (v >= 0) & (v < 1), "in [0, 1)"),
+            "constraint_weight": (_non_negative, ">= 0"),
+            "termination_reward": (lambda v: (v >= -1) & (v <= 0), "in [-1, 0]")})
 
 
 DEFAULT_TASK_REWARD: dict[str, float] = {
