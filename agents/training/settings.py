@@ -138,7 +138,7 @@ class TrainArgs:
                                nargs="*", metavar="NAME=VALUE")
     reward_form: str = _field("task", "env reward: task (the -v2 ids: the header's error and "
                               "the steering rate, hemp_env.envs.rewards) or kernels (the "
-                              "former -v1 ids' six kernels)", choices=tuple(REWARD_FORMS))
+                              "-v1 ids' six kernels)", choices=tuple(REWARD_FORMS))
     episode_steps: int | None = _field(None, "episode length in control steps (default 600 = "
                                        "60 s)")
     initial_perturbation: float = _field(1.0, "scale of the scenario's initial perturbation "
