@@ -249,8 +249,6 @@ class WithFixQuality:
 
 def observing_fix_quality(params: Any, on: bool = True) -> Any:
     """`params` with the fix-quality element observed (`on`) or not."""
-    from hemp_env.envs.row_params import RowEnvParams
+    from agents.control.row_reference import with_env_options
 
-    if isinstance(params, RowEnvParams):
-        return params.replace(env=params.env.replace(observe_fix_quality=bool(on)))
-    return params.replace(observe_fix_quality=bool(on))
+    return with_env_options(params, observe_fix_quality=bool(on))

@@ -105,14 +105,19 @@ class LQILaw:
         return jnp.concatenate([obs, extra.astype(jnp.float32), jnp.ravel(past)])
 
 
+def check_scale(scale: float) -> None:
+    """`ValueError` unless the residual's authority `scale` lies in (0, 2] command units."""
+    if not (0.0 < scale <= 2.0):
+        raise ValueError(f"residual scale must lie in (0, 2] command units, got {scale}")
+
+
 def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int = 0
                   ) -> core.CoreFunctions:
     """The residual task's functional core (see the module docstring)."""
     if not isinstance(params, (EnvParams, RowEnvParams)):
         raise ValueError("residual steering needs HempHarvesterStraight-v2 EnvParams or -v1 "
                          "RowEnvParams")
-    if not (0.0 < scale <= 2.0):
-        raise ValueError(f"residual scale must lie in (0, 2] command units, got {scale}")
+    check_scale(scale)
     if int(history) != history or history < 0:
         raise ValueError(f"history must be an integer >= 0, got {history}")
     law = LQILaw(params)
@@ -244,8 +249,7 @@ class LQIResidual(gym.Wrapper):
 
     def __init__(self, env: gym.Env, scale: float = 0.3) -> None:
         super().__init__(env)
-        if not (0.0 < scale <= 2.0):
-            raise ValueError(f"residual scale must lie in (0, 2] command units, got {scale}")
+        check_scale(scale)
         params = env.unwrapped.params
         if not isinstance(params, (EnvParams, RowEnvParams)):
             raise ValueError(f"LQIResidual wraps a hemp_env env, got {type(env.unwrapped)}")
@@ -257,6 +261,7 @@ class LQIResidual(gym.Wrapper):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self._obs = np.zeros((1, low.shape[0] - 2))
         self._integral = np.zeros(1)
+        self._lqi_command = 0.0
         self._reckoning: Any = None
 
     def _estimated(self, raw: np.ndarray) -> np.ndarray:
@@ -269,8 +274,10 @@ class LQIResidual(gym.Wrapper):
         return np.asarray(obs, np.float32)
 
     def _augmented(self) -> np.ndarray:
-        command = self.lqi.command(self._obs.astype(np.float64), self._integral)
-        extra = np.array([self._integral[0] / self.lqi.integral_limit, command[0]])
+        """The observation with LQI's integral and command (kept for the next step)."""
+        self._lqi_command = float(self.lqi.command(self._obs.astype(np.float64),
+                                                   self._integral)[0])
+        extra = np.array([self._integral[0] / self.lqi.integral_limit, self._lqi_command])
         return np.concatenate([self._obs[0], extra]).astype(np.float32)
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
@@ -282,8 +289,7 @@ class LQIResidual(gym.Wrapper):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         correction = float(np.clip(np.reshape(np.asarray(action, np.float64), -1)[0], -1, 1))
-        obs = self._obs.astype(np.float64)
-        u_lqi = float(self.lqi.command(obs, self._integral)[0])
+        obs, u_lqi = self._obs.astype(np.float64), self._lqi_command
         command = float(np.clip(u_lqi + self.scale * correction, -1.0, 1.0))
         raw, reward, terminated, truncated, info = self.env.step(
             np.array([command], np.float32))

@@ -30,6 +30,14 @@ def split_params(params: Any) -> tuple[EnvParams, RowPreview | None]:
     return params, None
 
 
+def with_env_options(params: Any, **changes: Any) -> Any:
+    """`params` (straight `EnvParams` or curved `RowEnvParams`) with `changes` to its
+    `EnvParams` fields."""
+    if isinstance(params, RowEnvParams):
+        return params.replace(env=params.env.replace(**changes))
+    return params.replace(**changes)
+
+
 @dataclasses.dataclass(frozen=True)
 class RowPreview:
     """Where the curvature preview sits in a v1 observation and how far ahead it looks.

@@ -34,6 +34,7 @@ from agents.control.fix_aware import (
     observes_fix_quality,
     observing_fix_quality,
 )
+from agents.control.row_reference import split_params, with_env_options
 from agents.evaluation.rollout import Policy
 from hemp_env import canonical_env_id
 from hemp_env._names import suggestion
@@ -44,7 +45,6 @@ from hemp_env.envs.observation import (
     HEADER_INTEGRAL_NAME,
     OBS_INDEX,
 )
-from hemp_env.envs.row_params import RowEnvParams
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 """The shipped run folders."""
@@ -240,15 +240,12 @@ def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
 
 def observes_integral(params: Any) -> bool:
     """Whether env `params` observe the header-error integral."""
-    env = params.env if isinstance(params, RowEnvParams) else params
-    return bool(env.observe_header_integral)
+    return bool(split_params(params)[0].observe_header_integral)
 
 
 def observing_integral(params: Any) -> Any:
     """`params` with the header-error integral observed."""
-    if isinstance(params, RowEnvParams):
-        return params.replace(env=params.env.replace(observe_header_integral=True))
-    return params.replace(observe_header_integral=True)
+    return with_env_options(params, observe_header_integral=True)
 
 
 class WithHeaderIntegral:
@@ -260,7 +257,7 @@ class WithHeaderIntegral:
     the inner policy's state)."""
 
     def __init__(self, policy: Policy, params: Any) -> None:
-        env = params.env if isinstance(params, RowEnvParams) else params
+        env = split_params(params)[0]
         self.policy, self.dt = policy, float(env.ctrl_dt)
         self.after = int(env.observe_fix_quality) + (2 if isinstance(params, FieldEnvParams)
                                                      else 0)

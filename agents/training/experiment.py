@@ -170,14 +170,14 @@ class Experiment:
         return int(self.args.total_timesteps or float(self.hyperparams.get("n_timesteps", 1e6)))
 
     def write_settings(self, folders: list[Path] | None = None) -> None:
-        """env_params.json, hyperparams.yml and config.json of a new run (in each folder of
-        `folders`, default the run folder)."""
+        """env_params.json, hyperparams.yml (the hyperparameters config.json records) and
+        config.json of a new run (in each folder of `folders`, default the run folder)."""
         self.config = self.settings()
         for folder in folders or [self.run_dir]:
             folder.mkdir(parents=True, exist_ok=True)
             runs.write_json(folder / runs.ENV_PARAMS, runs.env_params_to_dict(self.params))
             (folder / runs.HYPERPARAMS).write_text(
-                yaml.safe_dump({self.args.env_id: self.hyperparams}, sort_keys=False))
+                yaml.safe_dump({self.args.env_id: self.config["hyperparams"]}, sort_keys=False))
         self.write_config()
 
     def write_config(self) -> None:

@@ -34,21 +34,27 @@ from agents.training.experiment import Experiment, StopRequest, peak_memory_mb
 from hemp_env.envs.env_params import EnvParams
 
 
+def residual_kind(params: EnvParams, residual_scale: float) -> Any:
+    """The jitted residual-on-LQI core of that authority (`agents.control.residual`) for
+    `make_vec_env`, or None (the plain task) when `residual_scale` is 0; built once per run,
+    so the training and the evaluation VecEnvs share its compiled functions."""
+    if not residual_scale:
+        return None
+    from agents.control.residual import jitted_core, residual_core
+
+    return jitted_core(residual_core(params, residual_scale))
+
+
 def make_vec_env(params: EnvParams, n_envs: int, seed: int, normalize: dict[str, Any] | None,
-                 training: bool = True, residual_scale: float = 0.0) -> Any:
+                 training: bool = True, kind: Any = None) -> Any:
     """The batched SB3 VecEnv of `n_envs` envs (env i seeded `seed` + i), monitored, and
     normalised with the VecNormalize keywords `normalize` unless None (statistics frozen and
-    rewards raw when not `training`); with `residual_scale` > 0 the residual-on-LQI task of
-    that authority (`agents.control.residual`)."""
+    rewards raw when not `training`); `kind`: the task's core functions (`residual_kind`;
+    None: the env's own)."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
 
-    kind = None
-    if residual_scale > 0:
-        from agents.control.residual import jitted_core, residual_core
-
-        kind = jitted_core(residual_core(params, residual_scale))
     venv: Any = VecMonitor(HempHarvesterSB3VecEnv(num_envs=n_envs, env_params=params,
                                                   max_episode_steps=None, seed=seed,
                                                   kind=kind))
@@ -72,6 +78,7 @@ class SB3Experiment(Experiment):
         if not 0.0 <= self.residual_scale <= 2.0:
             raise ValueError(f"residual_scale must lie in [0, 2] command units, got "
                              f"{self.residual_scale}")
+        self.kind = residual_kind(self.params, self.residual_scale)
         self.algo_kwargs = algorithm_kwargs(self.args.algo, self.hyperparams)
         check_updates(self.args.algo, self.total_timesteps, self.algo_kwargs)
         steps = rollout_steps(self.args.algo, self.total_timesteps, self.n_envs,
@@ -100,12 +107,12 @@ class SB3Experiment(Experiment):
     def train_env(self) -> Any:
         """The training VecEnv: `n_envs` envs seeded `seed` + i."""
         return make_vec_env(self.params, self.n_envs, self.args.seed, self.normalize,
-                            residual_scale=self.residual_scale)
+                            kind=self.kind)
 
     def eval_env(self) -> Any:
         """The periodic-evaluation VecEnv: one env per episode, seeded `VALIDATION_SEED` + i."""
         return make_vec_env(self.params, self.args.eval_episodes, VALIDATION_SEED,
-                            self.normalize, training=False, residual_scale=self.residual_scale)
+                            self.normalize, training=False, kind=self.kind)
 
     def create_model(self, venv: Any) -> Any:
         """A new model on `venv`; writes the run folder's settings files."""
