@@ -157,13 +157,14 @@ def observe(key: jax.Array, noise: jax.Array, params: Any, physics: jax.Array,
     obs = sensor_readings(noise, d, position, q[2], joint_angles(q), qd[1], qd[2:6],
                           forward_speed(qd, q), steering_angle, last_command,
                           params.include_x1)
-    return with_extras(obs, params, new_gnss, integral)
+    obs, new_integral = with_extras(obs, params, new_gnss, integral)
+    return obs, new_gnss, new_integral
 
 
 def with_extras(obs: jax.Array, params: Any, gnss_state: gnss.GnssState,
-                integral: jax.Array | None) -> tuple[jax.Array, gnss.GnssState, jax.Array]:
-    """(`obs` with the header-error integral and the fix quality appended where `params` (the
-    `EnvParams`) observe them, the GNSS state, the new integral): the integral adds ctrl_dt x
+                integral: jax.Array | None) -> tuple[jax.Array, jax.Array]:
+    """(`obs` with the header-error integral and the fix quality of `gnss_state` appended where
+    `params` (the `EnvParams`) observe them, the new integral): the integral adds ctrl_dt x
     this observation's header error to `integral` (0 at the reset: None), clamped to
     +-`HEADER_INTEGRAL_BOUND`."""
     error = obs[OBS_INDEX["header_error"]]
@@ -174,7 +175,7 @@ def with_extras(obs: jax.Array, params: Any, gnss_state: gnss.GnssState,
         obs = jnp.append(obs, new_integral.astype(jnp.float32))
     if params.observe_fix_quality:
         obs = jnp.append(obs, gnss.fix_quality(gnss_state).astype(jnp.float32))
-    return obs, gnss_state, new_integral
+    return obs, new_integral
 
 
 def sensor_readings(noise: jax.Array, d: DisturbanceParams, position: jax.Array,

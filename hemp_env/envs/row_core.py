@@ -126,7 +126,8 @@ def _observe(key: jax.Array, params: RowEnvParams, noise: jax.Array, row: jax.Ar
     ahead = track["s_header"] + shift + jnp.asarray(params.preview, q.dtype)
     preview = row_lib.curvature_at(params.rows, row, ahead).astype(jnp.float32)
     obs = jnp.concatenate([readings, jnp.clip(preview, -PREVIEW_BOUND, PREVIEW_BOUND)])
-    return with_extras(obs, env, new_gnss, integral)
+    obs, new_integral = with_extras(obs, env, new_gnss, integral)
+    return obs, new_gnss, new_integral
 
 
 def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState]:
