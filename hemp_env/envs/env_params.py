@@ -117,8 +117,14 @@ OPTION_NAMES = ("scenario", "terms", "disturbance", "reward", "reward_form", "ag
 """Keywords of `make_env_params`: the environment options of every front end."""
 
 
-@pytree_dataclass(meta=("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_quality",
-                        "observe_header_integral"))
+STATIC_FIELDS = ("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_quality",
+                 "observe_header_integral")
+"""`EnvParams` fields that are static under jit (pytree metadata): a change recompiles."""
+REWARD_CLASSES = (TaskRewardParams, RewardParams)
+"""The parameter classes of the reward forms (`hemp_env.envs.rewards.REWARD_FORMS`)."""
+
+
+@pytree_dataclass(meta=STATIC_FIELDS)
 class EnvParams:
     """Parameters of the environment.
 
@@ -180,7 +186,7 @@ class EnvParams:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
         for name, kind in (("aggregate", AggregateParams), ("disturbance", DisturbanceParams),
-                           ("reward", (TaskRewardParams, RewardParams)), ("gnss", GnssParams)):
+                           ("reward", REWARD_CLASSES), ("gnss", GnssParams)):
             part = getattr(self, name)
             if not isinstance(part, kind):
                 kinds = kind if isinstance(kind, tuple) else (kind,)
@@ -282,15 +288,14 @@ def _check_actuator(time_constant: np.ndarray, sim_dt: float, integrator: str) -
 def _convert_env_field(name: str, value: Any) -> Any:
     if name in ("aggregate", "disturbance", "reward", "gnss"):
         expected = {"aggregate": (AggregateParams,), "disturbance": (DisturbanceParams,),
-                    "reward": (TaskRewardParams, RewardParams), "gnss": (GnssParams,)}[name]
+                    "reward": REWARD_CLASSES, "gnss": (GnssParams,)}[name]
         if not isinstance(value, expected):
             raise ValueError(f"'{name}' must be a {' or '.join(k.__name__ for k in expected)}, "
                              f"got {type(value).__name__}")
         return value
     if name == "max_steps":
         return _steps_array(value)
-    if name in ("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_quality",
-                "observe_header_integral"):
+    if name in STATIC_FIELDS:
         return value
     return float_array(name, value)
 
@@ -362,7 +367,7 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         dist = dist.with_terms(terms, scenario)
     if disturbance:
         dist = dist.replace(**disturbance)
-    if isinstance(reward, (TaskRewardParams, RewardParams)):
+    if isinstance(reward, REWARD_CLASSES):
         reward_params = reward
     else:
         if reward_form not in REWARD_FORMS:
@@ -435,11 +440,9 @@ def stack_env_params(params: list[EnvParams]) -> EnvParams:
     """Stack several `EnvParams` (same static fields) along a new leading axis for `jax.vmap`."""
     if not params:
         raise ValueError("stack_env_params needs at least one EnvParams")
-    statics = {(p.ctrl_dt, p.sim_dt, p.include_x1, p.integrator, p.observe_fix_quality,
-                p.observe_header_integral) for p in params}
+    statics = {tuple(getattr(p, name) for name in STATIC_FIELDS) for p in params}
     if len(statics) > 1:
-        raise ValueError("EnvParams to stack must share ctrl_dt, sim_dt, include_x1, "
-                         "integrator, observe_fix_quality and observe_header_integral, got "
+        raise ValueError(f"EnvParams to stack must share {', '.join(STATIC_FIELDS)}, got "
                          f"{sorted(statics)}")
     return jax.tree_util.tree_map(lambda *leaves: jnp.stack(leaves), *params)
 
