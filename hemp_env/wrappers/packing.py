@@ -21,8 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.envs.core import INFO_KEYS, TERMINATION_CAUSES
-from hemp_env.envs.rewards import TERM_NAMES
+from hemp_env.envs.core import TERMINATION_CAUSES
 
 SEQUENTIAL_BYTES = 512
 """Buffer size (bytes) from which XLA's CPU thunk executor runs a program on its thread pool."""
@@ -113,10 +112,6 @@ class FlatLayout(NamedTuple):
                      for k in range(0, self.size, chunk))
 
 
-REWARD_TERMS = (*TERM_NAMES, "termination")
-"""Names of the kernel reward's `info["reward_terms"]`, in packed order."""
-
-
 @functools.cache
 def _scalars(info_keys: tuple[str, ...], reward_terms: tuple[str, ...]) -> tuple[str, ...]:
     return ("reward", "terminated", "truncated", "termination", *info_keys,
@@ -125,13 +120,12 @@ def _scalars(info_keys: tuple[str, ...], reward_terms: tuple[str, ...]) -> tuple
 
 class StepLayout(NamedTuple):
     """Slices of the packed per-step float32 array (last axis) for an observation of size d,
-    the info scalars `info_keys` (the straight row's `INFO_KEYS` unless given) and the reward's
-    terms `reward_terms` (`hemp_env.envs.rewards.term_names` of the env's reward; the kernel
-    reward's unless given)."""
+    the info scalars `info_keys` (the core's, e.g. `core.INFO_KEYS`) and the reward's terms
+    `reward_terms` (`hemp_env.envs.rewards.term_names` of the env's reward)."""
 
     obs_size: int
-    info_keys: tuple[str, ...] = INFO_KEYS
-    reward_terms: tuple[str, ...] = REWARD_TERMS
+    info_keys: tuple[str, ...]
+    reward_terms: tuple[str, ...]
 
     @property
     def scalars(self) -> tuple[str, ...]:
@@ -171,7 +165,3 @@ class StepLayout(NamedTuple):
         info["reward_terms"] = dict(zip(self.reward_terms, scalars[start:], strict=True))
         return info
 
-
-def info_dict(scalars: list[float]) -> dict[str, Any]:
-    """`StepLayout.info` of the v0 layout."""
-    return StepLayout(0).info(scalars)

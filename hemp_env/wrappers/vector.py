@@ -35,14 +35,14 @@ from hemp_env.wrappers.gym_env import (
     make_params,
     with_episode_steps,
 )
-from hemp_env.wrappers.packing import REWARD_TERMS, StepLayout
+from hemp_env.wrappers.packing import StepLayout
 
 _CAUSES = np.asarray(core.TERMINATION_CAUSES)
 
 
 @jit(static_argnames=("info_keys", "reward_terms"))
-def _pack_batch(out: core.BatchedStep, info_keys: tuple[str, ...] = core.INFO_KEYS,
-                reward_terms: tuple[str, ...] = REWARD_TERMS) -> jax.Array:
+def _pack_batch(out: core.BatchedStep, info_keys: tuple[str, ...],
+                reward_terms: tuple[str, ...]) -> jax.Array:
     """(N, k) float32: each env's obs, final obs and info scalars in `StepLayout` order."""
     layout = StepLayout(out.obs.shape[-1], info_keys, reward_terms)
     return jax.vmap(layout.pack)(out.obs, out.final_obs, out.reward, out.terminated,
