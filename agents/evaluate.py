@@ -39,6 +39,7 @@ from agents.common.cli import (
 )
 from agents.common.episodes import HELD_OUT_ROW_SEED, HELD_OUT_SEED
 from agents.common.tasks import ENV_IDS, FIELD_ENV_ID
+from agents.common.watchdog import watched
 from agents.evaluation.compare import evaluate_specs
 from agents.evaluation.policies import BASELINE_SPECS, SHIPPED_NAMES, shipped_specs
 from hemp_env.envs.disturbances import TERMS
@@ -77,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@watched("agents.evaluate")
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     specs = list(args.policies) or shipped_specs(args.env_id) + list(BASELINE_SPECS)

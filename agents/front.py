@@ -39,6 +39,7 @@ from agents.common.cli import (
 )
 from agents.common.episodes import VALIDATION_SEED
 from agents.common.tasks import ENV_IDS, task_params
+from agents.common.watchdog import watched
 from agents.evaluation.compare import evaluate
 from agents.evaluation.policies import evaluated_baseline, load_trained_policy, trained_path
 
@@ -187,6 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@watched("agents.front")
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:

@@ -30,6 +30,7 @@ from typing import Any
 from agents.common.cli import HelpFormatter, add_episodes, add_out, add_progress, fail
 from agents.common.episodes import HELD_OUT_SEED
 from agents.common.tasks import ENV_IDS, FIELD_ENV_ID, task_params
+from agents.common.watchdog import watched
 from agents.evaluation.compare import evaluate
 from agents.evaluation.policies import resolve_policies, shipped_specs
 
@@ -171,6 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@watched("agents.matrix")
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.episodes < 1:

@@ -33,6 +33,7 @@ from agents.common.cli import (
 )
 from agents.common.episodes import HELD_OUT_SEED
 from agents.common.tasks import task_params
+from agents.common.watchdog import watched
 from agents.evaluation.foresight import ITERATIONS, SMOOTH_WEIGHT, foresight
 from agents.evaluation.metrics import policy_metrics
 from agents.evaluation.rollout import EpisodeBatch
@@ -70,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@watched("agents.oracle")
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:

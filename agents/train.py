@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 from agents.common import runs
 from agents.common.cli import fail
+from agents.common.watchdog import watched
 from agents.training.settings import TrainArgs, recipe_args
 
 if TYPE_CHECKING:
@@ -108,6 +109,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
     return trainer(args)(args).run()
 
 
+@watched("train.py")
 def main(argv: Sequence[str] | None = None) -> int:
     """`train.py` entry point: exit code 0 when training completed, 130 after Ctrl-C (a
     checkpoint saved), 2 with a one-line message for bad input."""

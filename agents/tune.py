@@ -54,6 +54,7 @@ from agents.common.cli import (
 )
 from agents.common.episodes import TUNE_SEED
 from agents.common.tasks import task_params, training_params
+from agents.common.watchdog import beat, watched
 
 STORAGE_SCHEMES = ("sqlite", "postgresql", "mysql")
 """URL schemes of `--storage` (any other value is a journal file path)."""
@@ -124,6 +125,7 @@ class Objective:
         trial.set_user_attr("header_scale", scale)
         value = float("inf")
         for done in range(1, n_updates + 1):
+            beat()
             state, _ = update(state)
             if done in checkpoints:
                 result = evaluate(state.params, state.obs_moments)
@@ -227,6 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@watched("agents.tune")
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:

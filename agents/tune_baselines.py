@@ -25,6 +25,7 @@ import numpy as np
 
 from agents.common.cli import HelpFormatter, add_episodes, add_out, add_progress, add_task, fail
 from agents.common.episodes import BASELINE_TUNING_SEED
+from agents.common.watchdog import watched
 
 GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
     "stanley": {"k_heading": (0.5, 1.0, 1.5, 2.0, 3.0), "k_cross": (0.3, 0.6, 1.0, 1.5, 2.0,
@@ -80,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@watched("agents.tune_baselines")
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:

@@ -29,6 +29,7 @@ from typing import Any
 from agents.common.cli import HelpFormatter, add_gnss_faults, add_progress, fail
 from agents.common.episodes import VALIDATION_SEED
 from agents.common.tasks import ENV_IDS, training_params
+from agents.common.watchdog import watched
 from agents.control.lqi_tuned import GAIN_TASKS, TUNED_GAINS
 from agents.jaxrl.lqi_tuning import LQITuner, LQITuningConfig
 
@@ -90,6 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@watched("agents.tune_lqi")
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:

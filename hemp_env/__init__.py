@@ -11,8 +11,10 @@ Lagrange model). Importing `hemp_env` registers `HempHarvesterStraight-v2` (the 
 import gymnasium as _gymnasium
 
 from hemp_env._jax_setup import prefer_synchronous_cpu_dispatch as _prefer_sync
+from hemp_env._jax_setup import protect_from_eigen_wedge as _protect
 
-_prefer_sync()  # before any submodule can create a JAX array (see hemp_env._jax_setup)
+_protect()  # before any submodule can create a JAX array (see hemp_env._jax_setup)
+_prefer_sync()
 
 from hemp_env import envs, physics  # noqa: E402
 from hemp_env.envs.env_params import EnvParams, make_env_params  # noqa: E402

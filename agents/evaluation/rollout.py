@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from agents.common.episodes import check_seeds, episode_key_data, play_step, start_episode
+from agents.common.watchdog import beat
 from hemp_env.envs import core, field_core, row_core
 from hemp_env.envs.disturbances import cross_slope
 from hemp_env.envs.env_params import EnvParams
@@ -230,6 +231,7 @@ def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
         cause = np.where(new_term, np.asarray(code), cause)
         length = np.where(ended, t, length)
         done |= ended
+        beat()
         if progress is not None:
             progress(1)
         if done.all():

@@ -32,6 +32,7 @@ import numpy as np
 import optax
 
 from agents.common.episodes import episode_key_data, play_step, start_episode
+from agents.common.watchdog import beat
 from agents.control.fix_aware import DeadReckoning, observes_fix_quality
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy, integral_limit
 from hemp_env.envs.observation import OBS_INDEX
@@ -178,6 +179,7 @@ class LQITuner:
         order = rng.permutation(pool)
         cursor = 0
         for update in range(1, c.n_updates + 1):
+            beat()
             if cursor + c.n_envs > pool:
                 order, cursor = rng.permutation(pool), 0
             batch = self.training_keys[order[cursor:cursor + c.n_envs]]

@@ -13,6 +13,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback,
 
 from agents.common.episodes import VALIDATION_SEED
 from agents.common.runs import CHECKPOINTS
+from agents.common.watchdog import beat
 
 BEST_VECNORMALIZE = "best_vecnormalize.pkl"
 """VecNormalize statistics of the best model of the periodic evaluation."""
@@ -28,6 +29,7 @@ class StopOnRequest(BaseCallback):
         self.request = request
 
     def _on_step(self) -> bool:
+        beat()  # every env step is progress for the command's watchdog
         return not self.request.requested
 
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from agents.common import runs
 from agents.common.episodes import VALIDATION_SEED
+from agents.common.watchdog import beat, on_stall
 from agents.jaxrl.apg import APGConfig, APGState, APGTrainer
 from agents.jaxrl.checkpoint import checkpoint_path, latest_state, load_tree, save_tree
 from agents.jaxrl.normalization import RunningMoments
@@ -145,7 +146,10 @@ class APGExperiment(Experiment):
                 writer = csv.writer(handle)
                 if new_file:
                     writer.writerow(PROGRESS_COLUMNS)
+                on_stall(lambda: self.save_state(state, moments, best,
+                                                 update * self.steps_per_update))
                 while True:
+                    beat()
                     metrics = jax.device_get(metrics)
                     steps = update * self.steps_per_update
                     row = [update, steps, float(metrics["header_rms"]),
@@ -186,6 +190,7 @@ class APGExperiment(Experiment):
             self.interrupted(steps, self.save_state(state, moments, best, steps))
         finally:
             stop.release()
+            on_stall(None)
         if status == "complete":
             self.save_state(state, moments, best, update * self.steps_per_update)
         return status, state, best

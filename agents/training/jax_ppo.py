@@ -24,6 +24,7 @@ import numpy as np
 
 from agents.common import runs
 from agents.common.episodes import VALIDATION_SEED
+from agents.common.watchdog import beat, on_stall
 from agents.jaxrl.checkpoint import checkpoint_path, latest_state, load_tree, save_tree
 from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.policy import save_policy
@@ -159,7 +160,9 @@ class JaxPPOExperiment(Experiment):
         status = "complete"
         stop = StopRequest()
         try:
+            on_stall(lambda: self.save_state(state, steps))
             while update < c.n_updates:
+                beat()
                 if stop.requested:
                     raise KeyboardInterrupt
                 tick = time.perf_counter()
@@ -187,6 +190,7 @@ class JaxPPOExperiment(Experiment):
             self.interrupted(steps, path)
         finally:
             stop.release()
+            on_stall(None)
             if bar is not None:
                 bar.close()
         if status == "complete":

@@ -15,6 +15,7 @@ from typing import Any
 
 from agents.common import runs
 from agents.common.episodes import VALIDATION_SEED
+from agents.common.watchdog import on_stall
 from agents.sb3.algorithms import (
     algorithm_class,
     algorithm_kwargs,
@@ -182,6 +183,7 @@ class SB3Experiment(Experiment):
         remaining = max(self.total_timesteps - model.num_timesteps, 0)
         status = "complete"
         stop = StopRequest()  # Ctrl-C ends learn at the next step, a second one at once
+        on_stall(lambda: save_checkpoint(model, self.run_dir))
         try:
             if remaining > 0:
                 model.learn(remaining, callback=CallbackList([self.callbacks(),
@@ -192,6 +194,7 @@ class SB3Experiment(Experiment):
             status = "interrupted"
         finally:
             stop.release()
+            on_stall(None)
         if stop.requested or status == "interrupted":
             status = "interrupted"
             self.interrupted(model.num_timesteps, save_checkpoint(model, self.run_dir))
