@@ -140,3 +140,62 @@ def test_offset_free_mpc_removes_a_constant_side_force():
     batch = run_episodes(offset_free, params, [0, 1])
     assert not batch.terminated.any()
     assert np.max(np.abs(batch.header_error[:, late])) < 1e-3
+
+
+def _exact_qp(hessian, q, constraints, lower, upper):
+    """argmin 1/2 x'Px + q'x, lower <= Cx <= upper: Clarabel's interior point, float64."""
+    import clarabel
+    import scipy.sparse as sp
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-12
+    a = sp.csc_matrix(np.vstack([constraints, -constraints]))
+    solution = clarabel.DefaultSolver(
+        sp.csc_matrix(np.triu(hessian)), q, a, np.concatenate([upper, -lower]),
+        [clarabel.NonnegativeConeT(a.shape[0])], settings).solve()
+    assert str(solution.status) == "Solved"
+    return np.asarray(solution.x)
+
+
+@pytest.mark.parametrize("offset_free", [False, True])
+def test_plan_is_the_exact_qp_optimum_where_rate_and_range_bind(field, offset_free):
+    """States far off the row with the last command near full lock: the rate bound binds on
+    the first increments and the range |u| <= 1 (a hard bound) further on. The MPC's plan is
+    the optimum of an independent interior-point solve to 1e-6 relative cost, and its reported
+    KKT residual is within its tolerance."""
+    recorded = []
+
+    class Recording(MPCPolicy):
+        def solve(self, *inputs):
+            outputs = super().solve(*inputs)
+            recorded.append((inputs, tuple(np.asarray(a) for a in outputs)))
+            return outputs
+
+    settings = {"integral_weight": 0.0, "offset_free": True} if offset_free else {}
+    policy = Recording(field, **settings)
+    obs = _observations(6, seed=3)
+    obs[:, 0] = np.array([1.0, -1.0, 0.6, -0.6, 0.3, 0.9])      # y1 (m)
+    obs[:, 16] = obs[:, 0]                                       # header error (m)
+    obs[:, 15] = np.array([-0.9, 0.9, -0.95, 0.95, 0.0, -0.5])  # last command, near full lock
+    _, state = policy.predict(obs)
+    (z0, _, _, kappa, kappa_header, u_shift), (plan, _, residual, iterations) = recorded[-1]
+    q, constant, lower, upper = policy.qp(z0, kappa, kappa_header, u_shift)
+    P, C = policy.hessian, policy.constraints
+    rate_bound = range_bound = 0
+    for i in range(obs.shape[0]):
+        optimum = _exact_qp(P, q[i], C, lower[i], upper[i])
+        h = policy.horizon
+        on_bound = np.minimum(np.abs(C @ optimum - lower[i]), np.abs(C @ optimum - upper[i]))
+        rate_bound += bool(np.any(on_bound[:h] < 1e-9))
+        range_bound += bool(np.any(on_bound[h:] < 1e-9))
+
+        def cost(x, i=i):
+            return 0.5 * x @ P @ x + q[i] @ x + constant[i]
+
+        assert (cost(plan[i]) - cost(optimum)) / abs(cost(optimum)) <= 1e-6
+        # within the bounds to the ADMM's primal residual (1e-6 of full lock at most)
+        assert np.all(C @ plan[i] >= lower[i] - 1e-6) and np.all(C @ plan[i] <= upper[i] + 1e-6)
+    assert rate_bound >= 3 and range_bound >= 2
+    assert np.all(residual <= policy.tolerance) and np.all(iterations < policy.iterations)
+    np.testing.assert_array_equal(state.residual, residual)

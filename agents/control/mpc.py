@@ -15,11 +15,16 @@ Problem. Minimise over the command increments du_0..du_(H-1) (horizon H, default
 the LQI stage cost of `agents.control.lqr` (the second-order expansion of the env's reward, with
 the header-error integral) over the horizon plus the LQI Riccati cost-to-go at its end, subject to
 |du_k| <= steering_rate_limit ctrl_dt / max_steering_angle (the command moves no faster than the
-wheels can follow) and |u_k| <= 1 (a quadratic penalty). The problem is a QP with a constant
-Hessian: one Newton step from the warm start (the previous solution shifted by one step) gives the
-unconstrained optimum, clipped to the box, and a fixed number of projected accelerated- gradient
-(FISTA) iterations handle the active constraints; jitted and vectorised over envs. Unconstrained
-and with kappa = 0 the solution is the LQI law itself (test).
+wheels can follow) and |u_k| <= 1 (the command's range), both hard bounds. The problem is a QP
+with a constant Hessian (`_qp`): min 1/2 du' P du + q' du subject to l <= C du <= h, C = [I; L]
+with L the running sum. It is solved by ADMM in OSQP's form (`_solve`; Stellato et al., Math.
+Prog. Comp. 12, 2020) with the KKT matrix factored once per policy, warm-started from the
+previous plan and multipliers shifted by one step, until its primal and dual residuals are
+within `TOLERANCE` of the problem's scale (or `MAX_ITERATIONS`); jitted and vectorised over
+envs. Each step reports that KKT residual and the iterations taken (`MPCState.residual`,
+`.iterations`): the plan is the QP's optimum to the tolerance, not a fixed budget's result, and
+the tests check it against an interior-point solution (Clarabel) where the rate and range
+bounds bind. Unconstrained and with kappa = 0 the solution is the LQI law itself (test).
 
 State estimate. Only the observation is used: a steady-state Kalman filter on the same linear
 model (full-state measurement `lqr_state(obs)` with the scenario's sensor noise stds; process
@@ -72,10 +77,22 @@ from hemp_env.envs.observation import OBS_INDEX
 
 HORIZON = 30
 """Prediction horizon (control steps): 3 s at ctrl_dt 0.1 s."""
-ITERATIONS = 30
-"""FISTA iterations per control step."""
-RANGE_PENALTY = 100.0
-"""Weight of the squared excess of |u| over 1 (command units) in the MPC cost."""
+MAX_ITERATIONS = 500
+"""Most ADMM iterations per control step (measured on 8 held-out episodes each of `field` and
+`hard`, benchmarks/mpc_optimality.py: median 18-24, and all but a few of the QPs where a bound
+binds within 200)."""
+TOLERANCE = {"float64": 1e-7, "float32": 1e-5}
+"""ADMM stops when its primal and dual residuals (inf-norm) are below this share of the
+problem's scale (OSQP's relative criterion), by JAX's float precision: float64 (x64) solves to
+a relative cost gap under 1e-8, float32 (the default) to its arithmetic's floor, about 1e-5 in
+the residual (measured, benchmarks/mpc_optimality.py)."""
+RHO_SCALE = 0.1
+"""ADMM penalty rho = RHO_SCALE trace(P) / trace(C'C) (measured: the fastest of 0.003 to 3 on
+the `field` QPs where a bound binds)."""
+RELAXATION = 1.6
+"""ADMM's over-relaxation (OSQP's default)."""
+SIGMA = 1e-6
+"""ADMM's proximal regularisation of du (OSQP's default)."""
 MEASUREMENT_FLOOR = 1e-3
 """Least measurement noise std the filter assumes (m, rad, m/s, rad/s): below every scenario's
 sensor noise, it keeps the filter of a noise-free scenario well conditioned (estimate)."""
@@ -97,7 +114,9 @@ class MPCState(NamedTuple):
     (N,) of the header error (m s); plan (N, H) the last command increments (warm start);
     u_prev (N,) the last command; d_hat (N, n_d) the disturbance estimate (n_d = 0 unless
     offset-free); header_bias (N,) the offset-free MPC's estimate of the observed header error
-    less the linear model's (m)."""
+    less the linear model's (m); duals (N, 2H) the QP's multipliers (warm start); residual
+    (N,) the last solve's KKT residual relative to the problem's scale (converged where
+    <= `TOLERANCE`) and iterations (N,) the ADMM iterations it took."""
 
     x_hat: np.ndarray
     integral: np.ndarray
@@ -105,6 +124,9 @@ class MPCState(NamedTuple):
     u_prev: np.ndarray
     d_hat: np.ndarray
     header_bias: np.ndarray
+    duals: np.ndarray
+    residual: np.ndarray
+    iterations: np.ndarray
 
 
 class KalmanFilter(NamedTuple):
@@ -185,7 +207,8 @@ class _Problem(NamedTuple):
     """The jitted problem's constant arrays: the LQI design's augmented model A_z (14, 14), B_z
     (14, 1), the curvature inputs G_z (C1's curvature) and H_z (the header's) (14,), its cost
     Q, R, S, P, the header row, kappa coefficient and weight of the header term, the increment
-    bound, the trim command and the solver's step and inverse Hessian."""
+    bound, the trim command and the QP's constant matrices: its Hessian P (H, H), constraint
+    matrix C (2H, H), ADMM penalty rho and the inverse of P + sigma I + rho C'C."""
 
     A_z: jax.Array
     B_z: jax.Array
@@ -200,8 +223,10 @@ class _Problem(NamedTuple):
     header_weight: jax.Array
     du_max: jax.Array
     u_trim: jax.Array
-    hessian_step: jax.Array
-    hessian_inverse: jax.Array
+    hessian: jax.Array
+    constraints: jax.Array
+    rho: jax.Array
+    kkt_inverse: jax.Array
 
 
 def _augmented(problem: _Problem, z: jax.Array, v: jax.Array, kappa: jax.Array,
@@ -225,58 +250,101 @@ def _cost(problem: _Problem, increments: jax.Array, z0: jax.Array, kappa: jax.Ar
         cost = z @ problem.Q @ z + problem.R[0, 0] * v_k**2 + 2.0 * (z @ problem.S[:, 0]) * v_k
         # Q weighs the header error's linear part; with curvature the error is `header`
         cost = cost + problem.header_weight * (header**2 - linear**2)
-        u = v_k + problem.u_trim + u_shift
-        cost = cost + RANGE_PENALTY * jnp.maximum(jnp.abs(u) - 1.0, 0.0) ** 2
         return _augmented(problem, z, v_k, k_k, kh_k), cost
 
     z_end, costs = jax.lax.scan(stage, z0, (v, kappa, kappa_header))
     return jnp.sum(costs) + z_end @ problem.P @ z_end
 
 
-@partial(jax.jit, static_argnames=("iterations",))
-def _solve(problem: _Problem, z0: jax.Array, plan: jax.Array, kappa: jax.Array,
-           kappa_header: jax.Array, u_shift: jax.Array, iterations: int) -> jax.Array:
-    """FISTA on the command increments (N, H) with the box |du| <= du_max, per env."""
-    grad = jax.grad(_cost, argnums=1)
+def _qp(problem: _Problem, z0: jax.Array, kappa: jax.Array, kappa_header: jax.Array,
+        u_shift: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """The QP of one env: (q (H,), constant (scalar), l (2H,), h (2H,)) with
+    `_cost(du) = 1/2 du' P du + q' du + constant` and the bounds l <= C du <= h of the rate
+    (|du| <= du_max) and the range (|u_prev + cumsum(du)| <= 1, u_prev the last command)."""
+    horizon = problem.hessian.shape[0]
+    zero = jnp.zeros(horizon)
+    constant, q = jax.value_and_grad(_cost, argnums=1)(problem, zero, z0, kappa, kappa_header,
+                                                       u_shift)
+    u_prev = z0[12] + problem.u_trim + u_shift
+    rate = jnp.full(horizon, problem.du_max)
+    lower = jnp.concatenate([-rate, jnp.full(horizon, -1.0 - u_prev)])
+    upper = jnp.concatenate([rate, jnp.full(horizon, 1.0 - u_prev)])
+    return q, constant, lower, upper
 
-    def one(z0_i, plan_i, kappa_i, kappa_header_i, u_shift_i):
-        # the cost is quadratic with a constant Hessian (but for the range penalty): a Newton
-        # step from the warm start gives the unconstrained optimum, clipped to the box ...
-        newton = plan_i - problem.hessian_inverse @ grad(problem, plan_i, z0_i, kappa_i,
-                                                          kappa_header_i, u_shift_i)
 
-        def body(carry, _):
-            w, y, t = carry
-            g = grad(problem, y, z0_i, kappa_i, kappa_header_i, u_shift_i)
-            w_next = jnp.clip(y - problem.hessian_step * g, -problem.du_max, problem.du_max)
-            t_next = 0.5 * (1.0 + jnp.sqrt(1.0 + 4.0 * t * t))
-            y_next = w_next + (t - 1.0) / t_next * (w_next - w)
-            return (w_next, y_next, t_next), None
+_qps = jax.jit(jax.vmap(_qp, in_axes=(None, 0, 0, 0, 0)))
+"""`_qp` of N envs (jitted)."""
 
-        # ... and projected accelerated gradient steps handle the constraints from there
-        start = jnp.clip(newton, -problem.du_max, problem.du_max)
-        (w, _, _), _ = jax.lax.scan(body, (start, start, jnp.ones(())), None,
-                                    length=iterations)
-        return w
 
-    return jax.vmap(one)(z0, plan, kappa, kappa_header, u_shift)
+@partial(jax.jit, static_argnames=("max_iterations",))
+def _solve(problem: _Problem, z0: jax.Array, plan: jax.Array, duals: jax.Array,
+           kappa: jax.Array, kappa_header: jax.Array, u_shift: jax.Array, max_iterations: int,
+           tolerance: float) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """ADMM (OSQP's iteration) on each env's QP (`_qp`) from the warm start (plan (N, H),
+    duals (N, 2H)): (increments (N, H) within the bounds, duals (N, 2H), KKT residual (N,)
+    relative to the problem's scale, iterations (N,))."""
+    P, C, rho, K = problem.hessian, problem.constraints, problem.rho, problem.kkt_inverse
+    alpha = RELAXATION
+
+    def one(z0_i, plan_i, duals_i, kappa_i, kappa_header_i, u_shift_i):
+        q, _, lower, upper = _qp(problem, z0_i, kappa_i, kappa_header_i, u_shift_i)
+        x = jnp.clip(plan_i, -problem.du_max, problem.du_max)
+        z = jnp.clip(C @ x, lower, upper)
+
+        def residual(x, z, y):
+            Cx, Px, Cy = C @ x, P @ x, C.T @ y
+            # OSQP's scaled residuals, the scales floored at 1 (a command unit; a cost per
+            # command unit)
+            primal = jnp.max(jnp.abs(Cx - z)) / jnp.maximum(
+                jnp.maximum(jnp.max(jnp.abs(Cx)), jnp.max(jnp.abs(z))), 1.0)
+            dual = jnp.max(jnp.abs(Px + q + Cy)) / jnp.maximum(jnp.maximum(
+                jnp.max(jnp.abs(Px)), jnp.maximum(jnp.max(jnp.abs(Cy)), jnp.max(jnp.abs(q)))),
+                1.0)
+            return jnp.maximum(primal, dual)
+
+        def body(carry):
+            x, z, y, k, _ = carry
+            x_tilde = K @ (SIGMA * x - q + C.T @ (rho * z - y))
+            z_relaxed = alpha * (C @ x_tilde) + (1.0 - alpha) * z
+            x = alpha * x_tilde + (1.0 - alpha) * x
+            z_next = jnp.clip(z_relaxed + y / rho, lower, upper)
+            y = y + rho * (z_relaxed - z_next)
+            return x, z_next, y, k + 1, residual(x, z_next, y)
+
+        def running(carry):
+            return (carry[3] < max_iterations) & (carry[4] > tolerance)
+
+        start = (x, z, duals_i, jnp.zeros((), jnp.int32), residual(x, z, duals_i))
+        x, z, y, k, r = jax.lax.while_loop(running, body, start)
+        # z holds C du within the bounds: its rate rows are the increments
+        return z[:plan_i.shape[0]], y, r, k
+
+    return jax.vmap(one)(z0, plan, duals, kappa, kappa_header, u_shift)
 
 
 class MPCPolicy:
     """Linear MPC with constraints, preview and a Kalman filter; SB3 `predict` interface (the
     recurrent `state` is an `MPCState`, reset where `episode_start`). See the module docstring.
 
-    Args: params (v0 `EnvParams` or v1 `RowEnvParams`), horizon (steps), iterations (FISTA per
-    step), integral_weight (the LQI integral weight; 0: LQR's cost, no integral), offset_free
-    (disturbance states in the filter and the target they imply), disturbance_std (their
-    random-walk std per step, m/s^2 or rad/s^2).
+    Args: params (v0 `EnvParams` or v1 `RowEnvParams`), horizon (steps), iterations (the most
+    ADMM iterations per step), tolerance (the KKT residual at which a solve stops, relative to
+    the problem's scale; default `TOLERANCE` of JAX's precision), integral_weight (the LQI
+    integral weight; 0: LQR's cost, no integral), offset_free (disturbance states in the
+    filter and the target they imply), disturbance_std (their random-walk std per step, m/s^2
+    or rad/s^2).
     """
 
-    def __init__(self, params: Any, horizon: int = HORIZON, iterations: int = ITERATIONS,
+    def __init__(self, params: Any, horizon: int = HORIZON, iterations: int = MAX_ITERATIONS,
                  integral_weight: float = LQI_WEIGHT, offset_free: bool = False,
-                 disturbance_std: float = DISTURBANCE_STD) -> None:
+                 disturbance_std: float = DISTURBANCE_STD, tolerance: float | None = None
+                 ) -> None:
         if int(horizon) < 1 or int(iterations) < 1:
             raise ValueError(f"horizon and iterations must be >= 1, got {horizon}, {iterations}")
+        if tolerance is None:
+            tolerance = TOLERANCE[str(jnp.zeros(()).dtype)]
+        if not tolerance > 0:
+            raise ValueError(f"tolerance must be > 0, got {tolerance}")
+        self.tolerance = float(tolerance)
         if not integral_weight >= 0:
             raise ValueError(f"integral_weight must be >= 0, got {integral_weight}")
         if not disturbance_std > 0:
@@ -310,15 +378,22 @@ class MPCPolicy:
             header_kappa=jnp.asarray(header_kappa),
             header_weight=jnp.asarray(design.weights.header),
             du_max=jnp.asarray(du_max), u_trim=jnp.asarray(model.u_trim),
-            hessian_step=jnp.asarray(0.0), hessian_inverse=jnp.zeros((self.horizon,
-                                                                       self.horizon)))
+            hessian=jnp.zeros((self.horizon, self.horizon)),
+            constraints=jnp.zeros((2 * self.horizon, self.horizon)), rho=jnp.asarray(1.0),
+            kkt_inverse=jnp.zeros((self.horizon, self.horizon)))
         zero = jnp.zeros(self.horizon)
-        hessian = jax.hessian(_cost, argnums=1)(problem, zero, jnp.zeros(size), zero, zero,
-                                                jnp.zeros(()))
-        self.hessian = np.asarray(hessian)
-        lipschitz = float(np.max(np.linalg.eigvalsh(0.5 * (self.hessian + self.hessian.T))))
-        self.problem = problem._replace(hessian_step=jnp.asarray(1.0 / lipschitz),
-                                        hessian_inverse=jnp.asarray(np.linalg.inv(hessian)))
+        hessian = np.asarray(jax.hessian(_cost, argnums=1)(problem, zero, jnp.zeros(size), zero,
+                                                           zero, jnp.zeros(())), np.float64)
+        self.hessian = 0.5 * (hessian + hessian.T)
+        # the rate rows (du itself) and the range rows (the running sum of du)
+        self.constraints = np.vstack([np.eye(self.horizon),
+                                      np.tril(np.ones((self.horizon, self.horizon)))])
+        gram = self.constraints.T @ self.constraints
+        self.rho = RHO_SCALE * float(np.trace(self.hessian) / np.trace(gram))
+        kkt = self.hessian + SIGMA * np.eye(self.horizon) + self.rho * gram
+        self.problem = problem._replace(
+            hessian=jnp.asarray(self.hessian), constraints=jnp.asarray(self.constraints),
+            rho=jnp.asarray(self.rho), kkt_inverse=jnp.asarray(np.linalg.inv(kkt)))
         self.model = model
         self.offset_free = bool(offset_free)
         self.B_d = disturbance_inputs(model) if self.offset_free else np.zeros((12, 0))
@@ -364,7 +439,8 @@ class MPCPolicy:
             np.zeros(n, bool) if episode_start is None else np.asarray(episode_start, bool))
         if state is None:
             state = MPCState(measured.copy(), np.zeros(n), np.zeros((n, self.horizon)),
-                             u_prev.copy(), np.zeros((n, n_d)), np.zeros(n))
+                             u_prev.copy(), np.zeros((n, n_d)), np.zeros(n),
+                             np.zeros((n, 2 * self.horizon)), np.zeros(n), np.zeros(n, np.int64))
         # Kalman filter: predict with the last command, the curvature and the disturbance,
         # correct (x, d) with the observation
         speed = obs[:, OBS_INDEX["speed"]]
@@ -378,6 +454,7 @@ class MPCPolicy:
         d_hat = np.where(fresh[:, None], 0.0, state.d_hat + correction[:, 12:])
         integral = np.where(fresh, 0.0, state.integral)
         plan = np.where(fresh[:, None], 0.0, state.plan)
+        duals = np.where(fresh[:, None], 0.0, state.duals)
         # regulate about the target that the disturbance estimate implies (0 if none); the
         # offset-free one about the steady turn of the row's curvature here too, with the
         # preview's curvature relative to it
@@ -401,12 +478,34 @@ class MPCPolicy:
         if self.integral:
             parts.append(integral[:, None])
         z0 = np.concatenate(parts, 1)
-        increments = np.asarray(_solve(self.problem, jnp.asarray(z0), jnp.asarray(plan),
-                                       jnp.asarray(kappa), jnp.asarray(kappa_mid),
-                                       jnp.asarray(u_s), self.iterations))
+        increments, duals, residual, iterations = (np.asarray(a) for a in self.solve(
+            z0, plan, duals, kappa, kappa_mid, u_s))
         u = np.clip(u_prev + increments[:, 0], -1.0, 1.0)
         if self.integral:
             integral = self.lqi.next_integral(obs, integral)
+        # the warm start of the next step: the plan and its multipliers shifted by one step
         plan = np.concatenate([increments[:, 1:], np.zeros((n, 1))], axis=1)
+        h = self.horizon
+        duals = np.concatenate([duals[:, 1:h], np.zeros((n, 1)), duals[:, h + 1:],
+                                np.zeros((n, 1))], axis=1)
         return u.astype(np.float32)[:, None], MPCState(x_hat, integral, plan, u, d_hat,
-                                                        header_bias)
+                                                        header_bias, duals, residual,
+                                                        iterations)
+
+    def solve(self, z0: np.ndarray, plan: np.ndarray, duals: np.ndarray, kappa: np.ndarray,
+              kappa_header: np.ndarray, u_shift: np.ndarray) -> tuple[jax.Array, ...]:
+        """The QP of each env from its augmented deviation z0 (N, 13 or 14), warm start (plan
+        (N, H), duals (N, 2H)), curvatures (N, H) and command shift (N,): (increments (N, H),
+        duals (N, 2H), KKT residual (N,), iterations (N,)); see `_solve`."""
+        return _solve(self.problem, jnp.asarray(z0), jnp.asarray(plan), jnp.asarray(duals),
+                      jnp.asarray(kappa), jnp.asarray(kappa_header), jnp.asarray(u_shift),
+                      self.iterations, self.tolerance)
+
+    def qp(self, z0: np.ndarray, kappa: np.ndarray, kappa_header: np.ndarray,
+           u_shift: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The QPs that `solve` solves, for an exact solver to check: (q (N, H), constant (N,),
+        lower (N, 2H), upper (N, 2H)) with P = `self.hessian`, C = `self.constraints`."""
+        return tuple(np.asarray(a) for a in _qps(self.problem, jnp.asarray(z0),
+                                                  jnp.asarray(kappa),
+                                                  jnp.asarray(kappa_header),
+                                                  jnp.asarray(u_shift)))
