@@ -152,3 +152,35 @@ def test_the_shipped_field_agent_cuts_closer_than_lqi_on_an_unseen_field():
     assert agent["missed_m2_per_pass"] < 0.95 * lqi["missed_m2_per_pass"]
     assert agent["double_cut_m2_per_pass"] < 0.95 * lqi["double_cut_m2_per_pass"]
     assert agent["settling_m"] <= lqi["settling_m"]
+
+
+SB3_LEAD = {"ppo_hard": 0.98, "ppo_curved": 0.98}
+"""Largest header RMS of the shipped SB3 residuals on `hard` and on curved random rows against
+LQI's on the first 30 s of these four held-out episodes, just above the measured 0.968 and
+0.969 (float64 suite)."""
+
+
+@pytest.mark.parametrize("name", sorted(SB3_LEAD))
+def test_shipped_sb3_residuals_beat_lqi_on_their_task(name):
+    """The SB3 PPO residuals of `hard` and of curved rows play as `ResidualPolicy` and lead
+    LQI on their task's held-out episodes (curved: random rows of the held-out pool) with no
+    termination; the 50-episode figures are in the README."""
+    from agents.common.episodes import HELD_OUT_ROW_SEED
+    from agents.control.lqr import LQRPolicy
+    from agents.control.residual import ResidualPolicy
+    from agents.evaluation.policies import PRETRAINED_DIR
+    from hemp_env.envs.row_params import make_row_env_params
+
+    folder = PRETRAINED_DIR / name
+    config = read_config(folder)
+    assert config["algo"] == "ppo" and config["status"] == "complete"
+    params = make_env_params(config["scenario"], max_steps=300)
+    if canonical_env_id(config["env_id"]) == "HempHarvesterCurved-v2":
+        params = make_row_env_params("random", env_params=params, row_seed=HELD_OUT_ROW_SEED)
+    policy = load_trained_policy(folder, params)
+    assert isinstance(policy, ResidualPolicy)
+    agent = policy_metrics(run_episodes(policy, params, SEEDS))
+    reference = policy_metrics(run_episodes(LQRPolicy(params, integral_weight=1.0), params,
+                                            SEEDS))
+    assert agent["terminated"] == 0
+    assert agent["header_rms_m"] < SB3_LEAD[name] * reference["header_rms_m"]

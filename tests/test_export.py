@@ -35,16 +35,20 @@ def _onnx_actions(path: Path, obs: np.ndarray) -> np.ndarray:
     return session.run(["steering_command"], {"observation": obs})[0]
 
 
-def test_the_shipped_sb3_residual_exports_with_its_lqi(tmp_path):
-    """The shipped SB3 PPO (a residual on LQI) exports as one stateful graph: the LQI law,
-    SB3's network with its VecNormalize statistics and the clipped sum; fed its own
-    `next_lqi_integral`, onnxruntime's commands over 80 steps of observations around the
-    training distribution equal `ResidualPolicy.predict`'s within 1e-5."""
+@pytest.mark.parametrize("name", ["ppo_field", "ppo_hard", "ppo_curved"])
+def test_the_shipped_sb3_residuals_export_with_their_lqi(tmp_path, name):
+    """The shipped SB3 PPO agents (residuals on LQI) export as one stateful graph: the LQI law
+    (on curved rows about the row's steady turn), SB3's network with its VecNormalize
+    statistics and the clipped sum; fed its own `next_lqi_integral`, onnxruntime's commands
+    over 80 steps of observations around the training distribution equal
+    `ResidualPolicy.predict`'s within 1e-5."""
     from agents.control.residual import ResidualPolicy
+    from agents.evaluation.policies import PRETRAINED_DIR
     from agents.sb3.policy import TrainedPolicy
 
-    out = onnx_graph.export(PRETRAINED, tmp_path / "ppo.onnx")
-    policy = load_trained_policy(PRETRAINED)
+    folder = PRETRAINED_DIR / name
+    out = onnx_graph.export(folder, tmp_path / "ppo.onnx")
+    policy = load_trained_policy(folder)
     assert isinstance(policy, ResidualPolicy) and isinstance(policy.network, TrainedPolicy)
     session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == ["observation", "lqi_integral"]
@@ -61,7 +65,8 @@ def test_the_shipped_sb3_residual_exports_with_its_lqi(tmp_path):
         np.testing.assert_allclose(got, want, atol=1e-5)
         np.testing.assert_allclose(integral[:, 0], state, atol=1e-6)
     meta = {p.key: p.value for p in onnx.load(str(out)).metadata_props}
-    assert meta["env_id"] == "HempHarvesterStraight-v2" and "header_error" in meta["observation"]
+    assert meta["env_id"] == runs.read_config(folder)["env_id"]
+    assert "header_error" in meta["observation"]
 
 
 @pytest.mark.parametrize("activation", ["Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU"])

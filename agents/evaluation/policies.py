@@ -51,14 +51,16 @@ PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 PRETRAINED = PRETRAINED_DIR / "ppo_field"
 """The shipped PPO run folder."""
 SHIPPED_AGENTS = {
-    hemp_env.ENV_ID: {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field"},
-    hemp_env.ROW_ENV_ID: {"apg_v1": "apg_v1_mixed"},
+    hemp_env.ENV_ID: {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field",
+                      "ppo_hard": "ppo_hard"},
+    hemp_env.ROW_ENV_ID: {"apg_v1": "apg_v1_mixed", "ppo_curved": "ppo_curved"},
     hemp_env.FIELD_ENV_ID: {"apg_whole_field": "apg_whole_field", "apg_v1": "apg_v1_mixed"},
 }
 """Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
 recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`,
 for v1 on random rows, which also follows the field task's route, `RouteFollower`, and on the
-field task itself) and the SB3 PPO."""
+field task itself) and the SB3 PPO residuals on LQI (trained on `field`, on `hard`, on the
+mixed curved rows)."""
 BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mpc_of",
                   "stanley", "stanley_header", "pure_pursuit", "pure_pursuit_header")
 """The baselines of the default comparison."""

@@ -37,7 +37,8 @@ through the simulator (`agents.jaxrl.apg`)."""
 RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "evaluate_best",
                     "animate", "progress_bar", "verbose", "torch_threads", "mesh")
 """Flags that `--resume` takes from the command line; every other setting is the run's own."""
-RECIPES = ("apg_field", "apg_hard", "apg_v1_mixed", "apg_whole_field", "ppo_field")
+RECIPES = ("apg_field", "apg_hard", "apg_v1_mixed", "apg_whole_field", "ppo_field", "ppo_hard",
+           "ppo_curved")
 """`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
 CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
     "apg_field_stack": ("apg_field", 0.002, ("layers=[64,64]", "gru_size=0", "history=4")),
