@@ -1,10 +1,10 @@
 """Compute time of the MPC baseline per control step, pinned to one CPU core.
 
 `agents.control.mpc.MPCPolicy.predict` for one env (what a tractor's guidance computer runs every
-`ctrl_dt` = 0.1 s: Kalman filter, the horizon's curvature, the jitted Newton step and FISTA
-iterations) on v0 and on v1 (random rows), the offset-free MPC (`mpc_of`) too, against the LQI
-law's `predict` in the same run;
-medians over 300 calls after a warm-up. Real time needs well under 100 ms per step.
+`ctrl_dt` = 0.1 s: Kalman filter, the horizon's curvature, the jitted ADMM solve of the QP) on
+straight and on random curved rows, the offset-free MPC (`mpc_of`) too, against the LQI law's
+`predict` in the same run; medians over 300 calls after a warm-up. Real time needs well under
+100 ms per step.
 
     python benchmarks/mpc_speed.py
 """
