@@ -222,11 +222,28 @@ def test_checkpoint_round_trip_and_mismatch(tmp_path):
                     strict=True):
         np.testing.assert_array_equal(x, y)
     wrong = {"a": jnp.arange(4.0), "b": (jnp.ones((2, 2), jnp.int32), jnp.zeros(()))}
-    with pytest.raises(ValueError, match=r"array 0 is float(32|64)\[3\], the run.s state needs"):
+    with pytest.raises(ValueError, match=r"tree:a is float(32|64)\[3\], the run.s state needs"):
         load_tree(path, wrong)
     with pytest.raises(ValueError, match="holds 3 arrays"):
         load_tree(path, {"a": jnp.zeros(1)})
     assert latest_state(tmp_path / "none") is None
+
+
+def test_checkpoint_leaves_load_by_path_not_position(tmp_path):
+    """Two same-shaped leaves that trade places in the tree (a renamed or reordered field) load
+    into their own leaves, or are refused by name; files of positional leaves still load."""
+    saved = {"critic": jnp.zeros(3), "actor": jnp.ones(3)}
+    save_tree(tmp_path / "s.npz", saved)
+    restored, _ = load_tree(tmp_path / "s.npz", {"actor": jnp.zeros(3), "critic": jnp.zeros(3)})
+    np.testing.assert_array_equal(restored["actor"], np.ones(3))
+    np.testing.assert_array_equal(restored["critic"], np.zeros(3))
+    with pytest.raises(ValueError, match=r"not in the file: \['tree:policy'\]"):
+        load_tree(tmp_path / "s.npz", {"policy": jnp.zeros(3), "critic": jnp.zeros(3)})
+    np.savez(tmp_path / "old.npz", leaf_00000=np.ones(3), leaf_00001=np.zeros(3),
+             meta_num_timesteps=np.asarray(7))
+    restored, extra = load_tree(tmp_path / "old.npz", saved)  # tree order: actor, critic
+    np.testing.assert_array_equal(restored["actor"], np.ones(3))
+    assert extra == {"num_timesteps": 7}
 
 
 def test_several_seeds_initialise_without_batched_lapack_calls():
