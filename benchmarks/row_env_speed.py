@@ -131,9 +131,9 @@ def main() -> None:
               f"{median(f'v1_s_curve_{n}'):,.0f} | "
               f"{time_ratio(f'v1_s_curve_{n}', f'v0_{n}'):.3f} | <= 1.3 |")
     for n in sizes:
-        print(f"| {n}, in one jitted scan | {median(f'scan_v0_{n}'):,.0f} | "
-              f"{median(f'scan_v1_{n}'):,.0f} | "
-              f"{time_ratio(f'scan_v1_{n}', f'scan_v0_{n}'):.3f} | | | <= 1.3 |")
+        print(f"| {n}, in one jitted scan | {median(f'scan_straight_{n}'):,.0f} | "
+              f"{median(f'scan_curved_{n}'):,.0f} | "
+              f"{time_ratio(f'scan_curved_{n}', f'scan_straight_{n}'):.3f} | | | <= 1.3 |")
     print(f"| 32, SB3 adapter (training path) | {median('sb3_v0'):,.0f} | "
           f"{median('sb3_v1'):,.0f} | {time_ratio('sb3_v1', 'sb3_v0'):.3f} | | | <= 1.3 |")
     print()

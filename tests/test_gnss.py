@@ -20,7 +20,7 @@ from hemp_env.envs.row_params import make_row_env_params
 DT = 0.1
 STEPS = 240
 """Control steps of every env rollout (one compile per task)."""
-KINDS = {"straight": core.V0, "curved": row_core.V1}
+KINDS = {"straight": core.STRAIGHT_CORE, "curved": row_core.CURVED_CORE}
 POSITION = (OBS_INDEX["y1"], OBS_INDEX["header_error"], OBS_INDEX["x1"])
 """The GNSS-derived observation channels (x1: the header's arc length on curved rows)."""
 ONLY = {name: {**dict.fromkeys(gnss.RATE_FIELDS, 0.0), name: 0.5}
@@ -132,9 +132,9 @@ def _control(kind, obs_true, t):
 
 
 def _truth(kind, state, info):
-    env_state = state.env if kind is row_core.V1 else state
-    heading = info["heading_error"] if kind is row_core.V1 else env_state.physics[2]
-    along = info["row_s"] if kind is row_core.V1 else info["x1"]
+    env_state = state.env if kind is row_core.CURVED_CORE else state
+    heading = info["heading_error"] if kind is row_core.CURVED_CORE else env_state.physics[2]
+    along = info["row_s"] if kind is row_core.CURVED_CORE else info["x1"]
     return jnp.stack([info["header_error"], heading]), jnp.stack(
         [info["lateral_offset"], info["header_error"], along]), env_state.gnss
 

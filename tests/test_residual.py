@@ -70,7 +70,7 @@ def test_residual_needs_a_valid_scale(field):
         TrainArgs(backend="jax", residual_scale=3.0).validate()
     with pytest.raises(ValueError, match="residual scale"):
         residual_core(field, 0.0)
-    assert core.V0.name in residual_core(field, 0.5).name
+    assert core.STRAIGHT_CORE.name in residual_core(field, 0.5).name
 
 
 def test_zero_correction_is_lqi_on_a_curved_row():

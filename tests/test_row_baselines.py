@@ -79,7 +79,7 @@ def test_baselines_follow_an_arc_with_the_header_on_the_row():
     assert tractor < 0.05 and header > off_tracking > 0.08
 
 
-def test_v0_observations_give_the_straight_row_laws():
+def test_straight_row_observations_give_the_straight_row_laws():
     """On v0 params (no preview) the row-aware code paths reduce to the straight-row laws:
     a v1 observation of the straight row gives the same actions as its first 17 entries."""
     v1 = make_row_env_params("straight", "field")
@@ -110,6 +110,6 @@ def test_evaluate_cli_on_a_row(tmp_path):
                           "--episodes", "1", "--out", str(out), "--no-progress"]) == 2
 
 
-def test_a_v0_model_is_refused_on_v1():
+def test_a_straight_row_model_is_refused_on_curved_rows():
     with pytest.raises(ValueError, match="HempHarvesterStraight-v2.*not 'HempHarvesterCurved-v2'"):
         resolve_policies([str(PRETRAINED)], task_params("HempHarvesterCurved-v2"))

@@ -76,7 +76,7 @@ def test_vector_env_env_i_is_the_single_env_with_seed_s_plus_i():
                      vectorization_mode="vector_entry_point")
 
 
-def test_sb3_adapter_runs_v1_and_ends_episodes_at_the_row_end():
+def test_sb3_adapter_runs_curved_rows_and_ends_episodes_at_the_row_end():
     """A short row: the header passes its end before the time limit; SB3's info marks the
     truncation and keeps the terminal observation."""
     params = make_row_env_params([[0.0, 0.0], [10.0, 0.0], [20.0, 0.5]], "nominal")
@@ -93,7 +93,7 @@ def test_sb3_adapter_runs_v1_and_ends_episodes_at_the_row_end():
     assert venv.last_info["row_s"][0] > 20.0
 
 
-def test_gymnax_v1_matches_the_core():
+def test_gymnax_curved_rows_match_the_core():
     env = HempHarvesterGymnax.from_row("s_curve", "field")
     params = env.default_params
     assert env.name == "HempHarvesterCurved-v2"

@@ -472,7 +472,7 @@ class CoreFunctions(NamedTuple):
     params_axes: Any
 
 
-def _v0_bounds(params: EnvParams) -> Any:
+def _straight_bounds(params: EnvParams) -> Any:
     return observation_bounds(params.include_x1, params.observe_fix_quality,
                               params.observe_header_integral)
 
@@ -485,14 +485,15 @@ def _nothing(params: Any) -> None:
     return None
 
 
-def _v0_assemble(per_env: EnvParams, shared: None) -> EnvParams:
+def _straight_assemble(per_env: EnvParams, shared: None) -> EnvParams:
     return per_env
 
 
-def _v0_axes(params: EnvParams, batched: bool) -> int | None:
+def _straight_axes(params: EnvParams, batched: bool) -> int | None:
     return 0 if batched else None
 
 
-V0 = CoreFunctions("HempHarvesterStraight-v2", reset_env, step_env, autoreset_step, batched_reset,
-                   INFO_KEYS, _v0_bounds, _itself, _nothing, _v0_assemble, _v0_axes)
+STRAIGHT_CORE = CoreFunctions("HempHarvesterStraight-v2", reset_env, step_env, autoreset_step,
+                              batched_reset, INFO_KEYS, _straight_bounds, _itself, _nothing,
+                              _straight_assemble, _straight_axes)
 """HempHarvesterStraight-v2's functions for the front ends."""

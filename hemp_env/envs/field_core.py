@@ -335,7 +335,8 @@ def observation_bounds(params: FieldEnvParams) -> tuple[np.ndarray, np.ndarray]:
 
 
 # the per-env / shared split of the curved row's params (FieldEnvParams is a RowEnvParams)
-FIELD = core.CoreFunctions("HempHarvesterField-v2", reset_env, step_env, autoreset_step,
-                           batched_reset, FIELD_INFO_KEYS, observation_bounds, row_core._per_env,
-                           row_core._shared, row_core._assemble, field_params_axes)
+FIELD_CORE = core.CoreFunctions("HempHarvesterField-v2", reset_env, step_env, autoreset_step,
+                                batched_reset, FIELD_INFO_KEYS, observation_bounds,
+                                row_core._per_env, row_core._shared, row_core._assemble,
+                                field_params_axes)
 """HempHarvesterField-v2's functions for the front ends."""

@@ -244,7 +244,7 @@ def _assemble(per_env: EnvParams, shared: RowEnvParams) -> RowEnvParams:
     return shared.replace(env=per_env)
 
 
-V1 = core.CoreFunctions("HempHarvesterCurved-v2", reset_env, step_env, autoreset_step,
-                        batched_reset, ROW_INFO_KEYS, observation_bounds, _per_env, _shared,
-                        _assemble, params_axes)
+CURVED_CORE = core.CoreFunctions("HempHarvesterCurved-v2", reset_env, step_env,
+                                 autoreset_step, batched_reset, ROW_INFO_KEYS,
+                                 observation_bounds, _per_env, _shared, _assemble, params_axes)
 """HempHarvesterCurved-v2's functions for the front ends."""

@@ -53,7 +53,7 @@ def field_env_params(field: Any, scenario: str, env_params: Any, max_episode_ste
                                        env_params=env_params, **options)
     length_given = env_params is not None or any(k in options and options[k] is not None
                                                  for k in LENGTH_OPTIONS)
-    return with_episode_steps(params, field_core.FIELD, max_episode_steps, length_given)
+    return with_episode_steps(params, field_core.FIELD_CORE, max_episode_steps, length_given)
 
 
 class HempHarvesterFieldEnv(HempHarvesterRowEnv):
@@ -122,7 +122,7 @@ class HempHarvesterFieldEnv(HempHarvesterRowEnv):
         self._bars: list[np.ndarray] = []
         self._down: list[bool] = []
         self._configure(params, scenario if env_params is None else "custom", render_mode,
-                        field_core.FIELD)
+                        field_core.FIELD_CORE)
 
     def _default_options(self) -> dict[str, Any]:
         return {"field": self.field}

@@ -17,7 +17,7 @@ from PIL import Image, ImageDraw
 
 from hemp_env.envs.field.chain import Footprint, outlines
 from hemp_env.physics.params import AggregateParams
-from hemp_env.wrappers.render import CROP, FIELD, STUBBLE, TEXT
+from hemp_env.wrappers.render import CROP, SOIL, STUBBLE, TEXT
 
 BODY_COLOURS = ((200, 45, 35), (60, 120, 200), (245, 165, 20), (90, 90, 90), (130, 130, 140))
 """Outline fill of tractor, harvester, header, hitch mechanism and trailer."""
@@ -61,7 +61,7 @@ class FieldRenderer:
         self.first_pass = int(first_pass)
         image = Image.new("RGB", (self.width, self.height), OUTSIDE)
         draw = ImageDraw.Draw(image)
-        draw.polygon(self._px(self.boundary), fill=FIELD, outline=TEXT)
+        draw.polygon(self._px(self.boundary), fill=SOIL, outline=TEXT)
         for k, strip in enumerate(self.strips):
             draw.polygon(self._px(strip), fill=STUBBLE if k < self.first_pass else CROP)
         for mask, colour in ((~self.route_headland, ROUTE_PASS),

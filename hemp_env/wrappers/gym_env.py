@@ -96,7 +96,7 @@ def _wrap(data: jax.Array) -> jax.Array:
 @jit(static_argnames=("state_layout", "params_layout", "kind"))
 def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: tuple[jax.Array, ...],
                 shared: Any, state_layout: FlatLayout, params_layout: FlatLayout,
-                kind: core.CoreFunctions = core.V0
+                kind: core.CoreFunctions = core.STRAIGHT_CORE
                 ) -> tuple[jax.Array, tuple[jax.Array, ...], jax.Array]:
     params = kind.assemble(params_layout.unflatten(params_flat), shared)
     stream, _, split_reset = core.split_keys(_wrap(keys[:2]))
@@ -111,7 +111,7 @@ def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: tuple[jax.
 def _step_flat(keys: jax.Array, state_flat: tuple[jax.Array, ...], action: jax.Array,
                params_flat: tuple[jax.Array, ...], shared: Any,
                state_layout: FlatLayout, params_layout: FlatLayout,
-               kind: core.CoreFunctions = core.V0
+               kind: core.CoreFunctions = core.STRAIGHT_CORE
                ) -> tuple[jax.Array, tuple[jax.Array, ...], jax.Array]:
     params = kind.assemble(params_layout.unflatten(params_flat), shared)
     stream, step_key, reset_key = core.split_keys(_wrap(keys[:2]))
@@ -129,7 +129,7 @@ _compiler: ThreadPoolExecutor | None = None
 
 
 def compile_step_in_background(state_layout: FlatLayout, params_layout: FlatLayout,
-                               shared: Any = None, kind: core.CoreFunctions = core.V0
+                               shared: Any = None, kind: core.CoreFunctions = core.STRAIGHT_CORE
                                ) -> Future:
     """Ahead-of-time compile `_step_flat` for these layouts (and `shared` params' shapes) in a
     worker thread.
@@ -244,7 +244,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         self._length_given = env_params is not None or any(k in env_fields
                                                            for k in LENGTH_OPTIONS)
         self._configure(params, scenario if env_params is None else "custom", render_mode,
-                        core.V0)
+                        core.STRAIGHT_CORE)
 
     @property
     def spec(self) -> gym.envs.registration.EnvSpec | None:
@@ -380,7 +380,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         centre, trailer rear axle) extended by the states since the last frame."""
         for flat in self._unrendered:
             state = self._state_layout.host_unflatten(tuple(np.asarray(c) for c in flat))
-            env_state = state if self.kind is core.V0 else state.env
+            env_state = state if self.kind is core.STRAIGHT_CORE else state.env
             self._geo = geometry(self.kind.per_env(self.params).aggregate, env_state.physics,
                                  env_state.steering_angle)
             self._trace.append(np.stack([self._geo["centres"][0], self._geo["header"],

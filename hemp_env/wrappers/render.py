@@ -23,7 +23,7 @@ from hemp_env._compile import jit
 from hemp_env.physics.kinematics import axle_points, header_point, joints, mass_centres
 from hemp_env.physics.params import AggregateParams
 
-FIELD = (196, 176, 128)
+SOIL = (196, 176, 128)
 CROP = (46, 110, 38)
 CROP_DOT = (96, 170, 64)
 STUBBLE = (214, 196, 140)
@@ -102,7 +102,7 @@ class Renderer:
              text: str = "") -> np.ndarray:
         """A frame for the geometry `geo` (see `geometry`) and traced paths (n, 3, 2) m."""
         self.view_centre = self._view_centre(geo)
-        image = Image.new("RGB", (self.width, self.height), FIELD)
+        image = Image.new("RGB", (self.width, self.height), SOIL)
         draw = ImageDraw.Draw(image)
         self._draw_field(draw, traces)
         if traces is not None and len(traces) > 1:

@@ -90,7 +90,7 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
         self._length_given = env_params is not None or any(k in options
                                                            for k in LENGTH_OPTIONS)
         self.row = row
-        self._configure(params, label, render_mode, row_core.V1)
+        self._configure(params, label, render_mode, row_core.CURVED_CORE)
 
     def _default_options(self) -> dict[str, Any]:
         return {"row": "random" if self.row is None else self.row}

@@ -69,8 +69,8 @@ def core_of(params: Any) -> core.CoreFunctions:
     """The functional core whose params these are: the field env's for `FieldEnvParams`, v1
     for `RowEnvParams`, else v0."""
     if isinstance(params, FieldEnvParams):
-        return field_core.FIELD
-    return row_core.V1 if isinstance(params, RowEnvParams) else core.V0
+        return field_core.FIELD_CORE
+    return row_core.CURVED_CORE if isinstance(params, RowEnvParams) else core.STRAIGHT_CORE
 
 
 class BatchedCore:
@@ -145,7 +145,7 @@ def batched_env_params(scenario: str, env_params: Any, num_envs: int, params_bat
     if isinstance(env_params, RowEnvParams):
         rows, env_params = env_params, env_params.env
     params = make_params(scenario, env_params, **options)
-    params = with_episode_steps(params, core.V0, max_episode_steps, length_given)
+    params = with_episode_steps(params, core.STRAIGHT_CORE, max_episode_steps, length_given)
     if rows is not None:
         return rows.replace(env=params)
     if row is None:
