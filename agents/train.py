@@ -2,7 +2,7 @@
 the baselines.
 
     python train.py                       # the recommended agent: APG residual on LQI, 'field'
-    python train.py --recipe apg_v1_mixed   # the settings of a shipped agent (RECIPES)
+    python train.py --recipe apg_curved     # the settings of a shipped agent (RECIPES)
     python train.py --algo ppo            # SB3 PPO with agents/hyperparams/ppo.yml
     python train.py --algo sac --seed 1 --hyperparams learning_rate=1e-4 batch_size=512
     python train.py --resume runs/apg_field_seed0 --total-timesteps 4000000
@@ -38,6 +38,13 @@ if TYPE_CHECKING:
 __all__ = ["TrainArgs", "build_parser", "main", "parse_args", "train", "trainer"]
 
 
+def former_recipe_name(name: str) -> str:
+    """`--recipe NAME`: the shipped agent's name for a former one (`FORMER_NAMES`)."""
+    from agents.evaluation.policies import FORMER_NAMES
+
+    return FORMER_NAMES.get(name, name)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `train.py` command line, one flag per `TrainArgs` field."""
     parser = argparse.ArgumentParser(
@@ -66,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 default=default, help=text, **extra)
         else:
             convert = int if "int" in kind else float if "float" in kind else str
+            if f.name == "recipe":  # a former agent name trains today's agent
+                convert = former_recipe_name
             parser.add_argument(*flags, dest=f.name, type=convert, default=default, help=text,
                                 **extra)
     return parser

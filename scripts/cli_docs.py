@@ -33,11 +33,12 @@ training seed of `train` and `tune`; evaluate, matrix, oracle and tune-baselines
 `--progress-bar/--no-progress-bar`), `--reward NAME=VALUE`. Bad input prints one line
 `error: ...` and exits with status 2.
 
-Policies (evaluate, matrix): a shipped agent's name (`apg_field`, `apg_hard`, `apg_v1_mixed`,
-`ppo_field`), a run folder, a model file (.zip, .npz) in one, `module:Class` (an importable
-class constructed with the env params, or an object with SB3's `predict`), `NAME=SPEC` to name
-one in the tables, or a classical controller (`fixed:DEG`, `calibrated`, `lqr`, `lqi`, `mpc`,
-`stanley`, `stanley_header`, `pure_pursuit`, `pure_pursuit_header`).
+Policies (evaluate, matrix): a shipped agent's name (`apg_field`, `apg_hard`, `apg_curved`,
+`apg_whole_field`, `ppo_field`, `ppo_hard`, `ppo_curved`), a run folder, a model file (.zip,
+.npz) in one, `module:Class` (an importable class constructed with the env params, or an object
+with SB3's `predict`), `NAME=SPEC` to name one in the tables, or a classical controller
+(`fixed:DEG`, `calibrated`, `lqr`, `lqi`, `mpc`, `stanley`, `stanley_header`, `pure_pursuit`,
+`pure_pursuit_header`).
 """
 
 

@@ -17,7 +17,7 @@ from hemp_env.envs.env_params import make_env_params
 
 SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
 LEAD = {"apg_field": {False: 0.95, True: 0.84}, "apg_hard": {False: 0.93, True: 0.86},
-        "apg_v1_mixed": {False: 0.95, True: 0.86}}
+        "apg_curved": {False: 0.95, True: 0.86}}
 """Largest header RMS of the shipped agents against LQI's (nominal, through faults) on these
 four 30 s episodes, just above today's (the GRU agents 0.926 / 0.820 and 0.924 / 0.840,
 `apg_hard`, a GRU too since this round, 0.906 / 0.827: the steering-priced agents gain less
@@ -78,7 +78,7 @@ def test_shipped_ppo_beats_the_calibrated_fixed_angle_and_its_lqi(field):
 
 
 @pytest.mark.parametrize("faults", [False, True], ids=["nominal", "gnss_faults"])
-@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_v1_mixed"])
+@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_curved"])
 def test_shipped_apg_agents_beat_lqi_on_their_task(name, faults):
     """The recommended agents (APG residuals on LQI) play as `ResidualPolicy` and keep their
     lead over LQI on the first 30 s of four held-out episodes of the task they trained on
@@ -123,13 +123,25 @@ def test_the_default_evaluation_plays_every_shipped_agent():
         assert specs and any(s.startswith("apg") for s in specs)
         policies = resolve_policies(specs, task_params(env_id))
         assert list(policies) == [s.split("=", 1)[0] for s in specs]
-    # a former folder name plays today's agent
-    from agents.evaluation.policies import FORMER_NAMES, PRETRAINED_DIR, trained_path
+    # a former name plays today's agent, on its task
+    from agents.evaluation.policies import (
+        FORMER_NAMES,
+        PRETRAINED_DIR,
+        SHIPPED_AGENTS,
+        trained_path,
+    )
 
     for former, folder in FORMER_NAMES.items():
         assert not (PRETRAINED_DIR / former).exists()
         assert trained_path(former) == PRETRAINED_DIR / folder
-        assert list(resolve_policies([former], task_params(ENV_IDS[1]))) == [former]
+        env_id = next(e for e, agents in SHIPPED_AGENTS.items() if folder in agents.values())
+        assert list(resolve_policies([former], task_params(env_id))) == [former]
+    # one name per agent: its folder's, in the tables and as `--recipe`
+    from agents.training.settings import RECIPES
+
+    for agents in SHIPPED_AGENTS.values():
+        assert all(name == folder for name, folder in agents.items())
+        assert set(agents) <= set(RECIPES)
 
 
 @pytest.mark.slow

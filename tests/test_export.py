@@ -162,7 +162,7 @@ def test_a_memoryless_apg_residual_exports_as_a_stateful_controller(tmp_path):
     assert np.ptp(state[1]) > 0  # the integral moved
 
 
-@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_v1_mixed", "apg_whole_field"])
+@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_curved", "apg_whole_field"])
 def test_shipped_agents_with_memory_export_with_it_and_the_dead_reckoning(tmp_path, name):
     """The straight-row agents of `field` and `hard` and the curved-row agent (GRUs) and the
     field agent (a 4-observation frame stack), with the dead reckoning and, on rows and fields,

@@ -293,7 +293,7 @@ def test_a_curved_row_agent_follows_the_route(params):
     and within 10 cm of the pass line."""
     from agents.evaluation.policies import RouteFollower, is_trained, resolve_policies
 
-    agent = resolve_policies(["apg_v1_mixed"], params)["apg_v1_mixed"]
+    agent = resolve_policies(["apg_curved"], params)["apg_curved"]
     assert isinstance(agent, RouteFollower) and is_trained(agent)
     obs, state = field_core.reset(jax.random.key(3), params)
     policy_state, stream = None, jax.random.key(4)

@@ -55,7 +55,7 @@ def test_wheel_holds_every_module_and_the_package_data(wheel):
     assert sources <= names, sorted(sources - names)
     data = {f"agents/hyperparams/{algo}.yml" for algo in ("ppo", "sac", "td3", "apg")}
     data |= {f"agents/pretrained/{run}/{name}" for run in ("apg_field", "apg_hard",
-                                                          "apg_v1_mixed", "apg_whole_field")
+                                                          "apg_curved", "apg_whole_field")
              for name in ("model.npz", "config.json", "env_params.json")}
     data |= {f"agents/pretrained/ppo_field/{name}" for name in (
         "model.zip", "best_model.zip", "vecnormalize.pkl", "config.json", "env_params.json",

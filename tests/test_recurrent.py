@@ -137,7 +137,7 @@ def test_save_load_round_trip(tmp_path):
     np.testing.assert_array_equal(got[1], want[1])
 
 
-@pytest.mark.parametrize("task", ["apg_field", "apg_v1_mixed"])
+@pytest.mark.parametrize("task", ["apg_field", "apg_curved"])
 def test_onnx_graph_steps_as_the_policy(tmp_path, task):
     """Fed its own integral and hidden state, onnxruntime's commands over 40 steps of two envs
     equal `ResidualPolicy.predict`'s within 1e-5, its hidden state the policy's: on the

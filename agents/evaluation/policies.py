@@ -3,10 +3,11 @@
 A policy spec (`POLICY_SPECS`) is one of: `fixed:DEG` (constant angle in degrees, e.g.
 `fixed:0`), `calibrated`, `lqr`, `lqi`, `lqi_tuned` (LQI with gradient-tuned gains), `mpc`,
 `mpc_of` (offset-free MPC), `stanley`, `stanley_header`, `pure_pursuit`, `pure_pursuit_header`
-(`agents.control`); a shipped agent by name (`apg_field`, `apg_hard`, `apg_v1_mixed`,
-`apg_whole_field`, `ppo_field`); a run folder of either training backend or a model file in
-one (SB3 .zip, JAX .npz); `module:Class`, an importable class constructed with the env params or an
-object with SB3's `predict` (`import_policy`); `NAME=SPEC` names it in tables.
+(`agents.control`); a shipped agent by name (`apg_field`, `apg_hard`, `apg_curved`,
+`apg_whole_field`, `ppo_field`, `ppo_hard`, `ppo_curved`); a run folder of either training
+backend or a model file in one (SB3 .zip, JAX .npz); `module:Class`, an importable class
+constructed with the env params or an object with SB3's `predict` (`import_policy`);
+`NAME=SPEC` names it in tables.
 `SHIPPED_AGENTS` lists the trained agents that ship in `agents/pretrained/`.
 `load_trained_policy` loads a run of either backend (`agents.sb3.policy.TrainedPolicy`,
 `agents.jaxrl.policy.JaxPolicy` and its residual-on-LQI form) and checks it against the env it
@@ -51,12 +52,12 @@ PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 PRETRAINED = PRETRAINED_DIR / "ppo_field"
 """The shipped PPO run folder."""
 SHIPPED_AGENTS = {
-    hemp_env.ENV_ID: {"apg_field": "apg_field", "apg_hard": "apg_hard", "ppo": "ppo_field",
-                      "ppo_hard": "ppo_hard"},
-    hemp_env.ROW_ENV_ID: {"apg_v1": "apg_v1_mixed", "ppo_curved": "ppo_curved"},
-    hemp_env.FIELD_ENV_ID: {"apg_whole_field": "apg_whole_field", "apg_v1": "apg_v1_mixed"},
+    hemp_env.ENV_ID: {name: name for name in ("apg_field", "apg_hard", "ppo_field", "ppo_hard")},
+    hemp_env.ROW_ENV_ID: {name: name for name in ("apg_curved", "ppo_curved")},
+    hemp_env.FIELD_ENV_ID: {name: name for name in ("apg_whole_field", "apg_curved")},
 }
-"""Table name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id: the
+"""Name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id (one name for
+each agent: its folder's, in the tables, the CLI and `--recipe`): the
 recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`,
 for v1 on random rows, which also follows the field task's route, `RouteFollower`, and on the
 field task itself) and the SB3 PPO residuals on LQI (trained on `field`, on `hard`, on the
@@ -71,10 +72,10 @@ POLICY_SPECS = ("fixed:DEG", "calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mp
 SHIPPED_NAMES = tuple(dict.fromkeys(folder for agents in SHIPPED_AGENTS.values()
                                     for folder in agents.values()))
 """The shipped agents as policy specs: their folder names."""
-FORMER_NAMES = {"apg_v1_random": "apg_v1_mixed"}
-"""Former folder names of shipped agents -> today's folder (the curved-row agent, trained on
-random rows until it was re-shipped trained on the mixed rows): scripts naming them still run,
-on today's agent."""
+FORMER_NAMES = {"apg_v1_random": "apg_curved", "apg_v1_mixed": "apg_curved",
+                "apg_v1": "apg_curved", "ppo": "ppo_field"}
+"""Former names of shipped agents -> the agent's name (its folder): scripts and run folders
+naming them still run, on that agent."""
 IMPORT_SPEC = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$")
 """`module:Class` (a spec that is neither `fixed:DEG` nor a file)."""
 

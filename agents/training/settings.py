@@ -37,7 +37,7 @@ through the simulator (`agents.jaxrl.apg`)."""
 RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "evaluate_best",
                     "animate", "progress_bar", "verbose", "torch_threads", "mesh")
 """Flags that `--resume` takes from the command line; every other setting is the run's own."""
-RECIPES = ("apg_field", "apg_hard", "apg_v1_mixed", "apg_whole_field", "ppo_field", "ppo_hard",
+RECIPES = ("apg_field", "apg_hard", "apg_curved", "apg_whole_field", "ppo_field", "ppo_hard",
            "ppo_curved")
 """`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
 CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
@@ -49,7 +49,7 @@ that recipe's). The 4-observation frame stack (on the former 64x64 MLP) on `fiel
 weight 0.002 that the front on `field` put at LQI's steering rate (`python -m agents.front`,
 docs/agents.md). The agents of `field`, `hard` and curved rows with the GRU residual
 (`agents.jaxrl.recurrent`: a 64-unit trunk, 32 GRU units) and that weight are shipped
-(`apg_field`, `apg_hard`, `apg_v1_mixed`)."""
+(`apg_field`, `apg_hard`, `apg_curved`)."""
 NOT_RECIPE = ("run_dir", "resume", "recipe", "progress_bar", "verbose", "torch_threads")
 """Settings of a stored run that are not part of its recipe (where and how it ran)."""
 DEFAULT_BASELINES = ["fixed:0", "calibrated", "lqi", "lqi_tuned", "mpc_of", "stanley_header",
