@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from agents.common.cli import (
     HelpFormatter,
@@ -38,7 +39,7 @@ from agents.common.cli import (
     task_row,
 )
 from agents.common.episodes import HELD_OUT_ROW_SEED, HELD_OUT_SEED
-from agents.common.tasks import ENV_IDS, FIELD_ENV_ID
+from agents.common.tasks import DEFAULT_FIELD, ENV_IDS, FIELD_ENV_ID
 from agents.common.watchdog import watched
 from agents.evaluation.compare import evaluate_specs
 from agents.evaluation.policies import BASELINE_SPECS, SHIPPED_NAMES, shipped_specs
@@ -85,6 +86,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.field is not None and args.env_id != FIELD_ENV_ID:
             raise ValueError(f"--field {args.field} needs --env-id {FIELD_ENV_ID}")
+        print(task_line(args, specs), flush=True)
+        cleared = clear_former_report(Path(args.out))
+        if cleared:
+            print(f"cleared {cleared} files of a former report in {args.out}/", flush=True)
         results = evaluate_specs(specs, args.scenario, args.episodes, args.episode_seed,
                                  args.out, args.animate, args.progress, args.env_id,
                                  task_row(args.env_id, args.row), args.row_seed,
@@ -94,9 +99,46 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(err)
     print(results["table"])
     print("\n" + results["section_table"])
-    print(f"\nwrote {args.out}/ (report.md, metrics.json, metrics.csv, plots, GIFs) in "
+    print(f"\nwrote {args.out}/ ({written_files(Path(args.out))}) in "
           f"{results['wall_time_s']:.0f} s")
     return 0
+
+
+REPORT_SUFFIXES = (".md", ".json", ".csv", ".png", ".gif")
+"""Files of a report (`agents.evaluation.compare.evaluate`) in its folder."""
+
+
+def clear_former_report(out: Path) -> int:
+    """Remove the report files (`REPORT_SUFFIXES`) a former evaluation left in `out`, so that
+    no stale plot or GIF stays beside the new report; other files are kept. The count."""
+    if not out.is_dir():
+        return 0
+    former = [p for p in out.iterdir() if p.is_file() and p.suffix in REPORT_SUFFIXES]
+    for path in former:
+        path.unlink()
+    return len(former)
+
+
+def written_files(out: Path) -> str:
+    """The files of the report in `out`, as a short list (plots and GIFs counted)."""
+    files = sorted(p.name for p in out.iterdir() if p.is_file()) if out.is_dir() else []
+    named = [f for f in files if f.endswith((".md", ".json", ".csv"))]
+    plots = sum(f.endswith(".png") for f in files)
+    gifs = sum(f.endswith(".gif") for f in files)
+    parts = [*named, *([f"{plots} plots"] if plots else []), *([f"{gifs} GIFs"] if gifs else [])]
+    return ", ".join(parts) or "no files"
+
+
+def task_line(args: argparse.Namespace, specs: Sequence[str]) -> str:
+    """The evaluation's first line: its policies, task, scenario, row or field, faults and
+    episodes."""
+    where = (f", field {args.field or DEFAULT_FIELD}, {args.passes or 'all'} passes per episode"
+             if args.env_id == FIELD_ENV_ID else
+             f", row {task_row(args.env_id, args.row)}" if args.env_id != ENV_IDS[0] else "")
+    names = [spec.split("=", 1)[0] for spec in specs]
+    return (f"evaluating {len(names)} policies ({', '.join(names)}) on {args.env_id}, scenario "
+            f"{args.scenario}{where}, GNSS faults {'on' if args.gnss_faults else 'off'}, "
+            f"{args.episodes} held-out episodes from seed {args.episode_seed}")
 
 
 if __name__ == "__main__":

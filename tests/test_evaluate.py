@@ -309,3 +309,30 @@ def test_start_scale_scales_only_the_initial_perturbation(monkeypatch, capsys, t
     assert main(["lqi", "--start-scale", "-1", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "scale must be finite and >= 0" in err
+
+
+def test_command_line_names_its_task_and_leaves_no_stale_report(capsys, tmp_path, monkeypatch):
+    """The first line names the policies, task, scenario, faults and episodes; a re-used
+    `--out` loses the former report's files (said), keeps other files, and the last line
+    lists only the files really written."""
+    from agents import evaluate as command
+
+    def fake_evaluate(specs, *args, **kwargs):
+        out = tmp_path / "out"
+        (out / "report.md").write_text("report")
+        (out / "metrics.json").write_text("{}")
+        return {"table": "", "section_table": "", "wall_time_s": 1.0}
+
+    monkeypatch.setattr(command, "evaluate_specs", fake_evaluate)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "episode_former.gif").write_bytes(b"GIF")
+    (out / "notes.txt").write_text("mine")
+    assert command.main(["lqi", "fixed:0", "--episodes", "3", "--out", str(out),
+                         "--gnss-faults"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0] == ("evaluating 2 policies (lqi, fixed:0) on HempHarvesterStraight-v2, "
+                        "scenario field, GNSS faults on, 3 held-out episodes from seed 1000000")
+    assert lines[1] == f"cleared 1 files of a former report in {out}/"
+    assert lines[-1] == f"wrote {out}/ (metrics.json, report.md) in 1 s"
+    assert not (out / "episode_former.gif").exists() and (out / "notes.txt").is_file()
