@@ -97,6 +97,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  args.passes or None, args.terms_off, args.start_scale)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
+    if results.get("field_table"):  # the field task: what it cut and missed comes first
+        print("field task: coverage, turns and terminations per policy\n")
+        print(results["field_table"] + "\n")
     print(results["table"])
     print("\n" + results["section_table"])
     print(f"\nwrote {args.out}/ ({written_files(Path(args.out))}) in "

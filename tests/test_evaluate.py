@@ -336,3 +336,16 @@ def test_command_line_names_its_task_and_leaves_no_stale_report(capsys, tmp_path
     assert lines[1] == f"cleared 1 files of a former report in {out}/"
     assert lines[-1] == f"wrote {out}/ (metrics.json, report.md) in 1 s"
     assert not (out / "episode_former.gif").exists() and (out / "notes.txt").is_file()
+
+
+def test_the_field_task_prints_its_coverage_table_first(capsys, tmp_path, monkeypatch):
+    from agents import evaluate as command
+
+    monkeypatch.setattr(command, "evaluate_specs", lambda *a, **k: {
+        "table": "ROWS", "section_table": "SECTIONS", "field_table": "COVERAGE",
+        "wall_time_s": 1.0})
+    assert command.main(["lqi", "--env-id", "HempHarvesterField-v2", "--episodes", "1",
+                         "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "field rectangle, 2 passes per episode" in out.splitlines()[0]
+    assert out.index("COVERAGE") < out.index("ROWS") < out.index("SECTIONS")

@@ -55,7 +55,8 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
     to the report).
     Returns: {"metrics": {name: metrics}, "episodes": {name: per-episode values}, "batches":
     {name: EpisodeBatch}, "table": Markdown table, "section_table": the header error per section
-    as field reports give it (Markdown), "seeds": [...], "wall_time_s": ...}.
+    as field reports give it (Markdown), "field_table": on the field task its coverage, turns
+    and terminations per policy (Markdown; else None), "seeds": [...], "wall_time_s": ...}.
     """
     if not policies:
         raise ValueError("evaluate needs at least one policy")
@@ -89,6 +90,8 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
         "batches": batches,
         "table": markdown_table(metrics),
         "section_table": section_table(metrics),
+        "field_table": (field_task_table(metrics) if isinstance(params, FieldEnvParams)
+                        else None),
         "seeds": seeds.tolist(),
         "wall_time_s": time.perf_counter() - start,
     }
