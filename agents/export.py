@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from agents.common.cli import HelpFormatter, add_out, fail
 from agents.deployment.onnx_graph import export
@@ -34,8 +35,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = export(args.path, args.out)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
-    print(f"wrote {out}")
+    print(describe(out))
     return 0
+
+
+def describe(path: Any) -> str:
+    """What the exported file holds: its source, task, inputs and outputs (name, type, shape;
+    N the batch of envs), for the command's output."""
+    import onnx
+
+    model = onnx.load(str(path))
+    meta = {p.key: p.value for p in model.metadata_props}
+
+    def tensors(values: Any) -> str:
+        shown = []
+        for v in values:
+            dims = [d.dim_param or str(d.dim_value) for d in v.type.tensor_type.shape.dim]
+            kind = onnx.helper.tensor_dtype_to_np_dtype(v.type.tensor_type.elem_type)
+            shown.append(f"{v.name} {kind}[{', '.join(dims)}]")
+        return ", ".join(shown)
+
+    return (f"wrote {path} ({meta.get('source')}, {meta.get('env_id')}, a command every "
+            f"{meta.get('ctrl_dt_s')} s)\n  inputs: {tensors(model.graph.input)}\n"
+            f"  outputs: {tensors(model.graph.output)}\n  observation layout and the state "
+            f"inputs' start values: the model's metadata and agents/deployment/onnx_graph.py")
 
 
 if __name__ == "__main__":

@@ -93,6 +93,13 @@ def test_command_line(tmp_path, capsys):
     assert export.main([str(PRETRAINED / "best_model.zip"), "--out",
                         str(tmp_path / "best.onnx")]) == 0
     assert (tmp_path / "best.onnx").stat().st_size > 1000
+    said = capsys.readouterr().out
+    assert "(ppo_field/best_model.zip, HempHarvesterStraight-v2" in said
+    assert "inputs: observation float32[batch, 17], lqi_integral float32[batch, 1]" in said
+    assert "outputs: steering_command float32[batch, 1]" in said
+    # the metadata names the model, not a path of this machine
+    meta = {p.key: p.value for p in onnx.load(str(tmp_path / "best.onnx")).metadata_props}
+    assert meta["source"] == "ppo_field/best_model.zip"
     assert export.main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "x.onnx")]) == 2
     assert "error" in capsys.readouterr().err
     with pytest.raises(ValueError, match="cannot export"):

@@ -551,11 +551,14 @@ def export(path: str | Path, out: str | Path) -> Path:
         raise FileNotFoundError(f"{str(path)!r} does not exist: give a run folder or a model "
                                 f"file (.zip, .npz) inside one")
     policy = load_trained_policy(path)
-    config = runs.read_config(runs.run_folder_of(Path(path)))
+    folder = runs.run_folder_of(Path(path))
+    config = runs.read_config(folder)
     env = config.get("env", {})
+    # the model's name (its run folder's, and the file in it), not a path of this machine
+    source = folder.name if Path(path).is_dir() else f"{folder.name}/{Path(path).name}"
     metadata = {"env_id": canonical_env_id(str(env.get("env_id"))), "hemp_env_version":
                 str(env.get("hemp_env_version")), "observation": json.dumps(
-                    env.get("observation", [])), "source": str(Path(path)),
+                    env.get("observation", [])), "source": source,
                 "ctrl_dt_s": str(_ctrl_dt(runs.load_env_params(runs.run_folder_of(Path(path))))),
                 "action": "steering command in [-1, 1] x max_steering_angle (+ left)"}
     if isinstance(policy, ResidualPolicy):
