@@ -11,8 +11,9 @@ the baselines.
 The command line only: the parser (one flag per field of
 `agents.training.settings.TrainArgs`), the choice of trainer and `main`. The run itself is the
 experiment skeleton `agents.training.experiment` with the trainer of the backend and algorithm:
-`agents.training.sb3` (stable-baselines3 PPO, SAC, TD3), `agents.training.jax_ppo` (JAX PPO),
-`agents.training.apg` (APG). Ctrl-C saves a checkpoint that `--resume RUN_DIR` continues from.
+`agents.training.sb3_experiment` (stable-baselines3 PPO, SAC, TD3),
+`agents.training.jax_ppo_experiment` (JAX PPO), `agents.training.apg_experiment` (APG). Ctrl-C
+saves a checkpoint that `--resume RUN_DIR` continues from.
 At the end the final model is evaluated against the baselines on `final_eval_episodes`
 held-out episodes; the report goes to RUN_DIR/report/ and the table is printed.
 """
@@ -101,14 +102,14 @@ def trainer(args: TrainArgs) -> type[Experiment]:
         args.backend, args.algo = stored.get("backend", "sb3"), stored.get("algo", args.algo)
     args.backend = args.resolved_backend
     if args.backend != "jax":
-        from agents.training.sb3 import SB3Experiment
+        from agents.training.sb3_experiment import SB3Experiment
 
         return SB3Experiment
     if args.algo == "apg":
-        from agents.training.apg import APGExperiment
+        from agents.training.apg_experiment import APGExperiment
 
         return APGExperiment
-    from agents.training.jax_ppo import JaxPPOExperiment
+    from agents.training.jax_ppo_experiment import JaxPPOExperiment
 
     return JaxPPOExperiment
 

@@ -17,10 +17,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 EXTRA_MODULES = {
-    "jax": ("hemp_env.wrappers.gymnax_env", "agents.jaxrl", "agents.training.jax_ppo",
-            "agents.training.apg", "agents.evaluation.foresight", "agents.oracle",
+    "jax": ("hemp_env.wrappers.gymnax_env", "agents.jaxrl", "agents.training.jax_ppo_experiment",
+            "agents.training.apg_experiment", "agents.evaluation.foresight", "agents.oracle",
             "agents.tune_lqi"),
-    "train": ("hemp_env.wrappers.sb3_vec", "agents.sb3", "agents.training.sb3"),
+    "train": ("hemp_env.wrappers.sb3_vec", "agents.sb3", "agents.training.sb3_experiment"),
     "tune": ("agents.tune",),
     "export": ("agents.deployment", "agents.export"),
 }

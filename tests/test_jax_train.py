@@ -22,7 +22,7 @@ from agents.common.runs import JAX_MODEL as MODEL
 from agents.jaxrl.policy import JaxPolicy
 from agents.train import main
 from agents.training.experiment import crossed
-from agents.training.jax_ppo import parse_seeds
+from agents.training.jax_ppo_experiment import parse_seeds
 
 TINY = ["--backend", "jax", "--algo", "ppo", "--n-envs", "4", "--hyperparams", "n_steps=64",
         "batch_size=128",

@@ -81,7 +81,7 @@ def test_the_jax_backend_imports_no_sb3_or_torch():
         "for argv in (['--algo', 'apg'], ['--backend', 'jax', '--algo', 'ppo']):\n"
         "    args = parse_args(argv + ['--run-dir', 'unused_run_folder'])\n"
         "    trainer(args)(args)\n"
-        "from agents.training import apg, jax_ppo  # noqa\n"
+        "from agents.training import apg_experiment, jax_ppo_experiment  # noqa\n"
         "loaded = [m for m in ('stable_baselines3', 'torch') if m in sys.modules]\n"
         "assert not loaded, loaded\n")
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,

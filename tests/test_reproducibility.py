@@ -35,9 +35,9 @@ SB3 = ["--algo", "ppo", "--n-envs", "4", "--hyperparams", "n_steps=64", "batch_s
 
 STOPPED = """
 import sys
-import agents.training.apg as apg
+import agents.training.apg_experiment as apg
 import agents.training.experiment as experiment
-import agents.training.jax_ppo as jax_ppo
+import agents.training.jax_ppo_experiment as jax_ppo
 
 class StopAfter(experiment.StopRequest):
     '''Ctrl-C's request, made after the loop's first CHECKS checks (between updates).'''

@@ -1,5 +1,5 @@
-"""train.py and agents.training.sb3: a tiny run writes a complete run folder, resume continues it,
-bad input is clear."""
+"""train.py and agents.training.sb3_experiment: a tiny run writes a complete run folder, resume
+continues it, bad input is clear."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from agents.common import runs
 from agents.sb3.checkpoints import latest_checkpoint, normalizer_path, replay_buffer_path
 from agents.sb3.policy import TrainedPolicy
 from agents.train import TrainArgs, build_parser, main, parse_args
-from agents.training.sb3 import SB3Experiment as Experiment
+from agents.training.sb3_experiment import SB3Experiment as Experiment
 
 TINY = ["--algo", "ppo", "--animate", "--n-envs", "4", "--hyperparams", "n_steps=64",
         "batch_size=128", "n_epochs=1",

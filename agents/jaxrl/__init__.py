@@ -6,6 +6,6 @@ files), `networks`, `distributions`, `normalization`, `shuffle`, `ppo` (the PPO 
 `parallel` (seeds and envs on a device mesh), `evaluation` (held-out episodes inside jit),
 `apg` (APG's config, episodes and update), `residual` (the residual-on-LQI task core and
 policy), `checkpoint` (training-state files), `policy` (a trained network as an evaluation
-policy). Their runs are `agents.training.jax_ppo` and `agents.training.apg`. Needs the `jax`
-extra (optax).
+policy). Their runs are `agents.training.jax_ppo_experiment` and
+`agents.training.apg_experiment`. Needs the `jax` extra (optax).
 """

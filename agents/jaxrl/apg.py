@@ -42,7 +42,7 @@ The policy is a residual on LQI (`agents.control.residual`): the last layer star
 training starts from LQI, and the network sees LQI's integral and command. The observation
 normaliser is fixed before training, from LQI's observations on `n_envs` episodes. Saved in
 the JAX PPO's `model.npz` format (`agents.jaxrl.policy`), so evaluation, the matrix and
-the ONNX export take APG runs as they are. The run itself is `agents.training.apg`.
+the ONNX export take APG runs as they are. The run itself is `agents.training.apg_experiment`.
 """
 
 from __future__ import annotations

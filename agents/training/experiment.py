@@ -16,8 +16,9 @@ ExperimentManager separates orchestration from the learner.
    trained policies (`trained_policies`) against `--baselines` on held-out episodes
    (`final_comparison`), with the report in RUN_DIR/report/.
 
-Trainers: `agents.training.sb3` (stable-baselines3), `agents.training.jax_ppo` (JAX PPO, several
-seeds in one program) and `agents.training.apg` (analytic policy gradient).
+Trainers: `agents.training.sb3_experiment` (stable-baselines3),
+`agents.training.jax_ppo_experiment` (JAX PPO, several seeds in one program) and
+`agents.training.apg_experiment` (analytic policy gradient).
 """
 
 from __future__ import annotations

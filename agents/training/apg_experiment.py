@@ -1,7 +1,8 @@
 """The analytic-policy-gradient trainer of the experiment skeleton:
 `python train.py --algo apg`.
 
-The run folder has the JAX backend's contract (`agents.training.jax_ppo`): config.json (with
+The run folder has the JAX backend's contract (`agents.training.jax_ppo_experiment`):
+config.json (with
 `"algo": "apg"`, `"backend": "jax"`, the resolved `APGConfig` as `apg`, the policy settings as
 `policy`, the residual), env_params.json, hyperparams.yml (from `agents/hyperparams/apg.yml`
 and `--hyperparams`), `model.npz` (final), `best_model.npz` (lowest objective on the
