@@ -22,8 +22,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from agents.common.watchdog import WEDGED_EXIT_CODE
+
 ROOT = Path(__file__).resolve().parents[1]
-WEDGED_EXIT_CODE = 124
 TINY = ["--backend", "jax", "--algo", "ppo", "--n-envs", "4", "--hyperparams", "n_steps=64",
         "batch_size=128", "n_epochs=1", "--total-timesteps", "512", "--episode-steps", "60",
         "--eval-freq", "0", "--final-eval-episodes", "2", "--baselines", "lqi",

@@ -25,33 +25,6 @@ CAPS = (10, 25, 50, 100, 200)
 """Iteration caps of the convergence measure on the binding QPs."""
 
 
-def exact_solution(hessian: np.ndarray, q: np.ndarray, constraints: np.ndarray,
-                   lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """argmin 1/2 x' P x + q' x subject to lower <= C x <= upper (Clarabel, float64)."""
-    import clarabel
-    import scipy.sparse as sp
-
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-12
-    a = sp.csc_matrix(np.vstack([constraints, -constraints]))
-    b = np.concatenate([upper, -lower])
-    cones = [clarabel.NonnegativeConeT(a.shape[0])]
-    solution = clarabel.DefaultSolver(sp.csc_matrix(np.triu(hessian)), q, a, b, cones,
-                                      settings).solve()
-    return np.asarray(solution.x)
-
-
-def relative_gap(hessian: np.ndarray, q: np.ndarray, constant: float, plan: np.ndarray,
-                 optimum: np.ndarray) -> float:
-    """(J(plan) - J(optimum)) / |J(optimum)| of the QP's cost J."""
-    def cost(x: np.ndarray) -> float:
-        return float(0.5 * x @ hessian @ x + q @ x + constant)
-
-    best = cost(optimum)
-    return (cost(plan) - best) / abs(best)
-
-
 def recording_policy(params, name: str, tolerance: float):
     """`mpc` or `mpc_of` whose every solve is recorded: (inputs, outputs) per control step."""
     from agents.control.lqr import LQI_WEIGHT
@@ -75,6 +48,8 @@ def recording_policy(params, name: str, tolerance: float):
 def measure(scenario: str, name: str, episodes: int, tolerance: float) -> dict:
     from agents.common.episodes import HELD_OUT_SEED
     from agents.common.tasks import task_params
+    from agents.control.mpc import MPCPolicy
+    from agents.control.qp_check import exact_qp, relative_gap
     from agents.evaluation.rollout import run_episodes
 
     params = task_params("HempHarvesterStraight-v2", scenario, "random")
@@ -87,10 +62,9 @@ def measure(scenario: str, name: str, episodes: int, tolerance: float) -> dict:
         q, constant, lower, upper = (np.asarray(a, np.float64) for a in policy.qp(
             z0, kappa, kappa_header, u_shift))
         for i in range(z0.shape[0]):
-            optimum = exact_solution(P, q[i], C, lower[i], upper[i])
+            optimum = exact_qp(P, q[i], C, lower[i], upper[i])
             active = np.minimum(np.abs(C @ optimum - lower[i]), np.abs(C @ optimum - upper[i]))
-            gaps.append(relative_gap(P, q[i], constant[i], increments[i].astype(np.float64),
-                                     optimum))
+            gaps.append(relative_gap(P, q[i], constant[i], increments[i], optimum))
             residuals.append(float(residual[i]))
             iterations.append(int(its[i]))
             if np.any(active < 1e-9):
@@ -101,11 +75,11 @@ def measure(scenario: str, name: str, episodes: int, tolerance: float) -> dict:
         policy.iterations = cap
         reached = 0
         for z0, plan, duals, kappa, kappa_header, u_shift, q, constant, optimum in binding:
-            increments = np.asarray(super(type(policy), policy).solve(
-                z0[None], plan[None], duals[None], kappa[None], kappa_header[None],
+            # the policy's own solve, not the recording one
+            increments = np.asarray(MPCPolicy.solve(
+                policy, z0[None], plan[None], duals[None], kappa[None], kappa_header[None],
                 u_shift[None])[0])[0]
-            reached += relative_gap(P, q, constant, increments.astype(np.float64),
-                                    optimum) <= 1e-6
+            reached += relative_gap(P, q, constant, increments, optimum) <= 1e-6
         capped[cap] = reached / max(len(binding), 1)
     gaps_a = np.asarray(gaps)
     return {"qps": len(gaps), "binding": len(binding), "gap_median": float(np.median(gaps_a)),

@@ -77,24 +77,19 @@ def test_shipped_ppo_beats_the_calibrated_fixed_angle_and_its_lqi(field):
     assert np.all(np.abs(agent.header_error[agent.valid]) < 0.15)
 
 
-@pytest.mark.parametrize("faults", [False, True], ids=["nominal", "gnss_faults"])
-@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_curved"])
-def test_shipped_apg_agents_beat_lqi_on_their_task(name, faults):
-    """The recommended agents (APG residuals on LQI) play as `ResidualPolicy` and keep their
-    lead over LQI on the first 30 s of four held-out episodes of the task they trained on
-    (v1: random rows of the held-out pool; `LEAD`, no termination), and through GNSS faults
-    against the fix-aware LQI (`agents.control.fix_aware`, the fix quality observed); the
-    50-episode figures are in the README."""
+def _against_lqi(name: str, faults: bool) -> tuple[dict, dict]:
+    """(the shipped agent's metrics, LQI's) on the first 30 s of `SEEDS` of the task it trained
+    on (curved rows: random rows of the held-out pool), through `DENSE_FAULTS` against the
+    fix-aware LQI where `faults`; the agent must play as a `ResidualPolicy`."""
     from agents.common.episodes import HELD_OUT_ROW_SEED
     from agents.control.fix_aware import FixAwarePolicy
     from agents.control.lqr import LQRPolicy
     from agents.control.residual import ResidualPolicy
-    from agents.evaluation.policies import PRETRAINED_DIR, load_trained_policy
+    from agents.evaluation.policies import PRETRAINED_DIR
     from hemp_env.envs.row_params import make_row_env_params
 
     folder = PRETRAINED_DIR / name
     config = read_config(folder)
-    assert config["algo"] == "apg" and config["status"] == "complete"
     flag = "fix_quality" in config["env"]["observation"]
     params = make_env_params(config["scenario"], max_steps=300,
                              gnss_faults=DENSE_FAULTS if faults else False,
@@ -106,8 +101,23 @@ def test_shipped_apg_agents_beat_lqi_on_their_task(name, faults):
     lqi = LQRPolicy(params, integral_weight=1.0)
     if faults:
         lqi = FixAwarePolicy(lqi, params)
-    agent = policy_metrics(run_episodes(policy, params, SEEDS))
-    reference = policy_metrics(run_episodes(lqi, params, SEEDS))
+    return (policy_metrics(run_episodes(policy, params, SEEDS)),
+            policy_metrics(run_episodes(lqi, params, SEEDS)))
+
+
+@pytest.mark.parametrize("faults", [False, True], ids=["nominal", "gnss_faults"])
+@pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_curved"])
+def test_shipped_apg_agents_beat_lqi_on_their_task(name, faults):
+    """The recommended agents (APG residuals on LQI) play as `ResidualPolicy` and keep their
+    lead over LQI on the first 30 s of four held-out episodes of the task they trained on
+    (v1: random rows of the held-out pool; `LEAD`, no termination), and through GNSS faults
+    against the fix-aware LQI (`agents.control.fix_aware`, the fix quality observed); the
+    50-episode figures are in the README."""
+    from agents.evaluation.policies import PRETRAINED_DIR
+
+    config = read_config(PRETRAINED_DIR / name)
+    assert config["algo"] == "apg" and config["status"] == "complete"
+    agent, reference = _against_lqi(name, faults)
     assert agent["terminated"] == 0
     assert agent["header_rms_m"] < LEAD[name][faults] * reference["header_rms_m"]
 
@@ -177,22 +187,10 @@ def test_shipped_sb3_residuals_beat_lqi_on_their_task(name):
     """The SB3 PPO residuals of `hard` and of curved rows play as `ResidualPolicy` and lead
     LQI on their task's held-out episodes (curved: random rows of the held-out pool) with no
     termination; the 50-episode figures are in the README."""
-    from agents.common.episodes import HELD_OUT_ROW_SEED
-    from agents.control.lqr import LQRPolicy
-    from agents.control.residual import ResidualPolicy
     from agents.evaluation.policies import PRETRAINED_DIR
-    from hemp_env.envs.row_params import make_row_env_params
 
-    folder = PRETRAINED_DIR / name
-    config = read_config(folder)
+    config = read_config(PRETRAINED_DIR / name)
     assert config["algo"] == "ppo" and config["status"] == "complete"
-    params = make_env_params(config["scenario"], max_steps=300)
-    if canonical_env_id(config["env_id"]) == "HempHarvesterCurved-v2":
-        params = make_row_env_params("random", env_params=params, row_seed=HELD_OUT_ROW_SEED)
-    policy = load_trained_policy(folder, params)
-    assert isinstance(policy, ResidualPolicy)
-    agent = policy_metrics(run_episodes(policy, params, SEEDS))
-    reference = policy_metrics(run_episodes(LQRPolicy(params, integral_weight=1.0), params,
-                                            SEEDS))
+    agent, reference = _against_lqi(name, faults=False)
     assert agent["terminated"] == 0
     assert agent["header_rms_m"] < SB3_LEAD[name] * reference["header_rms_m"]

@@ -23,9 +23,10 @@ EXTRA_MODULES = {
     "train": ("hemp_env.wrappers.sb3_vec", "agents.sb3", "agents.training.sb3_experiment"),
     "tune": ("agents.tune",),
     "export": ("agents.deployment", "agents.export"),
+    "dev": ("agents.control.qp_check",),
 }
 """Extra -> the modules (and packages) that need it; every other module runs on the project's
-own dependencies."""
+own dependencies (`dev`: the MPC's exact-QP check, for the tests and benchmarks)."""
 ALSO_NEEDS = {"export": ("train",), "tune": ("jax",)}
 """What a module of an extra may also import lazily, for the agents of another extra: exporting
 an SB3 agent loads it with torch (the train extra); the tuner is the JAX PPO's."""

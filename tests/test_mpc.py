@@ -8,6 +8,7 @@ import pytest
 
 from agents.control.lqr import LQRPolicy
 from agents.control.mpc import KalmanFilter, MPCPolicy
+from agents.control.qp_check import exact_qp, relative_gap
 from agents.evaluation.rollout import run_episodes
 from hemp_env.envs.env_params import make_env_params
 from hemp_env.envs.row_params import make_row_env_params
@@ -142,22 +143,6 @@ def test_offset_free_mpc_removes_a_constant_side_force():
     assert np.max(np.abs(batch.header_error[:, late])) < 1e-3
 
 
-def _exact_qp(hessian, q, constraints, lower, upper):
-    """argmin 1/2 x'Px + q'x, lower <= Cx <= upper: Clarabel's interior point, float64."""
-    import clarabel
-    import scipy.sparse as sp
-
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-12
-    a = sp.csc_matrix(np.vstack([constraints, -constraints]))
-    solution = clarabel.DefaultSolver(
-        sp.csc_matrix(np.triu(hessian)), q, a, np.concatenate([upper, -lower]),
-        [clarabel.NonnegativeConeT(a.shape[0])], settings).solve()
-    assert str(solution.status) == "Solved"
-    return np.asarray(solution.x)
-
-
 @pytest.mark.parametrize("offset_free", [False, True])
 def test_plan_is_the_exact_qp_optimum_where_rate_and_range_bind(field, offset_free):
     """States far off the row with the last command near full lock: the rate bound binds on
@@ -184,16 +169,12 @@ def test_plan_is_the_exact_qp_optimum_where_rate_and_range_bind(field, offset_fr
     P, C = policy.hessian, policy.constraints
     rate_bound = range_bound = 0
     for i in range(obs.shape[0]):
-        optimum = _exact_qp(P, q[i], C, lower[i], upper[i])
+        optimum = exact_qp(P, q[i], C, lower[i], upper[i])
         h = policy.horizon
         on_bound = np.minimum(np.abs(C @ optimum - lower[i]), np.abs(C @ optimum - upper[i]))
         rate_bound += bool(np.any(on_bound[:h] < 1e-9))
         range_bound += bool(np.any(on_bound[h:] < 1e-9))
-
-        def cost(x, i=i):
-            return 0.5 * x @ P @ x + q[i] @ x + constant[i]
-
-        assert (cost(plan[i]) - cost(optimum)) / abs(cost(optimum)) <= 1e-6
+        assert relative_gap(P, q[i], constant[i], plan[i], optimum) <= 1e-6
         # within the bounds to the ADMM's primal residual (1e-6 of full lock at most)
         assert np.all(C @ plan[i] >= lower[i] - 1e-6) and np.all(C @ plan[i] <= upper[i] + 1e-6)
     assert rate_bound >= 3 and range_bound >= 2

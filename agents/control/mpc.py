@@ -87,8 +87,9 @@ problem's scale (OSQP's relative criterion), by JAX's float precision: float64 (
 a relative cost gap under 1e-8, float32 (the default) to its arithmetic's floor, about 1e-5 in
 the residual (measured, benchmarks/mpc_optimality.py)."""
 RHO_SCALE = 0.1
-"""ADMM penalty rho = RHO_SCALE trace(P) / trace(C'C) (measured: the fastest of 0.003 to 3 on
-the `field` QPs where a bound binds)."""
+"""ADMM penalty rho = RHO_SCALE trace(P) / trace(C'C) (measured: of rho 0.01 to 1000, i.e.
+RHO_SCALE 3e-5 to 3.4, rho 30 (0.1) reached 1e-6 relative cost in the fewest iterations on the
+QPs of 8 `field` episodes where a bound binds)."""
 RELAXATION = 1.6
 """ADMM's over-relaxation (OSQP's default)."""
 SIGMA = 1e-6
