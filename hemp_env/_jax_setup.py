@@ -26,9 +26,9 @@ process's `XLA_FLAGS` (`EIGEN_FLAG`), keeping every flag the user set, unless
 - the environment variable `HEMP_ENV_MULTI_THREAD_EIGEN` is true (the opt-out), or
 - JAX's backends already exist (XLA reads its flags once, when the CPU client is created).
 
-Subprocesses inherit the flag through the environment. Its cost is measured in
-benchmarks/env_speed.py (`--eigen-cost`) and docs/results.md: the env's programs are small
-fusions that the pool does not speed up.
+Subprocesses inherit the flag through the environment. Its cost is measured by
+benchmarks/eigen_pool_cost.py (docs/environment.md, JAX settings): the batched core runs at
+1.09x the steps/s without the pool, a short training in 0.99x the time.
 """
 
 from __future__ import annotations
