@@ -283,7 +283,7 @@ def main() -> None:
         "single": gym_runner("hemp_env:HempHarvesterStraight-v2", 500),
     }
     if not args.targets:
-        runners["single_lag_free"] = gym_runner("hemp_env:HempHarvester-v0", 500, **LAG_FREE)
+        runners["single_lag_free"] = gym_runner("hemp_env:HempHarvesterStraight-v2", 500, **LAG_FREE)
     compile_s = {}
     for n in sizes:
         calls = max(3, min(200, 4000 // n))
