@@ -43,7 +43,7 @@ from agents.common.tasks import DEFAULT_FIELD, ENV_IDS, FIELD_ENV_ID
 from agents.common.watchdog import watched
 from agents.evaluation.compare import evaluate_specs
 from agents.evaluation.policies import BASELINE_SPECS, SHIPPED_NAMES, shipped_specs
-from hemp_env.envs.disturbances import TERMS
+from hemp_env.envs.common.disturbances import TERMS
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,7 +9,7 @@ Every agent (a run folder, a model file in one or a shipped agent; `NAME=SPEC` n
 baseline (a spec of `agents.evaluation.policies`) plays the same episodes, by default the
 validation episodes (`agents.common.episodes.VALIDATION_SEED` + i: no held-out seed is spent on
 choosing a weight); with `--gnss-faults` they ride through the GNSS fix faults of
-`hemp_env.envs.gnss` (the fix quality observed, the classical controllers on dead reckoning,
+`hemp_env.envs.common.gnss` (the fix quality observed, the classical controllers on dead reckoning,
 as in `agents.evaluate`). A trained APG run is labelled by its memory (MLP, frame stack K, GRU H)
 and its steering-rate weight (m^2 per (rad/s)^2, `agents.jaxrl.apg`); a `NAME=` agent keeps
 its name beside the weight in the plot. The target

@@ -44,7 +44,7 @@ def tune(scenario: str = "field", episodes: int = 16, progress: bool = True,
     from agents.control.baselines import PurePursuit, Stanley
     from agents.evaluation.metrics import policy_metrics
     from agents.evaluation.rollout import run_episodes
-    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.common.env_params import make_env_params
 
     params = make_env_params(scenario, aggregate=aggregate)
     seeds = list(range(episode_seed, episode_seed + episodes))

@@ -54,7 +54,7 @@ def closed_loop_header_errors(params, policy, episodes: int) -> np.ndarray:
     after an episode ends); one batched `core.step` per control step, the policy on the host."""
     import jax.numpy as jnp
 
-    from hemp_env.envs import core
+    from hemp_env.envs.straight import core
 
     seeds = HELD_OUT_SEED + np.arange(episodes)
     keys = jax.vmap(jax.random.key)(jnp.asarray(seeds))
@@ -79,7 +79,7 @@ def closed_loop_header_errors(params, policy, episodes: int) -> np.ndarray:
 
 def closed_loop_study(episodes: int) -> None:
     """Section 2 of the module docstring."""
-    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.common.env_params import make_env_params
 
     default = make_env_params("hard")
     policy = lqi_policy(default)  # one controller for every step size

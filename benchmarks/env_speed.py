@@ -141,7 +141,7 @@ def batched_runner(params: Any, num_envs: int, calls: int, amplitude: float = 1.
 
 def core_runner(num_envs: int, calls: int, **options) -> tuple[Runner, float]:
     """`batched_runner` of v0 (env `options` of `make_env_params`)."""
-    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.common.env_params import make_env_params
 
     return batched_runner(make_env_params("field", **options), num_envs, calls)
 
@@ -152,7 +152,7 @@ def physics_runner(num_envs: int, calls: int) -> Runner:
     import jax.numpy as jnp
 
     import hemp_env
-    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.common.env_params import make_env_params
     from hemp_env.physics.dynamics import state_derivative, with_tyre_states
     from hemp_env.physics.forces import FieldConditions
     from hemp_env.physics.integrators import INTEGRATORS
@@ -234,8 +234,8 @@ def cost_analysis() -> dict[str, tuple[float, float]]:
     import jax
     import jax.numpy as jnp
 
-    from hemp_env.envs import core
-    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.common.env_params import make_env_params
+    from hemp_env.envs.straight import core
 
     def counted(compiled: Any, per: int) -> tuple[float, float]:
         cost = compiled.cost_analysis()
@@ -283,7 +283,8 @@ def main() -> None:
         "single": gym_runner("hemp_env:HempHarvesterStraight-v2", 500),
     }
     if not args.targets:
-        runners["single_lag_free"] = gym_runner("hemp_env:HempHarvesterStraight-v2", 500, **LAG_FREE)
+        runners["single_lag_free"] = gym_runner("hemp_env:HempHarvesterStraight-v2", 500,
+                                                **LAG_FREE)
     compile_s = {}
     for n in sizes:
         calls = max(3, min(200, 4000 // n))

@@ -27,8 +27,8 @@ from env_speed import Runner, batched_runner, batched_setup, timed_rounds
 
 def row_params(row: str | None) -> Any:
     """`field` params: the straight row's if `row` is None, else the curved row's on `row`."""
-    from hemp_env.envs.env_params import make_env_params
-    from hemp_env.envs.row_params import make_row_env_params
+    from hemp_env.envs.common.env_params import make_env_params
+    from hemp_env.envs.curved.params import make_row_env_params
 
     return make_env_params("field") if row is None else make_row_env_params(row, "field")
 
@@ -43,7 +43,7 @@ def params_scan_runner(params: Any, num_envs: int, calls: int) -> Runner:
     """`calls` batched steps of the env of `params` inside one jitted `lax.scan`."""
     import jax
 
-    from hemp_env.envs import core
+    from hemp_env.envs.common import batching
 
     kind, params, keys, state = batched_setup(params, num_envs)
     axes = kind.params_axes(params, True)
@@ -52,7 +52,7 @@ def params_scan_runner(params: Any, num_envs: int, calls: int) -> Runner:
     @jax.jit
     def steps(keys, state):
         def one(carry, _):
-            out = core.batched_autoreset(kind.step_env, kind.reset_env, *carry, actions,
+            out = batching.batched_autoreset(kind.step_env, kind.reset_env, *carry, actions,
                                          params, axes)
             return (out.keys, out.state), out.reward.sum()
 

@@ -7,7 +7,7 @@ scales the cornering stiffness of some draws up (x2, x5, x10: tyres stiffer than
 Each is trimmed straight at 0.5, 1.54 and 3 m/s, linearised (`hemp_env.analysis.linear`) and
 `hemp_env.analysis.step_stability.largest_stable_step` bisects the step of RK4 and RKC2 on
 its eigenvalues. Prints a row per case and the minimum per tyre-stiffness factor: the figures
-`hemp_env.envs.env_params.MAX_SIM_DT` and `max_sim_dt` are derived from.
+`hemp_env.envs.common.env_params.MAX_SIM_DT` and `max_sim_dt` are derived from.
 
     python benchmarks/step_stability.py [--draws 32]
 """
@@ -24,9 +24,9 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from hemp_env.analysis.step_stability import step_stability_table  # noqa: E402
-from hemp_env.envs.core import reset_state  # noqa: E402
-from hemp_env.envs.disturbances import episode_aggregate  # noqa: E402
-from hemp_env.envs.env_params import make_env_params  # noqa: E402
+from hemp_env.envs.common.disturbances import episode_aggregate  # noqa: E402
+from hemp_env.envs.common.env_params import make_env_params  # noqa: E402
+from hemp_env.envs.straight.core import reset_state  # noqa: E402
 from hemp_env.physics.params import AggregateParams  # noqa: E402
 
 SPEEDS = (0.5, 1.54, 3.0)

@@ -3,8 +3,8 @@
 Layers, each importing only those below it: `wrappers` (Gymnasium and SB3 front ends) and
 `analysis` (stability and design) <- `envs` (the functional RL environment) <- `physics` (the
 Lagrange model). Importing `hemp_env` registers `HempHarvesterStraight-v2` (the straight row),
-`HempHarvesterCurved-v2` (curved rows: `hemp_env.envs.row_core`) and `HempHarvesterField-v2`
-(a whole field: `hemp_env.envs.field_core`) with Gymnasium, and their former versions `-v1`
+`HempHarvesterCurved-v2` (curved rows: `hemp_env.envs.curved.core`) and `HempHarvesterField-v2`
+(a whole field: `hemp_env.envs.field.core`) with Gymnasium, and their former versions `-v1`
 (the kernel reward).
 """
 
@@ -17,7 +17,7 @@ _protect()  # before any submodule can create a JAX array (see hemp_env._jax_set
 _prefer_sync()
 
 from hemp_env import envs, physics  # noqa: E402
-from hemp_env.envs.env_params import EnvParams, make_env_params  # noqa: E402
+from hemp_env.envs.common.env_params import EnvParams, make_env_params  # noqa: E402
 from hemp_env.physics import dynamics  # noqa: E402
 from hemp_env.physics.forces import FieldConditions  # noqa: E402
 from hemp_env.physics.params import AggregateParams  # noqa: E402

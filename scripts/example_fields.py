@@ -13,7 +13,7 @@ Local polygons in metres (x east, y north) about an origin near Hlukhiv, Ukraine
 
 from __future__ import annotations
 
-from hemp_env.envs.field.boundary import FIELDS_DIR, field_from_points, write_geojson
+from hemp_env.envs.field.planning.boundary import FIELDS_DIR, field_from_points, write_geojson
 
 ORIGIN = (33.91, 51.68)
 """(longitude, latitude) degrees of the fields' local frames."""

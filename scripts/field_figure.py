@@ -13,7 +13,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from hemp_env.envs.field import plan_field, read_field  # noqa: E402
+from hemp_env.envs.field.planning import plan_field, read_field  # noqa: E402
 from hemp_env.wrappers.field_plot import plot_plan  # noqa: E402
 
 

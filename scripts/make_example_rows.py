@@ -14,7 +14,8 @@ import json
 import numpy as np
 from pyproj import CRS, Transformer
 
-from hemp_env.envs.rows import ROWS_DIR, SPACING, from_curvature
+from hemp_env.envs.curved.geometry import SPACING, from_curvature
+from hemp_env.envs.curved.row_files import ROWS_DIR
 
 FIX_SPACING = 2.5
 """Distance (m) between logged fixes."""

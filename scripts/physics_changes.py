@@ -24,7 +24,7 @@ from agents.evaluation.metrics import policy_metrics  # noqa: E402
 from agents.evaluation.rollout import run_episodes  # noqa: E402
 from hemp_env import AggregateParams  # noqa: E402
 from hemp_env.analysis.linear import stability_summary  # noqa: E402
-from hemp_env.envs.env_params import make_env_params  # noqa: E402
+from hemp_env.envs.common.env_params import make_env_params  # noqa: E402
 from hemp_env.physics.dynamics import tyre_states_needed  # noqa: E402
 from hemp_env.physics.operating_point import OperatingPoint  # noqa: E402
 from hemp_env.physics.params import FORMER_DEFAULTS  # noqa: E402

@@ -11,8 +11,8 @@ import pytest
 import hemp_env  # noqa: F401  (registers the env)
 from agents.control import baselines
 from agents.evaluation.rollout import run_episodes
-from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.observation import OBS_INDEX
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.common.observation import OBS_INDEX
 
 SEEDS = [910_000, 910_001, 910_002, 910_003]  # tuning/test seeds, not the evaluation ones
 

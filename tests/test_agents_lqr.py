@@ -19,8 +19,8 @@ from agents.control.lqr import (
     straight_trim,
 )
 from agents.evaluation.rollout import run_episodes
-from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.rewards import RewardParams, reward_terms
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.common.rewards import RewardParams, reward_terms
 from hemp_env.physics.dynamics import state_derivative
 from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.statics import static_axle_loads

@@ -13,7 +13,7 @@ from agents.evaluation.metrics import policy_metrics
 from agents.evaluation.policies import PRETRAINED, load_trained_policy, make_baseline
 from agents.evaluation.rollout import run_episodes
 from hemp_env import canonical_env_id
-from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.common.env_params import make_env_params
 
 SEEDS = list(range(HELD_OUT_SEED, HELD_OUT_SEED + 4))
 LEAD = {"apg_field": {False: 0.95, True: 0.84}, "apg_hard": {False: 0.93, True: 0.86},
@@ -86,7 +86,7 @@ def _against_lqi(name: str, faults: bool) -> tuple[dict, dict]:
     from agents.control.lqr import LQRPolicy
     from agents.control.residual import ResidualPolicy
     from agents.evaluation.policies import PRETRAINED_DIR
-    from hemp_env.envs.row_params import make_row_env_params
+    from hemp_env.envs.curved.params import make_row_env_params
 
     folder = PRETRAINED_DIR / name
     config = read_config(folder)
@@ -163,7 +163,7 @@ def test_the_shipped_field_agent_cuts_closer_than_lqi_on_an_unseen_field():
     against LQI's 0.34 / 0.17 m^2 per pass)."""
     from agents.evaluation.field_metrics import field_policy_metrics
     from agents.evaluation.policies import resolve_policies
-    from hemp_env.envs.field_params import make_field_env_params
+    from hemp_env.envs.field.params import make_field_env_params
     from tests.test_field_env import FIELD, HEADLAND
 
     params = make_field_env_params(FIELD, "field", passes=2, headland_width=HEADLAND)

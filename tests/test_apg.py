@@ -18,7 +18,7 @@ from agents.jaxrl.apg import APGConfig, episode, init_network, squared_error
 from agents.jaxrl.normalization import RunningMoments
 from agents.training.experiment import run_task_tag
 from agents.training.settings import TrainArgs
-from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.common.env_params import make_env_params
 from hemp_env.wrappers.vector import keys_from_seeds
 from tests.test_field_env import FIELD, HEADLAND
 from tests.training_runs import TrainRunner
@@ -135,7 +135,7 @@ def test_a_field_episode_counts_until_its_last_pass_ends():
     truncates it, at the end of its last pass, though the scan runs on: the zero network's
     steps and path-error MSE are the `lqi` baseline's recorded episode (header error on the
     pass, C1's offset weighted in the headland)."""
-    from hemp_env.envs.field_params import make_field_env_params
+    from hemp_env.envs.field.params import make_field_env_params
 
     params = make_field_env_params(FIELD, "field", passes=1, start_pass=0,
                                    headland_width=HEADLAND, max_steps=600)

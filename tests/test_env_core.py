@@ -11,9 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hemp_env.envs import actuator
-from hemp_env.envs import core as env
-from hemp_env.envs.disturbances import (
+from hemp_env.envs.common import actuator, batching
+from hemp_env.envs.common.disturbances import (
     SCENARIOS,
     TERMS,
     DisturbanceParams,
@@ -22,10 +21,11 @@ from hemp_env.envs.disturbances import (
     field_conditions,
     stalk_density,
 )
-from hemp_env.envs.env_params import EnvParams, make_env_params, stack_env_params
-from hemp_env.envs.noise import uniform_normal
-from hemp_env.envs.observation import OBS_INDEX, observation_bounds, observation_size
-from hemp_env.envs.rewards import TASK_TERM_NAMES, TERM_NAMES, RewardParams, reward_terms
+from hemp_env.envs.common.env_params import EnvParams, make_env_params, stack_env_params
+from hemp_env.envs.common.noise import uniform_normal
+from hemp_env.envs.common.observation import OBS_INDEX, observation_bounds, observation_size
+from hemp_env.envs.common.rewards import TASK_TERM_NAMES, TERM_NAMES, RewardParams, reward_terms
+from hemp_env.envs.straight import core as env
 from hemp_env.physics.dynamics import drive_power, steady_slip
 from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.integrators import rk4_step
@@ -240,11 +240,11 @@ def test_batched_autoreset_matches_single_core(field):
     assert not np.allclose(np.asarray(out2.obs), np.asarray(out2.final_obs))
     for i in range(N_ENVS):
         single = jax.tree_util.tree_map(lambda x, i=i: x[i], params)
-        stream, _, reset_key = env.split_keys(streams[i])
+        stream, _, reset_key = batching.split_keys(streams[i])
         obs_i, state_i = env.reset(reset_key, single)
         np.testing.assert_allclose(np.asarray(obs[i]), np.asarray(obs_i), atol=1e-5)
         for out in (out1, out2):
-            stream, step_key, reset_key = env.split_keys(stream)
+            stream, step_key, reset_key = batching.split_keys(stream)
             step_out = env.step(step_key, state_i, actions[i], single)
             np.testing.assert_allclose(np.asarray(out.final_obs[i]), np.asarray(step_out[0]),
                                        atol=1e-5)
@@ -262,7 +262,7 @@ def test_autoreset_resets_exactly_the_finished_envs(field, finished):
     """16 envs (2 reset slots): up to 2 finished envs take the gather-reset-scatter path, 3
     the reset-all path; both give each finished env its own fresh reset, the rest untouched."""
     num_envs = 16
-    assert env.reset_slots(num_envs) == 2
+    assert batching.reset_slots(num_envs) == 2
     streams = jax.random.split(jax.random.key(3), num_envs)
     _, obs, state = env.batched_reset(streams, field)
     reset_keys = jax.random.split(jax.random.key(4), num_envs)
@@ -328,8 +328,8 @@ def test_autoreset_resets_each_env_with_its_own_params(field, finished):
     np.testing.assert_array_equal(np.asarray(out.truncated), done)
     assert not np.any(np.asarray(out.terminated))
     for i in range(N_ENVS):
-        stream, _, first_key = env.split_keys(streams[i])
-        _, step_key, reset_key = env.split_keys(stream)
+        stream, _, first_key = batching.split_keys(streams[i])
+        _, step_key, reset_key = batching.split_keys(stream)
         obs_i, state_i = env.reset(first_key, singles[i])
         np.testing.assert_allclose(np.asarray(obs[i]), np.asarray(obs_i), rtol=1e-6, atol=1e-6)
         step_out = env.step(step_key, state_i, actions[i], singles[i])

@@ -112,7 +112,7 @@ def test_bad_input(env):
 def test_episode_semantics_drift_and_feedback():
     """Without steering the header drag pulls the aggregate out of the corridor; a simple
     feedback on header error and heading keeps it on the strip for the whole 60 s."""
-    from hemp_env.envs.observation import OBS_INDEX
+    from hemp_env.envs.common.observation import OBS_INDEX
 
     environment = gym.make(ENV_ID, scenario="nominal")
     environment.reset(seed=0)

@@ -17,7 +17,7 @@ from agents.common.tasks import task_params
 from agents.evaluate import build_parser
 from agents.evaluation.policies import PRETRAINED_DIR
 from agents.training.settings import TrainArgs
-from hemp_env.envs.row_params import RowEnvParams
+from hemp_env.envs.curved.params import RowEnvParams
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import hemp_env
-from hemp_env.envs.env_params import FIELD_RANGES, make_env_params
+from hemp_env.envs.common.env_params import FIELD_RANGES, make_env_params
 from hemp_env.physics.params import AggregateParams
 from hemp_env.wrappers.row_env import ROW_OPTIONS
 

@@ -19,9 +19,10 @@ from agents.evaluation.compare import evaluate
 from agents.evaluation.metrics import METRIC_COLUMNS, policy_metrics
 from agents.evaluation.policies import BASELINE_SPECS, make_baseline, resolve_policies
 from agents.evaluation.report import markdown_table
-from hemp_env.envs import core
-from hemp_env.envs.disturbances import episode_aggregate
-from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.common import batching
+from hemp_env.envs.common.disturbances import episode_aggregate
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.straight import core
 from hemp_env.wrappers.vector import keys_from_seeds
 
 SEEDS = [930_000, 930_001, 930_002, 930_003]  # four: one compile for all rollout tests
@@ -130,13 +131,13 @@ def test_the_recorded_slope_is_the_one_the_next_step_holds(short, results):
     """`EpisodeBatch.slope` is the field's cross-slope at the tractor's x1 (what `core.advance`
     passes to `field_conditions`), and the samples beyond 2 deg form the slope section."""
     from agents.evaluation.field_report import SLOPE_ANGLE
-    from hemp_env.envs.disturbances import cross_slope
+    from hemp_env.envs.common.disturbances import cross_slope
 
     res, _ = results
     batch = res["batches"]["stanley"]
     words = keys_from_seeds(SEEDS, np.random.default_rng(0), None)
     for i in (0, 3):
-        _, _, reset_key = core.split_keys(jax.random.wrap_key_data(jnp.asarray(words[i])))
+        _, _, reset_key = batching.split_keys(jax.random.wrap_key_data(jnp.asarray(words[i])))
         _, state = core.reset(reset_key, short)
         for t in (0, 40, 80):
             expected = cross_slope(short.disturbance, state.field, batch.physics[i, t, 0])
@@ -203,7 +204,7 @@ def drawn_resistance(params, seeds) -> float:
     words = keys_from_seeds(list(seeds), np.random.default_rng(0), None)
     total = 0.0
     for data in words:
-        _, _, reset_key = core.split_keys(jax.random.wrap_key_data(jnp.asarray(data)))
+        _, _, reset_key = batching.split_keys(jax.random.wrap_key_data(jnp.asarray(data)))
         _, state = core.reset(reset_key, params)
         p = episode_aggregate(params.aggregate, params.disturbance, state.field, 0.0)
         weight = float(np.sum(np.asarray(p.m))) * float(p.gravity)
@@ -275,7 +276,7 @@ def test_terms_off_switch_off_only_those_terms(monkeypatch):
     """`evaluate_specs(terms_off=...)` plays the scenario with those terms at zero and the
     others as they are."""
     from agents.evaluation import compare
-    from hemp_env.envs.disturbances import TERMS
+    from hemp_env.envs.common.disturbances import TERMS
 
     seen = {}
     monkeypatch.setattr(compare, "evaluate", lambda policies, params, *a, **k: seen.update(
@@ -293,7 +294,7 @@ def test_start_scale_scales_only_the_initial_perturbation(monkeypatch, capsys, t
     """`evaluate_specs(start_scale=2)` plays the scenario with twice its start offsets' std and
     every other amplitude as it is; a negative scale is one error line."""
     from agents.evaluation import compare
-    from hemp_env.envs.disturbances import TERMS
+    from hemp_env.envs.common.disturbances import TERMS
 
     seen = {}
     monkeypatch.setattr(compare, "evaluate", lambda policies, params, *a, **k: seen.update(

@@ -1,6 +1,6 @@
-"""Field geometry (hemp_env.envs.field): pass offsets against a hand computation, turn curvature
-bounds and continuity, the kinematic chain against the model's kinematics and the steady turn,
-the boundary check of the whole aggregate, the bad fields refused, GeoJSON round trip."""
+"""Field geometry (hemp_env.envs.field.planning): pass offsets against a hand computation, turn
+curvature bounds and continuity, the kinematic chain against the model's kinematics and the steady
+turn, the boundary check of the whole aggregate, the bad fields refused, GeoJSON round trip."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from hemp_env.envs.field import (
+from hemp_env.envs.field.planning import (
     PlanOptions,
     field_from_points,
     plan_field,
@@ -19,11 +19,11 @@ from hemp_env.envs.field import (
     require_inside,
     write_geojson,
 )
-from hemp_env.envs.field.chain import follow, placement, steady_joints
-from hemp_env.envs.field.curves import Pose, end_pose
-from hemp_env.envs.field.plan import check_path, headland_needed
-from hemp_env.envs.field.polygon import inset, signed_area
-from hemp_env.envs.field.turns import TurnLimits, _turn_ends, cc_turn, turns_between
+from hemp_env.envs.field.planning.chain import follow, placement, steady_joints
+from hemp_env.envs.field.planning.curves import Pose, end_pose
+from hemp_env.envs.field.planning.plan import check_path, headland_needed
+from hemp_env.envs.field.planning.polygon import inset, signed_area
+from hemp_env.envs.field.planning.turns import TurnLimits, _turn_ends, cc_turn, turns_between
 from hemp_env.physics.kinematics import axle_points, header_point, joints
 from hemp_env.physics.params import AggregateParams
 
@@ -205,14 +205,14 @@ def test_geojson_round_trip_and_shipped_fields(tmp_path):
 def test_random_fields_are_reproducible_and_shaped_as_the_shipped_ones():
     """`random:SEED`: a skewed rectangle within the documented sizes, half of them with a bent
     (reflex) south edge; the same seed gives the same field; bad seeds are refused."""
-    from hemp_env.envs.field.boundary import (
+    from hemp_env.envs.field.params import as_field
+    from hemp_env.envs.field.planning.boundary import (
         RANDOM_FIELD_BEND,
         RANDOM_FIELD_LENGTH,
         RANDOM_FIELD_SKEW,
         RANDOM_FIELD_WIDTH,
         random_field,
     )
-    from hemp_env.envs.field_params import as_field
 
     sizes = []
     for seed in range(12):

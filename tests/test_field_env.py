@@ -1,4 +1,4 @@
-"""HempHarvesterField-v2 (hemp_env.envs.field_core) on a small field: the front ends equal the
+"""HempHarvesterField-v2 (hemp_env.envs.field.core) on a small field: the front ends equal the
 core, a straight pass equals the curved-row env on the same row, the header is lifted in the
 headland, the coverage accounting on hand cases, the boundary termination, the geometry inside
 jit against the host's, and the bad inputs."""
@@ -14,15 +14,17 @@ import numpy as np
 import pytest
 
 import hemp_env  # noqa: F401 - registers the ids
-from hemp_env.envs import field_core, row_core
-from hemp_env.envs import rows as row_lib
-from hemp_env.envs.field.chain import Footprint, outlines
-from hemp_env.envs.field.plan import default_entry_length, header_lag
-from hemp_env.envs.field.polygon import signed_distance as host_signed_distance
-from hemp_env.envs.field_geometry import outline_points, polygon_edges, signed_distance
-from hemp_env.envs.field_params import make_field_env_params, with_field
-from hemp_env.envs.observation import OBS_INDEX
-from hemp_env.envs.row_params import make_row_env_params
+from hemp_env.envs.common import batching
+from hemp_env.envs.common.observation import OBS_INDEX
+from hemp_env.envs.curved import core as row_core
+from hemp_env.envs.curved import geometry
+from hemp_env.envs.curved.params import make_row_env_params
+from hemp_env.envs.field import core as field_core
+from hemp_env.envs.field.outlines import outline_points, polygon_edges, signed_distance
+from hemp_env.envs.field.params import make_field_env_params, with_field
+from hemp_env.envs.field.planning.chain import Footprint, outlines
+from hemp_env.envs.field.planning.plan import default_entry_length, header_lag
+from hemp_env.envs.field.planning.polygon import signed_distance as host_signed_distance
 from hemp_env.physics.forces import stalk_resistance
 from hemp_env.physics.params import AggregateParams
 
@@ -73,7 +75,7 @@ def test_the_tables_and_the_observation_layout(params):
     # every pass works the 46 m between the headland edges (the last to the route's last
     # sample, up to one 0.1 m spacing short)
     np.testing.assert_allclose(np.asarray(f.header_end) - np.asarray(f.header_start), 46.0,
-                               atol=row_lib.SPACING)
+                               atol=geometry.SPACING)
     np.testing.assert_allclose(np.asarray(f.entry_start)[0], 0.0)
     obs, state = field_core.reset(jax.random.key(0), params)
     assert obs.shape == (field_core.observation_size(params),) == (26,)
@@ -145,7 +147,7 @@ def test_straight_pass_equals_the_curved_env(params):
         reward=flat.env.reward.replace(double_cut_weight=0.0)))
     route = params.rows.row(0)
     k = 800
-    curved = make_row_env_params(row_lib.Row(*(np.asarray(x)[:k] for x in route)),
+    curved = make_row_env_params(geometry.Row(*(np.asarray(x)[:k] for x in route)),
                                  env_params=params.env)
     obs, state = field_core.reset(jax.random.key(4), flat)
     c_obs, c_state = row_core.reset(jax.random.key(4), curved)
@@ -200,13 +202,13 @@ def test_single_env_equals_the_core_and_renders_the_field(params):
     assert info["start_pass"] == 0
     rng, _ = gym.utils.seeding.np_random(7)
     stream = jax.random.wrap_key_data(jnp.asarray(rng.integers(0, 2**32, 2, dtype=np.uint32)))
-    stream, _, reset_key = field_core.core.split_keys(stream)
+    stream, _, reset_key = batching.split_keys(stream)
     core_obs, state = field_core.reset(reset_key, params)
     np.testing.assert_allclose(obs, core_obs, atol=1e-6)
     for _ in range(12):
         action = feedback(obs)
         obs, reward, _, _, info = env.step(np.array([action], np.float32))
-        stream, step_key, _ = field_core.core.split_keys(stream)
+        stream, step_key, _ = batching.split_keys(stream)
         core_obs, state, core_reward, *_ = field_core.step(step_key, state, action, params)
         np.testing.assert_allclose(obs, core_obs, atol=1e-5)
         np.testing.assert_allclose(reward, core_reward, atol=1e-5)
@@ -239,7 +241,7 @@ def test_batched_front_ends_equal_the_core(params):
     for i in range(2):
         rng, _ = gym.utils.seeding.np_random(3 + i)
         stream = jax.random.wrap_key_data(jnp.asarray(rng.integers(0, 2**32, 2, np.uint32)))
-        _, _, reset_key = field_core.core.split_keys(stream)
+        _, _, reset_key = batching.split_keys(stream)
         np.testing.assert_allclose(obs[i], field_core.reset(reset_key, params)[0], atol=1e-6)
     for _ in range(5):
         actions = np.array([[feedback(o)] for o in obs], np.float32)

@@ -25,9 +25,10 @@ from agents.control.fix_aware import (
 )
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from agents.evaluation.policies import is_trained, resolve_policies
-from hemp_env.envs import core, gnss
-from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.observation import OBS_INDEX
+from hemp_env.envs.common import gnss
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.common.observation import OBS_INDEX
+from hemp_env.envs.straight import core
 
 N_ENVS, STEPS = 8, 300
 DENSE = {"float_rate": 0.05, "outage_rate": 0.15, "latency_rate": 0.0}
@@ -155,7 +156,7 @@ def test_the_rows_bend_under_the_header_is_the_integral_of_the_preview():
     """`bend_weights` on a preview of curvature c0 + c1 a (a m ahead of the header) gives
     int_0^D u (c0 + c1 u) du = c0 D^2 / 2 + c1 D^3 / 3 (Simpson's rule is exact there)."""
     from agents.control.row_reference import RowPreview
-    from hemp_env.envs.row_params import make_row_env_params
+    from hemp_env.envs.curved.params import make_row_env_params
 
     preview = RowPreview.of(make_row_env_params("arc", env_params=_params(False)))
     c0, c1, d = 0.02, -0.003, preview.c1_ahead
@@ -168,7 +169,7 @@ def test_on_a_curved_row_the_estimate_follows_the_rows_bend_through_a_float():
     dead-reckoned header error of the fix-aware LQI stays within 7 cm RMS of the truth, and the
     same estimate without the bend term drifts much further (measured: 4.9 against 11.3 cm)."""
     from agents.evaluation.rollout import run_episodes
-    from hemp_env.envs.row_params import make_row_env_params
+    from hemp_env.envs.curved.params import make_row_env_params
 
     faults = {"float_rate": 0.1, "float_duration_min": 20.0, "float_duration_max": 40.0,
               "outage_rate": 0.0, "latency_rate": 0.0}

@@ -1,4 +1,4 @@
-"""GNSS fix faults (`hemp_env.envs.gnss`): the process's statistics against its parameters,
+"""GNSS fix faults (`hemp_env.envs.common.gnss`): the process's statistics against its parameters,
 held fixes, missing fixes and latency steps on both tasks, the fix-quality flag, the channels a
 fault leaves alone, off = the observation without faults, batched = single with autoreset."""
 
@@ -12,10 +12,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hemp_env.envs import core, gnss, row_core
-from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.observation import OBS_INDEX, observation_size
-from hemp_env.envs.row_params import make_row_env_params
+from hemp_env.envs.common import batching, gnss
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.common.observation import OBS_INDEX, observation_size
+from hemp_env.envs.curved import core as row_core
+from hemp_env.envs.curved.params import make_row_env_params
+from hemp_env.envs.straight import core
 
 DT = 0.1
 STEPS = 240
@@ -150,12 +152,12 @@ def _record(kind, step_out):
 def _rollout(key, params, kind):
     """One env for STEPS steps under `_control`, with autoreset by the front ends' key
     protocol (`core` module docstring); per step the records of `_record`."""
-    key, _, reset_key = core.split_keys(key)
+    key, _, reset_key = batching.split_keys(key)
     _, state = kind.reset_env(reset_key, params)
 
     def body(carry, t):
         key, state, control = carry
-        key, step_key, reset_key = core.split_keys(key)
+        key, step_key, reset_key = batching.split_keys(key)
         out = kind.step_env(step_key, state, _control(kind, control, t), params)
         control, rec = _record(kind, out)
         _, fresh = kind.reset_env(reset_key, params)
@@ -172,12 +174,12 @@ def _batched_rollout(keys, params, kind):
     """`_rollout` of N envs through the batched front ends' `batched_autoreset` (records (T,
     N, ...); mode and delay of the state after the autoreset: a fresh episode's where one
     ended)."""
-    keys, _, state = core.batched_reset_with(kind.reset_env, keys, params, None)
+    keys, _, state = batching.batched_reset_with(kind.reset_env, keys, params, None)
 
     def body(carry, t):
         keys, state, control = carry
         action = jax.vmap(lambda c: _control(kind, c, t))(control)
-        out = core.batched_autoreset(kind.step_env, kind.reset_env, keys, state, action,
+        out = batching.batched_autoreset(kind.step_env, kind.reset_env, keys, state, action,
                                      params, None)
         fake = (out.final_obs, out.state, out.reward, out.terminated, out.truncated, out.info)
         control, rec = jax.vmap(lambda *a: _record(kind, a))(*fake)

@@ -16,8 +16,8 @@ import pytest
 
 import hemp_env
 from hemp_env import AggregateParams
-from hemp_env.envs import core
-from hemp_env.envs.env_params import EnvParams, make_env_params
+from hemp_env.envs.common.env_params import EnvParams, make_env_params
+from hemp_env.envs.straight import core
 
 FIELDS = ("m", "I", "a", "l", "cornering_coeff", "header_offset")
 DURATION = 6.0

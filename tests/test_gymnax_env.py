@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from gymnax.wrappers import FlattenObservationWrapper, GymnaxToGymWrapper, LogWrapper
 
-from hemp_env.envs import core, make_env_params
+from hemp_env.envs import make_env_params
+from hemp_env.envs.straight import core
 from hemp_env.wrappers.gymnax_env import GymnaxParams, HempHarvesterGymnax
 
 

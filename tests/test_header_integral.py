@@ -11,7 +11,7 @@ import pytest
 import hemp_env
 from agents.common import runs
 from agents.evaluation.policies import WithHeaderIntegral
-from hemp_env.envs.observation import HEADER_INTEGRAL_BOUND, HEADER_INTEGRAL_NAME, OBS_INDEX
+from hemp_env.envs.common.observation import HEADER_INTEGRAL_BOUND, HEADER_INTEGRAL_NAME, OBS_INDEX
 
 
 @pytest.mark.parametrize("env_id, options, after", [

@@ -251,7 +251,7 @@ def test_several_seeds_initialise_without_batched_lapack_calls():
     matrix at a time: jaxlib 0.10's batched CPU LAPACK kernels wait on XLA's own thread pool
     from inside it, and two of them at once deadlocked `train.py --seeds 3-4` on 2 CPUs."""
     from agents.jaxrl.ppo import PPOTrainer
-    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.common.env_params import make_env_params
 
     config = PPOConfig.from_hyperparams({"n_envs": 2, "n_steps": 8, "batch_size": 16})
     trainer = PPOTrainer(config, make_env_params(), n_seeds=2)

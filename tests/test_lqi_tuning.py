@@ -15,8 +15,8 @@ from agents.control.lqi_tuned import GAIN_TASKS, TUNED_GAINS, gain_task, load_tu
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from agents.evaluation.rollout import run_episodes
 from agents.jaxrl.lqi_tuning import LQITuner, LQITuningConfig
-from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.row_params import make_row_env_params
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.curved.params import make_row_env_params
 
 HORIZON = 40
 """Control steps per tuning episode in these tests (4 s)."""

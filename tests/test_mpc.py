@@ -10,8 +10,8 @@ from agents.control.lqr import LQRPolicy
 from agents.control.mpc import KalmanFilter, MPCPolicy
 from agents.control.qp_check import exact_qp, relative_gap
 from agents.evaluation.rollout import run_episodes
-from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.row_params import make_row_env_params
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.curved.params import make_row_env_params
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.envs import core
-from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.straight import core
 from hemp_env.wrappers.packing import SEQUENTIAL_BYTES, FlatLayout, chunk_length
 
 

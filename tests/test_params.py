@@ -123,7 +123,7 @@ def test_bad_files_raise(tmp_path):
 
 
 def test_validation_runs_where_users_build_params_not_when_jax_rebuilds_them(p):
-    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.common.env_params import make_env_params
     from hemp_env.physics.operating_point import OperatingPoint
 
     unchecked = jax.tree.map(lambda x: -x, p)  # a tree JAX could build: no error

@@ -22,7 +22,7 @@ from agents.jaxrl.recurrent import (
     is_recurrent,
     recurrent_action,
 )
-from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.common.env_params import make_env_params
 
 SETTINGS = {"activation": "Tanh", "norm_obs": True, "clip_obs": 10.0}
 

@@ -11,8 +11,8 @@ import pytest
 import hemp_env
 from agents.control.residual import LQILaw, ResidualPolicy, base_lqi, residual_core
 from agents.training.settings import TrainArgs
-from hemp_env.envs import core
-from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.straight import core
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +76,7 @@ def test_residual_needs_a_valid_scale(field):
 def test_zero_correction_is_lqi_on_a_curved_row():
     """On HempHarvesterCurved-v2 the residual core's JAX LQI (about the row's steady turn, from the
     preview) applies the numpy `lqi` baseline's commands, step for step on a 40 m arc."""
-    from hemp_env.envs.row_params import make_row_env_params
+    from hemp_env.envs.curved.params import make_row_env_params
 
     params = make_row_env_params("arc:40", "field")
     kind = residual_core(params, 0.3)

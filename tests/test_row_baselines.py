@@ -18,8 +18,8 @@ from agents.control.lqr import LQRPolicy
 from agents.control.row_reference import line_curvature, steady_turn
 from agents.evaluation.policies import PRETRAINED, resolve_policies
 from agents.evaluation.rollout import run_episodes
-from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.row_params import make_row_env_params
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.curved.params import make_row_env_params
 from hemp_env.physics.kinematics import axle_points
 
 

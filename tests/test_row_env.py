@@ -1,4 +1,4 @@
-"""HempHarvesterCurved-v2's functional core (`hemp_env.envs.row_core`): parity with v0 on the
+"""HempHarvesterCurved-v2's functional core (`hemp_env.envs.curved.core`): parity with v0 on the
 straight row, the off-tracking of the trailed header on an arc against the kinematic chain (computed
 here from the geometry), the start on the row, the end at the row's end, the random row pool
 and the batched autoreset."""
@@ -12,8 +12,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hemp_env.envs import core, row_core
-from hemp_env.envs.row_params import make_row_env_params
+from hemp_env.envs.common import batching
+from hemp_env.envs.curved import core as row_core
+from hemp_env.envs.curved.params import make_row_env_params
+from hemp_env.envs.straight import core
 
 
 def _actions(n: int, seed: int = 0) -> np.ndarray:
@@ -172,14 +174,14 @@ def test_batched_autoreset_matches_single_envs():
     keys, obs, state = row_core.batched_reset(streams, params)
     single = []
     for i in range(3):
-        k, _, reset_key = core.split_keys(streams[i])
+        k, _, reset_key = batching.split_keys(streams[i])
         single.append([k, *row_core.reset(reset_key, params)])
     actions = _actions(3 * 12, 4).reshape(12, 3)
     for t in range(12):
         out = row_core.autoreset_step(keys, state, jnp.asarray(actions[t]), params)
         keys, state = out.keys, out.state
         for i in range(3):
-            k, step_key, reset_key = core.split_keys(single[i][0])
+            k, step_key, reset_key = batching.split_keys(single[i][0])
             o, s, r, term, trunc, info = row_core.step(step_key, single[i][2], actions[t, i],
                                                        params)
             np.testing.assert_allclose(out.final_obs[i], o, atol=1e-6)

@@ -13,8 +13,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import hemp_env  # noqa: F401 - registers the ids
-from hemp_env.envs import row_core
-from hemp_env.envs.row_params import PREVIEW_DISTANCES, make_row_env_params
+from hemp_env.envs.common import batching
+from hemp_env.envs.curved import core as row_core
+from hemp_env.envs.curved.params import PREVIEW_DISTANCES, make_row_env_params
 from hemp_env.wrappers.gymnax_env import HempHarvesterGymnax
 from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
 
@@ -45,12 +46,12 @@ def test_single_env_equals_the_core():
     obs, _ = env.reset(seed=11)
     rng, _ = gym.utils.seeding.np_random(11)
     stream = jax.random.wrap_key_data(jnp.asarray(rng.integers(0, 2**32, 2, dtype=np.uint32)))
-    stream, _, reset_key = row_core.core.split_keys(stream)
+    stream, _, reset_key = batching.split_keys(stream)
     core_obs, state = row_core.reset(reset_key, params)
     np.testing.assert_allclose(obs, core_obs, atol=1e-6)
     for action in ACTIONS[:10]:
         obs, reward, *_ , info = env.step(np.array([action]))
-        stream, step_key, _ = row_core.core.split_keys(stream)
+        stream, step_key, _ = batching.split_keys(stream)
         core_obs, state, core_reward, *_ = row_core.step(step_key, state, action, params)
         np.testing.assert_allclose(obs, core_obs, atol=1e-5)
         np.testing.assert_allclose(reward, core_reward, atol=1e-5)

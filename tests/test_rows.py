@@ -1,6 +1,7 @@
-"""Row geometry (hemp_env.envs.rows): built-ins against analytic curves, waypoint rows against
-the circle they sample, the jitted Frenet projection against a brute-force nearest-point
-search on the dense polyline, bad rows, and random rows reproducible from their seed."""
+"""Row geometry (hemp_env.envs.curved: geometry, row_files, projection): built-ins against
+analytic curves, waypoint rows against the circle they sample, the jitted Frenet projection against
+a brute-force nearest-point search on the dense polyline, bad rows, and random rows reproducible
+from their seed."""
 
 from __future__ import annotations
 
@@ -9,40 +10,40 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from hemp_env.envs import rows
+from hemp_env.envs.curved import geometry, projection, row_files
 from hemp_env.physics.params import AggregateParams
 
 
 def test_arc_lies_on_its_circle():
-    row = rows.arc(25.0, length=60.0)
+    row = geometry.arc(25.0, length=60.0)
     centre = np.array([0.0, 25.0])
     np.testing.assert_allclose(np.linalg.norm(row.xy - centre, axis=1), 25.0, atol=1e-9)
     assert row.heading[-1] == pytest.approx(60.0 / 25.0, rel=1e-12)
     assert row.length == pytest.approx(60.0)
-    right = rows.arc(-25.0, length=60.0)
+    right = geometry.arc(-25.0, length=60.0)
     assert right.xy[-1, 1] < 0 and right.heading[-1] == pytest.approx(-2.4)
 
 
 def test_clothoid_and_s_curve_shapes():
-    row = rows.clothoid(50.0, straight_length=20.0, transition=30.0, length=100.0)
+    row = geometry.clothoid(50.0, straight_length=20.0, transition=30.0, length=100.0)
     k = row.curvature
     assert np.all(k[row.s <= 20.0] == 0) and k[-1] == pytest.approx(1 / 50.0)
     # heading gained over the transition: the integral of a linear ramp
     i = np.searchsorted(row.s, 50.0)
     assert row.heading[i] == pytest.approx(0.5 * 30.0 / 50.0, rel=1e-6)
-    s = rows.s_curve(40.0, length=200.0)
+    s = geometry.s_curve(40.0, length=200.0)
     assert np.max(s.curvature) == pytest.approx(1 / 40.0, rel=1e-3)
     assert abs(s.heading[-1]) < 1e-9  # the left and right bends cancel
 
 
 def test_random_row_is_reproducible_and_bounded():
-    a, b = rows.random_row(7), rows.random_row(7)
+    a, b = geometry.random_row(7), geometry.random_row(7)
     np.testing.assert_array_equal(a.xy, b.xy)
-    assert not np.allclose(rows.random_row(8).xy, a.xy)
+    assert not np.allclose(geometry.random_row(8).xy, a.xy)
     assert np.max(np.abs(a.curvature)) <= 1 / 40.0 + 1e-12
-    assert np.max(np.abs(np.diff(a.curvature))) / rows.SPACING <= 1 / 400.0 + 1e-9
+    assert np.max(np.abs(np.diff(a.curvature))) / geometry.SPACING <= 1 / 400.0 + 1e-9
     assert np.all(a.curvature[a.s < 1e-9] == 0)
-    rows.check_followable(a, AggregateParams())
+    geometry.check_followable(a, AggregateParams())
 
 
 def test_mixed_pool_holds_straights_arcs_and_random_rows():
@@ -51,7 +52,7 @@ def test_mixed_pool_holds_straights_arcs_and_random_rows():
     is the same kind of pool from the held-out seed."""
     from agents.common.episodes import HELD_OUT_ROW_SEED
     from agents.common.tasks import held_out
-    from hemp_env.envs.row_params import MIXED_ARC_CURVATURE, make_row_env_params, mixed_rows
+    from hemp_env.envs.curved.params import MIXED_ARC_CURVATURE, make_row_env_params, mixed_rows
 
     pool = mixed_rows(3, 12)
     low, high = MIXED_ARC_CURVATURE
@@ -64,7 +65,7 @@ def test_mixed_pool_holds_straights_arcs_and_random_rows():
             assert kappa.size == 1 and low <= abs(kappa[0]) <= high
             signs.add(np.sign(kappa[0]))
         else:
-            np.testing.assert_array_equal(row.xy, rows.random_row((3, i), length=150.0).xy)
+            np.testing.assert_array_equal(row.xy, geometry.random_row((3, i), length=150.0).xy)
     assert signs == {-1.0, 1.0}
     np.testing.assert_array_equal(mixed_rows(3, 12)[1].xy, pool[1].xy)
     params = make_row_env_params("mixed", "nominal", row_seed=3, pool_size=12)
@@ -77,11 +78,11 @@ def test_mixed_pool_holds_straights_arcs_and_random_rows():
 def test_waypoints_of_a_circle_give_its_curvature_and_length():
     angles = np.linspace(0.0, np.pi / 2, 12)
     points = 30.0 * np.stack([np.sin(angles), 1.0 - np.cos(angles)], axis=1)
-    row = rows.from_waypoints(points)
+    row = geometry.from_waypoints(points)
     assert row.length == pytest.approx(30.0 * np.pi / 2, rel=1e-3)
     inner = (row.s > 5.0) & (row.s < row.length - 5.0)
     np.testing.assert_allclose(row.curvature[inner], 1 / 30.0, rtol=0.02)
-    np.testing.assert_allclose(np.diff(row.s), rows.SPACING)
+    np.testing.assert_allclose(np.diff(row.s), geometry.SPACING)
 
 
 def _brute_force(xy: np.ndarray, point: np.ndarray) -> tuple[float, float]:
@@ -97,13 +98,13 @@ def _brute_force(xy: np.ndarray, point: np.ndarray) -> tuple[float, float]:
 
 
 def test_projection_equals_brute_force_search():
-    row = rows.s_curve(30.0, length=120.0)
-    table = rows.as_arrays(row, jnp.float64)
-    project = jax.jit(rows.project, static_argnames="window")
+    row = geometry.s_curve(30.0, length=120.0)
+    table = geometry.as_arrays(row, jnp.float64)
+    project = jax.jit(projection.project, static_argnames="window")
     rng = np.random.default_rng(3)
     for _ in range(40):
         s_true = rng.uniform(1.0, 119.0)
-        k = int(s_true / rows.SPACING)
+        k = int(s_true / geometry.SPACING)
         normal = np.array([-np.sin(row.heading[k]), np.cos(row.heading[k])])
         point = row.xy[k] + rng.uniform(-2.0, 2.0) * normal
         guess = s_true + rng.uniform(-3.0, 3.0)  # the previous step's arc length, roughly
@@ -113,11 +114,11 @@ def test_projection_equals_brute_force_search():
         assert float(got.lateral) == pytest.approx(lateral_ref, abs=1e-9)
         assert float(got.heading) == pytest.approx(row.heading[k], abs=0.02)
     # left of a left-turning arc is inside it; beyond the end the last segment extends
-    arc = rows.as_arrays(rows.arc(20.0, length=30.0), jnp.float64)
-    inside = rows.project(arc, jnp.asarray([0.0, 1.0]), jnp.asarray(0.0))
+    arc = geometry.as_arrays(geometry.arc(20.0, length=30.0), jnp.float64)
+    inside = projection.project(arc, jnp.asarray([0.0, 1.0]), jnp.asarray(0.0))
     assert float(inside.lateral) == pytest.approx(1.0, abs=1e-4)  # the chords: sagitta
-    line = rows.as_arrays(rows.straight(10.0), jnp.float64)
-    beyond = rows.project(line, jnp.asarray([12.0, -0.5]), jnp.asarray(10.0))
+    line = geometry.as_arrays(geometry.straight(10.0), jnp.float64)
+    beyond = projection.project(line, jnp.asarray([12.0, -0.5]), jnp.asarray(10.0))
     assert float(beyond.s) == pytest.approx(12.0) and float(beyond.lateral) == pytest.approx(-0.5)
 
 
@@ -130,25 +131,25 @@ def test_projection_equals_brute_force_search():
 ])
 def test_bad_waypoints(points, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        rows.from_waypoints(points)
+        geometry.from_waypoints(points)
 
 
 def test_row_files_and_followability(tmp_path):
     path = tmp_path / "row.csv"
     path.write_text("x,y\n0,0\n10,0.5\n20,2\n30,4.5\n")
-    row = rows.read_csv(path)
+    row = row_files.read_csv(path)
     assert row.xy[0].tolist() == [0.0, 0.0] and row.length > 30.0
     with pytest.raises(ValueError, match="cannot read row file"):
-        rows.read_csv(tmp_path / "missing.csv")
+        row_files.read_csv(tmp_path / "missing.csv")
     (tmp_path / "bad.csv").write_text("x,y\n0,zero\n")
     with pytest.raises(ValueError, match="not a CSV of x, y numbers"):
-        rows.read_csv(tmp_path / "bad.csv")
+        row_files.read_csv(tmp_path / "bad.csv")
     p = AggregateParams()
-    assert rows.min_turning_radius(p) == pytest.approx(2.37 / np.tan(np.radians(30.0)))
+    assert geometry.min_turning_radius(p) == pytest.approx(2.37 / np.tan(np.radians(30.0)))
     # the ramp to 1/3 1/m over 5 m passes 1/4.10 1/m at 30 + 5 x 3 / 4.10 = 33.65 m
     with pytest.raises(ValueError, match=r"at arc length 33.7 m is tighter than the "
                                          r"aggregate's minimum turning radius 4.10 m"):
-        rows.check_followable(rows.clothoid(3.0, straight_length=30.0, transition=5.0,
+        geometry.check_followable(geometry.clothoid(3.0, straight_length=30.0, transition=5.0,
                                             length=50.0), p)
 
 
@@ -165,7 +166,7 @@ def test_geojson_row_in_a_local_metric_frame(tmp_path):
          "geometry": {"type": "LineString", "coordinates": coordinates}}]}
     path = tmp_path / "row.geojson"
     path.write_text(json.dumps(feature))
-    row = rows.read_geojson(path)
+    row = row_files.read_geojson(path)
     np.testing.assert_allclose(row.xy[0], [0.0, 0.0], atol=1e-9)
     east = np.argmin(np.abs(row.xy[:, 0] - 71.7))
     assert abs(row.xy[east, 1]) < 0.2  # still on the eastward leg
@@ -173,40 +174,41 @@ def test_geojson_row_in_a_local_metric_frame(tmp_path):
     (tmp_path / "none.geojson").write_text(json.dumps({"type": "Point",
                                                        "coordinates": [30, 50]}))
     with pytest.raises(ValueError, match="holds no GeoJSON LineString"):
-        rows.read_geojson(tmp_path / "none.geojson")
+        row_files.read_geojson(tmp_path / "none.geojson")
     (tmp_path / "far.geojson").write_text(json.dumps(
         {"type": "LineString", "coordinates": [[30, 50], [200, 50]]}))
     with pytest.raises(ValueError, match="not finite WGS84"):
-        rows.read_geojson(tmp_path / "far.geojson")
+        row_files.read_geojson(tmp_path / "far.geojson")
     (tmp_path / "broken.geojson").write_text("{not json")
     with pytest.raises(ValueError, match="cannot read row file"):
-        rows.read_geojson(tmp_path / "broken.geojson")
+        row_files.read_geojson(tmp_path / "broken.geojson")
 
 
 def test_repeated_fixes_are_dropped_and_counted(tmp_path):
     """A tractor standing still logs the same fix again: dropped, counted, the row unchanged."""
     track = np.array([[0.0, 0.0], [10.0, 0.5], [20.0, 2.0], [30.0, 4.5]])
     stopped = np.insert(track, 2, [track[1], track[1] + 0.004, track[1]], axis=0)
-    kept, dropped = rows.drop_repeated(stopped)
+    kept, dropped = geometry.drop_repeated(stopped)
     assert dropped == 3 and np.array_equal(kept, track)
-    np.testing.assert_allclose(rows.from_waypoints(stopped).xy, rows.from_waypoints(track).xy)
+    np.testing.assert_allclose(geometry.from_waypoints(stopped).xy,
+                               geometry.from_waypoints(track).xy)
     path = tmp_path / "stopped.csv"
     path.write_text("x,y\n" + "\n".join(f"{x},{y}" for x, y in stopped) + "\n")
-    row, count = rows.read_row(path)
-    assert count == 3 and row.length == pytest.approx(rows.from_waypoints(track).length)
+    row, count = row_files.read_row(path)
+    assert count == 3 and row.length == pytest.approx(geometry.from_waypoints(track).length)
 
 
 @pytest.mark.parametrize("name", ["field_row_3", "field_row_7"])
 def test_shipped_rows(name):
-    from hemp_env.envs.row_params import make_row_env_params, make_rows
+    from hemp_env.envs.curved.params import make_row_env_params, make_rows
 
-    path = rows.SHIPPED_ROWS[name]
+    path = row_files.SHIPPED_ROWS[name]
     assert path.suffix == {"field_row_3": ".csv", "field_row_7": ".geojson"}[name]
-    row, dropped = rows.read_row(path)
+    row, dropped = row_files.read_row(path)
     assert 150.0 < row.length < 300.0 and dropped > 0  # a recorded-looking row with a stop
     curvature = np.abs(np.asarray(row.curvature))
     assert 1 / 100 < curvature.max() < 1 / 30  # curved, and within the agents' training range
-    rows.check_followable(row, AggregateParams())
+    geometry.check_followable(row, AggregateParams())
     by_name, label, count = make_rows(name)
     by_path, _, _ = make_rows(str(path))
     assert label == name and count == dropped
@@ -222,6 +224,6 @@ def test_shipped_row_in_the_env_and_misspelt_names():
 
     env = gym.make(hemp_env.ROW_ENV_ID, row="field_row_7")
     _, info = env.reset(seed=0)
-    assert info["dropped_fixes"] == rows.read_row(rows.SHIPPED_ROWS["field_row_7"])[1]
+    assert info["dropped_fixes"] == row_files.read_row(row_files.SHIPPED_ROWS["field_row_7"])[1]
     with pytest.raises(ValueError, match="did you mean 'field_row_7'"):
         gym.make(hemp_env.ROW_ENV_ID, row="field_row7")

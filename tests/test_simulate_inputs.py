@@ -13,8 +13,8 @@ import pytest
 
 import hemp_env
 from hemp_env.analysis.paper import reproduce
-from hemp_env.envs import core
-from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.straight import core
 
 
 @pytest.fixture(scope="module")
@@ -67,8 +67,8 @@ COMMANDS = [episode_command(k) for k in range(EPISODE_STEPS)]
 
 FLOAT32_SCRIPT = f"""
 import json, numpy as np, jax, jax.numpy as jnp, hemp_env
-from hemp_env.envs import core
-from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.straight import core
+from hemp_env.envs.common.env_params import make_env_params
 t = hemp_env.simulate(hemp_env.AggregateParams.default(), np.pi / 40, 10.0)
 params = make_env_params("nominal")
 obs, state = core.reset(jax.random.key(0), params)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from hemp_env.analysis.step_stability import largest_stable_step, spectrum, stable_at
-from hemp_env.envs.core import reset_state
-from hemp_env.envs.disturbances import episode_aggregate
-from hemp_env.envs.env_params import make_env_params, max_sim_dt, tyre_stiffness_ratio
+from hemp_env.envs.common.disturbances import episode_aggregate
+from hemp_env.envs.common.env_params import make_env_params, max_sim_dt, tyre_stiffness_ratio
+from hemp_env.envs.straight.core import reset_state
 from hemp_env.physics.params import AggregateParams
 
 

@@ -1,4 +1,4 @@
-"""The task reward (`hemp_env.envs.rewards.TaskRewardParams`, the `-v2` ids): its optimum is
+"""The task reward (`hemp_env.envs.common.rewards.TaskRewardParams`, the `-v2` ids): its optimum is
 the header on the strip at a priced steering rate; the kernel reward stays on the `-v1` ids."""
 
 from __future__ import annotations
@@ -18,14 +18,14 @@ from hypothesis import strategies as st
 import hemp_env
 from agents.common import runs
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
-from hemp_env.envs import core
-from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.rewards import (
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.common.rewards import (
     TASK_TERM_NAMES,
     RewardParams,
     TaskRewardParams,
     step_reward,
 )
+from hemp_env.envs.straight import core
 
 TASK = TaskRewardParams.default()
 KERNELS = RewardParams.default()

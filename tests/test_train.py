@@ -126,7 +126,7 @@ def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
     runs.write_json(changed / runs.CONFIG, config)
     with pytest.raises(ValueError, match="different task"):
         TrainedPolicy.load(changed)
-    from hemp_env.envs.env_params import make_env_params
+    from hemp_env.envs.common.env_params import make_env_params
 
     with pytest.raises(ValueError, match="observation layout"):
         TrainedPolicy.load(run_dir, make_env_params("field", include_x1=True))
@@ -177,7 +177,7 @@ def test_initial_perturbation_scales_the_training_start_only():
     """--initial-perturbation scales the scenario's initial offset, heading and speed stds of
     the training params; the other disturbances stay the scenario's."""
     from agents.training.settings import make_params
-    from hemp_env.envs.disturbances import SCENARIOS
+    from hemp_env.envs.common.disturbances import SCENARIOS
 
     field = SCENARIOS["field"]
     params = make_params(parse_args(["--initial-perturbation", "0.25"]))

@@ -14,7 +14,7 @@ from agents.common import runs
 from agents.common.episodes import HELD_OUT_ROW_SEED
 from agents.common.tasks import held_out, task_params
 from agents.evaluation.policies import load_trained_policy
-from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
+from hemp_env.envs.curved.params import RowEnvParams, make_row_env_params
 
 
 def test_row_params_survive_the_run_folder_json():

@@ -38,7 +38,7 @@ from agents.control.lqr import (
 )
 from hemp_env import AggregateParams
 from hemp_env.analysis.cli import main
-from hemp_env.envs.env_params import make_env_params
+from hemp_env.envs.common.env_params import make_env_params
 from hemp_env.physics.params import FORMER_DEFAULTS
 
 REFERENCE = json.loads((Path(__file__).parent / "data" / "unification_reference.json")

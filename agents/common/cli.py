@@ -17,8 +17,8 @@ from typing import Any
 from agents.common.tasks import DEFAULT_FIELD, ENV_IDS, EVAL_ENV_IDS, FIELD_ENV_ID
 from hemp_env import canonical_env_id
 from hemp_env._names import check_names
-from hemp_env.envs.disturbances import SCENARIOS
-from hemp_env.envs.rewards import REWARD_FORMS
+from hemp_env.envs.common.disturbances import SCENARIOS
+from hemp_env.envs.common.rewards import REWARD_FORMS
 
 DEFAULT_ROW = "random"
 """The row of HempHarvesterCurved-v2 when `--row` is not given."""
@@ -87,10 +87,10 @@ def task_row(env_id: str, row: str | None) -> str:
 
 
 def add_gnss_faults(parser: argparse.ArgumentParser) -> None:
-    """`--gnss-faults`: the GNSS fix faults (`hemp_env.envs.gnss`) over the scenario."""
+    """`--gnss-faults`: the GNSS fix faults (`hemp_env.envs.common.gnss`) over the scenario."""
     parser.add_argument("--gnss-faults", action="store_true",
                         help="add GNSS fix faults to the scenario: RTK float periods, outages "
-                             "(fix held or missing) and latency steps (hemp_env.envs.gnss)")
+                             "(fix held or missing) and latency steps (hemp_env.envs.common.gnss)")
 
 
 def add_episodes(parser: argparse.ArgumentParser, episodes: int, episode_seed: int,
@@ -141,7 +141,7 @@ def add_progress(parser: argparse.ArgumentParser, default: bool = True,
 def add_reward(parser: argparse.ArgumentParser) -> None:
     """`--reward NAME=VALUE ...`: env reward overrides."""
     parser.add_argument("--reward", nargs="*", default=[], metavar="NAME=VALUE",
-                        help="env reward overrides (fields of hemp_env.envs.rewards."
+                        help="env reward overrides (fields of hemp_env.envs.common.rewards."
                              "TaskRewardParams, or RewardParams with the kernel reward), e.g. "
                              "header_scale=0.05 (default: none)")
 

@@ -7,7 +7,7 @@ path-tracker gain search `BASELINE_TUNING_SEED` + i; final evaluations, the matr
 foresight reference `HELD_OUT_SEED` + i. On curved rows, random rows come from the row pool
 `TRAINING_ROW_SEED` in training and `HELD_OUT_ROW_SEED` in evaluations.
 
-Key protocol (that of `hemp_env.envs.core`, so that an episode is the one a single
+Key protocol (that of `hemp_env.envs.straight.core`, so that an episode is the one a single
 `gymnasium.make` env plays after `reset(seed=s)`): the seed gives the key data of the env's
 stream (`episode_key_data`); `start_episode` splits it once and resets with the reset key;
 `play_step` splits the stream once per step and steps with the step key. Every consumer (the
@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.envs import core
+from hemp_env.envs.common import batching
 from hemp_env.wrappers.vector import keys_from_seeds
 
 VALIDATION_SEED = 500_000
@@ -58,21 +58,21 @@ def episode_key_data(seeds: Sequence[int]) -> jax.Array:
     return jnp.asarray(keys_from_seeds(seeds.tolist(), np.random.default_rng(0), None))
 
 
-def start_episode(kind: core.CoreFunctions, params: Any, key_data: jax.Array
+def start_episode(kind: batching.CoreFunctions, params: Any, key_data: jax.Array
                   ) -> tuple[jax.Array, jax.Array, Any]:
     """(stream key, observation, state) of one episode from its key data (2,)."""
-    stream, _, reset_key = core.split_keys(jax.random.wrap_key_data(key_data))
+    stream, _, reset_key = batching.split_keys(jax.random.wrap_key_data(key_data))
     obs, state = kind.reset_env(reset_key, params)
     return stream, obs, state
 
 
 def next_step_key(stream: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(next stream key, this step's key)."""
-    stream, step_key, _ = core.split_keys(stream)
+    stream, step_key, _ = batching.split_keys(stream)
     return stream, step_key
 
 
-def play_step(kind: core.CoreFunctions, params: Any, stream: jax.Array, state: Any,
+def play_step(kind: batching.CoreFunctions, params: Any, stream: jax.Array, state: Any,
               action: jax.Array) -> tuple[jax.Array, ...]:
     """One step of one episode: (stream, obs, state, reward, terminated, truncated, info)."""
     stream, step_key = next_step_key(stream)

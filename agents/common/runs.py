@@ -33,14 +33,14 @@ import numpy as np
 
 import hemp_env
 from hemp_env import canonical_env_id
-from hemp_env.envs.env_params import EnvParams, make_env_params
-from hemp_env.envs.field_params import FieldEnvParams
-from hemp_env.envs.observation import FIX_QUALITY_NAME, HEADER_INTEGRAL_NAME, OBS_NAMES
-from hemp_env.envs.rewards import form_of
-from hemp_env.envs.row_params import RowEnvParams
+from hemp_env.envs.common.env_params import EnvParams, make_env_params
+from hemp_env.envs.common.observation import FIX_QUALITY_NAME, HEADER_INTEGRAL_NAME, OBS_NAMES
+from hemp_env.envs.common.rewards import form_of
+from hemp_env.envs.curved.params import RowEnvParams
+from hemp_env.envs.field.params import FieldEnvParams
 
 FIELD_OBSERVATIONS = ("phase", "phase_distance")
-"""What the field task's observation adds after the curved row's (`hemp_env.envs.field_core`):
+"""What the field task's observation adds after the curved row's (`hemp_env.envs.field.core`):
 the phase (0 pass, 1 headland) and the distance to the next phase change (m)."""
 CONFIG = "config.json"
 ENV_PARAMS = "env_params.json"
@@ -171,14 +171,14 @@ def env_params_to_dict(params: EnvParams | RowEnvParams) -> dict[str, Any]:
 def env_params_from_dict(values: dict[str, Any]) -> EnvParams | RowEnvParams:
     """Inverse of `env_params_to_dict` (a `ValueError` names missing or invalid entries)."""
     if "field" in values:
-        from hemp_env.envs.field_params import make_field_env_params
+        from hemp_env.envs.field.params import make_field_env_params
 
         field = dict(values["field"])
         env = env_params_from_dict({k: v for k, v in values.items() if k != "field"})
         return make_field_env_params(field.pop("field"), env_params=env, auto_length=False,
                                      **{**field, "preview": tuple(field["preview"])})
     if "row" in values:
-        from hemp_env.envs.row_params import make_row_env_params
+        from hemp_env.envs.curved.params import make_row_env_params
 
         row = values["row"]
         env = env_params_from_dict({k: v for k, v in values.items() if k != "row"})

@@ -14,10 +14,10 @@ from typing import Any
 import hemp_env
 from agents.common.episodes import HELD_OUT_ROW_SEED, TRAINING_ROW_SEED
 from hemp_env import canonical_env_id
-from hemp_env.envs.disturbances import SCENARIOS, TERMS
-from hemp_env.envs.env_params import make_env_params
-from hemp_env.envs.field_params import DEFAULT_PASSES, make_field_env_params
-from hemp_env.envs.row_params import POOLS, RowEnvParams, make_row_env_params
+from hemp_env.envs.common.disturbances import SCENARIOS, TERMS
+from hemp_env.envs.common.env_params import make_env_params
+from hemp_env.envs.curved.params import POOLS, RowEnvParams, make_row_env_params
+from hemp_env.envs.field.params import DEFAULT_PASSES, make_field_env_params
 from hemp_env.physics.params import AggregateParams
 
 ENV_IDS = (hemp_env.ENV_ID, hemp_env.ROW_ENV_ID)

@@ -34,11 +34,11 @@ from agents.control.row_reference import (
     split_params,
     steady_turn,
 )
-from hemp_env.envs import core
-from hemp_env.envs.disturbances import DisturbanceParams
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.gnss import GnssParams
-from hemp_env.envs.observation import OBS_INDEX, header_error
+from hemp_env.envs.common.disturbances import DisturbanceParams
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.common.gnss import GnssParams
+from hemp_env.envs.common.observation import OBS_INDEX, header_error
+from hemp_env.envs.straight import core
 
 DRIFT_WINDOW = 50.0
 """Travel (m) over which the calibration zeroes the header's lateral drift."""

@@ -5,7 +5,7 @@ A guidance terminal knows the fix quality its receiver reports (NMEA GGA: 4 RTK 
 fix is not RTK fixed it should not steer on the position: float solutions wander by decimetres
 and an outage holds a stale fix or none. `DeadReckoning` keeps an estimate of the two position
 channels the controllers use, the tractor's offset `y1` and the header error, from the sensors
-the faults leave alone (`hemp_env.envs.gnss`: velocity, headings, hitch angles):
+the faults leave alone (`hemp_env.envs.common.gnss`: velocity, headings, hitch angles):
 
 - offset: y1_hat += dt (y1_rate_prev + y1_rate) / 2 (the observed lateral velocity, trapezoid);
 - header error: e_hat += h_y dy1 + h_beta . d(beta1..beta4), with h the header row of the
@@ -27,9 +27,9 @@ the faults leave alone (`hemp_env.envs.gnss`: velocity, headings, hitch angles):
 Without faults every reading is fixed and the filtered observation is the observation itself
 (test), so a wrapped controller is the controller. A latency step is reported as fixed and is
 not seen. Assumptions: `x1` / `row_s` are not dead-reckoned; in an outage the preview holds the
-last known arc position (`hemp_env.envs.gnss`), so the bend's change over the outage enters at
-its end, while in a float period the preview follows the float fix; velocity noise integrates to
-a random walk (0.05 m after 60 s at 0.02 m/s per 0.1 s step).
+last known arc position (`hemp_env.envs.common.gnss`), so the bend's change over the outage
+enters at its end, while in a float period the preview follows the float fix; velocity noise
+integrates to a random walk (0.05 m after 60 s at 0.02 m/s per 0.1 s step).
 
     policy = FixAwarePolicy(LQRPolicy(params, integral_weight=LQI_WEIGHT), params)
     actions, state = policy.predict(obs, state, episode_start)     # obs with fix_quality
@@ -42,8 +42,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from agents.control.lqr import lqr_state
-from hemp_env.envs.gnss import FIX_QUALITY, FIXED, FLOAT
-from hemp_env.envs.observation import OBS_INDEX
+from hemp_env.envs.common.gnss import FIX_QUALITY, FIXED, FLOAT
+from hemp_env.envs.common.observation import OBS_INDEX
 
 RTK_FIXED = FIX_QUALITY[FIXED]
 """The fix quality (NMEA GGA code 4) whose position the estimate takes."""
@@ -99,7 +99,7 @@ def observes_fix_quality(params: Any) -> bool:
 def fix_quality_index(params: Any) -> int:
     """Index of the fix-quality element in the observation of `params` (the last element; on the
     field task before the phase flag and the phase distance); `ValueError` if not observed."""
-    from hemp_env.envs.field_params import FieldEnvParams
+    from hemp_env.envs.field.params import FieldEnvParams
 
     if not observes_fix_quality(params):
         raise ValueError("the fix-aware controllers need the fix quality in the observation "

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
-from hemp_env.envs.disturbances import SCENARIOS
-from hemp_env.envs.row_params import RowEnvParams
+from hemp_env.envs.common.disturbances import SCENARIOS
+from hemp_env.envs.curved.params import RowEnvParams
 
 TUNED_GAINS = Path(__file__).resolve().parent / "data" / "lqi_tuned.json"
 """The shipped gain factors: {"tasks": {task: {"gain_factors": [...], ...}}}."""

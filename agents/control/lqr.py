@@ -36,9 +36,9 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.observation import OBS_INDEX, header_error
-from hemp_env.envs.rewards import RewardParams
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.common.observation import OBS_INDEX, header_error
+from hemp_env.envs.common.rewards import RewardParams
 from hemp_env.physics.forces import FieldConditions
 from hemp_env.physics.linearise import linearise_dynamics
 from hemp_env.physics.params import AggregateParams

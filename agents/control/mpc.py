@@ -72,8 +72,8 @@ import scipy.linalg
 from agents.control.fix_aware import fix_quality_index, observes_fix_quality
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy, lqr_state
 from agents.control.row_reference import line_curvature
-from hemp_env.envs.gnss import FIX_QUALITY, FIXED
-from hemp_env.envs.observation import OBS_INDEX
+from hemp_env.envs.common.gnss import FIX_QUALITY, FIXED
+from hemp_env.envs.common.observation import OBS_INDEX
 
 HORIZON = 30
 """Prediction horizon (control steps): 3 s at ctrl_dt 0.1 s."""

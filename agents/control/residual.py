@@ -23,8 +23,8 @@ carried in the state.
 Three front ends of the one law, for any learner:
 
 - `residual_core(params, scale, history)`: the functional core of this task
-  (`hemp_env.envs.core.CoreFunctions`, the straight, curved-row or field core inside), for the
-  JAX trainers and, jitted (`jitted_core`), for SB3's batched VecEnv
+  (`hemp_env.envs.common.batching.CoreFunctions`, the straight, curved-row or field core
+  inside), for the JAX trainers and, jitted (`jitted_core`), for SB3's batched VecEnv
   (`hemp_env.wrappers.sb3_vec.HempHarvesterSB3VecEnv(kind=...)`, `train.py --algo ppo|sac|td3
   --residual-scale S`);
 - `LQIResidual(env, scale)`: a Gymnasium wrapper of one env (numpy LQI), for any learner that
@@ -49,10 +49,10 @@ import numpy as np
 from agents.control.fix_aware import DeadReckoning, DeadReckoningState, observes_fix_quality
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from hemp_env._pytree import pytree_dataclass
-from hemp_env.envs import core
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.rewards import RewardParams
-from hemp_env.envs.row_params import RowEnvParams
+from hemp_env.envs.common import batching
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.common.rewards import RewardParams
+from hemp_env.envs.curved.params import RowEnvParams
 from hemp_env.wrappers.vector import core_of
 
 EXTRA_OBSERVATIONS = ("lqi_integral", "lqi_command")
@@ -112,7 +112,7 @@ def check_scale(scale: float) -> None:
 
 
 def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int = 0
-                  ) -> core.CoreFunctions:
+                  ) -> batching.CoreFunctions:
     """The residual task's functional core (see the module docstring)."""
     if not isinstance(params, (EnvParams, RowEnvParams)):
         raise ValueError("residual steering needs HempHarvesterStraight-v2 EnvParams or -v1 "
@@ -159,17 +159,17 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int =
                 reward, terminated, truncated, info)
 
     def autoreset_step(keys, state, action, p, params_batched=False):
-        return core.batched_autoreset(step_env, reset_env, keys, state, action, p,
+        return batching.batched_autoreset(step_env, reset_env, keys, state, action, p,
                                       inner.params_axes(p, params_batched))
 
     def batched_reset(keys, p, params_batched=False):
-        return core.batched_reset_with(reset_env, keys, p, inner.params_axes(p, params_batched))
+        return batching.batched_reset_with(reset_env, keys, p, inner.params_axes(p, params_batched))
 
     def bounds(_: Any) -> tuple[np.ndarray, np.ndarray]:
         return (np.concatenate([low, [-1.0, -1.0], np.tile(low, history)]).astype(np.float32),
                 np.concatenate([high, [1.0, 1.0], np.tile(high, history)]).astype(np.float32))
 
-    return core.CoreFunctions(f"{inner.name}+residual-lqi", reset_env, step_env,
+    return batching.CoreFunctions(f"{inner.name}+residual-lqi", reset_env, step_env,
                               autoreset_step, batched_reset, inner.info_keys, bounds,
                               inner.per_env, inner.shared, inner.assemble, inner.params_axes)
 
@@ -228,7 +228,7 @@ class ResidualPolicy:
         return command.astype(np.float32), tuple(next_state)
 
 
-def jitted_core(kind: core.CoreFunctions) -> core.CoreFunctions:
+def jitted_core(kind: batching.CoreFunctions) -> batching.CoreFunctions:
     """`kind` with its batched `autoreset_step` and `batched_reset` jitted (`params_batched`
     static), for the batched front ends (`hemp_env.wrappers.vector.BatchedCore`)."""
     return kind._replace(

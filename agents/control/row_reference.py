@@ -18,8 +18,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.row_params import RowEnvParams
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.curved.params import RowEnvParams
 from hemp_env.physics.params import AggregateParams
 
 

@@ -38,8 +38,8 @@ from agents.evaluation.metrics import episode_metrics, policy_metrics
 from agents.evaluation.policies import is_trained, resolve_policies
 from agents.evaluation.report import markdown_table, section_table, write_outputs
 from agents.evaluation.rollout import EpisodeBatch, Policy, run_episodes
-from hemp_env.envs.field_params import FieldEnvParams
-from hemp_env.envs.row_params import POOLS
+from hemp_env.envs.curved.params import POOLS
+from hemp_env.envs.field.params import FieldEnvParams
 from hemp_env.wrappers.vector import core_of
 
 
@@ -135,8 +135,8 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
     """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
     row, on the field task: of `field` with `passes` per episode, see
     `agents.common.tasks.task_params`; `aggregate` a machine's parameter file; `gnss_faults`
-    the GNSS fix faults of `hemp_env.envs.gnss` over the scenario; `terms_off` disturbance
-    terms of the scenario switched off, names of `hemp_env.envs.disturbances.TERMS`: the same
+    the GNSS fix faults of `hemp_env.envs.common.gnss` over the scenario; `terms_off` disturbance
+    terms of the scenario switched off, names of `hemp_env.envs.common.disturbances.TERMS`: the same
     seeds draw the same values of the terms left on); `start_scale` scales the scenario's
     initial perturbation (2: twice the std of the start offsets, to probe how far from the row
     a controller still recovers)."""

@@ -3,7 +3,7 @@
 Per pass the header worked (from its drop at the working edge to its lift):
 
 - missed and double-cut area (m^2, and % of the pass's planned strip B x length): the env's
-  per-pass sums against the plan (`hemp_env.envs.field_core.coverage_step`: the strip on the
+  per-pass sums against the plan (`hemp_env.envs.field.core.coverage_step`: the strip on the
   left is taken as cut, the one on the right as cut later on its own line);
 - row-entry settling distance (m): from the header's drop to the first point from which the
   header stays within `SETTLE_TOLERANCE` (5 cm) of the pass line for `SETTLE_HOLD` m (the

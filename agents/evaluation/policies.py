@@ -39,13 +39,13 @@ from agents.control.row_reference import split_params, with_env_options
 from agents.evaluation.rollout import Policy
 from hemp_env import canonical_env_id
 from hemp_env._names import suggestion
-from hemp_env.envs.field_params import FieldEnvParams
-from hemp_env.envs.observation import (
+from hemp_env.envs.common.observation import (
     FIX_QUALITY_NAME,
     HEADER_INTEGRAL_BOUND,
     HEADER_INTEGRAL_NAME,
     OBS_INDEX,
 )
+from hemp_env.envs.field.params import FieldEnvParams
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 """The shipped run folders."""
@@ -254,7 +254,7 @@ def observing_integral(params: Any) -> Any:
 class WithHeaderIntegral:
     """A policy trained with the header-error integral in its observation, played on an env
     without it: the integral is computed from the observations as the env does
-    (`hemp_env.envs.observation.with_extras`: ctrl_dt x the observed header errors since the
+    (`hemp_env.envs.common.observation.with_extras`: ctrl_dt x the observed header errors since the
     episode's start, clamped) and inserted where the policy's layout has it, before the fix
     quality (and the field task's phase elements). SB3 `predict`; the state is (integral (N,),
     the inner policy's state)."""

@@ -6,7 +6,7 @@ the environment core per control step, and returns an `EpisodeBatch` of numpy ar
 is exactly the episode a single `gymnasium.make("hemp_env:HempHarvesterStraight-v2")` env plays
 after `reset(seed=seeds[i])` under the same actions (the key protocol of `agents.common.episodes`),
 so every policy evaluated with the same seeds meets the same disturbance realisations. With v1's
-`RowEnvParams` the episodes are v1's (`hemp_env.envs.row_core`): errors are recorded in the row's
+`RowEnvParams` the episodes are v1's (`hemp_env.envs.curved.core`): errors are recorded in the row's
 frame and `x1` holds the header's arc length along the row.
 
 A policy is anything with SB3's `predict(observation, state, episode_start, deterministic)`
@@ -27,12 +27,14 @@ import numpy as np
 
 from agents.common.episodes import check_seeds, episode_key_data, play_step, start_episode
 from agents.common.watchdog import beat
-from hemp_env.envs import core, field_core, row_core
-from hemp_env.envs.disturbances import cross_slope
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.field_params import FieldEnvParams
-from hemp_env.envs.observation import header_error
-from hemp_env.envs.row_params import RowEnvParams
+from hemp_env.envs.common.disturbances import cross_slope
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.common.observation import header_error
+from hemp_env.envs.curved import core as row_core
+from hemp_env.envs.curved.params import RowEnvParams
+from hemp_env.envs.field.params import FieldEnvParams
+from hemp_env.envs.field import core as field_core
+from hemp_env.envs.straight import core
 from hemp_env.physics.kinematics import (
     axle_points,
     forward_speed,
@@ -58,17 +60,17 @@ class EpisodeBatch:
     Per-step arrays have a step axis of length T + 1 (index 0: the reset state, index t: after
     the t-th action); `valid[i, t]` marks the samples that belong to episode i (t <= its
     length). seeds (N,); length (N,) steps taken; terminated (N,) bool; cause (N,) termination
-    names (`hemp_env.envs.core.TERMINATION_CAUSES`); reward (N, T+1) (entry 0 is 0); command
-    (N, T+1) action applied before the sample (entry 0 is 0); steering_angle alpha; header_error;
-    lateral_offset y1; heading beta1; joints (N, T+1, 3); yaw_rates (N, T+1, 4); speed (tractor
-    forward speed, m/s); x1; traction_energy (J since reset); centres C1..C4 (N, T+1, 4, 2);
-    header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12); row_index
+    names (`hemp_env.envs.straight.core.TERMINATION_CAUSES`); reward (N, T+1) (entry 0 is 0);
+    command (N, T+1) action applied before the sample (entry 0 is 0); steering_angle alpha;
+    header_error; lateral_offset y1; heading beta1; joints (N, T+1, 3); yaw_rates (N, T+1, 4); speed
+    (tractor forward speed, m/s); x1; traction_energy (J since reset); centres C1..C4 (N, T+1, 4,
+    2); header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12); row_index
     (N, T+1) the episode's row in v1's row set (0 on v0); slope (N, T+1) the field's cross-slope
     at the tractor (rad: the one the next step holds, the step `info`'s `slope` one step later);
     row_curvature (N, T+1) the row's curvature at the header's projection (1/m, + left; 0 on
     v0, the `info`'s `row_curvature` of v1). On v1 the errors and heading are in the row's
     frame and x1 is the header's arc length (m). extra: the field env's records
-    (`hemp_env.envs.field_core.field_record`: pass index, phase, coverage sums, clearance,
+    (`hemp_env.envs.field.core.field_record`: pass index, phase, coverage sums, clearance,
     excursions), each (N, T+1); empty on the row tasks.
     """
 

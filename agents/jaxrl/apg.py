@@ -59,7 +59,7 @@ from agents.common.episodes import episode_key_data, play_step, start_episode
 from agents.jaxrl.networks import ACTIVATION_FUNCTIONS, _mlp, action_mean
 from agents.jaxrl.normalization import RunningMoments, normalize_obs
 from agents.jaxrl.recurrent import init_recurrent, is_recurrent, recurrent_action
-from hemp_env.envs import core
+from hemp_env.envs.common import batching
 
 BATCH_LOSSES = ("mean", "log")
 """How a batch's episode objectives J make its loss (`APGConfig.batch_loss`)."""
@@ -186,7 +186,7 @@ def policy_step(params: Any, moments: RunningMoments, obs: jax.Array, hidden: ja
     return jnp.clip(mean, -1.0, 1.0), hidden
 
 
-def episode(kind: core.CoreFunctions, env_params: Any, config: APGConfig, params: Any,
+def episode(kind: batching.CoreFunctions, env_params: Any, config: APGConfig, params: Any,
             moments: RunningMoments, key_data: jax.Array, horizon: int
             ) -> dict[str, jax.Array]:
     """One episode from the env key data (2,) (the key protocol of `agents.common.episodes`): the
@@ -237,7 +237,7 @@ def squared_error(info: dict[str, jax.Array], headland_weight: float,
     return jnp.where(info["phase"] > 0.5, headland_weight * info["lateral_offset"] ** 2, header)
 
 
-def make_episodes(kind: core.CoreFunctions, env_params: Any, config: APGConfig,
+def make_episodes(kind: batching.CoreFunctions, env_params: Any, config: APGConfig,
                   horizon: int) -> Any:
     """Batched `episode`: fn(params, moments, key_data (N, 2)) -> dict of (N,) arrays."""
     def run(params, moments, key_data):
@@ -247,7 +247,7 @@ def make_episodes(kind: core.CoreFunctions, env_params: Any, config: APGConfig,
     return run
 
 
-def observation_moments(kind: core.CoreFunctions, env_params: Any, config: APGConfig,
+def observation_moments(kind: batching.CoreFunctions, env_params: Any, config: APGConfig,
                         obs_size: int, key: jax.Array, horizon: int) -> RunningMoments:
     """Mean and variance of the observations of `n_envs` episodes under the zero correction
     (LQI)."""
@@ -279,7 +279,7 @@ class APGTrainer:
     rest on clean_params; the validation plays on env_params.
     """
 
-    def __init__(self, config: APGConfig, kind: core.CoreFunctions, env_params: Any,
+    def __init__(self, config: APGConfig, kind: batching.CoreFunctions, env_params: Any,
                  obs_size: int, horizon: int, validation_seeds: Sequence[int],
                  clean_params: Any = None, fault_share: float = 1.0) -> None:
         config.validate()

@@ -20,8 +20,9 @@ from agents.common.episodes import episode_key_data, play_step, start_episode
 from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.networks import action_mean
 from agents.jaxrl.normalization import RunningMoments, normalize_obs
-from hemp_env.envs import core
-from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.common import batching
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.straight import core
 from hemp_env.wrappers.vector import core_of
 
 
@@ -29,7 +30,7 @@ class HeldOutEvaluator:
     """A jitted function of (params, obs_moments) with a leading seed axis."""
 
     def __init__(self, config: PPOConfig, env_params: EnvParams, n_episodes: int,
-                 first_seed: int, kind: core.CoreFunctions | None = None) -> None:
+                 first_seed: int, kind: batching.CoreFunctions | None = None) -> None:
         self.key_data = episode_key_data(range(first_seed, first_seed + n_episodes))
         self.config, self.env_params = config, env_params
         self.kind = core_of(env_params) if kind is None else kind

@@ -35,7 +35,7 @@ from agents.common.episodes import episode_key_data, play_step, start_episode
 from agents.common.watchdog import beat
 from agents.control.fix_aware import DeadReckoning, observes_fix_quality
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy, integral_limit
-from hemp_env.envs.observation import OBS_INDEX
+from hemp_env.envs.common.observation import OBS_INDEX
 from hemp_env.wrappers.vector import core_of
 
 

@@ -28,7 +28,7 @@ from jax.sharding import PartitionSpec as P
 
 from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.ppo import PPOTrainer, TrainState
-from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.common.env_params import EnvParams
 
 SEED_AXIS, ENV_AXIS = "seed", "env"
 ENV_BATCHED = ("env_keys", "env_state", "obs", "returns", "tally")

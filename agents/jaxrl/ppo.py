@@ -30,8 +30,9 @@ from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.distributions import gaussian_entropy, gaussian_log_prob
 from agents.jaxrl.networks import Params, actor_critic, init_params
 from agents.jaxrl.shuffle import permutation
-from hemp_env.envs import core
-from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.common import batching
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.straight import core
 from hemp_env.wrappers.vector import core_of
 
 ADAM_EPSILON = 1e-5
@@ -152,7 +153,7 @@ class PPOTrainer:
     """
 
     def __init__(self, config: PPOConfig, env_params: EnvParams, n_seeds: int = 1,
-                 env_axis: str | None = None, kind: core.CoreFunctions | None = None) -> None:
+                 env_axis: str | None = None, kind: batching.CoreFunctions | None = None) -> None:
         if n_seeds < 1:
             raise ValueError(f"n_seeds must be >= 1, got {n_seeds}")
         self.config = config
@@ -212,7 +213,7 @@ class PPOTrainer:
         action = mean + jnp.exp(log_std) * noise
         return obs_in, action, gaussian_log_prob(mean, log_std, action), value
 
-    def _observe(self, state: TrainState, step: core.BatchedStep
+    def _observe(self, state: TrainState, step: batching.BatchedStep
                  ) -> tuple[TrainState, jax.Array, jax.Array, jax.Array, dict]:
         """One seed's state after its envs' `step`: normalisers, tally; (state, reward,
         time-limit ends, normalised final obs, ended-episode values)."""

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from agents.common import runs
-from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.common.env_params import EnvParams
 
 _threads_set = False
 

@@ -32,7 +32,7 @@ from agents.sb3.checkpoints import (
     save_final,
 )
 from agents.training.experiment import Experiment, StopRequest, peak_memory_mb
-from hemp_env.envs.env_params import EnvParams
+from hemp_env.envs.common.env_params import EnvParams
 
 
 def residual_kind(params: EnvParams, residual_scale: float) -> Any:

@@ -26,9 +26,9 @@ from agents.common.tasks import (
 from agents.sb3.algorithms import ALGORITHM_NAMES
 from hemp_env import canonical_env_id, reward_form_of
 from hemp_env._names import suggestion, unknown_name
-from hemp_env.envs.disturbances import SCENARIOS
-from hemp_env.envs.field_params import DEFAULT_PASSES
-from hemp_env.envs.rewards import REWARD_FORMS
+from hemp_env.envs.common.disturbances import SCENARIOS
+from hemp_env.envs.common.rewards import REWARD_FORMS
+from hemp_env.envs.field.params import DEFAULT_PASSES
 
 BACKENDS = ("sb3", "jax")
 JAX_ALGORITHMS = ("ppo", "apg")
@@ -111,7 +111,8 @@ class TrainArgs:
                                    "default: the default machine)", metavar="FILE")
     gnss_faults: bool = _field(False, "train and evaluate through GNSS fix faults over the "
                                "scenario: RTK float periods, outages, latency steps "
-                               "(hemp_env.envs.gnss; the run folder's scenario part gets _gnss)")
+                               "(hemp_env.envs.common.gnss; the run folder's scenario part gets "
+                               "_gnss)")
     observe_fix_quality: bool = _field(False, "append the fix quality (NMEA GGA code) to the "
                                        "observation")
     observe_header_integral: bool = _field(False, "append the integral of the observed header "
@@ -134,11 +135,11 @@ class TrainArgs:
                                     "nested entries), e.g. learning_rate=1e-4 "
                                     "policy_kwargs.net_arch=[128,128]", nargs="*")
     reward: list[str] = _field([], "env reward overrides (fields of "
-                               "hemp_env.envs.rewards.TaskRewardParams, or RewardParams with "
-                               "--reward-form kernels), e.g. header_scale=0.05",
+                               "hemp_env.envs.common.rewards.TaskRewardParams, or RewardParams "
+                               "with --reward-form kernels), e.g. header_scale=0.05",
                                nargs="*", metavar="NAME=VALUE")
     reward_form: str = _field("task", "env reward: task (the -v2 ids: the header's error and "
-                              "the steering rate, hemp_env.envs.rewards) or kernels (the "
+                              "the steering rate, hemp_env.envs.common.rewards) or kernels (the "
                               "-v1 ids' six kernels)", choices=tuple(REWARD_FORMS))
     episode_steps: int | None = _field(None, "episode length in control steps (default 600 = "
                                        "60 s)")

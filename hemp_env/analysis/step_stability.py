@@ -9,7 +9,7 @@ physically (a snaking instability above the critical speed) is not amplified fas
 grows. `largest_stable_step` bisects dt on that condition; `step_stability_table` applies it to
 aggregates drawn from the randomised parameter ranges, at several speeds, with the tyres'
 cornering stiffness scaled up (benchmarks/step_stability.py prints the table that
-`hemp_env.envs.env_params.MAX_SIM_DT` is read from).
+`hemp_env.envs.common.env_params.MAX_SIM_DT` is read from).
 """
 
 from __future__ import annotations

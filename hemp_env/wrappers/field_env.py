@@ -1,4 +1,4 @@
-"""Gymnasium front ends of HempHarvesterField-v2 (a whole field) over `hemp_env.envs.field_core`.
+"""Gymnasium front ends of HempHarvesterField-v2 (a whole field) over `hemp_env.envs.field.core`.
 
     env = gymnasium.make("hemp_env:HempHarvesterField-v2", field="trapezoid", passes=2)
     venv = gymnasium.make_vec("hemp_env:HempHarvesterField-v2", num_envs=16, field="rectangle",
@@ -13,9 +13,8 @@ import gymnasium as gym
 import numpy as np
 
 from hemp_env._names import check_names
-from hemp_env.envs import field_core
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.field_params import (
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.field.params import (
     DEFAULT_PASSES,
     HEADLAND_SPEED_RATIO,
     SPEED_RAMP,
@@ -23,6 +22,7 @@ from hemp_env.envs.field_params import (
     field_plan,
     make_field_env_params,
 )
+from hemp_env.envs.field import core as field_core
 from hemp_env.wrappers.field_render import FieldRenderer
 from hemp_env.wrappers.gym_env import LENGTH_OPTIONS, OPTIONS, RENDER_MODES, with_episode_steps
 from hemp_env.wrappers.render import HumanWindow, geometry
@@ -62,8 +62,8 @@ class HempHarvesterFieldEnv(HempHarvesterRowEnv):
 
     Physics, action, actuator, scenarios and reward weights are the curved-row env's
     (`hemp_env.wrappers.row_env.HempHarvesterRowEnv`) on the field's route
-    (`hemp_env.envs.field_core`): the planned passes and forward headland turns of
-    `hemp_env.envs.field`, the header lifted in the headland (no stalk draft), the speed
+    (`hemp_env.envs.field.core`): the planned passes and forward headland turns of
+    `hemp_env.envs.field.planning`, the header lifted in the headland (no stalk draft), the speed
     slower there (`headland_speed_ratio`).
 
     ## Observation

@@ -1,7 +1,7 @@
 """Plan view of a planned field (matplotlib): the boundary, the headland's inner edge, the cut
 strips, C1's path on the passes and in the headland turns, and the trailer's rear axle.
 
-    from hemp_env.envs.field import plan_field, read_field
+    from hemp_env.envs.field.planning import plan_field, read_field
     from hemp_env.wrappers.field_plot import plot_plan
     figure = plot_plan(plan_field(read_field("trapezoid")))
 """
@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from hemp_env.envs.field.chain import placement
-from hemp_env.envs.field.plan import PASS, FieldPlan
+from hemp_env.envs.field.planning.chain import placement
+from hemp_env.envs.field.planning.plan import PASS, FieldPlan
 from hemp_env.physics.params import AggregateParams
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image, ImageDraw
 
-from hemp_env.envs.field.chain import Footprint, outlines
+from hemp_env.envs.field.planning.chain import Footprint, outlines
 from hemp_env.physics.params import AggregateParams
 from hemp_env.wrappers.render import CROP, SOIL, STUBBLE, TEXT
 

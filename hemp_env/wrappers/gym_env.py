@@ -18,9 +18,10 @@ from gymnasium import spaces
 
 from hemp_env._compile import jit
 from hemp_env._names import check_names
-from hemp_env.envs import core
-from hemp_env.envs.env_params import OPTION_NAMES, EnvParams, make_env_params
-from hemp_env.envs.rewards import term_names
+from hemp_env.envs.common import batching
+from hemp_env.envs.common.env_params import OPTION_NAMES, EnvParams, make_env_params
+from hemp_env.envs.common.rewards import term_names
+from hemp_env.envs.straight import core
 from hemp_env.wrappers.packing import FlatLayout, StepLayout
 from hemp_env.wrappers.render import HumanWindow, Renderer, geometry
 
@@ -52,7 +53,7 @@ def make_params(scenario: str, env_params: EnvParams | None, **kwargs: Any) -> E
     return env_params
 
 
-def with_episode_steps(params: Any, kind: core.CoreFunctions, steps: int | None,
+def with_episode_steps(params: Any, kind: batching.CoreFunctions, steps: int | None,
                        length_given: bool) -> Any:
     """`params` with `max_steps = steps` (gymnasium's `max_episode_steps`), unless `steps` is
     None; `ValueError` if the options set another episode length (`length_given`)."""
@@ -96,10 +97,10 @@ def _wrap(data: jax.Array) -> jax.Array:
 @jit(static_argnames=("state_layout", "params_layout", "kind"))
 def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: tuple[jax.Array, ...],
                 shared: Any, state_layout: FlatLayout, params_layout: FlatLayout,
-                kind: core.CoreFunctions = core.STRAIGHT_CORE
+                kind: batching.CoreFunctions = core.STRAIGHT_CORE
                 ) -> tuple[jax.Array, tuple[jax.Array, ...], jax.Array]:
     params = kind.assemble(params_layout.unflatten(params_flat), shared)
-    stream, _, split_reset = core.split_keys(_wrap(keys[:2]))
+    stream, _, split_reset = batching.split_keys(_wrap(keys[:2]))
     stream_data = jnp.where(use_pending, keys[:2], jax.random.key_data(stream))
     reset_data = jnp.where(use_pending, keys[2:], jax.random.key_data(split_reset))
     obs, state = kind.reset_env(_wrap(reset_data), params)
@@ -111,10 +112,10 @@ def _reset_flat(keys: jax.Array, use_pending: jax.Array, params_flat: tuple[jax.
 def _step_flat(keys: jax.Array, state_flat: tuple[jax.Array, ...], action: jax.Array,
                params_flat: tuple[jax.Array, ...], shared: Any,
                state_layout: FlatLayout, params_layout: FlatLayout,
-               kind: core.CoreFunctions = core.STRAIGHT_CORE
+               kind: batching.CoreFunctions = core.STRAIGHT_CORE
                ) -> tuple[jax.Array, tuple[jax.Array, ...], jax.Array]:
     params = kind.assemble(params_layout.unflatten(params_flat), shared)
-    stream, step_key, reset_key = core.split_keys(_wrap(keys[:2]))
+    stream, step_key, reset_key = batching.split_keys(_wrap(keys[:2]))
     obs, state, reward, terminated, truncated, info = kind.step_env(
         step_key, state_layout.unflatten(state_flat), action, params)
     layout = StepLayout(obs.shape[-1], kind.info_keys, term_names(kind.per_env(params).reward))
@@ -129,7 +130,7 @@ _compiler: ThreadPoolExecutor | None = None
 
 
 def compile_step_in_background(state_layout: FlatLayout, params_layout: FlatLayout,
-                               shared: Any = None, kind: core.CoreFunctions = core.STRAIGHT_CORE
+                               shared: Any = None, kind: batching.CoreFunctions = core.STRAIGHT_CORE
                                ) -> Future:
     """Ahead-of-time compile `_step_flat` for these layouts (and `shared` params' shapes) in a
     worker thread.
@@ -223,7 +224,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
     `gymnasium.make("hemp_env:HempHarvesterStraight-v2", scenario="field", render_mode=None,
     terms=None, disturbance=None, reward=None, aggregate=None, include_x1=False,
-    env_params=None, **env_fields)`: see `hemp_env.envs.env_params.make_env_params` and the
+    env_params=None, **env_fields)`: see `hemp_env.envs.common.env_params.make_env_params` and the
     table in docs/environment.md; `env_params` replaces all of them. Unknown names raise
     `ValueError` with the closest valid one.
     """
@@ -277,7 +278,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         return int(np.asarray(self.kind.per_env(self.params).max_steps))
 
     def _configure(self, params: Any, scenario: str, render_mode: str | None,
-                   kind: core.CoreFunctions) -> None:
+                   kind: batching.CoreFunctions) -> None:
         """Spaces, layouts and the background compile for `params` of the core `kind`."""
         self.params = params
         self.kind = kind

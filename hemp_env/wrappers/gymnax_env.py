@@ -17,8 +17,8 @@ Needs gymnax (`pip install "hemp_env[jax]"`).
 
 HempHarvesterCurved-v2 (curved rows) is the same class over `RowEnvParams`:
 `HempHarvesterGymnax.from_row("s_curve", "field")` or `HempHarvesterGymnax(row_env_params)`;
-then `params.env` is the `RowEnvParams` and the core is `hemp_env.envs.row_core`; and
-HempHarvesterField-v2 over `FieldEnvParams` (`hemp_env.envs.field_core`; truncated also when
+then `params.env` is the `RowEnvParams` and the core is `hemp_env.envs.curved.core`; and
+HempHarvesterField-v2 over `FieldEnvParams` (`hemp_env.envs.field.core`; truncated also when
 the header leaves the episode's last pass).
 """
 
@@ -31,10 +31,10 @@ import jax.numpy as jnp
 from flax import struct
 from gymnax.environments import environment, spaces
 
-from hemp_env.envs import core
-from hemp_env.envs.env_params import EnvParams, make_env_params
-from hemp_env.envs.field_params import FieldEnvParams
-from hemp_env.envs.row_params import RowEnvParams, make_row_env_params
+from hemp_env.envs.common.env_params import EnvParams, make_env_params
+from hemp_env.envs.curved.params import RowEnvParams, make_row_env_params
+from hemp_env.envs.field.params import FieldEnvParams
+from hemp_env.envs.straight import core
 from hemp_env.wrappers.vector import core_of
 
 

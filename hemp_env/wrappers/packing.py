@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.envs.core import TERMINATION_CAUSES
+from hemp_env.envs.straight.core import TERMINATION_CAUSES
 
 SEQUENTIAL_BYTES = 512
 """Buffer size (bytes) from which XLA's CPU thunk executor runs a program on its thread pool."""
@@ -121,7 +121,7 @@ def _scalars(info_keys: tuple[str, ...], reward_terms: tuple[str, ...]) -> tuple
 class StepLayout(NamedTuple):
     """Slices of the packed per-step float32 array (last axis) for an observation of size d,
     the info scalars `info_keys` (the core's, e.g. `core.INFO_KEYS`) and the reward's terms
-    `reward_terms` (`hemp_env.envs.rewards.term_names` of the env's reward)."""
+    `reward_terms` (`hemp_env.envs.common.rewards.term_names` of the env's reward)."""
 
     obs_size: int
     info_keys: tuple[str, ...]

@@ -1,4 +1,5 @@
-"""Gymnasium front ends of HempHarvesterCurved-v2 (curved crop rows) over `hemp_env.envs.row_core`.
+"""Gymnasium front ends of HempHarvesterCurved-v2 (curved crop rows) over
+`hemp_env.envs.curved.core`.
 
     env = gymnasium.make("hemp_env:HempHarvesterCurved-v2", row="s_curve", scenario="field")
     venv = gymnasium.make_vec("hemp_env:HempHarvesterCurved-v2", num_envs=16, row="random",
@@ -12,9 +13,9 @@ from typing import Any
 import numpy as np
 
 from hemp_env._names import check_names
-from hemp_env.envs import row_core
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.curved import core as row_core
+from hemp_env.envs.curved.params import POOL_SIZE, RowEnvParams
 from hemp_env.wrappers.gym_env import LENGTH_OPTIONS, OPTIONS, RENDER_MODES, HempHarvesterEnv
 from hemp_env.wrappers.render import RowRenderer
 from hemp_env.wrappers.vector import HempHarvesterVectorEnv, batched_env_params
@@ -37,7 +38,7 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
 
     Physics, action, actuator, scenarios and reward weights are v0's
     (`hemp_env.wrappers.gym_env.HempHarvesterEnv`); the task is taken in the row's frame
-    (`hemp_env.envs.row_core`): the header must pull the crop strip centred on the row.
+    (`hemp_env.envs.curved.core`): the header must pull the crop strip centred on the row.
 
     ## Observation
     Box float32 of shape (24,) ((25,) with `include_x1=True`): v0's 17 entries in the row frame
@@ -69,7 +70,7 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
     render_mode=None, row_seed=0, pool_size=256, env_params=None, **options)`: `row` is a
     built-in name (`straight`, `arc`, `s_curve`, `clothoid` with `:RADIUS` in m, `random`), a
     shipped example row (`field_row_3`, `field_row_7`), a .csv/.geojson file, (K, 2) waypoints
-    or a `Row` (`hemp_env.envs.row_params`); `options` as v0's; `env_params` is a v0
+    or a `Row` (`hemp_env.envs.curved.params`); `options` as v0's; `env_params` is a v0
     `EnvParams` or a whole `RowEnvParams`.
     """
 

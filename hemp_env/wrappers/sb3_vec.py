@@ -20,9 +20,10 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from hemp_env._names import check_names
-from hemp_env.envs import core
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams
+from hemp_env.envs.common import batching
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.curved.params import POOL_SIZE, RowEnvParams
+from hemp_env.envs.straight import core
 from hemp_env.wrappers.row_env import ROW_OPTIONS
 from hemp_env.wrappers.vector import BatchedCore, batched_env_params, normalise_seeds
 
@@ -44,7 +45,7 @@ class HempHarvesterSB3VecEnv(VecEnv):
                  env_params: EnvParams | RowEnvParams | None = None,
                  params_batched: bool = False, seed: int | None = None, row: Any = None,
                  row_seed: int = 0, pool_size: int = POOL_SIZE,
-                 kind: core.CoreFunctions | None = None, **env_fields: Any) -> None:
+                 kind: batching.CoreFunctions | None = None, **env_fields: Any) -> None:
         import gymnasium as gym
 
         check_names("option", env_fields, (*ROW_OPTIONS, "num_envs", "max_episode_steps",

@@ -23,11 +23,14 @@ from gymnasium.vector.utils import batch_space
 
 from hemp_env._compile import jit
 from hemp_env._names import check_names
-from hemp_env.envs import core, field_core, row_core
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.field_params import FieldEnvParams
-from hemp_env.envs.rewards import term_names
-from hemp_env.envs.row_params import POOL_SIZE, RowEnvParams, make_row_env_params
+from hemp_env.envs.common import batching
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.common.rewards import term_names
+from hemp_env.envs.curved import core as row_core
+from hemp_env.envs.curved.params import POOL_SIZE, RowEnvParams, make_row_env_params
+from hemp_env.envs.field.params import FieldEnvParams
+from hemp_env.envs.field import core as field_core
+from hemp_env.envs.straight import core
 from hemp_env.wrappers.gym_env import (
     LENGTH_OPTIONS,
     OPTIONS,
@@ -41,7 +44,7 @@ _CAUSES = np.asarray(core.TERMINATION_CAUSES)
 
 
 @jit(static_argnames=("info_keys", "reward_terms"))
-def _pack_batch(out: core.BatchedStep, info_keys: tuple[str, ...],
+def _pack_batch(out: batching.BatchedStep, info_keys: tuple[str, ...],
                 reward_terms: tuple[str, ...]) -> jax.Array:
     """(N, k) float32: each env's obs, final obs and info scalars in `StepLayout` order."""
     layout = StepLayout(out.obs.shape[-1], info_keys, reward_terms)
@@ -65,7 +68,7 @@ def keys_from_seeds(seeds: list[int | None], fallback: np.random.Generator,
     return words
 
 
-def core_of(params: Any) -> core.CoreFunctions:
+def core_of(params: Any) -> batching.CoreFunctions:
     """The functional core whose params these are: the field env's for `FieldEnvParams`, v1
     for `RowEnvParams`, else v0."""
     if isinstance(params, FieldEnvParams):
@@ -85,7 +88,7 @@ class BatchedCore:
     """
 
     def __init__(self, params: Any, num_envs: int, params_batched: bool = False,
-                 kind: core.CoreFunctions | None = None) -> None:
+                 kind: batching.CoreFunctions | None = None) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or (
                 num_envs < 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")

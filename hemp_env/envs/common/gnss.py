@@ -27,8 +27,8 @@ quality a receiver reports (`FIX_QUALITY`: NMEA GGA codes, 4 RTK fixed, 5 RTK fl
 is in `info["fix_quality"]` and, with `observe_fix_quality=True`, the observation's last
 element: 0 in both outage kinds, 4 during a latency step (a receiver does not know it is late).
 
-Randomness: the step key's counter-hash stream (`hemp_env.envs.noise`) at `DRAW_OFFSET`, so the
-other draws of a step are unchanged; with every rate 0 the observation is the one without
+Randomness: the step key's counter-hash stream (`hemp_env.envs.common.noise`) at `DRAW_OFFSET`,
+so the other draws of a step are unchanged; with every rate 0 the observation is the one without
 faults, bit for bit.
 """
 
@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
-from hemp_env.envs.noise import uniform_normal
+from hemp_env.envs.common.noise import uniform_normal
 
 MODES = ("fixed", "float", "hold", "missing", "latency")
 """Fix-quality modes (`GnssState.mode` is the index)."""

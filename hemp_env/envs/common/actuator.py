@@ -6,11 +6,11 @@ saturates smoothly at the rate limit.
 with r the rate limit (rad/s) and tau the time constant (s). For small errors it is the lag
 `alpha' = (target - alpha) / tau`; for large ones the rate tends to +-r and never exceeds it.
 The law is smooth (analytic) in alpha, so the steering angle is a state the integrator carries
-through its stages with the physics (`hemp_env.envs.core.advance`) and converges at the
+through its stages with the physics (`hemp_env.envs.straight.core.advance`) and converges at the
 integrator's order. Its linearisation has the single real eigenvalue `-sech^2(.) / tau`, at
-most `1 / tau` in magnitude (the stability bound `hemp_env.envs.env_params.max_sim_dt` checks).
-With the target held, the law has the closed form `steering_update` (sinh(e / (tau r)) decays
-as exp(-t / tau) for the error e = target - alpha).
+most `1 / tau` in magnitude (the stability bound `hemp_env.envs.common.env_params.max_sim_dt`
+checks). With the target held, the law has the closed form `steering_update` (sinh(e / (tau r))
+decays as exp(-t / tau) for the error e = target - alpha).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """A field's boundary: read from a local polygon in metres (an array or a CSV of x, y) or a
 GeoJSON Polygon in WGS84, validated, stored counter-clockwise in local metres.
 
-GeoJSON is projected with the rows' transverse Mercator frame (`rows.to_local`) centred on the
+GeoJSON is projected with the rows' transverse Mercator frame (`row_files.to_local`) centred on the
 Feature's `local_origin` property ([longitude, latitude], as `write_geojson` stores it) or else
 on the ring's first vertex; `write_geojson` projects back about the field's origin, so a field
 read, written and read again keeps its local coordinates. Example fields ship
@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from hemp_env.envs import rows
-from hemp_env.envs.field.polygon import as_polygon, signed_area
+from hemp_env.envs.curved import row_files
+from hemp_env.envs.field.planning.polygon import as_polygon, signed_area
 
-FIELDS_DIR = Path(__file__).resolve().parents[1] / "data" / "fields"
+FIELDS_DIR = Path(__file__).resolve().parents[2] / "data" / "fields"
 """The example fields that ship with the package."""
 SHIPPED_FIELDS = {path.stem: path for path in sorted(FIELDS_DIR.glob("*.geojson"))}
 """Name -> file of the shipped example fields."""
@@ -100,8 +100,8 @@ def read_field(source: str | Path) -> Field:
         source = SHIPPED_FIELDS[str(source)]
     path = Path(source)
     if path.suffix.lower() == ".csv":
-        return field_from_points(rows.csv_points(path), path.stem)
-    data = rows.read_json(path, "field file")
+        return field_from_points(row_files.csv_points(path), path.stem)
+    data = row_files.read_json(path, "field file")
     polygon, properties = _first_polygon(data)
     if polygon is None:
         raise ValueError(f"field file {str(path)!r} holds no GeoJSON Polygon")
@@ -111,15 +111,15 @@ def read_field(source: str | Path) -> Field:
     if len(rings) > 1:
         raise ValueError(f"field file {str(path)!r}: the Polygon has {len(rings) - 1} hole(s); "
                          f"fields with obstacles are not supported")
-    lonlat = rows.lonlat_array(rings[0], f"field file {str(path)!r}", "Polygon")
+    lonlat = row_files.lonlat_array(rings[0], f"field file {str(path)!r}", "Polygon")
     if lonlat.shape[0] < 3:
         raise ValueError(f"field file {str(path)!r}: a field boundary needs at least 3 "
                          f"vertices, got {lonlat.shape[0]}")
     origin = (float(lonlat[0, 0]), float(lonlat[0, 1]))
     if "local_origin" in properties:
-        origin = tuple(float(v) for v in rows.lonlat_array(
+        origin = tuple(float(v) for v in row_files.lonlat_array(
             [properties["local_origin"]], f"field file {str(path)!r}", "local_origin")[0])
-    return field_from_points(rows.to_local(lonlat, origin), path.stem, origin)
+    return field_from_points(row_files.to_local(lonlat, origin), path.stem, origin)
 
 
 def _first_polygon(data: Any, properties: Any = None) -> tuple[dict | None, dict]:
@@ -147,7 +147,7 @@ def geojson_of(field: Field, origin: tuple[float, float] | None = None) -> dict:
     if origin is None:
         raise ValueError(f"field {field.name!r} is a local polygon: give the WGS84 origin "
                          f"(longitude, latitude) of its frame to write GeoJSON")
-    ring = rows.to_lonlat(np.concatenate([field.boundary, field.boundary[:1]]), origin)
+    ring = row_files.to_lonlat(np.concatenate([field.boundary, field.boundary[:1]]), origin)
     return {"type": "Feature",
             "properties": {"name": field.name, "local_origin": [float(v) for v in origin]},
             "geometry": {"type": "Polygon", "coordinates": [np.round(ring, 9).tolist()]}}

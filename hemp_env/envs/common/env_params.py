@@ -18,14 +18,14 @@ import numpy as np
 
 from hemp_env._names import check_names, unknown_name
 from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
-from hemp_env.envs.disturbances import (
+from hemp_env.envs.common.disturbances import (
     SCALE_RANGE,
     SCENARIOS,
     DisturbanceParams,
     parameter_bounds,
 )
-from hemp_env.envs.gnss import GnssParams, make_gnss_params
-from hemp_env.envs.rewards import REWARD_FORMS, RewardParams, TaskRewardParams
+from hemp_env.envs.common.gnss import GnssParams, make_gnss_params
+from hemp_env.envs.common.rewards import REWARD_FORMS, RewardParams, TaskRewardParams
 from hemp_env.physics.dynamics import tyre_states_needed
 from hemp_env.physics.integrators import REAL_STABILITY
 from hemp_env.physics.params import AggregateParams
@@ -121,7 +121,7 @@ STATIC_FIELDS = ("ctrl_dt", "sim_dt", "include_x1", "integrator", "observe_fix_q
                  "observe_header_integral")
 """`EnvParams` fields that are static under jit (pytree metadata): a change recompiles."""
 REWARD_CLASSES = (TaskRewardParams, RewardParams)
-"""The parameter classes of the reward forms (`hemp_env.envs.rewards.REWARD_FORMS`)."""
+"""The parameter classes of the reward forms (`hemp_env.envs.common.rewards.REWARD_FORMS`)."""
 
 
 @pytree_dataclass(meta=STATIC_FIELDS)
@@ -142,9 +142,9 @@ class EnvParams:
     0.1 s for lag-free tyres, 2 of 0.05 s for the nominal relaxed machine, 3 for the `field` and
     `hard` ranges); see `MAX_SIM_DT` and `RELAXED_STEP_CONSTANT`. steering_time_constant must
     be > 0 and resolved by the step (`_check_actuator`). gnss: the GNSS fault process
-    (`hemp_env.envs.gnss.GnssParams`, rates 0: off); observe_fix_quality: append the fix
+    (`hemp_env.envs.common.gnss.GnssParams`, rates 0: off); observe_fix_quality: append the fix
     quality code to the observation (static); observe_header_integral: append the integral of
-    the observed header error (static; `hemp_env.envs.observation`).
+    the observed header error (static; `hemp_env.envs.common.observation`).
 
     Build with `make_env_params` or `replace` (both validate); the constructor does not
     validate, since JAX rebuilds the tree through it (call `validate()` after building one by
@@ -273,7 +273,7 @@ def tyre_stiffness_ratio(p: AggregateParams, d: DisturbanceParams | None) -> flo
 
 
 def _check_actuator(time_constant: np.ndarray, sim_dt: float, integrator: str) -> None:
-    """The actuator's eigenvalue -1 / tau (`hemp_env.envs.actuator`) must lie in the
+    """The actuator's eigenvalue -1 / tau (`hemp_env.envs.common.actuator`) must lie in the
     integrator's real stability interval at sim_dt (with the margin of `STABILITY_MARGIN`)."""
     if not np.all(time_constant > 0):
         raise ValueError(f"'steering_time_constant' must be > 0 s (the actuator is a lag "
@@ -328,14 +328,14 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
     """Build validated `EnvParams`.
 
     Args:
-        scenario: `nominal`, `field` (default) or `hard` (see `hemp_env.envs.disturbances`).
+        scenario: `nominal`, `field` (default) or `hard` (see `hemp_env.envs.common.disturbances`).
         terms: switch disturbance terms on/off, e.g. `{"slope": False}` (names in `TERMS`).
         disturbance: overrides of single `DisturbanceParams` fields.
         reward: the reward's params (`TaskRewardParams` or `RewardParams`) or overrides of
             the fields of the `reward_form`'s defaults.
         reward_form: "task" (default: `TaskRewardParams`, the `-v2` ids' task reward) or
             "kernels" (`RewardParams`, the `-v1` ids' kernel reward); see
-            `hemp_env.envs.rewards`. Ignored when `reward` is a params object.
+            `hemp_env.envs.common.rewards`. Ignored when `reward` is a params object.
         aggregate: `AggregateParams`, overrides of its fields (default parameter set) or a
             parameter file (`AggregateParams.load`: .toml, .json, .yaml).
         episode_duration: episode length (s), default 60; or give `max_steps` directly (both
@@ -344,8 +344,8 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
             `default_sim_dt` (ctrl_dt for rk4 with relaxed tyres).
         include_x1: append x1 to the observation.
         integrator: "rk4" (default) or "rkc2" (see `EnvParams`).
-        gnss_faults: GNSS fix faults over the scenario (`hemp_env.envs.gnss`): False (default)
-            off, True the `GNSS_FAULTS` process, a mapping of `GnssParams` fields changing
+        gnss_faults: GNSS fix faults over the scenario (`hemp_env.envs.common.gnss`): False
+            (default) off, True the `GNSS_FAULTS` process, a mapping of `GnssParams` fields changing
             it, or `GnssParams`.
         observe_fix_quality: append the fix quality (NMEA GGA code) to the observation.
         observe_header_integral: append the integral of the observed header error (m s,

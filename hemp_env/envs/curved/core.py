@@ -3,10 +3,10 @@
     obs, state = reset(key, params)                 # params: RowEnvParams
     obs, state, reward, terminated, truncated, info = step(key, state, action, params)
 
-Same signatures, key protocol and pipeline as `hemp_env.envs.core` (whose stages it reuses);
-what changes is the frame. The row (`RowEnvParams.rows`, the crop strip's centreline) lives in
-the world frame of the physics; every step projects the header centre and the tractor's C1
-onto it (`rows.project`: a local search from the last arc length inside jit), and the errors,
+Same signatures, key protocol and pipeline as `hemp_env.envs.straight.core` (whose stages it
+reuses); what changes is the frame. The row (`RowEnvParams.rows`, the crop strip's centreline) lives
+in the world frame of the physics; every step projects the header centre and the tractor's C1
+onto it (`projection.project`: a local search from the last arc length inside jit), and the errors,
 the reward, the termination and the observation are taken in the row's frame:
 
 - header_error: signed distance (+ left) of the header centre from the row;
@@ -33,20 +33,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env._compile import jit
 from hemp_env._pytree import pytree_dataclass
-from hemp_env.envs import core, gnss
-from hemp_env.envs import rows as row_lib
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.observation import (
+from hemp_env.envs.common import gnss
+from hemp_env.envs.common.batching import CoreFunctions
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.common.jitted import jitted
+from hemp_env.envs.common.observation import (
     extra_bounds,
     fix_position,
     position_readings,
     sensor_readings,
     with_extras,
 )
-from hemp_env.envs.observation import observation_bounds as v0_observation_bounds
-from hemp_env.envs.row_params import RowEnvParams, params_axes
+from hemp_env.envs.common.observation import observation_bounds as v0_observation_bounds
+from hemp_env.envs.curved import projection
+from hemp_env.envs.curved.params import RowEnvParams, params_axes
+from hemp_env.envs.straight import core
 from hemp_env.physics.kinematics import forward_speed, header_point, joint_angles
 
 ROW_INFO_KEYS = (*core.INFO_KEYS, "heading_error", "row_s", "row_curvature", "header_x",
@@ -85,8 +87,8 @@ def measure(params: RowEnvParams, row: jax.Array, q: jax.Array, qd: jax.Array,
     (the row's), speed and row_curvature (at the header)."""
     base = params.env.aggregate
     header = header_point(base, q)
-    on_header = row_lib.project(params.rows, header, s_header, params.window, row)
-    on_tractor = row_lib.project(params.rows, q[:2], s_tractor, params.window, row)
+    on_header = projection.project(params.rows, header, s_header, params.window, row)
+    on_tractor = projection.project(params.rows, q[:2], s_tractor, params.window, row)
     kappa, tangent = on_tractor.curvature, on_tractor.heading
     speed = forward_speed(qd, q)
     yaw_rate = speed * kappa / jnp.maximum(1.0 - kappa * on_tractor.lateral, 0.1)
@@ -124,7 +126,7 @@ def _observe(key: jax.Array, params: RowEnvParams, noise: jax.Array, row: jax.Ar
     # the fault's shift of the known arc length (0.0 without faults: the true one, exactly)
     shift = gnss.known_along(new_gnss, output) - position[2]
     ahead = track["s_header"] + shift + jnp.asarray(params.preview, q.dtype)
-    preview = row_lib.curvature_at(params.rows, row, ahead).astype(jnp.float32)
+    preview = projection.curvature_at(params.rows, row, ahead).astype(jnp.float32)
     obs = jnp.concatenate([readings, jnp.clip(preview, -PREVIEW_BOUND, PREVIEW_BOUND)])
     obs, new_integral = with_extras(obs, env, new_gnss, integral)
     return obs, new_gnss, new_integral
@@ -191,34 +193,9 @@ def observation_size(params: RowEnvParams) -> int:
             + int(params.env.observe_header_integral) + int(params.env.observe_fix_quality))
 
 
-@jit
-def reset(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState]:
-    """Start an episode: (obs float32, RowState) from a PRNG key and `RowEnvParams`."""
-    return reset_env(key, params)
-
-
-@jit
-def step(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvParams
-         ) -> tuple[jax.Array, RowState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
-    """One control step of `ctrl_dt` s (as `hemp_env.envs.core.step`; info has
-    `ROW_INFO_KEYS`)."""
-    return step_env(key, state, action, params)
-
-
-@jit(static_argnames=("params_batched",))
-def autoreset_step(keys: jax.Array, state: RowState, action: jax.Array, params: RowEnvParams,
-                   params_batched: bool = False) -> core.BatchedStep:
-    """Batched step of N envs with same-step autoreset (as `core.autoreset_step`;
-    `params_batched`: `params.env` stacked per env, the rows shared)."""
-    return core.batched_autoreset(step_env, reset_env, keys, state, action, params,
-                                  params_axes(params, params_batched))
-
-
-@jit(static_argnames=("params_batched",))
-def batched_reset(keys: jax.Array, params: RowEnvParams, params_batched: bool = False
-                  ) -> tuple[jax.Array, jax.Array, RowState]:
-    """Reset N envs: key streams (N,) -> (advanced keys, obs (N, d), batched RowState)."""
-    return core.batched_reset_with(reset_env, keys, params, params_axes(params, params_batched))
+reset, step, autoreset_step, batched_reset = jitted(reset_env, step_env, params_axes)
+"""The jitted `reset_env`, `step_env` and batched forms (`hemp_env.envs.common.jitted`; the
+batched ones take `params_batched`: `params.env` stacked per env, the rows shared)."""
 
 
 def observation_bounds(params: RowEnvParams) -> tuple[np.ndarray, np.ndarray]:
@@ -244,7 +221,7 @@ def _assemble(per_env: EnvParams, shared: RowEnvParams) -> RowEnvParams:
     return shared.replace(env=per_env)
 
 
-CURVED_CORE = core.CoreFunctions("HempHarvesterCurved-v2", reset_env, step_env,
-                                 autoreset_step, batched_reset, ROW_INFO_KEYS,
-                                 observation_bounds, _per_env, _shared, _assemble, params_axes)
+CURVED_CORE = CoreFunctions("HempHarvesterCurved-v2", reset_env, step_env, autoreset_step,
+                            batched_reset, ROW_INFO_KEYS, observation_bounds, _per_env,
+                            _shared, _assemble, params_axes)
 """HempHarvesterCurved-v2's functions for the front ends."""

@@ -1,30 +1,23 @@
 """Crop-row geometry: a row is a smooth plane curve by arc length, the centreline of the crop
-strip the header must pull (SI units, radians, + left / counter-clockwise).
+strip the header must pull (SI units, radians, + left / counter-clockwise; host-side numpy).
 
 A `Row` holds the curve sampled every `spacing` metres of arc length: positions (K, 2),
 headings (K,) and curvatures (K,). Built-ins: `straight`, `arc`, `s_curve`, `clothoid`
 (straight into an arc through a linear-curvature transition) and `random_row` (smooth random
 curvature, bounded curvature and curvature rate, reproducible from its seed); a user's row from
 waypoints (`from_waypoints`, (K, 2) metres, a cubic spline through the points resampled by
-arc length; repeated consecutive fixes, a tractor standing still, are dropped), a CSV file of
-them (`read_csv`) or a GeoJSON LineString in WGS84 longitude/latitude (`read_geojson`,
-projected to a local metric frame with pyproj); `read_row` reads either and counts the dropped
-fixes. Example rows ship in `hemp_env/envs/data/rows/` (`SHIPPED_ROWS`, by name).
-`check_followable` refuses a row whose curvature is tighter than the aggregate's minimum turning
-radius and says where.
-
-`project(row, point, s_guess, window)` is the Frenet projection used inside jit: a local
-search of `window` samples either side of the previous arc length, refined on the nearest
-segment: (arc length s, signed lateral distance (+ left), tangent heading, curvature).
+arc length; repeated consecutive fixes, a tractor standing still, are dropped). Row files
+(CSV, GeoJSON) are read by `hemp_env.envs.curved.row_files`. `check_followable` refuses a row
+whose curvature is tighter than the aggregate's minimum turning radius and says where.
+`row_set` stacks rows into the `RowSet` table the curved core reads inside jit
+(`hemp_env.envs.curved.projection`).
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any, NamedTuple
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -33,11 +26,6 @@ SPACING = 0.1
 REPEAT_TOLERANCE = 0.01
 """Distance (m) below which a waypoint repeats the previous one (a GNSS fix logged while the
 tractor stands still, within RTK resolution); `from_waypoints` drops it."""
-ROWS_DIR = Path(__file__).resolve().parent / "data" / "rows"
-"""The example rows that ship with the package."""
-SHIPPED_ROWS = {path.stem: path for path in sorted(ROWS_DIR.glob("*"))
-                if path.suffix in (".csv", ".geojson")}
-"""Name -> file of the shipped example rows (`row="field_row_7"`)."""
 
 
 class Row(NamedTuple):
@@ -181,129 +169,6 @@ def from_waypoints(points: Any, spacing: float = SPACING) -> Row:
     return Row(s, xy, heading, curvature)
 
 
-def read_row(path: str | Path, spacing: float = SPACING) -> tuple[Row, int]:
-    """The row of a .csv (`read_csv`) or .geojson/.json file (`read_geojson`) and the number
-    of repeated consecutive fixes dropped from it."""
-    path = Path(path)
-    points = (csv_points(path) if path.suffix.lower() == ".csv" else geojson_points(path))
-    _, dropped = drop_repeated(points)
-    return from_waypoints(points, spacing), dropped
-
-
-def read_csv(path: str | Path, spacing: float = SPACING) -> Row:
-    """A row from a CSV file of x, y waypoints in metres (one header line allowed; further
-    columns, e.g. time, are ignored)."""
-    return from_waypoints(csv_points(path), spacing)
-
-
-def csv_points(path: str | Path) -> np.ndarray:
-    """The x, y waypoints (K, 2) of a CSV row file, in metres."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ValueError(f"cannot read row file {str(path)!r}: {err}") from err
-    lines = [line for line in text.splitlines() if line.strip()]
-    try:
-        float(lines[0].split(",")[0])
-    except (ValueError, IndexError):
-        lines = lines[1:]  # a header line
-    try:
-        points = np.asarray([[float(v) for v in line.split(",")[:2]] for line in lines])
-    except ValueError as err:
-        raise ValueError(f"row file {str(path)!r} is not a CSV of x, y numbers: {err}") \
-            from err
-    return points.reshape(-1, 2)
-
-
-def read_geojson(path: str | Path, spacing: float = SPACING) -> Row:
-    """A row from a GeoJSON LineString (a geometry, a Feature or the first LineString of a
-    FeatureCollection) in WGS84 longitude/latitude, as guidance software and GNSS loggers
-    record a planted row. Projected with pyproj to a local transverse Mercator frame centred
-    on the first point (x east, y north, metres; scale error below 1e-7 within 1 km)."""
-    return from_waypoints(geojson_points(path), spacing)
-
-
-def geojson_points(path: str | Path) -> np.ndarray:
-    """The waypoints (K, 2) of a GeoJSON row file in the local metric frame of its first
-    point (see `read_geojson`)."""
-    path = Path(path)
-    data = read_json(path, "row file")
-    line = _first_line_string(data)
-    if line is None:
-        raise ValueError(f"row file {str(path)!r} holds no GeoJSON LineString")
-    lonlat = lonlat_array(line.get("coordinates"), f"row file {str(path)!r}", "LineString")
-    if lonlat.shape[0] < 2:
-        raise ValueError(f"a row needs at least 2 waypoints, got {lonlat.shape[0]}")
-    return to_local(lonlat)
-
-
-def read_json(path: Path, what: str) -> Any:
-    """The parsed JSON of `path`; `ValueError` naming `what` if it cannot be read."""
-    import json
-
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"cannot read {what} {str(path)!r}: {err}") from err
-
-
-def lonlat_array(coordinates: Any, where: str, kind: str) -> np.ndarray:
-    """GeoJSON coordinates as (K, 2) WGS84 longitude/latitude in degrees; `ValueError` naming
-    `where` unless they are finite [longitude, latitude] pairs within range."""
-    try:
-        lonlat = np.asarray(coordinates, dtype=np.float64)[:, :2]
-    except (KeyError, TypeError, ValueError, IndexError) as err:
-        raise ValueError(f"{where}: {kind} coordinates must be [longitude, latitude] "
-                         f"pairs") from err
-    if not np.all(np.isfinite(lonlat)) or np.any(np.abs(lonlat[:, 0]) > 180) or np.any(
-            np.abs(lonlat[:, 1]) > 90):
-        raise ValueError(f"{where}: coordinates are not finite WGS84 longitude/latitude in "
-                         f"degrees")
-    return lonlat
-
-
-def _local_transformer(origin: Any, inverse: bool = False) -> Any:
-    from pyproj import CRS, Transformer
-
-    lon0, lat0 = (float(v) for v in origin)
-    local = CRS.from_proj4(f"+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k=1 +x_0=0 +y_0=0 "
-                           f"+ellps=WGS84 +units=m")
-    return (Transformer.from_crs(local, "EPSG:4326", always_xy=True) if inverse else
-            Transformer.from_crs("EPSG:4326", local, always_xy=True))
-
-
-def to_local(lonlat: Any, origin: Any = None) -> np.ndarray:
-    """WGS84 longitude/latitude (K, 2) degrees -> (K, 2) metres (x east, y north) in the
-    transverse Mercator frame centred on `origin` (lon, lat; default the first point)."""
-    lonlat = np.asarray(lonlat, dtype=np.float64)
-    x, y = _local_transformer(lonlat[0] if origin is None else origin).transform(
-        lonlat[:, 0], lonlat[:, 1])
-    return np.stack([x, y], axis=1)
-
-
-def to_lonlat(xy: Any, origin: Any) -> np.ndarray:
-    """The inverse of `to_local`: local metres (K, 2) -> WGS84 longitude/latitude degrees."""
-    xy = np.asarray(xy, dtype=np.float64)
-    lon, lat = _local_transformer(origin, inverse=True).transform(xy[:, 0], xy[:, 1])
-    return np.stack([lon, lat], axis=1)
-
-
-def _first_line_string(data: Any) -> dict | None:
-    if not isinstance(data, dict):
-        return None
-    if data.get("type") == "LineString":
-        return data
-    if data.get("type") == "Feature":
-        return _first_line_string(data.get("geometry"))
-    if data.get("type") == "FeatureCollection":
-        for feature in data.get("features", []):
-            found = _first_line_string(feature)
-            if found is not None:
-                return found
-    return None
-
-
 def min_turning_radius(p: Any) -> float:
     """The tractor's kinematic minimum turning radius at full steering lock (m): rear-axle
     radius wheelbase / tan(max steering angle)."""
@@ -374,68 +239,3 @@ def row_set(rows: list[Row], dtype: Any = None) -> RowSet:
     return RowSet(*(jnp.asarray(x, dtype) for x in (
         spacing * np.arange(k_count), np.stack(xy), np.stack(heading), np.stack(curvature),
         [r.length for r in rows])))
-
-
-class Projection(NamedTuple):
-    """Frenet coordinates of a point: s (m), lateral (m, + left), heading and curvature of the
-    row there."""
-
-    s: jax.Array
-    lateral: jax.Array
-    heading: jax.Array
-    curvature: jax.Array
-
-
-def _rows_of(row: Row | RowSet, index: Any) -> tuple[Any, Any, Any, jax.Array]:
-    """(xy (R, K, 2), heading (R, K), curvature (R, K), the row index to use)."""
-    if isinstance(row, RowSet):
-        return row.xy, row.heading, row.curvature, jnp.asarray(index, jnp.int32)
-    return row.xy[None], row.heading[None], row.curvature[None], jnp.zeros((), jnp.int32)
-
-
-def project(row: Row | RowSet, point: jax.Array, s_guess: jax.Array, window: int = 50,
-            index: Any = 0) -> Projection:
-    """Project `point` (2,) onto the row (row `index` of a `RowSet`), searching the `window`
-    segments either side of the sample nearest `s_guess` (jit-able; `window` static). Beyond
-    the ends the nearest end segment is extended (s < 0 or s > length)."""
-    xy, headings, curvatures, index = _rows_of(row, index)
-    k_count = row.s.shape[0]
-    spacing = row.s[1] - row.s[0]
-    width = min(2 * window + 1, k_count - 1)
-    centre = jnp.round(s_guess / spacing).astype(jnp.int32)
-    first = jnp.clip(centre - window, 0, k_count - 1 - width)
-    zero = jnp.zeros((), jnp.int32)
-    points = jax.lax.dynamic_slice(xy, (index, first, zero), (1, width + 1, 2))[0]
-    starts, ends = points[:-1], points[1:]
-    seg = ends - starts
-    t = jnp.sum((point - starts) * seg, axis=1) / jnp.sum(seg * seg, axis=1)
-    segment = jnp.arange(width) + first
-    # segments at the row's ends extend beyond it; inner ones are clamped to themselves
-    low = jnp.where(segment == 0, -jnp.inf, 0.0)
-    high = jnp.where(segment == k_count - 2, jnp.inf, 1.0)
-    t = jnp.clip(t, low, high)
-    foot = starts + t[:, None] * seg
-    distance = jnp.sum((point - foot) ** 2, axis=1)
-    j = jnp.argmin(distance)
-    k = first + j.astype(jnp.int32)
-    tj = t[j]
-    tangent = seg[j] / jnp.linalg.norm(seg[j])
-    offset = point - foot[j]
-    lateral = tangent[0] * offset[1] - tangent[1] * offset[0]
-    w = jnp.clip(tj, 0.0, 1.0)
-    heading_pair = jax.lax.dynamic_slice(headings, (index, k), (1, 2))[0]
-    curvature_pair = jax.lax.dynamic_slice(curvatures, (index, k), (1, 2))[0]
-    heading = (1 - w) * heading_pair[0] + w * heading_pair[1]
-    curvature = (1 - w) * curvature_pair[0] + w * curvature_pair[1]
-    return Projection(row.s[k] + tj * spacing, lateral, heading, curvature)
-
-
-def curvature_at(rows: RowSet, index: Any, s: jax.Array) -> jax.Array:
-    """Curvature (1/m) of row `index` at arc lengths `s` (n,), linearly interpolated; held at
-    the first sample before the row and zero past the grid's end (rows continue straight)."""
-    spacing = rows.s[1] - rows.s[0]
-    k_count = rows.s.shape[0]
-    position = jnp.clip(s / spacing, 0.0, k_count - 1.0)
-    k = jnp.minimum(jnp.floor(position).astype(jnp.int32), k_count - 2)
-    w = position - k
-    return (1 - w) * rows.curvature[index, k] + w * rows.curvature[index, k + 1]

@@ -5,19 +5,16 @@
 
 Both are jitted and can be `jax.vmap`-ed over keys, states, actions and stacked `EnvParams`;
 `reset_env` and `step_env` are the same functions unjitted, for use inside a caller's own
-transformations. `autoreset_step` is the batched form with same-step autoreset inside jit. One
+transformations. `autoreset_step` is the batched form with same-step autoreset inside jit
+(`hemp_env.envs.common.jitted`, the key protocol of `hemp_env.envs.common.batching`). One
 control step (`ctrl_dt`) is a pipeline: steering actuator -> field conditions -> `n_substeps`
 integration steps of the physics core (`sim_dt`; one RKC2 step by default, or RK4 substeps) ->
 non-finite guard -> disturbance updates -> termination -> reward -> observation. Semantics (action,
 observation, reward, termination, scenarios) are documented in
 `hemp_env.wrappers.gym_env.HempHarvesterEnv` and docs/environment.md.
 
-Key protocol (shared by every front end, so single and batched envs agree for a seed): each env
-owns a key stream `k`; every step and every reset advances it with
-`k, step_key, reset_key = split_keys(k)`. A step uses `step_key`; the reset that follows an
-episode end (inside `autoreset_step`, or the next unseeded `reset()` of a single env) uses that
-step's `reset_key`; a seeded reset, a reset of the vector env and an unseeded single-env reset
-with no step since the last reset use the `reset_key` of a split of their own.
+The stages (`reset_state`, `advance`, `next_state`, `outcome`, `step_info`) and `EnvState` are
+the straight row's; the curved-row and field cores reuse them in their own frames.
 """
 
 from __future__ import annotations
@@ -28,11 +25,11 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from hemp_env._compile import jit
 from hemp_env._pytree import pytree_dataclass
-from hemp_env.envs import gnss as gnss_lib
-from hemp_env.envs.actuator import steering_rate
-from hemp_env.envs.disturbances import (
+from hemp_env.envs.common import gnss as gnss_lib
+from hemp_env.envs.common.actuator import steering_rate
+from hemp_env.envs.common.batching import CoreFunctions, fresh_episodes
+from hemp_env.envs.common.disturbances import (
     FIELD_NORMALS,
     FIELD_UNIFORMS,
     FieldSample,
@@ -41,25 +38,21 @@ from hemp_env.envs.disturbances import (
     sample_field,
     soil_force_update,
 )
-from hemp_env.envs.env_params import EnvParams
-from hemp_env.envs.noise import uniform_normal
-from hemp_env.envs.observation import (
+from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.common.jitted import jitted
+from hemp_env.envs.common.noise import uniform_normal
+from hemp_env.envs.common.observation import (
     N_SENSOR_NOISE,
     header_error,
     observation_bounds,
     observe,
     position_readings,
 )
-from hemp_env.envs.rewards import step_reward
+from hemp_env.envs.common.rewards import step_reward
 from hemp_env.physics.dynamics import derivative_and_power, step_constants, with_tyre_states
 from hemp_env.physics.integrators import integrate_substeps
 from hemp_env.physics.kinematics import header_point, joint_angles
-from hemp_env.physics.linalg import (
-    batched_tracing,
-    copied_once_if_batched,
-    materialised,
-    sum_items,
-)
+from hemp_env.physics.linalg import copied_once_if_batched, materialised, sum_items
 from hemp_env.physics.params import N_AXLES
 
 TERMINATION_CAUSES = ("none", "corridor", "jackknife", "non_finite", "boundary")
@@ -81,8 +74,8 @@ class EnvState:
     steps taken (int32); soil_z (5,): unit-variance soil-force process; trailer_load: harvested
     mass added to the trailer (kg); traction_energy: work of the driven axle since reset (J);
     field: the episode's random field draws; gnss: the fix-quality process
-    (`hemp_env.envs.gnss.GnssState`); header_integral: the observed header error's integral
-    (m s, `hemp_env.envs.observation.with_extras`; in the observation with
+    (`hemp_env.envs.common.gnss.GnssState`); header_integral: the observed header error's integral
+    (m s, `hemp_env.envs.common.observation.with_extras`; in the observation with
     `observe_header_integral`).
     """
 
@@ -100,27 +93,6 @@ class EnvState:
     def replace(self, **changes: Any) -> EnvState:
         """A new state with `changes` applied (e.g. to set up a test case)."""
         return dataclasses.replace(self, **changes)
-
-
-class BatchedStep(NamedTuple):
-    """Result of `autoreset_step` for N envs: keys (N,) the advanced key streams; obs (N, d) is
-    the first observation of the new episode where one ended, final_obs (N, d) the last
-    observation of the step either way."""
-
-    keys: jax.Array
-    obs: jax.Array
-    state: EnvState
-    reward: jax.Array
-    terminated: jax.Array
-    truncated: jax.Array
-    final_obs: jax.Array
-    info: dict[str, Any]
-
-
-def split_keys(key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """(next stream key, step key, reset key) from an env's stream key (one PRNG call)."""
-    keys = jax.random.split(key, 3)
-    return keys[0], keys[1], keys[2]
 
 
 def reset_state(key: jax.Array, params: EnvParams) -> tuple[EnvState, jax.Array]:
@@ -307,169 +279,10 @@ def step_env(key: jax.Array, state: EnvState, action: jax.Array, params: EnvPara
     return obs, new_state, result.reward, result.terminated, result.truncated, info
 
 
-def reset_slots(num_envs: int) -> int:
-    """Resets computed per batched step when few envs finish: an eighth of the batch.
-
-    Episodes end at different steps, so in a typical step a few percent of the envs finish;
-    when more than this many do (e.g. all truncate together), that step resets every env.
-    """
-    return max(1, -(-num_envs // 8))
-
-
-def take_envs(params: Any, rows: jax.Array, params_axes: Any) -> Any:
-    """The `rows` of batched params: leaves whose `params_axes` entry (a vmap `in_axes`
-    prefix: 0 = one entry per env, None = shared) is 0 are indexed, shared ones kept."""
-    if params_axes is None:
-        return params
-    if params_axes == 0:
-        return jax.tree_util.tree_map(lambda x: x[rows], params)
-    return jax.tree_util.tree_map(lambda axis, sub: take_envs(sub, rows, axis), params_axes,
-                                  params, is_leaf=lambda x: x is None or isinstance(x, int))
-
-
-def fresh_episodes(reset_fn: Any, done: jax.Array, reset_keys: jax.Array, obs: jax.Array,
-                   state: Any, params: Any, params_axes: Any) -> tuple[jax.Array, Any]:
-    """obs (N, d) and state with the envs where `done` restarted from `reset_fn(reset_key)`.
-
-    Only the finished envs are reset: up to `reset_slots(N)` of them are gathered, reset and
-    scattered back; if more finished, every env is reset and the finished ones selected; if
-    none finished, nothing is computed.
-    """
-    num_envs = done.shape[0]
-    slots = reset_slots(num_envs)
-
-    def select(new, old):
-        return jnp.where(done.reshape(done.shape + (1,) * (old.ndim - 1)), new, old)
-
-    def reset_all(_):
-        fresh_obs, fresh_state = jax.vmap(reset_fn, in_axes=(0, params_axes))(reset_keys, params)
-        return select(fresh_obs, obs), jax.tree_util.tree_map(select, fresh_state, state)
-
-    def reset_few(_):
-        (rows,) = jnp.nonzero(done, size=slots, fill_value=num_envs)  # padding: out of range
-        fresh_obs, fresh_state = jax.vmap(reset_fn, in_axes=(0, params_axes))(
-            reset_keys[rows], take_envs(params, rows, params_axes))
-
-        def scatter(old, new):
-            return old.at[rows].set(new, mode="drop")  # padding rows are dropped
-
-        return scatter(obs, fresh_obs), jax.tree_util.tree_map(scatter, state, fresh_state)
-
-    def reset_some(_):
-        if slots >= num_envs:
-            return reset_all(None)
-        return jax.lax.cond(jnp.sum(done) <= slots, reset_few, reset_all, None)
-
-    # most steps end no episode: then no reset is computed at all
-    return jax.lax.cond(jnp.any(done), reset_some, lambda _: (obs, state), None)
-
-
-def batched_autoreset(step_fn: Any, reset_fn: Any, keys: jax.Array, state: Any,
-                      action: jax.Array, params: Any, params_axes: Any) -> BatchedStep:
-    """`autoreset_step` for any core with this module's `reset_env`/`step_env` signatures and
-    key protocol; `params_axes` is the vmap `in_axes` prefix of its params."""
-    def advance_env(key, env_state, env_action, env_params):
-        key, step_key, reset_key = split_keys(key)
-        return key, reset_key, step_fn(step_key, env_state, env_action, env_params)
-
-    keys, reset_keys, (obs, new_state, reward, terminated, truncated, info) = jax.vmap(
-        advance_env, in_axes=(0, 0, 0, params_axes))(keys, state, action, params)
-    new_obs, new_state = fresh_episodes(reset_fn, terminated | truncated, reset_keys, obs,
-                                        new_state, params, params_axes)
-    return BatchedStep(keys, new_obs, new_state, reward, terminated, truncated, obs, info)
-
-
-def batched_reset_with(reset_fn: Any, keys: jax.Array, params: Any, params_axes: Any
-                       ) -> tuple[jax.Array, jax.Array, Any]:
-    """`batched_reset` for any core (see `batched_autoreset`)."""
-    def one(key, env_params):
-        key, _, reset_key = split_keys(key)
-        obs, state = reset_fn(reset_key, env_params)
-        return key, obs, state
-
-    return jax.vmap(one, in_axes=(0, params_axes))(keys, params)
-
-
 def _fresh_episodes(done: jax.Array, reset_keys: jax.Array, obs: jax.Array, state: EnvState,
                     params: EnvParams, params_batched: bool) -> tuple[jax.Array, EnvState]:
     return fresh_episodes(reset_env, done, reset_keys, obs, state, params,
                           0 if params_batched else None)
-
-
-def _autoreset_step(keys: jax.Array, state: EnvState, action: jax.Array, params: EnvParams,
-                    params_batched: bool = False) -> BatchedStep:
-    with batched_tracing():
-        return batched_autoreset(step_env, reset_env, keys, state, action, params,
-                                 0 if params_batched else None)
-
-
-def _batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = False
-                   ) -> tuple[jax.Array, jax.Array, EnvState]:
-    return batched_reset_with(reset_env, keys, params, 0 if params_batched else None)
-
-
-@jit
-def reset(key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
-    """Start an episode: (obs (d,) float32, EnvState) from a PRNG key and `EnvParams`."""
-    return reset_env(key, params)
-
-
-@jit
-def step(key: jax.Array, state: EnvState, action: jax.Array, params: EnvParams
-         ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
-    """One control step of `ctrl_dt` s.
-
-    Args: key (PRNG key: soil-force update and sensor noise), state, action (scalar or (1,):
-    steering command, clipped to [-1, 1]; NaN ends the episode as non-finite), params.
-    Returns: obs (d,) float32, next state, reward (scalar in [-1, 1]), terminated, truncated
-    (bools), info (dict of scalars: `termination` code (see `TERMINATION_CAUSES`), the
-    `INFO_KEYS` and `reward_terms`).
-    """
-    return step_env(key, state, action, params)
-
-
-@jit(static_argnames=("params_batched",))
-def autoreset_step(keys: jax.Array, state: EnvState, action: jax.Array, params: EnvParams,
-                   params_batched: bool = False) -> BatchedStep:
-    """Batched step of N envs with same-step autoreset inside jit.
-
-    Args: keys (N,) per-env key streams (see the module docstring), state (batched EnvState),
-    action (N,) or (N, 1), params (shared, or stacked with `params_batched=True`).
-    Returns a `BatchedStep`: finished envs restart from a fresh random reset drawn with their
-    step's reset key; their last observation is kept in `final_obs`.
-    """
-    return _autoreset_step(keys, state, action, params, params_batched)
-
-
-@jit(static_argnames=("params_batched",))
-def batched_reset(keys: jax.Array, params: EnvParams, params_batched: bool = False
-                  ) -> tuple[jax.Array, jax.Array, EnvState]:
-    """Reset N envs: key streams (N,) -> (advanced keys (N,), obs (N, d), batched EnvState)."""
-    return _batched_reset(keys, params, params_batched)
-
-
-class CoreFunctions(NamedTuple):
-    """What a front end needs of a functional core (hashable: a static jit argument).
-
-    name: the Gymnasium id; reset_env, step_env, autoreset_step, batched_reset: as in this
-    module; info_keys: the step info's scalars; bounds(params): (low, high) float32 arrays of
-    the observation; per_env(params): the part of the params a batched front end stacks per
-    env (an `EnvParams`); shared(params): the rest (passed to jitted calls as is, never
-    flattened or stacked; None for v0); assemble(per_env, shared): the params again;
-    params_axes(params, batched): vmap `in_axes` prefix of the params.
-    """
-
-    name: str
-    reset_env: Any
-    step_env: Any
-    autoreset_step: Any
-    batched_reset: Any
-    info_keys: tuple[str, ...]
-    bounds: Any
-    per_env: Any
-    shared: Any
-    assemble: Any
-    params_axes: Any
 
 
 def _straight_bounds(params: EnvParams) -> Any:
@@ -491,6 +304,10 @@ def _straight_assemble(per_env: EnvParams, shared: None) -> EnvParams:
 
 def _straight_axes(params: EnvParams, batched: bool) -> int | None:
     return 0 if batched else None
+
+
+reset, step, autoreset_step, batched_reset = jitted(reset_env, step_env, _straight_axes)
+"""The jitted `reset_env`, `step_env` and batched forms (`hemp_env.envs.common.jitted`)."""
 
 
 STRAIGHT_CORE = CoreFunctions("HempHarvesterStraight-v2", reset_env, step_env, autoreset_step,

@@ -5,9 +5,9 @@
 `row` names a built-in (`straight`, `arc`, `s_curve`, `clothoid`, `random`, `mixed`; the
 curved ones take a radius in metres after a colon, e.g. `arc:-60` for a right-hand arc of 60 m,
 default `DEFAULT_RADIUS`), a shipped example row (`field_row_3`, `field_row_7`:
-`rows.SHIPPED_ROWS`), a CSV or GeoJSON file of waypoints (repeated consecutive fixes dropped
+`row_files.SHIPPED_ROWS`), a CSV or GeoJSON file of waypoints (repeated consecutive fixes dropped
 and counted in `RowEnvParams.dropped_fixes`), an (K, 2) array of waypoints in metres, or a
-`hemp_env.envs.rows.Row`. `random` is a pool of `pool_size` random rows drawn from
+`hemp_env.envs.curved.geometry.Row`. `random` is a pool of `pool_size` random rows drawn from
 `row_seed`; every episode takes one of them, chosen by its reset key (`row_seed` 0 for
 training; evaluations use other seeds, so held-out episodes run on rows never trained on).
 `mixed` is the same pool with a quarter of it straight and a quarter arcs (`mixed_rows`: the
@@ -28,8 +28,8 @@ import numpy as np
 
 from hemp_env._names import suggestion
 from hemp_env._pytree import pytree_dataclass
-from hemp_env.envs import rows as row_lib
-from hemp_env.envs.env_params import EnvParams, make_env_params
+from hemp_env.envs.common.env_params import EnvParams, make_env_params
+from hemp_env.envs.curved import geometry, row_files
 
 ROW_NAMES = ("straight", "arc", "s_curve", "clothoid", "random", "mixed")
 """Built-in row names of `make_rows`."""
@@ -67,7 +67,7 @@ class RowEnvParams:
     """
 
     env: EnvParams
-    rows: row_lib.RowSet
+    rows: geometry.RowSet
     preview: tuple[float, ...] = PREVIEW_DISTANCES
     window: int = PROJECTION_WINDOW
     source: tuple = ()
@@ -96,21 +96,21 @@ def _radius(name: str, value: str | None) -> float:
 
 
 def make_rows(row: Any = "random", row_seed: int = 0, pool_size: int = POOL_SIZE,
-              length: float = ROW_LENGTH) -> tuple[list[row_lib.Row], str, int]:
+              length: float = ROW_LENGTH) -> tuple[list[geometry.Row], str, int]:
     """The rows of `row` (see the module docstring), a name for reports and the number of
     repeated waypoints dropped from a row file or waypoints."""
-    if isinstance(row, row_lib.Row):
+    if isinstance(row, geometry.Row):
         return [row], "custom", 0
-    shipped = isinstance(row, str) and row in row_lib.SHIPPED_ROWS
+    shipped = isinstance(row, str) and row in row_files.SHIPPED_ROWS
     if shipped or isinstance(row, (str, Path)) and (Path(row).suffix.lower() in (
             ".csv", ".geojson", ".json")):
-        path = row_lib.SHIPPED_ROWS[row] if shipped else Path(row)
-        read, dropped = row_lib.read_row(path)
+        path = row_files.SHIPPED_ROWS[row] if shipped else Path(row)
+        read, dropped = row_files.read_row(path)
         return [read], str(row) if shipped else path.name, dropped
     if isinstance(row, str):
         name, _, value = row.partition(":")
         if name not in ROW_NAMES:
-            valid = [*ROW_NAMES, *row_lib.SHIPPED_ROWS]
+            valid = [*ROW_NAMES, *row_files.SHIPPED_ROWS]
             raise ValueError(f"unknown row {row!r}{suggestion(name, valid)}; valid rows: "
                              f"{valid} (curved ones with ':RADIUS'), a .csv or .geojson file, "
                              f"or (K, 2) waypoints")
@@ -121,27 +121,27 @@ def make_rows(row: Any = "random", row_seed: int = 0, pool_size: int = POOL_SIZE
                 raise ValueError(f"pool_size must be a positive integer, got {pool_size!r}")
             if name == "mixed":
                 return mixed_rows(int(row_seed), int(pool_size), length), "mixed", 0
-            return [row_lib.random_row((int(row_seed), i), length=length)
+            return [geometry.random_row((int(row_seed), i), length=length)
                     for i in range(int(pool_size))], "random", 0
         if name == "straight":
             if value:
                 raise ValueError("row 'straight' takes no radius")
-            return [row_lib.straight(length)], "straight", 0
+            return [geometry.straight(length)], "straight", 0
         radius = _radius(name, value or None)
         if name == "s_curve":
-            return [row_lib.s_curve(radius, length=S_CURVE_LENGTH, lead=10.0)], row, 0
-        builder = {"arc": row_lib.arc, "clothoid": row_lib.clothoid}[name]
+            return [geometry.s_curve(radius, length=S_CURVE_LENGTH, lead=10.0)], row, 0
+        builder = {"arc": geometry.arc, "clothoid": geometry.clothoid}[name]
         return [builder(radius, length=length)], row, 0
     try:
         points = np.asarray(row, dtype=np.float64)
     except (TypeError, ValueError) as err:
         raise ValueError(f"row must be a name, a file, (K, 2) waypoints or a Row, got "
                          f"{type(row).__name__}") from err
-    return [row_lib.from_waypoints(points)], "waypoints", row_lib.drop_repeated(points)[1]
+    return [geometry.from_waypoints(points)], "waypoints", geometry.drop_repeated(points)[1]
 
 
 def mixed_rows(row_seed: int, pool_size: int = POOL_SIZE, length: float = ROW_LENGTH
-               ) -> list[row_lib.Row]:
+               ) -> list[geometry.Row]:
     """The `mixed` pool: row i is straight when i % 4 == 0, an arc when i % 4 == 1 (curvature
     magnitude uniform in `MIXED_ARC_CURVATURE`, either sign, drawn from (row_seed, i)), else
     the `random` pool's row i. Whole passes are straight and headland-free fields bend gently:
@@ -149,13 +149,13 @@ def mixed_rows(row_seed: int, pool_size: int = POOL_SIZE, length: float = ROW_LE
     rows = []
     for i in range(pool_size):
         if i % 4 == 0:
-            rows.append(row_lib.straight(length))
+            rows.append(geometry.straight(length))
         elif i % 4 == 1:
             rng = np.random.default_rng((row_seed, i))
             curvature = rng.uniform(*MIXED_ARC_CURVATURE) * rng.choice((-1.0, 1.0))
-            rows.append(row_lib.arc(1.0 / curvature, length=length))
+            rows.append(geometry.arc(1.0 / curvature, length=length))
         else:
-            rows.append(row_lib.random_row((row_seed, i), length=length))
+            rows.append(geometry.random_row((row_seed, i), length=length))
     return rows
 
 
@@ -169,16 +169,16 @@ def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_see
     env = make_env_params(scenario, **options) if env_params is None else env_params
     rows, _, dropped = make_rows(row, row_seed, pool_size)
     for r in rows:
-        row_lib.check_followable(r, env.aggregate)
+        geometry.check_followable(r, env.aggregate)
     preview = tuple(float(d) for d in preview)
     if not preview or not all(np.isfinite(preview)) or min(preview) < 0:
         raise ValueError(f"preview distances must be finite and >= 0 m, got {preview}")
-    reach = PROJECTION_WINDOW * row_lib.SPACING / env.ctrl_dt  # m/s the projection follows
+    reach = PROJECTION_WINDOW * geometry.SPACING / env.ctrl_dt  # m/s the projection follows
     speed = float(np.max(np.asarray(env.initial_speed)))
     if speed > 0.5 * reach:
         raise ValueError(f"initial speed {speed} m/s is above half of the {reach:.1f} m/s the "
                          f"row projection follows at ctrl_dt {env.ctrl_dt} s")
     source = ((str(row), int(row_seed), int(pool_size)) if isinstance(row, (str, Path))
               else ())
-    return RowEnvParams(env=env, rows=row_lib.row_set(rows), preview=preview, source=source,
+    return RowEnvParams(env=env, rows=geometry.row_set(rows), preview=preview, source=source,
                         dropped_fixes=dropped)

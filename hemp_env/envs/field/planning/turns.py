@@ -40,8 +40,8 @@ import numpy as np
 from scipy.optimize import brentq, least_squares
 from scipy.special import fresnel
 
-from hemp_env.envs.field.chain import steady_joints
-from hemp_env.envs.field.curves import Clothoid, Pose
+from hemp_env.envs.field.planning.chain import steady_joints
+from hemp_env.envs.field.planning.curves import Clothoid, Pose
 
 STEERING_MARGIN = 0.8
 """Fraction of the largest steering angle and of the steering rate limit a planned turn may ask

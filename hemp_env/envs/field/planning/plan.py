@@ -15,7 +15,7 @@ the whole aggregate.
    aggregate runs straight onto the pass; of the turns found, shortest first, the first whose
    swept path (`chain`) keeps every body `footprint.clearance` inside the boundary and every
    joint within the jackknife angle;
-4. the whole path sampled by arc length as a rows `Row` of C1, with the segment and phase
+4. the whole path sampled by arc length as a curved-row `Row` of C1, with the segment and phase
    (pass: header down; headland: lifted) of every sample, and the check of the whole aggregate
    along it (`check_path`).
 
@@ -33,17 +33,17 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from hemp_env.envs import rows
-from hemp_env.envs.env_params import (
+from hemp_env.envs.common.env_params import (
     DEFAULT_JACKKNIFE_ANGLE,
     DEFAULT_STEERING_RATE_LIMIT,
     WORKING_SPEED,
 )
-from hemp_env.envs.field import chain, polygon
-from hemp_env.envs.field.boundary import Field
-from hemp_env.envs.field.curves import Clothoid, Pose, end_pose, sample_pieces, transition
-from hemp_env.envs.field.passes import Pass, first_line, make_passes
-from hemp_env.envs.field.turns import Turn, TurnLimits, turns_between
+from hemp_env.envs.curved import geometry
+from hemp_env.envs.field.planning import chain, polygon
+from hemp_env.envs.field.planning.boundary import Field
+from hemp_env.envs.field.planning.curves import Clothoid, Pose, end_pose, sample_pieces, transition
+from hemp_env.envs.field.planning.passes import Pass, first_line, make_passes
+from hemp_env.envs.field.planning.turns import Turn, TurnLimits, turns_between
 from hemp_env.physics.params import AggregateParams
 
 PASS, HEADLAND = 0, 1
@@ -73,7 +73,7 @@ class PlanOptions:
     steering_margin: float = 0.8
     jackknife_angle: float = DEFAULT_JACKKNIFE_ANGLE
     footprint: chain.Footprint = chain.Footprint()
-    spacing: float = rows.SPACING
+    spacing: float = geometry.SPACING
 
 
 class Segment(NamedTuple):
@@ -108,7 +108,7 @@ class Check(NamedTuple):
 @dataclasses.dataclass(frozen=True)
 class FieldPlan:
     """A planned field: field, working_area (M, 2), options, limits (`TurnLimits`), passes,
-    turns (turn i between pass i and i + 1), path (a rows `Row` of C1, every `spacing` m),
+    turns (turn i between pass i and i + 1), path (a curved-row `Row` of C1, every `spacing` m),
     segment (K,) int index into `segments`, phase (K,) PASS / HEADLAND, segments, q (K, 6) the
     kinematic chain along the path, check (`Check`)."""
 
@@ -118,7 +118,7 @@ class FieldPlan:
     limits: TurnLimits
     passes: list[Pass]
     turns: list[Turn]
-    path: rows.Row
+    path: geometry.Row
     segment: np.ndarray
     phase: np.ndarray
     segments: list[Segment]
@@ -133,7 +133,7 @@ class _Stretch(NamedTuple):
     kind: str
     index: int
     family: str
-    row: rows.Row | None
+    row: geometry.Row | None
     span: tuple[float, float]
     start: Pose | None
     pieces: list[Clothoid]
@@ -170,7 +170,7 @@ def default_entry_length(p: AggregateParams) -> float:
     return header_lag(p) + SETTLE_LENGTHS * float(np.asarray(p.harvester_axle))
 
 
-def _arc_length_at(line: rows.Row, point: np.ndarray) -> float:
+def _arc_length_at(line: geometry.Row, point: np.ndarray) -> float:
     """Arc length (m) of the foot of `point` on `line` (nearest sample, refined)."""
     xy = np.asarray(line.xy)
     k = int(np.argmin(np.sum((xy - point) ** 2, axis=1)))
@@ -372,7 +372,7 @@ def plan_field(field: Field, p: AggregateParams | None = None,
         stretches.extend(accepted)
     xy, heading, kappa, which = _sample_stretches(stretches, options.spacing)
     s = options.spacing * np.arange(len(xy))
-    path = rows.Row(s, xy, heading, kappa)
+    path = geometry.Row(s, xy, heading, kappa)
     segments, begin = [], 0.0
     for stretch in stretches:
         segments.append(Segment(stretch.kind, stretch.index, begin, begin + stretch.length,
@@ -385,7 +385,7 @@ def plan_field(field: Field, p: AggregateParams | None = None,
                      segments, q, check)
 
 
-def check_path(p: AggregateParams, q: np.ndarray, path: rows.Row, boundary: np.ndarray,
+def check_path(p: AggregateParams, q: np.ndarray, path: geometry.Row, boundary: np.ndarray,
                working_area: np.ndarray, limits: TurnLimits,
                footprint: chain.Footprint | None = None) -> Check:
     """The `Check` of the kinematic chain q (K, 6) along `path` (its samples)."""

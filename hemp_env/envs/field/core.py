@@ -14,7 +14,7 @@ on the route:
   off in the headland (`lift_header`), the drive's no-load speed scaled to the headland speed;
 - observation: the curved-row observation (row frame, curvature preview) + the phase flag
   (0 pass, 1 headland) + the distance (m, along the route) to the next phase change;
-- reward (`hemp_env.envs.rewards.step_reward`): the task reward's path error is the header's
+- reward (`hemp_env.envs.common.rewards.step_reward`): the task reward's path error is the header's
   on passes, counted with `double_cut_weight` left of the pass line, and C1's offset from the
   turn path in the headland, weighted by `headland_weight`; the kernel reward's header term
   measures C1 on the turn path in the headland (same weight and scale);
@@ -35,7 +35,6 @@ of the arc length on a curved row).
 from __future__ import annotations
 
 import dataclasses
-from functools import partial
 from typing import Any
 
 import jax
@@ -43,11 +42,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from hemp_env._pytree import pytree_dataclass
-from hemp_env.envs import core, row_core
-from hemp_env.envs.field.chain import BODIES
-from hemp_env.envs.field_geometry import outline_points, signed_distance
-from hemp_env.envs.field_params import FieldEnvParams, field_params_axes
-from hemp_env.envs.rewards import step_reward
+from hemp_env.envs.common.batching import CoreFunctions
+from hemp_env.envs.common.jitted import jitted
+from hemp_env.envs.common.rewards import step_reward
+from hemp_env.envs.curved import core as row_core
+from hemp_env.envs.field.outlines import outline_points, signed_distance
+from hemp_env.envs.field.params import FieldEnvParams, field_params_axes
+from hemp_env.envs.field.planning.chain import BODIES
+from hemp_env.envs.straight import core
 from hemp_env.physics.kinematics import header_point, joint_angles
 from hemp_env.physics.params import AggregateParams
 
@@ -296,34 +298,8 @@ def observation_size(params: FieldEnvParams) -> int:
     return row_core.observation_size(params) + 2
 
 
-@jax.jit
-def reset(key: jax.Array, params: FieldEnvParams) -> tuple[jax.Array, FieldState]:
-    """Start an episode: (obs float32, FieldState) from a PRNG key and `FieldEnvParams`."""
-    return reset_env(key, params)
-
-
-@jax.jit
-def step(key: jax.Array, state: FieldState, action: jax.Array, params: FieldEnvParams
-         ) -> tuple[jax.Array, FieldState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
-    """One control step of `ctrl_dt` s (as `hemp_env.envs.core.step`; info has
-    `FIELD_INFO_KEYS`)."""
-    return step_env(key, state, action, params)
-
-
-@partial(jax.jit, static_argnames=("params_batched",))
-def autoreset_step(keys: jax.Array, state: FieldState, action: jax.Array,
-                   params: FieldEnvParams, params_batched: bool = False) -> core.BatchedStep:
-    """Batched step of N envs with same-step autoreset (as `core.autoreset_step`)."""
-    return core.batched_autoreset(step_env, reset_env, keys, state, action, params,
-                                  field_params_axes(params, params_batched))
-
-
-@partial(jax.jit, static_argnames=("params_batched",))
-def batched_reset(keys: jax.Array, params: FieldEnvParams, params_batched: bool = False
-                  ) -> tuple[jax.Array, jax.Array, FieldState]:
-    """Reset N envs: key streams (N,) -> (advanced keys, obs (N, d), batched FieldState)."""
-    return core.batched_reset_with(reset_env, keys, params,
-                                   field_params_axes(params, params_batched))
+reset, step, autoreset_step, batched_reset = jitted(reset_env, step_env, field_params_axes)
+"""The jitted `reset_env`, `step_env` and batched forms (`hemp_env.envs.common.jitted`)."""
 
 
 def observation_bounds(params: FieldEnvParams) -> tuple[np.ndarray, np.ndarray]:
@@ -335,8 +311,8 @@ def observation_bounds(params: FieldEnvParams) -> tuple[np.ndarray, np.ndarray]:
 
 
 # the per-env / shared split of the curved row's params (FieldEnvParams is a RowEnvParams)
-FIELD_CORE = core.CoreFunctions("HempHarvesterField-v2", reset_env, step_env, autoreset_step,
-                                batched_reset, FIELD_INFO_KEYS, observation_bounds,
-                                row_core._per_env, row_core._shared, row_core._assemble,
-                                field_params_axes)
+FIELD_CORE = CoreFunctions("HempHarvesterField-v2", reset_env, step_env, autoreset_step,
+                           batched_reset, FIELD_INFO_KEYS, observation_bounds,
+                           row_core._per_env, row_core._shared, row_core._assemble,
+                           field_params_axes)
 """HempHarvesterField-v2's functions for the front ends."""

@@ -2,8 +2,8 @@
 
     params = make_field_env_params("trapezoid", passes=2, scenario="field")
 
-A field (`hemp_env.envs.field`: a shipped name, a .geojson/.csv file, (K, 2) boundary vertices
-in metres or a `Field`) is planned once per field, machine and plan options in the process
+A field (`hemp_env.envs.field.planning`: a shipped name, a .geojson/.csv file, (K, 2) boundary
+vertices in metres or a `Field`) is planned once per field, machine and plan options in the process
 (`plan_for`: planning takes seconds to half a minute). The route the env follows is the plan's
 C1 path shifted `header_offset` to the right (`header_line`): on the passes that is the header
 line of the strip, so the curved-row core (`row_core`, which takes its row as the header's
@@ -35,14 +35,20 @@ import jax
 import numpy as np
 
 from hemp_env._pytree import pytree_dataclass
-from hemp_env.envs import rows as row_lib
-from hemp_env.envs.env_params import EnvParams, make_env_params
-from hemp_env.envs.field import Field, FieldPlan, PlanOptions, field_from_points, plan_field
-from hemp_env.envs.field.boundary import RANDOM_PREFIX, SHIPPED_FIELDS, read_field
-from hemp_env.envs.field.chain import Footprint
-from hemp_env.envs.field.plan import header_lag
-from hemp_env.envs.field_geometry import polygon_edges
-from hemp_env.envs.row_params import PREVIEW_DISTANCES, PROJECTION_WINDOW, RowEnvParams
+from hemp_env.envs.common.env_params import EnvParams, make_env_params
+from hemp_env.envs.curved import geometry
+from hemp_env.envs.curved.params import PREVIEW_DISTANCES, PROJECTION_WINDOW, RowEnvParams
+from hemp_env.envs.field.outlines import polygon_edges
+from hemp_env.envs.field.planning import (
+    Field,
+    FieldPlan,
+    PlanOptions,
+    field_from_points,
+    plan_field,
+)
+from hemp_env.envs.field.planning.boundary import RANDOM_PREFIX, SHIPPED_FIELDS, read_field
+from hemp_env.envs.field.planning.chain import Footprint
+from hemp_env.envs.field.planning.plan import header_lag
 
 HEADLAND_SPEED_RATIO = 0.75
 """Headland speed over working speed (estimate: operators slow down for headland turns; the
@@ -161,8 +167,8 @@ def plan_for(field: Field, env: EnvParams, options: PlanOptions) -> FieldPlan:
 
 
 # ---------------------------------------------------------------------------- the route
-def header_line(path: row_lib.Row, header_offset: float, spacing: float
-                ) -> tuple[row_lib.Row, np.ndarray]:
+def header_line(path: geometry.Row, header_offset: float, spacing: float
+                ) -> tuple[geometry.Row, np.ndarray]:
     """The route: C1's `path` shifted `header_offset` m to the right, resampled every
     `spacing` m (curvature kappa / (1 + h kappa) of the shifted curve), and the route's arc
     length at each of the path's samples (K,)."""
@@ -176,7 +182,7 @@ def header_line(path: row_lib.Row, header_offset: float, spacing: float
     step = np.linalg.norm(np.diff(shifted, axis=0), axis=1)
     s_of = np.concatenate([[0.0], np.cumsum(step)])
     s = spacing * np.arange(int(math.floor(s_of[-1] / spacing + 1e-9)) + 1)
-    out = row_lib.Row(s, np.stack([np.interp(s, s_of, shifted[:, i]) for i in range(2)], 1),
+    out = geometry.Row(s, np.stack([np.interp(s, s_of, shifted[:, i]) for i in range(2)], 1),
                       np.interp(s, s_of, heading), np.interp(s, s_of, kappa / stretch))
     return out, s_of
 
@@ -242,8 +248,8 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "field", *,
         raise ValueError(f"start_pass must be in [0, {total_passes - count}] for {count} passes "
                          f"of the {total_passes} of field {f.name!r}, got {start_pass}")
     h = float(np.asarray(p.header_offset))
-    route, s_of = header_line(plan.path, h, row_lib.SPACING)
-    row_lib.check_followable(route, p)
+    route, s_of = header_line(plan.path, h, geometry.SPACING)
+    geometry.check_followable(route, p)
     start, end, entry = pass_tables(plan, s_of, header_lag(p))
     tables = FieldTables(
         np.asarray(f.boundary), np.asarray(plan.working_area), start, end, entry,
@@ -260,12 +266,12 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "field", *,
         env = env.replace(max_steps=int(math.ceil(EPISODE_MARGIN * longest / speed
                                                   / env.ctrl_dt)))
     preview = tuple(float(d) for d in preview)
-    reach = PROJECTION_WINDOW * row_lib.SPACING / env.ctrl_dt
+    reach = PROJECTION_WINDOW * geometry.SPACING / env.ctrl_dt
     if float(np.max(np.asarray(env.initial_speed))) > 0.5 * reach:
         raise ValueError(f"initial speed above half of the {reach:.1f} m/s the route "
                          f"projection follows")
     source = (str(field),) if isinstance(field, (str, Path)) else ()
-    return FieldEnvParams(env=env, rows=row_lib.row_set([route]), preview=preview,
+    return FieldEnvParams(env=env, rows=geometry.row_set([route]), preview=preview,
                           source=source, field=jax.tree_util.tree_map(
                               lambda x: jax.numpy.asarray(x, jax.numpy.result_type(float)),
                               tables))

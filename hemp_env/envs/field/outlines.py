@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.envs.field.chain import Footprint
+from hemp_env.envs.field.planning.chain import Footprint
 from hemp_env.physics.kinematics import axle_points, header_point, joints
 from hemp_env.physics.params import AggregateParams
 

@@ -29,7 +29,7 @@ With sensor noise on (scenario `field`/`hard`), y1, x1 and the header error carr
 position noise, beta1 heading noise, the joint angles hitch-angle sensor noise (beta2..beta4
 are derived from the noisy heading and joint angles, so the layout stays consistent), the
 rates gyro noise, y1_rate and speed velocity noise, the steering angle its sensor noise. The
-previous command is exact. GNSS faults (`gnss_faults`, `hemp_env.envs.gnss`) act on y1, the
+previous command is exact. GNSS faults (`gnss_faults`, `hemp_env.envs.common.gnss`) act on y1, the
 header error and x1 only.
 
 The header-error integral is what a memory-less policy needs to reject a constant disturbance
@@ -48,8 +48,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.envs import gnss
-from hemp_env.envs.disturbances import DisturbanceParams
+from hemp_env.envs.common import gnss
+from hemp_env.envs.common.disturbances import DisturbanceParams
 from hemp_env.physics.kinematics import forward_speed, header_point, joint_angles
 from hemp_env.physics.params import AggregateParams
 

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from hemp_env.envs import rows
-from hemp_env.envs.field.polygon import inside_intervals
+from hemp_env.envs.curved import geometry
+from hemp_env.envs.field.planning.polygon import inside_intervals
 
 SLIVER = 0.02
 """Fraction of the working width below which a strip's overlap with the working area is left
@@ -51,8 +51,8 @@ class Pass:
     order: int
     strip: int
     direction: int
-    header: rows.Row
-    tractor: rows.Row
+    header: geometry.Row
+    tractor: geometry.Row
     work: tuple[float, float]
     strip_polygon: np.ndarray
 
@@ -62,11 +62,11 @@ class Pass:
         return self.work[1] - self.work[0]
 
 
-def first_line(reference: Any, reach: float, spacing: float = rows.SPACING) -> rows.Row:
+def first_line(reference: Any, reach: float, spacing: float = geometry.SPACING) -> geometry.Row:
     """The first pass's header line: an AB line (2, 2) or a recorded curve (K >= 3, 2) metres,
     continued straight along its end tangents by `reach` m at both ends (so that it spans the
     field), sampled every `spacing` m."""
-    pts, _ = rows.drop_repeated(reference)
+    pts, _ = geometry.drop_repeated(reference)
     if len(pts) < 2:
         raise ValueError(f"the first pass needs 2 distinct points (an AB line) or a recorded "
                          f"curve, got {len(pts)}")
@@ -74,33 +74,33 @@ def first_line(reference: Any, reach: float, spacing: float = rows.SPACING) -> r
         direction = (pts[1] - pts[0]) / np.linalg.norm(pts[1] - pts[0])
         start = pts[0] - reach * direction
         length = float(np.linalg.norm(pts[1] - pts[0])) + 2 * reach
-        line = rows.straight(length, spacing)
+        line = geometry.straight(length, spacing)
         angle = float(np.arctan2(direction[1], direction[0]))
         return _placed(line, start, angle)
-    curve = rows.from_waypoints(pts, spacing)
+    curve = geometry.from_waypoints(pts, spacing)
     head = np.asarray(curve.heading)
     t0 = np.array([np.cos(head[0]), np.sin(head[0])])
     t1 = np.array([np.cos(head[-1]), np.sin(head[-1])])
     ext = np.arange(1, int(reach / spacing) + 1)[:, None] * spacing
     xy = np.asarray(curve.xy)
-    return rows.from_waypoints(np.concatenate([xy[0] - ext[::-1] * t0, xy,
+    return geometry.from_waypoints(np.concatenate([xy[0] - ext[::-1] * t0, xy,
                                                xy[-1] + ext * t1]), spacing)
 
 
-def _placed(line: rows.Row, start: np.ndarray, angle: float) -> rows.Row:
+def _placed(line: geometry.Row, start: np.ndarray, angle: float) -> geometry.Row:
     c, s = np.cos(angle), np.sin(angle)
     xy = np.asarray(line.xy) @ np.array([[c, s], [-s, c]]) + start
-    return rows.Row(np.asarray(line.s), xy, np.asarray(line.heading) + angle,
+    return geometry.Row(np.asarray(line.s), xy, np.asarray(line.heading) + angle,
                     np.asarray(line.curvature))
 
 
-def normals(line: rows.Row) -> np.ndarray:
+def normals(line: geometry.Row) -> np.ndarray:
     """Left unit normals (K, 2) of a row."""
     heading = np.asarray(line.heading)
     return np.stack([-np.sin(heading), np.cos(heading)], axis=1)
 
 
-def offset(line: rows.Row, distance: float, spacing: float = rows.SPACING) -> rows.Row:
+def offset(line: geometry.Row, distance: float, spacing: float = geometry.SPACING) -> geometry.Row:
     """The row shifted `distance` m to its left (negative: right), resampled by arc length.
     `ValueError` where the shift passes a centre of curvature (|distance kappa| >= 1)."""
     kappa = np.asarray(line.curvature)
@@ -112,18 +112,18 @@ def offset(line: rows.Row, distance: float, spacing: float = rows.SPACING) -> ro
                          f"(radius {1 / abs(kappa[k]):.2f} m)")
     xy = np.asarray(line.xy) + distance * normals(line)
     if np.all(np.abs(kappa) < 1e-12):
-        return rows.Row(np.asarray(line.s), xy, np.asarray(line.heading), kappa)
-    return rows.from_waypoints(xy, spacing)
+        return geometry.Row(np.asarray(line.s), xy, np.asarray(line.heading), kappa)
+    return geometry.from_waypoints(xy, spacing)
 
 
-def reversed_row(line: rows.Row) -> rows.Row:
+def reversed_row(line: geometry.Row) -> geometry.Row:
     """The row traversed the other way."""
     s = np.asarray(line.s)
-    return rows.Row(s[-1] - s[::-1], np.asarray(line.xy)[::-1],
+    return geometry.Row(s[-1] - s[::-1], np.asarray(line.xy)[::-1],
                     np.asarray(line.heading)[::-1] + np.pi, -np.asarray(line.curvature)[::-1])
 
 
-def lateral_extent(line: rows.Row, points: np.ndarray) -> tuple[float, float]:
+def lateral_extent(line: geometry.Row, points: np.ndarray) -> tuple[float, float]:
     """(min, max) signed distance (m, + right) of `points` (N, 2) from the row (nearest
     sample, refined on the tangent there)."""
     xy = np.asarray(line.xy)
@@ -147,8 +147,8 @@ def strip_order(count: int) -> list[tuple[int, int]]:
     return out
 
 
-def make_passes(working_area: np.ndarray, first: rows.Row, working_width: float,
-                header_offset: float, spacing: float = rows.SPACING) -> list[Pass]:
+def make_passes(working_area: np.ndarray, first: geometry.Row, working_width: float,
+                header_offset: float, spacing: float = geometry.SPACING) -> list[Pass]:
     """The passes covering `working_area` (counter-clockwise polygon, m) with strips of
     `working_width` (m) right of the `first` pass's header line, in working order (module
     docstring). `ValueError` if the working area reaches left of the first strip or is split
@@ -201,7 +201,7 @@ def _merged(intervals: list[tuple[float, float]], spacing: float) -> list[tuple[
     return out
 
 
-def _strip_polygon(header: rows.Row, start: float, end: float, width: float,
+def _strip_polygon(header: geometry.Row, start: float, end: float, width: float,
                    spacing: float) -> np.ndarray:
     s = np.asarray(header.s)
     inside = np.concatenate([[start], s[(s > start) & (s < end)], [end]])

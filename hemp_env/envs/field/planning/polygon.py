@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from hemp_env.envs.rows import drop_repeated
+from hemp_env.envs.curved.geometry import drop_repeated
 
 DUPLICATE_TOLERANCE = 1e-3
 """Distance (m) below which a vertex repeats the previous one and is dropped."""
