@@ -1,7 +1,8 @@
 """The packages import only downward: import-linter contracts of pyproject.toml.
 
 Layers (top to bottom): `hemp_env.wrappers | hemp_env.analysis` (independent of each other) ->
-`hemp_env.envs` -> `hemp_env.physics`; nothing under `hemp_env` imports `agents`; the physics
+`hemp_env.envs` -> `hemp_env.physics`, and inside `hemp_env.envs` the tasks: `field` -> `curved`
+-> `straight` -> `common` (the shared stages); nothing under `hemp_env` imports `agents`; the physics
 and the functional env import no RL front end or plotting library. `agents`: the commands ->
 `training | deployment` -> `evaluation` -> `sb3 | jaxrl` -> `control` -> `common`, control
 imports no learning code, and no two siblings at any depth of either package import each
@@ -39,7 +40,7 @@ def copy_project(folder: Path) -> None:
 def test_import_contracts_are_kept():
     result = run_linter(ROOT)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "6 kept, 0 broken" in result.stdout
+    assert "7 kept, 0 broken" in result.stdout
 
 
 def test_an_upward_import_breaks_the_layer_contract(tmp_path):
@@ -53,6 +54,18 @@ def test_an_upward_import_breaks_the_layer_contract(tmp_path):
     assert "hemp_env.physics.params -> hemp_env.wrappers.gym_env" in result.stdout
     assert "the model and the functional env need no RL front end or plotting BROKEN" in (
         result.stdout)
+
+
+def test_a_task_importing_a_task_above_it_breaks_the_env_layers(tmp_path):
+    """The straight row's core importing the curved row's is reported."""
+    copy_project(tmp_path)
+    core = tmp_path / "hemp_env" / "envs" / "straight" / "core.py"
+    core.write_text(core.read_text() + "\nfrom hemp_env.envs.curved import projection  # noqa\n")
+    result = run_linter(tmp_path)
+    assert result.returncode == 1
+    assert ("hemp_env.envs layers: the field task on the curved row on the straight row on "
+            "the shared stages BROKEN") in " ".join(result.stdout.split())
+    assert "hemp_env.envs.straight.core -> hemp_env.envs.curved.projection" in result.stdout
 
 
 def test_agents_upward_imports_and_circles_break_the_contracts(tmp_path):
