@@ -169,9 +169,19 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int =
         return (np.concatenate([low, [-1.0, -1.0], np.tile(low, history)]).astype(np.float32),
                 np.concatenate([high, [1.0, 1.0], np.tile(high, history)]).astype(np.float32))
 
+    def env_state(state: ResidualState) -> Any:
+        return inner.env_state(state.env)
+
+    def measure(p: Any, state: ResidualState) -> dict[str, jax.Array]:
+        return inner.measure(p, state.env)
+
+    def record(p: Any, state: ResidualState) -> dict[str, jax.Array]:
+        return inner.record(p, state.env)
+
     return batching.CoreFunctions(f"{inner.name}+residual-lqi", reset_env, step_env,
-                              autoreset_step, batched_reset, inner.info_keys, bounds,
-                              inner.per_env, inner.shared, inner.assemble, inner.params_axes)
+                                  autoreset_step, batched_reset, inner.info_keys, bounds,
+                                  inner.per_env, inner.shared, inner.assemble,
+                                  inner.params_axes, env_state, measure, record)
 
 
 class ResidualPolicy:

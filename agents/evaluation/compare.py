@@ -39,8 +39,13 @@ from agents.evaluation.policies import is_trained, resolve_policies
 from agents.evaluation.report import markdown_table, section_table, write_outputs
 from agents.evaluation.rollout import EpisodeBatch, Policy, run_episodes
 from hemp_env.envs.curved.params import POOLS
-from hemp_env.envs.field.params import FieldEnvParams
 from hemp_env.wrappers.vector import core_of
+
+TASK_METRICS = {FIELD_ENV_ID: (field_policy_metrics, field_task_table,
+                               "Field metrics (`agents.evaluation.field_metrics`):")}
+"""Task id (`CoreFunctions.name`) -> (its metrics of one policy's `EpisodeBatch`, their Markdown
+table over the policies, the table's title in the report): the metrics a task adds to
+`policy_metrics`."""
 
 
 def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
@@ -63,15 +68,15 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
     seeds = check_seeds(seeds)
     start = time.perf_counter()
     batches: dict[str, EpisodeBatch] = {}
-    env_params = core_of(params).per_env(params)
-    horizon = int(np.asarray(env_params.max_steps))
+    kind = core_of(params)
+    horizon = int(np.asarray(kind.per_env(params).max_steps))
     bar = _progress_bar(progress, len(policies) * horizon)
     try:
         for name, policy in policies.items():
             if bar is not None:
                 bar.set_description(f"evaluating {name}")
             batch = run_episodes(policy, params, seeds,
-                                 progress=None if bar is None else bar.update)
+                                 progress=None if bar is None else bar.update, kind=kind)
             if bar is not None:
                 bar.update(horizon - int(batch.length.max()))
             batches[name] = batch
@@ -79,19 +84,18 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
         if bar is not None:
             bar.close()
     metrics = {name: policy_metrics(b) for name, b in batches.items()}
-    if isinstance(params, FieldEnvParams):
+    task_metrics, task_table, task_title = TASK_METRICS.get(kind.name, (None, None, None))
+    if task_metrics is not None:
         for name, b in batches.items():
-            metrics[name].update(field_policy_metrics(b))
-        notes = [*notes, "Field metrics (`agents.evaluation.field_metrics`):", "",
-                 field_task_table(metrics), ""]
+            metrics[name].update(task_metrics(b))
+        notes = [*notes, task_title, "", task_table(metrics), ""]
     results: dict[str, Any] = {
         "metrics": metrics,
         "episodes": {name: episode_metrics(b) for name, b in batches.items()},
         "batches": batches,
         "table": markdown_table(metrics),
         "section_table": section_table(metrics),
-        "field_table": (field_task_table(metrics) if isinstance(params, FieldEnvParams)
-                        else None),
+        "field_table": task_table(metrics) if task_table is not None else None,
         "seeds": seeds.tolist(),
         "wall_time_s": time.perf_counter() - start,
     }
@@ -102,7 +106,7 @@ def evaluate(policies: Mapping[str, Policy], params: Any, seeds: Sequence[int],
         if unknown:
             raise ValueError(f"cannot animate {unknown}: not among the policies "
                              f"{list(policies)}")
-        write_outputs(Path(out_dir), results, params, animate, notes)
+        write_outputs(Path(out_dir), results, params, animate, notes, kind=kind)
     return results
 
 

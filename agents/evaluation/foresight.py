@@ -31,6 +31,7 @@ import optax
 from agents.common.episodes import episode_key_data, next_step_key, start_episode
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from agents.evaluation.rollout import EpisodeBatch, run_episodes
+from hemp_env.envs.common.batching import CoreFunctions
 from hemp_env.wrappers.vector import core_of
 
 ITERATIONS = 300
@@ -48,9 +49,9 @@ class EpisodeKeys(NamedTuple):
     step_keys: jax.Array
 
 
-def episode_keys(params: Any, seeds: Sequence[int]) -> EpisodeKeys:
-    """Reset states and per-step keys of the episodes `seeds`, as `run_episodes` draws them."""
-    kind = core_of(params)
+def episode_keys(params: Any, seeds: Sequence[int], kind: CoreFunctions) -> EpisodeKeys:
+    """Reset states and per-step keys of the episodes `seeds`, as `run_episodes` draws them
+    (`kind`: the task's core)."""
     horizon = int(np.asarray(kind.per_env(params).max_steps))
 
     def one(data):
@@ -63,10 +64,9 @@ def episode_keys(params: Any, seeds: Sequence[int]) -> EpisodeKeys:
     return EpisodeKeys(state, step_keys)
 
 
-def header_errors(commands: jax.Array, keys: EpisodeKeys, params: Any) -> jax.Array:
+def header_errors(commands: jax.Array, keys: EpisodeKeys, params: Any, kind: CoreFunctions
+                  ) -> jax.Array:
     """True header errors (N, T) (m) after each of the commands (N, T) in [-1, 1]."""
-    kind = core_of(params)
-
     def one(state, step_keys, u):
         def body(s, inputs):
             step_key, command = inputs
@@ -79,11 +79,11 @@ def header_errors(commands: jax.Array, keys: EpisodeKeys, params: Any) -> jax.Ar
 
 
 def _episode_objective(theta: jax.Array, state: Any, step_keys: jax.Array, params: Any,
-                       smooth_weight: float) -> jax.Array:
+                       kind: CoreFunctions, smooth_weight: float) -> jax.Array:
     """Header MSE (m^2) of one episode's commands tanh(theta) (T,), plus the smoothing term."""
     u = jnp.tanh(theta)
     keys = EpisodeKeys(jax.tree.map(lambda x: x[None], state), step_keys[None])
-    errors = header_errors(u[None], keys, params)[0]
+    errors = header_errors(u[None], keys, params, kind)[0]
     return jnp.mean(errors**2) + smooth_weight * jnp.mean(jnp.diff(u) ** 2)
 
 
@@ -99,16 +99,18 @@ class ForesightResult(NamedTuple):
 
 def optimise(params: Any, seeds: Sequence[int], warm_start: np.ndarray,
              iterations: int = ITERATIONS, smooth_weight: float = SMOOTH_WEIGHT,
-             progress: Any = None) -> ForesightResult:
+             progress: Any = None, kind: CoreFunctions | None = None) -> ForesightResult:
     """Foresight commands for the episodes `seeds`, from `warm_start` commands (N, T).
 
     L-BFGS (optax, zoom line search) on each episode's own objective, vmapped over episodes;
     per episode the best iterate is kept, so the result is never worse than the warm start.
-    `progress`: optional callable(iteration, root of the mean objective over episodes)."""
+    `progress`: optional callable(iteration, root of the mean objective over episodes);
+    `kind`: the task's core (default `core_of(params)`)."""
     if iterations < 0 or not smooth_weight >= 0:
         raise ValueError(f"need iterations >= 0 and smooth_weight >= 0; got {iterations}, "
                          f"{smooth_weight}")
-    keys = episode_keys(params, seeds)
+    kind = core_of(params) if kind is None else kind
+    keys = episode_keys(params, seeds, kind)
     horizon = keys.step_keys.shape[1]
     warm_start = np.asarray(warm_start, np.float64)
     if warm_start.shape != (len(seeds), horizon):
@@ -120,7 +122,7 @@ def optimise(params: Any, seeds: Sequence[int], warm_start: np.ndarray,
 
     def one(theta_i, opt_state_i, state_i, step_keys_i):
         def objective(t):
-            return _episode_objective(t, state_i, step_keys_i, params, smooth_weight)
+            return _episode_objective(t, state_i, step_keys_i, params, kind, smooth_weight)
 
         value, grad = optax.value_and_grad_from_state(objective)(theta_i, state=opt_state_i)
         updates, opt_state_i = optimizer.update(grad, opt_state_i, theta_i, value=value,
@@ -170,8 +172,9 @@ def foresight(params: Any, seeds: Sequence[int], warm_policy: Any = None,
     """(warm-start policy's episodes, foresight episodes, optimisation result); `warm_policy`
     defaults to LQI; options go to `optimise`."""
     warm_policy = warm_policy or LQRPolicy(params, integral_weight=LQI_WEIGHT)
-    warm = run_episodes(warm_policy, params, seeds)
+    kind = core_of(params)
+    warm = run_episodes(warm_policy, params, seeds, kind=kind)
     if not np.all(warm.length == warm.length.max()) or warm.terminated.any():
         raise ValueError("the warm-start policy must finish every episode (none terminated)")
-    result = optimise(params, seeds, warm.command[:, 1:], **options)
-    return warm, run_episodes(CommandSequence(result.commands), params, seeds), result
+    result = optimise(params, seeds, warm.command[:, 1:], kind=kind, **options)
+    return warm, run_episodes(CommandSequence(result.commands), params, seeds, kind=kind), result

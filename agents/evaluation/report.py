@@ -120,8 +120,10 @@ def comparison_notes(metrics: Mapping[str, Mapping[str, Any]]) -> list[str]:
 
 
 def write_outputs(out_dir: Path, results: Mapping[str, Any], params: Any,
-                  animate: Sequence[str], notes: Sequence[str] = ()) -> dict[str, Path]:
-    """Write report.md, metrics.json, metrics.csv, the plots and the GIFs; returns the paths."""
+                  animate: Sequence[str], notes: Sequence[str] = (), kind: Any = None
+                  ) -> dict[str, Path]:
+    """Write report.md, metrics.json, metrics.csv, the plots and the GIFs; returns the paths
+    (`kind`: the task's `CoreFunctions`, default `core_of(params)`)."""
     from agents.evaluation import plots
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -131,7 +133,7 @@ def write_outputs(out_dir: Path, results: Mapping[str, Any], params: Any,
              "csv": out_dir / "metrics.csv", "lateral_error": out_dir / "lateral_error.png",
              "trajectories": out_dir / "trajectories.png"}
     first = next(iter(batches.values()))
-    params = core_of(params).per_env(params)
+    params = (core_of(params) if kind is None else kind).per_env(params)
     scenario_terms = [t for t, on in params.disturbance.active_terms().items() if on]
     lines = [
         "# Evaluation", "",

@@ -1,13 +1,14 @@
-"""Batched episode rollouts of any policy on HempHarvesterStraight-v2 or -v1, with the true states
-recorded.
+"""Batched episode rollouts of any policy on any task (straight row, curved rows, a field), with
+the true states recorded.
 
 `run_episodes(policy, params, seeds)` runs one episode per seed, all in one jitted, vmapped call of
 the environment core per control step, and returns an `EpisodeBatch` of numpy arrays. Episode `i`
-is exactly the episode a single `gymnasium.make("hemp_env:HempHarvesterStraight-v2")` env plays
-after `reset(seed=seeds[i])` under the same actions (the key protocol of `agents.common.episodes`),
-so every policy evaluated with the same seeds meets the same disturbance realisations. With v1's
-`RowEnvParams` the episodes are v1's (`hemp_env.envs.curved.core`): errors are recorded in the row's
-frame and `x1` holds the header's arc length along the row.
+is exactly the episode a single `gymnasium.make("hemp_env:HempHarvesterStraight-v2")` env (or the
+task's id) plays after `reset(seed=seeds[i])` under the same actions (the key protocol of
+`agents.common.episodes`), so every policy evaluated with the same seeds meets the same
+disturbance realisations. What is recorded of a state is the task core's to say
+(`CoreFunctions.env_state`, `measure`, `record`): on curved rows and a field the errors are in
+the row's frame and `x1` holds the header's arc length along the row.
 
 A policy is anything with SB3's `predict(observation, state, episode_start, deterministic)`
 signature taking a batch of observations (N, d) and returning actions (N, 1) in [-1, 1] and its
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from functools import partial
 from typing import Any, Protocol
 
 import jax
@@ -27,13 +29,9 @@ import numpy as np
 
 from agents.common.episodes import check_seeds, episode_key_data, play_step, start_episode
 from agents.common.watchdog import beat
+from hemp_env.envs.common.batching import CoreFunctions
 from hemp_env.envs.common.disturbances import cross_slope
 from hemp_env.envs.common.env_params import EnvParams
-from hemp_env.envs.common.observation import header_error
-from hemp_env.envs.curved import core as row_core
-from hemp_env.envs.curved.params import RowEnvParams
-from hemp_env.envs.field.params import FieldEnvParams
-from hemp_env.envs.field import core as field_core
 from hemp_env.envs.straight import core
 from hemp_env.physics.kinematics import (
     axle_points,
@@ -62,16 +60,18 @@ class EpisodeBatch:
     length). seeds (N,); length (N,) steps taken; terminated (N,) bool; cause (N,) termination
     names (`hemp_env.envs.straight.core.TERMINATION_CAUSES`); reward (N, T+1) (entry 0 is 0);
     command (N, T+1) action applied before the sample (entry 0 is 0); steering_angle alpha;
-    header_error; lateral_offset y1; heading beta1; joints (N, T+1, 3); yaw_rates (N, T+1, 4); speed
-    (tractor forward speed, m/s); x1; traction_energy (J since reset); centres C1..C4 (N, T+1, 4,
-    2); header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12); row_index
-    (N, T+1) the episode's row in v1's row set (0 on v0); slope (N, T+1) the field's cross-slope
-    at the tractor (rad: the one the next step holds, the step `info`'s `slope` one step later);
-    row_curvature (N, T+1) the row's curvature at the header's projection (1/m, + left; 0 on
-    v0, the `info`'s `row_curvature` of v1). On v1 the errors and heading are in the row's
-    frame and x1 is the header's arc length (m). extra: the field env's records
-    (`hemp_env.envs.field.core.field_record`: pass index, phase, coverage sums, clearance,
-    excursions), each (N, T+1); empty on the row tasks.
+    header_error; lateral_offset y1; heading beta1; joints (N, T+1, 3); yaw_rates (N, T+1, 4);
+    speed (tractor forward speed, m/s); x1; traction_energy (J since reset); centres C1..C4 (N,
+    T+1, 4, 2); header (N, T+1, 2) header point; trailer_axle (N, T+1, 2); physics (N, T+1, 12);
+    row_index (N, T+1) the episode's row in the row set (0 on the straight row); slope (N, T+1)
+    the field's cross-slope at the tractor (rad: on the straight and curved rows the one the
+    next step holds, the step `info`'s `slope` one step later); row_curvature (N, T+1) the
+    row's curvature at the header's projection (1/m, + left; 0 on the straight row, the
+    `info`'s `row_curvature` on rows). On rows the errors and heading are in the row's frame and
+    x1 is the header's arc length (m). extra: the task core's own records
+    (`CoreFunctions.record`; the field's `hemp_env.envs.field.core.field_record`: pass index,
+    phase, coverage sums, clearance, excursions), each (N, T+1); empty on the row tasks. kind:
+    the task's `CoreFunctions`.
     """
 
     params: Any
@@ -99,6 +99,7 @@ class EpisodeBatch:
     slope: np.ndarray
     row_curvature: np.ndarray
     extra: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    kind: CoreFunctions | None = None
 
     @property
     def n_episodes(self) -> int:
@@ -106,34 +107,29 @@ class EpisodeBatch:
 
     @property
     def env_params(self) -> EnvParams:
-        """The `EnvParams` (v1: those inside the `RowEnvParams`)."""
-        return core_of(self.params).per_env(self.params)
+        """The `EnvParams` (on rows and fields: those inside the task's params)."""
+        return self.kind.per_env(self.params)
 
     @property
     def on_rows(self) -> bool:
-        """Whether these are v1 episodes (curved rows)."""
-        return isinstance(self.params, RowEnvParams)
+        """Whether the episodes ran on a row set (curved rows, a field's route: the part of
+        the params shared by every env holds the rows), errors in the row's frame."""
+        return self.kind.shared(self.params) is not None
 
 
-def _record(params: Any, state: Any) -> dict[str, jax.Array]:
-    """What is recorded of one env state (true values, no sensor noise)."""
-    extra = field_core.field_record(params, state) if isinstance(params, FieldEnvParams) else {}
-    if isinstance(params, RowEnvParams):
-        env_state = state.env
-        q, qd = env_state.physics[:6], env_state.physics[6:12]
-        track = row_core.measure(params, state.row, q, qd, state.s_header, state.s_tractor)
-        frame = {"header_error": track["header_error"],
-                 "lateral_offset": track["lateral_offset"],
-                 "heading": track["heading_error"], "x1": track["s_header"],
-                 "row_index": state.row, "row_curvature": track["row_curvature"]}
-        p, d, tractor_along = params.env.aggregate, params.env.disturbance, state.s_tractor
-    else:
-        env_state, p, d = state, params.aggregate, params.disturbance
-        q, qd = state.physics[:6], state.physics[6:12]
-        tractor_along = q[0]
-        frame = {"header_error": header_error(p, q, p.header_offset), "lateral_offset": q[1],
-                 "heading": q[2], "x1": q[0], "row_index": jnp.zeros((), jnp.int32),
-                 "row_curvature": jnp.zeros((), q.dtype)}
+def _record(kind: CoreFunctions, params: Any, state: Any) -> dict[str, jax.Array]:
+    """What is recorded of one env state (true values, no sensor noise): the core's measures
+    in its frame and its own records (`extra_` + name), and the aggregate's configuration."""
+    env_state = kind.env_state(state)
+    env_params = kind.per_env(params)
+    p, d = env_params.aggregate, env_params.disturbance
+    q, qd = env_state.physics[:6], env_state.physics[6:12]
+    measures = kind.measure(params, state)
+    frame = {"header_error": measures["header_error"],
+             "lateral_offset": measures["lateral_offset"],
+             "heading": measures["heading_error"], "x1": measures["along"],
+             "row_index": measures["row_index"], "row_curvature": measures["row_curvature"]}
+    extra = kind.record(params, state)
     return {
         "steering_angle": env_state.steering_angle,
         **frame,
@@ -145,35 +141,33 @@ def _record(params: Any, state: Any) -> dict[str, jax.Array]:
         "header": header_point(p, q),
         "trailer_axle": axle_points(p, q)[4],
         "physics": env_state.physics,
-        # the argument `core.advance` gives `field_conditions` on the next step
-        "slope": cross_slope(d, env_state.field, tractor_along),
+        # the cross-slope at C1's position along the row: on the straight and curved rows the
+        # argument `core.advance` gives `field_conditions` on the next step (the field task
+        # gives it C1's arc length from the episode's start, `FieldState.s_start`)
+        "slope": cross_slope(d, env_state.field, measures["tractor_along"]),
         **{f"extra_{k}": v for k, v in extra.items()},
     }
 
 
-@jax.jit
-def _reset_batch(key_data: jax.Array, params: Any
+@partial(jax.jit, static_argnums=0)
+def _reset_batch(kind: CoreFunctions, key_data: jax.Array, params: Any
                  ) -> tuple[jax.Array, jax.Array, Any, dict[str, jax.Array]]:
-    kind = core_of(params)
-
     def one(data):
         stream, obs, state = start_episode(kind, params, data)
-        return jax.random.key_data(stream), obs, state, _record(params, state)
+        return jax.random.key_data(stream), obs, state, _record(kind, params, state)
 
     return jax.vmap(one)(key_data)
 
 
-@jax.jit
-def _step_batch(key_data: jax.Array, state: Any, action: jax.Array, params: Any
-                ) -> tuple[jax.Array, jax.Array, Any, jax.Array, jax.Array,
-                           jax.Array, jax.Array, dict[str, jax.Array]]:
-    kind = core_of(params)
-
+@partial(jax.jit, static_argnums=0)
+def _step_batch(kind: CoreFunctions, key_data: jax.Array, state: Any, action: jax.Array,
+                params: Any) -> tuple[jax.Array, jax.Array, Any, jax.Array, jax.Array,
+                                      jax.Array, jax.Array, dict[str, jax.Array]]:
     def one(data, env_state, env_action):
         stream, obs, new_state, reward, terminated, truncated, info = play_step(
             kind, params, jax.random.wrap_key_data(data), env_state, env_action)
         return (jax.random.key_data(stream), obs, new_state, reward, terminated, truncated,
-                info["termination"], _record(params, new_state))
+                info["termination"], _record(kind, params, new_state))
 
     return jax.vmap(one)(key_data, state, action)
 
@@ -194,18 +188,20 @@ def policy_actions(policy: Policy, obs: np.ndarray, state: Any, episode_start: n
 
 
 def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
-                 progress: Any = None) -> EpisodeBatch:
+                 progress: Any = None, kind: CoreFunctions | None = None) -> EpisodeBatch:
     """Play one episode per seed with `policy` (deterministic) and record it.
 
-    Args: policy (SB3 `predict` interface, batched), params (shared `EnvParams` of v0 or
-    `RowEnvParams` of v1: scenario, rows and episode length), seeds (episode seeds, as for
+    Args: policy (SB3 `predict` interface, batched), params (shared params of any task:
+    scenario, rows or field, and episode length), seeds (episode seeds, as for
     `env.reset(seed=...)`), progress (optional callable(n_steps_done) called once per control
-    step, e.g. a tqdm `update`).
+    step, e.g. a tqdm `update`), kind (the task's `CoreFunctions`, default
+    `hemp_env.wrappers.vector.core_of(params)`).
     Episodes that end early are held (their samples after the end are not `valid`).
     """
     seeds = check_seeds(seeds)
-    n, horizon = seeds.size, int(np.asarray(core_of(params).per_env(params).max_steps))
-    keys, obs, state, rec = _reset_batch(episode_key_data(seeds), params)
+    kind = core_of(params) if kind is None else kind
+    n, horizon = seeds.size, int(np.asarray(kind.per_env(params).max_steps))
+    keys, obs, state, rec = _reset_batch(kind, episode_key_data(seeds), params)
     records = {k: [np.asarray(v)] for k, v in rec.items()}
     rewards, commands = [np.zeros(n)], [np.zeros(n)]
     obs = np.asarray(obs)
@@ -221,7 +217,7 @@ def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
         # finished episodes are held: they keep stepping (masked out) with a zero command
         actions = np.where(done, 0.0, actions).astype(np.float32)
         keys, obs_j, state, reward, term, trunc, code, rec = _step_batch(
-            keys, state, jnp.asarray(actions), params)
+            kind, keys, state, jnp.asarray(actions), params)
         obs = np.asarray(obs_j)
         for k, v in rec.items():
             records[k].append(np.asarray(v))
@@ -242,7 +238,7 @@ def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
     valid = np.arange(steps)[None, :] <= length[:, None]
     stacked = {k: np.stack(v, axis=1).astype(np.float64) for k, v in records.items()}
     extra = {k[len("extra_"):]: stacked.pop(k) for k in list(stacked) if k.startswith("extra_")}
-    return EpisodeBatch(extra=extra, params=params, seeds=seeds, length=length,
+    return EpisodeBatch(extra=extra, kind=kind, params=params, seeds=seeds, length=length,
                         terminated=terminated,
                         cause=np.asarray(core.TERMINATION_CAUSES)[cause], valid=valid,
                         reward=np.stack(rewards, axis=1), command=np.stack(commands, axis=1),

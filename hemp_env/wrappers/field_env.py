@@ -14,6 +14,7 @@ import numpy as np
 
 from hemp_env._names import check_names
 from hemp_env.envs.common.env_params import EnvParams
+from hemp_env.envs.field import core as field_core
 from hemp_env.envs.field.params import (
     DEFAULT_PASSES,
     HEADLAND_SPEED_RATIO,
@@ -22,7 +23,6 @@ from hemp_env.envs.field.params import (
     field_plan,
     make_field_env_params,
 )
-from hemp_env.envs.field import core as field_core
 from hemp_env.wrappers.field_render import FieldRenderer
 from hemp_env.wrappers.gym_env import LENGTH_OPTIONS, OPTIONS, RENDER_MODES, with_episode_steps
 from hemp_env.wrappers.render import HumanWindow, geometry

@@ -381,7 +381,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         centre, trailer rear axle) extended by the states since the last frame."""
         for flat in self._unrendered:
             state = self._state_layout.host_unflatten(tuple(np.asarray(c) for c in flat))
-            env_state = state if self.kind is core.STRAIGHT_CORE else state.env
+            env_state = self.kind.env_state(state)
             self._geo = geometry(self.kind.per_env(self.params).aggregate, env_state.physics,
                                  env_state.steering_angle)
             self._trace.append(np.stack([self._geo["centres"][0], self._geo["header"],

@@ -28,8 +28,8 @@ from hemp_env.envs.common.env_params import EnvParams
 from hemp_env.envs.common.rewards import term_names
 from hemp_env.envs.curved import core as row_core
 from hemp_env.envs.curved.params import POOL_SIZE, RowEnvParams, make_row_env_params
-from hemp_env.envs.field.params import FieldEnvParams
 from hemp_env.envs.field import core as field_core
+from hemp_env.envs.field.params import FieldEnvParams
 from hemp_env.envs.straight import core
 from hemp_env.wrappers.gym_env import (
     LENGTH_OPTIONS,

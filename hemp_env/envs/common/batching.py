@@ -128,6 +128,16 @@ def batched_reset_with(reset_fn: Any, keys: jax.Array, params: Any, params_axes:
     return jax.vmap(one, in_axes=(0, params_axes))(keys, params)
 
 
+MEASURES = ("header_error", "lateral_offset", "heading_error", "along", "tractor_along",
+            "row_index", "row_curvature")
+"""What `CoreFunctions.measure` returns of a state, in the task's frame: the header error and
+C1's lateral offset (m, + left), the heading error of the tractor (rad), the distance along the
+row that reports use (m: C1's x1 on the straight row, `info["x1"]`; the header's arc length on
+rows, `info["row_s"]`), C1's position along the row (m: x1, or its arc length on rows), the
+episode's row (int32, 0 on the straight row) and the row's curvature at the header (1/m, 0 on
+the straight row)."""
+
+
 class CoreFunctions(NamedTuple):
     """What a front end needs of a functional core (hashable: a static jit argument).
 
@@ -137,7 +147,12 @@ class CoreFunctions(NamedTuple):
     observation; per_env(params): the part of the params a batched front end stacks per env
     (an `EnvParams`); shared(params): the rest (passed to jitted calls as is, never flattened
     or stacked; None on the straight row); assemble(per_env, shared): the params again;
-    params_axes(params, batched): vmap `in_axes` prefix of the params.
+    params_axes(params, batched): vmap `in_axes` prefix of the params. What is measured and
+    recorded of one env's state (true values, no sensor noise; jit-able): env_state(state):
+    the straight row's `EnvState` inside the task's state (physics, steering angle, traction
+    energy, field draws); measure(params, state): the errors in the task's frame, a dict of
+    `MEASURES`; record(params, state): the task's own records beyond those (a dict of arrays,
+    empty where the task has none).
     """
 
     name: str
@@ -151,3 +166,6 @@ class CoreFunctions(NamedTuple):
     shared: Any
     assemble: Any
     params_axes: Any
+    env_state: Any
+    measure: Any
+    record: Any

@@ -209,6 +209,23 @@ def observation_bounds(params: RowEnvParams) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate([high, bound, high_extra]).astype(np.float32))
 
 
+def env_state_of(state: RowState) -> core.EnvState:
+    """The straight row's `EnvState` inside a curved-row state."""
+    return state.env
+
+
+def measure_state(params: RowEnvParams, state: RowState) -> dict[str, jax.Array]:
+    """The `MEASURES` of a state in the row's frame (`hemp_env.envs.common.batching`; `measure`
+    from the state's last projections): the header's arc length as the reports' distance,
+    C1's last arc length, the episode's row and the curvature at the header."""
+    q, qd = state.env.physics[:6], state.env.physics[6:12]
+    track = measure(params, state.row, q, qd, state.s_header, state.s_tractor)
+    return {"header_error": track["header_error"], "lateral_offset": track["lateral_offset"],
+            "heading_error": track["heading_error"], "along": track["s_header"],
+            "tractor_along": state.s_tractor, "row_index": state.row,
+            "row_curvature": track["row_curvature"]}
+
+
 def _per_env(params: RowEnvParams) -> EnvParams:
     return params.env
 
@@ -223,5 +240,6 @@ def _assemble(per_env: EnvParams, shared: RowEnvParams) -> RowEnvParams:
 
 CURVED_CORE = CoreFunctions("HempHarvesterCurved-v2", reset_env, step_env, autoreset_step,
                             batched_reset, ROW_INFO_KEYS, observation_bounds, _per_env,
-                            _shared, _assemble, params_axes)
+                            _shared, _assemble, params_axes, env_state_of, measure_state,
+                            core.no_records)
 """HempHarvesterCurved-v2's functions for the front ends."""

@@ -310,9 +310,11 @@ def observation_bounds(params: FieldEnvParams) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate([high, np.array([1.0, DISTANCE_BOUND], np.float32)]))
 
 
-# the per-env / shared split of the curved row's params (FieldEnvParams is a RowEnvParams)
+# the per-env / shared split of the curved row's params (FieldEnvParams is a RowEnvParams), its
+# state and measures (FieldState is a RowState; the route is the row), and the field's records
 FIELD_CORE = CoreFunctions("HempHarvesterField-v2", reset_env, step_env, autoreset_step,
                            batched_reset, FIELD_INFO_KEYS, observation_bounds,
                            row_core._per_env, row_core._shared, row_core._assemble,
-                           field_params_axes)
+                           field_params_axes, row_core.env_state_of, row_core.measure_state,
+                           field_record)
 """HempHarvesterField-v2's functions for the front ends."""

@@ -285,6 +285,26 @@ def _fresh_episodes(done: jax.Array, reset_keys: jax.Array, obs: jax.Array, stat
                           0 if params_batched else None)
 
 
+def env_state_of(state: EnvState) -> EnvState:
+    """The `EnvState` of a straight-row state: the state itself."""
+    return state
+
+
+def measure_state(params: EnvParams, state: EnvState) -> dict[str, jax.Array]:
+    """The `MEASURES` of a state on the straight row (`hemp_env.envs.common.batching`): the
+    header error, y1, beta1, x1 (twice: the reports' distance and C1's), row 0, curvature 0."""
+    p = params.aggregate
+    q = state.physics[:6]
+    return {"header_error": header_error(p, q, p.header_offset), "lateral_offset": q[1],
+            "heading_error": q[2], "along": q[0], "tractor_along": q[0],
+            "row_index": jnp.zeros((), jnp.int32), "row_curvature": jnp.zeros((), q.dtype)}
+
+
+def no_records(params: Any, state: Any) -> dict[str, jax.Array]:
+    """No records beyond the `MEASURES` (the straight and curved rows)."""
+    return {}
+
+
 def _straight_bounds(params: EnvParams) -> Any:
     return observation_bounds(params.include_x1, params.observe_fix_quality,
                               params.observe_header_integral)
@@ -312,5 +332,6 @@ reset, step, autoreset_step, batched_reset = jitted(reset_env, step_env, _straig
 
 STRAIGHT_CORE = CoreFunctions("HempHarvesterStraight-v2", reset_env, step_env, autoreset_step,
                               batched_reset, INFO_KEYS, _straight_bounds, _itself, _nothing,
-                              _straight_assemble, _straight_axes)
+                              _straight_assemble, _straight_axes, env_state_of, measure_state,
+                              no_records)
 """HempHarvesterStraight-v2's functions for the front ends."""
