@@ -6,8 +6,10 @@ Layers, each importing only those below it (import-linter contracts in pyproject
   `export`, `oracle` (each `python -m agents.NAME`);
 - `training` (the experiment skeleton and its trainers) | `deployment` (ONNX export);
 - `evaluation` (rollouts, metrics, reports, policy specs and loading, the foresight reference);
-- learners: `sb3` (stable-baselines3) | `jaxrl` (JAX PPO, APG, the residual on LQI);
-- `control` (LQR/LQI, MPC, Stanley, pure pursuit, fixed angle; no learning code);
+- learners: `sb3` (stable-baselines3) | `jaxrl` (JAX PPO, APG) | `tuning` (the classical
+  controllers' gains by gradient: `tuning.lqi`);
+- `control` (LQR/LQI, MPC, Stanley, pure pursuit, fixed angle, the residual-on-LQI task;
+  no learning code);
 - `common` (seed ranges and the episode key protocol, task params, run folders,
   hyperparameter files).
 

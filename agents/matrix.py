@@ -5,17 +5,17 @@
     python -m agents.matrix apg_field lqi --aggregate my_machine.toml   # your machine as well
     python -m agents.matrix lqi mpc --field trapezoid --tasks      # only the field task
 
-Tasks (`TASKS`): HempHarvesterStraight-v2 `field` and `hard`, HempHarvesterCurved-v2 `arc`,
-`s_curve` and `random` (`field`; random rows from the held-out pool), and the generalisation
-aggregates of `agents/aggregates/` on v0 `field` (a 5.7 t trailer, a 0.6 m longer drawbar, 30 %
-softer tyres: parameter files no agent trains on; `--aggregate FILE` adds one more; `--field F`
-adds HempHarvesterField-v2 on the field F, two passes per episode). Each task runs
+Tasks (`TASKS`): HempHarvesterStraight-v2 `typical` and `hard`, HempHarvesterCurved-v2 `arc`,
+`s_curve` and `random` (`typical`; random rows from the held-out pool), and the generalisation
+aggregates of `agents/aggregates/` on the straight row's `typical` (a 5.7 t trailer, a 0.6 m longer
+drawbar, 30 % softer tyres: parameter files no agent trains on; `--aggregate FILE` adds one more;
+`--field F` adds HempHarvesterField-v2 on the field F, two passes per episode). Each task runs
 `agents.evaluate` on the same held-out episodes (seeds `--episode-seed` + i, default 1000000 + i)
-for every policy that fits it (a v0 model does not take v1's observation: such a cell reads `n/a`)
-and keeps its full report in `OUT/<task>/`. `OUT/matrix.md` and `OUT/matrix.json` hold header RMS
-over the whole episode, over the first 10 s (acquisition) and after (tracking), and the terminated
-episodes, per policy and task. The classical baselines are designed for each aggregate (they know
-the model); the learned agents are not.
+for every policy that fits it (a model of the straight row does not take the curved row's
+observation: such a cell reads `n/a`) and keeps its full report in `OUT/<task>/`. `OUT/matrix.md`
+and `OUT/matrix.json` hold header RMS over the whole episode, over the first 10 s (acquisition) and
+after (tracking), and the terminated episodes, per policy and task. The classical baselines are
+designed for each aggregate (they know the model); the learned agents are not.
 """
 
 from __future__ import annotations
@@ -37,12 +37,12 @@ from agents.evaluation.policies import resolve_policies, shipped_specs
 AGGREGATES = Path(__file__).resolve().parent / "aggregates"
 """Parameter files of the generalisation aggregates."""
 TASKS: dict[str, dict[str, Any]] = {
-    "straight_field": {"env_id": ENV_IDS[0], "scenario": "field"},
+    "straight_field": {"env_id": ENV_IDS[0], "scenario": "typical"},
     "straight_hard": {"env_id": ENV_IDS[0], "scenario": "hard"},
-    "curved_arc": {"env_id": ENV_IDS[1], "scenario": "field", "row": "arc"},
-    "curved_s_curve": {"env_id": ENV_IDS[1], "scenario": "field", "row": "s_curve"},
-    "curved_random": {"env_id": ENV_IDS[1], "scenario": "field", "row": "random"},
-    **{f"straight_field_{f.stem}": {"env_id": ENV_IDS[0], "scenario": "field",
+    "curved_arc": {"env_id": ENV_IDS[1], "scenario": "typical", "row": "arc"},
+    "curved_s_curve": {"env_id": ENV_IDS[1], "scenario": "typical", "row": "s_curve"},
+    "curved_random": {"env_id": ENV_IDS[1], "scenario": "typical", "row": "random"},
+    **{f"straight_field_{f.stem}": {"env_id": ENV_IDS[0], "scenario": "typical",
                                     "aggregate": str(f)}
        for f in sorted(AGGREGATES.glob("*.toml"))},
 }
@@ -55,7 +55,8 @@ COLUMNS = (("header_rms_m", "header RMS"), ("header_rms_acquisition_m", "0-10 s"
 
 
 def check_specs(specs: Sequence[str]) -> None:
-    """Every spec must give a policy for v0 or v1 (bad specs fail here, not per task)."""
+    """Every spec must give a policy for the straight or the curved row (bad specs fail here, not
+    per task)."""
     for spec in specs:
         try:
             resolve_policies([spec], task_params(ENV_IDS[0]))
@@ -64,17 +65,17 @@ def check_specs(specs: Sequence[str]) -> None:
 
 
 def aggregate_task(path: str) -> dict[str, dict[str, Any]]:
-    """The task of a machine's parameter file on v0 `field`: {name: settings}."""
+    """The task of a machine's parameter file on the straight row's `typical`: {name: settings}."""
     if not Path(path).is_file():
         raise FileNotFoundError(f"aggregate file {path!r} does not exist")
-    return {f"straight_field_{Path(path).stem}": {"env_id": ENV_IDS[0], "scenario": "field",
+    return {f"straight_field_{Path(path).stem}": {"env_id": ENV_IDS[0], "scenario": "typical",
                                             "aggregate": str(path)}}
 
 
 def field_task(field: str) -> dict[str, dict[str, Any]]:
     """The field task of a shipped field or boundary file: {name: settings}."""
     name = Path(field).stem if Path(field).suffix else field
-    return {f"field_{name}": {"env_id": FIELD_ENV_ID, "scenario": "field", "field": field}}
+    return {f"field_{name}": {"env_id": FIELD_ENV_ID, "scenario": "typical", "field": field}}
 
 
 def run_matrix(specs: Sequence[str], tasks: Sequence[str], episodes: int, out: Path,
@@ -93,7 +94,7 @@ def run_matrix(specs: Sequence[str], tasks: Sequence[str], episodes: int, out: P
             try:
                 policies.update(resolve_policies([spec], params))
             except ValueError:
-                continue  # e.g. a v0 model on v1's observation
+                continue  # e.g. a straight-row model on the curved row's observation
         seeds = range(episode_seed, episode_seed + episodes)
         report = evaluate(policies, params, seeds, out / name, animate=[], progress=progress)
         # one row for the calibrated angle, whatever angle each aggregate calibrates to

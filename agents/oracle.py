@@ -1,8 +1,8 @@
 """`python -m agents.oracle`: the foresight reference on held-out episodes, against LQI.
 
-    python -m agents.oracle --scenario field --episodes 50
+    python -m agents.oracle --scenario typical --episodes 50
     python -m agents.oracle --env-id HempHarvesterCurved-v2 --row random --episodes 50
-    python -m agents.oracle --scenario field --episodes 50 --duration 10
+    python -m agents.oracle --scenario typical --episodes 50 --duration 10
 
 For each episode the command sequence is optimised with the whole future known
 (`agents.evaluation.foresight`); the result estimates the best any controller could do.

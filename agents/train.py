@@ -1,11 +1,11 @@
 """`python train.py`: train an agent to steer the hemp harvesting aggregate and compare it with
 the baselines.
 
-    python train.py                       # the recommended agent: APG residual on LQI, 'field'
+    python train.py                       # the recommended agent: APG residual on LQI, 'typical'
     python train.py --recipe apg_curved     # the settings of a shipped agent (RECIPES)
     python train.py --algo ppo            # SB3 PPO with agents/hyperparams/ppo.yml
     python train.py --algo sac --seed 1 --hyperparams learning_rate=1e-4 batch_size=512
-    python train.py --resume runs/apg_field_seed0 --total-timesteps 4000000
+    python train.py --resume runs/apg_typical_seed0 --total-timesteps 4000000
     python train.py --help
 
 The command line only: the parser (one flag per field of
@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from agents.common import runs
-from agents.common.cli import fail
+from agents.common.cli import fail, scenario_arg
 from agents.common.watchdog import watched
 from agents.training.settings import TrainArgs, recipe_args
 
@@ -76,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
             convert = int if "int" in kind else float if "float" in kind else str
             if f.name == "recipe":  # a former agent name trains today's agent
                 convert = former_recipe_name
+            if f.name == "scenario":  # a former scenario name (field) is read as today's
+                convert = scenario_arg
             parser.add_argument(*flags, dest=f.name, type=convert, default=default, help=text,
                                 **extra)
     return parser

@@ -1,6 +1,6 @@
 """Grid search of the Stanley and pure-pursuit gains on training seeds of a scenario.
 
-    python -m agents.tune_baselines                 # field scenario, 16 tuning episodes
+    python -m agents.tune_baselines                 # typical scenario, 16 tuning episodes
     python -m agents.tune_baselines --episodes 32 --out runs/tuning.json
 
 Every candidate plays the same `agents.common.episodes.BASELINE_TUNING_SEED` + i episodes (disjoint
@@ -36,7 +36,7 @@ GRIDS: dict[str, dict[str, tuple[float, ...]]] = {
 """Candidate gains per controller (full factorial)."""
 
 
-def tune(scenario: str = "field", episodes: int = 16, progress: bool = True,
+def tune(scenario: str = "typical", episodes: int = 16, progress: bool = True,
          episode_seed: int = BASELINE_TUNING_SEED, aggregate: str | None = None
          ) -> dict[str, Any]:
     """Run the grid for both controllers and both targets (on the machine of the parameter

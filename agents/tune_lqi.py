@@ -6,8 +6,8 @@
         --gnss-faults
     python -m agents.tune_lqi --task curved --updates 10 --out runs/lqi_tuned.json   # no faults
 
-Each task (`agents.control.lqi_tuned.GAIN_TASKS`: straight `field`, straight `hard`, curved
-random rows from the training pool) tunes the gain factors of `agents.jaxrl.lqi_tuning` on the
+Each task (`agents.control.lqi_tuned.GAIN_TASKS`: straight `typical`, straight `hard`, curved
+random rows from the training pool) tunes the gain factors of `agents.tuning.lqi` on the
 training episodes of seeds `--seed` + i (i < `--episodes`) and keeps the factors with the lowest
 objective on the validation episodes `agents.common.episodes.VALIDATION_SEED` + i; no held-out
 episode is played; with `--gnss-faults` every episode has the GNSS fault process and the law
@@ -31,7 +31,7 @@ from agents.common.episodes import VALIDATION_SEED
 from agents.common.tasks import ENV_IDS, training_params
 from agents.common.watchdog import watched
 from agents.control.lqi_tuned import GAIN_TASKS, TUNED_GAINS
-from agents.jaxrl.lqi_tuning import LQITuner, LQITuningConfig
+from agents.tuning.lqi import LQITuner, LQITuningConfig
 
 
 def tune_task(task: str, config: LQITuningConfig, episodes: int, validation: int,

@@ -44,7 +44,7 @@ REFINEMENTS = (1, 2, 4, 10)
 def lqi_policy(params):
     """The `lqi` baseline of `agents.evaluate` for `params`."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from agents.lqr import LQRPolicy
+    from agents.control.lqr import LQRPolicy
 
     return LQRPolicy(params, integral_weight=LQI_WEIGHT)
 

@@ -99,9 +99,9 @@ LAG_FREE = {"integrator": "rkc2", "aggregate": {"relaxation_length": (0.0,) * 5}
 
 
 def batched_setup(params: Any, num_envs: int) -> tuple[Any, Any, Any, Any]:
-    """(core functions, params, key streams, state) of `num_envs` envs of v0 `EnvParams` or
-    v1 `RowEnvParams`, as the front ends call the core: the per-env params broadcast to one
-    copy per env (`params_batched=True`)."""
+    """(core functions, params, key streams, state) of `num_envs` envs of the straight row's
+    `EnvParams` or the curved row's `RowEnvParams`, as the front ends call the core: the per-env
+    params broadcast to one copy per env (`params_batched=True`)."""
     import jax
 
     from hemp_env.wrappers.vector import core_of
@@ -140,10 +140,10 @@ def batched_runner(params: Any, num_envs: int, calls: int, amplitude: float = 1.
 
 
 def core_runner(num_envs: int, calls: int, **options) -> tuple[Runner, float]:
-    """`batched_runner` of v0 (env `options` of `make_env_params`)."""
+    """`batched_runner` of the straight row (env `options` of `make_env_params`)."""
     from hemp_env.envs.common.env_params import make_env_params
 
-    return batched_runner(make_env_params("field", **options), num_envs, calls)
+    return batched_runner(make_env_params("typical", **options), num_envs, calls)
 
 
 def physics_runner(num_envs: int, calls: int) -> Runner:
@@ -159,7 +159,7 @@ def physics_runner(num_envs: int, calls: int) -> Runner:
 
     p = hemp_env.AggregateParams.default()
     conditions = FieldConditions.nominal()
-    defaults = make_env_params("field")
+    defaults = make_env_params("typical")
     stepper, dt = INTEGRATORS[defaults.integrator], defaults.sim_dt
 
     def control_step(params, field, state, alpha):
@@ -242,7 +242,7 @@ def cost_analysis() -> dict[str, tuple[float, float]]:
         cost = cost[0] if isinstance(cost, list) else cost
         return cost["flops"] / per, cost.get("transcendentals", 0.0) / per
 
-    params = make_env_params("field")
+    params = make_env_params("typical")
     key = jax.random.key(0)
     _, state = core.reset(key, params)
     single = jax.jit(core.step_env).lower(key, state, jnp.asarray(0.0), params).compile()

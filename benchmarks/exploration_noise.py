@@ -3,7 +3,7 @@
 A stochastic SB3 policy explores with Gaussian noise on its action; a residual on LQI with
 authority S puts std x S of noise on LQI's command. This plays LQI with white Gaussian noise of
 each std on its command (the noise an exploring residual adds, before it has learned anything)
-on held-out episodes of `field` and prints the header RMS, the steering rate and the return of
+on held-out episodes of `typical` and prints the header RMS, the steering rate and the return of
 the task reward, beside LQI's and the shipped APG agent's (the gain a learner can hope for):
 
     python benchmarks/exploration_noise.py --episodes 32
@@ -48,7 +48,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=32)
     args = parser.parse_args()
-    params = task_params(scenario="field")
+    params = task_params(scenario="typical")
     seeds = range(HELD_OUT_SEED, HELD_OUT_SEED + args.episodes)
     lqi = LQRPolicy(params, integral_weight=LQI_WEIGHT)
     rows = {"apg_field (the gain on offer)": load_trained_policy("apg_field", params),

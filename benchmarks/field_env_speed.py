@@ -25,13 +25,13 @@ from row_env_speed import params_scan_runner
 
 
 def params_of(kind: str, field: str) -> Any:
-    """`field` scenario params of the curved env (random rows) or the field env on `field`."""
+    """`typical` scenario params of the curved env (random rows) or the field env on `field`."""
     from hemp_env.envs.curved.params import make_row_env_params
     from hemp_env.envs.field.params import make_field_env_params
 
     if kind == "curved":
-        return make_row_env_params("random", "field")
-    return make_field_env_params(field, "field", passes=2)
+        return make_row_env_params("random", "typical")
+    return make_field_env_params(field, "typical", passes=2)
 
 
 def main() -> None:

@@ -2,7 +2,7 @@
 episodes.
 
 Plays `mpc` and `mpc_of` (`agents.control.mpc.MPCPolicy`, as the evaluation builds them, in the
-evaluation's float32) on held-out episodes of `field` and `hard`, records every control step's
+evaluation's float32) on held-out episodes of `typical` and `hard`, records every control step's
 QP and the plan the policy applied, and solves each QP again with Clarabel (interior point,
 float64, tolerances 1e-12) with the rate and range bounds as the hard bounds they are. Prints,
 per controller and scenario: the QPs, those where a bound binds at the optimum, the relative
@@ -94,7 +94,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=8, help="held-out episodes per case")
     parser.add_argument("--tolerance", type=float, default=None,
                         help="the MPC's ADMM tolerance (default: the policy's)")
-    parser.add_argument("--scenarios", nargs="+", default=["field", "hard"])
+    parser.add_argument("--scenarios", nargs="+", default=["typical", "hard"])
     args = parser.parse_args()
     import jax
     import jax.numpy as jnp

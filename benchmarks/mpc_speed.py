@@ -46,8 +46,8 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for env_id, row in (("HempHarvesterStraight-v2", "random"),
                         ("HempHarvesterCurved-v2", "random")):
-        params = task_params(env_id, "field", row)
-        size = 17 if env_id.endswith("v0") else 24
+        params = task_params(env_id, "typical", row)
+        size = 17 if env_id == "HempHarvesterStraight-v2" else 24
         obs = np.zeros((1, size))
         obs[0, 13] = 1.54
         obs[0, 17:] = 0.01

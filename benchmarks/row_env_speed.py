@@ -26,11 +26,11 @@ from env_speed import Runner, batched_runner, batched_setup, timed_rounds
 
 
 def row_params(row: str | None) -> Any:
-    """`field` params: the straight row's if `row` is None, else the curved row's on `row`."""
+    """`typical` params: the straight row's if `row` is None, else the curved row's on `row`."""
     from hemp_env.envs.common.env_params import make_env_params
     from hemp_env.envs.curved.params import make_row_env_params
 
-    return make_env_params("field") if row is None else make_row_env_params(row, "field")
+    return make_env_params("typical") if row is None else make_row_env_params(row, "typical")
 
 
 def scan_runner(num_envs: int, calls: int, row: str | None) -> Runner:

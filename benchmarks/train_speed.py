@@ -75,7 +75,7 @@ def breakdown(n_seeds: int, repeats: int = 7) -> None:
     from hemp_env.envs import make_env_params
 
     config = PPOConfig.from_hyperparams(load_hyperparams("ppo", "HempHarvesterStraight-v2"))
-    trainer = PPOTrainer(config, make_env_params("field"), n_seeds)
+    trainer = PPOTrainer(config, make_env_params("typical"), n_seeds)
     state = jax.jit(trainer.init)(seed_keys(range(n_seeds)))
     noise = jnp.zeros((config.n_steps, n_seeds, config.n_envs, 1))
     programs = {"rollout": jax.jit(lambda s: jax.lax.scan(trainer._env_step, s, noise)[0]),

@@ -3,9 +3,9 @@
 From the former defaults (`hemp_env.physics.params.FORMER_DEFAULTS`: bore torque law, tyres
 without lag, no load transfer, former masses) today's are restored one group at a time; after
 each step it prints the trim steering angle (deg), the slowest decay rate (1/s) and the header
-settling distance (m) at 1.5 m/s, and the header RMS (m) of LQI over 50 held-out `field`
+settling distance (m) at 1.5 m/s, and the header RMS (m) of LQI over 50 held-out `typical`
 episodes with the former randomisation (masses 10 %, cornering stiffness 15 %, no parameter
-ranges), so that only the physics changes; then LQI on today's `field` scenario.
+ranges), so that only the physics changes; then LQI on today's `typical` scenario.
 
     python scripts/physics_changes.py
 """
@@ -57,13 +57,13 @@ def main() -> None:
         p = today.replace(**values)
         summary = stability_summary(p, OperatingPoint(speed=1.5))
         integrator = "rk4" if tyre_states_needed(p) else "rkc2"  # each model's former default
-        params = make_env_params("field", aggregate=p, integrator=integrator,
+        params = make_env_params("typical", aggregate=p, integrator=integrator,
                                  **FORMER_RANDOMISATION)
         print(f"| {name} | {np.degrees(float(summary.trim_alpha)):.4f} | "
               f"{float(summary.decay_rate):.4f} | {float(summary.settling_distance[4]):.2f} | "
               f"{lqi_header_rms(params, seeds):.4f} |", flush=True)
-    print(f"| today's `field` scenario (parameter ranges) | | | | "
-          f"{lqi_header_rms(make_env_params('field'), seeds):.4f} |")
+    print(f"| today's `typical` scenario (parameter ranges) | | | | "
+          f"{lqi_header_rms(make_env_params('typical'), seeds):.4f} |")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ SEEDS = [910_000, 910_001, 910_002, 910_003]  # tuning/test seeds, not the evalu
 
 @pytest.fixture(scope="module")
 def field():
-    return make_env_params("field")
+    return make_env_params("typical")
 
 
 @pytest.fixture(scope="module")

@@ -31,7 +31,7 @@ _RATE = jax.jit(state_derivative)
 
 @pytest.fixture(scope="module")
 def field():
-    return make_env_params("field")
+    return make_env_params("typical")
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +41,7 @@ def model(field):
 
 def test_trim_is_steady_straight_motion(field):
     """The trim speed against a hand computation: the governor's draft force
-    phi N_rear tanh(k (v0 - v) / (phi N_rear)) balances the rolling resistance of all axles,
+    phi N_rear tanh(k (v_0 - v) / (phi N_rear)) balances the rolling resistance of all axles,
     f_r (m1 + ... + m4) g, and the stalk draft B (p0 + p1 v), with the rear load raised by the
     drawbar transfer P h / L of the towed units' resistance P (their rolling resistance and
     the stalk draft): v = 1.5391 m/s (fixed-point iteration); the trim's crab angles change

@@ -34,7 +34,7 @@ DENSE_FAULTS = {"float_rate": 1 / 40, "outage_rate": 1 / 10}
 
 @pytest.fixture(scope="module")
 def field():
-    return make_env_params("field")
+    return make_env_params("typical")
 
 
 def test_shipped_run_folder_is_complete():
@@ -61,7 +61,7 @@ def test_shipped_ppo_beats_the_calibrated_fixed_angle_and_its_lqi(field):
     termination where the calibrated fixed angle leaves the corridor in three of the four,
     header RMS under `HEADER_RMS_M` and `LQI_RATIO` x LQI's, mean return above LQI's under
     the task reward."""
-    from agents.control.residual import ResidualPolicy
+    from agents.control.lqi_residual import ResidualPolicy
 
     policy = load_trained_policy(PRETRAINED, field)
     assert isinstance(policy, ResidualPolicy)
@@ -83,8 +83,8 @@ def _against_lqi(name: str, faults: bool) -> tuple[dict, dict]:
     fix-aware LQI where `faults`; the agent must play as a `ResidualPolicy`."""
     from agents.common.episodes import HELD_OUT_ROW_SEED
     from agents.control.fix_aware import FixAwarePolicy
+    from agents.control.lqi_residual import ResidualPolicy
     from agents.control.lqr import LQRPolicy
-    from agents.control.residual import ResidualPolicy
     from agents.evaluation.policies import PRETRAINED_DIR
     from hemp_env.envs.curved.params import make_row_env_params
 
@@ -108,11 +108,11 @@ def _against_lqi(name: str, faults: bool) -> tuple[dict, dict]:
 @pytest.mark.parametrize("faults", [False, True], ids=["nominal", "gnss_faults"])
 @pytest.mark.parametrize("name", ["apg_field", "apg_hard", "apg_curved"])
 def test_shipped_apg_agents_beat_lqi_on_their_task(name, faults):
-    """The recommended agents (APG residuals on LQI) play as `ResidualPolicy` and keep their
-    lead over LQI on the first 30 s of four held-out episodes of the task they trained on
-    (v1: random rows of the held-out pool; `LEAD`, no termination), and through GNSS faults
-    against the fix-aware LQI (`agents.control.fix_aware`, the fix quality observed); the
-    50-episode figures are in the README."""
+    """The recommended agents (APG residuals on LQI) play as `ResidualPolicy` and keep their lead
+    over LQI on the first 30 s of four held-out episodes of the task they trained on (curved rows:
+    random rows of the held-out pool; `LEAD`, no termination), and through GNSS faults against the
+    fix-aware LQI (`agents.control.fix_aware`, the fix quality observed); the 50-episode figures are
+    in the README."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
     config = read_config(PRETRAINED_DIR / name)
@@ -166,7 +166,7 @@ def test_the_shipped_field_agent_cuts_closer_than_lqi_on_an_unseen_field():
     from hemp_env.envs.field.params import make_field_env_params
     from tests.test_field_env import FIELD, HEADLAND
 
-    params = make_field_env_params(FIELD, "field", passes=2, headland_width=HEADLAND)
+    params = make_field_env_params(FIELD, "typical", passes=2, headland_width=HEADLAND)
     policies = resolve_policies(["apg_whole_field", "lqi"], params)
     agent, lqi = (field_policy_metrics(run_episodes(policies[name], params, SEEDS))
                   for name in ("apg_whole_field", "lqi"))

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from agents.control.residual import base_lqi, residual_core
+from agents.control.lqi_residual import base_lqi, residual_core
 from agents.evaluation.rollout import run_episodes
 from agents.jaxrl.apg import APGConfig, episode, init_network, squared_error
 from agents.jaxrl.normalization import RunningMoments
@@ -29,7 +29,7 @@ runner = TrainRunner()
 
 @pytest.fixture(scope="module")
 def short_field():
-    return make_env_params("field", max_steps=STEPS)
+    return make_env_params("typical", max_steps=STEPS)
 
 
 def _moments(size: int) -> RunningMoments:
@@ -124,9 +124,9 @@ def test_the_field_task_trains_with_apg_only():
     with pytest.raises(ValueError, match="--passes must be >= 1"):
         TrainArgs(env_id=field, passes=0).validate()
     tag = run_task_tag(TrainArgs(env_id=field, field="random:7", gnss_faults=True))
-    assert tag == "field_gnss_random7"
-    assert run_task_tag(TrainArgs(env_id=field, field="my/north.geojson")) == "field_north"
-    assert run_task_tag(TrainArgs()) == "field"
+    assert tag == "typical_gnss_random7"
+    assert run_task_tag(TrainArgs(env_id=field, field="my/north.geojson")) == "typical_north"
+    assert run_task_tag(TrainArgs()) == "typical"
 
 
 @pytest.mark.slow
@@ -137,7 +137,7 @@ def test_a_field_episode_counts_until_its_last_pass_ends():
     pass, C1's offset weighted in the headland)."""
     from hemp_env.envs.field.params import make_field_env_params
 
-    params = make_field_env_params(FIELD, "field", passes=1, start_pass=0,
+    params = make_field_env_params(FIELD, "typical", passes=1, start_pass=0,
                                    headland_width=HEADLAND, max_steps=600)
     config = APGConfig(n_envs=1, n_updates=1, headland_weight=0.01)
     kind = residual_core(params, config.residual_scale)
@@ -182,9 +182,9 @@ def test_a_fault_share_plays_part_of_the_batch_without_faults():
     from agents.jaxrl.apg import APGTrainer, make_episodes
 
     dense = {"float_rate": 1 / 4, "outage_rate": 1 / 2}
-    faulty = make_env_params("field", max_steps=STEPS, gnss_faults=dense,
+    faulty = make_env_params("typical", max_steps=STEPS, gnss_faults=dense,
                              observe_fix_quality=True)
-    clean = make_env_params("field", max_steps=STEPS, observe_fix_quality=True)
+    clean = make_env_params("typical", max_steps=STEPS, observe_fix_quality=True)
     config = APGConfig(n_envs=4, n_updates=1)
     kind = residual_core(faulty, config.residual_scale)
     size = kind.bounds(faulty)[0].shape[0]

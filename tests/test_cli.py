@@ -18,6 +18,7 @@ from agents.evaluation.policies import PRETRAINED_DIR, resolve_policies
 from agents.train import parse_args, trainer
 from agents.training.settings import NOT_RECIPE, RECIPES, recipe_args
 from hemp_env import canonical_env_id
+from hemp_env.envs.common.disturbances import scenario_name
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -93,7 +94,8 @@ def test_recipes_reproduce_the_shipped_settings(name):
     config = runs.read_config(PRETRAINED_DIR / name)
     args = parse_args(["--recipe", name])
     stored = {**config["args"], "backend": config.get("backend", "sb3"),
-              "env_id": canonical_env_id(config["args"]["env_id"])}  # a former id
+              "env_id": canonical_env_id(config["args"]["env_id"]),  # a former id
+              "scenario": scenario_name(config["args"]["scenario"])}  # a former name
     if stored["env_id"] == ENV_IDS[0]:
         stored["row"] = None  # the straight task has no row
     mine = _training_settings(vars(args))
@@ -106,11 +108,12 @@ def test_recipes_reproduce_the_shipped_settings(name):
 
 def test_the_main_command_trains_the_recommended_agent():
     """The README's main command, `python train.py --recipe apg_field`, trains APG on the
-    fix-aware LQI through GNSS faults on `field` with apg_field's settings, compared with the
+    fix-aware LQI through GNSS faults on `typical` with apg_field's settings, compared with the
     fixed angle, LQI and the strongest classical designs; a plain `python train.py` is the
     same learner and objective without the faults."""
     args = parse_args(["--recipe", "apg_field"])
     config = runs.read_config(PRETRAINED_DIR / "apg_field")
+    config["args"]["scenario"] = scenario_name(config["args"]["scenario"])  # a former name
     for key in ("algo", "scenario", "seed", "eval_freq", "eval_episodes",
                 "total_timesteps", "residual_scale", "final_eval_episodes", "gnss_faults",
                 "observe_fix_quality", "steering_rate_weight", "baselines"):
@@ -123,7 +126,7 @@ def test_the_main_command_trains_the_recommended_agent():
     assert {"fixed:0", "lqi", "lqi_tuned", "mpc_of"} <= set(args.baselines)
     plain = parse_args([])
     assert load_hyperparams(plain.algo, plain.env_id) == config["hyperparams"]
-    assert (plain.algo, plain.scenario, plain.gnss_faults) == ("apg", "field", False)
+    assert (plain.algo, plain.scenario, plain.gnss_faults) == ("apg", "typical", False)
     assert plain.baselines == config["args"]["baselines"]
     sb3 = parse_args(["--algo", "ppo"])
     assert trainer(sb3).__name__ == "SB3Experiment" and sb3.backend == "sb3"

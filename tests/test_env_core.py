@@ -37,7 +37,7 @@ N_ENVS = 4  # as in test_env_gym and test_env_sb3: one compile of the batched st
 
 @pytest.fixture(scope="module")
 def field() -> EnvParams:
-    return make_env_params("field")
+    return make_env_params("typical")
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ def test_reset_shapes_and_bounds(field, start):
     assert float(jnp.max(jnp.abs(state.physics[12:]))) > 1e-4
     assert state.soil_z.shape == (5,)
     assert int(state.step_count) == 0
-    # starts in straight motion at working speed, perturbed in `field` by the initial speed
+    # starts in straight motion at working speed, perturbed in `typical` by the initial speed
     # perturbation and seen through the speed sensor's noise: within 4 standard deviations
     d = field.disturbance
     spread = math.hypot(float(d.init_speed), float(d.noise_velocity))
@@ -394,7 +394,7 @@ def test_every_term_switches(field):
     positions = jnp.linspace(0.0, 90.0, 40)
     for term in TERMS:
         on = make_env_params("nominal", terms={term: True})
-        off = make_env_params("field", terms={term: False})
+        off = make_env_params("typical", terms={term: False})
         assert on.disturbance.active_terms() == {t: t == term for t in TERMS}
         assert not off.disturbance.active_terms()[term]
         assert all(v for t, v in off.disturbance.active_terms().items() if t != term)
@@ -445,37 +445,69 @@ def test_scenario_and_parameter_errors():
     with pytest.raises(ValueError, match="valid scenarios"):
         make_env_params("muddy")
     with pytest.raises(ValueError, match="valid disturbance terms"):
-        make_env_params("field", terms={"rain": False})
+        make_env_params("typical", terms={"rain": False})
     with pytest.raises(ValueError, match="valid names"):
-        make_env_params("field", disturbance={"wind": 1.0})
+        make_env_params("typical", disturbance={"wind": 1.0})
     with pytest.raises(ValueError, match="valid options"):
-        make_env_params("field", top_speed=3.0)
+        make_env_params("typical", top_speed=3.0)
     with pytest.raises(ValueError, match="integer"):
-        make_env_params("field", sim_dt=0.03)
+        make_env_params("typical", sim_dt=0.03)
     with pytest.raises(ValueError, match="unstable"):
-        make_env_params("field", ctrl_dt=0.2, sim_dt=0.2, integrator="rk4")
+        make_env_params("typical", ctrl_dt=0.2, sim_dt=0.2, integrator="rk4")
     with pytest.raises(ValueError, match="unstable.*without relaxation"):
-        make_env_params("field", sim_dt=0.1, integrator="rk4",
+        make_env_params("typical", sim_dt=0.1, integrator="rk4",
                         aggregate={"relaxation_length": (0.0,) * 5})
     with pytest.raises(ValueError, match="soil_force_std"):
-        make_env_params("field", disturbance={"soil_force_std": -1.0})
+        make_env_params("typical", disturbance={"soil_force_std": -1.0})
     with pytest.raises(ValueError, match="header_weight"):
-        make_env_params("field", reward={"header_weight": -0.1}, reward_form="kernels")
+        make_env_params("typical", reward={"header_weight": -0.1}, reward_form="kernels")
     with pytest.raises(ValueError, match="all be zero"):
-        make_env_params("field", reward={f"{t}_weight": 0.0 for t in TERM_NAMES},
+        make_env_params("typical", reward={f"{t}_weight": 0.0 for t in TERM_NAMES},
                         reward_form="kernels")
     with pytest.raises(ValueError, match="steering_rate_weight"):
-        make_env_params("field", reward={"steering_rate_weight": -0.1})
+        make_env_params("typical", reward={"steering_rate_weight": -0.1})
     with pytest.raises(ValueError, match="'m'"):
-        make_env_params("field", aggregate={"m": (3700.0, -1.0, 350.0, 3000.0)})
+        make_env_params("typical", aggregate={"m": (3700.0, -1.0, 350.0, 3000.0)})
     with pytest.raises(ValueError, match="jackknife_angle"):
-        make_env_params("field", jackknife_angle=4.0)
+        make_env_params("typical", jackknife_angle=4.0)
     with pytest.raises(ValueError, match="max_steps"):
-        make_env_params("field", max_steps=2.5)
-    assert set(SCENARIOS) == {"nominal", "field", "hard"}
-    hard, fld = DisturbanceParams.preset("hard"), DisturbanceParams.preset("field")
+        make_env_params("typical", max_steps=2.5)
+    assert set(SCENARIOS) == {"nominal", "typical", "hard"}
+    hard, fld = DisturbanceParams.preset("hard"), DisturbanceParams.preset("typical")
     for name in ("soil_force_std", "patch_amplitude", "noise_position", "range_spread"):
         assert float(getattr(hard, name)) > float(getattr(fld, name))
+
+
+def test_the_former_scenario_name_field_gives_the_typical_params():
+    """`field`, the former name of the `typical` scenario, is read as `typical`: the same
+    params from `make_env_params`, the presets, the terms switched on, the curved row's params
+    and a Gymnasium env's first observation."""
+    import gymnasium as gym
+
+    from hemp_env.envs.common.disturbances import SCENARIO_ALIASES, scenario_name
+    from hemp_env.envs.curved.params import make_row_env_params
+
+    assert SCENARIO_ALIASES == {"field": "typical"} and scenario_name("field") == "typical"
+    assert "field" not in SCENARIOS
+
+    def same(a, b):
+        leaves_a, tree_a = jax.tree_util.tree_flatten(a)
+        leaves_b, tree_b = jax.tree_util.tree_flatten(b)
+        assert tree_a == tree_b
+        for x, y in zip(leaves_a, leaves_b, strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+    same(make_env_params("field"), make_env_params("typical"))
+    same(make_env_params("field", terms={"slope": False}, max_steps=50),
+         make_env_params("typical", terms={"slope": False}, max_steps=50))
+    same(DisturbanceParams.preset("field"), DisturbanceParams.preset("typical"))
+    nominal = DisturbanceParams.preset("nominal")
+    same(nominal.with_terms({"soil_force": True}, "field"),
+         nominal.with_terms({"soil_force": True}, "typical"))
+    same(make_row_env_params("arc", "field"), make_row_env_params("arc", "typical"))
+    obs = [gym.make("hemp_env:HempHarvesterStraight-v2", scenario=s).reset(seed=3)[0]
+           for s in ("field", "typical")]
+    np.testing.assert_array_equal(obs[0], obs[1])
 
 
 def test_steering_actuator_rate_limit_and_lag():

@@ -42,7 +42,7 @@ def test_registered_on_import(env):
     assert gym.spec(hemp_env.ENV_ID).max_episode_steps is None  # the env's own length rules
     assert env.spec.max_episode_steps == 600
     assert isinstance(env.unwrapped, HempHarvesterEnv)
-    assert env.unwrapped.scenario == "field"
+    assert env.unwrapped.scenario == "typical"
     assert env.observation_space.shape == (17,) and env.observation_space.dtype == np.float32
     assert env.action_space.shape == (1,) and env.action_space.dtype == np.float32
     assert np.all(np.isfinite(env.observation_space.low))

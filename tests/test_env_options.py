@@ -47,7 +47,7 @@ def test_one_episode_length(options, steps):
 def test_default_length_and_long_episodes():
     env = gym.make(hemp_env.ENV_ID)
     assert env.spec.max_episode_steps == 600 == env.unwrapped.max_steps
-    assert env.spec.kwargs == {"scenario": "field", "reward_form": "task", "max_steps": 600}
+    assert env.spec.kwargs == {"scenario": "typical", "reward_form": "task", "max_steps": 600}
     long = gym.make(hemp_env.ENV_ID, episode_duration=100)
     assert long.spec.max_episode_steps == 1000 == long.unwrapped.max_steps
     assert gym.make(hemp_env.ENV_ID, max_episode_steps=1000).unwrapped.max_steps == 1000
@@ -105,7 +105,7 @@ def test_aggregate_from_a_file(tmp_path):
 
 @pytest.mark.parametrize("env_id, options, expected", [
     (hemp_env.ENV_ID, {"scenaro": "hard"}, "'scenario'"),
-    (hemp_env.ENV_ID, {"scenario": "feild"}, "'field'"),
+    (hemp_env.ENV_ID, {"scenario": "typcal"}, "'typical'"),
     (hemp_env.ENV_ID, {"integrator": "rk5"}, "'rk4'"),
     (hemp_env.ENV_ID, {"terms": {"slop": False}}, "'slope'"),
     (hemp_env.ENV_ID, {"reward": {"header_scael": 0.5}}, "'header_scale'"),

@@ -30,7 +30,7 @@ SEEDS = [930_000, 930_001, 930_002, 930_003]  # four: one compile for all rollou
 
 @pytest.fixture(scope="module")
 def short():
-    return make_env_params("field", max_steps=80)
+    return make_env_params("typical", max_steps=80)
 
 
 @pytest.fixture(scope="module")
@@ -200,7 +200,7 @@ def test_header_rms_is_split_into_acquisition_and_tracking(results, monkeypatch)
 
 def drawn_resistance(params, seeds) -> float:
     """Mean over the episodes of f_r (m1 + ... + m4) g + B (p0 + p1 v) at 1.54 m/s, with each
-    episode's aggregate as drawn at its reset (the parameter ranges of `field`)."""
+    episode's aggregate as drawn at its reset (the parameter ranges of `typical`)."""
     words = keys_from_seeds(list(seeds), np.random.default_rng(0), None)
     total = 0.0
     for data in words:
@@ -282,7 +282,7 @@ def test_terms_off_switch_off_only_those_terms(monkeypatch):
     monkeypatch.setattr(compare, "evaluate", lambda policies, params, *a, **k: seen.update(
         params=params))
     compare.evaluate_specs(["lqi"], episodes=1, terms_off=["sensor_noise", "slope"])
-    off, full = seen["params"].disturbance, make_env_params("field").disturbance
+    off, full = seen["params"].disturbance, make_env_params("typical").disturbance
     for term, names in TERMS.items():
         for name in names:
             expected = 0.0 if term in ("sensor_noise", "slope") else np.asarray(
@@ -300,7 +300,7 @@ def test_start_scale_scales_only_the_initial_perturbation(monkeypatch, capsys, t
     monkeypatch.setattr(compare, "evaluate", lambda policies, params, *a, **k: seen.update(
         params=params, notes=a[-1]))
     compare.evaluate_specs(["lqi"], episodes=1, start_scale=2.0)
-    scaled, full = seen["params"].disturbance, make_env_params("field").disturbance
+    scaled, full = seen["params"].disturbance, make_env_params("typical").disturbance
     for term, names in TERMS.items():
         for name in names:
             factor = 2.0 if term == "initial_perturbation" else 1.0
@@ -333,7 +333,7 @@ def test_command_line_names_its_task_and_leaves_no_stale_report(capsys, tmp_path
                          "--gnss-faults"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0] == ("evaluating 2 policies (lqi, fixed:0) on HempHarvesterStraight-v2, "
-                        "scenario field, GNSS faults on, 3 held-out episodes from seed 1000000")
+                        "scenario typical, GNSS faults on, 3 held-out episodes from seed 1000000")
     assert lines[1] == f"cleared 1 files of a former report in {out}/"
     assert lines[-1] == f"wrote {out}/ (metrics.json, report.md) in 1 s"
     assert not (out / "episode_former.gif").exists() and (out / "notes.txt").is_file()

@@ -19,7 +19,7 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 EXTRA_MODULES = {
     "jax": ("hemp_env.wrappers.gymnax_env", "agents.jaxrl", "agents.training.jax_ppo_experiment",
             "agents.training.apg_experiment", "agents.evaluation.foresight", "agents.oracle",
-            "agents.tune_lqi"),
+            "agents.tune_lqi", "agents.tuning"),
     "train": ("hemp_env.wrappers.sb3_vec", "agents.sb3", "agents.training.sb3_experiment"),
     "tune": ("agents.tune",),
     "export": ("agents.deployment", "agents.export"),

@@ -43,8 +43,8 @@ def feedback(obs: np.ndarray) -> float:
 
 @pytest.fixture(scope="module")
 def params():
-    """The field env on the small field, `field` scenario, episodes from pass 0."""
-    return make_field_env_params(FIELD, "field", passes=2, start_pass=0,
+    """The field env on the small field, `typical` scenario, episodes from pass 0."""
+    return make_field_env_params(FIELD, "typical", passes=2, start_pass=0,
                                  headland_width=HEADLAND)
 
 

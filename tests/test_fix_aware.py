@@ -36,7 +36,7 @@ DENSE = {"float_rate": 0.05, "outage_rate": 0.15, "latency_rate": 0.0}
 
 
 def _params(faults):
-    return make_env_params("field", gnss_faults=faults, observe_fix_quality=True)
+    return make_env_params("typical", gnss_faults=faults, observe_fix_quality=True)
 
 
 @jax.jit
@@ -207,7 +207,7 @@ def test_evaluation_gives_the_flag_to_whom_uses_it():
     """Observed fix quality: classical controllers play fix-aware, the fixed angle as it is; the
     shipped APG agent (trained with the flag) plays as it is, the shipped PPO (trained without
     it) gets it dropped (and stays a trained agent)."""
-    from agents.control.residual import ResidualPolicy
+    from agents.control.lqi_residual import ResidualPolicy
 
     params = _params(True)
     assert fix_quality_index(params) == -1
@@ -243,7 +243,7 @@ def test_the_residual_cores_fix_aware_lqi_is_the_numpy_one():
     """The residual core on an env that observes the fix quality, stepped with action 0 under
     dense faults, applies the commands of the numpy `FixAwarePolicy` around LQI (and the
     trained-policy wrapper with a zero network does too)."""
-    from agents.control.residual import ResidualPolicy, residual_core
+    from agents.control.lqi_residual import ResidualPolicy, residual_core
 
     params = _params(DENSE)
     kind = residual_core(params, 0.3)

@@ -106,9 +106,9 @@ def test_process_statistics_match_the_parameters():
 
 
 def test_options_and_their_errors():
-    off = make_env_params("field")
+    off = make_env_params("typical")
     assert not off.gnss.active and not off.observe_fix_quality
-    on = make_env_params("field", gnss_faults={"hold_share": 1.0}, observe_fix_quality=True)
+    on = make_env_params("typical", gnss_faults={"hold_share": 1.0}, observe_fix_quality=True)
     assert on.gnss.active and float(on.gnss.hold_share) == 1.0
     assert float(on.gnss.outage_rate) == gnss.GNSS_FAULTS["outage_rate"]
     for bad, match in (({"latency_steps_max": 6}, "latency_steps_max"),
@@ -116,9 +116,9 @@ def test_options_and_their_errors():
                        ({"hold_share": 1.5}, "hold_share"),
                        ({"outage_rat": 0.1}, "did you mean 'outage_rate'")):
         with pytest.raises(ValueError, match=match):
-            make_env_params("field", gnss_faults=bad)
+            make_env_params("typical", gnss_faults=bad)
     with pytest.raises(ValueError, match="observe_fix_quality must be a bool"):
-        make_env_params("field", observe_fix_quality=1)
+        make_env_params("typical", observe_fix_quality=1)
     assert observation_size(True, True) == 19
     assert row_core.observation_size(make_row_env_params(
         "arc", "nominal", observe_fix_quality=True)) == 25
@@ -249,11 +249,11 @@ def test_faults_touch_the_position_channels_only(kind_name):
     channel is identical bit for bit, the position channels too until the first fault; with
     them off the observation is the one without the flag plus the flag 4 (checked on the
     straight row; the curved row appends the flag by the same function)."""
-    off = _run(kind_name, scenario="field", seed=3)
-    on = _run(kind_name, scenario="field", seed=3,
+    off = _run(kind_name, scenario="typical", seed=3)
+    on = _run(kind_name, scenario="typical", seed=3,
               gnss_faults=dict.fromkeys(gnss.RATE_FIELDS, 0.1))
     if kind_name == "straight":
-        plain = _run(kind_name, scenario="field", seed=3, observe_fix_quality=False)
+        plain = _run(kind_name, scenario="typical", seed=3, observe_fix_quality=False)
         np.testing.assert_array_equal(off["obs"][:, :-1], plain["obs"])
     assert np.all(off["quality"] == 4) and np.all(off["obs"][:, -1] == 4)
     others = [i for i in range(on["obs"].shape[1] - 1) if i not in POSITION]
@@ -303,7 +303,7 @@ def test_run_configs_keep_the_faults_and_the_layout_names_the_flag():
         assert float(getattr(again.gnss, name)) == float(getattr(params.gnss, name))
     layout = runs.observation_layout(again)
     assert layout[-1] == "fix_quality" and len(layout) == observation_size(False, True)
-    rows = make_row_env_params("arc", "field", observe_fix_quality=True)
+    rows = make_row_env_params("arc", "typical", observe_fix_quality=True)
     assert runs.observation_layout(rows)[-1] == "fix_quality"
     assert len(runs.observation_layout(rows)) == row_core.observation_size(rows)
     # a run stored before the faults existed loads without them

@@ -17,7 +17,7 @@ from hemp_env.wrappers.gymnax_env import GymnaxParams, HempHarvesterGymnax
 
 @pytest.fixture(scope="module")
 def env():
-    return HempHarvesterGymnax.from_scenario("field")
+    return HempHarvesterGymnax.from_scenario("typical")
 
 
 def test_default_params_and_spaces(env):
@@ -28,7 +28,7 @@ def test_default_params_and_spaces(env):
     obs, _ = env.reset(jax.random.PRNGKey(0), params)
     space = env.observation_space(params)
     assert space.shape == obs.shape == (17,) and bool(space.contains(obs))
-    wide = HempHarvesterGymnax(make_env_params("field", include_x1=True))
+    wide = HempHarvesterGymnax(make_env_params("typical", include_x1=True))
     assert wide.observation_space(wide.default_params).shape == (18,)
 
 

@@ -119,7 +119,7 @@ def test_policy_checks(two_seed_run, tmp_path):
     noisy, _ = policy.predict(np.zeros((5, 17), np.float32), deterministic=False)
     assert not np.allclose(noisy, actions)
     with pytest.raises(ValueError, match="observation layout"):
-        JaxPolicy.load(folder, make_env_params("field", include_x1=True))
+        JaxPolicy.load(folder, make_env_params("typical", include_x1=True))
     with pytest.raises(FileNotFoundError, match="not found"):
         JaxPolicy.load(folder / "missing.npz")
 
@@ -166,7 +166,7 @@ MESH_SCRIPT = textwrap.dedent("""
     assert len(jax.devices()) == 2, jax.devices()
     config = PPOConfig(total_timesteps=512, n_envs=4, n_steps=32, batch_size=32, n_epochs=2,
                        lr_schedule="linear", log_std_init=-1.0)
-    params = make_env_params("field", max_steps=20)  # episodes end inside the rollouts
+    params = make_env_params("typical", max_steps=20)  # episodes end inside the rollouts
     seeds, seed_devices, env_devices = eval(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
     program = CompiledPPO(config, params, make_mesh(len(seeds), 4, seed_devices, env_devices),
                           n_seeds=len(seeds))

@@ -4,7 +4,7 @@ Layers (top to bottom): `hemp_env.wrappers | hemp_env.analysis` (independent of 
 `hemp_env.envs` -> `hemp_env.physics`, and inside `hemp_env.envs` the tasks: `field` -> `curved`
 -> `straight` -> `common` (the shared stages); nothing under `hemp_env` imports `agents`; the
 physics and the functional env import no RL front end or plotting library. `agents`: the commands ->
-`training | deployment` -> `evaluation` -> `sb3 | jaxrl` -> `control` -> `common`, control
+`training | deployment` -> `evaluation` -> `sb3 | jaxrl | tuning` -> `control` -> `common`, control
 imports no learning code, and no two siblings at any depth of either package import each
 other (no circle anywhere). The JAX training backend runs without SB3 or torch.
 """

@@ -1,4 +1,4 @@
-"""The gradient-tuned LQI (`agents.jaxrl.lqi_tuning`, `agents.control.lqi_tuned`): its rollout is
+"""The gradient-tuned LQI (`agents.tuning.lqi`, `agents.control.lqi_tuned`): its rollout is
 the evaluation's, tuning lowers its objective on the training and the validation episodes, and
 the `lqi_tuned` baseline plays the shipped factors of the right task."""
 
@@ -14,7 +14,7 @@ from agents.control.fix_aware import FixAwarePolicy
 from agents.control.lqi_tuned import GAIN_TASKS, TUNED_GAINS, gain_task, load_tuned, tuned_lqi
 from agents.control.lqr import LQI_WEIGHT, LQRPolicy
 from agents.evaluation.rollout import run_episodes
-from agents.jaxrl.lqi_tuning import LQITuner, LQITuningConfig
+from agents.tuning.lqi import LQITuner, LQITuningConfig
 from hemp_env.envs.common.env_params import make_env_params
 from hemp_env.envs.curved.params import make_row_env_params
 
@@ -24,7 +24,7 @@ HORIZON = 40
 
 @pytest.fixture(scope="module")
 def field():
-    return make_env_params("field")
+    return make_env_params("typical")
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +54,7 @@ def test_tuning_rollout_through_faults_is_the_fix_aware_lqi():
     tuning's rollout steers on dead reckoning: its scores are those of the fix-aware `lqi`
     baseline (`FixAwarePolicy`) in the evaluation's rollout, and differ from the law's on the
     raw readings."""
-    faults = make_env_params("field", gnss_faults={"float_rate": 1.0, "outage_rate": 1.0},
+    faults = make_env_params("typical", gnss_faults={"float_rate": 1.0, "outage_rate": 1.0},
                              observe_fix_quality=True)
     config = LQITuningConfig(n_envs=4, n_updates=1, eval_every=1)
     tuner = LQITuner(faults, config, range(4), range(VALIDATION_SEED, VALIDATION_SEED + 1),
@@ -84,7 +84,7 @@ def test_tuned_baseline_plays_the_shipped_factors_of_its_task(field, tmp_path):
     assert set(tasks) == set(GAIN_TASKS)
     assert gain_task(field) == "straight_field"
     assert gain_task(make_env_params("hard")) == "straight_hard"
-    curved = make_row_env_params("arc:40", "field")
+    curved = make_row_env_params("arc:40", "typical")
     assert gain_task(curved) == "curved"
     lqi = LQRPolicy(field, integral_weight=LQI_WEIGHT)
     policy = tuned_lqi(field)

@@ -43,7 +43,7 @@ def test_one_report_with_na_where_a_policy_does_not_fit(tmp_path):
                         "--episodes", "1", "--out", str(out)])
     assert code == 0
     table = (out / "matrix.md").read_text()
-    assert "| ppo |" in table and "n/a" in table  # the v0 model on v1's observation
+    assert "| ppo |" in table and "n/a" in table  # a straight-row model on curved rows
     metrics = json.loads((out / "matrix.json").read_text())["metrics"]
     assert set(metrics["straight_field"]) == {"ppo", "lqi"}
     assert set(metrics["curved_arc"]) == {"lqi"}

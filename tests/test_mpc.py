@@ -16,7 +16,7 @@ from hemp_env.envs.curved.params import make_row_env_params
 
 @pytest.fixture(scope="module")
 def field():
-    return make_env_params("field")
+    return make_env_params("typical")
 
 
 def _observations(n: int, size: int = 17, seed: int = 0) -> np.ndarray:
@@ -102,7 +102,7 @@ def test_offset_free_mpc_holds_an_arc_at_the_speed_driven():
 def test_offset_free_header_bias_learns_from_rtk_fixed_readings_only():
     """With the fix quality observed, the offset-free MPC's output disturbance moves on an
     RTK-fixed reading (4) and holds while the fix is float (5) or invalid (0)."""
-    params = make_env_params("field", observe_fix_quality=True)
+    params = make_env_params("typical", observe_fix_quality=True)
     policy = MPCPolicy(params, horizon=5, iterations=2, integral_weight=0.0, offset_free=True)
     obs = _observations(3, size=18)
     obs[:, 17] = 4.0

@@ -20,7 +20,7 @@ def test_chunks_stay_below_the_sequential_buffer_size():
 def test_env_state_round_trips_through_chunks_concrete_and_traced():
     """The env state (more than one chunk, leaves straddling chunk boundaries, an int32 step
     count) comes back exactly, flattened on the host and inside jit."""
-    params = make_env_params("field")
+    params = make_env_params("typical")
     _, state = core.reset(jax.random.key(3), params)
     state = state.replace(step_count=jnp.asarray(123, jnp.int32))
     layout = FlatLayout.of(state)

@@ -131,7 +131,7 @@ def test_validation_runs_where_users_build_params_not_when_jax_rebuilds_them(p):
         unchecked.validate()
     with pytest.raises(ValueError, match="'m'.*> 0"):
         p.replace(m=-p.m)
-    env = make_env_params("field")
+    env = make_env_params("typical")
     assert jax.tree.map(lambda _: 0, env).max_steps == 0
     with pytest.raises(ValueError, match="corridor_half_width"):
         env.replace(corridor_half_width=0.0)

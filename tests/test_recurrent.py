@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from agents.control.residual import ResidualPolicy
+from agents.control.lqi_residual import ResidualPolicy
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.policy import JaxPolicy, load_policy_arrays, save_policy
 from agents.jaxrl.recurrent import (
@@ -103,7 +103,7 @@ def test_policy_carries_and_resets_its_hidden_state(tmp_path):
     """Two envs see the same observations; env 1 starts a new episode at step 4: from there its
     commands are those of a fresh policy on the rest of the sequence, env 0's differ (its
     memory of steps 0-3), and the state is (integral, hidden (N, H))."""
-    field = make_env_params("field")
+    field = make_env_params("typical")
     network = JaxPolicy(_params(19, (16,), 8), _moments(19), SETTINGS, tmp_path)
     policy = ResidualPolicy(network, field, 0.3)
     obs = np.repeat(_observations(10, 1), 2, axis=1)
@@ -184,13 +184,13 @@ def test_apg_gru_episode_starts_at_lqi_and_its_gradient_matches_finite_differenc
     derivative of the header MSE along a random direction over all the network's arrays
     (backpropagation through the GRU and the simulator over the episode) equals a
     Richardson-extrapolated central difference."""
-    from agents.control.residual import base_lqi, residual_core
+    from agents.control.lqi_residual import base_lqi, residual_core
     from agents.evaluation.rollout import run_episodes
     from agents.jaxrl.apg import APGConfig, episode, init_network
     from hemp_env.wrappers.vector import keys_from_seeds
 
     steps = 40
-    short = make_env_params("field", max_steps=steps)
+    short = make_env_params("typical", max_steps=steps)
     config = APGConfig(n_envs=1, n_updates=1, layers=(16,), gru_size=8)
     kind = residual_core(short, config.residual_scale)
     size = kind.bounds(short)[0].shape[0]

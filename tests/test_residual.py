@@ -1,4 +1,4 @@
-"""Residual steering on LQI (`agents.control.residual`): the JAX law equals the `lqi` baseline,
+"""Residual steering on LQI (`agents.control.lqi_residual`): the JAX law equals the `lqi` baseline,
 a zero correction is LQI, and the policy wrapper keeps LQI's integral."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import hemp_env
-from agents.control.residual import LQILaw, ResidualPolicy, base_lqi, residual_core
+from agents.control.lqi_residual import LQILaw, ResidualPolicy, base_lqi, residual_core
 from agents.training.settings import TrainArgs
 from hemp_env.envs.common.env_params import make_env_params
 from hemp_env.envs.straight import core
@@ -17,7 +17,7 @@ from hemp_env.envs.straight import core
 
 @pytest.fixture(scope="module")
 def field():
-    return make_env_params("field")
+    return make_env_params("typical")
 
 
 def _observations(n: int) -> np.ndarray:
@@ -78,7 +78,7 @@ def test_zero_correction_is_lqi_on_a_curved_row():
     preview) applies the numpy `lqi` baseline's commands, step for step on a 40 m arc."""
     from hemp_env.envs.curved.params import make_row_env_params
 
-    params = make_row_env_params("arc:40", "field")
+    params = make_row_env_params("arc:40", "typical")
     kind = residual_core(params, 0.3)
     obs, state = kind.reset_env(jax.random.key(3), params)
     assert obs.shape == (26,) and kind.bounds(params)[0].shape == (26,)
@@ -144,7 +144,7 @@ def test_the_gymnasium_wrapper_plays_the_cores_episodes(faults):
     for the same seed and corrections; a zero correction applies LQI's command."""
     import gymnasium as gym
 
-    from agents.control.residual import LQIResidual, jitted_core
+    from agents.control.lqi_residual import LQIResidual, jitted_core
     from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
 
     options = {"gnss_faults": True, "observe_fix_quality": True} if faults else {}

@@ -80,18 +80,19 @@ def test_baselines_follow_an_arc_with_the_header_on_the_row():
 
 
 def test_straight_row_observations_give_the_straight_row_laws():
-    """On v0 params (no preview) the row-aware code paths reduce to the straight-row laws:
-    a v1 observation of the straight row gives the same actions as its first 17 entries."""
-    v1 = make_row_env_params("straight", "field")
-    v0 = v1.env
+    """On the straight row's params (no preview) the row-aware code paths reduce to the
+    straight-row laws: a curved-row observation of a straight row gives the same actions as its
+    first 17 entries."""
+    curved = make_row_env_params("straight", "typical")
+    straight = curved.env
     rng = np.random.default_rng(0)
     obs = np.zeros((16, 24))
     obs[:, :17] = 0.02 * rng.standard_normal((16, 17))
     obs[:, 13] = 1.5
     for make in (lambda p: LQRPolicy(p), lambda p: Stanley(p, "header"),
                  lambda p: PurePursuit(p, "tractor")):
-        a0, _ = make(v0).predict(obs[:, :17])
-        a1, _ = make(v1).predict(obs)
+        a0, _ = make(straight).predict(obs[:, :17])
+        a1, _ = make(curved).predict(obs)
         np.testing.assert_allclose(a1, a0, atol=1e-7)
 
 

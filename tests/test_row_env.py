@@ -1,7 +1,7 @@
-"""HempHarvesterCurved-v2's functional core (`hemp_env.envs.curved.core`): parity with v0 on the
-straight row, the off-tracking of the trailed header on an arc against the kinematic chain (computed
-here from the geometry), the start on the row, the end at the row's end, the random row pool
-and the batched autoreset."""
+"""HempHarvesterCurved-v2's functional core (`hemp_env.envs.curved.core`): on a straight row it
+is the straight task, the off-tracking of the trailed header on an arc against the kinematic
+chain (computed here from the geometry), the start on the row, the end at the row's end, the
+random row pool and the batched autoreset."""
 
 from __future__ import annotations
 
@@ -22,21 +22,22 @@ def _actions(n: int, seed: int = 0) -> np.ndarray:
     return np.clip(0.3 * np.random.default_rng(seed).standard_normal(n), -1, 1)
 
 
-def test_straight_row_is_v0():
-    """Same key and actions: v1 on the straight row has v0's physics (shifted by the header
-    offset in y: the row is the crop line), header error, lateral offset, reward, termination
-    and observation (v0's 17 entries), step for step until v0's hard episode ends."""
+def test_a_straight_curved_row_is_the_straight_task():
+    """Same key and actions: the curved-row task on a straight row has the straight task's
+    physics (shifted by the header offset in y: the row is the crop line), header error, lateral
+    offset, reward, termination and observation (its 17 entries), step for step until the
+    straight task's hard episode ends."""
     params = make_row_env_params("straight", "hard")
-    v0 = params.env
-    offset = float(v0.aggregate.header_offset)
-    obs0, state0 = core.reset(jax.random.key(3), v0)
+    straight = params.env
+    offset = float(straight.aggregate.header_offset)
+    obs0, state0 = core.reset(jax.random.key(3), straight)
     obs1, state1 = row_core.reset(jax.random.key(3), params)
     np.testing.assert_allclose(obs1[:17], obs0, atol=1e-6)
     np.testing.assert_array_equal(obs1[17:], 0.0)  # no curvature ahead
     keys = jax.random.split(jax.random.key(5), 400)
     steps = 0
     for key, action in zip(keys, _actions(400), strict=True):
-        obs0, state0, r0, term0, trunc0, info0 = core.step(key, state0, action, v0)
+        obs0, state0, r0, term0, trunc0, info0 = core.step(key, state0, action, straight)
         obs1, state1, r1, term1, trunc1, info1 = row_core.step(key, state1, action, params)
         shifted = np.asarray(state1.env.physics) - np.asarray(state0.physics)
         shifted[1] -= offset

@@ -95,7 +95,7 @@ def test_sb3_adapter_runs_curved_rows_and_ends_episodes_at_the_row_end():
 
 
 def test_gymnax_curved_rows_match_the_core():
-    env = HempHarvesterGymnax.from_row("s_curve", "field")
+    env = HempHarvesterGymnax.from_row("s_curve", "typical")
     params = env.default_params
     assert env.name == "HempHarvesterCurved-v2"
     assert env.observation_space(params).shape == (24,)
@@ -127,8 +127,8 @@ def test_render_draws_the_curved_strip_and_follows_the_aggregate():
 
 
 def test_rows_from_files_through_make(tmp_path):
-    """A CSV of waypoints (metres) and a GeoJSON LineString (WGS84) give followable v1 rows:
-    the curvature preview sees the waypoints' bend."""
+    """A CSV of waypoints (metres) and a GeoJSON LineString (WGS84) give followable curved rows: the
+    curvature preview sees the waypoints' bend."""
     s = np.linspace(0.0, 120.0, 25)
     xy = np.stack([s, 0.002 * s**2], axis=1)  # a gentle left bend, curvature ~0.004 1/m
     csv = tmp_path / "row.csv"

@@ -61,4 +61,4 @@ def test_env_substeps_or_refuses_stiff_tyres():
     with pytest.raises(ValueError, match="unstable"):
         make_env_params("hard", aggregate=stiff, sim_dt=0.1)
     with pytest.raises(ValueError, match="steering_time_constant"):
-        make_env_params("field", steering_time_constant=0.01)
+        make_env_params("typical", steering_time_constant=0.01)

@@ -129,7 +129,7 @@ def test_trained_model_loads_and_mismatches_are_refused(tiny_run, tmp_path):
     from hemp_env.envs.common.env_params import make_env_params
 
     with pytest.raises(ValueError, match="observation layout"):
-        TrainedPolicy.load(run_dir, make_env_params("field", include_x1=True))
+        TrainedPolicy.load(run_dir, make_env_params("typical", include_x1=True))
     with pytest.raises(FileNotFoundError, match="not a run folder"):
         TrainedPolicy.load(tmp_path)
     with pytest.raises(FileNotFoundError, match="missing.zip' does not exist"):
@@ -179,7 +179,7 @@ def test_initial_perturbation_scales_the_training_start_only():
     from agents.training.settings import make_params
     from hemp_env.envs.common.disturbances import SCENARIOS
 
-    field = SCENARIOS["field"]
+    field = SCENARIOS["typical"]
     params = make_params(parse_args(["--initial-perturbation", "0.25"]))
     d, default = params.disturbance, make_params(parse_args([])).disturbance
     for name in ("init_lateral", "init_angle", "init_speed"):

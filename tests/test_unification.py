@@ -2,7 +2,7 @@
 
 `tests/data/unification_reference.json` was recorded from the code before the package had a
 single trim solver and linearisation (the agents and the analysis each had their own): the LQR
-trim, the discrete and continuous linear models, the LQR and LQI gains of the `field`, `nominal`
+trim, the discrete and continuous linear models, the LQR and LQI gains of the `typical`, `nominal`
 and RK4 env params, and the JSON outputs of `python -m hemp_env.analysis trim` and `stability`
 (default, `--hold-drive`, and 2 deg of cross-slope at 2 m/s). Every number must agree to 1e-6
 relative, or absolutely to 1e-6 of the largest entry of its array or 1e-9 (SI units) for

@@ -17,7 +17,7 @@ from typing import Any
 from agents.common.tasks import DEFAULT_FIELD, ENV_IDS, EVAL_ENV_IDS, FIELD_ENV_ID
 from hemp_env import canonical_env_id
 from hemp_env._names import check_names
-from hemp_env.envs.common.disturbances import SCENARIOS
+from hemp_env.envs.common.disturbances import SCENARIO_ALIASES, SCENARIOS
 from hemp_env.envs.common.rewards import REWARD_FORMS
 
 DEFAULT_ROW = "random"
@@ -42,6 +42,12 @@ def fail(message: Any) -> int:
     return 2
 
 
+def scenario_arg(text: str) -> str:
+    """A `--scenario` value: a former name (`SCENARIO_ALIASES`: `field`) read as the current
+    one, anything else as given (the parser's `choices` refuse an unknown one)."""
+    return SCENARIO_ALIASES.get(text, text)
+
+
 def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool = True,
              aggregate: bool = True, field: bool = False) -> None:
     """`--env-id`, `--scenario`, `--row` and `--aggregate` of the task to play; with `field`
@@ -60,8 +66,10 @@ def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool 
         parser.add_argument("--passes", type=int, default=2,
                             help=f"{FIELD_ENV_ID} only: passes per episode, from a drawn pass; "
                                  f"0: the whole field (default: %(default)s)")
-    parser.add_argument("--scenario", default="field", choices=list(SCENARIOS),
-                        help="disturbance scenario (default: %(default)s)")
+    parser.add_argument("--scenario", default="typical", type=scenario_arg,
+                        choices=list(SCENARIOS),
+                        help="disturbance scenario; field is read as typical (default: "
+                             "%(default)s)")
     if row:
         parser.add_argument("--row", default=None,
                             help=f"{ENV_IDS[1]} only: straight, arc[:R], s_curve[:R], "
@@ -76,8 +84,8 @@ def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool 
 
 
 def task_row(env_id: str, row: str | None) -> str:
-    """The row of the task: `row` (`DEFAULT_ROW` when None) on v1; `ValueError` for a row given
-    on the straight task."""
+    """The row of the task: `row` (`DEFAULT_ROW` when None) on curved rows; `ValueError` for a row
+    given on the straight task."""
     if env_id in (ENV_IDS[0], FIELD_ENV_ID):
         if row is not None:
             raise ValueError(f"--row {row} needs --env-id {ENV_IDS[1]}: {env_id} is "

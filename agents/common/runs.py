@@ -94,9 +94,9 @@ def package_versions() -> dict[str, str]:
 
 
 def observation_layout(params: EnvParams | RowEnvParams) -> list[str]:
-    """Names of the observation components, in order (v1: the row-frame layout, the header's
-    arc length `row_s` with `include_x1`, then the curvature preview; last `fix_quality` with
-    `observe_fix_quality`)."""
+    """Names of the observation components, in order (curved rows: the row-frame layout, the
+    header's arc length `row_s` with `include_x1`, then the curvature preview; last `fix_quality`
+    with `observe_fix_quality`)."""
     env = params.env if isinstance(params, RowEnvParams) else params
     flag = ([HEADER_INTEGRAL_NAME] if getattr(env, "observe_header_integral", False) else []) + (
         [FIX_QUALITY_NAME] if env.observe_fix_quality else [])
@@ -127,10 +127,10 @@ def _plain(value: Any) -> Any:
 
 
 def env_params_to_dict(params: EnvParams | RowEnvParams) -> dict[str, Any]:
-    """Every field of concrete, unbatched `EnvParams` as plain JSON-able values (SI units);
-    v1's `RowEnvParams` add `row` (the row, pool seed and pool size that rebuild the rows), the
-    field task's `FieldEnvParams` `field` (the field's name or file and the episode options
-    that rebuild it with the plan's default headland)."""
+    """Every field of concrete, unbatched `EnvParams` as plain JSON-able values (SI units); curved
+    rows' `RowEnvParams` add `row` (the row, pool seed and pool size that rebuild the rows), the
+    field task's `FieldEnvParams` `field` (the field's name or file and the episode options that
+    rebuild it with the plan's default headland)."""
     import dataclasses
 
     if isinstance(params, FieldEnvParams):
@@ -196,7 +196,7 @@ def env_params_from_dict(values: dict[str, Any]) -> EnvParams | RowEnvParams:
     extra["observe_header_integral"] = bool(values.get("observe_header_integral", False))
     # runs stored before the task reward had the kernel reward and no reward_form
     extra["reward_form"] = values.get("reward_form", "kernels")
-    return make_env_params("field", disturbance=values["disturbance"], reward=values["reward"],
+    return make_env_params("typical", disturbance=values["disturbance"], reward=values["reward"],
                            aggregate=values["aggregate"], max_steps=int(values["max_steps"]),
                            ctrl_dt=float(values["ctrl_dt"]), sim_dt=float(values["sim_dt"]),
                            include_x1=bool(values["include_x1"]),

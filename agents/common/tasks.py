@@ -1,10 +1,10 @@
 """The env params of a task: env id, scenario, row and aggregate, for training and evaluation.
 
 `task_params(env_id, scenario, row=..., row_seed=..., aggregate=..., field=..., passes=...,
-**options)` gives v0's `EnvParams`, v1's `RowEnvParams` or the field env's `FieldEnvParams`;
-training, the evaluation, the matrix and the foresight reference all build their params here
-(the field env trains APG only). `held_out(params)` moves a row pool
-(random, mixed) of training params to the held-out row pool of the final evaluation.
+**options)` gives the straight row's `EnvParams`, the curved row's `RowEnvParams` or the field
+task's `FieldEnvParams`; training, the evaluation, the matrix and the foresight reference all build
+their params here (the field env trains APG only). `held_out(params)` moves a row pool (random,
+mixed) of training params to the held-out row pool of the final evaluation.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 import hemp_env
 from agents.common.episodes import HELD_OUT_ROW_SEED, TRAINING_ROW_SEED
 from hemp_env import canonical_env_id
-from hemp_env.envs.common.disturbances import SCENARIOS, TERMS
+from hemp_env.envs.common.disturbances import SCENARIOS, TERMS, scenario_name
 from hemp_env.envs.common.env_params import make_env_params
 from hemp_env.envs.curved.params import POOLS, RowEnvParams, make_row_env_params
 from hemp_env.envs.field.params import DEFAULT_PASSES, make_field_env_params
@@ -38,19 +38,19 @@ def start_perturbation(scenario: str, scale: float) -> dict[str, float]:
     by `scale` >= 0; `ValueError` otherwise."""
     if not (scale >= 0.0 and scale < float("inf")):
         raise ValueError(f"the initial perturbation's scale must be finite and >= 0, got {scale}")
-    preset = SCENARIOS[scenario]
+    preset = SCENARIOS[scenario_name(scenario)]
     return {name: scale * preset[name] for name in TERMS["initial_perturbation"]}
 
 
-def task_params(env_id: str = ENV_IDS[0], scenario: str = "field", row: str = "random",
+def task_params(env_id: str = ENV_IDS[0], scenario: str = "typical", row: str = "random",
                 row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
                 field: str | None = None, passes: int | None = DEFAULT_PASSES,
                 **options: Any) -> Any:
-    """v0's `EnvParams` of the scenario (with `make_env_params` `options`), v1's
-    `RowEnvParams` of them on `row` (random rows from the pool `row_seed`), or the field env's
+    """The straight row's `EnvParams` of the scenario (with `make_env_params` `options`), the curved
+    row's `RowEnvParams` of them on `row` (random rows from the pool `row_seed`), or the field env's
     `FieldEnvParams` on `field` (a shipped name or file; `passes` per episode, None: the whole
-    field); `aggregate` a parameter file (.toml/.json) of the machine. `ValueError` for an
-    unknown env id or a field given for another task."""
+    field); `aggregate` a parameter file (.toml/.json) of the machine. `ValueError` for an unknown
+    env id or a field given for another task."""
     env_id = canonical_env_id(env_id)
     if env_id not in EVAL_ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}; valid ids: {list(EVAL_ENV_IDS)}")
@@ -75,7 +75,7 @@ def training_params(env_id: str, scenario: str, row: str, **options: Any) -> Any
 
 
 def held_out(params: Any) -> Any:
-    """The params of final evaluations: a row pool's (random, mixed) held-out rows on v1,
+    """The params of final evaluations: a row pool's (random, mixed) held-out rows on curved rows,
     else `params` itself."""
     if isinstance(params, RowEnvParams) and params.source and params.source[0] in POOLS:
         return make_row_env_params(params.source[0], env_params=params.env,

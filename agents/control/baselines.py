@@ -183,8 +183,8 @@ def calibrated_alpha(params: EnvParams, window: float = DRIFT_WINDOW,
 
 @dataclasses.dataclass(frozen=True)
 class _Geometry:
-    """What the path-tracking laws need of the aggregate, its trim (SI, radians) and, on v1,
-    the row preview of the observation."""
+    """What the path-tracking laws need of the aggregate, its trim (SI, radians) and, on curved
+    rows, the row preview of the observation."""
 
     a1: float
     wheelbase: float
@@ -201,8 +201,8 @@ class _Geometry:
                    float(np.asarray(p.max_steering_angle)), cached_trim(p), p, preview)
 
     def line_curvature(self, obs: np.ndarray, ahead_of_c1: float | np.ndarray) -> np.ndarray:
-        """Curvature (1/m) of the tractor's line `ahead_of_c1` m ahead of C1: (N,) for a
-        scalar or (N,), (N, H) for (N, H); 0 on v0."""
+        """Curvature (1/m) of the tractor's line `ahead_of_c1` m ahead of C1: (N,) for a scalar or
+        (N,), (N, H) for (N, H); 0 on the straight row."""
         if self.preview is None:
             return np.zeros(obs.shape[0])
         kappa = self.preview.curvature(obs, self.preview.c1_ahead + ahead_of_c1)
@@ -238,8 +238,8 @@ class _Integrator:
 
     @classmethod
     def checked(cls, params: Any, k_integral: float, integral_limit: float) -> _Integrator:
-        """An integrator at the env's control period (v0 or v1 params), its gain and limit
-        validated."""
+        """An integrator at the env's control period (straight or curved-row params), its gain and
+        limit validated."""
         return cls(_check_gain("k_integral", k_integral),
                    _check_gain("integral_limit", integral_limit),
                    float(split_params(params)[0].ctrl_dt))
@@ -260,9 +260,9 @@ class _Integrator:
 
 def _tracking_error(obs: np.ndarray, target: str, pivot_ahead: float,
                     curvature: np.ndarray | float = 0.0) -> np.ndarray:
-    """Cross-track error (N,) m, + left: of the tractor point `pivot_ahead` m ahead of C1 along
-    its axis from the tractor's line (y = 0 on v0; on a line of `curvature` the point off the
-    tangent lies curvature pivot^2 / 2 right of it) (`target="tractor"`), or the header error
+    """Cross-track error (N,) m, + left: of the tractor point `pivot_ahead` m ahead of C1 along its
+    axis from the tractor's line (y = 0 on the straight row; on a line of `curvature` the point off
+    the tangent lies curvature pivot^2 / 2 right of it) (`target="tractor"`), or the header error
     (`target="header"`)."""
     if target == "header":
         return obs[:, OBS_INDEX["header_error"]]
@@ -291,7 +291,7 @@ class Stanley:
     balances the offset header draft; AgOpenGPS leaves that to its integral); v: forward speed
     (m/s); e (m, + left): the front-axle offset from the tractor's line y = 0
     (`target="tractor"`) or the header error (`target="header"`). Default gains
-    (`STANLEY_GAINS`, from `agents.tune_baselines` on training seeds of the `field` scenario):
+    (`STANLEY_GAINS`, from `agents.tune_baselines` on training seeds of the `typical` scenario):
     k_heading 0.5, k_cross 1.0 1/s on the tractor; k_heading 1.5, k_cross 1.0 1/s on the header;
     v_soft 0.5 m/s keeps the law smooth at low speed; the integral is off by default
     (k_integral in rad/(m s), clamped at integral_limit rad).

@@ -9,11 +9,11 @@ the faults leave alone (`hemp_env.envs.common.gnss`: velocity, headings, hitch a
 
 - offset: y1_hat += dt (y1_rate_prev + y1_rate) / 2 (the observed lateral velocity, trapezoid);
 - header error: e_hat += h_y dy1 + h_beta . d(beta1..beta4), with h the header row of the
-  linearised model (`agents.control.lqr`: header error = header_row @ (x - x*)), so the
-  header's move from the headings' change is the model's; on curved rows (v1, the curvature
-  preview observed) less the change of the row's bend between the header and C1 (the row at
-  the header lies int u kappa du left of C1's tangent, `RowPreview.bend_weights`: kappa D^2 / 2
-  at a constant curvature: 0.11 m on a 50 m radius with C1 3.3 m ahead), read from the preview;
+  linearised model (`agents.control.lqr`: header error = header_row @ (x - x*)), so the header's
+  move from the headings' change is the model's; on curved rows (the curvature preview observed)
+  less the change of the row's bend between the header and C1 (the row at the header lies int u
+  kappa du left of C1's tangent, `RowPreview.bend_weights`: kappa D^2 / 2 at a constant curvature:
+  0.11 m on a 50 m radius with C1 3.3 m ahead), read from the preview;
 - then, on an RTK fixed reading, the estimate is pulled to the reading by a gain
   (`recovery_gains`). After a float period a receiver reports RTK fixed while its float error
   still decays (first order, `RECOVERY_TIME`), so k steps after the last float reading the
@@ -63,7 +63,7 @@ RECKONING_STD = 0.05
 """Std (m) of the dead-reckoned position after a float period (estimate: 4.9 cm RMS measured
 through 20-40 s floats on a 40 m S-curve, `tests/test_fix_aware.py`)."""
 FIXED_STD = 0.02
-"""Std (m) of an RTK fixed reading (the `field` scenario's `noise_position`)."""
+"""Std (m) of an RTK fixed reading (the `typical` scenario's `noise_position`)."""
 CHANNELS = ("y1", "header_error")
 """The observation's position channels the estimate replaces."""
 

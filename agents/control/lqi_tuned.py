@@ -1,12 +1,12 @@
 """The gradient-tuned LQI (the `lqi_tuned` baseline): LQI with shipped gain factors.
 
 `python -m agents.tune_lqi` tunes, by gradient through the simulator on training episodes
-(`agents.jaxrl.lqi_tuning`), elementwise factors f (14,) on the gain of the LQI design, and writes
+(`agents.tuning.lqi`), elementwise factors f (14,) on the gain of the LQI design, and writes
 them with the tuning's config, seeds and scores to `TUNED_GAINS` under one task name each
 (`GAIN_TASKS`). The policy is `LQRPolicy(params, LQI_WEIGHT, gain_factors=f)`: LQI designed for
 the aggregate and actuator of `params` (as every classical baseline is), its gain scaled by the
 factors of the task that `gain_task(params)` names: `curved` on HempHarvesterCurved-v2, else the
-straight task of the preset scenario nearest to the params' disturbances (`field` or `hard`).
+straight task of the preset scenario nearest to the params' disturbances (`typical` or `hard`).
 """
 
 from __future__ import annotations
@@ -24,26 +24,29 @@ from hemp_env.envs.curved.params import RowEnvParams
 
 TUNED_GAINS = Path(__file__).resolve().parent / "data" / "lqi_tuned.json"
 """The shipped gain factors: {"tasks": {task: {"gain_factors": [...], ...}}}."""
-GAIN_TASKS = {"straight_field": "field", "straight_hard": "hard", "curved": "field"}
-"""Task name -> the scenario it is tuned on (curved: HempHarvesterCurved-v2, random rows)."""
+GAIN_TASKS = {"straight_field": "typical", "straight_hard": "hard", "curved": "typical"}
+"""Task name -> the scenario it is tuned on (curved: HempHarvesterCurved-v2, random rows; the
+task names of the shipped gains file, `straight_field` tuned on the `typical` scenario, known
+as `field` when the gains were tuned)."""
 
 
 def gain_task(params: Any) -> str:
-    """The task whose factors `params` plays: `curved` for v1, else `straight_<scenario>` of
-    the preset (`field` or `hard`) nearest to the disturbance amplitudes (relative distance
-    over the fields both presets set)."""
+    """The task whose factors `params` plays: `curved` on curved rows, else the straight task
+    (`straight_field`, `straight_hard`) whose preset (`typical`, `hard`) is nearest to the
+    disturbance amplitudes (relative distance over the fields both presets set)."""
     if isinstance(params, RowEnvParams):
         return "curved"
     d = params.disturbance
+    typical, hard = SCENARIOS["typical"], SCENARIOS["hard"]
     distances = {}
-    for scenario in ("field", "hard"):
-        preset = SCENARIOS[scenario]
-        distances[scenario] = sum(
+    for task, scenario in GAIN_TASKS.items():
+        if not task.startswith("straight_"):
+            continue
+        distances[task] = sum(
             (float(np.asarray(getattr(d, name))) - value) ** 2
-            / max(SCENARIOS["field"][name], SCENARIOS["hard"][name]) ** 2
-            for name, value in preset.items() if max(SCENARIOS["field"][name],
-                                                     SCENARIOS["hard"][name]) > 0)
-    return f"straight_{min(distances, key=distances.get)}"
+            / max(typical[name], hard[name]) ** 2
+            for name, value in SCENARIOS[scenario].items() if max(typical[name], hard[name]) > 0)
+    return min(distances, key=distances.get)
 
 
 def load_tuned(path: str | Path = TUNED_GAINS) -> dict[str, Any]:

@@ -334,13 +334,12 @@ class LQRPolicy:
     reward-derived `LQRWeights`), gain_factors (13 or 14,): elementwise factors on the
     designed gain (the gradient-tuned LQI, `agents.control.lqi_tuned`; None: 1).
 
-    On a curved row (v1) the controller works about the row's steady turn: the reference
-    x*, u* of the straight trim is moved by the kinematic steady turn
-    (`agents.control.row_reference.steady_turn`) on the curvature of the tractor's line at C1 (from
-    the observation's preview): the steering angle and heading of the turn, its joint angles,
-    the yaw rates speed x curvature, and a tractor offset that cancels the header's
-    off-tracking (so the reference puts the header, not the tractor, on the row). The gain is
-    the straight-motion gain.
+    On a curved row the controller works about the row's steady turn: the reference x*, u* of the
+    straight trim is moved by the kinematic steady turn (`agents.control.row_reference.steady_turn`)
+    on the curvature of the tractor's line at C1 (from the observation's preview): the steering
+    angle and heading of the turn, its joint angles, the yaw rates speed x curvature, and a tractor
+    offset that cancels the header's off-tracking (so the reference puts the header, not the
+    tractor, on the row). The gain is the straight-motion gain.
     """
 
     def __init__(self, params: Any, integral_weight: float = 0.0,
@@ -399,9 +398,9 @@ class LQRPolicy:
         return u.astype(np.float32)[:, None], self.next_integral(obs, integral)
 
     def reference(self, obs: Any, xp: Any = np) -> tuple[Any, Any]:
-        """(x* (N, 12) or (12,), u* (N,) or scalar): the straight trim, moved on v1 by the
-        steady turn on the curvature of the tractor's line at C1. `xp`: the array module of
-        `obs` (numpy, or jax.numpy inside jit)."""
+        """(x* (N, 12) or (12,), u* (N,) or scalar): the straight trim, moved on curved rows by the
+        steady turn on the curvature of the tractor's line at C1. `xp`: the array module of `obs`
+        (numpy, or jax.numpy inside jit)."""
         model = self.design.model
         if self.preview is None:
             return model.x_trim, model.u_trim

@@ -53,7 +53,7 @@ on a 40 m arc, at the design's speed and at 60 % of it, the steady header error 
 (test; before, a row's steady turn left 5 mm at the design speed and centimetres on slow
 episodes).
 
-    policy = MPCPolicy(params)          # v0 EnvParams or v1 RowEnvParams
+    policy = MPCPolicy(params)          # EnvParams or RowEnvParams
     actions, state = policy.predict(obs, state, episode_start)
     policy = MPCPolicy(params, integral_weight=0.0, offset_free=True)      # `mpc_of`
 """
@@ -78,7 +78,7 @@ from hemp_env.envs.common.observation import OBS_INDEX
 HORIZON = 30
 """Prediction horizon (control steps): 3 s at ctrl_dt 0.1 s."""
 MAX_ITERATIONS = 500
-"""Most ADMM iterations per control step (measured on 8 held-out episodes each of `field` and
+"""Most ADMM iterations per control step (measured on 8 held-out episodes each of `typical` and
 `hard`, benchmarks/mpc_optimality.py: median 18-24, and all but a few of the QPs where a bound
 binds within 200)."""
 TOLERANCE = {"float64": 1e-7, "float32": 1e-5}
@@ -89,7 +89,7 @@ the residual (measured, benchmarks/mpc_optimality.py)."""
 RHO_SCALE = 0.1
 """ADMM penalty rho = RHO_SCALE trace(P) / trace(C'C) (measured: of rho 0.01 to 1000, i.e.
 RHO_SCALE 3e-5 to 3.4, rho 30 (0.1) reached 1e-6 relative cost in the fewest iterations on the
-QPs of 8 `field` episodes where a bound binds)."""
+QPs of 8 `typical` episodes where a bound binds)."""
 RELAXATION = 1.6
 """ADMM's over-relaxation (OSQP's default)."""
 SIGMA = 1e-6
@@ -103,11 +103,11 @@ DISTURBANCE_ROWS = ("x1_rate", "y1_rate", "beta1_rate", "beta2_rate", "beta3_rat
 DISTURBANCE_STD = 0.03
 """Random-walk std per control step of each disturbance acceleration (m/s^2 or rad/s^2);
 estimate: of 5e-4 to 0.3, the value that lowered both the header RMS and the steering rate
-against the plain MPC on 16 validation episodes of `field` and of `hard`."""
+against the plain MPC on 16 validation episodes of `typical` and of `hard`."""
 HEADER_BIAS_GAIN = 0.02
 """Share per control step by which the offset-free MPC's header-error bias moves to the
 observed header error less the model's (a first-order filter of 5 s at ctrl_dt 0.1 s; on
-`field`'s 2 cm GNSS noise it leaves about 2 mm of noise; estimate)."""
+`typical`'s 2 cm GNSS noise it leaves about 2 mm of noise; estimate)."""
 
 
 class MPCState(NamedTuple):
@@ -327,12 +327,12 @@ class MPCPolicy:
     """Linear MPC with constraints, preview and a Kalman filter; SB3 `predict` interface (the
     recurrent `state` is an `MPCState`, reset where `episode_start`). See the module docstring.
 
-    Args: params (v0 `EnvParams` or v1 `RowEnvParams`), horizon (steps), iterations (the most
-    ADMM iterations per step), tolerance (the KKT residual at which a solve stops, relative to
-    the problem's scale; default `TOLERANCE` of JAX's precision), integral_weight (the LQI
-    integral weight; 0: LQR's cost, no integral), offset_free (disturbance states in the
-    filter and the target they imply), disturbance_std (their random-walk std per step, m/s^2
-    or rad/s^2).
+    Args: params (`EnvParams` of the straight row or `RowEnvParams` of curved rows), horizon
+    (steps), iterations (the most ADMM iterations per step), tolerance (the KKT residual at which a
+    solve stops, relative to the problem's scale; default `TOLERANCE` of JAX's precision),
+    integral_weight (the LQI integral weight; 0: LQR's cost, no integral), offset_free (disturbance
+    states in the filter and the target they imply), disturbance_std (their random-walk std per
+    step, m/s^2 or rad/s^2).
     """
 
     def __init__(self, params: Any, horizon: int = HORIZON, iterations: int = MAX_ITERATIONS,

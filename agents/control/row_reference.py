@@ -2,13 +2,13 @@
 curvature where the tractor is, from the observation's preview, and the steady turn of the
 aggregate on a curvature (the feed-forward).
 
-`RowPreview.of(params)` reads the curvature preview of a v1 observation (None on v0, where every
-curvature is 0). `steady_turn(p, curvature)` is the kinematic chain in steady turning with
-rolling tyres (no slip: each axle moves along its body, so the turning centre lies on every
-axle's line; a body hitched at radius r with its axle L behind runs the axle at sqrt(r^2 - L^2)):
-the steering angle, the tractor's heading to the row's tangent at C1, the joint angles, the
-yaw rate per unit speed and the header's off-tracking when C1 runs on its line (the row shifted
-left by `header_offset`). All vectorised over curvatures (N,) 1/m, + left.
+`RowPreview.of(params)` reads the curvature preview of a curved-row observation (None on the
+straight row, where every curvature is 0). `steady_turn(p, curvature)` is the kinematic chain in
+steady turning with rolling tyres (no slip: each axle moves along its body, so the turning centre
+lies on every axle's line; a body hitched at radius r with its axle L behind runs the axle at
+sqrt(r^2 - L^2)): the steering angle, the tractor's heading to the row's tangent at C1, the joint
+angles, the yaw rate per unit speed and the header's off-tracking when C1 runs on its line (the row
+shifted left by `header_offset`). All vectorised over curvatures (N,) 1/m, + left.
 """
 
 from __future__ import annotations
@@ -24,7 +24,8 @@ from hemp_env.physics.params import AggregateParams
 
 
 def split_params(params: Any) -> tuple[EnvParams, RowPreview | None]:
-    """(EnvParams, the preview reader) of v0 `EnvParams` (no preview) or v1 `RowEnvParams`."""
+    """(EnvParams, the preview reader) of `EnvParams` (the straight row: no preview) or
+    `RowEnvParams`."""
     if isinstance(params, RowEnvParams):
         return params.env, RowPreview.of(params)
     return params, None
@@ -40,7 +41,7 @@ def with_env_options(params: Any, **changes: Any) -> Any:
 
 @dataclasses.dataclass(frozen=True)
 class RowPreview:
-    """Where the curvature preview sits in a v1 observation and how far ahead it looks.
+    """Where the curvature preview sits in a curved-row observation and how far ahead it looks.
 
     start: index of the first preview entry; distances (n,): m ahead of the header's projection;
     c1_ahead: C1's distance ahead of the header along the row in straight motion (m).

@@ -2,7 +2,7 @@
 
     evaluate({"apg": load_trained_policy(run), "lqi": LQRPolicy(params, LQI_WEIGHT)}, params,
              range(HELD_OUT_SEED, HELD_OUT_SEED + 50), out_dir="runs/evaluation")
-    evaluate_specs(["agents/pretrained/apg_field", "lqi", "mpc"], scenario="field")
+    evaluate_specs(["agents/pretrained/apg_field", "lqi", "mpc"], scenario="typical")
 
 Every policy plays the episodes of the same seeds (`agents.common.episodes.HELD_OUT_SEED` +
 0..N-1 by default, never used in training), so all meet the same disturbance realisations.
@@ -128,7 +128,7 @@ def _progress_bar(enabled: bool, total: int) -> Any:
     return tqdm(total=total, unit="step", leave=False, file=sys.stderr)
 
 
-def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int = 50,
+def evaluate_specs(specs: Sequence[str], scenario: str = "typical", episodes: int = 50,
                    seed: int = HELD_OUT_SEED, out_dir: str | Path | None = None,
                    animate: Sequence[str] | None = None, progress: bool = True,
                    env_id: str = ENV_IDS[0], row: str = "random",
@@ -136,14 +136,14 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "field", episodes: int 
                    gnss_faults: bool = False, field: str | None = None,
                    passes: int | None = 2, terms_off: Sequence[str] = (),
                    start_scale: float = 1.0) -> dict[str, Any]:
-    """`evaluate` for policy specs on `episodes` episodes of a named scenario (on v1: of a
+    """`evaluate` for policy specs on `episodes` episodes of a named scenario (on curved rows: of a
     row, on the field task: of `field` with `passes` per episode, see
-    `agents.common.tasks.task_params`; `aggregate` a machine's parameter file; `gnss_faults`
-    the GNSS fix faults of `hemp_env.envs.common.gnss` over the scenario; `terms_off` disturbance
-    terms of the scenario switched off, names of `hemp_env.envs.common.disturbances.TERMS`: the same
-    seeds draw the same values of the terms left on); `start_scale` scales the scenario's
-    initial perturbation (2: twice the std of the start offsets, to probe how far from the row
-    a controller still recovers)."""
+    `agents.common.tasks.task_params`; `aggregate` a machine's parameter file; `gnss_faults` the
+    GNSS fix faults of `hemp_env.envs.common.gnss` over the scenario; `terms_off` disturbance terms
+    of the scenario switched off, names of `hemp_env.envs.common.disturbances.TERMS`: the same seeds
+    draw the same values of the terms left on); `start_scale` scales the scenario's initial
+    perturbation (2: twice the std of the start offsets, to probe how far from the row a controller
+    still recovers)."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     start = {} if start_scale == 1.0 else {"disturbance": start_perturbation(scenario,

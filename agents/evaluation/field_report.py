@@ -37,7 +37,7 @@ STRAIGHT_CURVATURE = 0.002
 """Row curvature (1/m) below which a sample is on a straight (radius over 500 m; estimate)."""
 SLOPE_ANGLE = math.radians(2.0)
 """Cross-slope (rad, 2 deg) above which a sample is on a slope (estimate: about 1.1 standard
-deviations of the `field` scenario's slope, per-episode offset 1 deg and variation 1.5 deg)."""
+deviations of the `typical` scenario's slope, per-episode offset 1 deg and variation 1.5 deg)."""
 SECTION_MIN_SAMPLES = 10
 """Samples (1 s at the 0.1 s control step) an episode needs in a section for its SD there to
 count in the median over episodes."""

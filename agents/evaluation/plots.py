@@ -44,7 +44,8 @@ def lateral_error(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
             ax.set_title(name, fontsize=9, loc="left")
             ax.grid(alpha=0.3)
     for ax in axes[-1]:
-        ax.set_xlabel("distance along the row (m): x1 on v0, the header's arc length on v1")
+        ax.set_xlabel("distance along the row (m): x1 on the straight row, the header's arc "
+                      "length on curved rows")
     fig.suptitle("lateral error against distance (grey: every episode; colour: the first)",
                  fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.98))
@@ -53,7 +54,7 @@ def lateral_error(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
 
 
 def _episode_rows(batch: EpisodeBatch) -> np.ndarray:
-    """The row index of every v1 episode (from its reset key, as the core draws it)."""
+    """The row index of every curved-row episode (from its reset key, as the core draws it)."""
     return np.asarray(batch.row_index[:, 0], dtype=np.int64)
 
 

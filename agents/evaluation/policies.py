@@ -56,12 +56,11 @@ SHIPPED_AGENTS = {
     hemp_env.ROW_ENV_ID: {name: name for name in ("apg_curved", "ppo_curved")},
     hemp_env.FIELD_ENV_ID: {name: name for name in ("apg_whole_field", "apg_curved")},
 }
-"""Name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id (one name for
-each agent: its folder's, in the tables, the CLI and `--recipe`): the
-recommended agents (APG residuals on LQI, `agents.jaxrl.apg`: trained on `field`, on `hard`,
-for v1 on random rows, which also follows the field task's route, `RouteFollower`, and on the
-field task itself) and the SB3 PPO residuals on LQI (trained on `field`, on `hard`, on the
-mixed curved rows)."""
+"""Name -> folder under `PRETRAINED_DIR` of the shipped agents of each env id (one name for each
+agent: its folder's, in the tables, the CLI and `--recipe`): the recommended agents (APG residuals
+on LQI, `agents.jaxrl.apg`: trained on `typical`, on `hard`, for curved rows on random rows, which
+also follows the field task's route, `RouteFollower`, and on the field task itself) and the SB3 PPO
+residuals on LQI (trained on `typical`, on `hard`, on the mixed curved rows)."""
 BASELINE_SPECS = ("fixed:0", "calibrated", "lqr", "lqi", "lqi_tuned", "mpc", "mpc_of",
                   "stanley", "stanley_header", "pure_pursuit", "pure_pursuit_header")
 """The baselines of the default comparison."""
@@ -227,7 +226,7 @@ def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
         model = TrainedPolicy.load(path, params)
         if not config.get("residual"):
             return model
-        from agents.control.residual import ResidualPolicy
+        from agents.control.lqi_residual import ResidualPolicy
 
         env_params = params if params is not None else runs.load_env_params(
             runs.run_folder_of(path))
@@ -297,7 +296,7 @@ class RouteFollower:
 
 def is_trained(policy: Policy) -> bool:
     """Whether `policy` is a trained agent of either backend (not a classical controller)."""
-    from agents.control.residual import ResidualPolicy
+    from agents.control.lqi_residual import ResidualPolicy
     from agents.jaxrl.policy import JaxPolicy
     from agents.sb3.policy import TrainedPolicy
 

@@ -38,7 +38,7 @@ trunk, a GRU cell of H units, a linear head): its hidden state starts at 0 at ea
 reset and is carried through the whole episode, and the gradient flows back through it over all
 the episode's steps (backpropagation through time, untruncated: the episode is one scan).
 
-The policy is a residual on LQI (`agents.control.residual`): the last layer starts at zero, so
+The policy is a residual on LQI (`agents.control.lqi_residual`): the last layer starts at zero, so
 training starts from LQI, and the network sees LQI's integral and command. The observation
 normaliser is fixed before training, from LQI's observations on `n_envs` episodes. Saved in
 the JAX PPO's `model.npz` format (`agents.jaxrl.policy`), so evaluation, the matrix and
@@ -75,7 +75,7 @@ class APGConfig:
     module docstring); smooth_weight: the same term per step (rad^2, stored runs); clip_obs:
     normalised observation clip; residual_scale: the correction's authority on top of LQI
     (command units); history: previous observations the policy also sees (a frame stack,
-    `agents.control.residual`); gru_size: hidden units of a GRU after the `layers` trunk (0: a
+    `agents.control.lqi_residual`); gru_size: hidden units of a GRU after the `layers` trunk (0: a
     plain MLP; `agents.jaxrl.recurrent`); batch_loss: "mean" of the episodes' objectives or of
     their "log" (the module docstring); headland_weight: the field task's weight of C1's
     squared offset from the turn path against the header's squared error on the passes (the
@@ -271,12 +271,12 @@ def observation_moments(kind: batching.CoreFunctions, env_params: Any, config: A
 class APGTrainer:
     """The jitted update and validation of an APG run.
 
-    Args: config, kind (the residual core of `agents.control.residual.residual_core`), env_params
-    (v0 `EnvParams`), obs_size, horizon (control steps per episode), validation_seeds (episode
-    seeds of the validation that picks the best model); clean_params, fault_share: with
+    Args: config, kind (the residual core of `agents.control.lqi_residual.residual_core`),
+    env_params (`EnvParams`), obs_size, horizon (control steps per episode), validation_seeds
+    (episode seeds of the validation that picks the best model); clean_params, fault_share: with
     clean_params (the same env without GNSS faults, same observation layout) the first
-    round(fault_share x n_envs) episodes of each batch (at least 1) play on env_params and the
-    rest on clean_params; the validation plays on env_params.
+    round(fault_share x n_envs) episodes of each batch (at least 1) play on env_params and the rest
+    on clean_params; the validation plays on env_params.
     """
 
     def __init__(self, config: APGConfig, kind: batching.CoreFunctions, env_params: Any,

@@ -84,7 +84,7 @@ class JaxPolicy:
     @classmethod
     def load(cls, path: str | Path, params: Any = None) -> Any:
         """Load and, given env `params`, check the run was trained for that env; a residual
-        run (`agents.control.residual`) gives its `ResidualPolicy` around the network."""
+        run (`agents.control.lqi_residual`) gives its `ResidualPolicy` around the network."""
         path = Path(path)
         run_dir = path if path.is_dir() else path.parent
         file = path / runs.JAX_MODEL if path.is_dir() else path
@@ -105,7 +105,7 @@ class JaxPolicy:
         network = cls(policy_params, moments, config.get("policy") or config["jax_ppo"], file)
         if not residual:
             return network
-        from agents.control.residual import ResidualPolicy
+        from agents.control.lqi_residual import ResidualPolicy
 
         env_params = params if params is not None else runs.load_env_params(run_dir)
         return ResidualPolicy(network, env_params, residual["scale"], history)

@@ -87,7 +87,7 @@ class APGExperiment(Experiment):
         """Compile, train, save; "complete" or "interrupted"."""
         import jax
 
-        from agents.control.residual import residual_core
+        from agents.control.lqi_residual import residual_core
 
         started = time.perf_counter()
         kind = residual_core(self.params, self.apg.residual_scale, self.apg.history)

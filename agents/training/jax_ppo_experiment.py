@@ -74,7 +74,7 @@ class JaxPPOExperiment(Experiment):
         self.ppo = PPOConfig.from_hyperparams(self.hyperparams)
         self.kind = None
         if self.args.residual_scale:
-            from agents.control.residual import residual_core
+            from agents.control.lqi_residual import residual_core
 
             self.kind = residual_core(self.params, self.args.residual_scale)
         from agents.jaxrl.parallel import parse_mesh

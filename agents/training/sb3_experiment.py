@@ -36,12 +36,12 @@ from hemp_env.envs.common.env_params import EnvParams
 
 
 def residual_kind(params: EnvParams, residual_scale: float) -> Any:
-    """The jitted residual-on-LQI core of that authority (`agents.control.residual`) for
+    """The jitted residual-on-LQI core of that authority (`agents.control.lqi_residual`) for
     `make_vec_env`, or None (the plain task) when `residual_scale` is 0; built once per run,
     so the training and the evaluation VecEnvs share its compiled functions."""
     if not residual_scale:
         return None
-    from agents.control.residual import jitted_core, residual_core
+    from agents.control.lqi_residual import jitted_core, residual_core
 
     return jitted_core(residual_core(params, residual_scale))
 

@@ -3,7 +3,7 @@ resumed run takes them back.
 
 `TrainArgs` is what every trainer reads (`agents.training.experiment`); the command line
 (`agents.train`) builds its parser from the fields. The defaults are the recommended agent's
-(`agents/pretrained/apg_field`: APG residual on LQI, `field`); `RECIPES` name the shipped
+(`agents/pretrained/apg_field`: APG residual on LQI, `typical`); `RECIPES` name the shipped
 agents, whose settings `recipe_args` reads back from their config.json. With `--resume` the
 run's stored settings win, but for `RESUME_OVERRIDES` given anew (`resolve_args`).
 """
@@ -26,7 +26,7 @@ from agents.common.tasks import (
 from agents.sb3.algorithms import ALGORITHM_NAMES
 from hemp_env import canonical_env_id, reward_form_of
 from hemp_env._names import suggestion, unknown_name
-from hemp_env.envs.common.disturbances import SCENARIOS
+from hemp_env.envs.common.disturbances import SCENARIO_ALIASES, SCENARIOS, scenario_name
 from hemp_env.envs.common.rewards import REWARD_FORMS
 from hemp_env.envs.field.params import DEFAULT_PASSES
 
@@ -45,9 +45,9 @@ CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
 }
 """`--recipe NAME` of the candidate agents not shipped yet: name -> (the shipped recipe they
 start from, `--steering-rate-weight` (m^2 per (rad/s)^2), `--hyperparams` overrides added to
-that recipe's). The 4-observation frame stack (on the former 64x64 MLP) on `field`, at the
-weight 0.002 that the front on `field` put at LQI's steering rate (`python -m agents.front`,
-docs/agents.md). The agents of `field`, `hard` and curved rows with the GRU residual
+that recipe's). The 4-observation frame stack (on the former 64x64 MLP) on `typical`, at the
+weight 0.002 that the front on `typical` put at LQI's steering rate (`python -m agents.front`,
+docs/agents.md). The agents of `typical`, `hard` and curved rows with the GRU residual
 (`agents.jaxrl.recurrent`: a 64-unit trunk, 32 GRU units) and that weight are shipped
 (`apg_field`, `apg_hard`, `apg_curved`)."""
 NOT_RECIPE = ("run_dir", "resume", "recipe", "progress_bar", "verbose", "torch_threads")
@@ -84,7 +84,7 @@ class TrainArgs:
     seeds: str | None = _field(None, "jax backend: several seeds trained together in one "
                                "vmapped program, e.g. 0-7 or 0,3,5 (default: --seed)")
     residual_scale: float = _field(0.0, "learn a correction on top of LQI with this "
-                                   "authority in command units (agents.control.residual; 0: "
+                                   "authority in command units (agents.control.lqi_residual; 0: "
                                    "the residual_scale of the hyperparameter file, or the "
                                    "policy steers alone)")
     steering_rate_weight: float | None = _field(
@@ -105,7 +105,8 @@ class TrainArgs:
     row: str | None = _field(None, f"{ENV_IDS[1]} only: the row to train on (a built-in name "
                              "such as random, mixed, arc:60, s_curve, a shipped row or a "
                              ".csv/.geojson file; default: random)")
-    scenario: str = _field("field", "env scenario for training and evaluation",
+    scenario: str = _field("typical", "env scenario for training and evaluation (field is read "
+                           "as typical)",
                            choices=tuple(SCENARIOS))
     aggregate: str | None = _field(None, "the machine's parameter file (.toml, .json, .yaml; "
                                    "default: the default machine)", metavar="FILE")
@@ -176,6 +177,10 @@ class TrainArgs:
         """`backend`, or when unset the algorithm's: jax for apg, sb3 otherwise."""
         return self.backend or ("jax" if self.algo == "apg" else "sb3")
 
+    def __post_init__(self) -> None:
+        # a former scenario name (a shipped agent's config.json, a run folder's) is today's
+        self.scenario = SCENARIO_ALIASES.get(self.scenario, self.scenario)
+
     def validate(self) -> None:
         """`ValueError` naming the first invalid argument."""
         backend = self.resolved_backend
@@ -202,8 +207,7 @@ class TrainArgs:
             raise ValueError(f"--field {self.field} needs --env-id {FIELD_ENV_ID}")
         if self.passes < 1:
             raise ValueError(f"--passes must be >= 1, got {self.passes}")
-        if self.scenario not in SCENARIOS:
-            raise unknown_name("scenario", self.scenario, list(SCENARIOS))
+        self.scenario = scenario_name(self.scenario)
         task_row(self.env_id, self.row)
         reward_overrides(self.reward)
         for name in ("total_timesteps", "n_envs", "episode_steps"):

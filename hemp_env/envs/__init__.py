@@ -1,7 +1,7 @@
 """The functional RL environment of HempHarvesterStraight-v2 (gymnax style, pure JAX).
 
     from hemp_env import envs
-    params = envs.make_env_params("field")
+    params = envs.make_env_params("typical")
     obs, state = envs.reset(key, params)
     obs, state, reward, terminated, truncated, info = envs.step(key, state, action, params)
 

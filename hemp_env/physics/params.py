@@ -35,7 +35,7 @@ def _param(default: Any, unit: str, doc: str, source: str, shape: tuple[int, ...
 
     spread: the uncertainty range of the default machine's value, (low, high), or one such
     pair per element for a vector field; None for a value known exactly (or a numerical
-    choice). The `field` and `hard` domain randomisation draws from these ranges.
+    choice). The `typical` and `hard` domain randomisation draws from these ranges.
     """
     return dataclasses.field(
         default=default,

@@ -90,7 +90,7 @@ class HempHarvesterFieldEnv(HempHarvesterRowEnv):
     header, hitch, trailer); the reset's info has start_pass.
 
     ## Arguments
-    `gymnasium.make("hemp_env:HempHarvesterField-v2", field="rectangle", scenario="field",
+    `gymnasium.make("hemp_env:HempHarvesterField-v2", field="rectangle", scenario="typical",
     passes=2, start_pass=None, headland_width=None, headland_speed_ratio=0.75, speed_ramp=5,
     lift_header=True, render_mode=None, env_params=None, **options)`: `field` a shipped name
     (`rectangle`, `trapezoid`, `concave_edge`), a .geojson/.csv file, (K, 2) boundary vertices
@@ -98,7 +98,7 @@ class HempHarvesterFieldEnv(HempHarvesterRowEnv):
     `FieldEnvParams`.
     """
 
-    def __init__(self, field: Any = None, scenario: str = "field",
+    def __init__(self, field: Any = None, scenario: str = "typical",
                  render_mode: str | None = None, *, passes: int | None = DEFAULT_PASSES,
                  start_pass: int | None = None, headland_width: float | None = None,
                  headland_speed_ratio: float = HEADLAND_SPEED_RATIO,
@@ -216,7 +216,7 @@ class HempHarvesterFieldVectorEnv(HempHarvesterVectorEnv):
     `HempHarvesterVectorEnv`, with the field env's observation and infos). Every env plays the
     one planned field; each episode draws its first pass."""
 
-    def __init__(self, num_envs: int = 1, field: Any = None, scenario: str = "field",
+    def __init__(self, num_envs: int = 1, field: Any = None, scenario: str = "typical",
                  render_mode: str | None = None, *, max_episode_steps: int | None = None,
                  passes: int | None = DEFAULT_PASSES, start_pass: int | None = None,
                  headland_width: float | None = None,

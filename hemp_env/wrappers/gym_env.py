@@ -19,6 +19,7 @@ from gymnasium import spaces
 from hemp_env._compile import jit
 from hemp_env._names import check_names
 from hemp_env.envs.common import batching
+from hemp_env.envs.common.disturbances import scenario_name
 from hemp_env.envs.common.env_params import OPTION_NAMES, EnvParams, make_env_params
 from hemp_env.envs.common.rewards import term_names
 from hemp_env.envs.straight import core
@@ -46,7 +47,7 @@ def make_params(scenario: str, env_params: EnvParams | None, **kwargs: Any) -> E
         raise ValueError(f"env_params must be an EnvParams, got {type(env_params).__name__}")
     given = sorted(k for k, v in kwargs.items()
                    if v is not None and v is not False and k != "reward_form")
-    if scenario != "field":
+    if scenario_name(scenario) != "typical":
         given.insert(0, "scenario")
     if given:
         raise ValueError(f"pass either env_params or the options {given}, not both")
@@ -192,7 +193,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     | 16 | header_error | header lateral offset from the crop strip centre (+ left) | m | +-10 |
     | 17 | x1 | along-row position (only with `include_x1=True`) | m | +-1e5 |
 
-    x1 is always in `info["x1"]`. Scenarios `field`/`hard` add sensor noise (RTK-GNSS about
+    x1 is always in `info["x1"]`. Scenarios `typical`/`hard` add sensor noise (RTK-GNSS about
     2 cm, heading, hitch-angle sensors, gyros, speed, steering angle).
 
     ## Reward
@@ -204,17 +205,16 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Starting state
     Straight motion along the row at the working speed 1.54 m/s with alpha = 0; the random
-    scenarios perturb y1 (std 0.1 m in `field`), the body angles and the speed.
+    scenarios perturb y1 (std 0.1 m in `typical`), the body angles and the speed.
 
-    ## Episode end
-    Terminated when |y1| or |header error| exceeds `corridor_half_width` (1.5 m: "corridor"),
-    a |joint angle| exceeds `jackknife_angle` (40 deg: "jackknife"), or the simulation gives a
-    non-finite state ("non_finite": the observation stays finite); `info["termination"]` names
-    the cause ("none" otherwise). Truncated after `max_steps` control steps (600 = 60 s), and
-    when the header passes a v1 row's end. `gymnasium.make(..., max_episode_steps=N)` sets
-    `max_steps = N`; `episode_duration` (s), `max_steps` and `max_episode_steps` must agree
-    when more than one is given. `env.spec.max_episode_steps` is the episode length and
-    `env.spec.kwargs` the options (with `scenario` and `max_steps`).
+    ## Episode end Terminated when |y1| or |header error| exceeds `corridor_half_width` (1.5 m:
+    "corridor"), a |joint angle| exceeds `jackknife_angle` (40 deg: "jackknife"), or the simulation
+    gives a non-finite state ("non_finite": the observation stays finite); `info["termination"]`
+    names the cause ("none" otherwise). Truncated after `max_steps` control steps (600 = 60 s), and
+    when the header passes a curved row's end. `gymnasium.make(..., max_episode_steps=N)` sets
+    `max_steps = N`; `episode_duration` (s), `max_steps` and `max_episode_steps` must agree when
+    more than one is given. `env.spec.max_episode_steps` is the episode length and `env.spec.kwargs`
+    the options (with `scenario` and `max_steps`).
 
     ## Info
     termination, termination_code, x1 (m), time (s), traction_energy (J since reset),
@@ -222,7 +222,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     steering_angle (rad), header_error (m), lateral_offset (m), reward_terms (dict).
 
     ## Arguments
-    `gymnasium.make("hemp_env:HempHarvesterStraight-v2", scenario="field", render_mode=None,
+    `gymnasium.make("hemp_env:HempHarvesterStraight-v2", scenario="typical", render_mode=None,
     terms=None, disturbance=None, reward=None, aggregate=None, include_x1=False,
     env_params=None, **env_fields)`: see `hemp_env.envs.common.env_params.make_env_params` and the
     table in docs/environment.md; `env_params` replaces all of them. Unknown names raise
@@ -231,7 +231,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, scenario: str = "field", render_mode: str | None = None, *,
+    def __init__(self, scenario: str = "typical", render_mode: str | None = None, *,
                  terms: dict[str, bool] | None = None, disturbance: dict[str, Any] | None = None,
                  reward: Any = None, aggregate: Any = None, include_x1: bool = False,
                  env_params: EnvParams | None = None, **env_fields: Any) -> None:
@@ -269,7 +269,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         self.__dict__["_spec"] = value
 
     def _default_options(self) -> dict[str, Any]:
-        """Options recorded in the spec besides the given ones (v1: its row)."""
+        """Options recorded in the spec besides the given ones (curved rows: the row)."""
         return {}
 
     @property
@@ -345,7 +345,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
         return {"x1": 0.0, "time": 0.0}
 
     def _extend_info(self, info: dict[str, Any]) -> dict[str, Any]:
-        """Hook for a core's extra step info (v0: none)."""
+        """Hook for a core's extra step info (the straight row: none)."""
         return info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

@@ -7,16 +7,16 @@
     obs, state, reward, terminated, truncated, info = env.step(key, state, action, params)
 
 `step_env`/`reset_env` are the functional core's `hemp_env.envs.step_env`/`reset_env` on
-`params.env` (same keys and actions give the same episodes); gymnax's `Environment.step` adds
-its auto-reset (the step key split into a transition and a reset key) and the time limit:
-`truncated` is `state.time >= params.max_steps_in_episode` (default: the env params'
-`max_steps`, 600 = 60 s; on v1 also the row's end), `terminated` is the core's termination
-only (corridor, jackknife, non-finite). `info` carries the core's entries plus gymnax's
-`terminated`, `truncated` and `final_observation`. Rewards are float32, as the observations.
-Needs gymnax (`pip install "hemp_env[jax]"`).
+`params.env` (same keys and actions give the same episodes); gymnax's `Environment.step` adds its
+auto-reset (the step key split into a transition and a reset key) and the time limit: `truncated` is
+`state.time >= params.max_steps_in_episode` (default: the env params' `max_steps`, 600 = 60 s; on
+curved rows also the row's end), `terminated` is the core's termination only (corridor, jackknife,
+non-finite). `info` carries the core's entries plus gymnax's `terminated`, `truncated` and
+`final_observation`. Rewards are float32, as the observations. Needs gymnax (`pip install
+"hemp_env[jax]"`).
 
 HempHarvesterCurved-v2 (curved rows) is the same class over `RowEnvParams`:
-`HempHarvesterGymnax.from_row("s_curve", "field")` or `HempHarvesterGymnax(row_env_params)`;
+`HempHarvesterGymnax.from_row("s_curve", "typical")` or `HempHarvesterGymnax(row_env_params)`;
 then `params.env` is the `RowEnvParams` and the core is `hemp_env.envs.curved.core`; and
 HempHarvesterField-v2 over `FieldEnvParams` (`hemp_env.envs.field.core`; truncated also when
 the header leaves the episode's last pass).
@@ -63,16 +63,16 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
 
     def __init__(self, env_params: EnvParams | RowEnvParams | None = None) -> None:
         super().__init__()
-        self._env_params = make_env_params("field") if env_params is None else env_params
+        self._env_params = make_env_params("typical") if env_params is None else env_params
         self._kind = core_of(self._env_params)
 
     @classmethod
-    def from_scenario(cls, scenario: str = "field", **overrides: Any) -> HempHarvesterGymnax:
-        """The env of a scenario (`nominal`, `field`, `hard`), keywords as `make_env_params`."""
+    def from_scenario(cls, scenario: str = "typical", **overrides: Any) -> HempHarvesterGymnax:
+        """The env of a scenario (`nominal`, `typical`, `hard`), keywords as `make_env_params`."""
         return cls(make_env_params(scenario, **overrides))
 
     @classmethod
-    def from_row(cls, row: Any = "random", scenario: str = "field", **options: Any
+    def from_row(cls, row: Any = "random", scenario: str = "typical", **options: Any
                  ) -> HempHarvesterGymnax:
         """HempHarvesterCurved-v2 on `row` (as `make_row_env_params(row, scenario, **options)`)."""
         return cls(make_row_env_params(row, scenario, **options))
@@ -103,7 +103,7 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
                                   "observation that reset/step return")
 
     def is_truncated(self, state: GymnaxState, params: GymnaxParams) -> jax.Array:
-        """gymnax's time limit; on v1 also the header passing the row's end."""
+        """gymnax's time limit; on curved rows also the header passing the row's end."""
         truncated = super().is_truncated(state, params)
         if not isinstance(params.env, RowEnvParams):
             return truncated

@@ -1,7 +1,7 @@
 """Gymnasium front ends of HempHarvesterCurved-v2 (curved crop rows) over
 `hemp_env.envs.curved.core`.
 
-    env = gymnasium.make("hemp_env:HempHarvesterCurved-v2", row="s_curve", scenario="field")
+    env = gymnasium.make("hemp_env:HempHarvesterCurved-v2", row="s_curve", scenario="typical")
     venv = gymnasium.make_vec("hemp_env:HempHarvesterCurved-v2", num_envs=16, row="random",
                               vectorization_mode="vector_entry_point")
 """
@@ -36,47 +36,49 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
     """Steer the trailed hemp harvesting aggregate along a curved crop row (id
     `HempHarvesterCurved-v2`).
 
-    Physics, action, actuator, scenarios and reward weights are v0's
+    Physics, action, actuator, scenarios and reward weights are the straight row's
     (`hemp_env.wrappers.gym_env.HempHarvesterEnv`); the task is taken in the row's frame
     (`hemp_env.envs.curved.core`): the header must pull the crop strip centred on the row.
 
     ## Observation
-    Box float32 of shape (24,) ((25,) with `include_x1=True`): v0's 17 entries in the row frame
-    (y1: lateral offset of C1 from its line, the row shifted left by `header_offset`; beta1..4:
-    headings minus the row's tangent at C1's projection; y1_rate: velocity of C1 across the
-    row; header_error: header centre from the row, + left; the joint angles, yaw rates, speed,
-    steering angle and last command as in v0), [the header's arc length with `include_x1`],
-    then the row's curvature (1/m, +-1) at 0, 2.5, 5, 7.5, 10, 15 and 20 m ahead of the
-    header's projection (`RowEnvParams.preview`). Sensor noise as in v0; the preview is the
-    stored row (exact).
+    Box float32 of shape (24,) ((25,) with `include_x1=True`): the straight row's 17 entries in
+    the row frame (y1: lateral offset of C1 from its line, the row shifted left by
+    `header_offset`; beta1..4: headings minus the row's tangent at C1's projection; y1_rate:
+    velocity of C1 across the row; header_error: header centre from the row, + left; the joint
+    angles, yaw rates, speed, steering angle and last command as on the straight row), [the
+    header's arc length with `include_x1`], then the row's curvature (1/m, +-1) at 0, 2.5, 5,
+    7.5, 10, 15 and 20 m ahead of the header's projection (`RowEnvParams.preview`). Sensor noise
+    as on the straight row; the preview is the stored row (exact).
 
     ## Reward
-    v0's terms with v1's errors: header error, lateral offset and heading error to the row, and
-    the yaw rates minus the row's yaw rate at C1 (speed times curvature).
+    The straight row's terms with the errors to the curved row: header error, lateral offset
+    and heading error to the row, and the yaw rates minus the row's yaw rate at C1 (speed times
+    curvature).
 
     ## Starting state and episode end
-    C1 at the row's start on its line, every body along the start tangent, perturbed as in v0.
-    Terminated as in v0 (corridor on the row-frame lateral offset and header error, jackknife,
-    non-finite); truncated at `max_steps` or when the header passes the row's end.
+    C1 at the row's start on its line, every body along the start tangent, perturbed as on the
+    straight row. Terminated as there (corridor on the row-frame lateral offset and header
+    error, jackknife, non-finite); truncated at `max_steps` or when the header passes the row's
+    end.
 
     ## Info
-    v0's entries (x1 is C1's world x) plus heading_error (rad), row_s (header's arc length, m),
-    row_curvature (1/m there), header_xy and tractor_xy ((2,) world frame, m; also as
-    header_x, ...), row_index (the episode's row in the set); the reset's info also has
+    The straight row's entries (x1 is C1's world x) plus heading_error (rad), row_s (header's
+    arc length, m), row_curvature (1/m there), header_xy and tractor_xy ((2,) world frame, m;
+    also as header_x, ...), row_index (the episode's row in the set); the reset's info also has
     dropped_fixes (repeated consecutive fixes dropped from a row file or waypoints).
 
     ## Arguments
-    `gymnasium.make("hemp_env:HempHarvesterCurved-v2", row="random", scenario="field",
+    `gymnasium.make("hemp_env:HempHarvesterCurved-v2", row="random", scenario="typical",
     render_mode=None, row_seed=0, pool_size=256, env_params=None, **options)`: `row` is a
     built-in name (`straight`, `arc`, `s_curve`, `clothoid` with `:RADIUS` in m, `random`), a
     shipped example row (`field_row_3`, `field_row_7`), a .csv/.geojson file, (K, 2) waypoints
-    or a `Row` (`hemp_env.envs.curved.params`); `options` as v0's; `env_params` is a v0
-    `EnvParams` or a whole `RowEnvParams`.
+    or a `Row` (`hemp_env.envs.curved.params`); `options` as the straight row's; `env_params` is
+    an `EnvParams` or a whole `RowEnvParams`.
     """
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, row: Any = "random", scenario: str = "field",
+    def __init__(self, row: Any = "random", scenario: str = "typical",
                  render_mode: str | None = None, *, row_seed: int = 0,
                  pool_size: int = POOL_SIZE, env_params: EnvParams | RowEnvParams | None = None,
                  **options: Any) -> None:
@@ -132,10 +134,10 @@ class HempHarvesterRowEnv(HempHarvesterEnv):
 
 class HempHarvesterRowVectorEnv(HempHarvesterVectorEnv):
     """N HempHarvesterCurved-v2 envs in one jitted call per step (same-step autoreset; as
-    `HempHarvesterVectorEnv`, with v1's observation and infos, plus header_xy and tractor_xy
-    (N, 2) arrays). Every env draws its rows from the one shared row set."""
+    `HempHarvesterVectorEnv`, with the curved row's observation and infos, plus header_xy and
+    tractor_xy (N, 2) arrays). Every env draws its rows from the one shared row set."""
 
-    def __init__(self, num_envs: int = 1, row: Any = "random", scenario: str = "field",
+    def __init__(self, num_envs: int = 1, row: Any = "random", scenario: str = "typical",
                  render_mode: str | None = None, *, max_episode_steps: int | None = None,
                  row_seed: int = 0, pool_size: int = POOL_SIZE,
                  env_params: EnvParams | RowEnvParams | None = None,

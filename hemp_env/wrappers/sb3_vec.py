@@ -7,7 +7,7 @@ episode) and the step's `termination`, `x1`, `time`, `traction_energy`. The full
 the last step are in `last_info` (as in `HempHarvesterVectorEnv`).
 
     from hemp_env.wrappers.sb3_vec import HempHarvesterSB3VecEnv
-    venv = HempHarvesterSB3VecEnv(num_envs=16, scenario="field")
+    venv = HempHarvesterSB3VecEnv(num_envs=16, scenario="typical")
     PPO("MlpPolicy", venv).learn(10_000)
 """
 
@@ -32,13 +32,13 @@ _DONE_INFO_KEYS = ("x1", "time", "traction_energy")
 
 class HempHarvesterSB3VecEnv(VecEnv):
     """N HempHarvesterStraight-v2 envs as an SB3 `VecEnv` (same options as the Gymnasium env, plus
-    `max_episode_steps`, default the options' episode length; `params_batched=True` takes
-    stacked `env_params`; `kind` another functional core over these params, e.g.
-    `agents.control.residual.residual_core`'s, as in `BatchedCore`).
-    With `row` (a v1 row: name, file, waypoints; `row_seed`, `pool_size` for `random`) or
-    v1 `RowEnvParams` as `env_params`, N HempHarvesterCurved-v2 envs."""
+    `max_episode_steps`, default the options' episode length; `params_batched=True` takes stacked
+    `env_params`; `kind` another functional core over these params, e.g.
+    `agents.control.lqi_residual.residual_core`'s, as in `BatchedCore`). With `row` (a curved row:
+    name, file, waypoints; `row_seed`, `pool_size` for `random`) or `RowEnvParams` as `env_params`,
+    N HempHarvesterCurved-v2 envs."""
 
-    def __init__(self, num_envs: int = 8, scenario: str = "field", *,
+    def __init__(self, num_envs: int = 8, scenario: str = "typical", *,
                  max_episode_steps: int | None = None, terms: dict[str, bool] | None = None,
                  disturbance: dict[str, Any] | None = None, reward: Any = None,
                  aggregate: Any = None, include_x1: bool = False,

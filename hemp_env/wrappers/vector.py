@@ -69,8 +69,8 @@ def keys_from_seeds(seeds: list[int | None], fallback: np.random.Generator,
 
 
 def core_of(params: Any) -> batching.CoreFunctions:
-    """The functional core whose params these are: the field env's for `FieldEnvParams`, v1
-    for `RowEnvParams`, else v0."""
+    """The functional core whose params these are: the field task's for `FieldEnvParams`, the curved
+    row's for `RowEnvParams`, else the straight row's."""
     if isinstance(params, FieldEnvParams):
         return field_core.FIELD_CORE
     return row_core.CURVED_CORE if isinstance(params, RowEnvParams) else core.STRAIGHT_CORE
@@ -79,12 +79,12 @@ def core_of(params: Any) -> batching.CoreFunctions:
 class BatchedCore:
     """N environments advanced together by the jitted batched core.
 
-    Args: params (shared `EnvParams` of v0 or `RowEnvParams` of v1, whose `EnvParams` may be
-    stacked along a leading axis of size N with `params_batched=True`), num_envs, kind: the
-    functional core to drive (default `core_of(params)`; another task built on it, e.g. a
-    residual on a controller, with jitted `autoreset_step` and `batched_reset`). Shared
-    params are broadcast to N copies (v1's rows stay one shared table), so that every front
-    end runs the one compiled `autoreset_step(..., params_batched=True)` of its core.
+    Args: params (shared `EnvParams` of the straight row or `RowEnvParams` of curved rows, whose
+    `EnvParams` may be stacked along a leading axis of size N with `params_batched=True`), num_envs,
+    kind: the functional core to drive (default `core_of(params)`; another task built on it, e.g. a
+    residual on a controller, with jitted `autoreset_step` and `batched_reset`). Shared params are
+    broadcast to N copies (the rows stay one shared table), so that every front end runs the one
+    compiled `autoreset_step(..., params_batched=True)` of its core.
     """
 
     def __init__(self, params: Any, num_envs: int, params_batched: bool = False,
@@ -139,10 +139,10 @@ class BatchedCore:
 def batched_env_params(scenario: str, env_params: Any, num_envs: int, params_batched: bool,
                        max_episode_steps: int | None, row: Any = None, row_seed: int = 0,
                        pool_size: int = POOL_SIZE, **options: Any) -> Any:
-    """Params of a batched front end: `make_params` plus the episode-length override (one
-    value per env when `params_batched`; it must agree with `episode_duration`, `max_steps`
-    or `env_params` where those are given); with a `row` (or v1 `RowEnvParams` given as
-    `env_params`) the `RowEnvParams` of HempHarvesterCurved-v2."""
+    """Params of a batched front end: `make_params` plus the episode-length override (one value per
+    env when `params_batched`; it must agree with `episode_duration`, `max_steps` or `env_params`
+    where those are given); with a `row` (or `RowEnvParams` given as `env_params`) the
+    `RowEnvParams` of HempHarvesterCurved-v2."""
     rows = None
     length_given = env_params is not None or any(k in options for k in LENGTH_OPTIONS)
     if isinstance(env_params, RowEnvParams):
@@ -184,7 +184,7 @@ class HempHarvesterVectorEnv(VectorEnv):
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": [],
                                 "render_fps": 10}
 
-    def __init__(self, num_envs: int = 1, scenario: str = "field",
+    def __init__(self, num_envs: int = 1, scenario: str = "typical",
                  render_mode: str | None = None, *, max_episode_steps: int | None = None,
                  terms: dict[str, bool] | None = None, disturbance: dict[str, Any] | None = None,
                  reward: Any = None, aggregate: Any = None, include_x1: bool = False,

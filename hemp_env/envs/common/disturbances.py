@@ -24,7 +24,9 @@ nothing else). Terms (`TERMS` maps each to its fields):
   of row harvested at rho = 1 (I4 grows in proportion).
 - `initial_perturbation`: random lateral offset, body angles and speed at reset.
 
-Scenarios (`SCENARIOS`): `nominal` (every term off: deterministic), `field` (default) and `hard`.
+Scenarios (`SCENARIOS`): `nominal` (every term off: deterministic), `typical` (default: the
+moderate disturbances of typical field conditions) and `hard`. `field`, the former name of
+`typical`, is read as `typical` wherever a scenario is named (`scenario_name`).
 """
 
 from __future__ import annotations
@@ -125,16 +127,17 @@ class DisturbanceParams:
 
     @classmethod
     def preset(cls, scenario: str) -> DisturbanceParams:
-        """The amplitudes of a named scenario (see `SCENARIOS`)."""
-        if scenario not in SCENARIOS:
-            raise unknown_name("scenario", scenario, list(SCENARIOS))
+        """The amplitudes of a named scenario (see `SCENARIOS`, `scenario_name`)."""
+        scenario = scenario_name(scenario)
         return validated(cls(**{k: float_array(k, v) for k, v in SCENARIOS[scenario].items()}))
 
-    def with_terms(self, terms: Mapping[str, bool], scenario: str = "field") -> DisturbanceParams:
-        """Switch terms on (True: the values of `scenario`, or of `field` if that is nominal)
-        or off (False: amplitudes zero). Unknown term names raise `ValueError`."""
+    def with_terms(self, terms: Mapping[str, bool], scenario: str = "typical"
+                   ) -> DisturbanceParams:
+        """Switch terms on (True: the values of `scenario`, or of `typical` if that is
+        nominal) or off (False: amplitudes zero). Unknown term names raise `ValueError`."""
         check_names("disturbance term", terms, list(TERMS))
-        source = SCENARIOS["field" if scenario == "nominal" else scenario]
+        scenario = scenario_name(scenario)
+        source = SCENARIOS["typical" if scenario == "nominal" else scenario]
         changes = {}
         for term, enabled in terms.items():
             for name in TERMS[term]:
@@ -167,7 +170,7 @@ _SHAPE = {"density_length": 10.0, "patch_width": 6.0, "row_length": 100.0, "slop
 EXTRA_PERTURBATIONS = ("mass_rel_std", "stiffness_rel_std")
 """Relative perturbations on top of the parameter ranges, off in every preset."""
 _OFF = {name: 0.0 for names in (*TERMS.values(), EXTRA_PERTURBATIONS) for name in names}
-_FIELD = {
+_TYPICAL = {
     "density_std": 0.15, "patch_amplitude": 0.4,
     "slope_offset_std": math.radians(1.0), "slope_std": math.radians(1.5),
     "soil_force_std": 250.0,
@@ -189,10 +192,22 @@ _HARD = {
 }
 SCENARIOS: dict[str, dict[str, float]] = {
     "nominal": {**_SHAPE, **_OFF},
-    "field": {**_SHAPE, **_FIELD},
+    "typical": {**_SHAPE, **_TYPICAL},
     "hard": {**_SHAPE, **_HARD, "density_length": 6.0, "patch_width": 8.0, "slope_length": 25.0},
 }
 """Named presets of `DisturbanceParams` values (SI units)."""
+SCENARIO_ALIASES = {"field": "typical"}
+"""Former scenario names -> the scenario they name now (run folders, command lines and the
+shipped agents' config.json that name them are read as the current name)."""
+
+
+def scenario_name(scenario: str) -> str:
+    """The `SCENARIOS` key `scenario` names (an alias in `SCENARIO_ALIASES` mapped);
+    `ValueError` (the closest and all valid names) for an unknown one."""
+    scenario = SCENARIO_ALIASES.get(scenario, scenario)
+    if scenario not in SCENARIOS:
+        raise unknown_name("scenario", scenario, list(SCENARIOS))
+    return scenario
 
 
 @pytree_dataclass()

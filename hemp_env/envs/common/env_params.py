@@ -20,9 +20,9 @@ from hemp_env._names import check_names, unknown_name
 from hemp_env._pytree import float_array, pytree_dataclass, replace_checked, validated
 from hemp_env.envs.common.disturbances import (
     SCALE_RANGE,
-    SCENARIOS,
     DisturbanceParams,
     parameter_bounds,
+    scenario_name,
 )
 from hemp_env.envs.common.gnss import GnssParams, make_gnss_params
 from hemp_env.envs.common.rewards import REWARD_FORMS, RewardParams, TaskRewardParams
@@ -139,7 +139,7 @@ class EnvParams:
     an integer; include_x1: append the along-row position x1 to the observation; integrator:
     "rk4" (default: classical Runge-Kutta, one step of sim_dt = ctrl_dt = 0.1 s with relaxed
     tyres, 4 substeps of 0.025 s without) or "rkc2" (4-stage Runge-Kutta-Chebyshev: one step of
-    0.1 s for lag-free tyres, 2 of 0.05 s for the nominal relaxed machine, 3 for the `field` and
+    0.1 s for lag-free tyres, 2 of 0.05 s for the nominal relaxed machine, 3 for the `typical` and
     `hard` ranges); see `MAX_SIM_DT` and `RELAXED_STEP_CONSTANT`. steering_time_constant must
     be > 0 and resolved by the step (`_check_actuator`). gnss: the GNSS fault process
     (`hemp_env.envs.common.gnss.GnssParams`, rates 0: off); observe_fix_quality: append the fix
@@ -314,7 +314,7 @@ def _steps_array(value: Any) -> jax.Array:
     return jnp.asarray(array, dtype=jnp.int32)
 
 
-def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None = None,
+def make_env_params(scenario: str = "typical", *, terms: Mapping[str, bool] | None = None,
                     disturbance: Mapping[str, Any] | None = None,
                     reward: Mapping[str, Any] | TaskRewardParams | RewardParams | None = None,
                     reward_form: str = "task",
@@ -328,7 +328,8 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
     """Build validated `EnvParams`.
 
     Args:
-        scenario: `nominal`, `field` (default) or `hard` (see `hemp_env.envs.common.disturbances`).
+        scenario: `nominal`, `typical` (default; `field` is read as `typical`) or `hard` (see
+            `hemp_env.envs.common.disturbances`).
         terms: switch disturbance terms on/off, e.g. `{"slope": False}` (names in `TERMS`).
         disturbance: overrides of single `DisturbanceParams` fields.
         reward: the reward's params (`TaskRewardParams` or `RewardParams`) or overrides of
@@ -358,8 +359,7 @@ def make_env_params(scenario: str = "field", *, terms: Mapping[str, bool] | None
         ValueError: unknown scenario, term or field names (the closest and all valid ones),
             values out of range (with the reason).
     """
-    if scenario not in SCENARIOS:
-        raise unknown_name("scenario", scenario, SCENARIOS)
+    scenario = scenario_name(scenario)
     check_names("option", env_fields, OPTION_NAMES)
     _check_integrator(integrator)  # before `default_sim_dt` looks it up
     dist = DisturbanceParams.preset(scenario)

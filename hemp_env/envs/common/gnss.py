@@ -6,7 +6,7 @@ the header error, the header's arc length and the arc position of the curvature 
 from it. With the faults on (`make_env_params(gnss_faults=True)`, over any scenario) a
 fix-quality process per env switches between modes (`MODES`):
 
-- `fixed`: RTK fixed, the scenario's white position noise (`noise_position`, 2 cm in `field`).
+- `fixed`: RTK fixed, the scenario's white position noise (`noise_position`, 2 cm in `typical`).
 - `float`: RTK float for a drawn duration: an extra position error whose std rises first-order
   (`float_rise_time`) from 0 towards a level drawn in [`float_std_min`, `float_std_max`] and
   falls back (`float_recovery_time`) once the fix returns. The error is a unit-variance

@@ -25,7 +25,7 @@ straight motion), so the header lateral error is `header_y + header_offset`.
 | last | `fix_quality` | NMEA GGA fix quality (only with `observe_fix_quality=True`) | - | 0..9 |
 
 Values are clipped to the bounds (a NaN, which the step never lets through, would read 0).
-With sensor noise on (scenario `field`/`hard`), y1, x1 and the header error carry RTK-GNSS
+With sensor noise on (scenario `typical`/`hard`), y1, x1 and the header error carry RTK-GNSS
 position noise, beta1 heading noise, the joint angles hitch-angle sensor noise (beta2..beta4
 are derived from the noisy heading and joint angles, so the layout stays consistent), the
 rates gyro noise, y1_rate and speed velocity noise, the steering angle its sensor noise. The

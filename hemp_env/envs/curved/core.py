@@ -1,4 +1,5 @@
-"""Pure functional core of HempHarvesterCurved-v2: the v0 physics steered along a curved crop row.
+"""Pure functional core of HempHarvesterCurved-v2: the straight row's physics steered along a
+curved crop row.
 
     obs, state = reset(key, params)                 # params: RowEnvParams
     obs, state, reward, terminated, truncated, info = step(key, state, action, params)
@@ -16,8 +17,9 @@ the reward, the termination and the observation are taken in the row's frame:
 - yaw-rate errors: the yaw rates minus the row's, speed * kappa / (1 - kappa * d) at C1.
 
 The field's stalk density and cross slope are functions of the arc length (header's and
-tractor's), as they are of x in v0; the slope's down-hill direction is the world -y of the
-row's frame. For the straight row this is v0 exactly, shifted by `header_offset` in y.
+tractor's), as they are of x on the straight row; the slope's down-hill direction is the world
+-y of the row's frame. On a straight row this is the straight task exactly, shifted by
+`header_offset` in y.
 
 Start: C1 at the row's start, `header_offset` plus the scenario's lateral perturbation left
 of it, every body along the start tangent plus the scenario's angle perturbations. An episode
@@ -45,7 +47,7 @@ from hemp_env.envs.common.observation import (
     sensor_readings,
     with_extras,
 )
-from hemp_env.envs.common.observation import observation_bounds as v0_observation_bounds
+from hemp_env.envs.common.observation import observation_bounds as straight_observation_bounds
 from hemp_env.envs.curved import projection
 from hemp_env.envs.curved.params import RowEnvParams, params_axes
 from hemp_env.envs.straight import core
@@ -53,9 +55,9 @@ from hemp_env.physics.kinematics import forward_speed, header_point, joint_angle
 
 ROW_INFO_KEYS = (*core.INFO_KEYS, "heading_error", "row_s", "row_curvature", "header_x",
                  "header_y", "tractor_x", "tractor_y", "row_index")
-"""Scalar entries of the v1 step `info` besides `termination` and `reward_terms`: v0's, then
-heading error (rad), the header's arc length row_s (m) and the row's curvature there (1/m),
-header and C1 world positions (m) and the episode's row (index into the row set)."""
+"""Scalar entries of the curved row's step `info` besides `termination` and `reward_terms`: the
+straight row's, then heading error (rad), the header's arc length row_s (m) and the row's curvature
+there (1/m), header and C1 world positions (m) and the episode's row (index into the row set)."""
 ROW_DRAW = 0x726F77
 """`fold_in` tag of the reset key that draws the episode's row from the row set."""
 PREVIEW_BOUND = 1.0
@@ -64,9 +66,9 @@ PREVIEW_BOUND = 1.0
 
 @pytree_dataclass()
 class RowState:
-    """State of one v1 environment: env, the v0 `EnvState` (physics in the world frame); row:
-    index of the episode's row in the row set (int32); s_header, s_tractor: arc lengths (m) of
-    the header's and C1's last projections (the next search starts there)."""
+    """State of one curved-row environment: env, the straight row's `EnvState` (physics in the world
+    frame); row: index of the episode's row in the row set (int32); s_header, s_tractor: arc lengths
+    (m) of the header's and C1's last projections (the next search starts there)."""
 
     env: core.EnvState
     row: jax.Array
@@ -136,8 +138,8 @@ def reset_env(key: jax.Array, params: RowEnvParams) -> tuple[jax.Array, RowState
     env = params.env
     row = jax.random.randint(jax.random.fold_in(key, ROW_DRAW), (), 0,
                              params.rows.length.shape[0], jnp.int32)
-    # the v0 reset with the same key (row frame: C1 on y = 0 of a straight row), then placed
-    # on the row's start; the observation gets the v0 reset's sensor noise
+    # the straight row's reset with the same key (row frame: C1 on y = 0 of a straight row),
+    # then placed on the row's start; the observation gets that reset's sensor noise
     state, noise = core.reset_state(key, env)
     q, qd = state.physics[:6], state.physics[6:12]
     start = params.rows.xy[row, 0]
@@ -186,9 +188,9 @@ def step_env(key: jax.Array, state: RowState, action: jax.Array, params: RowEnvP
 
 
 def observation_size(params: RowEnvParams) -> int:
-    """Length of the v1 observation: the v0 layout (17, or 18 with `include_x1`: then the
-    header's arc length) + one curvature per preview distance (+ the fix quality with
-    `observe_fix_quality`)."""
+    """Length of the curved row's observation: the straight row's layout (17, or 18 with
+    `include_x1`: then the header's arc length) + one curvature per preview distance (+ the fix
+    quality with `observe_fix_quality`)."""
     return (17 + int(params.env.include_x1) + len(params.preview)
             + int(params.env.observe_header_integral) + int(params.env.observe_fix_quality))
 
@@ -199,9 +201,9 @@ batched ones take `params_batched`: `params.env` stacked per env, the rows share
 
 
 def observation_bounds(params: RowEnvParams) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) float32 of the v1 observation: v0's bounds, then the preview's (then the
-    fix quality's)."""
-    low, high = v0_observation_bounds(params.env.include_x1)
+    """(low, high) float32 of the curved row's observation: the straight row's bounds, then the
+    preview's (then the fix quality's)."""
+    low, high = straight_observation_bounds(params.env.include_x1)
     bound = np.full(len(params.preview), PREVIEW_BOUND, np.float32)
     low_extra, high_extra = extra_bounds(params.env.observe_fix_quality,
                                          params.env.observe_header_integral)

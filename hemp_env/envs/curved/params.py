@@ -1,6 +1,6 @@
-"""`RowEnvParams` of HempHarvesterCurved-v2: the v0 `EnvParams` plus the rows to follow.
+"""`RowEnvParams` of HempHarvesterCurved-v2: the straight row's `EnvParams` plus the rows to follow.
 
-    params = make_row_env_params(row="random", scenario="field")   # or "arc:60", a file, ...
+    params = make_row_env_params(row="random", scenario="typical")   # or "arc:60", a file, ...
 
 `row` names a built-in (`straight`, `arc`, `s_curve`, `clothoid`, `random`, `mixed`; the
 curved ones take a radius in metres after a colon, e.g. `arc:-60` for a right-hand arc of 60 m,
@@ -49,7 +49,7 @@ MIXED_ARC_CURVATURE = (1.0 / 200.0, 1.0 / 40.0)
 the random rows' bound down to a gentle field bend."""
 PREVIEW_DISTANCES = (0.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0)
 """Look-ahead distances (m along the row, ahead of the header's projection) of the curvature
-preview in the v1 observation."""
+preview in the curved row's observation."""
 PROJECTION_WINDOW = 6
 """Row samples (0.1 m each) searched either side of the last arc length by the projection
 (0.6 m): it follows a point that moves up to 0.6 m per control step, 6 m/s at ctrl_dt 0.1 s
@@ -58,7 +58,7 @@ PROJECTION_WINDOW = 6
 
 @pytree_dataclass(meta=("preview", "window", "source", "dropped_fixes"))
 class RowEnvParams:
-    """env: the v0 `EnvParams` (physics, scenario, reward, timing); rows: the `RowSet` the
+    """env: the `EnvParams` (physics, scenario, reward, timing); rows: the `RowSet` the
     episodes follow; preview: curvature look-ahead distances (m, static); window: projection
     search half-width in samples (static); source: (row, row_seed, pool_size) of
     `make_row_env_params` when `row` was a name or a file (rebuilds the rows, e.g. from a run
@@ -159,7 +159,7 @@ def mixed_rows(row_seed: int, pool_size: int = POOL_SIZE, length: float = ROW_LE
     return rows
 
 
-def make_row_env_params(row: Any = "random", scenario: str = "field", *, row_seed: int = 0,
+def make_row_env_params(row: Any = "random", scenario: str = "typical", *, row_seed: int = 0,
                         pool_size: int = POOL_SIZE, env_params: EnvParams | None = None,
                         preview: tuple[float, ...] = PREVIEW_DISTANCES,
                         **options: Any) -> RowEnvParams:

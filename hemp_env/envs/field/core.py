@@ -3,8 +3,8 @@
     obs, state = reset(key, params)                 # params: FieldEnvParams
     obs, state, reward, terminated, truncated, info = step(key, state, action, params)
 
-The field's route (`field_params`: the plan's C1 path shifted to the header's line) is one long
-row of the curved-row core, whose stages this core reuses (`row_core.measure`, its observation,
+The field's route (`field.params`: the plan's C1 path shifted to the header's line) is one long
+row of the curved-row core, whose stages this core reuses (`curved.core.measure`, its observation,
 `core.advance`, `core.next_state`); what the field adds is the phase of the header's position
 on the route:
 
@@ -20,7 +20,7 @@ on the route:
   measures C1 on the turn path in the headland (same weight and scale);
 - termination: the curved row's corridor on passes; in the headland the corridor on C1's
   offset only; jackknife, non-finite as before; `boundary` when any body's outline
-  (`field_geometry`) leaves the field boundary;
+  (`field.outlines`) leaves the field boundary;
 - truncation: `max_steps`, or the header leaving the episode's last pass;
 - coverage per pass against the plan (`coverage_step`), the distance of each body outside the
   working area (headland excursion) and the smallest clearance to the boundary in `info`.

@@ -1,12 +1,12 @@
 """`FieldEnvParams` of HempHarvesterField-v2: the curved-row params on a planned field's route.
 
-    params = make_field_env_params("trapezoid", passes=2, scenario="field")
+    params = make_field_env_params("trapezoid", passes=2, scenario="typical")
 
 A field (`hemp_env.envs.field.planning`: a shipped name, a .geojson/.csv file, (K, 2) boundary
 vertices in metres or a `Field`) is planned once per field, machine and plan options in the process
 (`plan_for`: planning takes seconds to half a minute). The route the env follows is the plan's
 C1 path shifted `header_offset` to the right (`header_line`): on the passes that is the header
-line of the strip, so the curved-row core (`row_core`, which takes its row as the header's
+line of the strip, so the curved-row core (`curved.core`, which takes its row as the header's
 line and C1's as the row shifted left by `header_offset`) follows the plan unchanged; on the
 turns C1's reference is the planned turn path exactly (parallel curves).
 
@@ -67,7 +67,7 @@ DEFAULT_PASSES = 2
 class FieldTables:
     """The planned field inside jit (shared by every env): boundary (M, 2) and working_area
     (W, 2) polygons (m, counter-clockwise) and their edge tables boundary_edges (M, 7),
-    working_edges (W, 7) (`field_geometry.polygon_edges`); header_start, header_end,
+    working_edges (W, 7) (`field.outlines.polygon_edges`); header_start, header_end,
     entry_start (P,) route arc lengths per pass (module docstring); footprint
     (`chain.Footprint`, the bodies' outlines); lift_header (bool: the header is lifted in
     the headland); headland_speed_ratio (-); speed_ramp (m); passes (passes per episode,
@@ -205,7 +205,7 @@ def pass_tables(plan: FieldPlan, s_of: np.ndarray, lag: float
     return np.array(starts), np.array(ends), np.array(entries)
 
 
-def make_field_env_params(field: Any = "rectangle", scenario: str = "field", *,
+def make_field_env_params(field: Any = "rectangle", scenario: str = "typical", *,
                           passes: int | None = DEFAULT_PASSES, start_pass: int | None = None,
                           headland_width: float | None = None,
                           headland_speed_ratio: float = HEADLAND_SPEED_RATIO,

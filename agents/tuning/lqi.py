@@ -104,7 +104,8 @@ def lqi_episode(law: LQRPolicy, kind: Any, env_params: Any, gain: jax.Array,
 
 
 class LQITuner:
-    """Gradient tuning of LQI's gain factors on `params` (v0 `EnvParams` or v1 `RowEnvParams`).
+    """Gradient tuning of LQI's gain factors on `params` (`EnvParams` of the straight row or
+    `RowEnvParams` of curved rows).
 
     Args: params, config, training_seeds (the pool of training episodes), validation_seeds
     (the episodes that pick the kept factors), horizon (control steps per episode; default the

@@ -61,10 +61,11 @@ EXTRA_OBSERVATIONS = ("lqi_integral", "lqi_command")
 
 @pytree_dataclass()
 class ResidualState:
-    """env: the v0 `EnvState` or v1 `RowState`; obs: the env's last observation (d,) float32
-    (position channels dead-reckoned when fix-aware); integral: the LQI's header-error integral
-    (m s); past: the K previous observations (K, d), most recent first (K = 0: none);
-    reckoning: the `DeadReckoningState` of one env (batch axis 1) when fix-aware, else None."""
+    """env: the inner core's state (`EnvState`, `RowState`, `FieldState`); obs: the env's last
+    observation (d,) float32 (position channels dead-reckoned when fix-aware); integral: the LQI's
+    header-error integral (m s); past: the K previous observations (K, d), most recent first (K = 0:
+    none); reckoning: the `DeadReckoningState` of one env (batch axis 1) when fix-aware, else
+    None."""
 
     env: Any
     obs: jax.Array
@@ -115,8 +116,8 @@ def residual_core(params: EnvParams | RowEnvParams, scale: float, history: int =
                   ) -> batching.CoreFunctions:
     """The residual task's functional core (see the module docstring)."""
     if not isinstance(params, (EnvParams, RowEnvParams)):
-        raise ValueError("residual steering needs HempHarvesterStraight-v2 EnvParams or -v1 "
-                         "RowEnvParams")
+        raise ValueError("residual steering needs HempHarvesterStraight-v2 EnvParams or "
+                         "HempHarvesterCurved-v2 RowEnvParams")
     check_scale(scale)
     if int(history) != history or history < 0:
         raise ValueError(f"history must be an integer >= 0, got {history}")

@@ -1,5 +1,6 @@
 """Training on curved rows (`train.py --env-id HempHarvesterCurved-v2`): the run folder stores the
-rows it trained on, evaluation finds the run's env, and v1 params survive the JSON round trip."""
+rows it trained on, evaluation finds the run's env, and curved-row params survive the JSON round
+trip."""
 
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ def test_row_params_survive_the_run_folder_json():
 
 @pytest.mark.slow
 def test_jax_training_on_an_arc(tmp_path):
-    run = tmp_path / "v1"
+    run = tmp_path / "curved"
     result = TrainRunner().train(
         "--backend", "jax", "--algo", "ppo", "--env-id", "HempHarvesterCurved-v2",
         "--row", "arc:60",
@@ -46,7 +47,7 @@ def test_jax_training_on_an_arc(tmp_path):
     assert params.source == ("arc:60", 0, 256) and set(config["final_eval"]) == {"ppo_jax",
                                                                                 "lqi"}
     policy = load_trained_policy(run, task_params(
-        "HempHarvesterCurved-v2", "field", "s_curve"))
+        "HempHarvesterCurved-v2", "typical", "s_curve"))
     assert policy.predict(np.zeros((3, 24), np.float32))[0].shape == (3, 1)
     with pytest.raises(ValueError, match="HempHarvesterCurved-v2"):
         load_trained_policy(run, task_params("HempHarvesterStraight-v2"))
@@ -71,7 +72,7 @@ def test_apg_training_on_a_field(tmp_path):
     assert config["env"]["observation"][-2:] == ["phase", "phase_distance"]
     assert config["args"]["field"] == str(field) and config["args"]["passes"] == 1
     params = runs.load_env_params(run)
-    trained = task_params("HempHarvesterField-v2", "field", field=str(field), passes=1,
+    trained = task_params("HempHarvesterField-v2", "typical", field=str(field), passes=1,
                           max_steps=300)
     np.testing.assert_allclose(np.asarray(params.field.header_start),
                                np.asarray(trained.field.header_start), atol=1e-4)
@@ -81,4 +82,4 @@ def test_apg_training_on_a_field(tmp_path):
     obs = np.zeros((3, len(config["env"]["observation"])), np.float32)
     assert policy.predict(obs)[0].shape == (3, 1)
     with pytest.raises(ValueError, match="HempHarvesterField-v2"):
-        load_trained_policy(run, task_params("HempHarvesterCurved-v2", "field", "s_curve"))
+        load_trained_policy(run, task_params("HempHarvesterCurved-v2", "typical", "s_curve"))
