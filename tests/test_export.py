@@ -21,7 +21,7 @@ from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.networks import init_params
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.policy import JaxPolicy
-from hemp_env.envs.observation import OBS_INDEX
+from hemp_env.envs.common.observation import OBS_INDEX
 
 
 def _observations(mean: np.ndarray, std: np.ndarray, n: int = 1000) -> np.ndarray:
@@ -42,7 +42,7 @@ def test_the_shipped_sb3_residuals_export_with_their_lqi(tmp_path, name):
     statistics and the clipped sum; fed its own `next_lqi_integral`, onnxruntime's commands
     over 80 steps of observations around the training distribution equal
     `ResidualPolicy.predict`'s within 1e-5."""
-    from agents.control.residual import ResidualPolicy
+    from agents.control.lqi_residual import ResidualPolicy
     from agents.evaluation.policies import PRETRAINED_DIR
     from agents.sb3.policy import TrainedPolicy
 

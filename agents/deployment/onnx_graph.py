@@ -372,7 +372,7 @@ def residual_model(policy: Any, metadata: dict[str, str]) -> Any:
     command and the frame stack, the clipped sum, and the next integral and frame stack."""
     from agents.control.lqr import LQR_STATE_NAMES, N_LQR
     from agents.jaxrl.recurrent import input_size
-    from hemp_env.envs.observation import OBS_INDEX
+    from hemp_env.envs.common.observation import OBS_INDEX
 
     lqi = policy.lqi
     model = lqi.design.model
@@ -456,7 +456,7 @@ def _reckoning_nodes(g: _Graph, reckon: Any, n_obs: int) -> str:
     last float reading, the last observation (D)] and the observation, the observation with its
     position channels estimated (returned) and the output `next_dead_reckoning`."""
     from agents.control.fix_aware import RECOVERY_STEPS, RTK_FIXED, RTK_FLOAT
-    from hemp_env.envs.observation import OBS_INDEX
+    from hemp_env.envs.common.observation import OBS_INDEX
 
     def part(source: str, start: int, stop: int, name: str) -> str:
         return g.node("Slice", [source, g.constant(f"{name}_start", [start], np.int64),
@@ -544,7 +544,7 @@ def export(path: str | Path, out: str | Path) -> Path:
     shipped agent's name); the metadata name the current env id."""
     import onnx
 
-    from agents.control.residual import ResidualPolicy
+    from agents.control.lqi_residual import ResidualPolicy
 
     path = trained_path(path)
     if not path.exists():
