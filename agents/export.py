@@ -4,7 +4,8 @@
     python -m agents.export RUN_DIR/best_model.zip --out best.onnx
     python -m agents.export apg_field --out apg_field.onnx       # a shipped agent
 
-The graph, its inputs and outputs: `agents.deployment.onnx_graph`.
+The graph, its inputs and outputs: `agents.deployment.controller`; the state inputs at the
+start of a row: `agents.deployment.onnx_graph.start_inputs`.
 """
 
 from __future__ import annotations
@@ -57,8 +58,9 @@ def describe(path: Any) -> str:
 
     return (f"wrote {path} ({meta.get('source')}, {meta.get('env_id')}, a command every "
             f"{meta.get('ctrl_dt_s')} s)\n  inputs: {tensors(model.graph.input)}\n"
-            f"  outputs: {tensors(model.graph.output)}\n  observation layout and the state "
-            f"inputs' start values: the model's metadata and agents/deployment/onnx_graph.py")
+            f"  outputs: {tensors(model.graph.output)}\n  the observation layout: the model's "
+            f"metadata; the state inputs at the start of a row: "
+            f"agents.deployment.onnx_graph.start_inputs")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""ONNX export (`agents.export`, `agents.deployment.onnx_graph`): onnxruntime's actions equal
+"""ONNX export (`agents.export`, `agents.deployment`): onnxruntime's actions equal
 the policy's own, for the shipped SB3 PPO residual and for JAX policies of every hidden
 activation."""
 
@@ -15,7 +15,7 @@ import pytest
 
 from agents import export
 from agents.common import runs
-from agents.deployment import onnx_graph
+from agents.deployment import controller, onnx_graph
 from agents.evaluation.policies import PRETRAINED, load_trained_policy
 from agents.jaxrl.config import PPOConfig
 from agents.jaxrl.networks import init_params
@@ -80,7 +80,7 @@ def test_jax_policy_exports(tmp_path, activation):
                              jnp.asarray(100.0))
     policy = JaxPolicy(params, moments, {"activation": activation, "norm_obs": True,
                                          "clip_obs": 10.0}, tmp_path)
-    model = onnx_graph.onnx_model(onnx_graph.jax_arrays(policy), {"source": "test"})
+    model = onnx_graph.onnx_model(controller.policy_controller(policy), {"source": "test"})
     path = tmp_path / "jax.onnx"
     onnx.save(model, str(path))
     obs = _observations(np.asarray(moments.mean), np.sqrt(np.asarray(moments.var)))
@@ -103,7 +103,7 @@ def test_command_line(tmp_path, capsys):
     assert export.main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "x.onnx")]) == 2
     assert "error" in capsys.readouterr().err
     with pytest.raises(ValueError, match="cannot export"):
-        onnx_graph._torch_layers([object()])
+        controller.torch_layers([object()])
 
 
 def _switching_fix(obs: np.ndarray, rng: np.random.Generator, column: int = -1) -> np.ndarray:
@@ -206,6 +206,12 @@ def test_shipped_agents_with_memory_export_with_it_and_the_dead_reckoning(tmp_pa
         kept = np.zeros((2, policy.hidden_size), np.float32)
     else:
         kept = np.tile(obs[0], (1, policy.history))  # the first observation repeated
+    start = onnx_graph.start_inputs(out, obs[0])  # the documented start, from the file alone
+    assert list(start) == names
+    for got, want in zip(start.values(), [obs[0], integral, kept, reckoning], strict=True):
+        np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match=f"observations of {d} values"):
+        onnx_graph.start_inputs(out, obs[0, :, :-1])
     for t in range(60):
         want, state = policy.predict(obs[t], state, np.array([t == 0, t == 0]))
         got, integral, kept, reckoning = session.run(
@@ -225,10 +231,11 @@ def test_torch_activations_export(tmp_path, name):
     torch.manual_seed(0)
     layers = torch.nn.Sequential(torch.nn.Linear(17, 32), getattr(torch.nn, name)(),
                                  torch.nn.Linear(32, 1))
-    weights, activation, squash = onnx_graph._torch_layers(layers)
-    arrays = onnx_graph.PolicyArrays(weights, activation, squash, None, None, None)
+    weights, activation, squash = controller.torch_layers(layers)
+    mlp = controller.TorchMLP(weights, activation, squash, None, None, None)
     path = tmp_path / f"{name}.onnx"
-    onnx.save(onnx_graph.onnx_model(arrays, {"source": "test"}), str(path))
+    onnx.save(onnx_graph.onnx_model(controller.policy_controller(mlp), {"source": "test"}),
+              str(path))
     obs = _observations(np.zeros(17), np.ones(17), n=200)
     with torch.no_grad():
         want = np.clip(layers(torch.as_tensor(obs)).numpy(), -1.0, 1.0)

@@ -148,6 +148,7 @@ def test_onnx_graph_steps_as_the_policy(tmp_path, task):
     from agents.common import runs
     from agents.control.fix_aware import observing_fix_quality
     from agents.deployment import onnx_graph
+    from agents.deployment.controller import deployed_controller
     from agents.evaluation.policies import PRETRAINED_DIR
 
     # the shipped runs' env params without the fix quality (the GRU here, the dead reckoning's
@@ -157,7 +158,7 @@ def test_onnx_graph_steps_as_the_policy(tmp_path, task):
                 if name != "fix_quality"])
     network = JaxPolicy(_params(size + 2, (16,), 8), _moments(size + 2), SETTINGS, tmp_path)
     policy = ResidualPolicy(network, params, 0.3)
-    model = onnx_graph.residual_model(policy, {"source": "test"})
+    model = onnx_graph.onnx_model(deployed_controller(policy), {"source": "test"})
     session = onnxruntime.InferenceSession(model.SerializeToString(),
                                            providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == ["observation", "lqi_integral",

@@ -51,6 +51,26 @@ def test_steady_turn_puts_every_axle_on_a_rolling_circle(radius):
         front)
 
 
+def test_steady_turn_header_error_is_exact_in_float32_and_smooth_on_a_straight_row():
+    """The header's offset on the steady turn is taken from the chain's squared-radius gap, not
+    as a difference of two radii: in float32 (the JAX law the learners train through and the
+    exported graph) it is within 1e-6 m of float64 from the straightest bend (1e-7 1/m) to the
+    tightest (0.2 1/m), both ways, and its gradient is finite on a straight row."""
+    import jax
+
+    p = make_env_params("nominal").aggregate
+    bends = np.logspace(-7, np.log10(0.2), 200)
+    kappa = np.concatenate([-bends[::-1], [0.0], bends])
+    exact = steady_turn(p, kappa).header_error
+    with jax.enable_x64(False):  # the tests run in float64: here as the learners do
+        single = steady_turn(p, jnp.asarray(kappa, jnp.float32), jnp).header_error
+        assert single.dtype == jnp.float32
+        slope = jax.grad(lambda k: steady_turn(p, k, jnp).header_error.sum())(jnp.zeros(2))
+    assert np.abs(np.asarray(single) - exact).max() < 1e-6
+    assert np.abs(exact).max() > 0.5  # tight turns are among them
+    assert np.all(np.isfinite(np.asarray(slope)))
+
+
 def test_baselines_follow_an_arc_with_the_header_on_the_row():
     """Nominal arc of 40 m: the header-aware laws and LQI keep the header within a few cm and
     stay in the corridor; the tractor-line Stanley keeps the tractor near its line (tyre slip

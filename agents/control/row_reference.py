@@ -63,12 +63,13 @@ class RowPreview:
         `ahead` is numpy): (N,) for a scalar or (N,) `ahead`, (N, H) for (N, H)."""
         table = obs[:, self.start:self.start + self.distances.size]
         ahead = np.asarray(ahead, np.float64)
-        points = np.broadcast_to(ahead.reshape(ahead.shape[0], -1) if ahead.ndim else ahead,
-                                 (obs.shape[0], ahead.shape[1] if ahead.ndim == 2 else 1))
         d = self.distances
-        clipped = np.clip(points, d[0], d[-1])
+        clipped = np.clip(ahead, d[0], d[-1])
         k = np.clip(np.searchsorted(d, clipped, side="right") - 1, 0, d.size - 2)
         w = (clipped - d[k]) / (d[k + 1] - d[k])
+        if not ahead.ndim:  # one distance for every row: columns, whatever the batch size
+            return (1.0 - w) * table[:, k] + w * table[:, k + 1]
+        k, w = k.reshape(ahead.shape[0], -1), w.reshape(ahead.shape[0], -1)
         rows = np.arange(obs.shape[0])[:, None]
         value = (1.0 - w) * table[rows, k] + w * table[rows, k + 1]
         return value if ahead.ndim == 2 else value[:, 0]
@@ -107,6 +108,16 @@ class SteadyTurn(NamedTuple):
     header_error: np.ndarray
 
 
+def _trailing_gap(k: Any, length: float, xp: Any = np) -> Any:
+    """R^2 - R_axle^2 (m^2) between the squared turn radii of a point on curvature k and of
+    the axle `length` m behind it (`_trailing`, with its bound 1 - (length k)^2 >= 1e-9):
+    min(length^2, (1 - 1e-9) / k^2), the curvature held at 0.5 / length or above where the
+    bound cannot act, so that the gradient stays finite on a straight row."""
+    if length <= 0.0:
+        return xp.zeros_like(k)
+    return xp.minimum(length ** 2, (1.0 - 1e-9) / xp.maximum(k, 0.5 / length) ** 2)
+
+
 def _behind(k: Any, length: float, xp: Any = np) -> tuple[Any, Any]:
     """A point `length` m behind a point moving on curvature k along the body's axis, the body
     moving along that axis there: (its curvature, its angle about the turning centre)."""
@@ -134,6 +145,7 @@ def steady_turn(p: AggregateParams, curvature: Any, xp: Any = np) -> SteadyTurn:
     heading = -side * xp.arctan(c1_ahead_of_rear * k_rear)
     alpha = side * xp.arctan(wheelbase * k_rear)
     k_hitch, to_hitch = _behind(k_rear, hitch_behind_rear, xp)
+    k_behind_rear = k_hitch
     # harvester, hitch mechanism, trailer: axle behind the hitch, next hitch behind the axle
     lengths = [(float(np.asarray(p.harvester_axle)), l[1] - float(np.asarray(p.harvester_axle))),
                (float(np.asarray(p.hitch_axle)), l[2] - float(np.asarray(p.hitch_axle))),
@@ -145,16 +157,23 @@ def steady_turn(p: AggregateParams, curvature: Any, xp: Any = np) -> SteadyTurn:
         if axle == lengths[0][0]:
             k_harvester_axle = k_axle
         k_hitch, lead = _behind(k_axle, next_hitch, xp)
-    # the header: header_behind behind the tractor hitch, header_offset right of the axis
+    # the header: header_behind behind the tractor hitch, header_offset right of the axis;
+    # its offset from the row is not taken as a difference of two radii of the turn (which
+    # loses centimetres in float32 on gentle bends) but from the chain's gap R^2 - R_axle^2
+    # between C1's and the harvester axle's squared radii, under the same clamps
+    harvester_axle = float(np.asarray(p.harvester_axle))
+    gap = (_trailing_gap(k, c1_ahead_of_rear, xp) - hitch_behind_rear ** 2
+           + _trailing_gap(k_behind_rear, harvester_axle, xp))
     offset = float(np.asarray(p.header_offset))
+    r_c1 = 1.0 / xp.maximum(k, 1e-12)
     r_axle = 1.0 / xp.maximum(k_harvester_axle, 1e-12)
-    ahead_of_axle = float(np.asarray(p.harvester_axle)) - float(np.asarray(p.header_behind))
-    r_header = xp.hypot(ahead_of_axle, r_axle + offset)
-    r_row = 1.0 / xp.maximum(k, 1e-12) + offset  # the row is header_offset right of C1's line
-    header_error = xp.where(k > 1e-9, r_row - r_header, 0.0)
-    # left turns (side +1): inside = left = +; right turns mirror (header to the outside)
-    r_header_right = xp.hypot(ahead_of_axle, r_axle - offset)
-    r_row_right = 1.0 / xp.maximum(k, 1e-12) - offset
-    header_error = xp.where(side >= 0, header_error,
-                            xp.where(k > 1e-9, r_header_right - r_row_right, 0.0))
+    closer = gap / (r_c1 + r_axle)  # R - R_axle
+    ahead_of_axle = harvester_axle - float(np.asarray(p.header_behind))
+    # left turns (side +1): inside = left = +, (R + o) - hypot(A, R_axle + o); right turns
+    # mirror (header to the outside): hypot(A, R_axle - o) - (R - o)
+    left = ((gap + 2.0 * offset * closer - ahead_of_axle ** 2)
+            / (r_c1 + offset + xp.hypot(ahead_of_axle, r_axle + offset)))
+    right = -((gap - 2.0 * offset * closer - ahead_of_axle ** 2)
+              / (r_c1 - offset + xp.hypot(ahead_of_axle, r_axle - offset)))
+    header_error = xp.where(k > 1e-9, xp.where(side >= 0, left, right), 0.0)
     return SteadyTurn(alpha, heading, xp.stack(joints, axis=1), kappa, header_error)
