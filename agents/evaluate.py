@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.common.cli import (
+    DeprecatedAlias,
     HelpFormatter,
     add_episodes,
     add_gnss_faults,
@@ -67,9 +68,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--terms-off", nargs="+", default=[], metavar="TERM",
                         help="switch these disturbance terms of the scenario off, to see where "
                              f"an error comes from: {', '.join(TERMS)} (default: none)")
-    parser.add_argument("--start-scale", type=float, default=1.0,
+    parser.add_argument("--initial-perturbation", type=float, default=1.0,
                         help="scale of the scenario's initial perturbation (the start offsets' "
-                             "std; 2 or 3 probe how far from the row a controller recovers)")
+                             "std; 2 or 3 probe how far from the row a controller recovers; "
+                             "train.py's flag of the same name)")
+    parser.add_argument("--start-scale", type=float, dest="initial_perturbation",
+                        action=DeprecatedAlias, new="--initial-perturbation",
+                        help=argparse.SUPPRESS)
     add_episodes(parser, 50, HELD_OUT_SEED)
     add_out(parser, "runs/evaluation", "output folder")
     parser.add_argument("--animate", nargs="*", default=None,
@@ -94,7 +99,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  args.out, args.animate, args.progress, args.env_id,
                                  task_row(args.env_id, args.row), args.row_seed,
                                  args.aggregate, args.gnss_faults, args.field,
-                                 args.passes or None, args.terms_off, args.start_scale)
+                                 args.passes or None, args.terms_off,
+                                 args.initial_perturbation)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
     if results.get("field_table"):  # the field task: what it cut and missed comes first

@@ -33,6 +33,7 @@ from agents.common.tasks import ENV_IDS, FIELD_ENV_ID, task_params
 from agents.common.watchdog import watched
 from agents.evaluation.compare import evaluate
 from agents.evaluation.policies import resolve_policies, shipped_specs
+from agents.evaluation.report import CM
 
 AGGREGATES = Path(__file__).resolve().parent / "aggregates"
 """Parameter files of the generalisation aggregates."""
@@ -107,7 +108,7 @@ def write_matrix(results: dict[str, dict[str, Any]], out: Path,
                  tasks: dict[str, dict[str, Any]] | None = None) -> None:
     policies = list(dict.fromkeys(p for metrics in results.values() for p in metrics))
     lines = ["# Evaluation matrix", "",
-             "Header RMS (m) over the whole episode / the first 10 s / after 10 s, and "
+             "Header RMS (cm) over the whole episode / the first 10 s / after 10 s, and "
              "terminated episodes, on the same held-out episodes per task "
              "(`python -m agents.matrix`).", "",
              "| policy | " + " | ".join(results) + " |",
@@ -117,8 +118,8 @@ def write_matrix(results: dict[str, dict[str, Any]], out: Path,
         for metrics in results.values():
             m = metrics.get(policy)
             cells.append("n/a" if m is None else
-                         f"{m['header_rms_m']:.4f} / {m['header_rms_acquisition_m']:.4f} / "
-                         f"{m['header_rms_tracking_m']:.4f} ({m['terminated']})")
+                         f"{CM * m['header_rms_m']:.2f} / {CM * m['header_rms_acquisition_m']:.2f}"
+                         f" / {CM * m['header_rms_tracking_m']:.2f} ({m['terminated']})")
         lines.append(f"| {policy} | " + " | ".join(cells) + " |")
     lines += ["", "Mean return under the task's reward / steering-rate RMS (deg/s), same "
               "episodes; the last row: the header RMS of the policy with the highest return "

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from agents.common import runs
-from agents.common.cli import fail
+from agents.common.cli import DeprecatedAlias, fail
 from agents.common.watchdog import watched
 from agents.training.settings import TrainArgs, recipe_args
 
@@ -56,8 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
                "see agents/common/runs.py. Every flag: docs/cli.md. Exit status 2 on bad input, "
                "130 after Ctrl-C.")
     for f in dataclasses.fields(TrainArgs):
-        flags = [f.metadata.get("flag", "--" + f.name.replace("_", "-")),
-                 *f.metadata.get("aliases", ())]
+        flags = [f.metadata.get("flag", "--" + f.name.replace("_", "-"))]
+        aliases = f.metadata.get("aliases", ())  # old names: accepted, not shown
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         kind = f.type if isinstance(f.type, str) else str(f.type)
         text = f.metadata["help"]
@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
             parser.add_argument(*flags, dest=f.name, action=argparse.BooleanOptionalAction,
                                 default=default,
                                 help=text + f" (default: {'on' if default else 'off'})")
+            for alias in aliases:
+                parser.add_argument(alias, dest=f.name, action=argparse.BooleanOptionalAction,
+                                    default=default, help=argparse.SUPPRESS)
         elif "list" in kind:
             parser.add_argument(*flags, dest=f.name, nargs=f.metadata.get("nargs", "*"),
                                 default=default, help=text, **extra)
@@ -78,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                 convert = former_recipe_name
             parser.add_argument(*flags, dest=f.name, type=convert, default=default, help=text,
                                 **extra)
+            for alias in aliases:
+                parser.add_argument(alias, dest=f.name, type=convert, action=DeprecatedAlias,
+                                    new=flags[0], help=argparse.SUPPRESS)
     return parser
 
 

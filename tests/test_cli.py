@@ -3,6 +3,7 @@ specs by shipped name and `module:Class`, and one-line errors before any work.""
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import json
 import sys
@@ -47,6 +48,14 @@ def test_one_vocabulary(module):
         assert {"--episodes", "--episode-seed", "--aggregate"} <= set(flags)
     if module in ("agents.train", "agents.evaluate", "agents.oracle", "agents.tune"):
         assert {"--env-id", "--scenario", "--row", "--aggregate"} <= set(flags)
+    if module in ("agents.train", "agents.evaluate"):
+        assert "--initial-perturbation" in flags
+    # one name per idea: an old name is still accepted, never shown (`--seed` is the training
+    # seed where a command trains, else the old name of `--episode-seed`)
+    trains = module in ("agents.train", "agents.tune", "agents.tune_lqi")
+    for old in ("--start-scale", "--run-dir", "--progress-bar", "" if trains else "--seed"):
+        if old in flags:
+            assert flags[old].help == argparse.SUPPRESS, old
 
 
 def test_pyproject_installs_every_command():

@@ -53,7 +53,7 @@ def test_all_outputs_are_written_with_the_documented_columns(results):
         assert set(data["metrics"][name]) == set(METRIC_COLUMNS)
         assert data["episodes"][name]["seed"] == SEEDS
     report = (out / "report.md").read_text()
-    assert "| policy | header RMS (m) |" in report and "a note" in report
+    assert "| policy | header RMS (cm) |" in report and "a note" in report
     assert "| policy | section | samples (%) |" in report
     # straight rows: the curve section is empty and says so
     assert "| stanley | curve | 0.0 | - | - | - | - | - |" in report
@@ -306,9 +306,13 @@ def test_start_scale_scales_only_the_initial_perturbation(monkeypatch, capsys, t
             np.testing.assert_allclose(np.asarray(getattr(scaled, name)),
                                        factor * np.asarray(getattr(full, name)), err_msg=name)
     assert any("scaled by 2" in note for note in seen["notes"])
-    assert main(["lqi", "--start-scale", "-1", "--out", str(tmp_path)]) == 2
+    assert main(["lqi", "--initial-perturbation", "-1", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "scale must be finite and >= 0" in err
+    # the old flag name still parses, to the same setting, and says which to use
+    args = build_parser().parse_args(["lqi", "--start-scale", "2"])
+    assert args.initial_perturbation == 2.0
+    assert "use --initial-perturbation" in capsys.readouterr().err
 
 
 def test_command_line_names_its_task_and_leaves_no_stale_report(capsys, tmp_path, monkeypatch):

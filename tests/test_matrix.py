@@ -30,7 +30,7 @@ def test_the_report_marks_policies_that_do_not_fit(tmp_path):
     matrix.write_matrix({"straight_field": {"ppo": better, "lqi": m},
                          "curved_arc": {"lqi": m}}, tmp_path)
     table = (tmp_path / "matrix.md").read_text().splitlines()
-    assert "| ppo | 0.0220 / 0.0400 / 0.0100 (0) | n/a |" in table
+    assert "| ppo | 2.20 / 4.00 / 1.00 (0) | n/a |" in table
     assert "| ppo | 575.0 / 7.0 | n/a |" in table
     assert table[-1] == "| highest return: its header RMS / the lowest | ppo 1.100x | lqi 1.000x |"
     assert json.loads((tmp_path / "matrix.json").read_text())["metrics"]["curved_arc"] == {"lqi": m}

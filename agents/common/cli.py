@@ -125,9 +125,13 @@ class DeprecatedAlias(argparse.Action):
 
 def add_out(parser: argparse.ArgumentParser, default: str | None, what: str,
             aliases: Sequence[str] = ()) -> None:
-    """`--out` (and old names `aliases`, still accepted) for the output folder or file."""
+    """`--out` for the output folder or file (old names `aliases` still accepted, not shown,
+    with a line naming `--out`)."""
     shown = "" if default is None or "default" in what else " (default: %(default)s)"
-    parser.add_argument("--out", *aliases, default=default, help=what + shown)
+    parser.add_argument("--out", default=default, help=what + shown)
+    for alias in aliases:
+        parser.add_argument(alias, dest="out", action=DeprecatedAlias, new="--out",
+                            help=argparse.SUPPRESS)
 
 
 def add_progress(parser: argparse.ArgumentParser, default: bool = True,

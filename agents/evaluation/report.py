@@ -17,41 +17,43 @@ from agents.evaluation.field_report import SECTIONS, column
 from agents.evaluation.metrics import METRIC_COLUMNS
 from hemp_env.wrappers.vector import core_of
 
+CM = 100.0
+"""Metres to the centimetres the tables show lengths in (the metrics stay in SI metres)."""
 _TABLE_COLUMNS = (
-    ("policy", "policy", "{}"),
-    ("header_rms_m", "header RMS (m)", "{:.4f}"),
-    ("header_p95_m", "header p95 (m)", "{:.4f}"),
-    ("header_max_m", "header max (m)", "{:.3f}"),
-    ("header_rms_acquisition_m", "header RMS 0-10 s (m)", "{:.4f}"),
-    ("header_rms_tracking_m", "header RMS after 10 s (m)", "{:.4f}"),
-    ("tractor_rms_m", "tractor RMS (m)", "{:.4f}"),
-    ("tractor_p95_m", "tractor p95 (m)", "{:.4f}"),
-    ("tractor_max_m", "tractor max (m)", "{:.3f}"),
-    ("heading_rms_deg", "heading RMS (deg)", "{:.3f}"),
-    ("joint_rms_deg", "joint RMS (deg)", "{:.3f}"),
-    ("yaw_rate_rms_deg_s", "yaw rate RMS (deg/s)", "{:.3f}"),
-    ("steering_rate_rms_deg_s", "steering rate RMS (deg/s)", "{:.2f}"),
-    ("terminated", "terminated", "{}"),
-    ("mean_return", "mean return", "{:.1f}"),
-    ("energy_kj_per_m", "energy (kJ/m)", "{:.3f}"),
+    ("policy", "policy", "{}", 1.0),
+    ("header_rms_m", "header RMS (cm)", "{:.2f}", CM),
+    ("header_p95_m", "header p95 (cm)", "{:.2f}", CM),
+    ("header_max_m", "header max (cm)", "{:.1f}", CM),
+    ("header_rms_acquisition_m", "header RMS 0-10 s (cm)", "{:.2f}", CM),
+    ("header_rms_tracking_m", "header RMS after 10 s (cm)", "{:.2f}", CM),
+    ("tractor_rms_m", "tractor RMS (cm)", "{:.2f}", CM),
+    ("tractor_p95_m", "tractor p95 (cm)", "{:.2f}", CM),
+    ("tractor_max_m", "tractor max (cm)", "{:.1f}", CM),
+    ("heading_rms_deg", "heading RMS (deg)", "{:.3f}", 1.0),
+    ("joint_rms_deg", "joint RMS (deg)", "{:.3f}", 1.0),
+    ("yaw_rate_rms_deg_s", "yaw rate RMS (deg/s)", "{:.3f}", 1.0),
+    ("steering_rate_rms_deg_s", "steering rate RMS (deg/s)", "{:.2f}", 1.0),
+    ("terminated", "terminated", "{}", 1.0),
+    ("mean_return", "mean return", "{:.1f}", 1.0),
+    ("energy_kj_per_m", "energy (kJ/m)", "{:.3f}", 1.0),
 )
 
 
 def markdown_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
-    """The metrics as a Markdown table (terminations with their causes)."""
-    header = "| " + " | ".join(title for _, title, _ in _TABLE_COLUMNS) + " |"
+    """The metrics as a Markdown table (lengths in cm, terminations with their causes)."""
+    header = "| " + " | ".join(title for _, title, *_ in _TABLE_COLUMNS) + " |"
     rule = "|" + "|".join("---" for _ in _TABLE_COLUMNS) + "|"
     rows = [header, rule]
     for name, m in metrics.items():
         cells = []
-        for key, _, fmt in _TABLE_COLUMNS:
+        for key, _, fmt, scale in _TABLE_COLUMNS:
             if key == "policy":
                 cells.append(name)
             elif key == "terminated":
                 causes = m["termination_causes"]
                 cells.append(f"{m['terminated']}" + (f" ({causes})" if causes else ""))
             else:
-                cells.append(fmt.format(m[key]))
+                cells.append(fmt.format(scale * m[key]))
         rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
@@ -82,7 +84,7 @@ def section_table(metrics: Mapping[str, Mapping[str, Any]]) -> str:
                 elif unit == "cm":
                     cells.append(f"{value:.0f}")
                 else:
-                    cells.append(f"{100.0 * value:.2f}")
+                    cells.append(f"{CM * value:.2f}")
             rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
@@ -107,7 +109,7 @@ def comparison_notes(metrics: Mapping[str, Mapping[str, Any]]) -> list[str]:
     if reference is None:
         return []
     ref = metrics[reference]
-    lines = [f"Relative to `{reference}` (header RMS {ref['header_rms_m']:.4f} m, energy "
+    lines = [f"Relative to `{reference}` (header RMS {CM * ref['header_rms_m']:.2f} cm, energy "
              f"{ref['energy_kj_per_m']:.3f} kJ/m):", ""]
     for name, m in metrics.items():
         if name == reference:
