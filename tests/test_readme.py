@@ -38,7 +38,7 @@ def test_python_blocks_run_as_written(index, tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
 
 
-def _parse(command: str) -> None:
+def parse_command(command: str) -> None:
     """Parse a command line with the command's own parser (nothing is trained or written)."""
     words = shlex.split(command.split("&&")[-1])
     words = [w for w in words if not w.endswith(("python", "python3"))]
@@ -49,10 +49,18 @@ def _parse(command: str) -> None:
     elif words[:1] == ["-m"] and words[1].startswith("agents."):
         module = importlib.import_module(words[1])
         module.build_parser().parse_args(words[2:])
+    elif words[:2] == ["-m", "hemp_env.analysis"]:
+        from hemp_env.analysis.cli import _parser
+
+        _parser().parse_args(words[2:])
+    elif words[:2] == ["-m", "hemp_env.analysis.paper"]:
+        from hemp_env.analysis.paper import build_parser
+
+        build_parser().parse_args(words[2:])
     elif words[:2] == ["-m", "pytest"]:
         pass
     else:
-        raise AssertionError(f"unknown command in the README: {command!r}")
+        raise AssertionError(f"unknown command: {command!r}")
 
 
 def test_command_lines_parse():
@@ -60,4 +68,4 @@ def test_command_lines_parse():
     for command in COMMANDS:
         if "pip install" in command:
             continue
-        _parse(command)
+        parse_command(command)

@@ -104,7 +104,7 @@ def reproduce(params: AggregateParams, out_dir: Path, duration: float = 10.0,
     return summaries
 
 
-def main(argv: list[str] | None = None) -> None:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("paper_output"),
@@ -112,7 +112,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time, s")
     parser.add_argument("--params", type=Path, default=None,
                         help="TOML/YAML parameter file (default: the KK-1.9 aggregate)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = build_parser().parse_args(argv)
     params = AggregateParams.load(args.params) if args.params else AggregateParams.default()
     for tag, s in reproduce(params, args.out, args.duration).items():
         print(f"{tag}: alpha {s.alpha_deg:.2f} deg, speed settles at {s.final_speed:.3f} m/s "
