@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from hemp_env.envs.field.outlines import BODIES, outlines
 from hemp_env.envs.field.planning import (
     PlanOptions,
     field_from_points,
@@ -19,7 +20,7 @@ from hemp_env.envs.field.planning import (
     require_inside,
     write_geojson,
 )
-from hemp_env.envs.field.planning.chain import follow, placement, steady_joints
+from hemp_env.envs.field.planning.chain import follow, steady_joints
 from hemp_env.envs.field.planning.curves import Pose, end_pose
 from hemp_env.envs.field.planning.plan import check_path, headland_needed
 from hemp_env.envs.field.planning.polygon import inset, signed_area
@@ -109,15 +110,21 @@ def test_cc_turns_reach_their_goal():
 
 
 def test_chain_places_the_bodies_as_the_model_and_settles_to_the_steady_turn():
-    """`placement` equals kinematics.axle_points / joints / header_point; C1 driven round a
-    circle of 12 m, the tractrix chain settles to `steady_joints`' angles."""
+    """The outlines sit on the model's points (`kinematics`): the header's and the hitch
+    mechanism's rectangles are centred on the header point and the hitch axle, the
+    harvester's starts at the tractor hitch O2; C1 driven round a circle of 12 m, the
+    tractrix chain settles to `steady_joints`' angles."""
     rng = np.random.default_rng(0)
     q = np.column_stack([rng.normal(size=(5, 2)) * 10, rng.normal(size=(5, 4)) * 0.3])
-    axles, joint, header, _ = placement(P, q)
-    np.testing.assert_allclose(axles, np.moveaxis(np.asarray(axle_points(P, q.T)), -1, 0),
-                               atol=1e-5)
-    np.testing.assert_allclose(joint, np.moveaxis(np.asarray(joints(P, q.T)), -1, 0), atol=1e-5)
-    np.testing.assert_allclose(header, np.asarray(header_point(P, q.T)).T, atol=1e-5)
+    points = outlines(P, q)
+    header = points[:, BODIES.index("header")].mean(axis=1)
+    np.testing.assert_allclose(header, np.asarray(header_point(P, q.T)).T, atol=1e-9)
+    hitch = points[:, BODIES.index("hitch")].mean(axis=1)
+    np.testing.assert_allclose(hitch, np.moveaxis(np.asarray(axle_points(P, q.T)), -1, 0)[:, 3],
+                               atol=1e-9)
+    harvester_front = points[:, BODIES.index("harvester"), 1]  # its front edge's midpoint
+    np.testing.assert_allclose(harvester_front,
+                               np.moveaxis(np.asarray(joints(P, q.T)), -1, 0)[:, 0], atol=1e-9)
     radius = 12.0
     angle = np.arange(0.0, 3 * 2 * np.pi * radius, 0.05) / radius
     xy = radius * np.column_stack([np.sin(angle), 1 - np.cos(angle)])

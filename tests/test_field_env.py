@@ -20,9 +20,14 @@ from hemp_env.envs.curved import core as row_core
 from hemp_env.envs.curved import geometry
 from hemp_env.envs.curved.params import make_row_env_params
 from hemp_env.envs.field import core as field_core
-from hemp_env.envs.field.outlines import outline_points, polygon_edges, signed_distance
+from hemp_env.envs.field.outlines import (
+    Footprint,
+    outline_points,
+    outlines,
+    polygon_edges,
+    signed_distance,
+)
 from hemp_env.envs.field.params import make_field_env_params, with_field
-from hemp_env.envs.field.planning.chain import Footprint, outlines
 from hemp_env.envs.field.planning.plan import default_entry_length, header_lag
 from hemp_env.envs.field.planning.polygon import signed_distance as host_signed_distance
 from hemp_env.physics.forces import stalk_resistance

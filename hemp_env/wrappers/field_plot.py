@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from hemp_env.envs.field.planning.chain import placement
 from hemp_env.envs.field.planning.plan import PASS, FieldPlan
+from hemp_env.physics.kinematics import axle_points
 from hemp_env.physics.params import AggregateParams
 
 
@@ -43,7 +43,7 @@ def plot_plan(plan: FieldPlan, p: AggregateParams | None = None, ax: Any = None,
                                 (~on_pass, "tab:orange", "C1 in headland turns")):
         line = np.where(mask[:, None], xy, np.nan)
         ax.plot(*line.T, color=colour, lw=0.9, label=label, zorder=4)
-    trailer = placement(p, plan.q)[0][:, 4]
+    trailer = np.asarray(axle_points(p, np.asarray(plan.q).T))[4].T  # (K, 2)
     ax.plot(*trailer.T, color="0.45", lw=0.6, label="trailer axle", zorder=2)
     for pass_ in plan.passes[:2]:
         start = np.asarray(pass_.tractor.xy)[len(pass_.tractor.s) // 2]

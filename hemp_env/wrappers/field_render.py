@@ -6,7 +6,7 @@ strips as uncut hemp, dark green), the strips of the passes before the episode's
 (the plan assumes them worked), the swath the header has cut so far (stubble: drawn step by step
 from the header bar's ends while the header is down, so a missed sliver stays green), the route
 (C1's reference: dashed white on passes, orange in the headland), the traced paths of C1 (blue)
-and the trailer's rear axle (grey), and the bodies' outlines (`field.chain.outlines`). A text
+and the trailer's rear axle (grey), and the bodies' outlines (`field.outlines.outlines`). A text
 line gives time, pass, phase, C1's offset, the header error and the speed.
 """
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image, ImageDraw
 
-from hemp_env.envs.field.planning.chain import Footprint, outlines
+from hemp_env.envs.field.outlines import Footprint, outlines
 from hemp_env.physics.params import AggregateParams
 from hemp_env.wrappers.render import CROP, SOIL, STUBBLE, TEXT
 

@@ -46,9 +46,8 @@ from hemp_env.envs.common.batching import CoreFunctions
 from hemp_env.envs.common.jitted import jitted
 from hemp_env.envs.common.rewards import step_reward
 from hemp_env.envs.curved import core as row_core
-from hemp_env.envs.field.outlines import outline_points, signed_distance
+from hemp_env.envs.field.outlines import BODIES, outline_points, signed_distance
 from hemp_env.envs.field.params import FieldEnvParams, field_params_axes
-from hemp_env.envs.field.planning.chain import BODIES
 from hemp_env.envs.straight import core
 from hemp_env.physics.kinematics import header_point, joint_angles
 from hemp_env.physics.params import AggregateParams

@@ -1,20 +1,56 @@
-"""The aggregate's outlines against the field's polygons inside jit (JAX forms of
-`field.chain.outlines` and `field.polygon.signed_distance`).
+"""The aggregate's outlines against the field's polygons: the bodies' plan-view rectangles
+placed by the model's kinematics (`hemp_env.physics.kinematics`), inside jit and, for the
+planner's boundary check, on the host along whole paths (the same function, vmapped), and the
+JAX form of `field.planning.polygon.signed_distance`.
 
-    points = outline_points(p, q, footprint)            # (5, 8, 2): `chain.BODIES` order
+    points = outline_points(p, q, footprint)            # (5, 8, 2): `BODIES` order
     d = signed_distance(edges, points.reshape(-1, 2))    # (40,) m, + inside; edges =
                                                          # polygon_edges(polygon) (M, 7)
+    path_points = outlines(p, path_q, footprint)        # host numpy (K, 5, 8, 2), float64
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hemp_env.envs.field.planning.chain import Footprint
 from hemp_env.physics.kinematics import axle_points, header_point, joints
 from hemp_env.physics.params import AggregateParams
+
+
+@dataclasses.dataclass(frozen=True)
+class Footprint:
+    """Plan-view outlines of the bodies as rectangles (m; estimates from the drawings the
+    renderer uses and the machines' overall sizes).
+
+    tractor_nose / tractor_tail: ahead of the front axle / behind the rear axle;
+    tractor_half_width: MTZ-80 overall width 1.97 m / 2; harvester_tail: frame behind the
+    harvester axle (from the hitch O2); harvester_half_width: track 1.6 m + tyres; header_depth:
+    along the harvester axis; header_margin: beyond the working width on each side (dividers);
+    hitch_half_length / hitch_half_width: the turntable axle's wheels about O4; trailer_nose /
+    trailer_tail: ahead of the king pin / behind the trailer's axle; trailer_half_width: a
+    2.2 m platform / 2. clearance: the distance every outline keeps from the field boundary."""
+
+    tractor_nose: float = 0.7
+    tractor_tail: float = 0.6
+    tractor_half_width: float = 0.985
+    harvester_tail: float = 0.6
+    harvester_half_width: float = 0.95
+    header_depth: float = 0.6
+    header_margin: float = 0.05
+    hitch_half_length: float = 0.5
+    hitch_half_width: float = 1.05
+    trailer_nose: float = 0.4
+    trailer_tail: float = 1.0
+    trailer_half_width: float = 1.1
+    clearance: float = 0.3
+
+
+BODIES = ("tractor", "harvester", "header", "hitch", "trailer")
+"""The outlines checked, in `outlines` order."""
 
 
 def _box(centre: jax.Array, forward: jax.Array, ahead: float, behind: float, left: float,
@@ -29,8 +65,8 @@ def _box(centre: jax.Array, forward: jax.Array, ahead: float, behind: float, lef
 
 
 def outline_points(p: AggregateParams, q: jax.Array, f: Footprint) -> jax.Array:
-    """Outline points (5, 8, 2) of tractor, harvester, header, hitch mechanism and trailer for
-    the configuration q (6,), as `field.chain.outlines` places them."""
+    """Outline points (5, 8, 2) of tractor, harvester, header, hitch mechanism and trailer
+    (`BODIES`) for the configuration q (6,); 8 points per rectangle (corners, edge midpoints)."""
     axles, joint, header = axle_points(p, q), joints(p, q), header_point(p, q)
     e = jnp.stack([jnp.cos(q[2:6]), jnp.sin(q[2:6])], axis=1)
     wheelbase = p.tractor_wheelbase
@@ -46,6 +82,16 @@ def outline_points(p: AggregateParams, q: jax.Array, f: Footprint) -> jax.Array:
         _box(joint[2], e[3], f.trailer_nose, p.trailer_axle + f.trailer_tail,
              f.trailer_half_width, f.trailer_half_width),
     ])
+
+
+def outlines(p: AggregateParams, q: np.ndarray, footprint: Footprint = Footprint()
+             ) -> np.ndarray:
+    """`outline_points` of configurations q (K, 6) on the host: (K, 5, 8, 2) float64 numpy
+    (the planner's boundary check along a path)."""
+    with jax.enable_x64(True):
+        points = jax.vmap(lambda one: outline_points(p, one, footprint))(
+            jnp.asarray(q, jnp.float64))
+        return np.asarray(points, np.float64)
 
 
 def polygon_edges(polygon: np.ndarray) -> np.ndarray:

@@ -38,7 +38,7 @@ from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs.common.env_params import EnvParams, make_env_params
 from hemp_env.envs.curved import geometry
 from hemp_env.envs.curved.params import PREVIEW_DISTANCES, PROJECTION_WINDOW, RowEnvParams
-from hemp_env.envs.field.outlines import polygon_edges
+from hemp_env.envs.field.outlines import Footprint, polygon_edges
 from hemp_env.envs.field.planning import (
     Field,
     FieldPlan,
@@ -47,7 +47,6 @@ from hemp_env.envs.field.planning import (
     plan_field,
 )
 from hemp_env.envs.field.planning.boundary import RANDOM_PREFIX, SHIPPED_FIELDS, read_field
-from hemp_env.envs.field.planning.chain import Footprint
 from hemp_env.envs.field.planning.plan import header_lag
 
 HEADLAND_SPEED_RATIO = 0.75
@@ -69,7 +68,7 @@ class FieldTables:
     (W, 2) polygons (m, counter-clockwise) and their edge tables boundary_edges (M, 7),
     working_edges (W, 7) (`field.outlines.polygon_edges`); header_start, header_end,
     entry_start (P,) route arc lengths per pass (module docstring); footprint
-    (`chain.Footprint`, the bodies' outlines); lift_header (bool: the header is lifted in
+    (`outlines.Footprint`, the bodies' outlines); lift_header (bool: the header is lifted in
     the headland); headland_speed_ratio (-); speed_ramp (m); passes (passes per episode,
     0 = the whole field); start_pass (the first pass of every episode, -1 = drawn per
     episode); name (the field's label). All static but the arrays."""

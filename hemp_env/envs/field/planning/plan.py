@@ -39,6 +39,7 @@ from hemp_env.envs.common.env_params import (
     WORKING_SPEED,
 )
 from hemp_env.envs.curved import geometry
+from hemp_env.envs.field.outlines import BODIES, Footprint, outlines
 from hemp_env.envs.field.planning import chain, polygon
 from hemp_env.envs.field.planning.boundary import Field
 from hemp_env.envs.field.planning.curves import Clothoid, Pose, end_pose, sample_pieces, transition
@@ -72,7 +73,7 @@ class PlanOptions:
     steering_rate_limit: float = DEFAULT_STEERING_RATE_LIMIT
     steering_margin: float = 0.8
     jackknife_angle: float = DEFAULT_JACKKNIFE_ANGLE
-    footprint: chain.Footprint = chain.Footprint()
+    footprint: Footprint = Footprint()
     spacing: float = geometry.SPACING
 
 
@@ -89,7 +90,7 @@ class Segment(NamedTuple):
 
 
 class Check(NamedTuple):
-    """The whole aggregate along a path: clearance (m) of each body in `chain.BODIES` from the
+    """The whole aggregate along a path: clearance (m) of each body in `BODIES` from the
     boundary (its smallest signed distance, + inside) and where (x, y); headland_used (m): the
     largest distance any body reaches outside the working area; max_joint (rad); max_steering
     (rad) and max_steering_rate (rad/s) the kinematic chain asks for; max_curvature (1/m) and
@@ -234,13 +235,13 @@ def _window_check(p: AggregateParams, options: PlanOptions, boundary: np.ndarray
     |joint angle| (rad)) along `stretches` from chain `state`."""
     xy, _, _, _ = _sample_stretches(stretches, options.spacing, uniform=False)
     q, _ = chain.follow(p, xy, heading, state)
-    points = chain.outlines(p, q, options.footprint)
+    points = outlines(p, q, options.footprint)
     distance = polygon.signed_distance(boundary, points.reshape(-1, 2)).reshape(
         points.shape[:3])
     k, body, corner = np.unravel_index(int(np.argmin(distance)), distance.shape)
     where = tuple(float(v) for v in points[k, body, corner])
     joints = np.abs(q[:, 2:5] - q[:, 3:6])
-    return float(distance[k, body, corner]), chain.BODIES[body], where, float(np.max(joints))
+    return float(distance[k, body, corner]), BODIES[body], where, float(np.max(joints))
 
 
 def headland_needed(p: AggregateParams, options: PlanOptions = PlanOptions()
@@ -268,7 +269,7 @@ def headland_needed(p: AggregateParams, options: PlanOptions = PlanOptions()
         ]
         xy, _, _, _ = _sample_stretches(stretches, options.spacing, uniform=False)
         q, _ = chain.follow(p, xy, math.pi / 2)
-        depth = float(np.max(chain.outlines(p, q, options.footprint)[..., 1]))
+        depth = float(np.max(outlines(p, q, options.footprint)[..., 1]))
         if depth > worst:
             worst, what = depth, f"{name} ({turn.family}) reaches {depth:.1f} m past the edge"
     return worst + options.footprint.clearance, what
@@ -387,13 +388,13 @@ def plan_field(field: Field, p: AggregateParams | None = None,
 
 def check_path(p: AggregateParams, q: np.ndarray, path: geometry.Row, boundary: np.ndarray,
                working_area: np.ndarray, limits: TurnLimits,
-               footprint: chain.Footprint | None = None) -> Check:
+               footprint: Footprint | None = None) -> Check:
     """The `Check` of the kinematic chain q (K, 6) along `path` (its samples)."""
-    points = chain.outlines(p, q, chain.Footprint() if footprint is None else footprint)
+    points = outlines(p, q, Footprint() if footprint is None else footprint)
     flat = points.reshape(-1, 2)
     distance = polygon.signed_distance(boundary, flat).reshape(points.shape[:3])
     clearance, where = {}, {}
-    for b, name in enumerate(chain.BODIES):
+    for b, name in enumerate(BODIES):
         k, corner = np.unravel_index(int(np.argmin(distance[:, b])), distance[:, b].shape)
         clearance[name] = float(distance[k, b, corner])
         where[name] = (float(points[k, b, corner, 0]), float(points[k, b, corner, 1]))
@@ -411,7 +412,7 @@ def require_inside(plan: FieldPlan) -> None:
     """`ValueError` naming the first body that comes closer to the boundary than the
     footprint's clearance (or leaves it), by how much and where."""
     margin = plan.options.footprint.clearance
-    for name in chain.BODIES:
+    for name in BODIES:
         if plan.check.clearance[name] < margin:
             x, y = plan.check.where[name]
             amount = abs(plan.check.clearance[name])
