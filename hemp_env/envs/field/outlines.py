@@ -12,6 +12,7 @@ JAX form of `field.planning.polygon.signed_distance`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -84,14 +85,28 @@ def outline_points(p: AggregateParams, q: jax.Array, f: Footprint) -> jax.Array:
     ])
 
 
+HOST_BATCH = 256
+"""Smallest batch of the host `outlines`; longer paths are padded to the next power of two, so
+that the planner's many path lengths share a few compiled programs."""
+
+
+@functools.partial(jax.jit, static_argnums=2)
+def _outlines_batch(p: AggregateParams, q: jax.Array, footprint: Footprint) -> jax.Array:
+    return jax.vmap(lambda one: outline_points(p, one, footprint))(q)
+
+
 def outlines(p: AggregateParams, q: np.ndarray, footprint: Footprint = Footprint()
              ) -> np.ndarray:
     """`outline_points` of configurations q (K, 6) on the host: (K, 5, 8, 2) float64 numpy
     (the planner's boundary check along a path)."""
+    q = np.asarray(q, np.float64).reshape(-1, 6)
+    k = len(q)
+    if k == 0:
+        return np.zeros((0, len(BODIES), 8, 2))
+    size = max(HOST_BATCH, 1 << (k - 1).bit_length())
+    padded = np.concatenate([q, np.repeat(q[-1:], size - k, axis=0)])
     with jax.enable_x64(True):
-        points = jax.vmap(lambda one: outline_points(p, one, footprint))(
-            jnp.asarray(q, jnp.float64))
-        return np.asarray(points, np.float64)
+        return np.asarray(_outlines_batch(p, jnp.asarray(padded), footprint), np.float64)[:k]
 
 
 def polygon_edges(polygon: np.ndarray) -> np.ndarray:
