@@ -68,3 +68,35 @@ def test_command_lines_parse(page):
                 parse_command(command)
         else:
             parse_command(command)
+
+
+def _anchor(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading: lower case, punctuation but - and _ dropped,
+    spaces as -."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def _prose(page: Path) -> str:
+    return re.sub(r"```.*?```", "", page.read_text(), flags=re.S)
+
+
+def test_links_resolve():
+    """Every relative link of README.md, docs/*.md and CHANGELOG.md names a file that exists
+    and, with #anchor, a heading of that page."""
+    pages = [ROOT / "README.md", *PAGES, ROOT / "CHANGELOG.md"]
+    anchors = {page: {_anchor(h) for h in re.findall(r"^#+ (.*)$", _prose(page), flags=re.M)}
+               for page in pages}
+    broken = []
+    for page in pages:
+        for target in re.findall(r"\]\(([^)\s]+)\)", _prose(page)):
+            if target.startswith(("http://", "https://", "mailto:")):
+                continue
+            path, _, anchor = target.partition("#")
+            dest = (page.parent / path).resolve() if path else page
+            if not dest.exists():
+                broken.append(f"{page.name}: {target} (no such file)")
+            elif anchor and dest.suffix == ".md" and anchor not in anchors.get(
+                    dest, {_anchor(h) for h in re.findall(r"^#+ (.*)$", _prose(dest),
+                                                           flags=re.M)}):
+                broken.append(f"{page.name}: {target} (no such heading)")
+    assert not broken, broken
