@@ -45,7 +45,6 @@ from hemp_env.envs.common.observation import (
     HEADER_INTEGRAL_NAME,
     OBS_INDEX,
 )
-from hemp_env.envs.field.params import FieldEnvParams
 
 PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
 """The shipped run folders."""
@@ -205,8 +204,8 @@ def load_trained_policy(path: str | Path, params: Any = None) -> Policy:
     path = trained_path(path)
     config = runs.read_config(runs.run_folder_of(path))
     layout = config.get("env", {}).get("observation", [])
-    if isinstance(params, FieldEnvParams) and canonical_env_id(
-            config.get("env_id", "")) == hemp_env.ROW_ENV_ID:
+    if hasattr(params, "route_params") and canonical_env_id(
+            config.get("env_id", "")) == hemp_env.ROW_ENV_ID:  # a task that drives a route
         return RouteFollower(load_trained_policy(path, params.route_params()))
     if params is not None and observes_fix_quality(params) != (FIX_QUALITY_NAME in layout):
         changed = observing_fix_quality(params, not observes_fix_quality(params))
@@ -261,8 +260,8 @@ class WithHeaderIntegral:
     def __init__(self, policy: Policy, params: Any) -> None:
         env = split_params(params)[0]
         self.policy, self.dt = policy, float(env.ctrl_dt)
-        self.after = int(env.observe_fix_quality) + (2 if isinstance(params, FieldEnvParams)
-                                                     else 0)
+        layout = runs.observation_layout(observing_integral(params))
+        self.after = len(layout) - 1 - layout.index(HEADER_INTEGRAL_NAME)
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
