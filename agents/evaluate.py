@@ -29,10 +29,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.common.cli import (
-    DeprecatedAlias,
     HelpFormatter,
     add_episodes,
     add_gnss_faults,
+    add_old_name,
     add_out,
     add_progress,
     add_task,
@@ -72,9 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="scale of the scenario's initial perturbation (the start offsets' "
                              "std; 2 or 3 probe how far from the row a controller recovers; "
                              "train.py's flag of the same name)")
-    parser.add_argument("--start-scale", type=float, dest="initial_perturbation",
-                        action=DeprecatedAlias, new="--initial-perturbation",
-                        help=argparse.SUPPRESS)
+    add_old_name(parser, "--start-scale", "--initial-perturbation", "initial_perturbation",
+                 type=float)
     add_episodes(parser, 50, HELD_OUT_SEED)
     add_out(parser, "runs/evaluation", "output folder")
     parser.add_argument("--animate", nargs="*", default=None,

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from agents.common import runs
-from agents.common.cli import DeprecatedAlias, fail, scenario_arg
+from agents.common.cli import add_old_name, fail, scenario_arg
 from agents.common.watchdog import watched
 from agents.training.settings import TrainArgs, recipe_args
 
@@ -84,8 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
             parser.add_argument(*flags, dest=f.name, type=convert, default=default, help=text,
                                 **extra)
             for alias in aliases:
-                parser.add_argument(alias, dest=f.name, type=convert, action=DeprecatedAlias,
-                                    new=flags[0], help=argparse.SUPPRESS)
+                add_old_name(parser, alias, flags[0], f.name, type=convert)
     return parser
 
 

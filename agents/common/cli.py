@@ -113,8 +113,7 @@ def add_episodes(parser: argparse.ArgumentParser, episodes: int, episode_seed: i
                         help="seed of the first held-out episode, episode i uses seed + i "
                              "(default: %(default)s)")
     if seed_alias:
-        parser.add_argument("--seed", type=int, dest="episode_seed", action=DeprecatedAlias,
-                            new="--episode-seed", help=argparse.SUPPRESS)
+        add_old_name(parser, "--seed", "--episode-seed", "episode_seed", type=int)
 
 
 class DeprecatedAlias(argparse.Action):
@@ -131,6 +130,14 @@ class DeprecatedAlias(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
+def add_old_name(parser: argparse.ArgumentParser, old: str, new: str, dest: str,
+                 **kwargs: Any) -> None:
+    """The old flag name `old` of `new` (its `dest`, with `new`'s `type`): still parsed, with a
+    `DeprecatedAlias` line, never shown in the help."""
+    parser.add_argument(old, dest=dest, action=DeprecatedAlias, new=new, help=argparse.SUPPRESS,
+                        **kwargs)
+
+
 def add_out(parser: argparse.ArgumentParser, default: str | None, what: str,
             aliases: Sequence[str] = ()) -> None:
     """`--out` for the output folder or file (old names `aliases` still accepted, not shown,
@@ -138,8 +145,7 @@ def add_out(parser: argparse.ArgumentParser, default: str | None, what: str,
     shown = "" if default is None or "default" in what else " (default: %(default)s)"
     parser.add_argument("--out", default=default, help=what + shown)
     for alias in aliases:
-        parser.add_argument(alias, dest="out", action=DeprecatedAlias, new="--out",
-                            help=argparse.SUPPRESS)
+        add_old_name(parser, alias, "--out", "out")
 
 
 def add_progress(parser: argparse.ArgumentParser, default: bool = True,

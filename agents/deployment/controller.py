@@ -34,15 +34,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from agents.common.hyperparams import ACTIVATION_NAMES
+from agents.jaxrl.networks import ACTIVATION_FUNCTIONS
 
 LEAKY_SLOPE = 0.01
 """Negative slope of LeakyReLU (torch's and jax.nn.leaky_relu's default)."""
 TORCH_ACTIVATIONS: dict[str, Callable[[jax.Array], jax.Array]] = {
-    "Tanh": jnp.tanh, "ReLU": jax.nn.relu, "ELU": jax.nn.elu,
-    "LeakyReLU": lambda x: jax.nn.leaky_relu(x, LEAKY_SLOPE),
-    "GELU": lambda x: jax.nn.gelu(x, approximate=False),
-    "GELU_tanh": lambda x: jax.nn.gelu(x, approximate=True), "SiLU": jax.nn.silu}
-"""torch's hidden activations (class names; GELU_tanh: `GELU(approximate="tanh")`) in jax."""
+    **ACTIVATION_FUNCTIONS, "GELU": lambda x: jax.nn.gelu(x, approximate=False),
+    "GELU_tanh": ACTIVATION_FUNCTIONS["GELU"]}
+"""torch's hidden activations (class names) in jax: the JAX learners' (`ACTIVATION_FUNCTIONS`;
+LeakyReLU's slope is `LEAKY_SLOPE` in both), but torch's GELU is the exact one and
+`GELU(approximate="tanh")` (GELU_tanh) jax.nn.gelu's default."""
 
 Network = Callable[[jax.Array, jax.Array], tuple[jax.Array, jax.Array]]
 """(inputs (N, D), hidden (N, H)) -> (action (N, 1) in [-1, 1], next hidden (N, H))."""

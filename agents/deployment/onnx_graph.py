@@ -73,7 +73,7 @@ def start_inputs(path: str | Path, observation: Any) -> dict[str, np.ndarray]:
     step."""
     import onnx
 
-    from agents.control.fix_aware import RECOVERY_STEPS
+    from agents.control.fix_aware import CHANNELS, RECOVERY_STEPS
 
     model = onnx.load(str(path), load_external_data=False)
     layout = json.loads({p.key: p.value for p in model.metadata_props}["observation"])
@@ -87,7 +87,7 @@ def start_inputs(path: str | Path, observation: Any) -> dict[str, np.ndarray]:
         if value.name == "past_observations":
             feeds[value.name] = np.tile(obs, (1, width // obs.shape[1]))
         elif value.name == "dead_reckoning":
-            position = obs[:, [layout.index("y1"), layout.index("header_error")]]
+            position = obs[:, [layout.index(name) for name in CHANNELS]]
             feeds[value.name] = np.concatenate(
                 [position, np.full((n, 1), RECOVERY_STEPS, np.float32), obs], axis=1)
         else:  # lqi_integral, gru_hidden
