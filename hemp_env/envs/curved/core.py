@@ -111,17 +111,23 @@ def measure(params: RowEnvParams, row: jax.Array, q: jax.Array, qd: jax.Array,
 def _observe(key: jax.Array, params: RowEnvParams, noise: jax.Array, row: jax.Array,
              track: dict[str, Any], q: jax.Array, qd: jax.Array, steering_angle: jax.Array,
              last_command: jax.Array, gnss_state: gnss.GnssState | None,
-             integral: jax.Array | None = None
+             integral: jax.Array | None = None,
+             header_reading: tuple[jax.Array, jax.Array] | None = None
              ) -> tuple[jax.Array, gnss.GnssState, jax.Array]:
     """The observation, the new GNSS state and header-error integral (`observation.observe` in
     the row frame: the GNSS position channels are the row-relative offset, the header error
     and the header's arc length; the preview starts at the arc length the guidance system
-    knows; the integral and the fix quality follow the preview)."""
+    knows; the integral and the fix quality follow the preview). header_reading (use, value):
+    where `use`, the header-error channel reads `value` (m) instead of the GNSS's (another
+    sensor's reading, its noise included: the field's edge sensor)."""
     env = params.env
     d = env.disturbance
     position = position_readings(noise, d, track["lateral_offset"], track["header_error"],
                                  track["s_header"])
     new_gnss, output = fix_position(key, env, gnss_state, position)
+    if header_reading is not None:
+        use, value = header_reading
+        output = output.at[1].set(jnp.where(use, value.astype(output.dtype), output[1]))
     readings = sensor_readings(
         noise, d, output, track["heading_error"], joint_angles(q), track["lateral_rate"],
         qd[2:6], track["speed"], steering_angle, last_command, env.include_x1)

@@ -46,6 +46,7 @@ from hemp_env.envs.common.batching import CoreFunctions
 from hemp_env.envs.common.jitted import jitted
 from hemp_env.envs.common.rewards import step_reward
 from hemp_env.envs.curved import core as row_core
+from hemp_env.envs.field import coverage
 from hemp_env.envs.field.outlines import BODIES, outline_points, signed_distance
 from hemp_env.envs.field.params import FieldEnvParams, field_params_axes
 from hemp_env.envs.straight import core
@@ -59,29 +60,30 @@ BOUNDARY_CAUSE = core.TERMINATION_CAUSES.index("boundary")
 DISTANCE_BOUND = 100.0
 """Bound (m) of the observed distance to the next phase change."""
 FIELD_INFO_KEYS = (*row_core.ROW_INFO_KEYS, "pass_index", "phase", "phase_distance",
-                   "pass_covered", "pass_missed", "pass_overlap", "pass_length",
+                   "pass_area", "pass_covered", "pass_missed", "pass_overlap",
+                   "pass_headland_cut", "pass_length",
                    "boundary_clearance", *(f"excursion_{b}" for b in BODIES))
 """Scalar step info of the field env: the curved row's, then the pass index (the pass the
 header is on or last left), phase (0 pass, 1 headland), distance to the next phase change (m),
-the current pass's covered, missed and double-cut (overlap with the previously cut side) area
-(m^2, `coverage_step`), its planned work length (m), the smallest distance of any body to the
-boundary (m, + inside), and each body's distance outside the working area (m, 0 inside)."""
+the current pass's planned ground counted so far, covered, missed, double-cut and headland-cut
+area (m^2, measured on the ground: `coverage`), its planned work length (m), the smallest
+distance of any body to the boundary (m, + inside), and each body's distance outside the
+working area (m, 0 inside)."""
 
 
 @pytree_dataclass()
 class FieldState(row_core.RowState):
     """`RowState` (env, row, s_header, s_tractor) plus start_pass, last_pass (int32: the
     episode's first and last pass), s_start (route arc length of C1's start, m: the origin of
-    the field conditions), cover_pass (int32: the pass the coverage sums belong to), covered,
-    missed, overlap (m^2 of that pass)."""
+    the field conditions), cut_lo, cut_hi ((J, K) m: the section of each strip's stations its
+    pass has cut, `coverage`), bar ((2, 2) m: the header bar's left and right ends, world)."""
 
     start_pass: jax.Array
     last_pass: jax.Array
     s_start: jax.Array
-    cover_pass: jax.Array
-    covered: jax.Array
-    missed: jax.Array
-    overlap: jax.Array
+    cut_lo: jax.Array
+    cut_hi: jax.Array
+    bar: jax.Array
 
 
 def phase_at(params: FieldEnvParams, s: jax.Array, first: jax.Array
@@ -132,16 +134,76 @@ def phase_aggregate(params: FieldEnvParams, down: jax.Array, ratio: jax.Array
     return dataclasses.replace(p, **changes) if changes else p
 
 
-def coverage_step(width: jax.Array, cut: jax.Array, header_error: jax.Array
-                  ) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """(covered, missed, double-cut) area (m^2) of `cut` m of header travel along a pass with
-    the header `header_error` m left of the strip's centre, against the plan: the strip is B =
-    `width` wide, the strip on its left (the previous pass's, or the headland) is cut, the
-    one on its right is cut later on its own line. Covered B - |e|; missed |e| (a gap on the
-    left for e < 0, the strip's right edge left for e > 0); double cut max(e, 0) on the cut
-    side; each times `cut`."""
-    e = jnp.clip(header_error, -width, width)
-    return cut * (width - jnp.abs(e)), cut * jnp.abs(e), cut * jnp.maximum(e, 0.0)
+def bar_of(params: FieldEnvParams, q: jax.Array) -> jax.Array:
+    """World (2, 2) of the header bar's left and right ends in configuration q (6,)."""
+    p = params.env.aggregate
+    return coverage.bar_ends(p.working_width, header_point(p, q), q[3])
+
+
+def strip_orders(params: FieldEnvParams) -> jax.Array:
+    """(J,) the work order of each strip's pass (a strip without a pass: never cut)."""
+    order = params.field.stations.strip_pass
+    return jnp.where(order < 0, 1.0e9, order)
+
+
+def cut_status(params: FieldEnvParams, index: jax.Array, s_header: jax.Array,
+               u_header: jax.Array) -> jax.Array:
+    """(J, K) bool: the strip's station holds its real cut (its pass came before pass
+    `index`, or is pass `index` and the header, at route arc length s_header and strip
+    coordinate u_header, has passed the station)."""
+    f = params.field
+    st = f.stations
+    u = st.u0 + st.spacing * jnp.arange(st.plan_lo.shape[1], dtype=st.plan_lo.dtype)
+    passed = (st.pass_sign[index] * (u - u_header) <= 0.0) | (s_header >= f.header_end[index])
+    order = strip_orders(params)
+    return (order < index)[:, None] | ((order == index)[:, None] & passed[None, :])
+
+
+def account(params: FieldEnvParams, cut_lo: jax.Array, cut_hi: jax.Array, real: jax.Array,
+            j: jax.Array, first: jax.Array) -> tuple[jax.Array, ...]:
+    """(planned, covered, missed, double cut, headland cut) m^2 of strip j
+    (`coverage.strip_account`) with
+    the cut status `real` (J, K) of `cut_status`, over its stations counted in the episode
+    from pass `first` (none for a strip cut before it)."""
+    order = strip_orders(params)
+    strips = order.shape[0]
+    jl, jr = jnp.maximum(j - 1, 0), jnp.minimum(j + 1, strips - 1)
+    counted = real[j] & (order[j] >= first)
+    earlier = jnp.stack([order[jl] < order[j], order[jr] < order[j]])
+    return coverage.strip_account(params.field.stations, cut_lo, cut_hi, j, counted,
+                                  jnp.stack([real[jl], real[jr]]),
+                                  jnp.broadcast_to(earlier[:, None], real[:2].shape))
+
+
+def header_coordinates(params: FieldEnvParams, index: jax.Array, s_header: jax.Array,
+                       points: jax.Array) -> jax.Array:
+    """`coverage.strip_coordinates` of world points (n, 2) near pass `index`."""
+    return coverage.strip_coordinates(params.field.stations, index, params.rows, s_header,
+                                      points)
+
+
+def edge_error(params: FieldEnvParams, cut_lo: jax.Array, cut_hi: jax.Array,
+               index: jax.Array, u_header: jax.Array, header_error: jax.Array) -> jax.Array:
+    """The header's error (m, + left) from the line B/2 right of the standing crop's edge: the
+    real cut edge of the strip on the pass's left (the side cut before it) at the header's
+    station; the planned strip edge where that strip has no real cut there (the headland
+    beside the first strips, a gap). Equal to `header_error` where the edge is as planned."""
+    st = params.field.stations
+    width = params.env.aggregate.working_width
+    strips, count = st.plan_lo.shape
+    j = st.pass_strip[index].astype(jnp.int32)
+    sign = st.pass_sign[index]
+    n = j - sign.astype(jnp.int32)
+    nc = jnp.clip(n, 0, strips - 1)
+    row = jnp.where(sign > 0, cut_hi[nc], cut_lo[nc])
+    k_float = (u_header - st.u0) / st.spacing
+    k = jnp.clip(jnp.floor(k_float).astype(jnp.int32), 0, count - 2)
+    w = jnp.clip(k_float - k, 0.0, 1.0)
+    a, b = row[k], row[k + 1]
+    valid = ((n >= 0) & (n < strips) & (strip_orders(params)[nc] < index)
+             & (jnp.abs(a) < 0.5 * coverage.EMPTY) & (jnp.abs(b) < 0.5 * coverage.EMPTY))
+    v_edge = jnp.where(valid, (1 - w) * a + w * b, st.strip_v[j] - sign * 0.5 * width)
+    return header_error + 0.5 * width - sign * (st.strip_v[j] - v_edge)
 
 
 def body_measures(params: FieldEnvParams, q: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -207,10 +269,14 @@ def reset_env(key: jax.Array, params: FieldEnvParams) -> tuple[jax.Array, FieldS
                                            state.steering_angle, state.last_command, None)
     state = state.replace(gnss=fix, header_integral=integral)
     _, _, distance, flag = _extras(params, track["s_header"], first)
-    zero = jnp.zeros_like(s0)
+    st = f.stations
+    empty = jnp.full(st.plan_lo.shape, coverage.EMPTY, q.dtype)
+    cut_lo, cut_hi = coverage.previous_pass_cuts(
+        jax.random.fold_in(key, coverage.PREVIOUS_DRAW), st, empty, -empty,
+        strip_orders(params) < first)
     return _observation(obs, flag, distance), FieldState(
-        state, row, track["s_header"], track["s_tractor"], first, last, s0, first, zero, zero,
-        zero)
+        state, row, track["s_header"], track["s_tractor"], first, last, s0, cut_lo, cut_hi,
+        bar_of(params, q))
 
 
 def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: FieldEnvParams
@@ -233,8 +299,30 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
     else:
         cut_fill = cut
     new_env = core.next_state(state.env, step, env, cut_fill)
-    # termination and reward (core.outcome with the phase's errors, and the boundary)
+    # the bar's sweep over pass `index`'s work span (the step clipped to its ends)
+    st = f.stations
+    bar = bar_of(params, q)
+    s_old, s_new = state.s_header, track["s_header"]
+    old_uv = header_coordinates(params, index, s_old, state.bar)
+    new_uv = header_coordinates(params, index, s_new, bar)
+    travel = s_new - s_old
+    safe = jnp.where(travel > 0.0, travel, 1.0)
+    f0 = jnp.clip((start - s_old) / safe, 0.0, 1.0)
+    f1 = jnp.clip((end - s_old) / safe, 0.0, 1.0)
+    strip = st.pass_strip[index].astype(jnp.int32)
+    cut_lo, cut_hi = coverage.sweep(st, state.cut_lo, state.cut_hi, strip,
+                                    old_uv + f0 * (new_uv - old_uv),
+                                    old_uv + f1 * (new_uv - old_uv),
+                                    (travel > 0.0) & (f1 > f0))
+    u_header = jnp.mean(new_uv[:, 0])
+    # what the header-error channel, the reward and the corridor see on passes
     header_error, lateral = track["header_error"], track["lateral_offset"]
+    reading = None
+    if f.guidance == "edge":
+        edge = edge_error(params, cut_lo, cut_hi, index, u_header, header_error)
+        header_error = jnp.where(down, edge, header_error)
+        reading = (down, edge + f.edge_noise * step.sensor_noise[9])
+    # termination and reward (core.outcome with the phase's errors, and the boundary)
     joints = joint_angles(q)
     exceeded = jnp.abs(joints) > env.jackknife_angle
     jackknife = exceeded[0] | exceeded[1] | exceeded[2]
@@ -255,41 +343,54 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
     ended = track["s_header"] >= f.header_end[state.last_pass]
     truncated = ((new_env.step_count >= env.max_steps) | ended) & ~terminated
     result = core.Outcome(terminated, cause, truncated, reward, terms)
-    # coverage of the current pass
-    fresh = index != state.cover_pass
-    width = env.aggregate.working_width
-    add_covered, add_missed, add_overlap = coverage_step(width, cut, header_error)
-    covered = jnp.where(fresh, 0.0, state.covered) + add_covered
-    missed = jnp.where(fresh, 0.0, state.missed) + add_missed
-    overlap = jnp.where(fresh, 0.0, state.overlap) + add_overlap
+    # the ground account of the current pass (`coverage`)
+    real = cut_status(params, index, s_new, u_header)
+    area, covered, missed, overlap, recut = account(params, cut_lo, cut_hi, real, strip,
+                                                    state.start_pass)
     obs, fix, integral = row_core._observe(key, params, step.sensor_noise, state.row, track,
                                            q, qd, step.steering_angle, step.command,
-                                           state.env.gnss, state.env.header_integral)
+                                           state.env.gnss, state.env.header_integral,
+                                           header_reading=reading)
     new_env = new_env.replace(gnss=fix, header_integral=integral)
     info = core.step_info(env, state.env, new_env, step, result, q[0], header_error, lateral)
     info.update(heading_error=track["heading_error"], row_s=track["s_header"],
                 row_curvature=track["row_curvature"], header_x=track["header"][0],
                 header_y=track["header"][1], tractor_x=q[0], tractor_y=q[1],
                 row_index=state.row, pass_index=index, phase=flag, phase_distance=distance,
-                pass_covered=covered, pass_missed=missed, pass_overlap=overlap,
-                pass_length=end - start, boundary_clearance=clearance,
+                pass_area=area, pass_covered=covered, pass_missed=missed,
+                pass_overlap=overlap, pass_headland_cut=recut, pass_length=end - start,
+                boundary_clearance=clearance,
                 **{f"excursion_{b}": excursion[i] for i, b in enumerate(BODIES)})
     new_state = FieldState(new_env, state.row, track["s_header"], track["s_tractor"],
-                           state.start_pass, state.last_pass, state.s_start, index, covered,
-                           missed, overlap)
+                           state.start_pass, state.last_pass, state.s_start, cut_lo, cut_hi,
+                           bar)
     return _observation(obs, flag, distance), new_state, reward, terminated, truncated, info
 
 
 def field_record(params: FieldEnvParams, state: FieldState) -> dict[str, jax.Array]:
     """What the evaluation records of a field state (true values): pass_index, phase (0 pass,
-    1 headland), covered, missed, overlap (m^2 of the pass `cover_pass`), cover_pass,
-    clearance (m, + inside the boundary) and excursion (5,) m of each body outside the working
-    area."""
+    1 headland); the ground account (m^2, `coverage`) of the current pass (pass_area: its
+    planned ground counted so far, covered, missed, overlap: double cut, headland_cut) and of
+    the episode's passes so far (episode_area, _covered, _missed, _double, _headland_cut);
+    clearance
+    (m, + inside the boundary) and excursion (5,) m of each body outside the working area."""
     index, down, _ = phase_at(params, state.s_header, state.start_pass)
     clearance, excursion = body_measures(params, state.env.physics[:6])
-    return {"pass_index": index, "phase": jnp.where(down, 0.0, 1.0),
-            "cover_pass": state.cover_pass, "covered": state.covered, "missed": state.missed,
-            "overlap": state.overlap, "clearance": clearance, "excursion": excursion}
+    u_header = jnp.mean(header_coordinates(params, index, state.s_header, state.bar)[:, 0])
+    real = cut_status(params, index, state.s_header, u_header)
+    st = params.field.stations
+    strip = st.pass_strip[index].astype(jnp.int32)
+    area, covered, missed, overlap, recut = account(params, state.cut_lo, state.cut_hi, real,
+                                                    strip, state.start_pass)
+    strips = jnp.arange(st.plan_lo.shape[0])
+    totals = jax.vmap(lambda j: jnp.stack(account(params, state.cut_lo, state.cut_hi, real, j,
+                                                  state.start_pass)))(strips).sum(axis=0)
+    return {"pass_index": index, "phase": jnp.where(down, 0.0, 1.0), "pass_area": area,
+            "covered": covered, "missed": missed, "overlap": overlap, "headland_cut": recut,
+            "episode_area": totals[0], "episode_covered": totals[1],
+            "episode_missed": totals[2], "episode_double": totals[3],
+            "episode_headland_cut": totals[4],
+            "clearance": clearance, "excursion": excursion}
 
 
 def observation_size(params: FieldEnvParams) -> int:

@@ -38,6 +38,7 @@ from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs.common.env_params import EnvParams, make_env_params
 from hemp_env.envs.curved import geometry
 from hemp_env.envs.curved.params import PREVIEW_DISTANCES, PROJECTION_WINDOW, RowEnvParams
+from hemp_env.envs.field.coverage import StationTables, station_tables
 from hemp_env.envs.field.outlines import Footprint, polygon_edges
 from hemp_env.envs.field.planning import (
     Field,
@@ -61,8 +62,16 @@ DEFAULT_PASSES = 2
 """Passes per episode unless given: two passes and the turn between them."""
 
 
+GUIDANCE_MODES = ("gnss", "edge")
+"""What the header-error channel reads on passes: the GNSS's offset from the planned line, or
+the edge sensor's distance from the header's left divider to the standing crop's edge."""
+EDGE_SENSOR_NOISE = 0.03
+"""Standard deviation (m) of the edge sensor's reading (estimate: an ultrasonic or lidar crop
+edge sensor on an irregular stalk edge)."""
+
+
 @pytree_dataclass(meta=("footprint", "lift_header", "headland_speed_ratio", "speed_ramp",
-                        "passes", "start_pass", "name"))
+                        "passes", "start_pass", "name", "guidance", "edge_noise"))
 class FieldTables:
     """The planned field inside jit (shared by every env): boundary (M, 2) and working_area
     (W, 2) polygons (m, counter-clockwise) and their edge tables boundary_edges (M, 7),
@@ -71,7 +80,10 @@ class FieldTables:
     (`outlines.Footprint`, the bodies' outlines); lift_header (bool: the header is lifted in
     the headland); headland_speed_ratio (-); speed_ramp (m); passes (passes per episode,
     0 = the whole field); start_pass (the first pass of every episode, -1 = drawn per
-    episode); name (the field's label). All static but the arrays."""
+    episode); name (the field's label); stations (`coverage.StationTables`: the strip frame
+    the cut ground is kept in); guidance (`GUIDANCE_MODES`: what the header-error channel
+    reads on passes); edge_noise (m, the edge sensor's noise std). All static but the
+    arrays."""
 
     boundary: Any
     working_area: Any
@@ -87,6 +99,9 @@ class FieldTables:
     passes: int = DEFAULT_PASSES
     start_pass: int = -1
     name: str = "field"
+    stations: StationTables | None = None
+    guidance: str = "gnss"
+    edge_noise: float = EDGE_SENSOR_NOISE
 
     @property
     def pass_count(self) -> int:
@@ -209,7 +224,8 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "typical", *
                           headland_width: float | None = None,
                           headland_speed_ratio: float = HEADLAND_SPEED_RATIO,
                           speed_ramp: float = SPEED_RAMP, lift_header: bool = True,
-                          footprint: Footprint | None = None,
+                          footprint: Footprint | None = None, guidance: str = "gnss",
+                          edge_noise: float = EDGE_SENSOR_NOISE,
                           env_params: EnvParams | None = None,
                           preview: tuple[float, ...] = PREVIEW_DISTANCES,
                           auto_length: bool | None = None, **options: Any) -> FieldEnvParams:
@@ -229,6 +245,10 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "typical", *
         raise ValueError(f"headland_speed_ratio must be in (0, 1.5], got {headland_speed_ratio}")
     if not float(speed_ramp) >= 0.0:
         raise ValueError(f"speed_ramp must be >= 0 m, got {speed_ramp}")
+    if guidance not in GUIDANCE_MODES:
+        raise ValueError(f"guidance must be one of {list(GUIDANCE_MODES)}, got {guidance!r}")
+    if not float(edge_noise) >= 0.0:
+        raise ValueError(f"edge_noise must be >= 0 m, got {edge_noise}")
     if headland_width is not None and not float(headland_width) > 0:
         raise ValueError(f"headland_width must be > 0 m, got {headland_width}")
     p = env.aggregate
@@ -250,12 +270,16 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "typical", *
     route, s_of = header_line(plan.path, h, geometry.SPACING)
     geometry.check_followable(route, p)
     start, end, entry = pass_tables(plan, s_of, header_lag(p))
+    max_step = 2.0 * float(np.max(np.asarray(env.initial_speed))) * float(env.ctrl_dt)
+    stations = station_tables(plan.passes, plan.working_area, start,
+                              float(np.asarray(p.working_width)), max_step=max(max_step, 0.5))
     tables = FieldTables(
         np.asarray(f.boundary), np.asarray(plan.working_area), start, end, entry,
         polygon_edges(f.boundary), polygon_edges(plan.working_area), plan_options.footprint,
         bool(lift_header), float(headland_speed_ratio),
         float(speed_ramp), 0 if passes is None else count,
-        -1 if start_pass is None and passes is not None else int(start_pass or 0), f.name)
+        -1 if start_pass is None and passes is not None else int(start_pass or 0), f.name,
+        stations, guidance, float(edge_noise))
     length_given = env_params is not None or any(k in options for k in (
         "episode_duration", "max_steps"))
     if auto_length if auto_length is not None else not length_given:
