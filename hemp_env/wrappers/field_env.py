@@ -30,7 +30,7 @@ from hemp_env.wrappers.row_env import HempHarvesterRowEnv, _with_points
 from hemp_env.wrappers.vector import HempHarvesterVectorEnv
 
 FIELD_OPTIONS = ("field", "passes", "start_pass", "headland_width", "headland_speed_ratio",
-                 "speed_ramp", "lift_header", *OPTIONS)
+                 "speed_ramp", "lift_header", "guidance", "edge_noise", *OPTIONS)
 """The `gymnasium.make` options of HempHarvesterField-v2."""
 
 
@@ -84,17 +84,22 @@ class HempHarvesterFieldEnv(HempHarvesterRowEnv):
     the last pass.
 
     ## Info
-    The curved-row env's, plus pass_index, phase, phase_distance, pass_covered, pass_missed,
-    pass_overlap (m^2 of the current pass, against the plan), pass_length (m),
+    The curved-row env's, plus pass_index, phase, phase_distance, pass_area, pass_covered,
+    pass_missed, pass_overlap, pass_headland_cut (m^2 of the current pass so far, measured on
+    the ground against the plan and the neighbours' real edges: `hemp_env.envs.field.coverage`),
+    pass_length (m),
     boundary_clearance (m), excursion_<body> (m outside the working area: tractor, harvester,
     header, hitch, trailer); the reset's info has start_pass.
 
     ## Arguments
     `gymnasium.make("hemp_env:HempHarvesterField-v2", field="rectangle", scenario="typical",
     passes=2, start_pass=None, headland_width=None, headland_speed_ratio=0.75, speed_ramp=5,
-    lift_header=True, render_mode=None, env_params=None, **options)`: `field` a shipped name
+    lift_header=True, guidance="gnss", edge_noise=0.03, render_mode=None, env_params=None,
+    **options)`: `field` a shipped name
     (`rectangle`, `trapezoid`, `concave_edge`), a .geojson/.csv file, (K, 2) boundary vertices
-    (m) or a `Field`; `options` as the straight env's; `env_params` an `EnvParams` or a whole
+    (m) or a `Field`; `guidance` what the header-error channel reads on passes ("gnss": the
+    offset from the planned line; "edge": the edge sensor's distance from the header's left
+    divider to the standing crop's edge, `edge_noise` m std); `options` as the straight env's; `env_params` an `EnvParams` or a whole
     `FieldEnvParams`.
     """
 

@@ -217,7 +217,7 @@ def quad_sections(st: StationTables, quad: jax.Array) -> tuple[jax.Array, jax.Ar
     """(first station index k0, lo, hi (window,)) of the quadrilateral `quad` (4, 2) of (u, v)
     corners in order: its hull's section with each station line of the window from k0."""
     count = st.plan_lo.shape[1]
-    k0 = jnp.floor((jnp.min(quad[:, 0]) - st.u0) / st.spacing).astype(jnp.int32) + 1
+    k0 = jnp.floor((jnp.min(quad[:, 0]) - st.u0) / st.spacing).astype(jnp.int32)
     k0 = jnp.clip(k0, 0, count - st.window)
     u = st.u0 + st.spacing * (k0 + jnp.arange(st.window, dtype=quad.dtype))
     p, q = quad, jnp.roll(quad, -1, axis=0)
@@ -236,6 +236,7 @@ def sweep(st: StationTables, cut_lo: jax.Array, cut_hi: jax.Array, strip: jax.Ar
     """(cut_lo, cut_hi) (J, K) with the bar's sweep from `old` to `new` ((2, 2) (u, v) of its
     left and right ends) added to strip `strip`'s stations where `active`."""
     quad = jnp.stack([old[0], old[1], new[1], new[0]])
+    strip = jnp.asarray(strip, jnp.int32)
     k0, lo, hi = quad_sections(st, quad)
     row_lo = jax.lax.dynamic_slice(cut_lo[strip], (k0,), (st.window,))
     row_hi = jax.lax.dynamic_slice(cut_hi[strip], (k0,), (st.window,))
