@@ -99,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                  task_row(args.env_id, args.row), args.row_seed,
                                  args.aggregate, args.gnss_faults, args.field,
                                  args.passes or None, args.terms_off,
-                                 args.initial_perturbation)
+                                 args.initial_perturbation, args.guidance)
     except (ValueError, FileNotFoundError) as err:
         return fail(err)
     if results.get("field_table"):  # the field task: what it cut and missed comes first
@@ -140,7 +140,8 @@ def written_files(out: Path) -> str:
 def task_line(args: argparse.Namespace, specs: Sequence[str]) -> str:
     """The evaluation's first line: its policies, task, scenario, row or field, faults and
     episodes."""
-    where = (f", field {args.field or DEFAULT_FIELD}, {args.passes or 'all'} passes per episode"
+    where = (f", field {args.field or DEFAULT_FIELD}, {args.passes or 'all'} passes per episode, "
+             f"guidance {args.guidance}"
              if args.env_id == FIELD_ENV_ID else
              f", row {task_row(args.env_id, args.row)}" if args.env_id != ENV_IDS[0] else "")
     names = [spec.split("=", 1)[0] for spec in specs]

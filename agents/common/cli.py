@@ -19,6 +19,7 @@ from hemp_env import canonical_env_id
 from hemp_env._names import check_names
 from hemp_env.envs.common.disturbances import SCENARIO_ALIASES, SCENARIOS
 from hemp_env.envs.common.rewards import REWARD_FORMS
+from hemp_env.envs.field.params import GUIDANCE_MODES
 
 DEFAULT_ROW = "random"
 """The row of HempHarvesterCurved-v2 when `--row` is not given."""
@@ -51,7 +52,7 @@ def scenario_arg(text: str) -> str:
 def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool = True,
              aggregate: bool = True, field: bool = False) -> None:
     """`--env-id`, `--scenario`, `--row` and `--aggregate` of the task to play; with `field`
-    also the field task's id, `--field` and `--passes`."""
+    also the field task's id, `--field`, `--passes` and `--guidance`."""
     if env_id:
         ids = EVAL_ENV_IDS if field else ENV_IDS
         parser.add_argument("--env-id", default=ENV_IDS[0], choices=ids, type=canonical_env_id,
@@ -66,6 +67,11 @@ def add_task(parser: argparse.ArgumentParser, *, env_id: bool = True, row: bool 
         parser.add_argument("--passes", type=int, default=2,
                             help=f"{FIELD_ENV_ID} only: passes per episode, from a drawn pass; "
                                  f"0: the whole field (default: %(default)s)")
+        parser.add_argument("--guidance", default="gnss", choices=GUIDANCE_MODES,
+                            help=f"{FIELD_ENV_ID} only: what the header-error channel reads on "
+                                 f"passes: the GNSS's offset from the planned line or the edge "
+                                 f"sensor's distance to the standing crop's edge (default: "
+                                 f"%(default)s)")
     parser.add_argument("--scenario", default="typical", type=scenario_arg,
                         choices=list(SCENARIOS),
                         help="disturbance scenario; field is read as typical (default: "

@@ -45,17 +45,20 @@ def start_perturbation(scenario: str, scale: float) -> dict[str, float]:
 def task_params(env_id: str = ENV_IDS[0], scenario: str = "typical", row: str = "random",
                 row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
                 field: str | None = None, passes: int | None = DEFAULT_PASSES,
-                **options: Any) -> Any:
+                guidance: str = "gnss", **options: Any) -> Any:
     """The straight row's `EnvParams` of the scenario (with `make_env_params` `options`), the curved
     row's `RowEnvParams` of them on `row` (random rows from the pool `row_seed`), or the field env's
     `FieldEnvParams` on `field` (a shipped name or file; `passes` per episode, None: the whole
-    field); `aggregate` a parameter file (.toml/.json) of the machine. `ValueError` for an unknown
-    env id or a field given for another task."""
+    field; `guidance` what the header-error channel reads on passes, "gnss" or "edge");
+    `aggregate` a parameter file (.toml/.json) of the machine. `ValueError` for an unknown env
+    id or a field or guidance given for another task."""
     env_id = canonical_env_id(env_id)
     if env_id not in EVAL_ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}; valid ids: {list(EVAL_ENV_IDS)}")
     if field is not None and env_id != FIELD_ENV_ID:
         raise ValueError(f"a field ({field}) needs --env-id {FIELD_ENV_ID}")
+    if guidance != "gnss" and env_id != FIELD_ENV_ID:
+        raise ValueError(f"--guidance {guidance} needs --env-id {FIELD_ENV_ID}")
     if aggregate is not None:
         options["aggregate"] = AggregateParams.load(aggregate)
     params = make_env_params(scenario, **options)
@@ -63,7 +66,7 @@ def task_params(env_id: str = ENV_IDS[0], scenario: str = "typical", row: str = 
         return params
     if env_id == FIELD_ENV_ID:
         return make_field_env_params(DEFAULT_FIELD if field is None else field,
-                                     env_params=params, passes=passes,
+                                     env_params=params, passes=passes, guidance=guidance,
                                      auto_length=not any(k in options for k in (
                                          "episode_duration", "max_steps")))
     return make_row_env_params(row, env_params=params, row_seed=row_seed)

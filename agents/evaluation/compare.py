@@ -135,13 +135,14 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "typical", episodes: in
                    row_seed: int = HELD_OUT_ROW_SEED, aggregate: str | None = None,
                    gnss_faults: bool = False, field: str | None = None,
                    passes: int | None = 2, terms_off: Sequence[str] = (),
-                   start_scale: float = 1.0) -> dict[str, Any]:
+                   start_scale: float = 1.0, guidance: str = "gnss") -> dict[str, Any]:
     """`evaluate` for policy specs on `episodes` episodes of a named scenario (on curved rows: of a
     row, on the field task: of `field` with `passes` per episode, see
     `agents.common.tasks.task_params`; `aggregate` a machine's parameter file; `gnss_faults` the
     GNSS fix faults of `hemp_env.envs.common.gnss` over the scenario; `terms_off` disturbance terms
     of the scenario switched off, names of `hemp_env.envs.common.disturbances.TERMS`: the same seeds
-    draw the same values of the terms left on); `start_scale` scales the scenario's initial
+    draw the same values of the terms left on; `guidance` the field task's, "gnss" or "edge");
+    `start_scale` scales the scenario's initial
     perturbation (2: twice the std of the start offsets, to probe how far from the row a controller
     still recovers)."""
     if episodes < 1:
@@ -153,13 +154,13 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "typical", episodes: in
     params = task_params(env_id, scenario, row, row_seed, aggregate, gnss_faults=gnss_faults,
                          observe_fix_quality=gnss_faults,
                          terms={name: False for name in terms_off}, **start,
-                         **({"field": field, "passes": passes} if env_id == FIELD_ENV_ID
-                            else {}))
+                         **({"field": field, "passes": passes, "guidance": guidance}
+                            if env_id == FIELD_ENV_ID else {}))
     policies = resolve_policies(specs, params)
     if env_id == FIELD_ENV_ID:
         notes = [f"{env_id} on field `{field or DEFAULT_FIELD}`, "
-                 f"{passes or 'all'} passes per episode from a drawn pass: errors in the "
-                 f"route's frame."]
+                 f"{passes or 'all'} passes per episode from a drawn pass, guidance "
+                 f"{guidance}: errors in the route's frame."]
     else:
         notes = [] if env_id == ENV_IDS[0] else [
             f"{env_id} on row `{row}`" + (f" (pool seed {row_seed})" if row in POOLS

@@ -2,15 +2,18 @@
 
 Per pass the header worked (from its drop at the working edge to its lift):
 
-- missed and double-cut area (m^2, and % of the pass's planned strip B x length): the env's
-  per-pass sums against the plan (`hemp_env.envs.field.core.coverage_step`: the strip on the
-  left is taken as cut, the one on the right as cut later on its own line);
+- missed and double-cut area (m^2, and % of the pass's planned ground): measured on the ground
+  (`hemp_env.envs.field.coverage`: the header bar swept while it is down, against the planned
+  working area and the neighbours' real cut edges; a neighbour cut later counts with its
+  planned strip), read when the header lifts;
 - row-entry settling distance (m): from the header's drop to the first point from which the
   header stays within `SETTLE_TOLERANCE` (5 cm) of the pass line for `SETTLE_HOLD` m (the
   pass length where it never does; such passes are counted as `unsettled_passes`).
 
 Per turn (between two passes of an episode): the turn time (s, header lifted to header down).
-Per episode: the headland width used (the farthest any body reaches outside the working area,
+Per episode: the share (%) of its passes' planned ground missed and double cut at its end (each
+pass against its neighbours' real cuts of the whole episode; for a whole-field run, the field's),
+its time (min), its turns, the headland width used (the farthest any body reaches outside the working area,
 m), the smallest clearance of any body to the boundary (m), and whether it completed (not
 terminated, its last pass worked to the end). Terminations and their causes are the common
 metrics' (`terminated`, `termination_causes`: corridor, jackknife, non_finite, boundary).
@@ -34,6 +37,10 @@ FIELD_COLUMNS = (
     ("missed_pct", "missed (%)", "{:.2f}"),
     ("double_cut_m2_per_pass", "double cut (m^2/pass)", "{:.2f}"),
     ("double_cut_pct", "double cut (%)", "{:.2f}"),
+    ("episode_missed_pct", "episode missed (%)", "{:.2f}"),
+    ("episode_double_cut_pct", "episode double cut (%)", "{:.2f}"),
+    ("episode_time_min", "time (min)", "{:.1f}"),
+    ("turns", "turns", "{:.1f}"),
     ("settling_m", "settling (m)", "{:.1f}"),
     ("settling_p95_m", "settling p95 (m)", "{:.1f}"),
     ("unsettled_passes", "unsettled", "{}"),
@@ -41,6 +48,7 @@ FIELD_COLUMNS = (
     ("headland_used_m", "headland used (m)", "{:.1f}"),
     ("clearance_min_m", "min clearance (m)", "{:.2f}"),
     ("completed", "completed", "{}"),
+    ("terminated", "terminated", "{}"),
 )
 """(key, title, format) of the field metrics' table."""
 
@@ -61,15 +69,16 @@ def settling_distance(s: np.ndarray, error: np.ndarray, start: float) -> float:
 
 def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
     """Per episode: lists of the passes' values (pass index, missed, double cut (m^2 and %),
-    settling (m)), the turn times (s), headland used (m), min clearance (m), completed."""
+    settling (m)), the turn times (s), the episode's missed and double-cut share (%), time
+    (min), headland used (m), min clearance (m), completed."""
     f = batch.params.field
     start, end = np.asarray(f.header_start), np.asarray(f.header_end)
-    width = float(np.asarray(batch.env_params.aggregate.working_width))
     dt = float(batch.env_params.ctrl_dt)
     x = batch.extra
     out: dict[str, list[Any]] = {k: [] for k in (
         "passes", "missed_m2", "missed_pct", "double_cut_m2", "double_cut_pct", "settling_m",
-        "turn_time_s", "headland_used_m", "clearance_min_m", "completed")}
+        "turn_time_s", "episode_missed_pct", "episode_double_cut_pct", "episode_time_min",
+        "headland_used_m", "clearance_min_m", "completed")}
     for i in range(batch.n_episodes):
         n = int(batch.length[i])
         phase, index = x["phase"][i, :n + 1], x["pass_index"][i, :n + 1].astype(int)
@@ -79,7 +88,7 @@ def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
             t0, t1 = int(on[0]), int(on[-1])
             if t1 >= n:  # the episode ended on this pass: not worked to its end
                 continue
-            area = width * float(end[k] - start[k])
+            area = float(x["pass_area"][i, t1 + 1])
             missed, double = float(x["missed"][i, t1 + 1]), float(x["overlap"][i, t1 + 1])
             settle = settling_distance(batch.x1[i, t0:t1 + 1], batch.header_error[i, t0:t1 + 1],
                                        float(start[k]))
@@ -98,6 +107,10 @@ def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
         out["settling_m"].append(values["s"])
         out["turn_time_s"].append([(b[0] - a[1]) * dt for a, b in zip(spans[:-1], spans[1:],
                                                                         strict=True)])
+        total = max(float(x["episode_area"][i, n]), 1e-12)
+        out["episode_missed_pct"].append(100.0 * float(x["episode_missed"][i, n]) / total)
+        out["episode_double_cut_pct"].append(100.0 * float(x["episode_double"][i, n]) / total)
+        out["episode_time_min"].append(n * dt / 60.0)
         out["headland_used_m"].append(float(np.max(x["excursion"][i, :n + 1])))
         out["clearance_min_m"].append(float(np.min(x["clearance"][i, :n + 1])))
         last = index[0] + f.passes - 1 if f.passes else f.pass_count - 1
@@ -135,6 +148,11 @@ def field_policy_metrics(batch: EpisodeBatch) -> dict[str, Any]:
         "settling_p95_m": float(np.percentile(settle, 95)) if settle.size else float("nan"),
         "unsettled_passes": int(np.sum(unsettled)),
         "turn_time_s": mean(turns),
+        "episode_missed_pct": mean(np.asarray(per["episode_missed_pct"])),
+        "episode_double_cut_pct": mean(np.asarray(per["episode_double_cut_pct"])),
+        "episode_time_min": mean(np.asarray(per["episode_time_min"])),
+        "turns": mean(np.asarray([len(t) for t in per["turn_time_s"]], np.float64)),
+        "terminated": int(np.sum(batch.terminated)),
         "headland_used_m": float(np.max(per["headland_used_m"])),
         "clearance_min_m": float(np.min(per["clearance_min_m"])),
         "completed": int(np.sum(per["completed"])),

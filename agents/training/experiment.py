@@ -51,11 +51,13 @@ def peak_memory_mb() -> float:
 
 def run_task_tag(args: TrainArgs) -> str:
     """The task part of a default run folder's name: the scenario, `_gnss` through GNSS faults
-    and, on the field task, the field (`rectangle`, `random7`, a boundary file's stem)."""
+    and, on the field task, the field (`rectangle`, `random7`, a boundary file's stem) and
+    `_edge` under edge guidance."""
     tag = args.scenario + ("_gnss" if args.gnss_faults else "")
     if args.env_id == FIELD_ENV_ID:
         field = args.field or DEFAULT_FIELD
         tag += "_" + re.sub(r"[^A-Za-z0-9_]", "", Path(field).stem if "." in field else field)
+        tag += "_edge" if args.guidance == "edge" else ""
     return tag
 
 

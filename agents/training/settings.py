@@ -28,7 +28,7 @@ from hemp_env import canonical_env_id, reward_form_of
 from hemp_env._names import suggestion, unknown_name
 from hemp_env.envs.common.disturbances import SCENARIO_ALIASES, SCENARIOS, scenario_name
 from hemp_env.envs.common.rewards import REWARD_FORMS
-from hemp_env.envs.field.params import DEFAULT_PASSES
+from hemp_env.envs.field.params import DEFAULT_PASSES, GUIDANCE_MODES
 
 BACKENDS = ("sb3", "jax")
 JAX_ALGORITHMS = ("ppo", "apg")
@@ -102,6 +102,10 @@ class TrainArgs:
                                metavar="FIELD")
     passes: int = _field(DEFAULT_PASSES, f"{FIELD_ENV_ID} only: passes per episode (and the "
                          "turns between), from a pass drawn per episode")
+    guidance: str = _field("gnss", f"{FIELD_ENV_ID} only: what the header-error channel reads "
+                           "on passes (gnss: the offset from the planned line; edge: the edge "
+                           "sensor's distance to the standing crop's edge)",
+                           choices=GUIDANCE_MODES)
     row: str | None = _field(None, f"{ENV_IDS[1]} only: the row to train on (a built-in name "
                              "such as random, mixed, arc:60, s_curve, a shipped row or a "
                              ".csv/.geojson file; default: random)")
@@ -207,6 +211,8 @@ class TrainArgs:
             raise ValueError(f"--field {self.field} needs --env-id {FIELD_ENV_ID}")
         if self.passes < 1:
             raise ValueError(f"--passes must be >= 1, got {self.passes}")
+        if self.guidance != "gnss" and self.env_id != FIELD_ENV_ID:
+            raise ValueError(f"--guidance {self.guidance} needs --env-id {FIELD_ENV_ID}")
         self.scenario = scenario_name(self.scenario)
         task_row(self.env_id, self.row)
         reward_overrides(self.reward)
@@ -293,6 +299,6 @@ def make_params(args: TrainArgs) -> Any:
     if args.initial_perturbation != 1.0:
         options["disturbance"] = start_perturbation(args.scenario, args.initial_perturbation)
     if args.env_id == FIELD_ENV_ID:
-        options.update(field=args.field, passes=args.passes)
+        options.update(field=args.field, passes=args.passes, guidance=args.guidance)
     return training_params(args.env_id, args.scenario, task_row(args.env_id, args.row),
                            aggregate=args.aggregate, **options)
