@@ -11,10 +11,10 @@ Per pass the header worked (from its drop at the working edge to its lift):
   pass length where it never does; such passes are counted as `unsettled_passes`).
 
 Per turn (between two passes of an episode): the turn time (s, header lifted to header down).
-Per episode: the share (%) of its passes' planned ground missed and double cut at its end (each
-pass against its neighbours' real cuts of the whole episode; for a whole-field run, the field's),
-its time (min), its turns, the headland width used (the farthest any body reaches outside the working area,
-m), the smallest clearance of any body to the boundary (m), and whether it completed (not
+Per episode: the share (%) of its passes' planned ground missed and double cut at its end
+(each pass against its neighbours' real cuts of the whole episode; for a whole-field run, the
+field's), its time (min), its turns, the headland width used (the farthest any body reaches
+outside the working area, m), the smallest clearance of any body to the boundary (m), and whether it completed (not
 terminated, its last pass worked to the end). Terminations and their causes are the common
 metrics' (`terminated`, `termination_causes`: corridor, jackknife, non_finite, boundary).
 """
@@ -72,7 +72,7 @@ def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
     settling (m)), the turn times (s), the episode's missed and double-cut share (%), time
     (min), headland used (m), min clearance (m), completed."""
     f = batch.params.field
-    start, end = np.asarray(f.header_start), np.asarray(f.header_end)
+    start = np.asarray(f.header_start)
     dt = float(batch.env_params.ctrl_dt)
     x = batch.extra
     out: dict[str, list[Any]] = {k: [] for k in (

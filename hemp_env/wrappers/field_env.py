@@ -99,8 +99,8 @@ class HempHarvesterFieldEnv(HempHarvesterRowEnv):
     (`rectangle`, `trapezoid`, `concave_edge`), a .geojson/.csv file, (K, 2) boundary vertices
     (m) or a `Field`; `guidance` what the header-error channel reads on passes ("gnss": the
     offset from the planned line; "edge": the edge sensor's distance from the header's left
-    divider to the standing crop's edge, `edge_noise` m std); `options` as the straight env's; `env_params` an `EnvParams` or a whole
-    `FieldEnvParams`.
+    divider to the standing crop's edge, `edge_noise` m std); `options` as the straight env's;
+    `env_params` an `EnvParams` or a whole `FieldEnvParams`.
     """
 
     def __init__(self, field: Any = None, scenario: str = "typical",
