@@ -14,8 +14,8 @@ Per turn (between two passes of an episode): the turn time (s, header lifted to 
 Per episode: the share (%) of its passes' planned ground missed and double cut at its end
 (each pass against its neighbours' real cuts of the whole episode; for a whole-field run, the
 field's), its time (min), its turns, the headland width used (the farthest any body reaches
-outside the working area, m), the smallest clearance of any body to the boundary (m), and whether it completed (not
-terminated, its last pass worked to the end). Terminations and their causes are the common
+outside the working area, m), the smallest clearance of any body to the boundary (m), and
+whether it completed (not terminated, its last pass worked to the end). Terminations and their causes are the common
 metrics' (`terminated`, `termination_causes`: corridor, jackknife, non_finite, boundary).
 """
 
