@@ -15,8 +15,9 @@ Per episode: the share (%) of its passes' planned ground missed and double cut a
 (each pass against its neighbours' real cuts of the whole episode; for a whole-field run, the
 field's), its time (min), its turns, the headland width used (the farthest any body reaches
 outside the working area, m), the smallest clearance of any body to the boundary (m), and
-whether it completed (not terminated, its last pass worked to the end). Terminations and their causes are the common
-metrics' (`terminated`, `termination_causes`: corridor, jackknife, non_finite, boundary).
+whether it completed (not terminated, its last pass worked to the end). Terminations and their
+causes are the common metrics' (`terminated`, `termination_causes`: corridor, jackknife,
+non_finite, boundary).
 """
 
 from __future__ import annotations
