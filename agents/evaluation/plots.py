@@ -123,3 +123,74 @@ def episode_gif(batch: EpisodeBatch, episode: int, path: Path, title: str = "",
               for f in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=100, loop=0,
                    optimize=True)
+
+
+COVERAGE_TOLERANCE = 0.01
+"""Share of a station's planned ground (1.9 cm of a 1.9 m strip) missed or double cut above
+which the coverage map colours it."""
+
+
+def coverage_cells(batch: EpisodeBatch, episode: int) -> tuple[np.ndarray, np.ndarray,
+                                                                np.ndarray]:
+    """(X, Y) (J + 1, K + 1) world corners (m) of the strips' station cells and their classes
+    (J, K): NaN not counted, 0 cut once, 1 missed, 2 double cut, 3 both (above
+    `COVERAGE_TOLERANCE` of the station's planned ground), 4 cut before the episode (the drawn
+    previous passes) at the episode's end."""
+    import jax
+
+    from hemp_env.envs.field.core import station_accounts
+
+    st = batch.params.field.stations
+    state = jax.tree_util.tree_map(lambda leaf: leaf[episode], batch.final_state)
+    account = np.asarray(station_accounts(batch.params, state))
+    planned, missed, double = account[..., 0], account[..., 2], account[..., 3]
+    width = float(np.asarray(batch.env_params.aggregate.working_width))
+    origin, normal = np.asarray(st.origin), np.asarray(st.normal)
+    # cell corners: half a spacing either side of each station, half a width either side
+    mid = np.concatenate([origin[:1] - 0.5 * (origin[1] - origin[0]),
+                          0.5 * (origin[1:] + origin[:-1]),
+                          origin[-1:] + 0.5 * (origin[-1] - origin[-2])])
+    mid_normal = np.concatenate([normal[:1], 0.5 * (normal[1:] + normal[:-1]), normal[-1:]])
+    v = np.concatenate([np.asarray(st.strip_v) - 0.5 * width,
+                        np.asarray(st.strip_v)[-1:] + 0.5 * width])
+    corners = mid[None, :, :] + v[:, None, None] * mid_normal[None, :, :]
+    share = np.maximum(planned, 1e-12)
+    classes = ((missed / share > COVERAGE_TOLERANCE).astype(float)
+               + 2.0 * (double / share > COVERAGE_TOLERANCE))
+    classes = np.where(planned > 0.0, classes, np.nan)
+    before = (np.asarray(state.cut_hi) > np.asarray(state.cut_lo)) & (
+        np.asarray(st.plan_hi) > np.asarray(st.plan_lo))
+    classes = np.where(np.isnan(classes) & before, 4.0, classes)
+    return corners[..., 0], corners[..., 1], classes
+
+
+def coverage_map(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
+    """The field's ground at the end of each policy's first episode: its passes' stations cut
+    once (green), missed (red), double cut (blue) or both (purple), the strips cut before it
+    (grey), the boundary and the working area outlined."""
+    from matplotlib.colors import ListedColormap
+
+    n = len(batches)
+    first = next(iter(batches.values()))
+    f = first.params.field
+    boundary, working = np.asarray(f.boundary), np.asarray(f.working_area)
+    span = np.ptp(boundary, axis=0)
+    size = 5.0 * span / max(span)
+    fig, axes = plt.subplots(1, n, figsize=(size[0] * n + 0.5, size[1] + 0.9), squeeze=False)
+    colours = ListedColormap(["#9ccf8f", "#d62728", "#1f77b4", "#9467bd", "#c7c7c7"])
+    for ax, (name, batch) in zip(axes[0], batches.items(), strict=True):
+        x, y, classes = coverage_cells(batch, 0)
+        ax.pcolormesh(x, y, classes, cmap=colours, vmin=-0.5, vmax=4.5, shading="flat")
+        for outline, style in ((boundary, "k-"), (working, "k:")):
+            closed = np.vstack([outline, outline[:1]])
+            ax.plot(closed[:, 0], closed[:, 1], style, lw=0.8)
+        ax.set_aspect("equal")
+        ax.set_title(f"{name} (seed {int(batch.seeds[0])})", fontsize=9, loc="left")
+        ax.tick_params(labelsize=7)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colours(i)) for i in range(5)]
+    fig.legend(handles, ["cut once", "missed", "double cut", "missed and double cut",
+                         "cut before the episode"],
+               loc="lower center", ncol=5, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -152,6 +152,11 @@ def write_outputs(out_dir: Path, results: Mapping[str, Any], params: Any,
         *field_notes(), "",
         *notes,
     ]
+    if getattr(first.params, "field", None) is not None:
+        lines += ["", "## Coverage map", "",
+                  "The ground at the end of each policy's first episode (`coverage_map.png`: "
+                  "stations cut once green, missed red, double cut blue, both purple; "
+                  "`hemp_env.envs.field.coverage`).", "", "![coverage map](coverage_map.png)"]
     paths["report"].write_text("\n".join(lines).rstrip() + "\n")
     with paths["json"].open("w") as handle:
         json.dump({"seeds": results["seeds"], "n_episodes": first.n_episodes,
@@ -168,6 +173,9 @@ def write_outputs(out_dir: Path, results: Mapping[str, Any], params: Any,
             writer.writerow([name, *(m[c] for c in METRIC_COLUMNS)])
     plots.lateral_error(batches, paths["lateral_error"])
     plots.trajectories(batches, paths["trajectories"])
+    if getattr(first.params, "field", None) is not None:  # the field task: its cut ground
+        paths["coverage_map"] = out_dir / "coverage_map.png"
+        plots.coverage_map(batches, paths["coverage_map"])
     for name in animate:
         path = out_dir / f"episode_{_file_name(name)}.gif"
         plots.episode_gif(batches[name], 0, path, title=name)

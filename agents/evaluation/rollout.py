@@ -71,7 +71,8 @@ class EpisodeBatch:
     x1 is the header's arc length (m). extra: the task core's own records
     (`CoreFunctions.record`; the field's `hemp_env.envs.field.core.field_record`: pass index,
     phase, coverage sums, clearance, excursions), each (N, T+1); empty on the row tasks. kind:
-    the task's `CoreFunctions`.
+    the task's `CoreFunctions`. final_state: the task's state (batched, N) at each episode's
+    end (the field's cut ground: `hemp_env.envs.field.core.station_accounts`).
     """
 
     params: Any
@@ -100,6 +101,7 @@ class EpisodeBatch:
     row_curvature: np.ndarray
     extra: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     kind: CoreFunctions | None = None
+    final_state: Any = None
 
     @property
     def n_episodes(self) -> int:
@@ -147,6 +149,15 @@ def _record(kind: CoreFunctions, params: Any, state: Any) -> dict[str, jax.Array
         "slope": cross_slope(d, env_state.field, measures["tractor_along"]),
         **{f"extra_{k}": v for k, v in extra.items()},
     }
+
+
+@jax.jit
+def _keep_where(kept: Any, state: Any, mask: jax.Array) -> Any:
+    """`state` where `mask` (N,) else `kept` (batched pytrees of one structure)."""
+    def pick(a, b):
+        return jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - 1)), b, a)
+
+    return jax.tree_util.tree_map(pick, kept, state)
 
 
 @partial(jax.jit, static_argnums=0)
@@ -210,6 +221,7 @@ def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
     terminated = np.zeros(n, dtype=bool)
     cause = np.zeros(n, dtype=np.int64)
     policy_state: Any = None
+    final: Any = None
     episode_start = np.ones(n, dtype=bool)
     for t in range(1, horizon + 1):
         actions, policy_state = policy_actions(policy, obs, policy_state, episode_start, n)
@@ -228,12 +240,15 @@ def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
         terminated |= new_term
         cause = np.where(new_term, np.asarray(code), cause)
         length = np.where(ended, t, length)
+        if ended.any():
+            final = state if final is None else _keep_where(final, state, jnp.asarray(ended))
         done |= ended
         beat()
         if progress is not None:
             progress(1)
         if done.all():
             break
+    final = state if final is None else _keep_where(final, state, jnp.asarray(~done))
     steps = len(rewards)
     valid = np.arange(steps)[None, :] <= length[:, None]
     stacked = {k: np.stack(v, axis=1).astype(np.float64) for k, v in records.items()}
@@ -242,4 +257,4 @@ def run_episodes(policy: Policy, params: Any, seeds: Sequence[int],
                         terminated=terminated,
                         cause=np.asarray(core.TERMINATION_CAUSES)[cause], valid=valid,
                         reward=np.stack(rewards, axis=1), command=np.stack(commands, axis=1),
-                        **stacked)
+                        final_state=final, **stacked)

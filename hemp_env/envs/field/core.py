@@ -160,19 +160,20 @@ def cut_status(params: FieldEnvParams, index: jax.Array, s_header: jax.Array,
 
 
 def account(params: FieldEnvParams, cut_lo: jax.Array, cut_hi: jax.Array, real: jax.Array,
-            j: jax.Array, first: jax.Array) -> tuple[jax.Array, ...]:
+            j: jax.Array, first: jax.Array, per_station: bool = False
+            ) -> tuple[jax.Array, ...]:
     """(planned, covered, missed, double cut, headland cut) m^2 of strip j
-    (`coverage.strip_account`) with
-    the cut status `real` (J, K) of `cut_status`, over its stations counted in the episode
-    from pass `first` (none for a strip cut before it)."""
+    (`coverage.strip_account`; `per_station`: (K,) each, `coverage.station_account`) with the
+    cut status `real` (J, K) of `cut_status`, over its stations counted in the episode from
+    pass `first` (none for a strip cut before it)."""
     order = strip_orders(params)
     strips = order.shape[0]
     jl, jr = jnp.maximum(j - 1, 0), jnp.minimum(j + 1, strips - 1)
     counted = real[j] & (order[j] >= first)
     earlier = jnp.stack([order[jl] < order[j], order[jr] < order[j]])
-    return coverage.strip_account(params.field.stations, cut_lo, cut_hi, j, counted,
-                                  jnp.stack([real[jl], real[jr]]),
-                                  jnp.broadcast_to(earlier[:, None], real[:2].shape))
+    of = coverage.station_account if per_station else coverage.strip_account
+    return of(params.field.stations, cut_lo, cut_hi, j, counted,
+              jnp.stack([real[jl], real[jr]]), jnp.broadcast_to(earlier[:, None], real[:2].shape))
 
 
 def header_coordinates(params: FieldEnvParams, index: jax.Array, s_header: jax.Array,
@@ -391,6 +392,20 @@ def field_record(params: FieldEnvParams, state: FieldState) -> dict[str, jax.Arr
             "episode_missed": totals[2], "episode_double": totals[3],
             "episode_headland_cut": totals[4],
             "clearance": clearance, "excursion": excursion}
+
+
+@jax.jit
+def station_accounts(params: FieldEnvParams, state: FieldState) -> jax.Array:
+    """(J, K, 5) the ground account of every strip's stations in `state` (one env's: planned,
+    covered, missed, double cut, headland cut m^2 per station, `account`): the coverage map
+    of an episode's end."""
+    index, _, _ = phase_at(params, state.s_header, state.start_pass)
+    u_header = jnp.mean(header_coordinates(params, index, state.s_header, state.bar)[:, 0])
+    real = cut_status(params, index, state.s_header, u_header)
+    strips = jnp.arange(params.field.stations.plan_lo.shape[0])
+    return jax.vmap(lambda j: jnp.stack(account(params, state.cut_lo, state.cut_hi, real, j,
+                                                state.start_pass, per_station=True),
+                                        axis=-1))(strips)
 
 
 def observation_size(params: FieldEnvParams) -> int:

@@ -69,9 +69,10 @@ class StationTables:
     pass i (P,): pass_strip (its strip j), pass_sign (+1 along F, -1 against it),
     pass_route_s (P, K) the route arc length (m) of its strip's station points; for each
     strip j (J,): strip_v (m, its centre's v), strip_pass (the pass that cuts it, -1 none),
-    plan_lo, plan_hi (J, K) its planned ground's section (m of v, empty as `EMPTY`);
-    spacing (m); window (stations one step's sweep may reach). Integer tables are stored as
-    floats (the field tables' dtype)."""
+    plan_lo, plan_hi (J, K) its planned ground's section (m of v, empty as `EMPTY`); origin,
+    normal (K, 2): each station's point on F and F's right normal there (m, world: the station
+    line is origin + v normal); spacing (m); window (stations one step's sweep may reach).
+    Integer tables are stored as floats (the field tables' dtype)."""
 
     u0: Any
     pass_strip: Any
@@ -81,6 +82,8 @@ class StationTables:
     strip_pass: Any
     plan_lo: Any
     plan_hi: Any
+    origin: Any = None
+    normal: Any = None
     spacing: float = STATION_SPACING
     window: int = 16
 
@@ -171,7 +174,8 @@ def station_tables(passes: list[Any], working_area: np.ndarray, header_start: np
     window = int(math.ceil((width * math.sin(0.6) + max_step) / spacing)) + 3
     return StationTables(np.asarray(u0), np.array([p.strip for p in passes], np.float64),
                          np.array([p.direction for p in passes], np.float64), route_s,
-                         strip_v, strip_pass, plan_lo, plan_hi, float(spacing), window)
+                         strip_v, strip_pass, plan_lo, plan_hi, origin, normal, float(spacing),
+                         window)
 
 
 # ---------------------------------------------------------------------------- jit: the sweep
@@ -258,10 +262,20 @@ def _common(a_lo, a_hi, b_lo, b_hi) -> jax.Array:
 def strip_account(st: StationTables, cut_lo: jax.Array, cut_hi: jax.Array, j: jax.Array,
                   counted: jax.Array, real: jax.Array, earlier: jax.Array
                   ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
-    """(planned, covered, missed, double cut, headland cut) area (m^2) of strip j over the stations
-    `counted` (K,) bool (module docstring). real (2, K) bool: the left (j - 1) and right
-    (j + 1) neighbour's station holds its real cut (else its plan); earlier (2, K) bool: that
-    real cut was made before strip j's."""
+    """(planned, covered, missed, double cut, headland cut) area (m^2) of strip j over the
+    stations `counted` (K,) bool: the sums of `station_account`."""
+    return tuple(jnp.sum(a) for a in station_account(st, cut_lo, cut_hi, j, counted, real,
+                                                     earlier))
+
+
+def station_account(st: StationTables, cut_lo: jax.Array, cut_hi: jax.Array, j: jax.Array,
+                    counted: jax.Array, real: jax.Array, earlier: jax.Array
+                    ) -> tuple[jax.Array, ...]:
+    """(planned, covered, missed, double cut, headland cut) (K,) area (m^2) of each station of
+    strip j (its section's length times the spacing; 0 where not `counted` (K,) bool), the
+    module docstring's account. real (2, K) bool: the left (j - 1) and right (j + 1)
+    neighbour's station holds its real cut (else its plan); earlier (2, K) bool: that real
+    cut was made before strip j's."""
     strips = st.plan_lo.shape[0]
     jl, jr = jnp.maximum(j - 1, 0), jnp.minimum(j + 1, strips - 1)
     has_l, has_r = j > 0, j < strips - 1
@@ -291,8 +305,7 @@ def strip_account(st: StationTables, cut_lo: jax.Array, cut_hi: jax.Array, j: ja
     double = jnp.minimum(double, inside)
     headland = _length(c_lo, c_hi) - inside
     w = counted * st.spacing
-    return (jnp.sum(w * planned), jnp.sum(w * covered), jnp.sum(w * missed),
-            jnp.sum(w * double), jnp.sum(w * headland))
+    return w * planned, w * covered, w * missed, w * double, w * headland
 
 
 def previous_pass_cuts(key: jax.Array, st: StationTables, cut_lo: jax.Array,
