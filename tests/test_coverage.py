@@ -52,11 +52,13 @@ def test_account_of_a_shifted_cut_on_hand_cases(shift, expected):
     cut_lo = st.plan_lo.at[2].set(coverage.EMPTY).at[1].add(shift)
     cut_hi = st.plan_hi.at[2].set(-coverage.EMPTY).at[1].add(shift)
     count = st.plan_lo.shape[1]
+    cuts = coverage.Cuts(jnp.arange(3, dtype=jnp.int32), cut_lo, cut_hi)
+    rows = coverage.cut_rows(cuts, jnp.array([0, 1, 2]))
     counted = jnp.ones(count, bool)
     real = jnp.stack([jnp.ones(count, bool), jnp.zeros(count, bool)])
     earlier = jnp.stack([jnp.ones(count, bool), jnp.zeros(count, bool)])
     planned, covered, missed, double, headland = coverage.strip_account(
-        st, cut_lo, cut_hi, jnp.asarray(1), counted, real, earlier)
+        st, jnp.asarray(1), *rows, counted, real, earlier)
     length = count * st.spacing
     np.testing.assert_allclose([float(v) for v in (planned, covered, missed, double, headland)],
                                [19.0 * length / 10.0] + [e * length / 10.0 for e in expected],
@@ -88,24 +90,26 @@ def test_sweep_of_a_straight_bar_is_its_rectangle():
 
 def test_previous_passes_are_drawn_with_the_documented_statistics():
     """The drawn previous pass shifts its planned strip rigidly by e(u): mean 0, standard
-    deviation `PREVIOUS_PASS_ERROR`, correlation exp(-1) at `PREVIOUS_PASS_CORRELATION`
-    (over 400 strips, within sampling error); only the strips cut before are filled; the
-    same key draws the same cuts."""
+    deviation `PREVIOUS_PASS_ERROR`, correlated over a quarter of `PREVIOUS_PASS_CORRELATION`
+    and not at twice it (over 400 strips, within sampling error); only the strips cut before
+    are filled; the same key draws the same cuts for a strip."""
     st = hand_tables(strips=400, count=801)
-    empty = jnp.full(st.plan_lo.shape, coverage.EMPTY)
     before = jnp.arange(400) < 399
     key = jax.random.key(5)
-    lo, hi = coverage.previous_pass_cuts(key, st, empty, -empty, before)
+    strips = jnp.arange(400, dtype=jnp.int32)
+    lo, hi = coverage.previous_pass_cuts(key, st, strips, before)
     error = np.asarray(lo - st.plan_lo)[:399]
-    np.testing.assert_allclose(np.asarray(hi - lo)[:399], B, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(hi - lo)[:399], B, atol=1e-4)  # float32 at 760 m
     assert np.all(np.asarray(lo[399]) == coverage.EMPTY)
     assert abs(error.mean()) < 0.1 * coverage.PREVIOUS_PASS_ERROR
     np.testing.assert_allclose(error.std(), coverage.PREVIOUS_PASS_ERROR, rtol=0.1)
+    # correlated within the draws' spacing, independent beyond twice it
     lag = int(round(coverage.PREVIOUS_PASS_CORRELATION / st.spacing))
-    rho = np.mean(error[:, :-lag] * error[:, lag:]) / error.var()
-    assert 0.25 < rho < 0.5, rho
-    again = coverage.previous_pass_cuts(key, st, empty, -empty, before)
-    assert np.array_equal(np.asarray(again[0]), np.asarray(lo))
+    rho = [np.mean(error[:, :-k] * error[:, k:]) / error.var() for k in (lag // 4, 2 * lag)]
+    assert rho[0] > 0.7 and abs(rho[1]) < 0.1, rho
+    # a strip's draw does not depend on which strips are asked with it
+    again = coverage.previous_pass_cuts(key, st, strips[::-1], before[::-1])
+    assert np.array_equal(np.asarray(again[0])[::-1], np.asarray(lo))
 
 
 def test_edge_error_follows_the_neighbours_real_edge():
@@ -118,17 +122,18 @@ def test_edge_error_follows_the_neighbours_real_edge():
     j = int(st.pass_strip[2])
     assert j == 1 and int(st.pass_sign[2]) == 1
     u = float(st.u0) + 40.0
+    strips = jnp.arange(st.plan_lo.shape[0], dtype=jnp.int32)
     lo, hi = st.plan_lo, st.plan_hi
     header_error = jnp.asarray(0.02)
-    same = field_core.edge_error(params, lo, hi, index, jnp.asarray(u), header_error)
-    np.testing.assert_allclose(float(same), 0.02, atol=1e-12)
-    moved = field_core.edge_error(params, lo, hi.at[0].add(0.05), index, jnp.asarray(u),
-                                  header_error)
+
+    def edge(lo, hi):
+        cuts = coverage.Cuts(strips, lo, hi)
+        return float(field_core.edge_error(params, cuts, index, jnp.asarray(u), header_error))
+
+    np.testing.assert_allclose(edge(lo, hi), 0.02, atol=1e-9)
     # the edge 5 cm further right (into this strip): the header is 5 cm more to its left
-    np.testing.assert_allclose(float(moved), 0.02 + 0.05, atol=1e-12)
-    gap = field_core.edge_error(params, lo, hi.at[0].set(-coverage.EMPTY), index,
-                                jnp.asarray(u), header_error)
-    np.testing.assert_allclose(float(gap), 0.02, atol=1e-12)
+    np.testing.assert_allclose(edge(lo, hi.at[0].add(0.05)), 0.02 + 0.05, atol=1e-9)
+    np.testing.assert_allclose(edge(lo, hi.at[0].set(-coverage.EMPTY)), 0.02, atol=1e-9)
 
 
 def test_edge_guidance_through_gymnasium_and_bad_modes():

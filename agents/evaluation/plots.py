@@ -158,8 +158,10 @@ def coverage_cells(batch: EpisodeBatch, episode: int) -> tuple[np.ndarray, np.nd
     classes = ((missed / share > COVERAGE_TOLERANCE).astype(float)
                + 2.0 * (double / share > COVERAGE_TOLERANCE))
     classes = np.where(planned > 0.0, classes, np.nan)
-    before = (np.asarray(state.cut_hi) > np.asarray(state.cut_lo)) & (
-        np.asarray(st.plan_hi) > np.asarray(st.plan_lo))
+    from hemp_env.envs.field.coverage import cut_rows
+
+    lo, hi = cut_rows(state.cuts, np.arange(planned.shape[0]))
+    before = (np.asarray(hi) > np.asarray(lo)) & (np.asarray(st.plan_hi) > np.asarray(st.plan_lo))
     classes = np.where(np.isnan(classes) & before, 4.0, classes)
     return corners[..., 0], corners[..., 1], classes
 

@@ -75,14 +75,13 @@ working area (m, 0 inside)."""
 class FieldState(row_core.RowState):
     """`RowState` (env, row, s_header, s_tractor) plus start_pass, last_pass (int32: the
     episode's first and last pass), s_start (route arc length of C1's start, m: the origin of
-    the field conditions), cut_lo, cut_hi ((J, K) m: the section of each strip's stations its
-    pass has cut, `coverage`), bar ((2, 2) m: the header bar's left and right ends, world)."""
+    the field conditions), cuts (`coverage.Cuts`: the sections of the kept strips' stations
+    their passes have cut), bar ((2, 2) m: the header bar's left and right ends, world)."""
 
     start_pass: jax.Array
     last_pass: jax.Array
     s_start: jax.Array
-    cut_lo: jax.Array
-    cut_hi: jax.Array
+    cuts: coverage.Cuts
     bar: jax.Array
 
 
@@ -147,33 +146,36 @@ def strip_orders(params: FieldEnvParams) -> jax.Array:
 
 
 def cut_status(params: FieldEnvParams, index: jax.Array, s_header: jax.Array,
-               u_header: jax.Array) -> jax.Array:
-    """(J, K) bool: the strip's station holds its real cut (its pass came before pass
-    `index`, or is pass `index` and the header, at route arc length s_header and strip
-    coordinate u_header, has passed the station)."""
+               u_header: jax.Array, strips: jax.Array) -> jax.Array:
+    """(n, K) bool for the strips (n,): the strip's station holds its real cut (its pass came
+    before pass `index`, or is pass `index` and the header, at route arc length s_header and
+    strip coordinate u_header, has passed the station)."""
     f = params.field
     st = f.stations
     u = st.u0 + st.spacing * jnp.arange(st.plan_lo.shape[1], dtype=st.plan_lo.dtype)
     passed = (st.pass_sign[index] * (u - u_header) <= 0.0) | (s_header >= f.header_end[index])
-    order = strip_orders(params)
+    order = strip_orders(params)[strips]
     return (order < index)[:, None] | ((order == index)[:, None] & passed[None, :])
 
 
-def account(params: FieldEnvParams, cut_lo: jax.Array, cut_hi: jax.Array, real: jax.Array,
-            j: jax.Array, first: jax.Array, per_station: bool = False
-            ) -> tuple[jax.Array, ...]:
+def account(params: FieldEnvParams, cuts: coverage.Cuts, index: jax.Array,
+            s_header: jax.Array, u_header: jax.Array, j: jax.Array, first: jax.Array,
+            per_station: bool = False) -> tuple[jax.Array, ...]:
     """(planned, covered, missed, double cut, headland cut) m^2 of strip j
     (`coverage.strip_account`; `per_station`: (K,) each, `coverage.station_account`) with the
-    cut status `real` (J, K) of `cut_status`, over its stations counted in the episode from
-    pass `first` (none for a strip cut before it)."""
+    header on pass `index` at s_header, u_header (`cut_status`), over its stations counted in
+    the episode from pass `first` (none for a strip cut before it)."""
     order = strip_orders(params)
     strips = order.shape[0]
     jl, jr = jnp.maximum(j - 1, 0), jnp.minimum(j + 1, strips - 1)
-    counted = real[j] & (order[j] >= first)
+    three = jnp.stack([j - 1, j, j + 1]).astype(jnp.int32)
+    real = cut_status(params, index, s_header, u_header, jnp.stack([jl, j, jr]))
+    counted = real[1] & (order[j] >= first)
     earlier = jnp.stack([order[jl] < order[j], order[jr] < order[j]])
+    lo, hi = coverage.cut_rows(cuts, three)
     of = coverage.station_account if per_station else coverage.strip_account
-    return of(params.field.stations, cut_lo, cut_hi, j, counted,
-              jnp.stack([real[jl], real[jr]]), jnp.broadcast_to(earlier[:, None], real[:2].shape))
+    return of(params.field.stations, j, lo, hi, counted, real[::2],
+              jnp.broadcast_to(earlier[:, None], real[::2].shape))
 
 
 def header_coordinates(params: FieldEnvParams, index: jax.Array, s_header: jax.Array,
@@ -183,8 +185,8 @@ def header_coordinates(params: FieldEnvParams, index: jax.Array, s_header: jax.A
                                       points)
 
 
-def edge_error(params: FieldEnvParams, cut_lo: jax.Array, cut_hi: jax.Array,
-               index: jax.Array, u_header: jax.Array, header_error: jax.Array) -> jax.Array:
+def edge_error(params: FieldEnvParams, cuts: coverage.Cuts, index: jax.Array,
+               u_header: jax.Array, header_error: jax.Array) -> jax.Array:
     """The header's error (m, + left) from the line B/2 right of the standing crop's edge: the
     real cut edge of the strip on the pass's left (the side cut before it) at the header's
     station; the planned strip edge where that strip has no real cut there (the headland
@@ -196,7 +198,8 @@ def edge_error(params: FieldEnvParams, cut_lo: jax.Array, cut_hi: jax.Array,
     sign = st.pass_sign[index]
     n = j - sign.astype(jnp.int32)
     nc = jnp.clip(n, 0, strips - 1)
-    row = jnp.where(sign > 0, cut_hi[nc], cut_lo[nc])
+    lo, hi = coverage.cut_rows(cuts, n[None])
+    row = jnp.where(sign > 0, hi[0], lo[0])
     k_float = (u_header - st.u0) / st.spacing
     k = jnp.clip(jnp.floor(k_float).astype(jnp.int32), 0, count - 2)
     w = jnp.clip(k_float - k, 0.0, 1.0)
@@ -271,13 +274,13 @@ def reset_env(key: jax.Array, params: FieldEnvParams) -> tuple[jax.Array, FieldS
     state = state.replace(gnss=fix, header_integral=integral)
     _, _, distance, flag = _extras(params, track["s_header"], first)
     st = f.stations
-    empty = jnp.full(st.plan_lo.shape, coverage.EMPTY, q.dtype)
-    cut_lo, cut_hi = coverage.previous_pass_cuts(
-        jax.random.fold_in(key, coverage.PREVIOUS_DRAW), st, empty, -empty,
-        strip_orders(params) < first)
+    kept = coverage.episode_strips(st, first, None if f.passes == 0 else span)
+    before = strip_orders(params)[jnp.clip(kept, 0, None)] < first
+    lo, hi = coverage.previous_pass_cuts(jax.random.fold_in(key, coverage.PREVIOUS_DRAW), st,
+                                         kept, before)
     return _observation(obs, flag, distance), FieldState(
-        state, row, track["s_header"], track["s_tractor"], first, last, s0, cut_lo, cut_hi,
-        bar_of(params, q))
+        state, row, track["s_header"], track["s_tractor"], first, last, s0,
+        coverage.Cuts(kept, lo, hi), bar_of(params, q))
 
 
 def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: FieldEnvParams
@@ -300,10 +303,12 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
     else:
         cut_fill = cut
     new_env = core.next_state(state.env, step, env, cut_fill)
-    # the bar's sweep over pass `index`'s work span (the step clipped to its ends)
+    # the bar's sweep over pass `index`'s work span (the step clipped to its ends): measured,
+    # not differentiated (an analytic gradient sees the edge error's dependence on the header
+    # error only)
     st = f.stations
-    bar = bar_of(params, q)
-    s_old, s_new = state.s_header, track["s_header"]
+    bar = bar_of(params, jax.lax.stop_gradient(q))
+    s_old, s_new = jax.lax.stop_gradient((state.s_header, track["s_header"]))
     old_uv = header_coordinates(params, index, s_old, state.bar)
     new_uv = header_coordinates(params, index, s_new, bar)
     travel = s_new - s_old
@@ -311,16 +316,18 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
     f0 = jnp.clip((start - s_old) / safe, 0.0, 1.0)
     f1 = jnp.clip((end - s_old) / safe, 0.0, 1.0)
     strip = st.pass_strip[index].astype(jnp.int32)
-    cut_lo, cut_hi = coverage.sweep(st, state.cut_lo, state.cut_hi, strip,
+    row, _ = coverage.row_of(state.cuts, strip[None])
+    cut_lo, cut_hi = coverage.sweep(st, state.cuts.lo, state.cuts.hi, row[0],
                                     old_uv + f0 * (new_uv - old_uv),
                                     old_uv + f1 * (new_uv - old_uv),
                                     (travel > 0.0) & (f1 > f0))
+    cuts = coverage.Cuts(state.cuts.strip, cut_lo, cut_hi)
     u_header = jnp.mean(new_uv[:, 0])
     # what the header-error channel, the reward and the corridor see on passes
     header_error, lateral = track["header_error"], track["lateral_offset"]
     reading = None
     if f.guidance == "edge":
-        edge = edge_error(params, cut_lo, cut_hi, index, u_header, header_error)
+        edge = edge_error(params, cuts, index, u_header, header_error)
         header_error = jnp.where(down, edge, header_error)
         reading = (down, edge + f.edge_noise * step.sensor_noise[9])
     # termination and reward (core.outcome with the phase's errors, and the boundary)
@@ -345,9 +352,8 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
     truncated = ((new_env.step_count >= env.max_steps) | ended) & ~terminated
     result = core.Outcome(terminated, cause, truncated, reward, terms)
     # the ground account of the current pass (`coverage`)
-    real = cut_status(params, index, s_new, u_header)
-    area, covered, missed, overlap, recut = account(params, cut_lo, cut_hi, real, strip,
-                                                    state.start_pass)
+    area, covered, missed, overlap, recut = account(params, cuts, index, s_new, u_header,
+                                                    strip, state.start_pass)
     obs, fix, integral = row_core._observe(key, params, step.sensor_noise, state.row, track,
                                            q, qd, step.steering_angle, step.command,
                                            state.env.gnss, state.env.header_integral,
@@ -363,8 +369,7 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
                 boundary_clearance=clearance,
                 **{f"excursion_{b}": excursion[i] for i, b in enumerate(BODIES)})
     new_state = FieldState(new_env, state.row, track["s_header"], track["s_tractor"],
-                           state.start_pass, state.last_pass, state.s_start, cut_lo, cut_hi,
-                           bar)
+                           state.start_pass, state.last_pass, state.s_start, cuts, bar)
     return _observation(obs, flag, distance), new_state, reward, terminated, truncated, info
 
 
@@ -378,14 +383,15 @@ def field_record(params: FieldEnvParams, state: FieldState) -> dict[str, jax.Arr
     index, down, _ = phase_at(params, state.s_header, state.start_pass)
     clearance, excursion = body_measures(params, state.env.physics[:6])
     u_header = jnp.mean(header_coordinates(params, index, state.s_header, state.bar)[:, 0])
-    real = cut_status(params, index, state.s_header, u_header)
     st = params.field.stations
     strip = st.pass_strip[index].astype(jnp.int32)
-    area, covered, missed, overlap, recut = account(params, state.cut_lo, state.cut_hi, real,
-                                                    strip, state.start_pass)
-    strips = jnp.arange(st.plan_lo.shape[0])
-    totals = jax.vmap(lambda j: jnp.stack(account(params, state.cut_lo, state.cut_hi, real, j,
-                                                  state.start_pass)))(strips).sum(axis=0)
+    where = (index, state.s_header, u_header)
+    area, covered, missed, overlap, recut = account(params, state.cuts, *where, strip,
+                                                    state.start_pass)
+    kept = state.cuts.strip
+    per_strip = jax.vmap(lambda j: jnp.stack(account(params, state.cuts, *where,
+                                                     jnp.maximum(j, 0), state.start_pass)))
+    totals = jnp.sum(jnp.where((kept >= 0)[:, None], per_strip(kept), 0.0), axis=0)
     return {"pass_index": index, "phase": jnp.where(down, 0.0, 1.0), "pass_area": area,
             "covered": covered, "missed": missed, "overlap": overlap, "headland_cut": recut,
             "episode_area": totals[0], "episode_covered": totals[1],
@@ -401,11 +407,10 @@ def station_accounts(params: FieldEnvParams, state: FieldState) -> jax.Array:
     of an episode's end."""
     index, _, _ = phase_at(params, state.s_header, state.start_pass)
     u_header = jnp.mean(header_coordinates(params, index, state.s_header, state.bar)[:, 0])
-    real = cut_status(params, index, state.s_header, u_header)
     strips = jnp.arange(params.field.stations.plan_lo.shape[0])
-    return jax.vmap(lambda j: jnp.stack(account(params, state.cut_lo, state.cut_hi, real, j,
-                                                state.start_pass, per_station=True),
-                                        axis=-1))(strips)
+    return jax.vmap(lambda j: jnp.stack(account(params, state.cuts, index, state.s_header,
+                                                u_header, j, state.start_pass,
+                                                per_station=True), axis=-1))(strips)
 
 
 def observation_size(params: FieldEnvParams) -> int:

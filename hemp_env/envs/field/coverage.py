@@ -49,16 +49,18 @@ STATION_SPACING = 0.25
 """Spacing (m) of the coverage stations along the strips."""
 EMPTY = 1.0e6
 """Sentinel (m) of an empty section: lo = +EMPTY, hi = -EMPTY."""
+CUT_DTYPE = jnp.float32
+"""dtype of the cut sections kept per env (float32 resolves 8 um at 64 m: the state stays
+small)."""
 STATION_MARGIN = 3.0
 """Stations (m) kept beyond the working area's ends along the strips."""
 PREVIOUS_PASS_ERROR = 0.03
 """Standard deviation (m) of a previous pass's header error along its strip (estimate: a
 GNSS-guided pass, the order of the project's classical controllers' header error)."""
 PREVIOUS_PASS_CORRELATION = 10.0
-"""Correlation length (m) of a previous pass's header error (estimate: the header's settling
-distance after a disturbance)."""
-PREVIOUS_PASS_MODES = 16
-"""Random-phase modes of the drawn previous pass's error (`previous_pass_cuts`)."""
+"""Distance (m) between the independent draws of a previous pass's header error, linearly
+interpolated between (its correlation falls to 0 at twice this; estimate: the header's
+settling distance after a disturbance)."""
 PREVIOUS_DRAW = 0x70726576
 """`fold_in` tag of the reset key that draws the previous passes' cuts."""
 
@@ -237,15 +239,15 @@ def quad_sections(st: StationTables, quad: jax.Array) -> tuple[jax.Array, jax.Ar
 
 def sweep(st: StationTables, cut_lo: jax.Array, cut_hi: jax.Array, strip: jax.Array,
           old: jax.Array, new: jax.Array, active: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(cut_lo, cut_hi) (J, K) with the bar's sweep from `old` to `new` ((2, 2) (u, v) of its
-    left and right ends) added to strip `strip`'s stations where `active`."""
+    """(cut_lo, cut_hi) (S, K) with the bar's sweep from `old` to `new` ((2, 2) (u, v) of its
+    left and right ends) added to row `strip`'s stations where `active`."""
     quad = jnp.stack([old[0], old[1], new[1], new[0]])
     strip = jnp.asarray(strip, jnp.int32)
     k0, lo, hi = quad_sections(st, quad)
     row_lo = jax.lax.dynamic_slice(cut_lo[strip], (k0,), (st.window,))
     row_hi = jax.lax.dynamic_slice(cut_hi[strip], (k0,), (st.window,))
-    row_lo = jnp.where(active, jnp.minimum(row_lo, lo), row_lo)
-    row_hi = jnp.where(active, jnp.maximum(row_hi, hi), row_hi)
+    row_lo = jnp.where(active, jnp.minimum(row_lo, lo.astype(row_lo.dtype)), row_lo)
+    row_hi = jnp.where(active, jnp.maximum(row_hi, hi.astype(row_hi.dtype)), row_hi)
     return (jax.lax.dynamic_update_slice(cut_lo, row_lo[None], (strip, k0)),
             jax.lax.dynamic_update_slice(cut_hi, row_hi[None], (strip, k0)))
 
@@ -259,34 +261,35 @@ def _common(a_lo, a_hi, b_lo, b_hi) -> jax.Array:
     return jnp.maximum(jnp.minimum(a_hi, b_hi) - jnp.maximum(a_lo, b_lo), 0.0)
 
 
-def strip_account(st: StationTables, cut_lo: jax.Array, cut_hi: jax.Array, j: jax.Array,
+def strip_account(st: StationTables, j: jax.Array, cut_lo: jax.Array, cut_hi: jax.Array,
                   counted: jax.Array, real: jax.Array, earlier: jax.Array
                   ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
     """(planned, covered, missed, double cut, headland cut) area (m^2) of strip j over the
     stations `counted` (K,) bool: the sums of `station_account`."""
-    return tuple(jnp.sum(a) for a in station_account(st, cut_lo, cut_hi, j, counted, real,
+    return tuple(jnp.sum(a) for a in station_account(st, j, cut_lo, cut_hi, counted, real,
                                                      earlier))
 
 
-def station_account(st: StationTables, cut_lo: jax.Array, cut_hi: jax.Array, j: jax.Array,
+def station_account(st: StationTables, j: jax.Array, cut_lo: jax.Array, cut_hi: jax.Array,
                     counted: jax.Array, real: jax.Array, earlier: jax.Array
                     ) -> tuple[jax.Array, ...]:
     """(planned, covered, missed, double cut, headland cut) (K,) area (m^2) of each station of
     strip j (its section's length times the spacing; 0 where not `counted` (K,) bool), the
-    module docstring's account. real (2, K) bool: the left (j - 1) and right (j + 1)
+    module docstring's account. cut_lo, cut_hi (3, K): the cut sections of strips j - 1, j,
+    j + 1 (empty where a strip has none); real (2, K) bool: the left (j - 1) and right (j + 1)
     neighbour's station holds its real cut (else its plan); earlier (2, K) bool: that real
     cut was made before strip j's."""
     strips = st.plan_lo.shape[0]
     jl, jr = jnp.maximum(j - 1, 0), jnp.minimum(j + 1, strips - 1)
     has_l, has_r = j > 0, j < strips - 1
-    c_lo, c_hi = cut_lo[j], cut_hi[j]
+    c_lo, c_hi = cut_lo[1], cut_hi[1]
     p_lo, p_hi = st.plan_lo[j], st.plan_hi[j]
     pl_lo = jnp.where(has_l, st.plan_lo[jl], EMPTY)
     pl_hi = jnp.where(has_l, st.plan_hi[jl], -EMPTY)
     pr_lo = jnp.where(has_r, st.plan_lo[jr], EMPTY)
     pr_hi = jnp.where(has_r, st.plan_hi[jr], -EMPTY)
-    l_hi = jnp.where(has_l, cut_hi[jl], -EMPTY)
-    r_lo = jnp.where(has_r, cut_lo[jr], EMPTY)
+    l_hi = jnp.where(has_l, cut_hi[0], -EMPTY)
+    r_lo = jnp.where(has_r, cut_lo[2], EMPTY)
     planned = _length(p_lo, p_hi)
     covered = _common(c_lo, c_hi, p_lo, p_hi)
     # missed: the part of P_j no neighbour covers, less what the own pass cut of it
@@ -308,25 +311,69 @@ def station_account(st: StationTables, cut_lo: jax.Array, cut_hi: jax.Array, j: 
     return w * planned, w * covered, w * missed, w * double, w * headland
 
 
-def previous_pass_cuts(key: jax.Array, st: StationTables, cut_lo: jax.Array,
-                       cut_hi: jax.Array, before: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """(cut_lo, cut_hi) with the strips of `before` (J,) bool (cut before the episode) filled
-    by the drawn model of a previous pass: its planned ground shifted by a header error e(u)
-    of standard deviation `PREVIOUS_PASS_ERROR` and exponential correlation over
-    `PREVIOUS_PASS_CORRELATION` m (a sum of `PREVIOUS_PASS_MODES` random-phase cosines whose
-    wavenumbers are drawn from that process's Cauchy spectrum, below the stations' Nyquist
-    wavenumber), each strip its own draw of `key`."""
-    strips, count = st.plan_lo.shape
-    k_omega, k_phase = jax.random.split(key)
-    nyquist = math.pi / st.spacing
-    omega = jnp.clip(jax.random.cauchy(k_omega, (strips, PREVIOUS_PASS_MODES), cut_lo.dtype)
-                     / PREVIOUS_PASS_CORRELATION, -nyquist, nyquist)
-    phase = jax.random.uniform(k_phase, (strips, PREVIOUS_PASS_MODES), cut_lo.dtype, 0.0,
-                               2 * math.pi)
-    u = st.spacing * jnp.arange(count, dtype=cut_lo.dtype)
-    error = PREVIOUS_PASS_ERROR * math.sqrt(2.0 / PREVIOUS_PASS_MODES) * jnp.sum(
-        jnp.cos(omega[:, :, None] * u[None, None, :] + phase[:, :, None]), axis=1)
-    planned = st.plan_hi > st.plan_lo
-    fill = before[:, None] & planned
-    return (jnp.where(fill, st.plan_lo + error, cut_lo),
-            jnp.where(fill, st.plan_hi + error, cut_hi))
+def previous_pass_cuts(key: jax.Array, st: StationTables, strips: jax.Array,
+                       before: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(cut_lo, cut_hi) (n, K) of the strips (n,) int: for those `before` (n,) bool (cut before
+    the episode) the drawn model of a previous pass, its planned ground shifted by a header
+    error e(u) (independent normal draws every `PREVIOUS_PASS_CORRELATION` m along the strip,
+    from a drawn offset, linearly interpolated between, of standard deviation
+    `PREVIOUS_PASS_ERROR` averaged along the strip: sqrt(3/2) that at the draws), each strip
+    its own draw of `key` (whatever the strips asked with it); empty for the others."""
+    count = st.plan_lo.shape[1]
+    dtype = st.plan_lo.dtype
+    span = PREVIOUS_PASS_CORRELATION
+    knots = int(math.ceil(count * st.spacing / span)) + 2
+    position = st.spacing * jnp.arange(count, dtype=dtype) / span
+
+    def one(strip, filled):
+        k_value, k_offset = jax.random.split(jax.random.fold_in(key, strip))
+        values = PREVIOUS_PASS_ERROR * math.sqrt(1.5) * jax.random.normal(k_value, (knots,),
+                                                                          dtype)
+        at = position + jax.random.uniform(k_offset, (), dtype)
+        k = jnp.floor(at).astype(jnp.int32)
+        t = at - k
+        error = (1 - t) * values[k] + t * values[k + 1]
+        j = jnp.clip(strip, 0, st.plan_lo.shape[0] - 1)
+        fill = filled & (strip >= 0) & (st.plan_hi[j] > st.plan_lo[j])
+        return (jnp.where(fill, st.plan_lo[j] + error, EMPTY).astype(CUT_DTYPE),
+                jnp.where(fill, st.plan_hi[j] + error, -EMPTY).astype(CUT_DTYPE))
+
+    return jax.vmap(one)(strips, before)
+
+
+@pytree_dataclass()
+class Cuts:
+    """The cut ground an env keeps: strip (S,) int32, the strip each row holds (-1: none),
+    lo, hi (S, K) `CUT_DTYPE` m, the rows' cut sections (empty as `EMPTY`). An episode of
+    n passes keeps its passes' strips and their neighbours (S = 3 n), a whole-field run
+    every strip."""
+
+    strip: jax.Array
+    lo: jax.Array
+    hi: jax.Array
+
+
+def episode_strips(st: StationTables, first: jax.Array, span: int | None) -> jax.Array:
+    """(S,) int32 the strips an episode keeps: for `span` passes from pass `first` their
+    strips and the strips either side, each once (-1 for the repeats and the strips beyond
+    the field; S = 3 span); for span None (the whole field) every strip."""
+    strips = st.plan_lo.shape[0]
+    if span is None:
+        return jnp.arange(strips, dtype=jnp.int32)
+    own = st.pass_strip[first + jnp.arange(span)].astype(jnp.int32)
+    wanted = jnp.sort(jnp.concatenate([own - 1, own, own + 1]))
+    repeat = jnp.concatenate([jnp.zeros(1, bool), wanted[1:] == wanted[:-1]])
+    return jnp.where(repeat | (wanted < 0) | (wanted >= strips), -1, wanted)
+
+
+def row_of(cuts: Cuts, strips: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(row (n,) int32, kept (n,) bool) of the strips (n,) in `cuts` (row 0 where not kept)."""
+    match = cuts.strip[None, :] == strips[:, None]
+    return jnp.argmax(match, axis=1).astype(jnp.int32), jnp.any(match, axis=1) & (strips >= 0)
+
+
+def cut_rows(cuts: Cuts, strips: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(lo, hi) (n, K) the cut sections of the strips (n,) (empty where not kept)."""
+    row, kept = row_of(cuts, strips)
+    return (jnp.where(kept[:, None], cuts.lo[row], EMPTY),
+            jnp.where(kept[:, None], cuts.hi[row], -EMPTY))
