@@ -81,8 +81,9 @@ class APGConfig:
     squared offset from the turn path against the header's squared error on the passes (the
     module docstring; no part on the other tasks); double_cut_weight: the field task's extra
     weight of the header's squared error on a pass where it lies left of the pass line (there
-    the field metrics count it twice, as missed and as double-cut area, `field_core.
-    coverage_step`; 1 prices the squares as those areas are summed)."""
+    it leaves a gap on the strip's right and cuts into the strip cut before: missed and
+    double-cut area at once on the ground, `hemp_env.envs.field.coverage`; 1 prices the
+    squares as those areas are summed)."""
 
     n_envs: int = 32
     n_updates: int = 300
