@@ -127,6 +127,15 @@ def test_the_field_task_trains_with_apg_only():
     assert tag == "typical_gnss_random7"
     assert run_task_tag(TrainArgs(env_id=field, field="my/north.geojson")) == "typical_north"
     assert run_task_tag(TrainArgs()) == "typical"
+    assert run_task_tag(TrainArgs(env_id=field, guidance="edge")) == "typical_rectangle_edge"
+    with pytest.raises(ValueError, match="--guidance edge needs --env-id"):
+        TrainArgs(guidance="edge").validate()
+    from agents.training.settings import field_names
+
+    assert field_names(TrainArgs(env_id=field, field="random:1, random:2")) == ["random:1",
+                                                                              "random:2"]
+    with pytest.raises(ValueError, match="empty field name"):
+        field_names(TrainArgs(env_id=field, field="random:1,"))
 
 
 @pytest.mark.slow
@@ -210,6 +219,35 @@ def test_a_fault_share_plays_part_of_the_batch_without_faults():
         APGTrainer(config, kind, faulty, size, STEPS, [0], clean, fault_share=0.0)
     with pytest.raises(ValueError, match="--gnss-fault-share"):
         TrainArgs(gnss_fault_share=0.5).validate()
+
+
+@pytest.mark.slow
+def test_more_fields_share_the_batch():
+    """With `more_fields` the batch is shared evenly among the tasks in order (3 episodes on 2
+    tasks: 2 and 1), each part played as `episode` plays it on its own task and horizon; fewer
+    episodes than tasks are refused."""
+    from agents.common.episodes import episode_key_data
+    from agents.jaxrl.apg import APGTrainer, make_episodes
+
+    first = make_env_params("typical", max_steps=STEPS)
+    second = make_env_params("hard", max_steps=STEPS + 10)
+    config = APGConfig(n_envs=3, n_updates=1)
+    kind = residual_core(first, config.residual_scale)
+    size = kind.bounds(first)[0].shape[0]
+    trainer = APGTrainer(config, kind, first, size, STEPS, [0],
+                         more_fields=[(second, None, STEPS + 10)])
+    assert [count for _, count in trainer.groups] == [2, 1]
+    params, moments = init_network(jax.random.key(0), size, config), _moments(size)
+    keys = episode_key_data([3, 4, 5])
+    loss, out = jax.jit(trainer._loss)(params, moments, keys)
+    one = jax.jit(make_episodes(kind, first, config, STEPS))(params, moments, keys[:2])
+    other = jax.jit(make_episodes(kind, second, config, STEPS + 10))(params, moments, keys[2:])
+    expected = np.concatenate([one["objective"], other["objective"]])
+    np.testing.assert_allclose(out["objective"], expected, rtol=1e-6)
+    np.testing.assert_allclose(float(loss), expected.mean(), rtol=1e-6)
+    with pytest.raises(ValueError, match="fewer than the 2 fields"):
+        APGTrainer(dataclasses.replace(config, n_envs=1), kind, first, size, STEPS, [0],
+                   more_fields=[(second, None, STEPS)])
 
 
 def test_candidate_recipes_add_their_memory_and_weight_to_the_shipped_recipe():

@@ -277,26 +277,40 @@ class APGTrainer:
     (episode seeds of the validation that picks the best model); clean_params, fault_share: with
     clean_params (the same env without GNSS faults, same observation layout) the first
     round(fault_share x n_envs) episodes of each batch (at least 1) play on env_params and the rest
-    on clean_params; the validation plays on env_params.
+    on clean_params; the validation plays on env_params. more_fields: further tasks of the
+    same observation layout, each (params, clean params or None, horizon): the batch is shared
+    evenly among env_params and them (the first ones one episode more where n_envs does not
+    divide), each share split by `fault_share` as above (the field task on several fields).
     """
 
     def __init__(self, config: APGConfig, kind: batching.CoreFunctions, env_params: Any,
                  obs_size: int, horizon: int, validation_seeds: Sequence[int],
-                 clean_params: Any = None, fault_share: float = 1.0) -> None:
+                 clean_params: Any = None, fault_share: float = 1.0,
+                 more_fields: Sequence[tuple[Any, Any, int]] = ()) -> None:
         config.validate()
         if not 0.0 < fault_share <= 1.0:
             raise ValueError(f"fault_share must lie in (0, 1], got {fault_share}")
-        self.faulty = (config.n_envs if clean_params is None
-                       else max(1, round(fault_share * config.n_envs)))
-        self.clean_episodes = (make_episodes(kind, clean_params, config, horizon)
-                               if self.faulty < config.n_envs else None)
+        tasks = [(env_params, clean_params, horizon), *more_fields]
+        if config.n_envs < len(tasks):
+            raise ValueError(f"n_envs = {config.n_envs} is fewer than the {len(tasks)} fields "
+                             f"it trains on")
+        sizes = [config.n_envs // len(tasks) + (i < config.n_envs % len(tasks))
+                 for i in range(len(tasks))]
+        self.groups: list[tuple[Any, int]] = []
+        """(batched episodes, their count) of each part of the batch, in order."""
+        for (params, clean, steps), size in zip(tasks, sizes, strict=True):
+            faulty = size if clean is None else max(1, round(fault_share * size))
+            self.groups.append((make_episodes(kind, params, config, steps), faulty))
+            if faulty < size:
+                self.groups.append((make_episodes(kind, clean, config, steps), size - faulty))
+        self.faulty = self.groups[0][1]
         self.config, self.kind, self.env_params = config, kind, env_params
         self.obs_size, self.horizon = obs_size, horizon
         schedule: Any = (optax.linear_schedule(config.learning_rate, 0.0, config.n_updates)
                          if config.lr_schedule == "linear" else config.learning_rate)
         self.optimizer = optax.chain(optax.clip_by_global_norm(config.max_grad_norm),
                                      optax.adam(schedule))
-        self.episodes = make_episodes(kind, env_params, config, horizon)
+        self.episodes = self.groups[0][0]
         self.validation_keys = episode_key_data([int(s) for s in validation_seeds])
         self.update = jax.jit(self._update, donate_argnums=0)
         self.validate = jax.jit(self._validate)
@@ -312,10 +326,11 @@ class APGTrainer:
 
     def _loss(self, params: Any, moments: RunningMoments, key_data: jax.Array
               ) -> tuple[jax.Array, dict[str, jax.Array]]:
-        out = self.episodes(params, moments, key_data[:self.faulty])
-        if self.clean_episodes is not None:
-            clean = self.clean_episodes(params, moments, key_data[self.faulty:])
-            out = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), out, clean)
+        parts, start = [], 0
+        for episodes, count in self.groups:
+            parts.append(episodes(params, moments, key_data[start:start + count]))
+            start += count
+        out = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts)
         objective = out["objective"]
         if self.config.batch_loss == "log":
             objective = jnp.log(jnp.maximum(objective, 1e-12))

@@ -35,7 +35,7 @@ from agents.jaxrl.checkpoint import checkpoint_path, latest_state, load_tree, sa
 from agents.jaxrl.normalization import RunningMoments
 from agents.jaxrl.policy import save_policy
 from agents.training.experiment import Experiment, StopRequest, crossed
-from agents.training.settings import make_params
+from agents.training.settings import field_names, make_params
 from hemp_env.wrappers.vector import core_of
 
 PROGRESS = "progress.csv"
@@ -96,8 +96,17 @@ class APGExperiment(Experiment):
         clean = None
         if self.args.gnss_fault_share < 1.0:  # the same env and observation without faults
             clean = make_params(dataclasses.replace(self.args, gnss_faults=False))
+        more = []
+        for field in field_names(self.args)[1:]:  # further fields share the batch
+            args = dataclasses.replace(self.args, field=field)
+            params = make_params(args)
+            if kind.bounds(params)[0].shape[0] != obs_size:
+                raise ValueError(f"field {field} gives another observation size")
+            more.append((params, None if clean is None else make_params(
+                dataclasses.replace(args, gnss_faults=False)),
+                int(np.asarray(core_of(params).per_env(params).max_steps))))
         trainer = APGTrainer(self.apg, kind, self.params, obs_size, self.horizon, validation,
-                             clean, self.args.gnss_fault_share)
+                             clean, self.args.gnss_fault_share, more)
         key = jax.random.PRNGKey(self.args.seed)
         if self.checkpoint is None:
             self.write_settings()

@@ -98,8 +98,10 @@ class TrainArgs:
                          f"file; {FIELD_ENV_ID}: a whole field, --algo apg)",
                          choices=TRAINING_ENV_IDS)
     field: str | None = _field(None, f"{FIELD_ENV_ID} only: the field to train on (a shipped "
-                               "field, random:SEED or a boundary file; default: rectangle)",
-                               metavar="FIELD")
+                               "field, random:SEED or a boundary file; default: rectangle), or "
+                               "several separated by commas (--algo apg: each update's batch "
+                               "shared evenly among them; the first is validated and "
+                               "evaluated)", metavar="FIELD")
     passes: int = _field(DEFAULT_PASSES, f"{FIELD_ENV_ID} only: passes per episode (and the "
                          "turns between), from a pass drawn per episode")
     guidance: str = _field("gnss", f"{FIELD_ENV_ID} only: what the header-error channel reads "
@@ -209,6 +211,8 @@ class TrainArgs:
             raise ValueError(f"{FIELD_ENV_ID} trains with --algo apg, got --algo {self.algo}")
         if self.field is not None and self.env_id != FIELD_ENV_ID:
             raise ValueError(f"--field {self.field} needs --env-id {FIELD_ENV_ID}")
+        if len(field_names(self)) > 1 and self.algo != "apg":
+            raise ValueError(f"several fields ({self.field}) train with --algo apg only")
         if self.passes < 1:
             raise ValueError(f"--passes must be >= 1, got {self.passes}")
         if self.guidance != "gnss" and self.env_id != FIELD_ENV_ID:
@@ -286,9 +290,20 @@ def resolve_args(args: TrainArgs) -> TrainArgs:
     return resumed
 
 
+def field_names(args: TrainArgs) -> list[str | None]:
+    """The fields a run trains on: `--field` split at its commas ([None]: the default)."""
+    if args.field is None:
+        return [None]
+    names = [name.strip() for name in args.field.split(",")]
+    if not all(names):
+        raise ValueError(f"--field {args.field!r} holds an empty field name")
+    return names
+
+
 def make_params(args: TrainArgs) -> Any:
     """The env params of the run's env id, scenario, row (random rows: the training pool) or
-    field and passes, machine, reward overrides, episode length and initial perturbation."""
+    field (the first of `field_names`) and passes, machine, reward overrides, episode length
+    and initial perturbation."""
     options: dict[str, Any] = {"reward": reward_overrides(list(args.reward)),
                                "reward_form": args.reward_form,
                                "gnss_faults": args.gnss_faults,
@@ -299,6 +314,6 @@ def make_params(args: TrainArgs) -> Any:
     if args.initial_perturbation != 1.0:
         options["disturbance"] = start_perturbation(args.scenario, args.initial_perturbation)
     if args.env_id == FIELD_ENV_ID:
-        options.update(field=args.field, passes=args.passes, guidance=args.guidance)
+        options.update(field=field_names(args)[0], passes=args.passes, guidance=args.guidance)
     return training_params(args.env_id, args.scenario, task_row(args.env_id, args.row),
                            aggregate=args.aggregate, **options)
