@@ -159,8 +159,8 @@ def test_the_shipped_field_agent_cuts_closer_than_lqi_on_an_unseen_field():
     """`apg_whole_field` (trained on the field task of random:100, half its episodes through
     GNSS faults) on a field it never saw, 60 m x 100 m with omega turns, four held-out episodes
     of two passes: every episode completes inside the boundary, and it misses and double-cuts
-    less area than LQI and enters the next pass in a shorter distance (today 0.21 / 0.08
-    against LQI's 0.34 / 0.17 m^2 per pass)."""
+    less area than LQI and enters the next pass in a shorter distance (on the ground: 0.48 /
+    0.25 against LQI's 0.56 / 0.27 m^2 per pass, settling 0.10 against 0.12 m)."""
     from agents.evaluation.field_metrics import field_policy_metrics
     from agents.evaluation.policies import resolve_policies
     from hemp_env.envs.field.params import make_field_env_params
