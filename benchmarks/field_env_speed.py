@@ -4,7 +4,8 @@ one process.
 The field step is the curved-row step (two projections, preview, row-frame errors) plus the
 phase lookup, the phase's aggregate (stalk draft, drive speed), the bodies' outlines against
 the boundary and the working area (40 points against each polygon's edges) and the ground
-account (`hemp_env.envs.field.coverage`: the bar's sweep, the current pass's account). Prints, per batch size, env-steps/s of the jitted `autoreset_step` of both cores (per-env
+account (`hemp_env.envs.field.coverage`: the bar's sweep, the current pass's account).
+Prints, per batch size, env-steps/s of the jitted `autoreset_step` of both cores (per-env
 params broadcast, `params_batched=True`) and the time ratio field / curved (target <= 1.3),
 and the same inside one jitted `lax.scan`; medians over rounds in which the runners take
 turns. The field is planned first (once; not timed).

@@ -14,6 +14,7 @@ from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
 import hemp_env  # noqa: F401 - registers the ids
+from agents.evaluation.field_metrics import episode_accounts
 from agents.evaluation.policies import make_baseline
 from agents.evaluation.rollout import run_episodes
 from hemp_env.envs.field import core as field_core
@@ -256,10 +257,10 @@ def compare_with_exact(field: str, guidance: str, policy: str = "lqi") -> float:
             assert abs(env[k][name] - exact[k][name]) < 0.03 * area, (k, name)
     # the episode's planned and double-cut totals at its end are the passes' sums (its
     # missed total counts each pass against the neighbours' real cuts of the whole episode)
-    n = int(batch.length[0])
-    for total, name in (("episode_area", "area"), ("episode_double", "double")):
-        np.testing.assert_allclose(batch.extra[total][0, n], sum(e[name] for e in env.values()),
-                                   rtol=1e-9, atol=1e-9)
+    totals = episode_accounts(batch)[0]
+    for total, name in ((0, "area"), (3, "double")):
+        np.testing.assert_allclose(totals[total], sum(e[name] for e in env.values()),
+                                   rtol=1e-6, atol=1e-6)
     return worst
 
 

@@ -68,6 +68,17 @@ def settling_distance(s: np.ndarray, error: np.ndarray, start: float) -> float:
     return float("nan")
 
 
+def episode_accounts(batch: EpisodeBatch) -> np.ndarray:
+    """(N, 5) each episode's ground account at its end (m^2: planned, covered, missed, double
+    cut, headland cut; `hemp_env.envs.field.core.episode_account` of its last state)."""
+    import jax
+
+    from hemp_env.envs.field.core import episode_account
+
+    one = jax.vmap(episode_account, in_axes=(None, 0))
+    return np.asarray(one(batch.params, batch.final_state), np.float64)
+
+
 def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
     """Per episode: lists of the passes' values (pass index, missed, double cut (m^2 and %),
     settling (m)), the turn times (s), the episode's missed and double-cut share (%), time
@@ -76,6 +87,7 @@ def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
     start = np.asarray(f.header_start)
     dt = float(batch.env_params.ctrl_dt)
     x = batch.extra
+    ground = episode_accounts(batch)
     out: dict[str, list[Any]] = {k: [] for k in (
         "passes", "missed_m2", "missed_pct", "double_cut_m2", "double_cut_pct", "settling_m",
         "turn_time_s", "episode_missed_pct", "episode_double_cut_pct", "episode_time_min",
@@ -108,9 +120,9 @@ def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
         out["settling_m"].append(values["s"])
         out["turn_time_s"].append([(b[0] - a[1]) * dt for a, b in zip(spans[:-1], spans[1:],
                                                                         strict=True)])
-        total = max(float(x["episode_area"][i, n]), 1e-12)
-        out["episode_missed_pct"].append(100.0 * float(x["episode_missed"][i, n]) / total)
-        out["episode_double_cut_pct"].append(100.0 * float(x["episode_double"][i, n]) / total)
+        total = max(float(ground[i, 0]), 1e-12)
+        out["episode_missed_pct"].append(100.0 * float(ground[i, 2]) / total)
+        out["episode_double_cut_pct"].append(100.0 * float(ground[i, 3]) / total)
         out["episode_time_min"].append(n * dt / 60.0)
         out["headland_used_m"].append(float(np.max(x["excursion"][i, :n + 1])))
         out["clearance_min_m"].append(float(np.min(x["clearance"][i, :n + 1])))

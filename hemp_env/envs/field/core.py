@@ -376,28 +376,33 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
 def field_record(params: FieldEnvParams, state: FieldState) -> dict[str, jax.Array]:
     """What the evaluation records of a field state (true values): pass_index, phase (0 pass,
     1 headland); the ground account (m^2, `coverage`) of the current pass (pass_area: its
-    planned ground counted so far, covered, missed, overlap: double cut, headland_cut) and of
-    the episode's passes so far (episode_area, _covered, _missed, _double, _headland_cut);
-    clearance
-    (m, + inside the boundary) and excursion (5,) m of each body outside the working area."""
+    planned ground counted so far, covered, missed, overlap: double cut, headland_cut);
+    clearance (m, + inside the boundary) and excursion (5,) m of each body outside the working
+    area. The episode's account is `episode_account` of its last state."""
     index, down, _ = phase_at(params, state.s_header, state.start_pass)
     clearance, excursion = body_measures(params, state.env.physics[:6])
     u_header = jnp.mean(header_coordinates(params, index, state.s_header, state.bar)[:, 0])
-    st = params.field.stations
-    strip = st.pass_strip[index].astype(jnp.int32)
-    where = (index, state.s_header, u_header)
-    area, covered, missed, overlap, recut = account(params, state.cuts, *where, strip,
-                                                    state.start_pass)
-    kept = state.cuts.strip
-    per_strip = jax.vmap(lambda j: jnp.stack(account(params, state.cuts, *where,
-                                                     jnp.maximum(j, 0), state.start_pass)))
-    totals = jnp.sum(jnp.where((kept >= 0)[:, None], per_strip(kept), 0.0), axis=0)
+    strip = params.field.stations.pass_strip[index].astype(jnp.int32)
+    area, covered, missed, overlap, recut = account(params, state.cuts, index, state.s_header,
+                                                    u_header, strip, state.start_pass)
     return {"pass_index": index, "phase": jnp.where(down, 0.0, 1.0), "pass_area": area,
             "covered": covered, "missed": missed, "overlap": overlap, "headland_cut": recut,
-            "episode_area": totals[0], "episode_covered": totals[1],
-            "episode_missed": totals[2], "episode_double": totals[3],
-            "episode_headland_cut": totals[4],
             "clearance": clearance, "excursion": excursion}
+
+
+@jax.jit
+def episode_account(params: FieldEnvParams, state: FieldState) -> jax.Array:
+    """(5,) the ground account (m^2: planned, covered, missed, double cut, headland cut) of
+    the passes an episode has worked by `state` (one env's), each against its neighbours'
+    real cuts where they have been cut: at the episode's end, for a whole-field run, the
+    field's."""
+    index, _, _ = phase_at(params, state.s_header, state.start_pass)
+    u_header = jnp.mean(header_coordinates(params, index, state.s_header, state.bar)[:, 0])
+    kept = state.cuts.strip
+    per_strip = jax.vmap(lambda j: jnp.stack(account(params, state.cuts, index, state.s_header,
+                                                     u_header, jnp.maximum(j, 0),
+                                                     state.start_pass)))
+    return jnp.sum(jnp.where((kept >= 0)[:, None], per_strip(kept), 0.0), axis=0)
 
 
 @jax.jit
