@@ -354,3 +354,18 @@ def test_the_field_task_prints_its_coverage_table_first(capsys, tmp_path, monkey
     out = capsys.readouterr().out
     assert "field rectangle, 2 passes per episode" in out.splitlines()[0]
     assert out.index("COVERAGE") < out.index("ROWS") < out.index("SECTIONS")
+
+
+def test_a_long_episode_is_animated_in_at_most_max_frames(results, monkeypatch):
+    """An episode of 81 samples with `MAX_FRAMES` 10 is shown every 9th step (10 frames and
+    its last), and every frame beats the watchdog (a whole field renders without a stall)."""
+    from agents.evaluation import plots
+
+    beats = []
+    monkeypatch.setattr(plots, "MAX_FRAMES", 10)
+    monkeypatch.setattr("agents.common.watchdog.beat", lambda: beats.append(1))
+    batch = results[0]["batches"]["stanley"]
+    frames = plots.episode_frames(batch, 0)
+    n = int(batch.length[0]) + 1
+    assert len(frames) == len(range(0, n, math.ceil(n / 10))) + ((n - 1) % 9 != 0)
+    assert len(frames) <= 11 and len(beats) == len(frames)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -88,9 +89,16 @@ def trajectories(batches: Mapping[str, EpisodeBatch], path: Path) -> None:
     plt.close(fig)
 
 
+MAX_FRAMES = 400
+"""Most frames of an episode's animation: a longer episode (a whole field) is shown every
+ceil(steps / MAX_FRAMES)-th step."""
+
+
 def episode_frames(batch: EpisodeBatch, episode: int, stride: int = 3, width: int = 480,
                    height: int = 300, title: str = "") -> list[np.ndarray]:
-    """Top-down frames (H, W, 3) uint8 of one recorded episode, every `stride`-th step."""
+    """Top-down frames (H, W, 3) uint8 of one recorded episode, every `stride`-th step (at
+    most `MAX_FRAMES`: a coarser stride for long episodes)."""
+    from agents.common.watchdog import beat
     from hemp_env.wrappers.render import Renderer, RowRenderer, geometry
 
     p = batch.env_params.aggregate
@@ -103,6 +111,7 @@ def episode_frames(batch: EpisodeBatch, episode: int, stride: int = 3, width: in
         renderer = Renderer(float(np.asarray(p.header_offset)),
                             float(np.asarray(p.working_width)), **size)
     n = int(batch.length[episode]) + 1
+    stride = max(int(stride), math.ceil(n / MAX_FRAMES))
     traces = np.stack([batch.centres[episode, :n, 0], batch.header[episode, :n],
                        batch.trailer_axle[episode, :n]], axis=1)
     frames = []
@@ -112,12 +121,14 @@ def episode_frames(batch: EpisodeBatch, episode: int, stride: int = 3, width: in
         text = (f"{title}  t {t * dt:4.1f} s  header {batch.header_error[episode, t]:+.3f} m  "
                 f"alpha {np.degrees(batch.steering_angle[episode, t]):+.2f} deg")
         frames.append(renderer.draw(geo, traces[:t + 1], text))
+        beat()
     return frames
 
 
 def episode_gif(batch: EpisodeBatch, episode: int, path: Path, title: str = "",
                 stride: int = 3) -> None:
-    """An animated GIF of one episode (every `stride`-th control step, 10 frames/s)."""
+    """An animated GIF of one episode (every `stride`-th control step, at most `MAX_FRAMES`,
+    10 frames/s)."""
     frames = episode_frames(batch, episode, stride=stride, title=title)
     images = [Image.fromarray(f).quantize(colors=64, method=Image.Quantize.MEDIANCUT)
               for f in frames]
