@@ -117,6 +117,34 @@ def test_header_is_lifted_in_the_headland_and_coverage_closes_per_pass(params):
     assert speed[end - 5] > 1.45 and speed[-1] < 0.85 * speed[end - 5]
 
 
+def test_the_trailer_fills_to_full_and_is_exchanged_at_a_pass_end(params):
+    """At 40 kg/m a 46 m pass fills about 1.8 t: the trailer's mass (the episode's drawn m4 plus
+    its load) never passes the full 5.7 t, and at the first pass's end, where the next pass
+    would overfill it, it is exchanged for an empty 1.7 t trailer that the second pass fills
+    again; without the exchange it stays full."""
+    empty, full = params.field.trailer_masses
+    assert (empty, full) == (1700.0, 5700.0)
+    disturbance = dataclasses.replace(params.env.disturbance, trailer_fill=40.0)
+    heavy = params.replace(env=params.env.replace(disturbance=disturbance))
+    _, state = field_core.reset(jax.random.key(3), heavy)
+    drawn = float(field_core.episode_aggregate(heavy.env.aggregate, disturbance,
+                                               state.env.field, jnp.zeros(())).m[3])
+    second = float(heavy.field.header_start[1])
+    for swap in (True, False):
+        _, infos, _ = run_core(with_field(heavy, trailer_swap=swap), 1500, key=3,
+                               stop=lambda i: i["row_s"] > second + 30.0)
+        mass = drawn + np.array([i["trailer_load"] for i in infos])
+        phase = np.array([i["phase"] for i in infos])
+        never_drops = bool(np.all(np.diff(mass) >= -1e-3))
+        assert np.all(mass <= full + 1e-3) and never_drops == (not swap)
+        lift = int(np.argmax((phase[:-1] == 0.0) & (phase[1:] == 1.0))) + 1
+        if swap:
+            assert mass[lift - 1] > 3.5e3 and mass[lift] == pytest.approx(empty, abs=1e-3)
+            assert mass[-1] > empty + 500.0  # filled again on the second pass
+        else:
+            assert mass[-1] == pytest.approx(full, abs=1e-3)
+
+
 def test_phase_lookup_and_speed_profile(params):
     f = params.field
     start, end = float(f.header_start[1]), float(f.header_end[1])
@@ -261,6 +289,7 @@ def test_batched_front_ends_equal_the_core(params):
     ({"start_pass": 3}, r"start_pass must be in \[0, 2\]"),
     ({"headland_width": 15.0}, "narrower than the aggregate needs"),
     ({"headland_speed_ratio": 0.0}, "headland_speed_ratio"),
+    ({"trailer_swap": "yes"}, "trailer_swap must be True or False"),
 ])
 def test_bad_inputs_are_refused_with_one_line(options, message):
     settings = {"field": FIELD, "headland_width": HEADLAND, **options}

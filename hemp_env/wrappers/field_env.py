@@ -30,7 +30,8 @@ from hemp_env.wrappers.row_env import HempHarvesterRowEnv, _with_points
 from hemp_env.wrappers.vector import HempHarvesterVectorEnv
 
 FIELD_OPTIONS = ("field", "passes", "start_pass", "headland_width", "headland_speed_ratio",
-                 "speed_ramp", "lift_header", "guidance", "edge_noise", *OPTIONS)
+                 "speed_ramp", "lift_header", "guidance", "edge_noise", "trailer_swap",
+                 *OPTIONS)
 """The `gymnasium.make` options of HempHarvesterField-v2."""
 
 
@@ -94,12 +95,14 @@ class HempHarvesterFieldEnv(HempHarvesterRowEnv):
     ## Arguments
     `gymnasium.make("hemp_env:HempHarvesterField-v2", field="rectangle", scenario="typical",
     passes=2, start_pass=None, headland_width=None, headland_speed_ratio=0.75, speed_ramp=5,
-    lift_header=True, guidance="gnss", edge_noise=0.03, render_mode=None, env_params=None,
-    **options)`: `field` a shipped name
+    lift_header=True, guidance="gnss", edge_noise=0.03, trailer_swap=True, render_mode=None,
+    env_params=None, **options)`: `field` a shipped name
     (`rectangle`, `trapezoid`, `concave_edge`), a .geojson/.csv file, (K, 2) boundary vertices
     (m) or a `Field`; `guidance` what the header-error channel reads on passes ("gnss": the
     offset from the planned line; "edge": the edge sensor's distance from the header's left
-    divider to the standing crop's edge, `edge_noise` m std); `options` as the straight env's;
+    divider to the standing crop's edge, `edge_noise` m std); `trailer_swap` whether a trailer
+    the next pass would overfill is exchanged for an empty one at a pass's end (it fills to
+    5.7 t in any case); `options` as the straight env's;
     `env_params` an `EnvParams` or a whole `FieldEnvParams`.
     """
 

@@ -12,6 +12,8 @@ on the route:
   [`header_start`, `header_end`], headland (header lifted) elsewhere;
 - header and speed per phase (`phase_aggregate`): the stalk draft and the trailer's filling are
   off in the headland (`lift_header`), the drive's no-load speed scaled to the headland speed;
+- the trailer (`trailer_load`): it fills to its full mass and no further, and at a pass's end a
+  trailer the next pass would overfill is exchanged for an empty one (`trailer_swap`);
 - observation: the curved-row observation (row frame, curvature preview) + the phase flag
   (0 pass, 1 headland) + the distance (m, along the route) to the next phase change;
 - reward (`hemp_env.envs.common.rewards.step_reward`): the task reward's path error is the header's
@@ -22,8 +24,10 @@ on the route:
   offset only; jackknife, non-finite as before; `boundary` when any body's outline
   (`field.outlines`) leaves the field boundary;
 - truncation: `max_steps`, or the header leaving the episode's last pass;
-- coverage per pass against the plan (`coverage_step`), the distance of each body outside the
-  working area (headland excursion) and the smallest clearance to the boundary in `info`.
+- the ground account (`coverage`: the header bar swept while it is down, per station of each
+  strip, against the planned ground and the neighbours' real cuts), the distance of each body
+  outside the working area (headland excursion) and the smallest clearance to the boundary in
+  `info`.
 
 An episode starts with C1 at the entry of its first pass (`entry_start`, straight motion along
 the route, the scenario's perturbations as in the curved-row core); the first pass is drawn
@@ -43,6 +47,7 @@ import numpy as np
 
 from hemp_env._pytree import pytree_dataclass
 from hemp_env.envs.common.batching import CoreFunctions
+from hemp_env.envs.common.disturbances import episode_aggregate
 from hemp_env.envs.common.jitted import jitted
 from hemp_env.envs.common.rewards import step_reward
 from hemp_env.envs.curved import core as row_core
@@ -131,6 +136,26 @@ def phase_aggregate(params: FieldEnvParams, down: jax.Array, ratio: jax.Array
     if params.field.headland_speed_ratio != 1.0:
         changes["drive_no_load_speed"] = p.drive_no_load_speed * ratio
     return dataclasses.replace(p, **changes) if changes else p
+
+
+def trailer_load(params: FieldEnvParams, state: core.EnvState, load: jax.Array,
+                 lifted: jax.Array, index: jax.Array) -> jax.Array:
+    """The trailer's load (kg over the episode's drawn m4) after a step that filled it to
+    `load` from `state.trailer_load`: held at the full trailer's mass (`FieldTables.
+    trailer_masses`; a trailer drawn heavier keeps its mass), and where the header `lifted` at
+    the end of pass `index` and the next pass's length at the mean stalk density would
+    overfill it, the trailer exchanged for an empty one (`trailer_swap`)."""
+    f, d = params.field, params.env.disturbance
+    drawn = episode_aggregate(params.env.aggregate, d, state.field, jnp.zeros(())).m[3]
+    empty, full = f.trailer_masses
+    mass = jnp.minimum(drawn + load, jnp.maximum(full, drawn + state.trailer_load))
+    if not f.trailer_swap:
+        return mass - drawn
+    count = f.header_start.shape[0]
+    following = jnp.minimum(index + 1, count - 1)
+    expected = d.trailer_fill * (f.header_end[following] - f.header_start[following])
+    swap = lifted & (index + 1 < count) & (mass + expected > full)
+    return jnp.where(swap, empty, mass) - drawn
 
 
 def bar_of(params: FieldEnvParams, q: jax.Array) -> jax.Array:
@@ -303,6 +328,8 @@ def step_env(key: jax.Array, state: FieldState, action: jax.Array, params: Field
     else:
         cut_fill = cut
     new_env = core.next_state(state.env, step, env, cut_fill)
+    new_env = new_env.replace(trailer_load=trailer_load(
+        params, state.env, new_env.trailer_load, down_before & ~down, index))
     # the bar's sweep over pass `index`'s work span (the step clipped to its ends): measured,
     # not differentiated (an analytic gradient sees the edge error's dependence on the header
     # error only)

@@ -49,6 +49,7 @@ from hemp_env.envs.field.planning import (
 )
 from hemp_env.envs.field.planning.boundary import RANDOM_PREFIX, SHIPPED_FIELDS, read_field
 from hemp_env.envs.field.planning.plan import header_lag
+from hemp_env.physics.params import AggregateParams
 
 HEADLAND_SPEED_RATIO = 0.75
 """Headland speed over working speed (estimate: operators slow down for headland turns; the
@@ -68,10 +69,15 @@ the edge sensor's distance from the header's left divider to the standing crop's
 EDGE_SENSOR_NOISE = 0.03
 """Standard deviation (m) of the edge sensor's reading (estimate: an ultrasonic or lidar crop
 edge sensor on an irregular stalk edge)."""
+TRAILER_MASSES = tuple(float(bound[3]) for bound in AggregateParams.ranges()["m"])
+"""(empty, full) mass (kg) of the trailer: m4's range, the 2PTS-4's 1.7 t empty and 5.7 t with
+its 4 t payload. The trailer fills to the full mass and no further; with `trailer_swap` a
+trailer the next pass would overfill is exchanged for an empty one at the pass's end."""
 
 
 @pytree_dataclass(meta=("footprint", "lift_header", "headland_speed_ratio", "speed_ramp",
-                        "passes", "start_pass", "name", "guidance", "edge_noise"))
+                        "passes", "start_pass", "name", "guidance", "edge_noise", "trailer_swap",
+                        "trailer_masses"))
 class FieldTables:
     """The planned field inside jit (shared by every env): boundary (M, 2) and working_area
     (W, 2) polygons (m, counter-clockwise) and their edge tables boundary_edges (M, 7),
@@ -82,8 +88,9 @@ class FieldTables:
     0 = the whole field); start_pass (the first pass of every episode, -1 = drawn per
     episode); name (the field's label); stations (`coverage.StationTables`: the strip frame
     the cut ground is kept in); guidance (`GUIDANCE_MODES`: what the header-error channel
-    reads on passes); edge_noise (m, the edge sensor's noise std). All static but the
-    arrays."""
+    reads on passes); edge_noise (m, the edge sensor's noise std); trailer_swap (bool: a
+    trailer the next pass would overfill is exchanged at the pass's end); trailer_masses
+    ((empty, full) kg, `TRAILER_MASSES`). All static but the arrays."""
 
     boundary: Any
     working_area: Any
@@ -102,6 +109,8 @@ class FieldTables:
     stations: StationTables | None = None
     guidance: str = "gnss"
     edge_noise: float = EDGE_SENSOR_NOISE
+    trailer_swap: bool = True
+    trailer_masses: tuple[float, float] = TRAILER_MASSES
 
     @property
     def pass_count(self) -> int:
@@ -225,7 +234,7 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "typical", *
                           headland_speed_ratio: float = HEADLAND_SPEED_RATIO,
                           speed_ramp: float = SPEED_RAMP, lift_header: bool = True,
                           footprint: Footprint | None = None, guidance: str = "gnss",
-                          edge_noise: float = EDGE_SENSOR_NOISE,
+                          edge_noise: float = EDGE_SENSOR_NOISE, trailer_swap: bool = True,
                           env_params: EnvParams | None = None,
                           preview: tuple[float, ...] = PREVIEW_DISTANCES,
                           auto_length: bool | None = None, **options: Any) -> FieldEnvParams:
@@ -234,7 +243,8 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "typical", *
     env's aggregate, steering rate limit and jackknife angle. Without an episode length among
     the options the episode lasts `EPISODE_MARGIN` times the longest episode's route at the
     headland speed (`auto_length`: True sets it also for given `env_params`, False never).
-    `ValueError` (one line) for a bad field or option."""
+    `trailer_swap`: a full trailer is exchanged at a pass's end (`TRAILER_MASSES`). `ValueError`
+    (one line) for a bad field or option."""
     env = make_env_params(scenario, **options) if env_params is None else env_params
     f = as_field(field)
     total_passes = None
@@ -249,6 +259,8 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "typical", *
         raise ValueError(f"guidance must be one of {list(GUIDANCE_MODES)}, got {guidance!r}")
     if not float(edge_noise) >= 0.0:
         raise ValueError(f"edge_noise must be >= 0 m, got {edge_noise}")
+    if not isinstance(trailer_swap, (bool, np.bool_)):
+        raise ValueError(f"trailer_swap must be True or False, got {trailer_swap!r}")
     if headland_width is not None and not float(headland_width) > 0:
         raise ValueError(f"headland_width must be > 0 m, got {headland_width}")
     p = env.aggregate
@@ -279,7 +291,7 @@ def make_field_env_params(field: Any = "rectangle", scenario: str = "typical", *
         bool(lift_header), float(headland_speed_ratio),
         float(speed_ramp), 0 if passes is None else count,
         -1 if start_pass is None and passes is not None else int(start_pass or 0), f.name,
-        stations, guidance, float(edge_noise))
+        stations, guidance, float(edge_noise), bool(trailer_swap))
     length_given = env_params is not None or any(k in options for k in (
         "episode_duration", "max_steps"))
     if auto_length if auto_length is not None else not length_given:
