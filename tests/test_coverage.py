@@ -5,6 +5,9 @@ intersected with each pass's planned strip) on random fields, in both guidance m
 
 from __future__ import annotations
 
+import dataclasses
+from types import SimpleNamespace
+
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
@@ -14,7 +17,7 @@ from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
 import hemp_env  # noqa: F401 - registers the ids
-from agents.evaluation.field_metrics import episode_accounts
+from agents.evaluation.field_metrics import episode_accounts, on_plan_accounts
 from agents.evaluation.policies import make_baseline
 from agents.evaluation.rollout import run_episodes
 from hemp_env.envs.field import core as field_core
@@ -261,7 +264,45 @@ def compare_with_exact(field: str, guidance: str, policy: str = "lqi") -> float:
     for total, name in ((0, "area"), (3, "double")):
         np.testing.assert_allclose(totals[total], sum(e[name] for e in env.values()),
                                    rtol=1e-6, atol=1e-6)
+    # from pass 0 no neighbour was cut before the episode: on the plan nothing is missed or
+    # double cut
+    floor = on_plan_accounts(batch)[0]
+    np.testing.assert_allclose(floor[0], totals[0], rtol=1e-6)
+    np.testing.assert_allclose(floor[2:4], 0.0, atol=1e-4)  # m^2: float32 sections
     return worst
+
+
+def test_the_on_plan_floor_is_the_overlap_of_the_neighbours_cut_before():
+    """Episodes of two passes from drawn passes, their passes taken as cut exactly on the plan:
+    nothing is missed, and the double cut is, station by station, the overlap of the drawn
+    neighbours cut before the episode with the passes' planned ground."""
+    params = make_field_env_params("random:3", passes=2)
+    st = params.field.stations
+    states = [field_core.reset(jax.random.key(k), params)[1] for k in range(6)]
+    final = jax.tree.map(lambda *x: jnp.stack(x), *states)
+    end = params.field.header_end[final.start_pass + 1] + 1.0  # past the second pass's end
+    final = dataclasses.replace(final, s_header=end)
+    floor = on_plan_accounts(SimpleNamespace(params=params, final_state=final))
+    order = np.asarray(field_core.strip_orders(params))
+    lo, hi = np.asarray(st.plan_lo), np.asarray(st.plan_hi)
+    for i, state in enumerate(states):
+        first = int(state.start_pass)
+        strips = {int(j): row for row, j in enumerate(np.asarray(state.cuts.strip)) if j >= 0}
+        double = 0.0
+        for j in (j for j in strips if first <= order[j] <= first + 1):
+            planned = hi[j] > lo[j]
+            for n, edge in ((j - 1, "left"), (j + 1, "right")):
+                if n not in strips or order[n] >= first:
+                    continue
+                c_lo = np.asarray(state.cuts.lo)[strips[n]]
+                c_hi = np.asarray(state.cuts.hi)[strips[n]]
+                overlap = (np.minimum(c_hi, hi[j]) - lo[j] if edge == "left"
+                           else hi[j] - np.maximum(c_lo, lo[j]))
+                double += st.spacing * float(np.sum(np.where(planned, np.clip(
+                    overlap, 0.0, hi[j] - lo[j]), 0.0)))
+        assert floor[i, 2] == pytest.approx(0.0, abs=1e-4)  # m^2: float32 sections
+        assert floor[i, 3] == pytest.approx(double, rel=1e-4, abs=1e-4)
+    assert np.any(floor[:, 3] > 0.1)
 
 
 def test_the_env_account_matches_the_exact_swept_area():

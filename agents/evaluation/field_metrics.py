@@ -13,15 +13,18 @@ Per pass the header worked (from its drop at the working edge to its lift):
 Per turn (between two passes of an episode): the turn time (s, header lifted to header down).
 Per episode: the share (%) of its passes' planned ground missed and double cut at its end
 (each pass against its neighbours' real cuts of the whole episode; for a whole-field run, the
-field's), its time (min), its turns, the headland width used (the farthest any body reaches
-outside the working area, m), the smallest clearance of any body to the boundary (m), and
-whether it completed (not terminated, its last pass worked to the end). Terminations and their
-causes are the common metrics' (`terminated`, `termination_causes`: corridor, jackknife,
-non_finite, boundary).
+field's), the on-plan floor (the missed + double-cut share of the same ground had each of its
+passes been cut exactly on its plan, beside the same neighbours cut before the episode: what
+no controller steering to the plan avoids, `on_plan_accounts`), its time (min), its turns, the
+headland width used (the farthest any body reaches outside the working area, m), the smallest
+clearance of any body to the boundary (m), and whether it completed (not terminated, its last
+pass worked to the end). Terminations and their causes are the common metrics' (`terminated`,
+`termination_causes`: corridor, jackknife, non_finite, boundary).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -40,6 +43,7 @@ FIELD_COLUMNS = (
     ("double_cut_pct", "double cut (%)", "{:.2f}"),
     ("episode_missed_pct", "episode missed (%)", "{:.2f}"),
     ("episode_double_cut_pct", "episode double cut (%)", "{:.2f}"),
+    ("plan_floor_pct", "on-plan floor (%)", "{:.2f}"),
     ("episode_time_min", "time (min)", "{:.1f}"),
     ("turns", "turns", "{:.1f}"),
     ("settling_m", "settling (m)", "{:.1f}"),
@@ -79,18 +83,46 @@ def episode_accounts(batch: EpisodeBatch) -> np.ndarray:
     return np.asarray(one(batch.params, batch.final_state), np.float64)
 
 
+def on_plan_accounts(batch: EpisodeBatch) -> np.ndarray:
+    """(N, 5) each episode's ground account at its end (as `episode_accounts`) had every pass
+    it worked been cut exactly on its planned ground, beside the same neighbours cut before
+    the episode (their drawn edges): the account of a controller with no error of its own."""
+    import jax
+    import jax.numpy as jnp
+
+    from hemp_env.envs.field.core import episode_account, phase_at, strip_orders
+
+    params, final = batch.params, batch.final_state
+    stations = params.field.stations
+    order = np.asarray(strip_orders(params))
+    strips = np.asarray(final.cuts.strip)
+    safe = np.maximum(strips, 0)
+    last = np.asarray(jax.vmap(lambda s, first: phase_at(params, s, first)[0])(
+        final.s_header, final.start_pass))
+    own = ((strips >= 0) & (order[safe] >= np.asarray(final.start_pass)[:, None])
+           & (order[safe] <= last[:, None]))[..., None]
+    dtype = final.cuts.lo.dtype
+    cuts = dataclasses.replace(
+        final.cuts,
+        lo=jnp.asarray(np.where(own, np.asarray(stations.plan_lo)[safe], final.cuts.lo), dtype),
+        hi=jnp.asarray(np.where(own, np.asarray(stations.plan_hi)[safe], final.cuts.hi), dtype))
+    one = jax.vmap(episode_account, in_axes=(None, 0))
+    return np.asarray(one(params, dataclasses.replace(final, cuts=cuts)), np.float64)
+
+
 def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
     """Per episode: lists of the passes' values (pass index, missed, double cut (m^2 and %),
-    settling (m)), the turn times (s), the episode's missed and double-cut share (%), time
-    (min), headland used (m), min clearance (m), completed."""
+    settling (m)), the turn times (s), the episode's missed and double-cut share (%), its
+    on-plan floor (%), time (min), headland used (m), min clearance (m), completed."""
     f = batch.params.field
     start = np.asarray(f.header_start)
     dt = float(batch.env_params.ctrl_dt)
     x = batch.extra
-    ground = episode_accounts(batch)
+    ground, floor = episode_accounts(batch), on_plan_accounts(batch)
     out: dict[str, list[Any]] = {k: [] for k in (
         "passes", "missed_m2", "missed_pct", "double_cut_m2", "double_cut_pct", "settling_m",
-        "turn_time_s", "episode_missed_pct", "episode_double_cut_pct", "episode_time_min",
+        "turn_time_s", "episode_missed_pct", "episode_double_cut_pct", "plan_floor_pct",
+        "episode_time_min",
         "headland_used_m", "clearance_min_m", "completed")}
     for i in range(batch.n_episodes):
         n = int(batch.length[i])
@@ -123,6 +155,8 @@ def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
         total = max(float(ground[i, 0]), 1e-12)
         out["episode_missed_pct"].append(100.0 * float(ground[i, 2]) / total)
         out["episode_double_cut_pct"].append(100.0 * float(ground[i, 3]) / total)
+        out["plan_floor_pct"].append(100.0 * float(floor[i, 2] + floor[i, 3])
+                                     / max(float(floor[i, 0]), 1e-12))
         out["episode_time_min"].append(n * dt / 60.0)
         out["headland_used_m"].append(float(np.max(x["excursion"][i, :n + 1])))
         out["clearance_min_m"].append(float(np.min(x["clearance"][i, :n + 1])))
@@ -163,6 +197,7 @@ def field_policy_metrics(batch: EpisodeBatch) -> dict[str, Any]:
         "turn_time_s": mean(turns),
         "episode_missed_pct": mean(np.asarray(per["episode_missed_pct"])),
         "episode_double_cut_pct": mean(np.asarray(per["episode_double_cut_pct"])),
+        "plan_floor_pct": mean(np.asarray(per["plan_floor_pct"])),
         "episode_time_min": mean(np.asarray(per["episode_time_min"])),
         "turns": mean(np.asarray([len(t) for t in per["turn_time_s"]], np.float64)),
         "terminated": int(np.sum(batch.terminated)),
