@@ -9,7 +9,7 @@ the task reward, beside LQI's and the shipped APG agent's (the gain a learner ca
     python benchmarks/exploration_noise.py --episodes 32
 
 Noise that costs more than the gain buries the learning signal of the fine corrections that
-separate the agents (docs/agents.md, "SB3 learners on the task reward").
+separate the agents (docs/results.md, "SB3 learners on the task reward").
 """
 
 from __future__ import annotations

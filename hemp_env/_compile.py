@@ -7,7 +7,7 @@ fusions (several hundred per step), where the fusion emitters spend most of the 
 the single env's step compiled 2.5x faster with the IR emitters (7.9 against 19.6 s on a loaded
 2-core CPU) and ran as fast (0.96x the time per call, 21 rounds); the batched autoreset step at
 1024 envs compiled 1.6x faster at 0.98x its throughput; results agree to float rounding
-(docs/environment.md#speed). The cold start `make + reset + step` went from 23 to 14 s on
+(docs/results.md#jax-settings). The cold start `make + reset + step` went from 23 to 14 s on
 that machine.
 
 The option is probed once, by compiling a trivial function, the first time a `jit` of this

@@ -27,7 +27,7 @@ process's `XLA_FLAGS` (`EIGEN_FLAG`), keeping every flag the user set, unless
 - JAX's backends already exist (XLA reads its flags once, when the CPU client is created).
 
 Subprocesses inherit the flag through the environment. Its cost is measured by
-benchmarks/eigen_pool_cost.py (docs/environment.md, JAX settings): the batched core runs at
+benchmarks/eigen_pool_cost.py (docs/results.md, JAX settings): the batched core runs at
 1.09x the steps/s without the pool, a short training in 0.99x the time.
 """
 

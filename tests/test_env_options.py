@@ -15,7 +15,7 @@ from hemp_env.envs.common.env_params import FIELD_RANGES, make_env_params
 from hemp_env.physics.params import AggregateParams
 from hemp_env.wrappers.row_env import ROW_OPTIONS
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "environment.md"
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "straight.md"
 
 
 def _episode_length(env: gym.Env) -> int:
@@ -122,7 +122,7 @@ def test_did_you_mean(env_id, options, expected):
 
 def test_every_option_in_the_docs_table():
     text = DOCS.read_text()
-    table = text[text.index("## Options"):]
+    table = text[text.index("## Arguments"):]
     table = table[:table.index("\n## ", 4)]
     names = set(re.findall(r"^\| `(\w+)`", table, flags=re.MULTILINE))
     assert set(ROW_OPTIONS) | {"max_episode_steps"} <= names

@@ -40,7 +40,7 @@ ID = "hemp_env:HempHarvesterField-v2"
 
 
 def feedback(obs: np.ndarray) -> float:
-    """The straight-row feedback of docs/environment.md (enough on a straight pass)."""
+    """The straight-row feedback of docs/results.md (enough on a straight pass)."""
     i = OBS_INDEX
     return float(np.clip(-(obs[i["header_error"]] + 3 * obs[i["beta1"]]
                            + 0.5 * obs[i["beta1_rate"]]), -1, 1))

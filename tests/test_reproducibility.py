@@ -7,7 +7,7 @@ training state: parameters, optimiser, normaliser, env states and keys). SB3: th
 gives the same policy (torch on the CPU with one thread); a resumed SB3 run continues from the
 checkpoint's model, optimiser and VecNormalize statistics but not from the VecEnv's episodes or
 its random streams, which SB3 does not save, so it ends at a different policy (documented in
-docs/agents.md, not asserted here).
+docs/train.md, not asserted here).
 """
 
 from __future__ import annotations

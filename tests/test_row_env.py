@@ -79,7 +79,7 @@ def steady_arc_run(radius: float) -> tuple[np.ndarray, np.ndarray, float]:
     """Header errors and lateral offsets (m) after 60-130 m of an arc of `radius` with stiff
     tyres (10x cornering stiffness, high adhesion) at working speed, no disturbances, the
     tractor held on its line by a PI law with the kinematic steering feed-forward; and the
-    kinematic off-tracking (docs/environment.md quotes `h.mean()` and `e` of
+    kinematic off-tracking (docs/results.md quotes `h.mean()` and `e` of
     `h, _, e = steady_arc_run(20.0)`, run with `tests/` on the path)."""
     base = make_row_env_params("straight").env.aggregate
     params = make_row_env_params(

@@ -153,7 +153,7 @@ def calibrated_alpha(params: EnvParams, window: float = DRIFT_WINDOW,
     aggregate kept), the alpha whose header has no net lateral drift over the last `window` metres.
     It lies close to the trim angle of steady straight motion (`agents.control.lqr.straight_trim`),
     which zeroes the yaw rate but leaves the heading the start-up transient gave (see
-    docs/agents.md). Cached per params (and float precision).
+    docs/controllers.md). Cached per params (and float precision).
     """
     key = (*_fingerprint(nominal_params(params)), window, tolerance)
     if key in _CALIBRATION:
@@ -272,7 +272,7 @@ def _tracking_error(obs: np.ndarray, target: str, pivot_ahead: float,
 
 STANLEY_GAINS = {"tractor": {"k_heading": 0.5, "k_cross": 1.0},
                  "header": {"k_heading": 1.5, "k_cross": 1.0}}
-"""Default Stanley gains per target (`python -m agents.tune_baselines`, docs/agents.md)."""
+"""Default Stanley gains per target (`python -m agents.tune_baselines`, docs/tune.md)."""
 PURE_PURSUIT_GAINS = {"tractor": {"lookahead_time": 0.75, "lookahead_min": 3.0},
                       "header": {"lookahead_time": 2.0, "lookahead_min": 3.0}}
 """Default pure-pursuit gains per target (`python -m agents.tune_baselines`)."""

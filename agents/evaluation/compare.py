@@ -169,6 +169,6 @@ def evaluate_specs(specs: Sequence[str], scenario: str = "typical", episodes: in
         notes.append(f"The scenario's initial perturbation scaled by {start_scale:g}.")
     if gnss_faults:
         notes.append("GNSS fix faults on (`gnss_faults`: RTK float periods, outages, latency "
-                     "steps; docs/environment.md#gnss-faults).")
+                     "steps; docs/straight.md#gnss-faults).")
     return evaluate(policies, params, range(seed, seed + episodes), out_dir, animate,
                     progress, notes)

@@ -47,7 +47,7 @@ CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
 start from, `--steering-rate-weight` (m^2 per (rad/s)^2), `--hyperparams` overrides added to
 that recipe's). The 4-observation frame stack (on the former 64x64 MLP) on `typical`, at the
 weight 0.002 that the front on `typical` put at LQI's steering rate (`python -m agents.front`,
-docs/agents.md). The agents of `typical`, `hard` and curved rows with the GRU residual
+docs/results.md). The agents of `typical`, `hard` and curved rows with the GRU residual
 (`agents.jaxrl.recurrent`: a 64-unit trunk, 32 GRU units) and that weight are shipped
 (`apg_field`, `apg_hard`, `apg_curved`)."""
 NOT_RECIPE = ("run_dir", "resume", "recipe", "progress_bar", "verbose", "torch_threads")

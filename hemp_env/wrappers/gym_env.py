@@ -28,7 +28,7 @@ from hemp_env.wrappers.render import HumanWindow, Renderer, geometry
 
 RENDER_MODES = ("human", "rgb_array")
 OPTIONS = ("render_mode", "env_params", *OPTION_NAMES)
-"""The `gymnasium.make` options of HempHarvesterStraight-v2 (docs/environment.md has the table)."""
+"""The `gymnasium.make` options of HempHarvesterStraight-v2 (docs/straight.md has the table)."""
 LENGTH_OPTIONS = ("episode_duration", "max_steps", "env_params")
 """Options that set the episode length; `max_episode_steps` must agree with them."""
 
@@ -225,7 +225,7 @@ class HempHarvesterEnv(gym.Env[np.ndarray, np.ndarray]):
     `gymnasium.make("hemp_env:HempHarvesterStraight-v2", scenario="typical", render_mode=None,
     terms=None, disturbance=None, reward=None, aggregate=None, include_x1=False,
     env_params=None, **env_fields)`: see `hemp_env.envs.common.env_params.make_env_params` and the
-    table in docs/environment.md; `env_params` replaces all of them. Unknown names raise
+    table in docs/straight.md; `env_params` replaces all of them. Unknown names raise
     `ValueError` with the closest valid one.
     """
 

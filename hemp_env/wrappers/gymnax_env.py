@@ -58,7 +58,7 @@ class HempHarvesterGymnax(environment.Environment[GymnaxState, GymnaxParams]):
 
     Action: Box(-1, 1, (1,)) steering command; observation: Box of the core's observation
     (17,) ((18,) with `include_x1`), float32; reward in [-1, 1]. See
-    `hemp_env.wrappers.gym_env.HempHarvesterEnv` and docs/environment.md for the semantics.
+    `hemp_env.wrappers.gym_env.HempHarvesterEnv` and docs/straight.md for the semantics.
     """
 
     def __init__(self, env_params: EnvParams | RowEnvParams | None = None) -> None:

@@ -11,7 +11,7 @@ control step (`ctrl_dt`) is a pipeline: steering actuator -> field conditions ->
 integration steps of the physics core (`sim_dt`; one RKC2 step by default, or RK4 substeps) ->
 non-finite guard -> disturbance updates -> termination -> reward -> observation. Semantics (action,
 observation, reward, termination, scenarios) are documented in
-`hemp_env.wrappers.gym_env.HempHarvesterEnv` and docs/environment.md.
+`hemp_env.wrappers.gym_env.HempHarvesterEnv` and docs/straight.md.
 
 The stages (`reset_state`, `advance`, `next_state`, `outcome`, `step_info`) and `EnvState` are
 the straight row's; the curved-row and field cores reuse them in their own frames.

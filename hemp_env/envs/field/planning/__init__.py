@@ -5,7 +5,7 @@ point tests), `boundary` (`Field`: local polygon or GeoJSON in WGS84, the shippe
 `curves` (clothoid pieces), `turns` (limits from steering, CC turns, CSC and CCC turns),
 `chain` (the kinematic trailed chain and the bodies' outlines), `passes` (strips and the
 clockwise pattern round the land), `plan` (`plan_field`: headland, passes, turns, the path of C1
-as a rows `Row` with segments and phases, the check of the whole aggregate). docs/fields.md.
+as a rows `Row` with segments and phases, the check of the whole aggregate). docs/field_planning.md.
 """
 
 from hemp_env.envs.field.planning.boundary import (
