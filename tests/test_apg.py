@@ -253,9 +253,9 @@ def test_more_fields_share_the_batch():
 def test_candidate_recipes_add_their_memory_and_weight_to_the_shipped_recipe():
     from agents.common.hyperparams import load_hyperparams
     from agents.train import parse_args
-    from agents.training.settings import CANDIDATES
+    from agents.training.settings import STUDY_RECIPES
 
-    for name, (base, weight, overrides) in CANDIDATES.items():
+    for name, (base, weight, overrides) in STUDY_RECIPES.items():
         args, shipped = parse_args(["--recipe", name]), parse_args(["--recipe", base])
         assert args.steering_rate_weight == weight and args.env_id == shipped.env_id
         values = load_hyperparams("apg", args.env_id, args.hyperparams_file, args.hyperparams)

@@ -40,10 +40,10 @@ RESUME_OVERRIDES = ("total_timesteps", "final_eval_episodes", "baselines", "eval
 RECIPES = ("apg_field", "apg_hard", "apg_curved", "apg_whole_field", "ppo_field", "ppo_hard",
            "ppo_curved")
 """`--recipe NAME`: the shipped agents (`agents/pretrained/NAME`) whose settings a run takes."""
-CANDIDATES: dict[str, tuple[str, float, tuple[str, ...]]] = {
+STUDY_RECIPES: dict[str, tuple[str, float, tuple[str, ...]]] = {
     "apg_field_stack": ("apg_field", 0.002, ("layers=[64,64]", "gru_size=0", "history=4")),
 }
-"""`--recipe NAME` of the candidate agents not shipped yet: name -> (the shipped recipe they
+"""`--recipe NAME` of the study agents, not shipped: name -> (the shipped recipe they
 start from, `--steering-rate-weight` (m^2 per (rad/s)^2), `--hyperparams` overrides added to
 that recipe's). The 4-observation frame stack (on the former 64x64 MLP) on `typical`, at the
 weight 0.002 that the front on `typical` put at LQI's steering rate (`python -m agents.front`,
@@ -71,9 +71,9 @@ class TrainArgs:
     """Arguments of a training run (each field is a `train.py` flag, `_` written `-`)."""
 
     recipe: str | None = _field(None, "train a shipped agent again: its settings from "
-                                "agents/pretrained/NAME/config.json, or a candidate agent's "
-                                "(agents.training.settings.CANDIDATES) (flags given as well "
-                                "win)", choices=(*RECIPES, *CANDIDATES))
+                                "agents/pretrained/NAME/config.json, or a study agent's "
+                                "(agents.training.settings.STUDY_RECIPES) (flags given as well "
+                                "win)", choices=(*RECIPES, *STUDY_RECIPES))
     algo: str = _field("apg", "algorithm: apg (analytic policy gradient through the simulator, "
                        "a residual on LQI: the recommended agent; jax backend), ppo, sac or td3 "
                        "(sb3 backend; ppo also on the jax backend)",
@@ -255,18 +255,18 @@ def stored_args(config: dict[str, Any]) -> dict[str, Any]:
 
 def recipe_args(name: str) -> dict[str, Any]:
     """The settings (`TrainArgs` fields) of the shipped agent `name` (`RECIPES`), with its
-    own hyperparameter file, or of a candidate (`CANDIDATES`): its base recipe's with its
+    own hyperparameter file, or of a study agent (`STUDY_RECIPES`): its base recipe's with its
     weight and overrides."""
     from agents.evaluation.policies import PRETRAINED_DIR
 
-    if name in CANDIDATES:
-        base, weight, overrides = CANDIDATES[name]
+    if name in STUDY_RECIPES:
+        base, weight, overrides = STUDY_RECIPES[name]
         settings = recipe_args(base)
         settings.update(recipe=name, steering_rate_weight=weight,
                         hyperparams=[*settings.get("hyperparams", []), *overrides])
         return settings
     if name not in RECIPES:
-        raise unknown_name("recipe", name, (*RECIPES, *CANDIDATES))
+        raise unknown_name("recipe", name, (*RECIPES, *STUDY_RECIPES))
     folder = PRETRAINED_DIR / name
     settings = {k: v for k, v in stored_args(runs.read_config(folder)).items()
                 if k not in NOT_RECIPE}
