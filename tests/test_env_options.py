@@ -13,6 +13,8 @@ import pytest
 import hemp_env
 from hemp_env.envs.common.env_params import FIELD_RANGES, make_env_params
 from hemp_env.physics.params import AggregateParams
+from hemp_env.wrappers.field_env import FIELD_OPTIONS
+from hemp_env.wrappers.gym_env import OPTIONS
 from hemp_env.wrappers.row_env import ROW_OPTIONS
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "straight.md"
@@ -130,3 +132,12 @@ def test_every_option_in_the_docs_table():
         row = next(line for line in table.splitlines() if line.startswith(f"| `{name}`"))
         assert f"({low:g}," in row or f"[{low:g}," in row, row
         assert f"{high:g}" in row, row
+
+
+def test_every_field_option_in_the_field_page_table():
+    """docs/field.md's arguments table lists every option the field task adds."""
+    text = (DOCS.parent / "field.md").read_text()
+    table = text[text.index("## Arguments"):]
+    table = table[:table.index("\n## ", 4)]
+    names = set(re.findall(r"^\| `(\w+)`", table, flags=re.MULTILINE))
+    assert set(FIELD_OPTIONS) - set(OPTIONS) <= names
