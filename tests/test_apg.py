@@ -198,7 +198,7 @@ def test_a_fault_share_plays_part_of_the_batch_without_faults():
     kind = residual_core(faulty, config.residual_scale)
     size = kind.bounds(faulty)[0].shape[0]
     trainer = APGTrainer(config, kind, faulty, size, STEPS, [0], clean, fault_share=0.5)
-    assert trainer.faulty == 2
+    assert trainer.groups[0][1] == 2  # the faulty share of the batch
     params, moments = init_network(jax.random.key(0), size, config), _moments(size)
     from agents.common.episodes import episode_key_data
 

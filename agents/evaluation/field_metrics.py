@@ -72,15 +72,19 @@ def settling_distance(s: np.ndarray, error: np.ndarray, start: float) -> float:
     return float("nan")
 
 
-def episode_accounts(batch: EpisodeBatch) -> np.ndarray:
-    """(N, 5) each episode's ground account at its end (m^2: planned, covered, missed, double
-    cut, headland cut; `hemp_env.envs.field.core.episode_account` of its last state)."""
+def _accounts(params: Any, states: Any) -> np.ndarray:
+    """(N, 5) `hemp_env.envs.field.core.episode_account` of each of the batched states."""
     import jax
 
     from hemp_env.envs.field.core import episode_account
 
-    one = jax.vmap(episode_account, in_axes=(None, 0))
-    return np.asarray(one(batch.params, batch.final_state), np.float64)
+    return np.asarray(jax.vmap(episode_account, in_axes=(None, 0))(params, states), np.float64)
+
+
+def episode_accounts(batch: EpisodeBatch) -> np.ndarray:
+    """(N, 5) each episode's ground account at its end (m^2: planned, covered, missed, double
+    cut, headland cut; `hemp_env.envs.field.core.episode_account` of its last state)."""
+    return _accounts(batch.params, batch.final_state)
 
 
 def on_plan_accounts(batch: EpisodeBatch) -> np.ndarray:
@@ -90,7 +94,7 @@ def on_plan_accounts(batch: EpisodeBatch) -> np.ndarray:
     import jax
     import jax.numpy as jnp
 
-    from hemp_env.envs.field.core import episode_account, phase_at, strip_orders
+    from hemp_env.envs.field.core import phase_at, strip_orders
 
     params, final = batch.params, batch.final_state
     stations = params.field.stations
@@ -106,8 +110,7 @@ def on_plan_accounts(batch: EpisodeBatch) -> np.ndarray:
         final.cuts,
         lo=jnp.asarray(np.where(own, np.asarray(stations.plan_lo)[safe], final.cuts.lo), dtype),
         hi=jnp.asarray(np.where(own, np.asarray(stations.plan_hi)[safe], final.cuts.hi), dtype))
-    one = jax.vmap(episode_account, in_axes=(None, 0))
-    return np.asarray(one(params, dataclasses.replace(final, cuts=cuts)), np.float64)
+    return _accounts(params, dataclasses.replace(final, cuts=cuts))
 
 
 def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:

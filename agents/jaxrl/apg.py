@@ -303,7 +303,6 @@ class APGTrainer:
             self.groups.append((make_episodes(kind, params, config, steps), faulty))
             if faulty < size:
                 self.groups.append((make_episodes(kind, clean, config, steps), size - faulty))
-        self.faulty = self.groups[0][1]
         self.config, self.kind, self.env_params = config, kind, env_params
         self.obs_size, self.horizon = obs_size, horizon
         schedule: Any = (optax.linear_schedule(config.learning_rate, 0.0, config.n_updates)
