@@ -6,6 +6,7 @@ intersected with each pass's planned strip) on random fields, in both guidance m
 from __future__ import annotations
 
 import dataclasses
+import functools
 from types import SimpleNamespace
 
 import gymnasium as gym
@@ -17,7 +18,12 @@ from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
 import hemp_env  # noqa: F401 - registers the ids
-from agents.evaluation.field_metrics import episode_accounts, on_plan_accounts
+from agents.evaluation.field_metrics import (
+    edge_deviations,
+    episode_accounts,
+    on_plan_accounts,
+    scaled_error_accounts,
+)
 from agents.evaluation.policies import make_baseline
 from agents.evaluation.rollout import run_episodes
 from hemp_env.envs.field import core as field_core
@@ -239,14 +245,20 @@ def env_accounts(batch, episode: int) -> dict[int, dict[str, float]]:
     return out
 
 
+@functools.cache
+def three_passes(field: str, guidance: str, policy: str):
+    """(params, the batch of one episode of 3 passes from pass 0 played by `policy`)."""
+    params = make_field_env_params(field, passes=3, start_pass=0, guidance=guidance)
+    return params, run_episodes(make_baseline(policy, params), params, [0])
+
+
 def compare_with_exact(field: str, guidance: str, policy: str = "lqi") -> float:
     """Run 3 passes from pass 0 (the third beside the first) and return the largest
     difference between the env's and the exact covered, missed and double-cut area over the
     passes, as a share of the pass's area (B x its work length); asserts the planned and the
     headland-cut area within 3 % (their station sampling at slanted pass ends) and that the
     episode's totals add up."""
-    params = make_field_env_params(field, passes=3, start_pass=0, guidance=guidance)
-    batch = run_episodes(make_baseline(policy, params), params, [0])
+    params, batch = three_passes(field, guidance, policy)
     assert not batch.terminated[0]
     exact, env = exact_accounts(params, batch, 0), env_accounts(batch, 0)
     assert sorted(exact) == sorted(env) == [0, 1, 2]
@@ -309,6 +321,23 @@ def test_the_env_account_matches_the_exact_swept_area():
     """On a random field, GNSS guidance: within 0.5 % of each pass's area (the issue's
     target is 2 %)."""
     assert compare_with_exact("random:3", "gnss") < 0.005
+
+
+def test_the_own_error_scaled_account_runs_from_the_plan_to_the_episode():
+    """Scale 1 is the episode's own account; scale 0 the on-plan account (from pass 0: nothing
+    missed or double cut); in between, the cut edges sit at that share of their deviation."""
+    _, batch = three_passes("random:3", "gnss", "lqi")
+    np.testing.assert_allclose(scaled_error_accounts(batch, 1.0), episode_accounts(batch),
+                               rtol=1e-6, atol=1e-6)
+    none = scaled_error_accounts(batch, 0.0)[0]
+    np.testing.assert_allclose(none[0], episode_accounts(batch)[0, 0], rtol=1e-6)
+    np.testing.assert_allclose(none[2:4], 0.0, atol=1e-3)  # m^2: float32 sections
+    half = scaled_error_accounts(batch, 0.5)[0]
+    assert 0.0 < half[2] + half[3] < episode_accounts(batch)[0, 2] + episode_accounts(batch)[0, 3]
+    deviations = edge_deviations(batch)
+    assert deviations.size > 1000 and 0.002 < np.sqrt(np.mean(deviations**2)) < 0.05
+    with pytest.raises(ValueError, match="scale must be >= 0"):
+        scaled_error_accounts(batch, -0.5)
 
 
 @pytest.mark.slow

@@ -87,17 +87,13 @@ def episode_accounts(batch: EpisodeBatch) -> np.ndarray:
     return _accounts(batch.params, batch.final_state)
 
 
-def on_plan_accounts(batch: EpisodeBatch) -> np.ndarray:
-    """(N, 5) each episode's ground account at its end (as `episode_accounts`) had every pass
-    it worked been cut exactly on its planned ground, beside the same neighbours cut before
-    the episode (their drawn edges): the account of a controller with no error of its own."""
+def _own_rows(params: Any, final: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(own (N, S, 1) bool: the kept rows of the strips the episode's passes worked, safe
+    (N, S) their strip indices, 0 for the empty rows) of the batched final states."""
     import jax
-    import jax.numpy as jnp
 
     from hemp_env.envs.field.core import phase_at, strip_orders
 
-    params, final = batch.params, batch.final_state
-    stations = params.field.stations
     order = np.asarray(strip_orders(params))
     strips = np.asarray(final.cuts.strip)
     safe = np.maximum(strips, 0)
@@ -105,12 +101,70 @@ def on_plan_accounts(batch: EpisodeBatch) -> np.ndarray:
         final.s_header, final.start_pass))
     own = ((strips >= 0) & (order[safe] >= np.asarray(final.start_pass)[:, None])
            & (order[safe] <= last[:, None]))[..., None]
+    return own, safe
+
+
+def _with_own_cuts(params: Any, final: Any, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """`_accounts` of the final states with their cut sections set to lo, hi (N, S, K)."""
+    import jax.numpy as jnp
+
     dtype = final.cuts.lo.dtype
-    cuts = dataclasses.replace(
-        final.cuts,
-        lo=jnp.asarray(np.where(own, np.asarray(stations.plan_lo)[safe], final.cuts.lo), dtype),
-        hi=jnp.asarray(np.where(own, np.asarray(stations.plan_hi)[safe], final.cuts.hi), dtype))
+    cuts = dataclasses.replace(final.cuts, lo=jnp.asarray(lo, dtype), hi=jnp.asarray(hi, dtype))
     return _accounts(params, dataclasses.replace(final, cuts=cuts))
+
+
+def on_plan_accounts(batch: EpisodeBatch) -> np.ndarray:
+    """(N, 5) each episode's ground account at its end (as `episode_accounts`) had every pass
+    it worked been cut exactly on its planned ground, beside the same neighbours cut before
+    the episode (their drawn edges): the account of a controller with no error of its own."""
+    params, final = batch.params, batch.final_state
+    stations = params.field.stations
+    own, safe = _own_rows(params, final)
+    return _with_own_cuts(
+        params, final, np.where(own, np.asarray(stations.plan_lo)[safe], final.cuts.lo),
+        np.where(own, np.asarray(stations.plan_hi)[safe], final.cuts.hi))
+
+
+def scaled_error_accounts(batch: EpisodeBatch, scale: float) -> np.ndarray:
+    """(N, 5) each episode's ground account at its end (as `episode_accounts`) had each of its
+    passes' cut edges deviated from the plan by `scale` (>= 0) times its own deviation, station
+    by station (cut = plan + scale (cut - plan) where both the cut and the plan are non-empty;
+    the other stations as cut), beside the same neighbours cut before the episode: 1 is the
+    episode itself; 0 is the on-plan floor but for the stations where a pass cut nothing or
+    nothing was planned. How the account grows with a controller's own error of the same
+    shape."""
+    if not scale >= 0.0:
+        raise ValueError(f"scale must be >= 0, got {scale}")
+    from hemp_env.envs.field.coverage import EMPTY
+
+    params, final = batch.params, batch.final_state
+    stations = params.field.stations
+    own, safe = _own_rows(params, final)
+    lo, hi = np.asarray(final.cuts.lo, np.float64), np.asarray(final.cuts.hi, np.float64)
+    p_lo = np.asarray(stations.plan_lo, np.float64)[safe]
+    p_hi = np.asarray(stations.plan_hi, np.float64)[safe]
+    both = own & (lo < 0.5 * EMPTY) & (hi > -0.5 * EMPTY) & (p_hi > p_lo)
+    return _with_own_cuts(params, final, np.where(both, p_lo + scale * (lo - p_lo), lo),
+                          np.where(both, p_hi + scale * (hi - p_hi), hi))
+
+
+def edge_deviations(batch: EpisodeBatch) -> np.ndarray:
+    """(M,) m: the deviations from the plan (cut minus plan, + right) of both cut edges of the
+    episodes' passes at the stations where the planned ground is the strip's full width and
+    the pass cut at least half of it: a pass's own edge error along its body, without the
+    slanted ends."""
+    from hemp_env.envs.field.coverage import EMPTY
+
+    params, final = batch.params, batch.final_state
+    stations = params.field.stations
+    own, safe = _own_rows(params, final)
+    lo, hi = np.asarray(final.cuts.lo, np.float64), np.asarray(final.cuts.hi, np.float64)
+    p_lo = np.asarray(stations.plan_lo, np.float64)[safe]
+    p_hi = np.asarray(stations.plan_hi, np.float64)[safe]
+    width = float(np.max(np.asarray(stations.plan_hi) - np.asarray(stations.plan_lo)))
+    body = (own & (lo < 0.5 * EMPTY) & (hi > -0.5 * EMPTY) & (p_hi - p_lo > 0.99 * width)
+            & (hi - lo > 0.5 * width))
+    return np.concatenate([(lo - p_lo)[body], (hi - p_hi)[body]])
 
 
 def field_episode_metrics(batch: EpisodeBatch) -> dict[str, list[Any]]:
