@@ -109,7 +109,7 @@ def test_command_line(tmp_path, capsys):
 def _switching_fix(obs: np.ndarray, rng: np.random.Generator, column: int = -1) -> np.ndarray:
     """Set `column` of `obs` (T, N, D) (the fix quality: the last, on the field task the third
     from last) to a fix quality switching every 5 steps between RTK fixed, float and lost
-    (fixed at the start); the dead reckoning's state at the start of a row (N, 3 + D)."""
+    (fixed at the start); the dead reckoning's state at the start of a row (N, 4 + D)."""
     from agents.control.fix_aware import RECOVERY_STEPS
 
     steps, n = obs.shape[:2]
@@ -118,7 +118,8 @@ def _switching_fix(obs: np.ndarray, rng: np.random.Generator, column: int = -1) 
     obs[:, :, column] = quality[:steps]
     i = OBS_INDEX
     return np.concatenate([obs[0][:, [i["y1"], i["header_error"]]],
-                           np.full((n, 1), RECOVERY_STEPS, np.float32), obs[0]], axis=1)
+                           np.full((n, 1), RECOVERY_STEPS, np.float32),
+                           np.zeros((n, 1), np.float32), obs[0]], axis=1)
 
 
 def test_a_memoryless_apg_residual_exports_as_a_stateful_controller(tmp_path):

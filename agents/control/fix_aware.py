@@ -14,6 +14,14 @@ the faults leave alone (`hemp_env.envs.common.gnss`: velocity, headings, hitch a
   less the change of the row's bend between the header and C1 (the row at the header lies int u
   kappa du left of C1's tangent, `RowPreview.bend_weights`: kappa D^2 / 2 at a constant curvature:
   0.11 m on a 50 m radius with C1 3.3 m ahead), read from the preview;
+- where the route's bend leaves a tight turn (the preview's curvature between the header and
+  C1 from above `MODEL_CURVATURE` to below it: a headland turn's end), the header error is
+  taken again from the model at the residual it had where the route was last gentle:
+  e_hat = h_y y1_hat + h_beta . beta - bend + r, r the estimate's residual against the model
+  then. Through a tight turn the linear model's increments are wrong by decimetres (a 6 m
+  radius, the trailer's heading at 80 deg from the route's), and a float that began in the turn
+  would carry that error onto the pass; the residual on gentle routes (cm) is the model's
+  steady offset, which stays. On rows gentler than `MODEL_CURVATURE` the rule never acts;
 - then, on an RTK fixed reading, the estimate is pulled to the reading by a gain
   (`recovery_gains`). After a float period a receiver reports RTK fixed while its float error
   still decays (first order, `RECOVERY_TIME`), so k steps after the last float reading the
@@ -79,14 +87,22 @@ def recovery_gains(dt: float, steps: int = RECOVERY_STEPS) -> np.ndarray:
     return gains
 
 
+MODEL_CURVATURE = 1.0 / 25.0
+"""Curvature (1/m) of the route between the header and C1 below which the linear header model
+with its bend holds to centimetres (estimate: the random rows' tightest is 1/40, the headland
+turns' 1/7)."""
+
+
 class DeadReckoningState(NamedTuple):
     """Per env: position (N, 2) the estimated (y1, header error) (m); previous (N, d) the last
     observation; since_float (N,) control steps since the last float reading (capped at
-    `RECOVERY_STEPS`)."""
+    `RECOVERY_STEPS`); residual (N,) the header error estimate's residual against the linear
+    model where the route was last gentler than `MODEL_CURVATURE` (m)."""
 
     position: Any
     previous: Any
     since_float: Any
+    residual: Any
 
 
 def observes_fix_quality(params: Any) -> bool:
@@ -141,10 +157,30 @@ class DeadReckoning:
         return slice(self.preview_start, self.preview_start + n)
 
     def initial(self, obs: Any, xp: Any = np) -> DeadReckoningState:
-        """The state at an episode's start (an episode starts RTK fixed): the readings."""
+        """The state at an episode's start (an episode starts RTK fixed): the readings, a zero
+        residual (set on the first step on a gentle route)."""
         position = xp.stack([obs[:, OBS_INDEX[c]] for c in CHANNELS], axis=1)
         since = xp.full(obs.shape[:1], RECOVERY_STEPS, xp.int32)
-        return DeadReckoningState(position.astype(xp.result_type(float)), obs, since)
+        position = position.astype(xp.result_type(float))
+        return DeadReckoningState(position, obs, since, xp.zeros_like(position[:, 0]))
+
+    def model_header_error(self, obs: Any, y: Any, xp: Any = np) -> Any:
+        """(N,) the linear model's header error (m) at offset y (N,) and the headings of
+        observations (N, d), less the route's bend from the preview."""
+        x = lqr_state(obs, xp)
+        h = xp.asarray(self.header_row, x.dtype)
+        e = h[0] * y + x[:, 1:5] @ h[1:5]
+        if self.bend is not None:
+            e = e - obs[:, self.preview_slice] @ xp.asarray(self.bend, x.dtype)
+        return e
+
+    def gentle(self, obs: Any, xp: Any = np) -> Any:
+        """(N,) bool: the route between the header and C1 (the preview entries in the bend) is
+        gentler than `MODEL_CURVATURE` in observations (N, d); True without a preview."""
+        if self.bend is None:
+            return xp.ones(obs.shape[:1], bool)
+        used = np.flatnonzero(self.bend != 0.0) + self.preview_start
+        return xp.max(xp.abs(obs[:, used]), axis=1) < MODEL_CURVATURE
 
     def restarted(self, obs: np.ndarray, state: DeadReckoningState | None,
                   start: np.ndarray | None) -> DeadReckoningState:
@@ -172,6 +208,14 @@ class DeadReckoning:
             ahead = self.preview_slice
             e_pred = e_pred - ((obs[:, ahead] - state.previous[:, ahead])
                                @ xp.asarray(self.bend, x_now.dtype))
+            # out of a tight turn: the model again, at its residual on the last gentle route
+            was_gentle, is_gentle = self.gentle(state.previous, xp), self.gentle(obs, xp)
+            residual = xp.where(was_gentle, state.position[:, 1] - self.model_header_error(
+                state.previous, state.position[:, 0], xp), state.residual)
+            e_pred = xp.where(is_gentle & ~was_gentle,
+                              self.model_header_error(obs, y_pred, xp) + residual, e_pred)
+        else:
+            residual = state.residual
         quality = obs[:, self.flag]
         fixed = quality == RTK_FIXED
         since = xp.minimum(state.since_float, RECOVERY_STEPS)
@@ -182,7 +226,8 @@ class DeadReckoning:
         since = xp.where(quality == RTK_FLOAT, 0, xp.minimum(since + 1, RECOVERY_STEPS))
         estimated = self.replace_channels(obs, y, e, xp)
         return estimated, DeadReckoningState(xp.stack([y, e], axis=1), obs,
-                                             since.astype(xp.int32))
+                                             since.astype(xp.int32),
+                                             xp.asarray(residual, y.dtype))
 
     @staticmethod
     def replace_channels(obs: Any, y: Any, e: Any, xp: Any = np) -> Any:

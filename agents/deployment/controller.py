@@ -18,10 +18,11 @@ Inputs and outputs, in order (`DeployedController.inputs`/`.outputs`: name and w
   most recent first; at the start of a row the first observation repeated) ->
   `next_past_observations`;
 - with a GRU of H units: `gru_hidden` (N, H) (0 at the start of a row) -> `next_gru_hidden`;
-- with the fix quality observed: `dead_reckoning` (N, 3 + D) = [y1 estimate, header-error
-  estimate, control steps since the last float reading, the last observation] (at the start
-  of a row: the first observation's y1 and header error, `RECOVERY_STEPS` and that
-  observation) -> `next_dead_reckoning`.
+- with the fix quality observed: `dead_reckoning` (N, 4 + D) = [y1 estimate, header-error
+  estimate, control steps since the last float reading, the header error's model residual on
+  the last gentle route, the last observation] (at the start of a row: the first
+  observation's y1 and header error, `RECOVERY_STEPS`, 0 and that observation) ->
+  `next_dead_reckoning`.
 """
 
 from __future__ import annotations
@@ -196,11 +197,11 @@ def residual_controller(policy: Any) -> DeployedController:
         seen, outputs = observation, []
         if reckon is not None:
             reckoning = parts.pop(0)
-            state = DeadReckoningState(reckoning[:, :2], reckoning[:, 3:],
-                                       reckoning[:, 2].astype(jnp.int32))
+            state = DeadReckoningState(reckoning[:, :2], reckoning[:, 4:],
+                                       reckoning[:, 2].astype(jnp.int32), reckoning[:, 3])
             seen, state = reckon.update(observation, state, jnp)
             outputs.append(jnp.concatenate([state.position, state.since_float[:, None].astype(
-                jnp.float32), state.previous], axis=1))
+                jnp.float32), state.residual[:, None], state.previous], axis=1))
         integral = lqi_integral[:, 0]
         u_lqi = lqi.command(seen, integral, jnp)
         extra = jnp.stack([integral / lqi.integral_limit, u_lqi], axis=1)
@@ -218,7 +219,7 @@ def residual_controller(policy: Any) -> DeployedController:
     outputs = [("steering_command", 1), ("next_lqi_integral", 1)]
     for used, name, size in ((history, "past_observations", history * n_obs),
                              (hidden_size, "gru_hidden", hidden_size),
-                             (reckon is not None, "dead_reckoning", 3 + n_obs)):
+                             (reckon is not None, "dead_reckoning", 4 + n_obs)):
         if used:
             inputs.append((name, size))
             outputs.append((f"next_{name}", size))

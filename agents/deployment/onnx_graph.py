@@ -68,7 +68,7 @@ def start_inputs(path: str | Path, observation: Any) -> dict[str, np.ndarray]:
     """The state inputs of the exported controller at `path` at the start of a row, for the
     first observations (N, D) (or (D,)): `lqi_integral` 0, `past_observations` the first
     observation repeated, `gru_hidden` 0, `dead_reckoning` [y1, header error,
-    `RECOVERY_STEPS`, the observation] (`agents.deployment.controller`), each float32 (N, w),
+    `RECOVERY_STEPS`, 0, the observation] (`agents.deployment.controller`), each float32 (N, w),
     with `observation` itself, so `session.run(None, start_inputs(path, obs))` is the first
     step."""
     import onnx
@@ -89,7 +89,8 @@ def start_inputs(path: str | Path, observation: Any) -> dict[str, np.ndarray]:
         elif value.name == "dead_reckoning":
             position = obs[:, [layout.index(name) for name in CHANNELS]]
             feeds[value.name] = np.concatenate(
-                [position, np.full((n, 1), RECOVERY_STEPS, np.float32), obs], axis=1)
+                [position, np.full((n, 1), RECOVERY_STEPS, np.float32),
+                 np.zeros((n, 1), np.float32), obs], axis=1)
         else:  # lqi_integral, gru_hidden
             feeds[value.name] = np.zeros((n, width), np.float32)
     return feeds
