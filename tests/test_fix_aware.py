@@ -272,3 +272,39 @@ def test_the_residual_cores_fix_aware_lqi_is_the_numpy_one():
         np.testing.assert_allclose(float(state.env.last_command), want[0, 0], atol=1e-5)
         lost += int(info["fix_quality"]) != gnss.FIX_QUALITY[gnss.FIXED]
     assert lost > 5
+
+
+@pytest.mark.slow
+def test_a_float_begun_in_a_headland_turn_does_not_carry_the_turns_error_onto_the_pass():
+    """Held-out episode 1000005 of the field random:23 (two passes, GNSS faults): an RTK float
+    begins 8.5 s before the headland turn's end and lasts 36 s into the pass. Through the turn
+    the linear model's estimate drifts by decimetres; out of the turn it is taken again from
+    the model at its residual before the turn, so the fix-aware LQI holds the header on the
+    pass (it ran 30-36 cm off for 27 s when the turn's error was carried)."""
+    from agents.common.episodes import HELD_OUT_SEED
+    from agents.common.tasks import task_params
+    from agents.evaluation.rollout import run_episodes
+
+    params = task_params("HempHarvesterField-v2", field="random:23", passes=2,
+                         gnss_faults=True, observe_fix_quality=True)
+    flag = fix_quality_index(params)
+    seen: list[np.ndarray] = []
+
+    class Recorded:
+        def __init__(self, policy):
+            self.policy = policy
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            seen.append(np.asarray(obs)[0, flag])
+            return self.policy.predict(obs, state, episode_start, deterministic)
+
+    policy = Recorded(resolve_policies(["lqi"], params)["lqi"])
+    batch = run_episodes(policy, params, [HELD_OUT_SEED + 5])
+    quality = np.asarray(seen)
+    steps = quality.size
+    on_pass = (batch.extra["phase"][0, :steps] == 0.0) & batch.valid[0, :steps]
+    floating = quality == gnss.FIX_QUALITY[gnss.FLOAT]
+    turn_end = np.flatnonzero(np.diff(batch.extra["phase"][0, :steps]) < 0)
+    assert any(floating[t - 50:t].all() and floating[t:t + 200].all() for t in turn_end)
+    error = np.abs(batch.header_error[0, :steps])[on_pass & floating]
+    assert error.size > 200 and np.max(error) < 0.12
