@@ -48,7 +48,7 @@ def scale_at(curve: np.ndarray, value: float) -> float:
     return float(np.interp(value, curve, SCALES))
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python scripts/field_error_scale.py",
                                      description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -59,7 +59,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="GNSS fix faults on, the fix quality observed")
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--ratio", type=float, default=0.8)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     params = task_params(FIELD_ENV_ID, field=args.field, passes=2, guidance=args.guidance,
                          gnss_faults=args.gnss_faults, observe_fix_quality=args.gnss_faults)
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + args.episodes))

@@ -4,6 +4,7 @@ a page a newcomer reads (about 250 lines, two commands)."""
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import re
 import shlex
 import subprocess
@@ -59,6 +60,11 @@ def parse_command(command: str) -> None:
         build_parser().parse_args(words[2:])
     elif words[:2] == ["-m", "pytest"]:
         pass
+    elif words[0].startswith("scripts/") and words[0].endswith(".py"):
+        spec = importlib.util.spec_from_file_location("script", ROOT / words[0])
+        script = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(script)
+        script.build_parser().parse_args(words[1:])
     else:
         raise AssertionError(f"unknown command: {command!r}")
 
