@@ -125,6 +125,21 @@ def on_plan_accounts(batch: EpisodeBatch) -> np.ndarray:
         np.where(own, np.asarray(stations.plan_hi)[safe], final.cuts.hi))
 
 
+def _own_sections(batch: EpisodeBatch) -> tuple[np.ndarray, ...]:
+    """(both (N, S, K) bool: the own passes' stations where the cut and the plan are non-empty,
+    lo, hi, plan_lo, plan_hi (N, S, K) m) of the episodes' final cut sections."""
+    from hemp_env.envs.field.coverage import EMPTY
+
+    params, final = batch.params, batch.final_state
+    stations = params.field.stations
+    own, safe = _own_rows(params, final)
+    lo, hi = np.asarray(final.cuts.lo, np.float64), np.asarray(final.cuts.hi, np.float64)
+    p_lo = np.asarray(stations.plan_lo, np.float64)[safe]
+    p_hi = np.asarray(stations.plan_hi, np.float64)[safe]
+    both = own & (lo < 0.5 * EMPTY) & (hi > -0.5 * EMPTY) & (p_hi > p_lo)
+    return both, lo, hi, p_lo, p_hi
+
+
 def scaled_error_accounts(batch: EpisodeBatch, scale: float) -> np.ndarray:
     """(N, 5) each episode's ground account at its end (as `episode_accounts`) had each of its
     passes' cut edges deviated from the plan by `scale` (>= 0) times its own deviation, station
@@ -135,16 +150,9 @@ def scaled_error_accounts(batch: EpisodeBatch, scale: float) -> np.ndarray:
     shape."""
     if not scale >= 0.0:
         raise ValueError(f"scale must be >= 0, got {scale}")
-    from hemp_env.envs.field.coverage import EMPTY
-
-    params, final = batch.params, batch.final_state
-    stations = params.field.stations
-    own, safe = _own_rows(params, final)
-    lo, hi = np.asarray(final.cuts.lo, np.float64), np.asarray(final.cuts.hi, np.float64)
-    p_lo = np.asarray(stations.plan_lo, np.float64)[safe]
-    p_hi = np.asarray(stations.plan_hi, np.float64)[safe]
-    both = own & (lo < 0.5 * EMPTY) & (hi > -0.5 * EMPTY) & (p_hi > p_lo)
-    return _with_own_cuts(params, final, np.where(both, p_lo + scale * (lo - p_lo), lo),
+    both, lo, hi, p_lo, p_hi = _own_sections(batch)
+    return _with_own_cuts(batch.params, batch.final_state,
+                          np.where(both, p_lo + scale * (lo - p_lo), lo),
                           np.where(both, p_hi + scale * (hi - p_hi), hi))
 
 
@@ -153,17 +161,10 @@ def edge_deviations(batch: EpisodeBatch) -> np.ndarray:
     episodes' passes at the stations where the planned ground is the strip's full width and
     the pass cut at least half of it: a pass's own edge error along its body, without the
     slanted ends."""
-    from hemp_env.envs.field.coverage import EMPTY
-
-    params, final = batch.params, batch.final_state
-    stations = params.field.stations
-    own, safe = _own_rows(params, final)
-    lo, hi = np.asarray(final.cuts.lo, np.float64), np.asarray(final.cuts.hi, np.float64)
-    p_lo = np.asarray(stations.plan_lo, np.float64)[safe]
-    p_hi = np.asarray(stations.plan_hi, np.float64)[safe]
+    both, lo, hi, p_lo, p_hi = _own_sections(batch)
+    stations = batch.params.field.stations
     width = float(np.max(np.asarray(stations.plan_hi) - np.asarray(stations.plan_lo)))
-    body = (own & (lo < 0.5 * EMPTY) & (hi > -0.5 * EMPTY) & (p_hi - p_lo > 0.99 * width)
-            & (hi - lo > 0.5 * width))
+    body = both & (p_hi - p_lo > 0.99 * width) & (hi - lo > 0.5 * width)
     return np.concatenate([(lo - p_lo)[body], (hi - p_hi)[body]])
 
 
