@@ -1,9 +1,9 @@
 """Riding through GNSS faults (`agents.control.fix_aware`): without faults a fix-aware controller
 is the controller; through outages and float periods the dead-reckoned position follows the
 truth where the readings do not (on curved rows with the row's bend under the header), the
-return from a float does not take the float's residue, and the closed loop keeps the header on
-the row; the JAX
-residual core's fix-aware LQI is the numpy one; the evaluation gives the flag to those that use
+return from a float does not take the float's residue, a float begun in a headland turn does not
+carry the turn's model error onto the pass, and the closed loop keeps the header on the row; the
+JAX residual core's fix-aware LQI is the numpy one; the evaluation gives the flag to those that use
 it and drops it for agents trained without it."""
 
 from __future__ import annotations
