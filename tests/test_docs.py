@@ -4,6 +4,7 @@ command's own parser."""
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -36,7 +37,7 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True,
                           timeout=900, check=False,
                           env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin",
-                               "HEMP_ENV_WATCHDOG_S": "0"})
+                               "XLA_FLAGS": os.environ["XLA_FLAGS"], "HEMP_ENV_WATCHDOG_S": "0"})
 
 
 def test_every_page_block_is_collected():

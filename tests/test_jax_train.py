@@ -192,7 +192,7 @@ def _mesh_run(tmp_path: Path, seeds: list[int], seed_devices: int, env_devices: 
         [sys.executable, str(script), repr(seeds), str(seed_devices), str(env_devices),
          str(out)], cwd=ROOT, capture_output=True, text=True, timeout=MESH_TIMEOUT_S,
         env={**env, "JAX_ENABLE_X64": "0", "JAX_ENABLE_COMPILATION_CACHE": "false",
-             "XLA_FLAGS": "--xla_force_host_platform_device_count=2"})
+             "XLA_FLAGS": f"{os.environ['XLA_FLAGS']} --xla_force_host_platform_device_count=2"})
     assert result.returncode == 0, result.stderr[-3000:]
     with np.load(out) as data:
         return [data[k] for k in sorted(data.files, key=lambda k: int(k.split("_")[1]))]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
 import re
 import shlex
 import subprocess
@@ -35,7 +36,8 @@ def test_readme_is_short_and_gives_two_commands():
 def test_python_blocks_run_as_written(index, tmp_path):
     result = subprocess.run([sys.executable, "-c", PYTHON[index]], cwd=tmp_path,
                             capture_output=True, text=True, timeout=600, check=False,
-                            env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+                            env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin",
+                                 "XLA_FLAGS": os.environ["XLA_FLAGS"]})
     assert result.returncode == 0, result.stderr[-3000:]
 
 

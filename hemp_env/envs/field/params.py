@@ -4,7 +4,8 @@
 
 A field (`hemp_env.envs.field.planning`: a shipped name, a .geojson/.csv file, (K, 2) boundary
 vertices in metres or a `Field`) is planned once per field, machine and plan options in the process
-(`plan_for`: planning takes seconds to half a minute). The route the env follows is the plan's
+(`plan_for`: planning takes seconds to half a minute) and kept on disk for the next process
+(`field.plan_cache`). The route the env follows is the plan's
 C1 path shifted `header_offset` to the right (`header_line`): on the passes that is the header
 line of the strip, so the curved-row core (`curved.core`, which takes its row as the header's
 line and C1's as the row shifted left by `header_offset`) follows the plan unchanged; on the
@@ -40,6 +41,7 @@ from hemp_env.envs.curved import geometry
 from hemp_env.envs.curved.params import PREVIEW_DISTANCES, PROJECTION_WINDOW, RowEnvParams
 from hemp_env.envs.field.coverage import StationTables, station_tables
 from hemp_env.envs.field.outlines import Footprint, polygon_edges
+from hemp_env.envs.field.plan_cache import load_plan, store_plan
 from hemp_env.envs.field.planning import (
     Field,
     FieldPlan,
@@ -182,10 +184,14 @@ def as_field(field: Any) -> Field:
 
 def plan_for(field: Field, env: EnvParams, options: PlanOptions) -> FieldPlan:
     """`plan_field(field, env.aggregate, options)`, computed once per field, machine and
-    options in this process."""
+    options: kept in this process and on disk (`field.plan_cache`)."""
     key = (field.name, _digest(field.boundary), _digest(env.aggregate), repr(options))
     if key not in _PLANS:
-        _PLANS[key] = plan_field(field, env.aggregate, options)
+        plan = load_plan(key)
+        if plan is None:
+            plan = plan_field(field, env.aggregate, options)
+            store_plan(key, plan)
+        _PLANS[key] = plan
     return _PLANS[key]
 
 
