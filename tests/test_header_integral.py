@@ -17,7 +17,7 @@ from hemp_env.envs.common.observation import HEADER_INTEGRAL_BOUND, HEADER_INTEG
 @pytest.mark.parametrize("env_id, options, after", [
     (hemp_env.ENV_ID, {}, 0),
     (hemp_env.ROW_ENV_ID, {"row": "arc:60", "gnss_faults": True, "observe_fix_quality": True}, 1),
-    (hemp_env.FIELD_ENV_ID, {}, 2),
+    pytest.param(hemp_env.FIELD_ENV_ID, {}, 2, marks=pytest.mark.slow),  # the same observation
 ])
 def test_the_integral_sums_the_observed_header_error(env_id, options, after):
     """The element is ctrl_dt x the sum of the observed header errors since the reset, before

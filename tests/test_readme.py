@@ -32,7 +32,9 @@ def test_readme_is_short_and_gives_two_commands():
     assert "python -m pytest" in (ROOT / ".ci" / "run").read_text()
 
 
-@pytest.mark.parametrize("index", range(len(PYTHON)))
+@pytest.mark.parametrize("index", [
+    pytest.param(i, marks=pytest.mark.slow) if "onnx" in code else i  # an export: ~20 s
+    for i, code in enumerate(PYTHON)])
 def test_python_blocks_run_as_written(index, tmp_path):
     result = subprocess.run([sys.executable, "-c", PYTHON[index]], cwd=tmp_path,
                             capture_output=True, text=True, timeout=600, check=False,
@@ -44,6 +46,8 @@ def test_python_blocks_run_as_written(index, tmp_path):
 def parse_command(command: str) -> None:
     """Parse a command line with the command's own parser (nothing is trained or written)."""
     words = shlex.split(command.split("&&")[-1])
+    while words and re.match(r"[A-Za-z_]\w*=", words[0]):  # leading VAR=value assignments
+        words.pop(0)
     words = [w for w in words if not w.endswith(("python", "python3"))]
     if words[:1] == ["train.py"]:
         from agents.train import parse_args

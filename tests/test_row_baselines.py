@@ -116,6 +116,7 @@ def test_straight_row_observations_give_the_straight_row_laws():
         np.testing.assert_allclose(a1, a0, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_evaluate_cli_on_a_row(tmp_path):
     out = tmp_path / "eval"
     code = evaluate.main(["lqi", "stanley_header", "--env-id", "HempHarvesterCurved-v2", "--row",

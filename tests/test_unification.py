@@ -113,7 +113,8 @@ def test_rk4_env_linear_model_is_the_held_continuous_model():
     assert_same(linearise(params).A.tolist(), A.tolist(), "A")
 
 
-@pytest.mark.parametrize("case", [pytest.param("trim", marks=pytest.mark.slow), "stability",
+@pytest.mark.parametrize("case", [pytest.param("trim", marks=pytest.mark.slow),
+                                  pytest.param("stability", marks=pytest.mark.slow),
                                   pytest.param("trim_hold", marks=pytest.mark.slow),
                                   pytest.param("stability_slope", marks=pytest.mark.slow)])
 def test_analysis_cli_outputs_are_unchanged(case, tmp_path):
