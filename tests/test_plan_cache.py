@@ -3,6 +3,8 @@ a broken or foreign file is planned anew, and the cache can be turned off."""
 
 from __future__ import annotations
 
+import os
+
 import jax
 import numpy as np
 import pytest
@@ -77,3 +79,13 @@ def test_the_key_holds_the_package_sources():
     digest = plan_cache.code_digest()
     assert len(digest) == 40 and digest == plan_cache.code_digest()
     assert (plan_cache.PACKAGE_ROOT / "envs" / "field" / "planning" / "plan.py").is_file()
+
+
+def test_the_folder_is_held_under_its_size_by_removing_the_oldest(cache):
+    keys = [(f"field {i}", *KEY[1:]) for i in range(3)]
+    paths = [plan_cache.store_plan(key, {"plan": "x" * 1000}) for key in keys]
+    for age, path in enumerate(paths):
+        os.utime(path, (1000.0 + age, 1000.0 + age))
+    plan_cache.load_plan(keys[0])  # read now: the newest
+    plan_cache.evict(cache, max_bytes=2 * paths[0].stat().st_size)
+    assert [path.is_file() for path in paths] == [True, False, True]

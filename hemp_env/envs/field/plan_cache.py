@@ -9,7 +9,8 @@ A plan's file is named by the digest of its key (field, machine, plan options) t
 the package's source code and the versions of numpy and scipy, so a changed planner, or any
 change of the package, plans anew. A file that cannot be read is planned anew and written
 again; a file is written to a temporary name and renamed, so parallel processes can share the
-folder. The files are pickles: point the variable only at a folder of your own.
+folder. The folder is held under `MAX_BYTES`: after a write, the files read or written
+longest ago are removed. The files are pickles: point the variable only at a folder of your own.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from typing import Any
 
 PLAN_CACHE_VARIABLE = "HEMP_ENV_PLAN_CACHE"
 OFF_WORDS = ("off", "0", "false", "no", "none")
+MAX_BYTES = 512 * 1024**2
+"""Size the folder is held under (bytes; a plan is about 8 MB)."""
 PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 """The `hemp_env` package folder, whose sources key the cache."""
 
@@ -72,9 +75,27 @@ def load_plan(key: tuple) -> Any | None:
     try:
         with path.open("rb") as file:
             stored_key, plan = pickle.load(file)
+        os.utime(path)  # read now: kept longest
     except Exception:  # noqa: BLE001 - a truncated or foreign file: planned anew
         return None
     return plan if stored_key == key else None
+
+
+def evict(folder: Path, max_bytes: int = MAX_BYTES) -> None:
+    """Remove the plans of `folder` read or written longest ago until it holds <= `max_bytes`."""
+    files = []
+    for path in folder.glob("*.pkl"):
+        try:
+            stat = path.stat()
+        except OSError:  # removed by another process meanwhile
+            continue
+        files.append((stat.st_mtime, stat.st_size, path))
+    total = sum(size for _, size, _ in files)
+    for _, size, path in sorted(files):
+        if total <= max_bytes:
+            break
+        path.unlink(missing_ok=True)
+        total -= size
 
 
 def store_plan(key: tuple, plan: Any) -> Path | None:
@@ -88,6 +109,7 @@ def store_plan(key: tuple, plan: Any) -> Path | None:
         with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".tmp", delete=False) as file:
             pickle.dump((key, plan), file, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(file.name, path)
+        evict(path.parent)
     except OSError:
         return None
     return path
