@@ -46,9 +46,8 @@ def test_a_broken_or_foreign_file_is_planned_anew(cache):
     assert path.parent == cache and plan_cache.load_plan(KEY) == {"plan": 1}
     path.write_bytes(b"not a pickle")
     assert plan_cache.load_plan(KEY) is None
-    other = ("other field", *KEY[1:])
-    path.write_bytes(plan_cache.plan_path(other).read_bytes() if plan_cache.store_plan(
-        other, {"plan": 2}) else b"")
+    other = plan_cache.store_plan(("other field", *KEY[1:]), {"plan": 2})
+    path.write_bytes(other.read_bytes())
     assert plan_cache.load_plan(KEY) is None  # a file holding another key's plan
     assert plan_cache.store_plan(KEY, {"plan": 3}) == path and plan_cache.load_plan(KEY) == {
         "plan": 3}
@@ -75,10 +74,22 @@ def test_an_unwritable_folder_keeps_the_plan_in_the_process(tmp_path, monkeypatc
     assert plan_cache.store_plan(KEY, {"plan": 1}) is None
 
 
-def test_the_key_holds_the_package_sources():
-    digest = plan_cache.code_digest()
-    assert len(digest) == 40 and digest == plan_cache.code_digest()
+def test_the_key_holds_the_package_sources(cache, tmp_path, monkeypatch):
+    """A changed source file gives another file name, so the old plan is not read."""
     assert (plan_cache.PACKAGE_ROOT / "envs" / "field" / "planning" / "plan.py").is_file()
+    sources = tmp_path / "package"
+    sources.mkdir()
+    (sources / "planner.py").write_text("TURN = 1\n")
+    monkeypatch.setattr(plan_cache, "PACKAGE_ROOT", sources)
+    try:
+        plan_cache.code_digest.cache_clear()
+        before = plan_cache.plan_path(KEY)
+        plan_cache.store_plan(KEY, {"plan": 1})
+        (sources / "planner.py").write_text("TURN = 2\n")
+        plan_cache.code_digest.cache_clear()
+        assert plan_cache.plan_path(KEY) != before and plan_cache.load_plan(KEY) is None
+    finally:
+        plan_cache.code_digest.cache_clear()
 
 
 def test_the_folder_is_held_under_its_size_by_removing_the_oldest(cache):

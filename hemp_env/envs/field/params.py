@@ -5,11 +5,11 @@
 A field (`hemp_env.envs.field.planning`: a shipped name, a .geojson/.csv file, (K, 2) boundary
 vertices in metres or a `Field`) is planned once per field, machine and plan options in the process
 (`plan_for`: planning takes seconds to half a minute) and kept on disk for the next process
-(`field.plan_cache`). The route the env follows is the plan's
-C1 path shifted `header_offset` to the right (`header_line`): on the passes that is the header
-line of the strip, so the curved-row core (`curved.core`, which takes its row as the header's
-line and C1's as the row shifted left by `header_offset`) follows the plan unchanged; on the
-turns C1's reference is the planned turn path exactly (parallel curves).
+(`field.plan_cache`). The route the env follows is the plan's C1 path shifted `header_offset`
+to the right (`header_line`): on the passes that is the header line of the strip, so the
+curved-row core (`curved.core`, which takes its row as the header's line and C1's as the row
+shifted left by `header_offset`) follows the plan unchanged; on the turns C1's reference is the
+planned turn path exactly (parallel curves).
 
 Per pass the tables hold, as arc lengths on that route (m): where the header drops
 (`header_start`, the header reaches the working area), where it lifts (`header_end`) and where
